@@ -1,0 +1,37 @@
+"""jaxuw: adaptive RBF-NN + disturbance-observer control of an underwater 2-link arm, tuned by a GA.
+
+Public API (see README.md)::
+
+    jaxuw.simulate(gains, plant=..., task=..., controller=..., sim=..., trace=True) -> SimResult
+    jaxuw.evaluate(gains_batch, config) -> metrics of a batch in one jit(vmap) call
+    jaxuw.tune(config, out=...) -> TuneResult
+
+Importing jaxuw does not change JAX's global configuration: float64 is enabled only inside jaxuw's
+own calls (``jax.enable_x64`` as a context manager).
+"""
+
+from jaxuw._version import __version__
+from jaxuw.config import Config, ConfigError, from_dict, load_toml, to_dict, validate
+from jaxuw.params import (
+    GAIN_NAMES,
+    PAPER_GA,
+    PAPER_MANUAL,
+    PAPER_PD,
+    Controller,
+    Current,
+    Gains,
+    GASettings,
+    PDGains,
+    Plant,
+    SimSettings,
+    Task,
+)
+from jaxuw.rollout import Metrics, Trace, fitness, rollout_metrics, rollout_trace
+from jaxuw.simulate import SimResult, evaluate, simulate, stack_gains
+
+__all__ = [
+    "__version__", "Config", "ConfigError", "from_dict", "load_toml", "to_dict", "validate",
+    "GAIN_NAMES", "PAPER_GA", "PAPER_MANUAL", "PAPER_PD", "Controller", "Current", "Gains",
+    "GASettings", "PDGains", "Plant", "SimSettings", "Task", "Metrics", "Trace", "fitness",
+    "rollout_metrics", "rollout_trace", "SimResult", "evaluate", "simulate", "stack_gains",
+]

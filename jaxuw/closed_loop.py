@@ -1,0 +1,91 @@
+"""The closed loop as one ODE in x = (φ, φ̇, Ŵ, ê3) (MODEL.md §4).
+
+:func:`closed_loop_derivative` evaluates plant and controller at one time and state and returns
+ẋ together with the :class:`Signals` a trace or a metric needs. The controller is evaluated at every
+integrator stage: τ is a function of (t, x), not held over a step.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Optional, Union
+
+import jax.numpy as jnp
+
+from jaxuw import controller as C
+from jaxuw import plant as P
+from jaxuw.params import Controller, Gains, PDGains, Plant, Task
+from jaxuw.task import desired_trajectory, initial_condition
+
+
+class ClosedLoopState(NamedTuple):
+    """The scan's carried physical state: joint angles, rates and the controller's state.
+
+    ``ctrl`` is an :class:`~jaxuw.controller.NNDOState` for ``nn-do`` and ``None`` for ``pd``.
+    """
+
+    phi: jnp.ndarray
+    dphi: jnp.ndarray
+    ctrl: Optional[C.NNDOState]
+
+
+class Signals(NamedTuple):
+    """What happens at one (t, x): inputs, disturbance, estimates, errors (each shape (n,) or (2,))."""
+
+    phi_d: jnp.ndarray  # desired angles, rad
+    tau: jnp.ndarray  # joint torques, N·m
+    f_dis: jnp.ndarray  # hydrodynamic disturbance torque, N·m
+    fhat: jnp.ndarray  # DO estimate f̂_T, N·m (0 for PD)
+    ftilde: jnp.ndarray  # DO estimation error f̃_T, N·m (MODEL.md §3)
+    e1: jnp.ndarray  # tracking error φ − φ_d, rad
+    v_w: jnp.ndarray  # water current (x, y), m/s
+
+
+AnyGains = Union[Gains, PDGains]
+
+
+def initial_state(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller) -> ClosedLoopState:
+    """x(0): φ(0), φ̇(0) from the task; Ŵ(0) = 0; ê3(0) = B e2(0) so that f̂_T(0) = 0 [decision]."""
+    phi, dphi = initial_condition(task)
+    if ctrl.kind == "pd":
+        return ClosedLoopState(phi, dphi, None)
+    err = C.tracking_errors(gains, desired_trajectory(task, 0.0), phi, dphi)
+    W = jnp.zeros((ctrl.n_nodes, phi.shape[0]), dtype=phi.dtype)
+    return ClosedLoopState(phi, dphi, C.NNDOState(W, gains.B * err.e2))
+
+
+def closed_loop_derivative(t, x: ClosedLoopState, gains: AnyGains, plant: Plant, task: Task,
+                           ctrl: Controller, centres):
+    """ẋ = f(t, x) of plant (eq. 4) + controller (eqs. 13, 14, 17–20, 22); returns (ẋ, Signals).
+
+    DO error f̃_T (MODEL.md §3): with ``do_error="paper"``, f̃_T = f̂_T − f_T where
+    f_T = τ − C_c φ̇ − M_c ė2 − ŴᵀΘ (eq. 15 with Ŵ standing for W) and ė2 = φ̈ − α̇ from the plant's
+    true acceleration; with ``"drag"``, f̃_T = f̂_T − f_dis. The PD baseline has no observer and no
+    network (δ = 0, so f_T = f_dis): its f̃_T = −f_dis under either reference.
+    """
+    ref = desired_trajectory(task, t)
+    v_w = P.water_current(plant.current, t)
+    f_dis = P.hydrodynamic_disturbance(plant, x.phi, x.dphi, t)
+    if ctrl.kind == "pd":
+        tau = C.pd_control(gains, x.phi - ref.phi, x.dphi - ref.dphi)
+        ddphi = P.forward_dynamics(plant, x.phi, x.dphi, tau, f_dis)
+        sig = Signals(ref.phi, tau, f_dis, jnp.zeros_like(tau), -f_dis, x.phi - ref.phi, v_w)
+        return ClosedLoopState(x.dphi, ddphi, None), sig
+
+    W, e3hat = x.ctrl
+    mc, cc = C.nominal_model(ctrl, t)
+    err = C.tracking_errors(gains, ref, x.phi, x.dphi)
+    h = jnp.concatenate([x.phi, x.dphi, err.alpha, err.dalpha])
+    theta = C.rbf_basis(h, centres, gains.mu)
+    nn_out = W.T @ theta
+    fhat = C.disturbance_observer(gains, e3hat, err.e2)
+    tau = C.control_law(gains, cc, err, nn_out, fhat)
+    ddphi = P.forward_dynamics(plant, x.phi, x.dphi, tau, f_dis)
+    dW = C.adaptive_law(gains, theta, err.e2, W)
+    de3 = C.disturbance_observer_dynamics(gains, mc, cc, tau, x.dphi, fhat)
+    if ctrl.do_error == "paper":
+        f_T = tau - cc * x.dphi - mc * (ddphi - err.dalpha) - nn_out
+        ftilde = fhat - f_T
+    else:
+        ftilde = fhat - f_dis
+    sig = Signals(ref.phi, tau, f_dis, fhat, ftilde, err.e1, v_w)
+    return ClosedLoopState(x.dphi, ddphi, C.NNDOState(dW, de3)), sig

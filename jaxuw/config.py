@@ -1,0 +1,382 @@
+"""The full configuration of a run, its TOML form, and host-side validation.
+
+A :class:`Config` gathers every parameter object. It maps one-to-one onto a TOML file::
+
+    [plant]            m_dry, length, radius, rho, g, cd
+    [plant.current]    base, step, step_time, steepness, direction, oscillation_amplitude, …
+    [task]             amplitude, frequency, phase, offset, phi0, dphi0, duration, eval_window
+    [controller]       kind, n_nodes, centres, centre_low, centre_high, centre_seed, do_error, mc_*, cc_*
+    [sim]              dt, integrator, precision, max_speed, record_every
+    [gains]            K1, K2, psi, gamma1, gamma2, mu, B      (what ``simulate`` runs)
+    [pd_gains]         Kp, Kv
+    [ga]               population, generations, mutation, crossover, tournament, bits, gamma_scale,
+                       elitism, seed
+
+:func:`validate` runs once, before anything is traced, and raises :class:`ConfigError` with one line
+naming the field and the allowed range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from typing import Any, Dict
+
+from jaxuw.params import (
+    GAIN_NAMES,
+    Controller,
+    Current,
+    Gains,
+    GASettings,
+    PAPER_GA,
+    PAPER_PD,
+    PDGains,
+    Plant,
+    SimSettings,
+    Task,
+)
+
+
+class ConfigError(ValueError):
+    """A user-facing configuration error: one line naming the field and what is allowed."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    plant: Plant = dataclasses.field(default_factory=Plant)
+    task: Task = dataclasses.field(default_factory=Task)
+    controller: Controller = dataclasses.field(default_factory=Controller)
+    sim: SimSettings = dataclasses.field(default_factory=SimSettings)
+    gains: Gains = PAPER_GA
+    pd_gains: PDGains = PAPER_PD
+    ga: GASettings = dataclasses.field(default_factory=GASettings)
+
+    def replace(self, **sections) -> "Config":
+        return dataclasses.replace(self, **sections)
+
+
+CHOICES = {
+    ("controller", "kind"): ("nn-do", "pd"),
+    ("controller", "centres"): ("diagonal", "grid", "halton", "random"),
+    ("controller", "do_error"): ("paper", "drag"),
+    ("sim", "integrator"): ("rk4", "heun", "euler"),
+    ("sim", "precision"): ("float64", "float32"),
+}
+
+# (section, field) -> (test, allowed-text); fields absent here need only be finite numbers.
+RULES = {
+    ("plant", "m_dry"): (lambda v: v > 0, "> 0 kg"),
+    ("plant", "length"): (lambda v: v > 0, "> 0 m"),
+    ("plant", "radius"): (lambda v: v > 0, "> 0 m"),
+    ("plant", "rho"): (lambda v: v >= 0, ">= 0 kg/m^3"),
+    ("plant", "g"): (lambda v: v >= 0, ">= 0 m/s^2"),
+    ("plant", "cd"): (lambda v: v >= 0, ">= 0"),
+    ("task", "frequency"): (lambda v: v >= 0, ">= 0 rad/s"),
+    ("task", "duration"): (lambda v: v > 0, "> 0 s"),
+    ("task", "eval_window"): (lambda v: v > 0, "> 0 s"),
+    ("controller", "n_nodes"): (lambda v: v >= 1, "an integer >= 1"),
+    ("controller", "centre_seed"): (lambda v: v >= 0, "an integer >= 0"),
+    ("sim", "dt"): (lambda v: v > 0, "> 0 s"),
+    ("sim", "max_speed"): (lambda v: v > 0, "> 0 rad/s"),
+    ("sim", "record_every"): (lambda v: v >= 1, "an integer >= 1"),
+    ("gains", "mu"): (lambda v: v > 0, "> 0"),
+    ("ga", "population"): (lambda v: v >= 2, "an integer >= 2"),
+    ("ga", "generations"): (lambda v: v >= 1, "an integer >= 1"),
+    ("ga", "mutation"): (lambda v: 0 <= v <= 1, "a probability in [0, 1]"),
+    ("ga", "crossover"): (lambda v: 0 <= v <= 1, "a probability in [0, 1]"),
+    ("ga", "tournament"): (lambda v: v >= 1, "an integer >= 1"),
+    ("ga", "bits"): (lambda v: 2 <= v <= 30, "an integer in [2, 30]"),
+    ("ga", "gamma_scale"): (lambda v: v > 0, "> 0"),
+    ("ga", "seed"): (lambda v: v >= 0, "an integer >= 0"),
+}
+
+SECTIONS = ("plant", "task", "controller", "sim", "gains", "pd_gains", "ga")
+
+
+# ------------------------------------------------------------------------------------ to/from dicts
+def _plain(v):
+    if isinstance(v, (tuple, list)):
+        return [_plain(x) for x in v]
+    if hasattr(v, "item") and getattr(v, "ndim", 1) == 0:
+        return v.item()
+    if hasattr(v, "tolist"):
+        return v.tolist()
+    return v
+
+
+def _dc_dict(dc) -> Dict[str, Any]:
+    out = {}
+    for f in dataclasses.fields(dc):
+        v = getattr(dc, f.name)
+        out[f.name] = _dc_dict(v) if dataclasses.is_dataclass(v) else _plain(v)
+    return out
+
+
+def to_dict(cfg: Config) -> Dict[str, Any]:
+    """The full resolved configuration as nested plain Python values (``phi0 = None`` omitted)."""
+    d = {name: _dc_dict(getattr(cfg, name)) for name in ("plant", "task", "controller", "sim")}
+    if d["task"]["phi0"] is None:
+        del d["task"]["phi0"]
+    d["gains"] = cfg.gains.as_dict()
+    d["pd_gains"] = {k: float(v) for k, v in cfg.pd_gains._asdict().items()}
+    d["ga"] = _dc_dict(cfg.ga)
+    return d
+
+
+def _field_names(cls):
+    return [f.name for f in dataclasses.fields(cls)]
+
+
+def _unknown(where: str, key: str, allowed):
+    raise ConfigError(f"unknown key '{where}{key}' (allowed: {', '.join(allowed)})")
+
+
+def _coerce(section: str, name: str, value, default):
+    """Check the type of one value against its default's type; returns the value in that type."""
+    field = f"{section}.{name}"
+    if (section, name) in CHOICES:
+        allowed = CHOICES[(section, name)]
+        if value not in allowed:
+            raise ConfigError(f"{field}: must be one of {', '.join(allowed)} (got {value!r})")
+        return value
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{field}: must be true or false (got {value!r})")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise ConfigError(f"{field}: must be an integer (got {value!r})")
+        return value
+    if isinstance(default, (tuple, list)) or (name == "phi0" and value is not None):
+        n = len(default) if default is not None else 2
+        if not isinstance(value, (list, tuple)) or len(value) != n:
+            raise ConfigError(f"{field}: must be a list of {n} numbers, one per link (got {value!r})")
+        return tuple(_number(field, v) for v in value)
+    return _number(field, value)
+
+
+def _number(field: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{field}: must be a number (got {value!r})")
+    if not math.isfinite(value):
+        raise ConfigError(f"{field}: must be a finite number (got {value!r})")
+    return float(value)
+
+
+def _build(cls, section: str, data: Dict[str, Any], base):
+    names = _field_names(cls)
+    kw = {}
+    for key, value in data.items():
+        if key not in names:
+            _unknown(f"{section}.", key, names)
+        default = getattr(base, key)
+        if dataclasses.is_dataclass(default):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{section}.{key}: must be a table")
+            kw[key] = _build(type(default), f"{section}.{key}", value, default)
+        else:
+            kw[key] = _coerce(section, key, value, default)
+    return dataclasses.replace(base, **kw)
+
+
+def from_dict(data: Dict[str, Any], base: Config | None = None) -> Config:
+    """Build a validated :class:`Config` from nested dicts, on top of ``base`` (default: the paper's)."""
+    cfg = base or Config()
+    if not isinstance(data, dict):
+        raise ConfigError("configuration must be a table of sections")
+    kw = {}
+    for section, values in data.items():
+        if section not in SECTIONS:
+            _unknown("", section, SECTIONS)
+        if not isinstance(values, dict):
+            raise ConfigError(f"{section}: must be a table, e.g. [{section}]")
+        if section == "gains":
+            kw["gains"] = parse_gains(values, cfg.gains)
+        elif section == "pd_gains":
+            kw["pd_gains"] = parse_pd_gains(values, cfg.pd_gains)
+        else:
+            kw[section] = _build(type(getattr(cfg, section)), section, values, getattr(cfg, section))
+    cfg = cfg.replace(**kw)
+    validate(cfg)
+    return cfg
+
+
+def parse_gains(values: Dict[str, Any], base: Gains = PAPER_GA) -> Gains:
+    """Gains from ``{name: value}`` with names among K1, K2, psi, gamma1, gamma2, mu, B."""
+    d = base.as_dict()
+    for k, v in values.items():
+        if k not in d:
+            _unknown("gains.", k, GAIN_NAMES)
+        d[k] = _number(f"gains.{k}", v)
+    return Gains.from_dict(d)
+
+
+def parse_pd_gains(values: Dict[str, Any], base: PDGains = PAPER_PD) -> PDGains:
+    d = base._asdict()
+    for k, v in values.items():
+        if k not in d:
+            _unknown("pd_gains.", k, list(d))
+        d[k] = _number(f"pd_gains.{k}", v)
+    return PDGains(**d)
+
+
+def parse_assignments(text: str, what: str) -> Dict[str, float]:
+    """Parse ``"K1=1,K2=19"`` into ``{"K1": 1.0, "K2": 19.0}`` (numbers only)."""
+    out = {}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        if "=" not in part:
+            raise ConfigError(f"{what}: expected NAME=VALUE pairs separated by commas (got {part!r})")
+        k, v = (s.strip() for s in part.split("=", 1))
+        try:
+            out[k] = float(v)
+        except ValueError:
+            raise ConfigError(f"{what}.{k}: must be a number (got {v!r})") from None
+    return out
+
+
+# ------------------------------------------------------------------------------------ TOML
+def load_toml(path: str) -> Dict[str, Any]:
+    """Read a TOML file; a syntax error becomes one line with the line and column."""
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"--config: no such file {path!r}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+
+
+def apply_set(data: Dict[str, Any], assignment: str) -> None:
+    """Apply ``section.key=value`` (``--set``) to nested dicts; the value is read as TOML."""
+    if "=" not in assignment:
+        raise ConfigError(f"--set: expected section.key=value (got {assignment!r})")
+    key, raw = (s.strip() for s in assignment.split("=", 1))
+    parts = key.split(".")
+    if len(parts) < 2 or not all(parts):
+        raise ConfigError(f"--set: expected section.key=value (got {assignment!r})")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw  # a bare word, e.g. controller.do_error=drag
+    node = data
+    for p in parts[:-1]:
+        node = node.setdefault(p, {})
+        if not isinstance(node, dict):
+            raise ConfigError(f"--set: {key}: {p} is not a table")
+    node[parts[-1]] = value
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("inf" if v > 0 else "-inf") if not math.isnan(v) else "nan"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return str(v)
+
+
+def dumps_toml(d: Dict[str, Any]) -> str:
+    """Write nested dicts of scalars and lists as TOML (round-trips through :func:`tomllib.loads`)."""
+    lines = []
+
+    def table(prefix, tab):
+        scalars = {k: v for k, v in tab.items() if not isinstance(v, dict)}
+        if prefix:
+            lines.append(f"[{prefix}]")
+        lines.extend(f"{k} = {_toml_value(v)}" for k, v in scalars.items())
+        lines.append("")
+        for k, v in tab.items():
+            if isinstance(v, dict):
+                table(f"{prefix}.{k}" if prefix else k, v)
+
+    table("", d)
+    return "\n".join(lines).lstrip("\n")
+
+
+# ------------------------------------------------------------------------------------ validation
+def _check(section, name, value):
+    rule = RULES.get((section, name))
+    if rule is None or value is None:
+        return
+    test, allowed = rule
+    for v in value if isinstance(value, (tuple, list)) else (value,):
+        if not test(v):
+            raise ConfigError(f"{section}.{name}: must be {allowed} (got {_plain(value)!r})")
+
+
+def _check_dc(section, dc):
+    for f in dataclasses.fields(dc):
+        v = getattr(dc, f.name)
+        if dataclasses.is_dataclass(v):
+            _check_dc(f"{section}.{f.name}", v)
+        else:
+            _check(section, f.name, v)
+
+
+def validate(cfg: Config) -> None:
+    """Raise :class:`ConfigError` for the first invalid field of ``cfg`` (host side, before tracing)."""
+    for section in ("plant", "task", "controller", "sim", "ga"):
+        _check_dc(section, getattr(cfg, section))
+    for name, value in cfg.gains.as_dict().items():
+        _check("gains", name, value)
+        if not math.isfinite(value):
+            raise ConfigError(f"gains.{name}: must be a finite number (got {value!r})")
+    n = len(cfg.plant.m_dry)
+    if n != 2:
+        raise ConfigError(f"plant.m_dry: the closed-form model has 2 links (got {n})")
+    for sec, dc in (("plant", cfg.plant), ("task", cfg.task)):
+        for f in dataclasses.fields(dc):
+            v = getattr(dc, f.name)
+            if isinstance(v, (tuple, list)) and len(v) != n:
+                raise ConfigError(f"{sec}.{f.name}: must have {n} entries, one per link (got {len(v)})")
+    if len(cfg.gains.gamma) != n:
+        raise ConfigError(f"gains: need gamma1..gamma{n}, one per link (got {len(cfg.gains.gamma)})")
+    task, sim, ctrl, ga = cfg.task, cfg.sim, cfg.controller, cfg.ga
+    if task.eval_window > task.duration:
+        raise ConfigError(
+            f"task.duration: must be >= task.eval_window = {task.eval_window} s (got {task.duration})"
+        )
+    if sim.dt > task.duration:
+        raise ConfigError(f"sim.dt: must be in (0, task.duration = {task.duration}] s (got {sim.dt})")
+    steps = task.duration / sim.dt
+    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        raise ConfigError(
+            f"sim.dt: must divide task.duration = {task.duration} s into whole steps (got {sim.dt})"
+        )
+    if ctrl.centre_low >= ctrl.centre_high:
+        raise ConfigError(
+            f"controller.centre_high: must be > centre_low = {ctrl.centre_low} (got {ctrl.centre_high})"
+        )
+    if ctrl.mc_offset <= abs(ctrl.mc_amplitude):
+        raise ConfigError(
+            f"controller.mc_offset: must be > |mc_amplitude| = {abs(ctrl.mc_amplitude)} so M_c stays "
+            f"positive (got {ctrl.mc_offset})"
+        )
+    if ga.tournament > ga.population:
+        raise ConfigError(f"ga.tournament: must be in [1, ga.population = {ga.population}] (got {ga.tournament})")
+
+
+def config_diff(a: Dict[str, Any], b: Dict[str, Any], prefix: str = ""):
+    """Dotted keys whose values differ between two nested dicts (for refusing a resume)."""
+    out = []
+    for k in sorted(set(a) | set(b)):
+        va, vb = a.get(k), b.get(k)
+        key = f"{prefix}{k}"
+        if isinstance(va, dict) and isinstance(vb, dict):
+            out += config_diff(va, vb, key + ".")
+        elif va != vb:
+            out.append(f"{key} ({va!r} vs {vb!r})")
+    return out
+
+
+# Keep names importable for type checkers.
+__all__ = [
+    "Config", "ConfigError", "Current", "from_dict", "to_dict", "validate", "load_toml", "apply_set",
+    "dumps_toml", "parse_gains", "parse_pd_gains", "parse_assignments", "config_diff",
+]

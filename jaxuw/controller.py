@@ -1,0 +1,108 @@
+"""The controller: adaptive RBF neural network with a disturbance observer (paper §3, MODEL.md §3).
+
+Single-instance pure functions, one per equation; shapes for n joints and N RBF nodes:
+e1, e2, α, α̇, τ, f̂_T, ê3 ∈ Rⁿ; h ∈ R^{4n}; Θ ∈ R^N; Ŵ ∈ R^{N×n}; centres ∈ R^{N×4n}.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxuw.params import Controller, Gains, PDGains
+from jaxuw.task import Reference
+
+
+class NNDOState(NamedTuple):
+    """The controller's own state: NN weights Ŵ (N, n) and the observer's internal state ê3 (n,)."""
+
+    W: jnp.ndarray
+    e3hat: jnp.ndarray
+
+
+class TrackingErrors(NamedTuple):
+    e1: jnp.ndarray  # φ − φ_d                         (eq. 7)
+    alpha: jnp.ndarray  # −K1 e1 + φ̇_d                  (eq. 8)
+    e2: jnp.ndarray  # φ̇ − α                           (eq. 9)
+    dalpha: jnp.ndarray  # −K1 (φ̇ − φ̇_d) + φ̈_d (exact, φ̇ is measured)
+
+
+def rbf_centres(ctrl: Controller, n_links: int) -> np.ndarray:
+    """Centres o_i of the RBF nodes, shape (N, 4n), computed on the host (MODEL.md §3 decision).
+
+    ``diagonal``: o_i = c_i (1, …, 1), c_i = linspace(low, high, N) — Liu Jinkun's textbook layout.
+    ``grid``: the first N points of the tensor grid with L levels per coordinate, L^{4n} ≥ N.
+    ``halton``: points 1..N of the Halton sequence (bases: the first 4n primes) scaled to the box.
+    ``random``: uniform in [low, high]^{4n}, seeded by ``centre_seed``.
+    """
+    n, d, lo, hi = ctrl.n_nodes, 4 * n_links, ctrl.centre_low, ctrl.centre_high
+    if ctrl.centres == "diagonal":
+        return np.repeat(np.linspace(lo, hi, n)[:, None], d, axis=1)
+    if ctrl.centres == "grid":
+        levels = 2
+        while levels**d < n:
+            levels += 1
+        vals = np.linspace(lo, hi, levels)
+        idx = np.arange(n)[:, None] // levels ** np.arange(d)[None, :] % levels
+        return vals[idx]
+    if ctrl.centres == "halton":
+        primes = [p for p in range(2, 1000) if all(p % q for q in range(2, int(p**0.5) + 1))][:d]
+        pts = np.empty((n, d))
+        for k, base in enumerate(primes):
+            for i in range(n):
+                f, r, j = 1.0, 0.0, i + 1
+                while j > 0:
+                    f /= base
+                    r += f * (j % base)
+                    j //= base
+                pts[i, k] = r
+        return lo + (hi - lo) * pts
+    if ctrl.centres == "random":
+        return np.random.default_rng(ctrl.centre_seed).uniform(lo, hi, (n, d))
+    raise ValueError(f"controller.centres: unknown layout {ctrl.centres!r}")
+
+
+def nominal_model(ctrl: Controller, t):
+    """Known nominal model (paper §5): M_c = (2 + sin t) I, C_c = (1 + 0.5 cos t) I; returns scalars."""
+    return ctrl.mc_offset + ctrl.mc_amplitude * jnp.sin(t), ctrl.cc_offset + ctrl.cc_amplitude * jnp.cos(t)
+
+
+def tracking_errors(gains: Gains, ref: Reference, phi, dphi) -> TrackingErrors:
+    """e1 = φ − φ_d (7), α = −K1 e1 + φ̇_d (8), e2 = φ̇ − α (9), α̇ = −K1(φ̇ − φ̇_d) + φ̈_d."""
+    e1 = phi - ref.phi
+    alpha = -gains.K1 * e1 + ref.dphi
+    return TrackingErrors(e1, alpha, dphi - alpha, -gains.K1 * (dphi - ref.dphi) + ref.ddphi)
+
+
+def rbf_basis(h, centres, mu):
+    """Θ_i(h) = exp(−‖h − o_i‖² / μ²), i = 1..N (eq. 13). h: (4n,), centres: (N, 4n) → (N,)."""
+    d2 = jnp.sum((h[None, :] - centres) ** 2, axis=-1)
+    return jnp.exp(-d2 / mu**2)
+
+
+def adaptive_law(gains: Gains, theta, e2, W):
+    """dŴ_j/dt = −ψ [Θ(h) e2,j + γ_j |e2,j| Ŵ_j], one column per joint (eq. 14). Returns (N, n)."""
+    gamma = jnp.asarray(gains.gamma)
+    return -gains.psi * (theta[:, None] * e2[None, :] + (gamma * jnp.abs(e2))[None, :] * W)
+
+
+def disturbance_observer(gains: Gains, e3hat, e2):
+    """Estimate f̂_T = ê3 − Φ(e2), Φ(e2) = B e2 (eqs. 17, 19)."""
+    return e3hat - gains.B * e2
+
+
+def disturbance_observer_dynamics(gains: Gains, mc, cc, tau, dphi, fhat):
+    """dê3/dt = B M_c⁻¹ (τ − C_c φ̇ − f̂_T) (eqs. 18, 20) for scalar M_c, C_c."""
+    return gains.B / mc * (tau - cc * dphi - fhat)
+
+
+def control_law(gains: Gains, cc, err: TrackingErrors, nn_output, fhat):
+    """τ = −e1 − K2 e2 + C_c α + Ŵᵀ Θ(h) + f̂_T (eq. 22)."""
+    return -err.e1 - gains.K2 * err.e2 + cc * err.alpha + nn_output + fhat
+
+
+def pd_control(pd: PDGains, e1, de1):
+    """PD baseline (paper §5): τ = −Kp e1 − Kv ė1."""
+    return -pd.Kp * e1 - pd.Kv * de1

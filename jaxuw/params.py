@@ -1,0 +1,236 @@
+"""Parameter types: the plant, the task, the controller, the gains and the simulation settings.
+
+Following brax / gymnax, the *model* (what does not change during a rollout) is kept apart from the
+*state* that the scan carries (:mod:`jaxuw.closed_loop`):
+
+* :class:`Plant` (with its :class:`Current`) and the trajectory part of :class:`Task` are pytrees
+  whose leaves are numbers or arrays, so a batch of plants or tasks can be ``vmap``-ed over.
+* :class:`Gains` and :class:`PDGains` are ``NamedTuple`` pytrees: the GA's population is a
+  :class:`Gains` whose leaves have a leading batch axis.
+* :class:`Controller` and :class:`SimSettings` are frozen, hashable dataclasses: they fix shapes and
+  code paths (number of RBF nodes, centre layout, integrator, dt, number of steps) and are passed to
+  ``jit`` as static arguments.
+
+Every default is the one of ``shared/MODEL.md`` (section numbers below are that document's).
+Values are validated once, on the host, by :func:`jaxuw.config.validate` before anything is traced.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple, Optional, Tuple
+
+import jax
+
+Vec = Tuple[float, ...]
+
+#: Names of the seven tuned gains, in chromosome order (MODEL.md §5).
+GAIN_NAMES = ("K1", "K2", "psi", "gamma1", "gamma2", "mu", "B")
+
+
+def _register(cls, meta=()):
+    data = [f.name for f in dataclasses.fields(cls) if f.name not in meta]
+    return jax.tree_util.register_dataclass(cls, data_fields=data, meta_fields=list(meta))
+
+
+@dataclasses.dataclass(frozen=True)
+class Current:
+    """Water current v_w(t) (MODEL.md §1, paper Fig. 5).
+
+    .. math:: |v_w|(t) = b + s / (1 + e^{k (t_s - t)}) + a \\sin(\\omega t),\\quad
+              v_w = |v_w| (\\cos\\theta, \\sin\\theta)
+
+    Defaults give the paper's smooth step from 0.5 to 1.5 m/s near t = 34 s along +x.
+    ``oscillation_amplitude``/``oscillation_frequency`` (m/s, rad/s) add an optional wave component
+    (0 by default: not in the paper).
+    """
+
+    base: float = 0.5  # b, m/s
+    step: float = 1.0  # s, m/s
+    step_time: float = 34.0  # t_s, s
+    steepness: float = 5.0  # k, 1/s
+    direction: float = 0.0  # theta, rad from +x
+    oscillation_amplitude: float = 0.0  # a, m/s
+    oscillation_frequency: float = 0.0  # omega, rad/s
+
+
+@dataclasses.dataclass(frozen=True)
+class Plant:
+    """The planar 2-link underwater manipulator (MODEL.md §1, paper §5 and Table 1).
+
+    Links are solid cylinders of radius R and length l; centre of mass at l/2. The water adds mass
+    m_a = ρ V and buoyancy b = ρ V with V = π R² l (eqs. 1, 29). Drag is Morison's quadratic law
+    with coefficient C_d on the projected area 2 R l, lumped at each link's centre.
+
+    ``rho = 0`` gives the same arm in air (no added mass, buoyancy or drag).
+    """
+
+    m_dry: Vec = (2.0, 0.85)  # kg
+    length: Vec = (0.35, 0.31)  # m
+    radius: Vec = (0.1, 0.1)  # m
+    rho: float = 1000.0  # kg/m^3  [decision: not stated in the paper]
+    g: float = 9.81  # m/s^2
+    cd: float = 0.82  # drag coefficient
+    current: Current = dataclasses.field(default_factory=Current)
+
+    @property
+    def n_links(self) -> int:
+        return len(self.m_dry) if isinstance(self.m_dry, (tuple, list)) else self.m_dry.shape[-1]
+
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    """The tracking task (MODEL.md §2).
+
+    Desired trajectory φ_d,j(t) = offset_j + amplitude_j · sin(frequency_j · t + phase_j); the
+    defaults give the paper's φ_d = (3 sin 0.5t, 3 cos 0.5t). ``phi0 = None`` starts on the
+    trajectory, φ(0) = φ_d(0) [decision]; ``dphi0`` is φ̇(0) (0 by default, [decision]).
+
+    ``duration`` and ``eval_window`` (seconds) are static: they fix the number of steps. The fitness
+    and the reported maxima are taken over t ∈ [duration − eval_window, duration].
+    """
+
+    amplitude: Vec = (3.0, 3.0)  # rad
+    frequency: Vec = (0.5, 0.5)  # rad/s
+    phase: Vec = (0.0, math.pi / 2)  # rad
+    offset: Vec = (0.0, 0.0)  # rad
+    phi0: Optional[Vec] = None  # rad; None: φ_d(0)
+    dphi0: Vec = (0.0, 0.0)  # rad/s
+    duration: float = 60.0  # s (static)
+    eval_window: float = 10.0  # s (static)
+
+
+@dataclasses.dataclass(frozen=True)
+class Controller:
+    """Static settings of the controller (MODEL.md §3).
+
+    kind        ``"nn-do"`` (adaptive RBF network + disturbance observer, eq. 22) or ``"pd"``
+                (the baseline τ = −Kp e1 − Kv ė1).
+    n_nodes     N, the number of RBF nodes (eq. 13).
+    centres     layout of the centres o_i ∈ R^{4n}: ``"diagonal"`` (default, [decision]:
+                o_i = c_i (1, …, 1), c_i evenly spaced on [centre_low, centre_high]), ``"grid"``
+                (c_i evenly spaced, each coordinate cycling through them at a different rate),
+                ``"halton"`` or ``"random"`` (uniform in the box, seeded by ``centre_seed``).
+    do_error    reference of the DO estimation error f̃_T used in the fitness: ``"paper"``
+                (f̃_T = f̂_T − f_T with f_T from eq. 15, the default) or ``"drag"`` (f̂_T − f_dis).
+    mc_*, cc_*  the known nominal model M_c = (mc_offset + mc_amplitude sin t) I,
+                C_c = (cc_offset + cc_amplitude cos t) I (paper §5).
+    """
+
+    kind: str = "nn-do"
+    n_nodes: int = 128
+    centres: str = "diagonal"
+    centre_low: float = -3.0
+    centre_high: float = 3.0
+    centre_seed: int = 0
+    do_error: str = "paper"
+    mc_offset: float = 2.0
+    mc_amplitude: float = 1.0
+    cc_offset: float = 1.0
+    cc_amplitude: float = 0.5
+
+
+@dataclasses.dataclass(frozen=True)
+class SimSettings:
+    """Static settings of the numerical simulation (MODEL.md §4).
+
+    dt            fixed step (s). 0.5 ms is the largest step at which every chromosome of the GA box
+                  integrates stably with RK4 (see README "Model" and ``scripts/dt_convergence.py``).
+    integrator    ``"rk4"`` (classical, default), ``"heun"`` or ``"euler"``.
+    precision     ``"float64"`` (default; float32 is off by several % in the last-10-s error).
+    max_speed     divergence bound on |φ̇| (rad/s). The desired speeds are ≤ 1.5 rad/s; a stable
+                  closed loop stays far below 50 rad/s, so a larger speed means the run has blown
+                  up (numerically or physically) and it is flagged ``diverged``.
+    record_every  in trace mode, keep one sample every this many steps.
+    """
+
+    dt: float = 0.5e-3
+    integrator: str = "rk4"
+    precision: str = "float64"
+    max_speed: float = 50.0
+    record_every: int = 20
+
+    def n_steps(self, duration: float) -> int:
+        return int(round(duration / self.dt))
+
+
+class Gains(NamedTuple):
+    """The seven gains of the NN-DO controller (MODEL.md §3): K1 = K1·I, K2 = K2·I, ψ, γ, μ, B.
+
+    ``gamma`` has one entry per link. Leaves may carry a leading batch axis (a GA population).
+    """
+
+    K1: float
+    K2: float
+    psi: float
+    gamma: Vec
+    mu: float
+    B: float
+
+    def as_dict(self) -> dict:
+        """Gains by name, as plain floats (γ split into gamma1, gamma2, …)."""
+        d = {"K1": self.K1, "K2": self.K2, "psi": self.psi}
+        for j, gj in enumerate(_tolist(self.gamma)):
+            d[f"gamma{j + 1}"] = gj
+        d.update(mu=self.mu, B=self.B)
+        return {k: float(v) for k, v in d.items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Gains":
+        gam = tuple(float(d[k]) for k in sorted((k for k in d if k.startswith("gamma")), key=lambda s: int(s[5:])))
+        return cls(float(d["K1"]), float(d["K2"]), float(d["psi"]), gam, float(d["mu"]), float(d["B"]))
+
+
+class PDGains(NamedTuple):
+    """Gains of the PD baseline τ = −Kp e1 − Kv ė1 (paper §5: Kp = 70, Kv = 30)."""
+
+    Kp: float = 70.0
+    Kv: float = 30.0
+
+
+def _tolist(x):
+    try:
+        return [float(v) for v in x]
+    except TypeError:
+        return [float(x)]
+
+
+#: GA-tuned gains reported by the paper (§5).
+PAPER_GA = Gains(K1=1.0, K2=19.0, psi=470.0, gamma=(0.5625, 0.0566), mu=47.0, B=27.0)
+#: Manually tuned gains reported by the paper (§5).
+PAPER_MANUAL = Gains(K1=5.0, K2=20.0, psi=400.0, gamma=(0.5, 0.05), mu=40.0, B=20.0)
+#: The paper's PD baseline.
+PAPER_PD = PDGains(70.0, 30.0)
+
+GAIN_PRESETS = {"paper-ga": PAPER_GA, "paper-manual": PAPER_MANUAL}
+
+_register(Current)
+_register(Plant)
+_register(Task, meta=("duration", "eval_window"))
+
+
+@dataclasses.dataclass(frozen=True)
+class GASettings:
+    """The Gray-coded genetic algorithm (MODEL.md §5, paper §4–5).
+
+    population   chromosomes per generation (16)
+    generations  evaluated populations, the first being the random one (50)
+    mutation     per-chromosome probability of flipping one random bit (0.25)
+    crossover    probability that a selected pair is crossed (1.0: the paper always crosses)
+    tournament   members drawn (without replacement) for each of the two tournaments (3)
+    bits         bits per gene (9): integer genes v ∈ [0, 2^bits − 1]
+    gamma_scale  γ_j = v · gamma_scale (1/512 [decision: the printed 1/513 misses γ1 = 0.5625])
+    elitism      carry the best chromosome so far unchanged into every new population
+    seed         seeds the host ``numpy.random.Generator``: one seed fixes the whole run
+    """
+
+    population: int = 16
+    generations: int = 50
+    mutation: float = 0.25
+    crossover: float = 1.0
+    tournament: int = 3
+    bits: int = 9
+    gamma_scale: float = 1.0 / 512.0
+    elitism: bool = True
+    seed: int = 0

@@ -1,0 +1,153 @@
+"""The plant: rigid-body dynamics of the planar 2-link arm in water (MODEL.md §1).
+
+All functions are pure, single-instance and dtype-preserving; ``vmap`` them at the edge.
+Shapes: φ, φ̇ ∈ R², matrices 2×2. Joint 1 is at the origin, gravity acts along −y.
+
+.. math:: M(φ) \\ddot φ + C(φ, \\dot φ) \\dot φ + G(φ) = τ − f_{dis}      \\qquad (4)
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from jaxuw.params import Current, Plant
+
+
+class MassProperties(NamedTuple):
+    """Derived link masses (eqs. 1, 29): total m = m_dry + m_a, buoyancy mass b = ρV, lc = l/2."""
+
+    m: jnp.ndarray  # total (dry + added) mass, kg
+    b: jnp.ndarray  # buoyancy mass ρV, kg
+    l: jnp.ndarray  # length, m
+    lc: jnp.ndarray  # centre-of-mass distance, m
+    area: jnp.ndarray  # projected area 2 R l, m²
+
+
+def mass_properties(plant: Plant) -> MassProperties:
+    """V_i = π R_i² l_i, m_a,i = ρ V_i (eq. 29), b_i = ρ V_i (eq. 1), A_i = 2 R_i l_i."""
+    l = jnp.asarray(plant.length)
+    r = jnp.asarray(plant.radius)
+    vol = jnp.pi * r**2 * l
+    b = plant.rho * vol
+    return MassProperties(m=jnp.asarray(plant.m_dry) + b, b=b, l=l, lc=0.5 * l, area=2.0 * r * l)
+
+
+def inertia_matrix(plant: Plant, phi):
+    """M(φ), eq. 30 as printed (link inertia 0.25 m_i l_i² about the centre of mass).
+
+    M11 = m1 lc1² + m2(l1² + lc2² + 2 l1 lc2 cos φ2) + ¼ m1 l1² + ¼ m2 l2²
+    M12 = M21 = m2(lc2² + l1 lc2 cos φ2) + ¼ m2 l2²,   M22 = m2 lc2² + ¼ m2 l2²
+    """
+    mp = mass_properties(plant)
+    m1, m2 = mp.m[0], mp.m[1]
+    l1, l2 = mp.l[0], mp.l[1]
+    lc1, lc2 = mp.lc[0], mp.lc[1]
+    c2 = jnp.cos(phi[1])
+    m22 = m2 * lc2**2 + 0.25 * m2 * l2**2
+    m12 = m22 + m2 * l1 * lc2 * c2
+    m11 = m1 * lc1**2 + 0.25 * m1 * l1**2 + m2 * (l1**2 + 2.0 * l1 * lc2 * c2) + m22
+    return jnp.stack([jnp.stack([m11, m12]), jnp.stack([m12, m22])])
+
+
+def coriolis_matrix(plant: Plant, phi, dphi):
+    """C(φ, φ̇), eq. 31, h = m2 l1 lc2 sin φ2: C = [[−h φ̇2, −h(φ̇1+φ̇2)], [h φ̇1, 0]]."""
+    mp = mass_properties(plant)
+    h = mp.m[1] * mp.l[0] * mp.lc[1] * jnp.sin(phi[1])
+    zero = jnp.zeros_like(h)
+    return jnp.stack([jnp.stack([-h * dphi[1], -h * (dphi[0] + dphi[1])]), jnp.stack([h * dphi[0], zero])])
+
+
+def gravity_vector(plant: Plant, phi):
+    """G(φ), gravity minus buoyancy [MODEL.md decision: consistent form of the printed G].
+
+    G1 = g[(m1 − b1) lc1 + (m2 − b2) l1] cos φ1 + g (m2 − b2) lc2 cos(φ1 + φ2)
+    G2 = g (m2 − b2) lc2 cos(φ1 + φ2)
+    """
+    mp = mass_properties(plant)
+    w1, w2 = plant.g * (mp.m[0] - mp.b[0]), plant.g * (mp.m[1] - mp.b[1])
+    g2 = w2 * mp.lc[1] * jnp.cos(phi[0] + phi[1])
+    g1 = (w1 * mp.lc[0] + w2 * mp.l[0]) * jnp.cos(phi[0]) + g2
+    return jnp.stack([g1, g2])
+
+
+def potential_energy(plant: Plant, phi):
+    """U(φ) with G = ∂U/∂φ: heights of the centres of mass weighted by (m_i − b_i) g."""
+    mp = mass_properties(plant)
+    y1 = mp.lc[0] * jnp.sin(phi[0])
+    y2 = mp.l[0] * jnp.sin(phi[0]) + mp.lc[1] * jnp.sin(phi[0] + phi[1])
+    return plant.g * ((mp.m[0] - mp.b[0]) * y1 + (mp.m[1] - mp.b[1]) * y2)
+
+
+def kinetic_energy(plant: Plant, phi, dphi):
+    """T = ½ φ̇ᵀ M(φ) φ̇."""
+    return 0.5 * dphi @ inertia_matrix(plant, phi) @ dphi
+
+
+def link_jacobians(plant: Plant, phi):
+    """Jacobians of the link-centre velocities, v_r,i = J_i φ̇ (MODEL.md §1, corrected signs).
+
+    J1 = [[−lc1 s1, 0], [lc1 c1, 0]],
+    J2 = [[−l1 s1 − lc2 s12, −lc2 s12], [l1 c1 + lc2 c12, lc2 c12]].  Returns shape (2, 2, 2).
+    """
+    mp = mass_properties(plant)
+    s1, c1 = jnp.sin(phi[0]), jnp.cos(phi[0])
+    s12, c12 = jnp.sin(phi[0] + phi[1]), jnp.cos(phi[0] + phi[1])
+    z = jnp.zeros_like(s1)
+    j1 = jnp.stack([jnp.stack([-mp.lc[0] * s1, z]), jnp.stack([mp.lc[0] * c1, z])])
+    j2 = jnp.stack(
+        [
+            jnp.stack([-mp.l[0] * s1 - mp.lc[1] * s12, -mp.lc[1] * s12]),
+            jnp.stack([mp.l[0] * c1 + mp.lc[1] * c12, mp.lc[1] * c12]),
+        ]
+    )
+    return jnp.stack([j1, j2])
+
+
+def water_current(current: Current, t):
+    """v_w(t) ∈ R² (paper Fig. 5): b + s/(1 + exp(k(t_s − t))) + a sin(ωt) along ``direction``."""
+    speed = (
+        current.base
+        + current.step / (1.0 + jnp.exp(current.steepness * (current.step_time - t)))
+        + current.oscillation_amplitude * jnp.sin(current.oscillation_frequency * t)
+    )
+    return speed * jnp.stack([jnp.cos(jnp.asarray(current.direction)), jnp.sin(jnp.asarray(current.direction))])
+
+
+def _safe_norm(u):
+    """‖u‖ along the last axis with a zero (not NaN) gradient at u = 0."""
+    sq = jnp.sum(u * u, axis=-1)
+    pos = sq > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
+
+
+def drag_forces(plant: Plant, phi, dphi, v_w):
+    """Morison drag on each link centre, f_i = ½ ρ C_d A_i ‖u_i‖ u_i with u_i = J_i φ̇ − v_w (eq. 3).
+
+    Returns (f, u), each of shape (links, 2): forces in N and relative velocities in m/s.
+    """
+    mp = mass_properties(plant)
+    v = link_jacobians(plant, phi) @ dphi  # (2 links, 2 xy)
+    u = v - v_w
+    f = (0.5 * plant.rho * plant.cd * mp.area * _safe_norm(u))[:, None] * u
+    return f, u
+
+
+def hydrodynamic_disturbance(plant: Plant, phi, dphi, t):
+    """f_dis = Σ_i J_iᵀ f_i (MODEL.md §1 decision for eqs. 2, 3, 33–39): it enters eq. 4 as −f_dis."""
+    f, _ = drag_forces(plant, phi, dphi, water_current(plant.current, t))
+    jac = link_jacobians(plant, phi)
+    return jnp.einsum("lxj,lx->j", jac, f)
+
+
+def solve2(a, b):
+    """Explicit solve of the 2×2 system a x = b (Cramer's rule)."""
+    det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+    return jnp.stack([a[1, 1] * b[0] - a[0, 1] * b[1], a[0, 0] * b[1] - a[1, 0] * b[0]]) / det
+
+
+def forward_dynamics(plant: Plant, phi, dphi, tau, f_dis):
+    """φ̈ = M(φ)⁻¹ (τ − f_dis − C(φ, φ̇) φ̇ − G(φ)) (eq. 4), explicit 2×2 solve."""
+    rhs = tau - f_dis - coriolis_matrix(plant, phi, dphi) @ dphi - gravity_vector(plant, phi)
+    return solve2(inertia_matrix(plant, phi), rhs)

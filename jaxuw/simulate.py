@@ -1,0 +1,165 @@
+"""High-level simulation API: validate on the host, cast to the chosen precision, run compiled.
+
+``simulate`` runs one controller; ``evaluate`` runs a batch of NN-DO gain sets in one
+``jit(vmap(rollout_metrics))`` call. Both enable float64 only for their own computation
+(``jax.enable_x64`` as a context manager): importing or calling jaxuw never flips the user's
+global JAX settings.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+from typing import Any, Dict, Optional, Union
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxuw._version import __version__
+from jaxuw.config import Config, ConfigError, to_dict, validate
+from jaxuw.params import GAIN_PRESETS, Controller, Gains, PDGains, Plant, SimSettings, Task
+from jaxuw.rollout import Metrics, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit
+
+
+def precision_context(sim: SimSettings):
+    """``jax.enable_x64(True)`` for float64 (local to this computation), else a no-op."""
+    return jax.enable_x64(True) if sim.precision == "float64" else contextlib.nullcontext()
+
+
+def dtype_of(sim: SimSettings):
+    return jnp.float64 if sim.precision == "float64" else jnp.float32
+
+
+def as_arrays(tree, dtype):
+    """Convert every numeric field (tuples included) of a parameter dataclass/NamedTuple to arrays."""
+    if tree is None:
+        return None
+    if dataclasses.is_dataclass(tree):
+        return dataclasses.replace(
+            tree, **{f.name: as_arrays(getattr(tree, f.name), dtype) for f in dataclasses.fields(tree)
+                     if f.name not in ("duration", "eval_window")}
+        )
+    if isinstance(tree, tuple) and hasattr(tree, "_fields"):
+        return type(tree)(*(as_arrays(v, dtype) for v in tree))
+    return jnp.asarray(tree, dtype)
+
+
+@dataclasses.dataclass
+class SimResult:
+    """Outcome of :func:`simulate`.
+
+    metrics  ``max_abs_e1_last10`` (rad, per link), ``max_abs_do_error_last10`` (N·m, per link),
+             ``fitness`` (eq. 40, ``inf`` when diverged), ``diverged``; the maxima are over the
+             evaluation window (the last ``task.eval_window`` = 10 s by default).
+    trace    ``None``, or a dict of NumPy arrays with leading time axis: t, phi, phi_d, dphi, tau,
+             f_dis, fhat, ftilde, e1, v_w.
+    """
+
+    metrics: Dict[str, Any]
+    config: Config
+    trace: Optional[Dict[str, np.ndarray]] = None
+
+    @property
+    def fitness(self) -> float:
+        return self.metrics["fitness"]
+
+    @property
+    def diverged(self) -> bool:
+        return self.metrics["diverged"]
+
+    def to_json(self) -> Dict[str, Any]:
+        """What ``metrics.json`` holds: the metrics, the gains by name, the full config, the version."""
+        cfg = self.config
+        gains = cfg.gains.as_dict() if cfg.controller.kind == "nn-do" else {
+            k: float(v) for k, v in cfg.pd_gains._asdict().items()}
+        return {**self.metrics, "controller": cfg.controller.kind, "gains": gains,
+                "config": to_dict(cfg), "jaxuw_version": __version__}
+
+
+def metrics_dict(m: Metrics) -> Dict[str, Any]:
+    return {
+        "max_abs_e1_last10": [float(v) for v in np.asarray(m.max_abs_e1)],
+        "max_abs_do_error_last10": [float(v) for v in np.asarray(m.max_abs_ftilde)],
+        "fitness": float(m.fitness),
+        "diverged": bool(m.diverged),
+    }
+
+
+def resolve_gains(gains) -> Union[Gains, PDGains]:
+    if isinstance(gains, str):
+        if gains not in GAIN_PRESETS:
+            raise ConfigError(f"--gains: unknown preset {gains!r} (allowed: {', '.join(GAIN_PRESETS)} or K1=…,…)")
+        return GAIN_PRESETS[gains]
+    if isinstance(gains, dict):
+        return Gains.from_dict(gains)
+    return gains
+
+
+def make_config(gains=None, *, config: Optional[Config] = None, plant: Optional[Plant] = None,
+                task: Optional[Task] = None, controller: Optional[Controller] = None,
+                sim: Optional[SimSettings] = None, pd_gains: Optional[PDGains] = None) -> Config:
+    """Merge keyword overrides into ``config`` (default: the paper's) and validate the result."""
+    cfg = config or Config()
+    kw = {k: v for k, v in dict(plant=plant, task=task, controller=controller, sim=sim).items() if v is not None}
+    gains = resolve_gains(gains)
+    if isinstance(gains, PDGains):
+        kw["pd_gains"] = gains
+        kw["controller"] = dataclasses.replace(kw.get("controller", cfg.controller), kind="pd")
+    elif gains is not None:
+        kw["gains"] = gains
+    if pd_gains is not None:
+        kw["pd_gains"] = pd_gains
+    cfg = cfg.replace(**kw)
+    validate(cfg)
+    return cfg
+
+
+def _trace_dict(tr) -> Dict[str, np.ndarray]:
+    out = {"t": np.asarray(tr.t), "phi": np.asarray(tr.phi), "dphi": np.asarray(tr.dphi)}
+    out.update({k: np.asarray(v) for k, v in tr.signals._asdict().items()})
+    return out
+
+
+def simulate(gains=None, *, config: Optional[Config] = None, plant: Optional[Plant] = None,
+             task: Optional[Task] = None, controller: Optional[Controller] = None,
+             sim: Optional[SimSettings] = None, pd_gains: Optional[PDGains] = None,
+             trace: bool = False) -> SimResult:
+    """Simulate one closed loop and return its :class:`SimResult`.
+
+    ``gains``: a :class:`Gains`, a preset name (``"paper-ga"``, ``"paper-manual"``), a dict by name,
+    or a :class:`PDGains` (which selects the PD baseline). Unset arguments come from ``config``
+    (default: the paper's scenario, :class:`jaxuw.Config`). ``trace=True`` also records the
+    trajectory every ``sim.record_every`` steps.
+    """
+    cfg = make_config(gains, config=config, plant=plant, task=task, controller=controller, sim=sim,
+                      pd_gains=pd_gains)
+    ctrl, s = cfg.controller, cfg.sim
+    with precision_context(s):
+        dt = dtype_of(s)
+        g = as_arrays(cfg.pd_gains if ctrl.kind == "pd" else cfg.gains, dt)
+        args = (g, as_arrays(cfg.plant, dt), as_arrays(cfg.task, dt))
+        if trace:
+            tr, m = rollout_trace_jit(*args, ctrl=ctrl, sim=s)
+            return SimResult(metrics_dict(m), cfg, _trace_dict(tr))
+        return SimResult(metrics_dict(rollout_metrics_jit(*args, ctrl=ctrl, sim=s)), cfg)
+
+
+def stack_gains(gains_list) -> Gains:
+    """A batch of :class:`Gains` (leading axis) from a list of single gain sets."""
+    return Gains(*(np.stack([np.asarray(getattr(g, f), float) for g in gains_list]) for f in Gains._fields))
+
+
+def evaluate(gains_batch: Gains, config: Optional[Config] = None) -> Dict[str, np.ndarray]:
+    """Metrics of a batch of NN-DO gain sets (leading axis on every leaf) in one compiled call.
+
+    Returns NumPy arrays: ``max_abs_e1`` (B, n), ``max_abs_ftilde`` (B, n), ``fitness`` (B,),
+    ``diverged`` (B,). Diverged members get ``inf`` and never disturb the others.
+    """
+    cfg = config or Config()
+    validate(cfg)
+    with precision_context(cfg.sim):
+        dt = dtype_of(cfg.sim)
+        m = rollout_metrics_batch(as_arrays(gains_batch, dt), as_arrays(cfg.plant, dt),
+                                  as_arrays(cfg.task, dt), ctrl=cfg.controller, sim=cfg.sim)
+        return {k: np.asarray(v) for k, v in m._asdict().items()}
