@@ -1,0 +1,36 @@
+"""Test configuration: float64 everywhere (as in diffrax/equinox), and shared helpers."""
+
+import os
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+jax.config.update("jax_enable_x64", True)
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(1234)
+
+
+def random_gains(rng, size):
+    """Gains drawn from the GA's search box (integer genes 1..511, γ = v/512)."""
+    import jaxuw
+
+    v = rng.integers(2, 512, size=(size, 7))
+    return jaxuw.Gains(K1=v[:, 0] * 1.0, K2=v[:, 1] * 1.0, psi=v[:, 2] * 1.0,
+                       gamma=v[:, 3:5] / 512.0, mu=v[:, 5] * 1.0, B=v[:, 6] * 1.0)
+
+
+def run_cli(args, cwd=None, timeout=600, env=None):
+    """Run ``python -m jaxuw`` in a subprocess; returns the CompletedProcess."""
+    import subprocess
+
+    e = dict(os.environ)
+    e.update(env or {})
+    return subprocess.run([sys.executable, "-m", "jaxuw", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=timeout, env=e)

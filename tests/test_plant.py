@@ -1,0 +1,101 @@
+"""Invariants of the plant (MODEL.md §1): M SPD, Ṁ − 2C skew, energy, drag power."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxuw import plant as P
+from jaxuw.params import Current, Plant
+from jaxuw.rollout import rk4_step
+from jaxuw.simulate import as_arrays
+
+PLANT = as_arrays(Plant(), jnp.float64)
+
+
+def states(rng, n=200):
+    return rng.uniform(-4, 4, (n, 2)), rng.uniform(-3, 3, (n, 2))
+
+
+def test_inertia_symmetric_positive_definite(rng):
+    for phi, _ in zip(*states(rng)):
+        M = np.asarray(P.inertia_matrix(PLANT, jnp.asarray(phi)))
+        assert np.allclose(M, M.T, rtol=0, atol=0)
+        assert np.all(np.linalg.eigvalsh(M) > 0)
+
+
+def test_mdot_minus_2c_is_skew_symmetric(rng):
+    for phi, dphi in zip(*states(rng)):
+        phi, dphi = jnp.asarray(phi), jnp.asarray(dphi)
+        _, Mdot = jax.jvp(lambda q: P.inertia_matrix(PLANT, q), (phi,), (dphi,))
+        S = np.asarray(Mdot - 2 * P.coriolis_matrix(PLANT, phi, dphi))
+        assert np.allclose(S, -S.T, atol=1e-13)
+        assert np.abs(np.diag(S)).max() < 1e-13
+
+
+def test_gravity_is_gradient_of_potential(rng):
+    for phi, _ in zip(*states(rng, 50)):
+        phi = jnp.asarray(phi)
+        np.testing.assert_allclose(jax.grad(lambda q: P.potential_energy(PLANT, q))(phi),
+                                   P.gravity_vector(PLANT, phi), atol=1e-12)
+
+
+def test_buoyancy_cancels_added_mass_in_gravity():
+    mp = P.mass_properties(PLANT)
+    np.testing.assert_allclose(mp.m - mp.b, PLANT.m_dry, rtol=1e-15)
+
+
+def _free_motion(plant, phi, dphi, dt, steps):
+    zero = jnp.zeros(2)
+
+    def f(t, x):
+        q, v = x
+        return (v, P.forward_dynamics(plant, q, v, zero, zero)), None
+
+    def body(x, _):
+        return rk4_step(f, 0.0, x, dt)[0], None
+
+    return jax.lax.scan(body, (phi, dphi), None, length=steps)[0]
+
+
+@pytest.mark.parametrize("gravity", [False, True])
+def test_energy_conserved_without_drag_and_torque(gravity):
+    plant = dataclasses.replace(PLANT, g=jnp.asarray(9.81 if gravity else 0.0))
+    phi, dphi = jnp.array([0.3, -1.2]), jnp.array([1.5, -2.0])
+
+    def energy(q, v):
+        return P.kinetic_energy(plant, q, v) + P.potential_energy(plant, q)
+
+    e0 = energy(phi, dphi)
+    q, v = jax.jit(_free_motion, static_argnums=(3, 4))(plant, phi, dphi, 1e-3, 3000)
+    assert abs(float(energy(q, v) - e0)) < 1e-9 * abs(float(e0))
+
+
+def test_drag_opposes_relative_motion(rng):
+    plant = dataclasses.replace(PLANT)
+    for phi, dphi in zip(*states(rng)):
+        for t in (0.0, 34.0, 60.0):
+            v_w = P.water_current(plant.current, t)
+            f, u = P.drag_forces(plant, jnp.asarray(phi), jnp.asarray(dphi), v_w)
+            assert float(jnp.sum(f * u)) >= 0.0  # force along u: the power −f·u on the arm is ≤ 0
+    # in still water, the disturbance torque dissipates the arm's own motion: −f_disᵀ φ̇ ≤ 0
+    still = dataclasses.replace(PLANT, current=as_arrays(Current(base=0.0, step=0.0), jnp.float64))
+    for phi, dphi in zip(*states(rng)):
+        fd = P.hydrodynamic_disturbance(still, jnp.asarray(phi), jnp.asarray(dphi), 10.0)
+        assert float(-fd @ dphi) <= 1e-15
+
+
+def test_water_current_profile():
+    cur = as_arrays(Current(), jnp.float64)
+    np.testing.assert_allclose(P.water_current(cur, 0.0), [0.5, 0.0], atol=1e-12)
+    np.testing.assert_allclose(P.water_current(cur, 34.0), [1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(P.water_current(cur, 60.0), [1.5, 0.0], atol=1e-12)
+
+
+def test_explicit_solve_matches_linalg(rng):
+    for phi, _ in zip(*states(rng, 20)):
+        M = P.inertia_matrix(PLANT, jnp.asarray(phi))
+        b = jnp.asarray(rng.normal(size=2))
+        np.testing.assert_allclose(P.solve2(M, b), jnp.linalg.solve(M, b), rtol=1e-12)

@@ -1,0 +1,131 @@
+"""Rollouts: RK4 order, vmap/jit equivalence, divergence as data, trace vs metrics, the NumPy twin."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxuw
+from jaxuw.params import PAPER_GA, PAPER_MANUAL, Controller, Gains, Plant, SimSettings, Task
+from jaxuw.rollout import rollout_metrics, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit
+from jaxuw.simulate import as_arrays, stack_gains
+from tests import numpy_twin as twin
+from tests.conftest import random_gains
+
+F64 = jnp.float64
+PLANT = as_arrays(Plant(), F64)
+SHORT = as_arrays(Task(duration=1.0, eval_window=0.5), F64)
+CTRL = Controller()
+
+
+def final_state(gains, dt, duration=0.5):
+    task = as_arrays(Task(duration=duration, eval_window=duration), F64)
+    sim = SimSettings(dt=dt, record_every=10**9)
+    tr, _ = rollout_trace_jit(as_arrays(gains, F64), PLANT, task, ctrl=CTRL, sim=sim)
+    return np.concatenate([tr.phi[-1], tr.dphi[-1]])
+
+
+# γ = 0: the leakage term γ|e2|Ŵ of eq. 14 is not differentiable where e2,j = 0 (and e2,2(0) = 0),
+# which lowers RK4's observed order when γ ≠ 0; with γ = 0 the closed loop is smooth.
+SMOOTH = Gains(K1=1.0, K2=5.0, psi=5.0, gamma=(0.0, 0.0), mu=40.0, B=5.0)
+
+
+def test_rk4_observed_order_is_four():
+    """Observed order of RK4 on the smooth closed loop, in the asymptotic regime (dt ≤ 4 ms)."""
+    ref = final_state(SMOOTH, 1.25e-4)
+    errs = [np.abs(final_state(SMOOTH, dt) - ref).max() for dt in (4e-3, 2e-3, 1e-3)]
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all((orders > 3.6) & (orders < 4.4)), (errs, orders)
+
+
+def test_vmap_equals_single_and_jit_equals_eager(rng):
+    sim = SimSettings()
+    batch = random_gains(rng, 4)
+    out = rollout_metrics_batch(batch, PLANT, SHORT, ctrl=CTRL, sim=sim)
+    for i in range(4):
+        gi = jax.tree_util.tree_map(lambda a: jnp.asarray(a[i]), batch)
+        single = rollout_metrics_jit(gi, PLANT, SHORT, ctrl=CTRL, sim=sim)
+        for a, b in zip(jax.tree_util.tree_leaves(out), jax.tree_util.tree_leaves(single)):
+            # Not bitwise: XLA fuses the batched and the single program differently, and the stiff
+            # high-gain loop amplifies last-bit differences to ~1e-11 rad (on a 3-rad signal).
+            np.testing.assert_allclose(np.asarray(a)[i], np.asarray(b), rtol=1e-6)
+    gi = jax.tree_util.tree_map(lambda a: jnp.asarray(a[0]), batch)
+    with jax.disable_jit():
+        eager = rollout_metrics(gi, PLANT, as_arrays(Task(duration=0.05, eval_window=0.05), F64), CTRL, sim)
+    jitted = rollout_metrics_jit(gi, PLANT, as_arrays(Task(duration=0.05, eval_window=0.05), F64), ctrl=CTRL, sim=sim)
+    for a, b in zip(eager, jitted):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12)
+
+
+def test_diverging_member_is_flagged_and_isolated():
+    blow = Gains(K1=511.0, K2=5e5, psi=511.0, gamma=(0.99, 0.99), mu=511.0, B=5e5)
+    batch = stack_gains([PAPER_GA, blow, PAPER_MANUAL])
+    out = rollout_metrics_batch(as_arrays(batch, F64), PLANT, SHORT, ctrl=CTRL, sim=SimSettings())
+    assert [bool(d) for d in out.diverged] == [False, True, False]
+    assert np.isinf(out.fitness[1]) and np.isfinite(np.asarray(out.fitness)[[0, 2]]).all()
+    for i, g in ((0, PAPER_GA), (2, PAPER_MANUAL)):
+        alone = rollout_metrics_jit(as_arrays(g, F64), PLANT, SHORT, ctrl=CTRL, sim=SimSettings())
+        np.testing.assert_allclose(out.fitness[i], alone.fitness, rtol=1e-8)
+
+
+def test_trace_metrics_equal_metrics_mode():
+    sim = SimSettings(record_every=7)  # 2000 steps: 285 chunks and a remainder of 5
+    g = as_arrays(PAPER_GA, F64)
+    tr, m_tr = rollout_trace_jit(g, PLANT, SHORT, ctrl=CTRL, sim=sim)
+    m = rollout_metrics_jit(g, PLANT, SHORT, ctrl=CTRL, sim=sim)
+    for a, b in zip(m, m_tr):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert tr.t.shape == (2000 // 7 + 1,) and float(tr.t[-1]) == pytest.approx(1.0)
+    np.testing.assert_allclose(np.diff(np.asarray(tr.t[:-1])), 7 * 5e-4, rtol=1e-9)
+    # every recorded max is a lower bound of the full-resolution max
+    win = np.asarray(tr.t) >= 0.5 - 1e-12
+    assert np.all(np.abs(np.asarray(tr.signals.e1))[win].max(axis=0) <= np.asarray(m.max_abs_e1) + 1e-15)
+
+
+def test_metrics_mode_stores_no_trajectory():
+    """The metrics rollout's outputs and scan carry have no time axis: memory is O(1) in duration."""
+    g = as_arrays(PAPER_GA, F64)
+    for dur in (1.0, 4.0):
+        task = as_arrays(Task(duration=dur, eval_window=0.5), F64)
+        shapes = jax.eval_shape(lambda: rollout_metrics(g, PLANT, task, CTRL, SimSettings()))
+        assert [s.shape for s in shapes] == [(2,), (2,), (), ()]
+        jaxpr = jax.make_jaxpr(lambda: rollout_metrics(g, PLANT, task, CTRL, SimSettings()))()
+        n = int(dur / 5e-4)
+        big = [v for eqn in jaxpr.jaxpr.eqns for v in eqn.outvars if any(d >= n for d in v.aval.shape)]
+        assert all(v.aval.dtype == jnp.int32 and v.aval.ndim == 1 for v in big)  # only the step index
+
+
+def test_rollout_matches_numpy_twin(rng):
+    """The whole closed-loop rollout (RK4, windowed maxima, fitness) agrees with the NumPy twin."""
+    batch = random_gains(rng, 3)
+    task = Task(duration=0.4, eval_window=0.2)
+    sim = SimSettings(dt=1e-3)
+    out = rollout_metrics_batch(as_arrays(batch, F64), PLANT, as_arrays(task, F64), ctrl=CTRL, sim=sim)
+    gd = {k: np.asarray(getattr(batch, k), float) for k in ("K1", "K2", "psi", "mu", "B", "gamma")}
+    me1, mft, fit, bad = twin.rollout_rk4(gd, task.duration, sim.dt, task.eval_window)
+    np.testing.assert_array_equal(np.asarray(out.diverged), bad)
+    ok = ~bad
+    np.testing.assert_allclose(np.asarray(out.max_abs_e1)[ok], me1[ok], rtol=1e-9)
+    np.testing.assert_allclose(np.asarray(out.max_abs_ftilde)[ok], mft[ok], rtol=1e-9)
+    np.testing.assert_allclose(np.asarray(out.fitness)[ok], fit[ok], rtol=1e-9)
+
+
+def test_simulate_api_does_not_flip_global_x64():
+    import subprocess
+    import sys
+
+    code = ("import jax, jax.numpy as jnp, jaxuw; r = jaxuw.simulate('paper-ga', task=jaxuw.Task(duration=0.1, "
+            "eval_window=0.1)); assert r.metrics['diverged'] is False; print(jnp.zeros(1).dtype, "
+            "jax.config.jax_enable_x64)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["float32", "False"]
+
+
+def test_float32_option_runs_and_is_close():
+    task = Task(duration=1.0, eval_window=0.5)
+    r64 = jaxuw.simulate("paper-ga", task=task)
+    r32 = jaxuw.simulate("paper-ga", task=task, sim=SimSettings(precision="float32"))
+    assert not r32.diverged
+    assert r32.fitness == pytest.approx(r64.fitness, rel=0.2)
