@@ -1,0 +1,5 @@
+import sys
+
+from jaxuw.cli import main
+
+sys.exit(main())

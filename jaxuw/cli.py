@@ -1,0 +1,200 @@
+"""Command line: ``jaxuw simulate | tune | compare | plot``.
+
+Every user error (bad flag, bad value, malformed config, unwritable output) ends with one line on
+stderr, ``jaxuw <command>: error: <field>: <what is allowed> (got …)``, and exit code 2, before
+anything is computed or written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from typing import Dict, List, Optional
+
+from jaxuw.config import ConfigError, apply_set, from_dict, load_toml, parse_assignments
+
+EXIT_USAGE = 2
+
+# flags that set a config field: the error message names both
+FLAG_FIELDS = {
+    "task.duration": "--duration",
+    "sim.dt": "--dt",
+    "controller.do_error": "--do-error",
+    "controller.kind": "--controller",
+    "ga.population": "--population",
+    "ga.generations": "--generations",
+    "ga.mutation": "--mutation",
+    "ga.seed": "--seed",
+}
+
+
+class UsageError(Exception):
+    pass
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors and exit code 2."""
+
+    def error(self, message):
+        raise UsageError(message)
+
+
+def _add_config_args(p: argparse.ArgumentParser, do_error=True):
+    p.add_argument("--config", metavar="FILE.toml", help="configuration file (see README: Configuration)")
+    p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
+                   help="override one config field, e.g. --set plant.cd=1.0 (repeatable)")
+    p.add_argument("--duration", type=float, metavar="S", help="simulated seconds (task.duration, default 60)")
+    p.add_argument("--dt", type=float, metavar="S", help="integration step (sim.dt, default 0.0005)")
+    if do_error:
+        p.add_argument("--do-error", choices=("paper", "drag"), help="DO-error reference (controller.do_error)")
+
+
+def build_parser() -> Parser:
+    p = Parser(prog="jaxuw", description="Adaptive NN + DO control of an underwater 2-link arm, tuned by a GA.")
+    sub = p.add_subparsers(dest="command", parser_class=Parser, required=True)
+
+    s = sub.add_parser("simulate", help="simulate one controller and report its metrics")
+    _add_config_args(s)
+    s.add_argument("--controller", choices=("nn-do", "pd"), help="controller (default nn-do)")
+    s.add_argument("--gains", metavar="PRESET|K1=…,…",
+                   help="paper-ga (default), paper-manual, or NAME=VALUE pairs among "
+                        "K1,K2,psi,gamma1,gamma2,mu,B (unnamed gains keep their paper-ga values)")
+    s.add_argument("--pd-gains", metavar="Kp=…,Kv=…", help="PD gains (default Kp=70,Kv=30)")
+    s.add_argument("--out", metavar="DIR", help="write DIR/metrics.json and DIR/trace.npz")
+
+    t = sub.add_parser("tune", help="tune the seven gains with the Gray-coded GA")
+    _add_config_args(t)
+    t.add_argument("--population", type=int, metavar="P", help="chromosomes per generation (ga.population, 16)")
+    t.add_argument("--generations", type=int, metavar="G", help="evaluated generations (ga.generations, 50)")
+    t.add_argument("--mutation", type=float, metavar="p", help="mutation probability (ga.mutation, 0.25)")
+    t.add_argument("--seed", type=int, metavar="S", help="random seed (ga.seed, 0)")
+    t.add_argument("--out", metavar="DIR", help="run directory (default: a fresh runs/tune-YYYYmmdd-HHMMSS)")
+    t.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
+                   help="continue the interrupted run in DIR (or in --out)")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def _config_data(args) -> Dict:
+    data = load_toml(args.config) if args.config else {}
+    for a in args.set:
+        apply_set(data, a)
+
+    def put(section, key, value):
+        if value is not None:
+            data.setdefault(section, {})[key] = value
+
+    put("task", "duration", args.duration)
+    put("sim", "dt", args.dt)
+    put("controller", "do_error", getattr(args, "do_error", None))
+    return data
+
+
+def _flagged(msg: str, used: List[str]) -> str:
+    field = msg.split(":", 1)[0]
+    flag = FLAG_FIELDS.get(field)
+    if flag and any(a == flag or a.startswith(flag + "=") for a in used):
+        return f"{flag} ({field}):{msg.split(':', 1)[1]}"
+    return msg
+
+
+def _prepare_out(path: str, what: str = "--out") -> None:
+    """Create ``path`` and check that it can be written, before any work is done."""
+    import tempfile
+
+    try:
+        os.makedirs(path, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as exc:
+        raise ConfigError(f"{what}: cannot write to {path!r}: {exc.strerror or exc}") from None
+
+
+# ------------------------------------------------------------------------------------ simulate
+def cmd_simulate(args) -> int:
+    from jaxuw.params import GAIN_PRESETS
+    from jaxuw.config import parse_gains, parse_pd_gains
+
+    data = _config_data(args)
+    if args.controller:
+        data.setdefault("controller", {})["kind"] = args.controller
+    cfg = from_dict(data)
+    if args.gains:
+        if args.gains in GAIN_PRESETS:
+            cfg = cfg.replace(gains=GAIN_PRESETS[args.gains])
+        elif "=" in args.gains:
+            cfg = cfg.replace(gains=parse_gains(parse_assignments(args.gains, "--gains"), GAIN_PRESETS["paper-ga"]))
+        else:
+            raise ConfigError(f"--gains: must be paper-ga, paper-manual or NAME=VALUE pairs (got {args.gains!r})")
+    if args.pd_gains:
+        cfg = cfg.replace(pd_gains=parse_pd_gains(parse_assignments(args.pd_gains, "--pd-gains")))
+    cfg = from_dict({}, base=cfg)  # validate the result once more
+    if args.out:
+        _prepare_out(args.out)
+
+    import numpy as np
+
+    from jaxuw.io import atomic_savez, atomic_write_json
+    from jaxuw.simulate import simulate
+
+    t0 = time.perf_counter()
+    res = simulate(config=cfg, trace=bool(args.out))
+    wall = time.perf_counter() - t0
+    print(format_summary(res, wall))
+    if args.out:
+        atomic_savez(os.path.join(args.out, "trace.npz"), **res.trace)
+        atomic_write_json(os.path.join(args.out, "metrics.json"), {**res.to_json(), "wall_s": wall})
+        print(f"wrote {os.path.join(args.out, 'metrics.json')} and trace.npz")
+    return 0
+
+
+def format_summary(res, wall: Optional[float] = None) -> str:
+    m, cfg = res.metrics, res.config
+    g = res.to_json()["gains"]
+    lines = [
+        f"controller  {cfg.controller.kind}   gains  " + ", ".join(f"{k}={v:g}" for k, v in g.items()),
+        f"scenario    {cfg.task.duration:g} s, dt = {cfg.sim.dt:g} s, {cfg.sim.integrator}, {cfg.sim.precision}, "
+        f"DO error: {cfg.controller.do_error}",
+        f"{'':28s}{'link 1':>12s}{'link 2':>12s}",
+        f"{'max|e1|, last %g s (rad)' % cfg.task.eval_window:28s}" + "".join(f"{v:12.4e}" for v in m["max_abs_e1_last10"]),
+        f"{'max|f~_T|, last %g s (N m)' % cfg.task.eval_window:28s}" + "".join(f"{v:12.4e}" for v in m["max_abs_do_error_last10"]),
+        f"{'fitness (eq. 40)':28s}{m['fitness']:12.6g}" + ("   DIVERGED" if m["diverged"] else ""),
+    ]
+    if wall is not None:
+        lines.append(f"{'wall time (s)':28s}{wall:12.2f}")
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------------ tune
+def cmd_tune(args) -> int:
+    from jaxuw.tune import run_tune_cli
+
+    data = _config_data(args)
+    for key, val in (("population", args.population), ("generations", args.generations),
+                     ("mutation", args.mutation), ("seed", args.seed)):
+        if val is not None:
+            data.setdefault("ga", {})[key] = val
+    return run_tune_cli(args, data)
+
+
+COMMANDS = {"simulate": cmd_simulate, "tune": cmd_tune}
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser()
+    cmd = next((a for a in argv if not a.startswith("-")), "jaxuw")
+    try:
+        args = parser.parse_args(argv)
+        return COMMANDS[args.command](args)
+    except UsageError as exc:
+        print(f"jaxuw {cmd}: error: {exc}", file=sys.stderr)
+    except ConfigError as exc:
+        print(f"jaxuw {cmd}: error: {_flagged(str(exc), argv)}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
