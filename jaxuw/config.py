@@ -246,7 +246,14 @@ def load_toml(path: str) -> Dict[str, Any]:
     except FileNotFoundError:
         raise ConfigError(f"--config: no such file {path!r}") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+        msg = str(exc)
+        if "end of document" in msg:  # tomllib gives no line there: the end is the last line
+            with open(path, encoding="utf-8", errors="replace") as fh:
+                lines = fh.read().split("\n")
+            while len(lines) > 1 and not lines[-1].strip():
+                lines.pop()
+            msg = msg.replace("end of document", f"line {len(lines)}, column {len(lines[-1]) + 1}")
+        raise ConfigError(f"{path}: invalid TOML: {msg}") from None
 
 
 def apply_set(data: Dict[str, Any], assignment: str) -> None:

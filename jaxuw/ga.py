@@ -1,0 +1,164 @@
+"""The classical Gray-coded genetic algorithm of the paper (§4–5, MODEL.md §5): host-side NumPy.
+
+A chromosome is a ``uint8`` bit array of length 7·bits (63 for 9 bits): the Gray codes of the seven
+integer genes (GK1, GK2, Gψ, Gγ1, Gγ2, Gμ, GB), most significant bit first. All randomness comes
+from an explicit ``numpy.random.Generator``; nothing here touches JAX.
+
+Operators (each a small pure function of ``rng`` and arrays):
+
+* :func:`random_valid` — uniform integers in [0, 2^bits − 1], Gray-encoded; invalid ones redrawn.
+* :func:`tournament` — ``k`` distinct members drawn at random; the lowest fitness wins.
+* :func:`crossover` — 3 distinct cut points split the string into 4 parts; the children swap the
+  1st and 3rd parts. Invalid children are replaced by random valid chromosomes.
+* :func:`mutate` — with probability p, flip one random bit; an invalid result is retried.
+* :func:`next_population` — elite first, then selection + crossover until full, then mutation.
+
+Design conditions (eq. 55) as the validity test: K1 > 0, K2 > 1, ψ > 0, μ > 0, B > 0, γ_j > 0.
+Eq. 55's condition on B, λ_min(B M_c⁻¹ − (1 + ½‖B M_c⁻¹‖²) I) > 0, can never hold, since
+x − 1 − x²/2 < 0 for every real x; it is documented here and not checked.
+"""
+
+from __future__ import annotations
+
+from typing import Tuple
+
+import numpy as np
+
+from jaxuw.params import GASettings, Gains
+
+N_GENES = 7
+MAX_RETRIES = 10_000
+
+
+# ------------------------------------------------------------------------------------ coding
+def gray_encode(v):
+    """Binary-reflected Gray code g = v XOR (v >> 1) (elementwise on integers)."""
+    v = np.asarray(v, dtype=np.int64)
+    return v ^ (v >> 1)
+
+
+def gray_decode(g):
+    """Inverse of :func:`gray_encode`: v = g XOR (g >> 1) XOR (g >> 2) XOR …"""
+    v = np.asarray(g, dtype=np.int64).copy()
+    shift = v >> 1
+    while np.any(shift):
+        v ^= shift
+        shift >>= 1
+    return v
+
+
+def encode(genes, bits: int) -> np.ndarray:
+    """Integer genes (..., 7) → chromosome bits (..., 7·bits), Gray-coded, MSB first."""
+    g = gray_encode(genes)
+    powers = np.arange(bits - 1, -1, -1)
+    return ((g[..., None] >> powers) & 1).astype(np.uint8).reshape(*g.shape[:-1], -1)
+
+
+def decode(chrom, bits: int) -> np.ndarray:
+    """Chromosome bits (..., 7·bits) → integer genes (..., 7)."""
+    c = np.asarray(chrom, dtype=np.int64).reshape(*np.shape(chrom)[:-1], -1, bits)
+    g = (c << np.arange(bits - 1, -1, -1)).sum(axis=-1)
+    return gray_decode(g)
+
+
+def genes_to_gains(genes, ga: GASettings) -> Gains:
+    """K1, K2, ψ, μ, B = v; γ_j = v · gamma_scale (MODEL.md §5). Leaves are float64 arrays."""
+    v = np.asarray(genes, dtype=np.float64)
+    return Gains(K1=v[..., 0], K2=v[..., 1], psi=v[..., 2], gamma=v[..., 3:5] * ga.gamma_scale,
+                 mu=v[..., 5], B=v[..., 6])
+
+
+def is_valid_genes(genes) -> np.ndarray:
+    """Design conditions on integer genes: K1, ψ, γ, μ, B > 0 and K2 > 1."""
+    v = np.asarray(genes)
+    return np.all(v >= 1, axis=-1) & (v[..., 1] > 1)
+
+
+def is_valid(chrom, bits: int) -> np.ndarray:
+    return is_valid_genes(decode(chrom, bits))
+
+
+def to_bitstring(chrom) -> str:
+    return "".join(str(int(b)) for b in np.asarray(chrom).ravel())
+
+
+def from_bitstring(s: str) -> np.ndarray:
+    return np.frombuffer(s.encode(), dtype=np.uint8) - ord("0")
+
+
+# ------------------------------------------------------------------------------------ operators
+def random_valid(rng: np.random.Generator, n: int, bits: int) -> np.ndarray:
+    """n random valid chromosomes: uniform genes in [0, 2^bits − 1], invalid ones redrawn."""
+    out = np.empty((n, N_GENES * bits), dtype=np.uint8)
+    for i in range(n):
+        for _ in range(MAX_RETRIES):
+            genes = rng.integers(0, 2**bits, size=N_GENES)
+            if is_valid_genes(genes):
+                break
+        out[i] = encode(genes, bits)
+    return out
+
+
+def tournament(rng: np.random.Generator, fitness, k: int) -> int:
+    """Index of the lowest-fitness member among k distinct members drawn at random."""
+    members = rng.choice(len(fitness), size=k, replace=False)
+    return int(members[np.argmin(np.asarray(fitness)[members])])
+
+
+def cut_points(rng: np.random.Generator, length: int) -> np.ndarray:
+    """3 distinct sorted cut points in 1..length−1, splitting a string into 4 non-empty parts."""
+    return np.sort(rng.choice(np.arange(1, length), size=3, replace=False))
+
+
+def crossover_at(a, b, cuts) -> Tuple[np.ndarray, np.ndarray]:
+    """Swap parts 1 and 3 (bits [0, c1) and [c2, c3)) between parents a and b."""
+    c1, c2, c3 = cuts
+    x, y = np.array(a, copy=True), np.array(b, copy=True)
+    for lo, hi in ((0, c1), (c2, c3)):
+        x[lo:hi], y[lo:hi] = b[lo:hi], a[lo:hi]
+    return x, y
+
+
+def crossover(rng: np.random.Generator, a, b, bits: int, cuts=None):
+    """Three-cut-point crossover; a child violating the design conditions is replaced.
+
+    ``cuts`` fixes the cut points (default: drawn by :func:`cut_points`).
+    """
+    x, y = crossover_at(a, b, cut_points(rng, len(a)) if cuts is None else cuts)
+    return tuple(c if is_valid(c, bits) else random_valid(rng, 1, bits)[0] for c in (x, y))
+
+
+def mutate(rng: np.random.Generator, chrom, p: float, bits: int) -> np.ndarray:
+    """With probability p flip exactly one random bit; an invalid result is retried (another bit)."""
+    if rng.random() >= p:
+        return np.array(chrom, copy=True)
+    for _ in range(MAX_RETRIES):
+        out = np.array(chrom, copy=True)
+        i = rng.integers(len(out))
+        out[i] ^= 1
+        if is_valid(out, bits):
+            return out
+    return np.array(chrom, copy=True)  # pragma: no cover  (no valid one-bit neighbour)
+
+
+def next_population(rng: np.random.Generator, population, fitness, elite, ga: GASettings) -> np.ndarray:
+    """One GA generation: [elite] + children of tournament-selected parents, then mutation.
+
+    The elite (best chromosome so far) is carried unchanged and not mutated. Children are added in
+    pairs until the population is full (the second child is dropped if only one slot is left).
+    """
+    P = ga.population
+    new = [np.array(elite, copy=True)] if ga.elitism else []
+    while len(new) < P:
+        a = population[tournament(rng, fitness, ga.tournament)]
+        b = population[tournament(rng, fitness, ga.tournament)]
+        if rng.random() < ga.crossover:
+            kids = crossover(rng, a, b, ga.bits)
+        else:
+            kids = (np.array(a, copy=True), np.array(b, copy=True))
+        new.extend(kids[: P - len(new)])
+    n_keep = 1 if ga.elitism else 0
+    out = np.stack(new)
+    for i in range(n_keep, P):
+        out[i] = mutate(rng, out[i], ga.mutation, ga.bits)
+    return out

@@ -1,0 +1,395 @@
+"""``jaxuw tune``: the GA loop around one compiled population evaluator, with checkpoint and resume.
+
+Shape of a run (evosax-like: an explicit state, host-side operators, one compiled evaluator)::
+
+    rng = numpy.random.default_rng(seed)
+    population = random_valid(rng, P)                    # generation 0
+    for g in 0 .. G-1:
+        if g > 0: population = next_population(rng, …)  # selection, crossover, mutation, elitism
+        fitness = evaluator(population)                   # one jit(vmap(rollout_metrics)) call
+        checkpoint(state after g)                         # atomic; then the derived files
+
+Only chromosomes never evaluated before are simulated (the elite and any repeated child come from
+the run's cache). The evaluator is compiled once per run, ahead of time, for a fixed batch of
+``P − 1`` chromosomes with elitism (``P`` without); a generation needing more (generation 0) takes
+two calls, fewer are padded. The checkpoint is the single source of truth: ``history.csv``,
+``best.json`` and ``population.npz`` are rewritten from it, so a run killed at any moment (even
+between two files) and resumed ends with the same files as an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import datetime
+import io
+import json
+import os
+import time
+from typing import Any, Callable, Dict, List, Optional
+
+import jax
+import numpy as np
+
+from jaxuw import ga as GA
+from jaxuw._version import __version__
+from jaxuw.config import Config, ConfigError, config_diff, dumps_toml, from_dict, to_dict, validate
+from jaxuw.io import atomic_savez, atomic_write_json, atomic_write_text
+from jaxuw.params import GAIN_NAMES, Gains
+from jaxuw.rollout import rollout_metrics
+from jaxuw.simulate import as_arrays, dtype_of, precision_context
+
+CHECKPOINT = "checkpoint.npz"
+HISTORY_COLUMNS = ("generation", "best", "mean", "worst", "n_diverged", "n_evaluated", "wall_s")
+
+
+# ------------------------------------------------------------------------------------ evaluator
+class PopulationEvaluator:
+    """Fitness of a batch of chromosomes in one compiled ``jit(vmap(rollout_metrics))`` call.
+
+    Compiled once, ahead of time, for ``batch`` chromosomes; ``n_traces`` counts how many times the
+    rollout was traced (1 for a whole run). ``compile_s`` is the tracing + XLA compilation time.
+    """
+
+    def __init__(self, cfg: Config, batch: int):
+        self.cfg, self.batch, self.n_traces = cfg, batch, 0
+        ctrl, sim = cfg.controller, cfg.sim
+
+        def population_metrics(gains, plant, task):
+            self.n_traces += 1
+            return jax.vmap(lambda g: rollout_metrics(g, plant, task, ctrl, sim))(gains)
+
+        t0 = time.perf_counter()
+        with precision_context(sim):
+            dt = dtype_of(sim)
+            self._plant, self._task = as_arrays(cfg.plant, dt), as_arrays(cfg.task, dt)
+            example = as_arrays(GA.genes_to_gains(np.ones((batch, GA.N_GENES)), cfg.ga), dt)
+            self._compiled = jax.jit(population_metrics).lower(example, self._plant, self._task).compile()
+        self.compile_s = time.perf_counter() - t0
+        self.n_calls = 0
+
+    def __call__(self, chroms: np.ndarray) -> Dict[str, np.ndarray]:
+        """Metrics of ``chroms`` (m, L): fitness (m,), diverged (m,), max_abs_e1/ftilde (m, n)."""
+        m = len(chroms)
+        genes = GA.decode(chroms, self.cfg.ga.bits)
+        parts = []
+        with precision_context(self.cfg.sim):
+            dt = dtype_of(self.cfg.sim)
+            for lo in range(0, m, self.batch):
+                chunk = genes[lo:lo + self.batch]
+                pad = self.batch - len(chunk)
+                if pad:
+                    chunk = np.concatenate([chunk, np.repeat(chunk[:1], pad, axis=0)])
+                gains = as_arrays(GA.genes_to_gains(chunk, self.cfg.ga), dt)
+                out = self._compiled(gains, self._plant, self._task)
+                self.n_calls += 1
+                parts.append({k: np.asarray(v)[: self.batch - pad] for k, v in out._asdict().items()})
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+# ------------------------------------------------------------------------------------ state
+@dataclasses.dataclass
+class GenerationReport:
+    """What the per-generation callback receives."""
+
+    generation: int
+    best_fitness: float
+    best_gains: Dict[str, float]
+    mean: float
+    worst: float
+    n_diverged: int
+    n_evaluated: int
+    wall_s: float
+    population: np.ndarray
+    fitness: np.ndarray
+
+
+@dataclasses.dataclass
+class TuneResult:
+    """Outcome of :func:`tune`.
+
+    ``history`` rows are dicts with the columns of ``history.csv``; ``populations`` (G, P, L) and
+    ``fitnesses`` (G, P) hold every generation; ``compile_s``/``run_s`` are wall times (s).
+    """
+
+    best_gains: Gains
+    best_fitness: float
+    best_chromosome: str
+    best_generation: int
+    best_metrics: Dict[str, Any]
+    history: List[Dict[str, Any]]
+    populations: np.ndarray
+    fitnesses: np.ndarray
+    config: Config
+    out: Optional[str]
+    compile_s: float = 0.0
+    run_s: float = 0.0
+    n_evaluations: int = 0
+    n_traces: int = 0
+
+
+class _Run:
+    """The run's complete state: everything else (best, cache, history) is derived from it."""
+
+    def __init__(self, cfg: Config):
+        self.cfg = cfg
+        self.rng = np.random.default_rng(cfg.ga.seed)
+        self.pops: List[np.ndarray] = []
+        self.metrics: List[Dict[str, np.ndarray]] = []
+        self.n_evaluated: List[int] = []
+        self.wall: List[float] = []
+        self.cache: Dict[bytes, Dict[str, Any]] = {}
+
+    # --- derived quantities
+    def best(self):
+        """(generation, index) of the first chromosome with the lowest fitness so far."""
+        where = (0, int(np.argmin(self.metrics[0]["fitness"])))
+        for g, m in enumerate(self.metrics):
+            i = int(np.argmin(m["fitness"]))
+            if m["fitness"][i] < self.metrics[where[0]]["fitness"][where[1]]:
+                where = (g, i)
+        return where
+
+    def history(self) -> List[Dict[str, Any]]:
+        rows, best = [], np.inf
+        for g, m in enumerate(self.metrics):
+            fit = m["fitness"]
+            ok = np.isfinite(fit)
+            best = min(best, float(fit.min()))
+            rows.append(dict(generation=g, best=best,
+                             mean=float(fit[ok].mean()) if ok.any() else float("inf"),
+                             worst=float(fit[ok].max()) if ok.any() else float("inf"),
+                             n_diverged=int((~ok).sum()), n_evaluated=self.n_evaluated[g], wall_s=self.wall[g]))
+        return rows
+
+    def add(self, pop, metrics, n_eval, wall):
+        self.pops.append(pop)
+        self.metrics.append(metrics)
+        self.n_evaluated.append(n_eval)
+        self.wall.append(wall)
+        for i, c in enumerate(pop):
+            self.cache.setdefault(c.tobytes(), {k: v[i] for k, v in metrics.items()})
+
+    # --- checkpoint
+    def save(self, path):
+        keys = self.metrics[0].keys()
+        atomic_savez(
+            path,
+            populations=np.stack(self.pops),
+            n_evaluated=np.asarray(self.n_evaluated),
+            wall_s=np.asarray(self.wall),
+            rng_state=np.asarray(json.dumps(self.rng.bit_generator.state)),
+            config=np.asarray(json.dumps(to_dict(self.cfg))),
+            **{f"metric_{k}": np.stack([m[k] for m in self.metrics]) for k in keys},
+        )
+
+    @classmethod
+    def load(cls, path, cfg: Config) -> "_Run":
+        run = cls(cfg)
+        with np.load(path) as z:
+            run.rng.bit_generator.state = json.loads(str(z["rng_state"]))
+            keys = [k[7:] for k in z.files if k.startswith("metric_")]
+            for g in range(len(z["populations"])):
+                run.add(z["populations"][g], {k: z[f"metric_{k}"][g] for k in keys},
+                        int(z["n_evaluated"][g]), float(z["wall_s"][g]))
+        return run
+
+    @staticmethod
+    def saved_config(path) -> Dict[str, Any]:
+        with np.load(path) as z:
+            return json.loads(str(z["config"]))
+
+
+def _metrics_json(m: Dict[str, Any]) -> Dict[str, Any]:
+    return {"max_abs_e1_last10": [float(v) for v in m["max_abs_e1"]],
+            "max_abs_do_error_last10": [float(v) for v in m["max_abs_ftilde"]],
+            "fitness": float(m["fitness"]), "diverged": bool(m["diverged"])}
+
+
+def _best_json(run: _Run) -> Dict[str, Any]:
+    g, i = run.best()
+    chrom = run.pops[g][i]
+    genes = GA.decode(chrom, run.cfg.ga.bits)
+    gains = GA.genes_to_gains(genes, run.cfg.ga)
+    m = {k: v[i] for k, v in run.metrics[g].items()}
+    return {"gains": dict(zip(GAIN_NAMES, (float(x) for x in (*gains[:3], *gains.gamma, gains.mu, gains.B)))),
+            "fitness": float(m["fitness"]), "chromosome": GA.to_bitstring(chrom),
+            "genes": [int(v) for v in genes], "generation": g, "metrics": _metrics_json(m)}
+
+
+def _history_csv(rows) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(HISTORY_COLUMNS)
+    for r in rows:
+        w.writerow([repr(r[c]) if isinstance(r[c], float) else r[c] for c in HISTORY_COLUMNS])
+    return buf.getvalue()
+
+
+def _write_outputs(run: _Run, out: str) -> None:
+    """Derived files, each atomic, rewritten from the run state."""
+    atomic_write_text(os.path.join(out, "history.csv"), _history_csv(run.history()))
+    atomic_write_json(os.path.join(out, "best.json"), _best_json(run))
+    keys = run.metrics[0].keys()
+    atomic_savez(os.path.join(out, "population.npz"), chromosomes=np.stack(run.pops),
+                 genes=GA.decode(np.stack(run.pops), run.cfg.ga.bits),
+                 **{k: np.stack([m[k] for m in run.metrics]) for k in keys})
+
+
+# ------------------------------------------------------------------------------------ the loop
+def _evaluate_generation(run: _Run, evaluator: PopulationEvaluator, pop: np.ndarray):
+    """Simulate only the chromosomes not in the cache (each unique one once)."""
+    pending, seen = [], set()
+    for c in pop:
+        key = c.tobytes()
+        if key not in run.cache and key not in seen:
+            seen.add(key)
+            pending.append(c)
+    fresh = evaluator(np.stack(pending)) if pending else {}
+    new = {c.tobytes(): {k: v[j] for k, v in fresh.items()} for j, c in enumerate(pending)}
+    rows = [run.cache.get(c.tobytes()) or new[c.tobytes()] for c in pop]
+    return {k: np.stack([r[k] for r in rows]) for k in rows[0]}, len(pending)
+
+
+def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
+    """Validate the run directory against ``resume``; returns the checkpoint path to load, if any."""
+    ck = os.path.join(out, CHECKPOINT)
+    if not resume:
+        if os.path.isdir(out) and os.listdir(out):
+            raise ConfigError(f"--out: {out!r} is not empty (use --resume to continue a run there)")
+        return None
+    if not os.path.isdir(out):
+        raise ConfigError(f"--resume: no run directory {out!r}")
+    saved = None
+    if os.path.exists(ck):
+        saved = _Run.saved_config(ck)
+    elif os.path.exists(os.path.join(out, "config.toml")):
+        import tomllib
+
+        with open(os.path.join(out, "config.toml"), "rb") as fh:
+            saved = tomllib.load(fh)
+    else:
+        raise ConfigError(f"--resume: {out!r} holds no jaxuw run (no config.toml or {CHECKPOINT})")
+    diff = config_diff(saved, to_dict(cfg))
+    if diff:
+        raise ConfigError(f"--resume: the configuration differs from the run's: {'; '.join(diff)}")
+    return ck if os.path.exists(ck) else None
+
+
+def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: bool = False,
+         callback: Optional[Callable[[GenerationReport], Any]] = None, progress: bool = False) -> TuneResult:
+    """Run the paper's GA on ``config`` (default: the paper's settings, MODEL.md §5).
+
+    ``out``: run directory (``config.toml``, ``best.json``, ``history.csv``, ``population.npz``,
+    ``checkpoint.npz``, ``timing.json``), written atomically after every generation; ``None`` keeps
+    everything in memory. ``resume=True`` continues the run in ``out`` (same configuration only).
+    ``callback(report)`` is called after every generation with a :class:`GenerationReport`.
+    """
+    cfg = config or Config()
+    validate(cfg)
+    ga = cfg.ga
+    ck = None
+    if out is not None:
+        ck = check_run_dir(out, resume, cfg)
+        os.makedirs(out, exist_ok=True)
+        if not os.path.exists(os.path.join(out, "config.toml")):
+            atomic_write_text(os.path.join(out, "config.toml"), dumps_toml(to_dict(cfg)))
+    run = _Run.load(ck, cfg) if ck else _Run(cfg)
+    if out is not None and run.pops:
+        _write_outputs(run, out)
+
+    evaluator = PopulationEvaluator(cfg, batch=ga.population - 1 if ga.elitism else ga.population)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=ga.generations, initial=len(run.pops), unit="gen", desc="jaxuw tune", dynamic_ncols=True)
+    t_run = time.perf_counter()
+    n_evals = 0
+    try:
+        # generation 0 draws its population from the seed before anything else
+        pop = GA.random_valid(run.rng, ga.population, ga.bits) if not run.pops else None
+        while len(run.pops) < ga.generations:
+            t0 = time.perf_counter()
+            if run.pops:
+                g, i = run.best()
+                pop = GA.next_population(run.rng, run.pops[-1], run.metrics[-1]["fitness"], run.pops[g][i], ga)
+            metrics, n_eval = _evaluate_generation(run, evaluator, pop)
+            run.add(pop, metrics, n_eval, time.perf_counter() - t0)
+            n_evals += n_eval
+            if out is not None:
+                run.save(os.path.join(out, CHECKPOINT))
+                _write_outputs(run, out)
+            row = run.history()[-1]
+            if bar is not None:
+                elapsed = time.perf_counter() - t_run
+                bar.set_postfix(best=f"{row['best']:.4g}", diverged=row["n_diverged"],
+                                evals_per_s=f"{n_evals / max(elapsed, 1e-9):.2f}")
+                bar.update(1)
+            if callback is not None:
+                g, i = run.best()
+                callback(GenerationReport(row["generation"], row["best"], _best_json(run)["gains"], row["mean"],
+                                          row["worst"], row["n_diverged"], n_eval, row["wall_s"], pop,
+                                          metrics["fitness"]))
+    finally:
+        if bar is not None:
+            bar.close()
+    run_s = time.perf_counter() - t_run
+    best = _best_json(run)
+    if out is not None:
+        atomic_write_json(os.path.join(out, "timing.json"), {
+            "compile_s": evaluator.compile_s, "run_s": run_s, "evaluations_this_session": n_evals,
+            "evaluations_per_s": n_evals / run_s if run_s > 0 else None, "jax_version": jax.__version__,
+            "jaxuw_version": __version__, "device": str(jax.devices()[0]), "precision": cfg.sim.precision})
+    return TuneResult(
+        best_gains=Gains.from_dict(best["gains"]), best_fitness=best["fitness"], best_chromosome=best["chromosome"],
+        best_generation=best["generation"], best_metrics=best["metrics"], history=run.history(),
+        populations=np.stack(run.pops), fitnesses=np.stack([m["fitness"] for m in run.metrics]), config=cfg,
+        out=out, compile_s=evaluator.compile_s, run_s=run_s, n_evaluations=n_evals, n_traces=evaluator.n_traces)
+
+
+# ------------------------------------------------------------------------------------ CLI glue
+def default_run_dir(root: str = "runs") -> str:
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    path, k = os.path.join(root, f"tune-{stamp}"), 1
+    while os.path.exists(path):
+        k += 1
+        path = os.path.join(root, f"tune-{stamp}-{k}")
+    return path
+
+
+def run_tune_cli(args, data: Dict[str, Any]) -> int:
+    """``jaxuw tune``: resolve the configuration and the run directory, run, report."""
+    import sys
+
+    from jaxuw.cli import _prepare_out
+
+    resume = args.resume is not None
+    out = args.resume if isinstance(args.resume, str) else args.out
+    if resume and out is None:
+        raise ConfigError("--resume: name the run directory (--resume DIR or --out DIR --resume)")
+    base = Config()
+    if resume and os.path.exists(os.path.join(out, "config.toml")):
+        # resume on top of the run's own configuration: flags given now must agree with it
+        import tomllib
+
+        with open(os.path.join(out, "config.toml"), "rb") as fh:
+            base = from_dict(tomllib.load(fh))
+    cfg = from_dict(data, base=base)
+    out = out or default_run_dir()
+    check_run_dir(out, resume, cfg)
+    _prepare_out(out)
+    try:
+        res = tune(cfg, out=out, resume=resume, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        done = 0
+        if os.path.exists(os.path.join(out, CHECKPOINT)):
+            with np.load(os.path.join(out, CHECKPOINT)) as z:
+                done = len(z["populations"])
+        print(f"\ninterrupted after {done} generation(s); checkpoint in {out}; "
+              f"continue with: jaxuw tune --resume {out}", file=sys.stderr)
+        return 130
+    print(f"best fitness {res.best_fitness:.6g} (generation {res.best_generation}) gains "
+          + ", ".join(f"{k}={v:g}" for k, v in Gains.as_dict(res.best_gains).items()))
+    print(f"compile {res.compile_s:.1f} s, run {res.run_s:.1f} s, {res.n_evaluations} simulations; wrote {out}")
+    return 0

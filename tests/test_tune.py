@@ -1,0 +1,194 @@
+"""`jaxuw tune` and `jaxuw.tune`: one compile, elitism, determinism, failures, checkpoint/resume."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import jaxuw
+from jaxuw.config import from_dict
+from jaxuw.tune import tune
+from tests.conftest import run_cli
+
+SMALL = {"task": {"duration": 1.0, "eval_window": 0.5}, "ga": {"population": 6, "generations": 5}}
+SMALL_ARGS = ["--population", "6", "--generations", "5", "--duration", "1", "--set", "task.eval_window=0.5",
+              "--no-progress"]
+
+
+def small(**ga):
+    d = json.loads(json.dumps(SMALL))
+    d["ga"].update(ga)
+    return from_dict(d)
+
+
+@pytest.fixture(scope="module")
+def run_a():
+    return tune(small(seed=3))
+
+
+def test_one_compilation_elite_not_resimulated_best_never_worse(run_a):
+    assert run_a.n_traces == 1
+    h = run_a.history
+    assert len(h) == 5 and h[0]["n_evaluated"] == 6
+    assert all(r["n_evaluated"] <= 5 for r in h[1:])  # the elite comes from the cache
+    best = [r["best"] for r in h]
+    assert all(b1 <= b0 for b0, b1 in zip(best, best[1:]))
+    assert run_a.best_fitness == best[-1] == run_a.fitnesses.min()
+    # elitism: the best-so-far chromosome is member 0 of every later generation
+    for g in range(1, 5):
+        assert run_a.fitnesses[g, 0] == min(run_a.fitnesses[:g].min(), run_a.fitnesses[g - 1].min())
+    assert run_a.n_evaluations == sum(r["n_evaluated"] for r in h)
+
+
+def test_same_seed_same_run_different_seed_different_run(run_a):
+    again = tune(small(seed=3))
+    assert np.array_equal(again.populations, run_a.populations)
+    assert np.array_equal(again.fitnesses, run_a.fitnesses)
+    other = tune(small(seed=4))
+    assert not np.array_equal(other.populations, run_a.populations)
+
+
+def test_best_matches_a_direct_simulation(run_a):
+    r = jaxuw.simulate(run_a.best_gains, config=run_a.config)
+    assert r.fitness == pytest.approx(run_a.best_fitness, rel=1e-6)
+
+
+def test_diverging_chromosomes_are_data_not_crashes():
+    # dt = 4 ms: most random chromosomes blow up numerically (MODEL.md §4)
+    res = tune(from_dict({"task": {"duration": 1.0, "eval_window": 0.5}, "sim": {"dt": 0.004},
+                          "ga": {"population": 8, "generations": 3, "seed": 1}}))
+    n_div = sum(r["n_diverged"] for r in res.history)
+    assert n_div > 0
+    assert np.isfinite(res.best_fitness) and not res.best_metrics["diverged"]
+    assert np.isinf(res.fitnesses).sum() == n_div
+
+
+def test_callback_per_generation():
+    seen = []
+    tune(small(generations=3), callback=lambda rep: seen.append((rep.generation, rep.best_fitness, rep.n_evaluated)))
+    assert [s[0] for s in seen] == [0, 1, 2]
+
+
+def read_history(path):
+    with open(path) as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        r.pop("wall_s")  # wall time is the one column that differs between two identical runs
+    return rows
+
+
+def test_cli_run_directory(tmp_path):
+    out = tmp_path / "run"
+    r = run_cli(["tune", *SMALL_ARGS, "--out", str(out)])
+    assert r.returncode == 0, r.stderr
+    assert {"config.toml", "best.json", "history.csv", "population.npz", "checkpoint.npz", "timing.json"} <= set(
+        os.listdir(out))
+    best = json.loads((out / "best.json").read_text())
+    assert set(best["gains"]) == set(jaxuw.GAIN_NAMES) and len(best["chromosome"]) == 63
+    assert set(best) >= {"gains", "fitness", "chromosome", "generation", "metrics"}
+    with open(out / "history.csv") as fh:
+        header = next(csv.reader(fh))
+    assert header == ["generation", "best", "mean", "worst", "n_diverged", "n_evaluated", "wall_s"]
+    pop = np.load(out / "population.npz")
+    assert pop["chromosomes"].shape == (5, 6, 63) and pop["fitness"].shape == (5, 6)
+    # the written config.toml reproduces the run
+    r2 = run_cli(["tune", "--config", str(out / "config.toml"), "--no-progress", "--out", str(tmp_path / "again")])
+    assert r2.returncode == 0, r2.stderr
+    assert json.loads((tmp_path / "again" / "best.json").read_text()) == best
+    assert read_history(out / "history.csv") == read_history(tmp_path / "again" / "history.csv")
+    assert not [p for p in os.listdir(out) if p.endswith(".tmp")]
+
+
+def _wait_for_generations(out, n, proc, timeout=120):
+    ck = os.path.join(out, "checkpoint.npz")
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if proc.poll() is not None:
+            return False
+        if os.path.exists(ck):
+            try:
+                with np.load(ck) as z:
+                    if len(z["populations"]) >= n:
+                        return True
+            except Exception:
+                pass
+        time.sleep(0.02)
+    return False
+
+
+@pytest.mark.parametrize("sig,code", [(signal.SIGKILL, -9), (signal.SIGINT, 130)])
+def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, sig, code):
+    args = ["--population", "6", "--generations", "8", "--duration", "1", "--set", "task.eval_window=0.5",
+            "--seed", "7", "--no-progress"]
+    ref = tmp_path / "ref"
+    assert run_cli(["tune", *args, "--out", str(ref)]).returncode == 0
+    out = tmp_path / "cut"
+    proc = subprocess.Popen([sys.executable, "-m", "jaxuw", "tune", *args, "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert _wait_for_generations(str(out), 2, proc), "run ended before it could be interrupted"
+    time.sleep(np.random.default_rng().uniform(0, 0.3))  # an arbitrary moment
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    if proc.returncode == 0:
+        pytest.skip("the run finished before the signal arrived")
+    assert proc.returncode == code, err
+    if sig == signal.SIGINT:
+        assert "--resume" in err
+    r = run_cli(["tune", *args, "--out", str(out), "--resume"])
+    assert r.returncode == 0, r.stderr
+    assert (out / "best.json").read_text() == (ref / "best.json").read_text()
+    assert read_history(out / "history.csv") == read_history(ref / "history.csv")
+    a, b = np.load(out / "population.npz"), np.load(ref / "population.npz")
+    assert np.array_equal(a["chromosomes"], b["chromosomes"]) and np.array_equal(a["fitness"], b["fitness"])
+    # resuming by directory alone takes the run's own configuration
+    r = run_cli(["tune", "--resume", str(out), "--no-progress"])
+    assert r.returncode == 0, r.stderr
+
+
+def test_resume_with_different_config_is_refused(tmp_path):
+    out = tmp_path / "run"
+    assert run_cli(["tune", *SMALL_ARGS, "--out", str(out)]).returncode == 0
+    r = run_cli(["tune", *SMALL_ARGS, "--mutation", "0.5", "--out", str(out), "--resume"])
+    assert r.returncode == 2 and "ga.mutation" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--population", "1"], "--population (ga.population): must be an integer >= 2"),
+    (["--population", "2", "--set", "ga.tournament=3"], "ga.tournament: must be in [1, ga.population = 2]"),
+    (["--mutation", "1.5"], "--mutation (ga.mutation): must be a probability in [0, 1]"),
+    (["--set", "ga.crossover=-0.1"], "ga.crossover: must be a probability in [0, 1]"),
+    (["--set", "ga.colour=1"], "unknown key 'ga.colour'"),
+    (["--set", "nonsense.x=1"], "unknown key 'nonsense'"),
+    (["--dt", "0"], "--dt (sim.dt): must be > 0"),
+    (["--do-error", "other"], "invalid choice"),
+    (["--generations", "0"], "--generations (ga.generations): must be an integer >= 1"),
+])
+def test_tune_bad_input_exits_2(tmp_path, args, needle):
+    r = run_cli(["tune", *args, "--out", str(tmp_path / "run")], cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and needle in r.stderr, r.stderr
+    assert os.listdir(tmp_path) == []
+
+
+def test_tune_bad_config_file_and_nonempty_out(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[ga]\npopulation = 16\nmutation = [\n")
+    r = run_cli(["tune", "--config", str(bad), "--out", str(tmp_path / "run")])
+    assert r.returncode == 2 and "line" in r.stderr and "column" in r.stderr
+    unknown = tmp_path / "unknown.toml"
+    unknown.write_text("[ga]\npopulaton = 16\n")
+    r = run_cli(["tune", "--config", str(unknown), "--out", str(tmp_path / "run")])
+    assert r.returncode == 2 and "unknown key 'ga.populaton'" in r.stderr
+    full = tmp_path / "full"
+    full.mkdir()
+    (full / "keep.txt").write_text("mine")
+    r = run_cli(["tune", *SMALL_ARGS, "--out", str(full)])
+    assert r.returncode == 2 and "not empty" in r.stderr
+    assert os.listdir(full) == ["keep.txt"]
+    assert sorted(os.listdir(tmp_path)) == ["bad.toml", "full", "unknown.toml"]
