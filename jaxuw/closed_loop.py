@@ -18,7 +18,7 @@ from jaxuw.task import desired_trajectory, initial_condition
 
 
 class ClosedLoopState(NamedTuple):
-    """The scan's carried physical state: joint angles, rates and the controller's state.
+    """The scan's carried state: joint angles φ, rates φ̇ and the controller's state (Ŵᵀ, ê3).
 
     ``ctrl`` is an :class:`~jaxuw.controller.NNDOState` for ``nn-do`` and ``None`` for ``pd``.
     """
@@ -49,7 +49,7 @@ def initial_state(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller) -
     if ctrl.kind == "pd":
         return ClosedLoopState(phi, dphi, None)
     err = C.tracking_errors(gains, desired_trajectory(task, 0.0), phi, dphi)
-    W = jnp.zeros((ctrl.n_nodes, phi.shape[0]), dtype=phi.dtype)
+    W = jnp.zeros((phi.shape[0], ctrl.n_nodes), dtype=phi.dtype)
     return ClosedLoopState(phi, dphi, C.NNDOState(W, gains.B * err.e2))
 
 
@@ -75,8 +75,11 @@ def closed_loop_derivative(t, x: ClosedLoopState, gains: AnyGains, plant: Plant,
     mc, cc = C.nominal_model(ctrl, t)
     err = C.tracking_errors(gains, ref, x.phi, x.dphi)
     h = jnp.concatenate([x.phi, x.dphi, err.alpha, err.dalpha])
-    theta = C.rbf_basis(h, centres, gains.mu)
-    nn_out = W.T @ theta
+    if ctrl.centres == "diagonal":  # fast path: centres[:, 0] holds the c_i
+        theta = C.rbf_basis_diagonal(h, centres[:, 0], gains.mu)
+    else:
+        theta = C.rbf_basis(h, centres, gains.mu)
+    nn_out = W @ theta  # Ŵᵀ Θ
     fhat = C.disturbance_observer(gains, e3hat, err.e2)
     tau = C.control_law(gains, cc, err, nn_out, fhat)
     ddphi = P.forward_dynamics(plant, x.phi, x.dphi, tau, f_dis)

@@ -1,7 +1,11 @@
 """The controller: adaptive RBF neural network with a disturbance observer (paper §3, MODEL.md §3).
 
 Single-instance pure functions, one per equation; shapes for n joints and N RBF nodes:
-e1, e2, α, α̇, τ, f̂_T, ê3 ∈ Rⁿ; h ∈ R^{4n}; Θ ∈ R^N; Ŵ ∈ R^{N×n}; centres ∈ R^{N×4n}.
+e1, e2, α, α̇, τ, f̂_T, ê3 ∈ Rⁿ; h ∈ R^{4n}; Θ ∈ R^N; centres ∈ R^{N×4n}.
+
+The weights are stored joint-major, ``W`` of shape (n, N) = Ŵᵀ: row j is the paper's column Ŵ_j.
+(With the long axis N minor, XLA vectorises the adaptive law over the nodes; with Ŵ's (N, n) layout
+the minor axis would have length 2.)
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from jaxuw.task import Reference
 
 
 class NNDOState(NamedTuple):
-    """The controller's own state: NN weights Ŵ (N, n) and the observer's internal state ê3 (n,)."""
+    """The controller's own state: NN weights W = Ŵᵀ (n, N) and the observer's internal state ê3 (n,)."""
 
     W: jnp.ndarray
     e3hat: jnp.ndarray
@@ -82,10 +86,20 @@ def rbf_basis(h, centres, mu):
     return jnp.exp(-d2 / mu**2)
 
 
+def rbf_basis_diagonal(h, c, mu):
+    """Eq. 13 for the ``diagonal`` layout o_i = c_i (1, …, 1), without the (N, 4n) distance array.
+
+    ‖h − c_i 1‖² = ‖h‖² − 2 c_i Σ_k h_k + 4n c_i². Equals :func:`rbf_basis` up to rounding
+    (tested to 1e-13 relative); it halves the cost of a closed-loop step. c: (N,) → (N,).
+    """
+    s, q = jnp.sum(h), jnp.sum(h * h)
+    return jnp.exp(-(q - 2.0 * c * s + h.shape[0] * c * c) / mu**2)
+
+
 def adaptive_law(gains: Gains, theta, e2, W):
-    """dŴ_j/dt = −ψ [Θ(h) e2,j + γ_j |e2,j| Ŵ_j], one column per joint (eq. 14). Returns (N, n)."""
+    """dŴ_j/dt = −ψ [Θ(h) e2,j + γ_j |e2,j| Ŵ_j], one row of W = Ŵᵀ per joint (eq. 14). Returns (n, N)."""
     gamma = jnp.asarray(gains.gamma)
-    return -gains.psi * (theta[:, None] * e2[None, :] + (gamma * jnp.abs(e2))[None, :] * W)
+    return -gains.psi * (e2[:, None] * theta[None, :] + (gamma * jnp.abs(e2))[:, None] * W)
 
 
 def disturbance_observer(gains: Gains, e3hat, e2):

@@ -135,8 +135,12 @@ class Controller:
 class SimSettings:
     """Static settings of the numerical simulation (MODEL.md §4).
 
-    dt            fixed step (s). 0.5 ms is the largest step at which every chromosome of the GA box
-                  integrates stably with RK4 (see README "Model" and ``scripts/dt_convergence.py``).
+    dt            fixed step (s). Default 0.1 ms [decision, stricter than MODEL.md's 0.5 ms]: at 0.5 ms
+                  every chromosome of the GA box integrates *stably*, but the fitness of high-gain
+                  chromosomes is not *converged* — the DO error f̃_T (which contains the closed-loop
+                  acceleration, amplified by K1 and K2) is off by up to 40× at the all-511 corner.
+                  At 0.1 ms every sampled chromosome is within 1e-3 of the dt/2 fitness but one
+                  (see README "Step size" and ``scripts/dt_convergence.py``).
     integrator    ``"rk4"`` (classical, default), ``"heun"`` or ``"euler"``.
     precision     ``"float64"`` (default; float32 is off by several % in the last-10-s error).
     max_speed     divergence bound on |φ̇| (rad/s). The desired speeds are ≤ 1.5 rad/s; a stable
@@ -145,11 +149,11 @@ class SimSettings:
     record_every  in trace mode, keep one sample every this many steps.
     """
 
-    dt: float = 0.5e-3
+    dt: float = 1e-4
     integrator: str = "rk4"
     precision: str = "float64"
     max_speed: float = 50.0
-    record_every: int = 20
+    record_every: int = 100
 
     def n_steps(self, duration: float) -> int:
         return int(round(duration / self.dt))

@@ -23,7 +23,7 @@ def random_state(rng, n_nodes=128):
     return ClosedLoopState(
         jnp.asarray(rng.uniform(-3, 3, 2)),
         jnp.asarray(rng.uniform(-2, 2, 2)),
-        C.NNDOState(jnp.asarray(rng.normal(0, 0.05, (n_nodes, 2))), jnp.asarray(rng.normal(0, 2, 2))),
+        C.NNDOState(jnp.asarray(rng.normal(0, 0.05, (2, n_nodes))), jnp.asarray(rng.normal(0, 2, 2))),
     )
 
 
@@ -77,9 +77,9 @@ def test_closed_loop_derivative_matches_numpy_twin(rng, do_error):
         dx, sig = deriv(t, x, g, PLANT, TASK, ctrl, cen)
         gd = {k: np.asarray(getattr(gains, k))[i:i + 1] for k in ("K1", "K2", "psi", "mu", "B", "gamma")}
         (dq, ddq, dW, de3), (e1, ft, tau) = twin.closed_loop_rhs(
-            t, np.asarray(x.phi)[None], np.asarray(x.dphi)[None], np.asarray(x.ctrl.W)[None],
+            t, np.asarray(x.phi)[None], np.asarray(x.dphi)[None], np.asarray(x.ctrl.W).T[None],
             np.asarray(x.ctrl.e3hat)[None], gd, do_error=do_error)
-        for a, b in [(dx.phi, dq), (dx.dphi, ddq), (dx.ctrl.W, dW), (dx.ctrl.e3hat, de3),
+        for a, b in [(dx.phi, dq), (dx.dphi, ddq), (dx.ctrl.W.T, dW), (dx.ctrl.e3hat, de3),
                      (sig.e1, e1), (sig.ftilde, ft), (sig.tau, tau)]:
             b = np.asarray(b)[0]
             scale = max(1.0, np.abs(b).max())
@@ -107,7 +107,28 @@ def test_adaptive_law_columns():
     g = as_arrays(PAPER_GA, jnp.float64)
     theta = jnp.linspace(0.1, 1.0, 4)
     e2 = jnp.array([0.2, -0.3])
-    W = jnp.ones((4, 2))
+    W = jnp.ones((2, 4))  # stored as Ŵᵀ: row j is the paper's column Ŵ_j
     dW = C.adaptive_law(g, theta, e2, W)
     for j in range(2):
-        np.testing.assert_allclose(dW[:, j], -470 * (theta * e2[j] + g.gamma[j] * abs(e2[j]) * W[:, j]))
+        np.testing.assert_allclose(dW[j], -470 * (theta * e2[j] + g.gamma[j] * abs(e2[j]) * W[j]))
+
+
+def test_diagonal_fast_path_matches_general_basis(rng):
+    cen = jnp.asarray(C.rbf_centres(Controller(), 2))
+    for _ in range(50):
+        h = jnp.asarray(rng.normal(0, 3, 8))
+        mu = float(rng.uniform(1, 511))
+        np.testing.assert_allclose(C.rbf_basis_diagonal(h, cen[:, 0], mu), C.rbf_basis(h, cen, mu), rtol=1e-13)
+
+
+def test_closed_loop_same_with_general_centre_code_path(rng):
+    """The diagonal fast path and the general distance code give the same ẋ (same centres)."""
+    import dataclasses as dc
+
+    g = as_arrays(PAPER_GA, jnp.float64)
+    cen = jnp.asarray(C.rbf_centres(Controller(), 2))
+    x, t = random_state(rng), 7.0
+    fast, _ = deriv(t, x, g, PLANT, TASK, Controller(), cen)
+    general, _ = deriv(t, x, g, PLANT, TASK, Controller(centres="halton"), cen)  # halton → general code
+    for a, b in zip(jax.tree_util.tree_leaves(fast), jax.tree_util.tree_leaves(general)):
+        np.testing.assert_allclose(a, b, rtol=1e-11, atol=1e-12)

@@ -18,6 +18,7 @@ F64 = jnp.float64
 PLANT = as_arrays(Plant(), F64)
 SHORT = as_arrays(Task(duration=1.0, eval_window=0.5), F64)
 CTRL = Controller()
+FAST = SimSettings(dt=5e-4)  # short test horizons: the default 0.1 ms is for converged 60-s fitness
 
 
 def final_state(gains, dt, duration=0.5):
@@ -41,7 +42,7 @@ def test_rk4_observed_order_is_four():
 
 
 def test_vmap_equals_single_and_jit_equals_eager(rng):
-    sim = SimSettings()
+    sim = FAST
     batch = random_gains(rng, 4)
     out = rollout_metrics_batch(batch, PLANT, SHORT, ctrl=CTRL, sim=sim)
     for i in range(4):
@@ -62,16 +63,16 @@ def test_vmap_equals_single_and_jit_equals_eager(rng):
 def test_diverging_member_is_flagged_and_isolated():
     blow = Gains(K1=511.0, K2=5e5, psi=511.0, gamma=(0.99, 0.99), mu=511.0, B=5e5)
     batch = stack_gains([PAPER_GA, blow, PAPER_MANUAL])
-    out = rollout_metrics_batch(as_arrays(batch, F64), PLANT, SHORT, ctrl=CTRL, sim=SimSettings())
+    out = rollout_metrics_batch(as_arrays(batch, F64), PLANT, SHORT, ctrl=CTRL, sim=FAST)
     assert [bool(d) for d in out.diverged] == [False, True, False]
     assert np.isinf(out.fitness[1]) and np.isfinite(np.asarray(out.fitness)[[0, 2]]).all()
     for i, g in ((0, PAPER_GA), (2, PAPER_MANUAL)):
-        alone = rollout_metrics_jit(as_arrays(g, F64), PLANT, SHORT, ctrl=CTRL, sim=SimSettings())
+        alone = rollout_metrics_jit(as_arrays(g, F64), PLANT, SHORT, ctrl=CTRL, sim=FAST)
         np.testing.assert_allclose(out.fitness[i], alone.fitness, rtol=1e-8)
 
 
 def test_trace_metrics_equal_metrics_mode():
-    sim = SimSettings(record_every=7)  # 2000 steps: 285 chunks and a remainder of 5
+    sim = SimSettings(dt=5e-4, record_every=7)  # 2000 steps: 285 chunks and a remainder of 5
     g = as_arrays(PAPER_GA, F64)
     tr, m_tr = rollout_trace_jit(g, PLANT, SHORT, ctrl=CTRL, sim=sim)
     m = rollout_metrics_jit(g, PLANT, SHORT, ctrl=CTRL, sim=sim)
@@ -89,9 +90,9 @@ def test_metrics_mode_stores_no_trajectory():
     g = as_arrays(PAPER_GA, F64)
     for dur in (1.0, 4.0):
         task = as_arrays(Task(duration=dur, eval_window=0.5), F64)
-        shapes = jax.eval_shape(lambda: rollout_metrics(g, PLANT, task, CTRL, SimSettings()))
+        shapes = jax.eval_shape(lambda: rollout_metrics(g, PLANT, task, CTRL, FAST))
         assert [s.shape for s in shapes] == [(2,), (2,), (), ()]
-        jaxpr = jax.make_jaxpr(lambda: rollout_metrics(g, PLANT, task, CTRL, SimSettings()))()
+        jaxpr = jax.make_jaxpr(lambda: rollout_metrics(g, PLANT, task, CTRL, FAST))()
         n = int(dur / 5e-4)
         big = [v for eqn in jaxpr.jaxpr.eqns for v in eqn.outvars if any(d >= n for d in v.aval.shape)]
         assert all(v.aval.dtype == jnp.int32 and v.aval.ndim == 1 for v in big)  # only the step index

@@ -16,8 +16,8 @@ from jaxuw.config import from_dict
 from jaxuw.tune import tune
 from tests.conftest import run_cli
 
-SMALL = {"task": {"duration": 1.0, "eval_window": 0.5}, "ga": {"population": 6, "generations": 5}}
-SMALL_ARGS = ["--population", "6", "--generations", "5", "--duration", "1", "--set", "task.eval_window=0.5",
+SMALL = {"task": {"duration": 1.0, "eval_window": 0.5}, "sim": {"dt": 5e-4}, "ga": {"population": 6, "generations": 5}}
+SMALL_ARGS = ["--population", "6", "--generations", "5", "--duration", "1", "--dt", "0.0005", "--set", "task.eval_window=0.5",
               "--no-progress"]
 
 
@@ -124,7 +124,7 @@ def _wait_for_generations(out, n, proc, timeout=120):
 
 @pytest.mark.parametrize("sig,code", [(signal.SIGKILL, -9), (signal.SIGINT, 130)])
 def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, sig, code):
-    args = ["--population", "6", "--generations", "8", "--duration", "1", "--set", "task.eval_window=0.5",
+    args = ["--population", "6", "--generations", "8", "--duration", "1", "--dt", "0.0005", "--set", "task.eval_window=0.5",
             "--seed", "7", "--no-progress"]
     ref = tmp_path / "ref"
     assert run_cli(["tune", *args, "--out", str(ref)]).returncode == 0
