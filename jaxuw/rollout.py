@@ -33,12 +33,14 @@ class Metrics(NamedTuple):
 
 
 class Trace(NamedTuple):
-    """Recorded samples, each with leading axis of length n_records."""
+    """Recorded samples, each with leading axis of length n_records, and whole-run torque statistics."""
 
     t: jnp.ndarray
     phi: jnp.ndarray
     dphi: jnp.ndarray
     signals: Signals
+    tau_peak: jnp.ndarray  # (n,) max |τ_j| over every grid time of the run, N·m
+    tau_rms: jnp.ndarray  # (n,) RMS of τ_j over every grid time of the run, N·m
 
 
 # --------------------------------------------------------------------------------------- integrators
@@ -113,34 +115,39 @@ def _make_body(f, step, sim: SimSettings, k_start: int, dtype, record: bool):
     """One scan step: integrate, update the sticky divergence flag and the window maxima."""
 
     def body(carry, k):
-        x, bad, me1, mft = carry
+        x, bad, me1, mft, torque = carry
         t = k.astype(dtype) * sim.dt
         x_new, sig = step(f, t, x, sim.dt)
         inwin = k >= k_start
         me1 = jnp.where(inwin, jnp.maximum(me1, jnp.abs(sig.e1)), me1)
         mft = jnp.where(inwin, jnp.maximum(mft, jnp.abs(sig.ftilde)), mft)
-        out = (t, x.phi, x.dphi, sig) if record else None
-        return (x_new, bad | _is_bad(x_new, sim.max_speed), me1, mft), out
+        out = None
+        if record:  # trace mode only: whole-run torque peak and sum of squares, and the samples
+            torque = (jnp.maximum(torque[0], jnp.abs(sig.tau)), torque[1] + sig.tau**2)
+            out = (t, x.phi, x.dphi, sig)
+        return (x_new, bad | _is_bad(x_new, sim.max_speed), me1, mft, torque), out
 
     return body
 
 
 def _finish(f, carry, t_end):
     """Add the final sample (t = duration) to the maxima and compute the fitness."""
-    x, bad, me1, mft = carry
+    x, bad, me1, mft, torque = carry
     _, sig = f(t_end, x)
     me1 = jnp.maximum(me1, jnp.abs(sig.e1))
     mft = jnp.maximum(mft, jnp.abs(sig.ftilde))
+    if torque:
+        torque = (jnp.maximum(torque[0], jnp.abs(sig.tau)), torque[1] + sig.tau**2)
     fit, bad = fitness(me1, mft, bad)
-    return Metrics(me1, mft, fit, bad), (t_end, x.phi, x.dphi, sig)
+    return Metrics(me1, mft, fit, bad), (t_end, x.phi, x.dphi, sig), torque
 
 
-def _start(gains, plant, task, ctrl, sim):
+def _start(gains, plant, task, ctrl, sim, record):
     f, x0, step = _setup(gains, plant, task, ctrl, sim)
     n, k_start = _grid(task, sim)
     dtype = x0.phi.dtype
     zeros = jnp.zeros_like(x0.phi)
-    carry = (x0, _is_bad(x0, sim.max_speed), zeros, zeros)
+    carry = (x0, _is_bad(x0, sim.max_speed), zeros, zeros, (zeros, zeros) if record else ())
     return f, step, n, k_start, dtype, carry
 
 
@@ -150,7 +157,7 @@ def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller,
     ``diverged`` is set when any state is non-finite or |φ̇| exceeds ``sim.max_speed`` at any step
     (it is sticky), or when a metric is non-finite.
     """
-    f, step, n, k_start, dtype, carry = _start(gains, plant, task, ctrl, sim)
+    f, step, n, k_start, dtype, carry = _start(gains, plant, task, ctrl, sim, record=False)
     body = _make_body(f, step, sim, k_start, dtype, record=False)
     carry, _ = jax.lax.scan(body, carry, jnp.arange(n, dtype=jnp.int32))
     return _finish(f, carry, jnp.asarray(n * sim.dt, dtype))[0]
@@ -162,7 +169,7 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
     Returns ``(Trace, Metrics)``; the metrics are computed from every step, exactly as in
     :func:`rollout_metrics`, not from the recorded samples.
     """
-    f, step, n, k_start, dtype, carry = _start(gains, plant, task, ctrl, sim)
+    f, step, n, k_start, dtype, carry = _start(gains, plant, task, ctrl, sim, record=True)
     body = _make_body(f, step, sim, k_start, dtype, record=True)
     every = sim.record_every
 
@@ -174,9 +181,9 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
     carry, recs = jax.lax.scan(chunk, carry, jnp.arange(n_chunks, dtype=jnp.int32) * every)
     if rem:
         carry, _ = jax.lax.scan(body, carry, n_chunks * every + jnp.arange(rem, dtype=jnp.int32))
-    metrics, last = _finish(f, carry, jnp.asarray(n * sim.dt, dtype))
+    metrics, last, (peak, sumsq) = _finish(f, carry, jnp.asarray(n * sim.dt, dtype))
     t, phi, dphi, sigs = jax.tree_util.tree_map(lambda r, l: jnp.concatenate([r, l[None]]), recs, last)
-    return Trace(t, phi, dphi, sigs), metrics
+    return Trace(t, phi, dphi, sigs, peak, jnp.sqrt(sumsq / (n + 1))), metrics
 
 
 rollout_metrics_jit = jax.jit(rollout_metrics, static_argnames=("ctrl", "sim"))

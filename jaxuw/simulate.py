@@ -51,7 +51,8 @@ class SimResult:
 
     metrics  ``max_abs_e1_last10`` (rad, per link), ``max_abs_do_error_last10`` (N·m, per link),
              ``fitness`` (eq. 40, ``inf`` when diverged), ``diverged``; the maxima are over the
-             evaluation window (the last ``task.eval_window`` = 10 s by default).
+             evaluation window (the last ``task.eval_window`` = 10 s by default); with ``trace=True``
+             also ``tau_peak`` and ``tau_rms`` (N·m per joint, over every step of the whole run).
     trace    ``None``, or a dict of NumPy arrays with leading time axis: t, phi, phi_d, dphi, tau,
              f_dis, fhat, ftilde, e1, v_w.
     """
@@ -121,6 +122,11 @@ def _trace_dict(tr) -> Dict[str, np.ndarray]:
     return out
 
 
+def _torque_dict(tr) -> Dict[str, Any]:
+    return {"tau_peak": [float(v) for v in np.asarray(tr.tau_peak)],
+            "tau_rms": [float(v) for v in np.asarray(tr.tau_rms)]}
+
+
 def simulate(gains=None, *, config: Optional[Config] = None, plant: Optional[Plant] = None,
              task: Optional[Task] = None, controller: Optional[Controller] = None,
              sim: Optional[SimSettings] = None, pd_gains: Optional[PDGains] = None,
@@ -141,7 +147,7 @@ def simulate(gains=None, *, config: Optional[Config] = None, plant: Optional[Pla
         args = (g, as_arrays(cfg.plant, dt), as_arrays(cfg.task, dt))
         if trace:
             tr, m = rollout_trace_jit(*args, ctrl=ctrl, sim=s)
-            return SimResult(metrics_dict(m), cfg, _trace_dict(tr))
+            return SimResult({**metrics_dict(m), **_torque_dict(tr)}, cfg, _trace_dict(tr))
         return SimResult(metrics_dict(rollout_metrics_jit(*args, ctrl=ctrl, sim=s)), cfg)
 
 
