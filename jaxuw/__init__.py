@@ -28,10 +28,13 @@ from jaxuw.params import (
 )
 from jaxuw.rollout import Metrics, Trace, fitness, rollout_metrics, rollout_trace
 from jaxuw.simulate import SimResult, evaluate, simulate, stack_gains
+from jaxuw.tune import GenerationReport, TuneResult, tune
+from jaxuw.compare import compare, plot_run
 
 __all__ = [
     "__version__", "Config", "ConfigError", "from_dict", "load_toml", "to_dict", "validate",
     "GAIN_NAMES", "PAPER_GA", "PAPER_MANUAL", "PAPER_PD", "Controller", "Current", "Gains",
     "GASettings", "PDGains", "Plant", "SimSettings", "Task", "Metrics", "Trace", "fitness",
     "rollout_metrics", "rollout_trace", "SimResult", "evaluate", "simulate", "stack_gains",
+    "GenerationReport", "TuneResult", "tune", "compare", "plot_run",
 ]

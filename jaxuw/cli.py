@@ -74,6 +74,16 @@ def build_parser() -> Parser:
     t.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
                    help="continue the interrupted run in DIR (or in --out)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    c = sub.add_parser("compare", help="GA-tuned vs paper-manual vs PD on one scenario, with the paper's figures")
+    _add_config_args(c)
+    c.add_argument("--gains-file", metavar="RUN/best.json",
+                   help="GA-tuned gains from a tune run (default: the paper's GA gains)")
+    c.add_argument("--out", metavar="DIR", help="output folder (default: a fresh runs/compare-YYYYmmdd-HHMMSS)")
+
+    pl = sub.add_parser("plot", help="redraw a tune run's figures without re-running the GA")
+    pl.add_argument("run_dir", metavar="RUN_DIR")
+    pl.add_argument("--out", metavar="DIR", help="figure folder (default RUN_DIR/figures)")
     return p
 
 
@@ -179,7 +189,34 @@ def cmd_tune(args) -> int:
     return run_tune_cli(args, data)
 
 
-COMMANDS = {"simulate": cmd_simulate, "tune": cmd_tune}
+# ------------------------------------------------------------------------------------ compare, plot
+def cmd_compare(args) -> int:
+    from jaxuw.compare import comparison_markdown, compare, load_best_gains, read_history
+    from jaxuw.tune import default_run_dir
+
+    cfg = from_dict(_config_data(args))
+    gains = load_best_gains(args.gains_file) if args.gains_file else None
+    history = read_history(os.path.dirname(os.path.abspath(args.gains_file))) if args.gains_file else None
+    out = args.out or default_run_dir(prefix="compare")
+    _prepare_out(out)
+    res = compare(cfg, ga_gains=gains, out=out, history=history)
+    print(comparison_markdown(res["rows"], cfg))
+    print(f"wrote {len(res['files'])} files to {out}")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from jaxuw.compare import load_run_config, plot_run
+
+    load_run_config(args.run_dir)  # a clear error before any work
+    out = args.out or os.path.join(args.run_dir, "figures")
+    _prepare_out(out)
+    files = plot_run(args.run_dir, out)
+    print(f"wrote {len(files)} files to {out}")
+    return 0
+
+
+COMMANDS = {"simulate": cmd_simulate, "tune": cmd_tune, "compare": cmd_compare, "plot": cmd_plot}
 
 
 def main(argv: Optional[List[str]] = None) -> int:

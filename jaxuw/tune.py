@@ -349,12 +349,13 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
 
 
 # ------------------------------------------------------------------------------------ CLI glue
-def default_run_dir(root: str = "runs") -> str:
+def default_run_dir(root: str = "runs", prefix: str = "tune") -> str:
+    """A fresh ``runs/<prefix>-YYYYmmdd-HHMMSS`` (suffixed -2, -3, … if taken)."""
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    path, k = os.path.join(root, f"tune-{stamp}"), 1
+    path, k = os.path.join(root, f"{prefix}-{stamp}"), 1
     while os.path.exists(path):
         k += 1
-        path = os.path.join(root, f"tune-{stamp}-{k}")
+        path = os.path.join(root, f"{prefix}-{stamp}-{k}")
     return path
 
 

@@ -1,0 +1,123 @@
+"""``jaxuw compare`` and ``jaxuw plot``: the paper's comparison and figures from our own runs.
+
+:func:`compare` simulates, on one scenario, the GA-tuned controller (gains from a tune run's
+``best.json``, or the paper's GA gains), the paper's manual gains and the PD baseline, and writes
+``comparison.json``, ``comparison.md`` and the figures of MODEL.md §6. :func:`plot_run` redraws a
+tune run's figures without re-running the GA.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from typing import Any, Dict, List, Optional
+
+from jaxuw._version import __version__
+from jaxuw.config import Config, ConfigError, from_dict, to_dict
+from jaxuw.io import atomic_write_json, atomic_write_text
+from jaxuw.params import PAPER_GA, PAPER_MANUAL, Gains
+
+PAPER_REPORTED = {
+    "max_abs_e1_last10": [8.14e-4, 8.24e-4],
+    "tau_bound": [7.5, 1.5],
+    "pd_ratio": "about twenty times",
+}
+
+
+def load_best_gains(path: str) -> Gains:
+    """Gains from a tune run's ``best.json`` (or any JSON with a ``gains`` table by name)."""
+    try:
+        with open(path) as fh:
+            data = json.load(fh)
+        return Gains.from_dict(data["gains"])
+    except FileNotFoundError:
+        raise ConfigError(f"--gains-file: no such file {path!r}") from None
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"--gains-file: {path!r} holds no gains table ({exc})") from None
+
+
+def read_history(run_dir: str) -> Optional[List[Dict[str, Any]]]:
+    path = os.path.join(run_dir, "history.csv")
+    if not os.path.exists(path):
+        return None
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def load_run_config(run_dir: str) -> Config:
+    import tomllib
+
+    path = os.path.join(run_dir, "config.toml")
+    if not os.path.exists(path):
+        raise ConfigError(f"RUN_DIR: {run_dir!r} holds no jaxuw run (no config.toml)")
+    with open(path, "rb") as fh:
+        return from_dict(tomllib.load(fh))
+
+
+def _row(name: str, res) -> Dict[str, Any]:
+    m = res.metrics
+    return {"controller": name, "gains": res.to_json()["gains"],
+            **{k: m[k] for k in ("max_abs_e1_last10", "max_abs_do_error_last10", "fitness", "diverged",
+                                 "tau_peak", "tau_rms")}}
+
+
+def comparison_markdown(rows: List[Dict[str, Any]], cfg: Config) -> str:
+    w = cfg.task.eval_window
+    head = (f"| controller | max\\|e1\\| link 1 (rad) | max\\|e1\\| link 2 (rad) | max\\|f̃_T\\| 1 (N·m) | "
+            f"max\\|f̃_T\\| 2 (N·m) | fitness | peak \\|τ1\\| | peak \\|τ2\\| | RMS τ1 | RMS τ2 |")
+    lines = [f"Scenario: {cfg.task.duration:g} s, dt = {cfg.sim.dt:g} s, DO error `{cfg.controller.do_error}`; "
+             f"maxima over the last {w:g} s, torques (N·m) over the whole run.", "", head,
+             "|" + "---|" * 10]
+    for r in rows:
+        vals = [*r["max_abs_e1_last10"], *r["max_abs_do_error_last10"]]
+        fit = "diverged" if r["diverged"] else f"{r['fitness']:.4g}"
+        lines.append(f"| {r['controller']} | " + " | ".join(f"{v:.3e}" for v in vals) + f" | {fit} | "
+                     + " | ".join(f"{v:.3g}" for v in (*r["tau_peak"], *r["tau_rms"])) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def compare(config: Optional[Config] = None, *, ga_gains: Optional[Gains] = None, out: Optional[str] = None,
+            history=None, figures: bool = True) -> Dict[str, Any]:
+    """Simulate GA-tuned, paper-manual and PD on ``config``'s scenario; write the comparison to ``out``.
+
+    Returns ``{"rows": [...], "traces": {name: trace}, "files": [...]}``. Each row: controller, gains,
+    max_abs_e1_last10, max_abs_do_error_last10, fitness, diverged, tau_peak, tau_rms.
+    """
+    from jaxuw.simulate import simulate
+
+    cfg = config or Config()
+    runs = {"GA-tuned": simulate(ga_gains or PAPER_GA, config=cfg, trace=True),
+            "paper-manual": simulate(PAPER_MANUAL, config=cfg, trace=True),
+            "PD": simulate(cfg.pd_gains, config=cfg, trace=True)}
+    rows = [_row(k, v) for k, v in runs.items()]
+    traces = {k: v.trace for k, v in runs.items()}
+    files: List[str] = []
+    if out is not None:
+        os.makedirs(out, exist_ok=True)
+        atomic_write_json(os.path.join(out, "comparison.json"), {
+            "rows": rows, "config": to_dict(cfg), "paper_reported": PAPER_REPORTED, "jaxuw_version": __version__})
+        atomic_write_text(os.path.join(out, "comparison.md"), comparison_markdown(rows, cfg))
+        files += [os.path.join(out, "comparison.json"), os.path.join(out, "comparison.md")]
+        if figures:
+            from jaxuw import plotting
+
+            files += plotting.all_figures(traces, out, history=history)
+    return {"rows": rows, "traces": traces, "files": files}
+
+
+def plot_run(run_dir: str, out: Optional[str] = None) -> List[str]:
+    """Redraw a tune run's figures (convergence; trajectories of its best gains) into ``out``."""
+    from jaxuw import plotting
+    from jaxuw.simulate import simulate
+
+    cfg = load_run_config(run_dir)
+    history = read_history(run_dir)
+    gains = load_best_gains(os.path.join(run_dir, "best.json"))
+    out = out or os.path.join(run_dir, "figures")
+    tr = simulate(gains, config=cfg, trace=True).trace
+    files = plotting.convergence(history, out) if history else []
+    files += plotting.tracking(tr, out)
+    files += plotting.disturbance(tr, out)
+    files += plotting.torques({"GA-tuned": tr}, out, "fig11_torques", "Input torques, best gains of the run")
+    return files

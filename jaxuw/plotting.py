@@ -1,0 +1,136 @@
+"""Figures of the paper (MODEL.md §6) from jaxuw traces and tune histories. Headless (Agg).
+
+Every function takes plain data (trace dicts as returned by ``simulate(trace=True).trace``, history
+rows) and writes ``<stem>.png`` and ``<stem>.pdf`` into a folder, closing its figure. The simulator
+core never imports this module.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Dict, List, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+COLOURS = {"GA-tuned": "C0", "paper-manual": "C1", "PD": "C3", "desired": "k"}
+
+
+def _save(fig, folder: str, stem: str) -> List[str]:
+    os.makedirs(folder, exist_ok=True)
+    paths = []
+    for ext in ("png", "pdf"):
+        p = os.path.join(folder, f"{stem}.{ext}")
+        fig.savefig(p, dpi=130, bbox_inches="tight")
+        paths.append(p)
+    plt.close(fig)
+    return paths
+
+
+def _abs_log(ax, t, y, **kw):
+    ax.semilogy(t, np.maximum(np.abs(y), 1e-16), **kw)
+
+
+def water_current(trace: Dict[str, np.ndarray], folder: str) -> List[str]:
+    """Fig. 5: the water current speed."""
+    fig, ax = plt.subplots(figsize=(6, 3))
+    ax.plot(trace["t"], np.hypot(trace["v_w"][:, 0], trace["v_w"][:, 1]))
+    ax.set(xlabel="t (s)", ylabel="|v_w| (m/s)", title="Water current (Fig. 5)")
+    ax.grid(alpha=0.3)
+    return _save(fig, folder, "fig05_current")
+
+
+def convergence(history: Sequence[Dict], folder: str) -> List[str]:
+    """Fig. 6: best (so far) and mean fitness per generation, log scale."""
+    g = [int(r["generation"]) for r in history]
+    best = [float(r["best"]) for r in history]
+    mean = [float(r["mean"]) for r in history]
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.semilogy(g, best, "o-", ms=3, label="best so far")
+    ax.semilogy(g, mean, ".--", alpha=0.7, label="mean (non-diverged)")
+    ax.set(xlabel="generation", ylabel="fitness (eq. 40)", title="GA convergence (Fig. 6)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    return _save(fig, folder, "fig06_convergence")
+
+
+def tracking(trace, folder: str, label="GA-tuned") -> List[str]:
+    """Figs. 7–8: actual vs desired trajectory and |tracking error| per link (log scale)."""
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    for j in range(2):
+        axes[0, j].plot(trace["t"], trace["phi_d"][:, j], "k--", lw=1.2, label="desired φ_d")
+        axes[0, j].plot(trace["t"], trace["phi"][:, j], COLOURS.get(label, "C0"), lw=0.9, label=f"actual φ ({label})")
+        axes[0, j].set(ylabel=f"φ{j + 1} (rad)", title=f"Link {j + 1} (Fig. {7 + j})")
+        axes[0, j].legend(loc="upper right", fontsize=8)
+        _abs_log(axes[1, j], trace["t"], trace["e1"][:, j], lw=0.8, color=COLOURS.get(label, "C0"))
+        axes[1, j].set(xlabel="t (s)", ylabel=f"|e1,{j + 1}| (rad)")
+        for a in axes[:, j]:
+            a.grid(alpha=0.3, which="both")
+    return _save(fig, folder, "fig07_08_tracking")
+
+
+def disturbance(trace, folder: str) -> List[str]:
+    """Figs. 9–10: external disturbance f_dis, its DO estimate, and the DO error per link."""
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    for j in range(2):
+        axes[0, j].plot(trace["t"], trace["f_dis"][:, j], "k", lw=1.0, label="f_dis (drag)")
+        axes[0, j].plot(trace["t"], trace["fhat"][:, j], "C0--", lw=0.9, label="DO estimate f̂_T")
+        axes[0, j].set(ylabel=f"torque {j + 1} (N·m)", title=f"Link {j + 1} (Fig. {9 + j})")
+        axes[0, j].legend(loc="upper right", fontsize=8)
+        _abs_log(axes[1, j], trace["t"], trace["ftilde"][:, j], lw=0.8, color="C2")
+        axes[1, j].set(xlabel="t (s)", ylabel=f"|f̃_T,{j + 1}| (N·m)")
+        for a in axes[:, j]:
+            a.grid(alpha=0.3, which="both")
+    return _save(fig, folder, "fig09_10_disturbance")
+
+
+def torques(traces: Dict[str, Dict], folder: str, stem: str, title: str) -> List[str]:
+    """Figs. 11 and 14: input torques per joint for one or several controllers."""
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    for name, tr in traces.items():
+        for j in range(2):
+            axes[j].plot(tr["t"], tr["tau"][:, j], color=COLOURS.get(name), lw=0.9, label=name)
+    for j in range(2):
+        axes[j].set(ylabel=f"τ{j + 1} (N·m)")
+        axes[j].grid(alpha=0.3)
+        axes[j].legend(loc="upper right", fontsize=8)
+    axes[0].set_title(title)
+    axes[1].set_xlabel("t (s)")
+    return _save(fig, folder, stem)
+
+
+def error_comparison(traces: Dict[str, Dict], folder: str, stem: str, title: str) -> List[str]:
+    """Figs. 12, 15–16: |tracking error| per link for several controllers, log scale."""
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    for name, tr in traces.items():
+        for j in range(2):
+            _abs_log(axes[j], tr["t"], tr["e1"][:, j], color=COLOURS.get(name), lw=0.8, label=name)
+    for j in range(2):
+        axes[j].set(ylabel=f"|e1,{j + 1}| (rad)")
+        axes[j].grid(alpha=0.3, which="both")
+        axes[j].legend(loc="lower left", fontsize=8)
+    axes[0].set_title(title)
+    axes[1].set_xlabel("t (s)")
+    return _save(fig, folder, stem)
+
+
+def all_figures(traces: Dict[str, Dict], folder: str, history=None) -> List[str]:
+    """Every figure of MODEL.md §6 from the traces of 'GA-tuned', 'paper-manual' and 'PD'."""
+    ga = traces["GA-tuned"]
+    files = water_current(ga, folder)
+    if history:
+        files += convergence(history, folder)
+    files += tracking(ga, folder)
+    files += disturbance(ga, folder)
+    files += torques({"GA-tuned": ga}, folder, "fig11_torques", "Input torques, GA-tuned gains (Fig. 11)")
+    if "paper-manual" in traces:
+        pair = {"GA-tuned": ga, "paper-manual": traces["paper-manual"]}
+        files += error_comparison(pair, folder, "fig12_errors_ga_vs_manual", "Tracking errors: GA vs manual (Fig. 12)")
+        files += torques(pair, folder, "fig14_torques_ga_vs_manual", "Torques: GA vs manual (Fig. 14)")
+    if "PD" in traces:
+        files += error_comparison({"PD": traces["PD"], "GA-tuned": ga}, folder, "fig15_16_pd_vs_proposed",
+                                  "Tracking errors: PD vs proposed (Figs. 15–16)")
+    return files

@@ -1,0 +1,69 @@
+"""`jaxuw compare` / `jaxuw plot`: every figure written, a finite row per controller, bad input."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from jaxuw.compare import compare
+from jaxuw.config import from_dict
+from tests.conftest import run_cli
+
+SCENARIO = ["--duration", "2", "--dt", "0.0005", "--set", "task.eval_window=1"]
+FIGURES = ["fig05_current", "fig07_08_tracking", "fig09_10_disturbance", "fig11_torques",
+           "fig12_errors_ga_vs_manual", "fig14_torques_ga_vs_manual", "fig15_16_pd_vs_proposed"]
+
+
+def check_rows(rows):
+    assert [r["controller"] for r in rows] == ["GA-tuned", "paper-manual", "PD"]
+    for r in rows:
+        for key in ("max_abs_e1_last10", "max_abs_do_error_last10", "tau_peak", "tau_rms"):
+            assert len(r[key]) == 2 and np.isfinite(r[key]).all()
+        assert np.isfinite(r["fitness"]) and r["diverged"] is False
+
+
+def test_compare_api_writes_everything(tmp_path):
+    cfg = from_dict({"task": {"duration": 2.0, "eval_window": 1.0}, "sim": {"dt": 5e-4}})
+    res = compare(cfg, out=str(tmp_path))
+    check_rows(res["rows"])
+    for stem in FIGURES:
+        for ext in ("png", "pdf"):
+            assert (tmp_path / f"{stem}.{ext}").stat().st_size > 1000
+    data = json.loads((tmp_path / "comparison.json").read_text())
+    check_rows(data["rows"])
+    md = (tmp_path / "comparison.md").read_text()
+    assert md.count("\n| ") == 4  # header + 3 controllers
+    # the PD baseline tracks far worse than the proposed controller
+    assert res["rows"][2]["max_abs_e1_last10"][0] > 10 * res["rows"][0]["max_abs_e1_last10"][0]
+
+
+def test_tune_then_compare_and_plot_cli(tmp_path):
+    run = tmp_path / "run"
+    r = run_cli(["tune", "--population", "4", "--generations", "3", *SCENARIO, "--no-progress", "--out", str(run)])
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "cmp"
+    r = run_cli(["compare", "--gains-file", str(run / "best.json"), *SCENARIO, "--out", str(out)])
+    assert r.returncode == 0, r.stderr
+    assert "GA-tuned" in r.stdout
+    for stem in FIGURES + ["fig06_convergence"]:
+        assert (out / f"{stem}.png").stat().st_size > 1000 and (out / f"{stem}.pdf").stat().st_size > 1000
+    rows = json.loads((out / "comparison.json").read_text())["rows"]
+    check_rows(rows)
+    best = json.loads((run / "best.json").read_text())
+    assert rows[0]["gains"] == best["gains"]
+    r = run_cli(["plot", str(run)])
+    assert r.returncode == 0, r.stderr
+    for stem in ("fig06_convergence", "fig07_08_tracking", "fig09_10_disturbance", "fig11_torques"):
+        assert (run / "figures" / f"{stem}.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["compare", "--gains-file", "missing.json"], "--gains-file: no such file"),
+    (["plot", "not-a-run"], "holds no jaxuw run"),
+    (["compare", "--dt", "-1"], "--dt (sim.dt)"),
+])
+def test_compare_plot_bad_input(tmp_path, args, needle):
+    r = run_cli(args, cwd=tmp_path)
+    assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert os.listdir(tmp_path) == []
