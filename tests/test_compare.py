@@ -67,3 +67,18 @@ def test_compare_plot_bad_input(tmp_path, args, needle):
     r = run_cli(args, cwd=tmp_path)
     assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert os.listdir(tmp_path) == []
+
+
+def test_reproduce_paper_script_quick(tmp_path):
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    r = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "reproduce_paper.py"), "--quick",
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    rep = (tmp_path / "REPORT.md").read_text()
+    assert "8.14e-04" in rep or "0.000814" in rep
+    for stem in FIGURES + ["fig06_convergence"]:
+        assert f"({stem}.png)" in rep and (tmp_path / f"{stem}.png").stat().st_size > 1000
