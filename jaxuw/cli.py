@@ -27,6 +27,7 @@ FLAG_FIELDS = {
     "ga.generations": "--generations",
     "ga.mutation": "--mutation",
     "ga.seed": "--seed",
+    "sim.devices": "--devices",
 }
 
 
@@ -70,6 +71,7 @@ def build_parser() -> Parser:
     t.add_argument("--generations", type=int, metavar="G", help="evaluated generations (ga.generations, 50)")
     t.add_argument("--mutation", type=float, metavar="p", help="mutation probability (ga.mutation, 0.25)")
     t.add_argument("--seed", type=int, metavar="S", help="random seed (ga.seed, 0)")
+    t.add_argument("--devices", type=int, metavar="N", help="devices to shard the population over (sim.devices; 0 = all)")
     t.add_argument("--out", metavar="DIR", help="run directory (default: a fresh runs/tune-YYYYmmdd-HHMMSS)")
     t.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
                    help="continue the interrupted run in DIR (or in --out)")
@@ -186,6 +188,8 @@ def cmd_tune(args) -> int:
                      ("mutation", args.mutation), ("seed", args.seed)):
         if val is not None:
             data.setdefault("ga", {})[key] = val
+    if args.devices is not None:
+        data.setdefault("sim", {})["devices"] = args.devices
     return run_tune_cli(args, data)
 
 
@@ -219,8 +223,22 @@ def cmd_plot(args) -> int:
 COMMANDS = {"simulate": cmd_simulate, "tune": cmd_tune, "compare": cmd_compare, "plot": cmd_plot}
 
 
+def _expose_cpu_cores() -> None:
+    """Give this process one JAX host device per CPU core (before JAX starts), so that a
+    population can be sharded over the cores. The CLI owns its process; the library never does this."""
+    if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
+        return
+    import jax
+
+    try:
+        jax.config.update("jax_num_cpu_devices", max(1, os.cpu_count() or 1))
+    except Exception:  # pragma: no cover  (backend already initialised, or an older JAX)
+        pass
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    _expose_cpu_cores()
     parser = build_parser()
     cmd = next((a for a in argv if not a.startswith("-")), "jaxuw")
     try:

@@ -80,6 +80,7 @@ RULES = {
     ("sim", "dt"): (lambda v: v > 0, "> 0 s"),
     ("sim", "max_speed"): (lambda v: v > 0, "> 0 rad/s"),
     ("sim", "record_every"): (lambda v: v >= 1, "an integer >= 1"),
+    ("sim", "devices"): (lambda v: v >= 0, "an integer >= 0 (0: all local devices)"),
     ("gains", "mu"): (lambda v: v > 0, "> 0"),
     ("ga", "population"): (lambda v: v >= 2, "an integer >= 2"),
     ("ga", "generations"): (lambda v: v >= 1, "an integer >= 1"),

@@ -147,6 +147,10 @@ class SimSettings:
                   closed loop stays far below 50 rad/s, so a larger speed means the run has blown
                   up (numerically or physically) and it is flagged ``diverged``.
     record_every  in trace mode, keep one sample every this many steps.
+    devices       how many local devices share a population's evaluation (the population axis is
+                  sharded over them); 0 = all. ``jaxuw`` on the CLI exposes every CPU core as a host
+                  device; in your own process, call ``jax.config.update("jax_num_cpu_devices", 2)``
+                  before JAX starts to get two.
     """
 
     dt: float = 1e-4
@@ -154,6 +158,7 @@ class SimSettings:
     precision: str = "float64"
     max_speed: float = 50.0
     record_every: int = 100
+    devices: int = 0
 
     def n_steps(self, duration: float) -> int:
         return int(round(duration / self.dt))

@@ -11,8 +11,8 @@ Shape of a run (evosax-like: an explicit state, host-side operators, one compile
 
 Only chromosomes never evaluated before are simulated (the elite and any repeated child come from
 the run's cache). The evaluator is compiled once per run, ahead of time, for a fixed batch of
-``P − 1`` chromosomes with elitism (``P`` without); a generation needing more (generation 0) takes
-two calls, fewer are padded. The checkpoint is the single source of truth: ``history.csv``,
+``P − 1`` chromosomes with elitism (``P`` without), rounded up to a multiple of the number of devices
+the population is sharded over; a generation needing more takes two calls, fewer are padded. The checkpoint is the single source of truth: ``history.csv``,
 ``best.json`` and ``population.npz`` are rewritten from it, so a run killed at any moment (even
 between two files) and resumed ends with the same files as an uninterrupted run.
 """
@@ -44,16 +44,34 @@ HISTORY_COLUMNS = ("generation", "best", "mean", "worst", "n_diverged", "n_evalu
 
 
 # ------------------------------------------------------------------------------------ evaluator
+def local_devices(sim) -> list:
+    """The devices a population is sharded over: the first ``sim.devices`` local ones (0: all)."""
+    devs = jax.local_devices()
+    if sim.devices > len(devs):
+        raise ConfigError(f"sim.devices: must be in [0, {len(devs)}] on this machine (got {sim.devices})")
+    return devs[: sim.devices or len(devs)]
+
+
 class PopulationEvaluator:
     """Fitness of a batch of chromosomes in one compiled ``jit(vmap(rollout_metrics))`` call.
 
-    Compiled once, ahead of time, for ``batch`` chromosomes; ``n_traces`` counts how many times the
-    rollout was traced (1 for a whole run). ``compile_s`` is the tracing + XLA compilation time.
+    Compiled once, ahead of time, for ``batch`` chromosomes rounded up to a multiple of the number of
+    devices (the population axis is sharded over them with a ``NamedSharding``; padding slots repeat
+    a real chromosome and their results are dropped). ``n_traces`` counts how many times the rollout
+    was traced (1 for a whole run); ``compile_s`` is the tracing + XLA compilation time.
     """
 
     def __init__(self, cfg: Config, batch: int):
-        self.cfg, self.batch, self.n_traces = cfg, batch, 0
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+        self.cfg, self.n_traces, self.n_calls = cfg, 0, 0
         ctrl, sim = cfg.controller, cfg.sim
+        self.devices = local_devices(sim)
+        nd = len(self.devices)
+        self.batch = -(-batch // nd) * nd
+        mesh = Mesh(np.array(self.devices), ("population",))
+        self._sharded = NamedSharding(mesh, PartitionSpec("population"))
+        replicated = NamedSharding(mesh, PartitionSpec())
 
         def population_metrics(gains, plant, task):
             self.n_traces += 1
@@ -62,11 +80,18 @@ class PopulationEvaluator:
         t0 = time.perf_counter()
         with precision_context(sim):
             dt = dtype_of(sim)
-            self._plant, self._task = as_arrays(cfg.plant, dt), as_arrays(cfg.task, dt)
-            example = as_arrays(GA.genes_to_gains(np.ones((batch, GA.N_GENES)), cfg.ga), dt)
-            self._compiled = jax.jit(population_metrics).lower(example, self._plant, self._task).compile()
+            self._plant = jax.device_put(as_arrays(cfg.plant, dt), replicated)
+            self._task = jax.device_put(as_arrays(cfg.task, dt), replicated)
+            example = self._gains(np.ones((self.batch, GA.N_GENES)))
+            fn = jax.jit(population_metrics, in_shardings=(self._sharded, replicated, replicated),
+                         out_shardings=self._sharded)
+            self._compiled = fn.lower(example, self._plant, self._task).compile()
         self.compile_s = time.perf_counter() - t0
-        self.n_calls = 0
+
+    def _gains(self, genes):
+        g = GA.genes_to_gains(genes, self.cfg.ga)
+        return jax.device_put(jax.tree_util.tree_map(lambda a: np.asarray(a, dtype_of(self.cfg.sim)), g),
+                              self._sharded)
 
     def __call__(self, chroms: np.ndarray) -> Dict[str, np.ndarray]:
         """Metrics of ``chroms`` (m, L): fitness (m,), diverged (m,), max_abs_e1/ftilde (m, n)."""
@@ -74,14 +99,12 @@ class PopulationEvaluator:
         genes = GA.decode(chroms, self.cfg.ga.bits)
         parts = []
         with precision_context(self.cfg.sim):
-            dt = dtype_of(self.cfg.sim)
             for lo in range(0, m, self.batch):
                 chunk = genes[lo:lo + self.batch]
                 pad = self.batch - len(chunk)
                 if pad:
                     chunk = np.concatenate([chunk, np.repeat(chunk[:1], pad, axis=0)])
-                gains = as_arrays(GA.genes_to_gains(chunk, self.cfg.ga), dt)
-                out = self._compiled(gains, self._plant, self._task)
+                out = self._compiled(self._gains(chunk), self._plant, self._task)
                 self.n_calls += 1
                 parts.append({k: np.asarray(v)[: self.batch - pad] for k, v in out._asdict().items()})
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
@@ -287,6 +310,7 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
     """
     cfg = config or Config()
     validate(cfg)
+    local_devices(cfg.sim)  # a bad device count is reported before anything is written
     ga = cfg.ga
     ck = None
     if out is not None:
@@ -377,6 +401,7 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         with open(os.path.join(out, "config.toml"), "rb") as fh:
             base = from_dict(tomllib.load(fh))
     cfg = from_dict(data, base=base)
+    local_devices(cfg.sim)
     out = out or default_run_dir()
     check_run_dir(out, resume, cfg)
     _prepare_out(out)

@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 jax.config.update("jax_enable_x64", True)
+# two host devices, as the CLI gives itself on this 2-core machine, so sharded code paths are tested
+jax.config.update("jax_num_cpu_devices", 2)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

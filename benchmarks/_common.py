@@ -1,0 +1,32 @@
+"""Shared helpers of the benchmark scripts: machine description and JSON output."""
+
+import json
+import os
+import platform
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if ROOT not in sys.path:  # so that `tests.numpy_twin` (the one NumPy twin) is importable
+    sys.path.insert(0, ROOT)
+
+
+def machine():
+    import jax
+    import numpy as np
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            cpu = next(l.split(":", 1)[1].strip() for l in fh if l.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "jax": jax.__version__,
+            "numpy": np.__version__, "devices": [str(d) for d in jax.devices()],
+            "xla_flags": os.environ.get("XLA_FLAGS", "")}
+
+
+def write_json(path, data):
+    if path:
+        with open(path, "w") as fh:
+            json.dump({"machine": machine(), **data}, fh, indent=2)
+        print(f"wrote {path}")

@@ -1,0 +1,81 @@
+"""jaxuw against what a user would write instead, on the same equations (``tests/numpy_twin.py``):
+
+(a) NumPy right-hand side + ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-8, atol 1e-10), one
+    chromosome at a time;
+(b) NumPy fixed-step RK4 vectorised over the population (same dt as jaxuw).
+
+Each is timed per simulated second on a short horizon, side by side with jaxuw's compiled
+population evaluator in the same process (compile time reported apart, not in the ratio).
+
+    python benchmarks/baseline.py [--horizon 0.2] [--populations 1,16,256] [--json FILE]
+"""
+
+import argparse
+import time
+
+import _common  # noqa: F401
+import numpy as np
+
+import jaxuw
+from jaxuw import ga as GA
+from jaxuw.config import from_dict
+from jaxuw.tune import PopulationEvaluator
+from tests import numpy_twin as twin
+
+
+def twin_gains(genes):
+    g = GA.genes_to_gains(genes, jaxuw.GASettings())
+    return {"K1": g.K1, "K2": g.K2, "psi": g.psi, "mu": g.mu, "B": g.B, "gamma": g.gamma}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--horizon", type=float, default=0.2, help="simulated seconds per measurement")
+    ap.add_argument("--populations", default="1,4,16,64,256")
+    ap.add_argument("--json")
+    args = ap.parse_args()
+    dt = jaxuw.SimSettings().dt
+    H = args.horizon
+    out = {"horizon_s": H, "dt_s": dt, "rows": []}
+
+    # (a) solve_ivp, one chromosome (the paper's GA gains)
+    one = {k: np.atleast_1d(v) for k, v in twin_gains(np.array([[1, 19, 470, 288, 29, 47, 27]])).items()}
+    one = {k: (v[0] if k == "gamma" else v[0]) for k, v in one.items()}
+    t0 = time.perf_counter()
+    sol = twin.rollout_solve_ivp(one, H)
+    a_per_sim_s = (time.perf_counter() - t0) / H
+    out["solve_ivp_s_per_sim_s"] = a_per_sim_s
+    out["solve_ivp_nfev"] = int(sol.nfev)
+    print(f"(a) solve_ivp RK45, 1 chromosome: {a_per_sim_s:.3f} s per simulated second ({sol.nfev} RHS calls)")
+
+    cfg = from_dict({"task": {"duration": H, "eval_window": H}})
+    steps = cfg.sim.n_steps(H)
+    rng = np.random.default_rng(0)
+    for P in (int(p) for p in args.populations.split(",")):
+        genes = GA.decode(GA.random_valid(rng, P, 9), 9)
+        genes[0] = [1, 19, 470, 288, 29, 47, 27]
+        # (b) NumPy RK4 vectorised over the population
+        t0 = time.perf_counter()
+        twin.rollout_rk4(twin_gains(genes), H, dt, H)
+        b = time.perf_counter() - t0
+        # jaxuw
+        ev = PopulationEvaluator(cfg, P)
+        chrom = GA.encode(genes, 9)
+        ev(chrom)
+        t0 = time.perf_counter()
+        ev(chrom)
+        j = time.perf_counter() - t0
+        row = {"population": P, "jaxuw_compile_s": ev.compile_s, "jaxuw_s_per_sim_s": j / H,
+               "numpy_rk4_s_per_sim_s": b / H, "jaxuw_us_per_chromosome_step": 1e6 * j / (steps * P),
+               "numpy_rk4_us_per_chromosome_step": 1e6 * b / (steps * P),
+               "speedup_vs_numpy_rk4": b / j, "speedup_vs_solve_ivp_per_chromosome": a_per_sim_s * P / (j / H)}
+        out["rows"].append(row)
+        print(f"P={P:5d}  jaxuw {row['jaxuw_us_per_chromosome_step']:8.2f} us/chrom-step (compile "
+              f"{ev.compile_s:.1f} s)  numpy-rk4 {row['numpy_rk4_us_per_chromosome_step']:8.2f}  "
+              f"x{row['speedup_vs_numpy_rk4']:.1f} vs (b)  x{row['speedup_vs_solve_ivp_per_chromosome']:.0f} vs (a)",
+              flush=True)
+    _common.write_json(args.json, out)
+
+
+if __name__ == "__main__":
+    main()

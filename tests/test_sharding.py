@@ -1,0 +1,42 @@
+"""The population axis sharded over 2 host devices gives the single-device results."""
+
+import dataclasses
+
+import jax
+import numpy as np
+
+from jaxuw import ga as GA
+from jaxuw.config import from_dict
+from jaxuw.tune import PopulationEvaluator, tune
+from tests.conftest import run_cli
+
+SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4}}
+
+
+def test_two_host_devices_are_available():
+    assert len(jax.local_devices()) == 2
+
+
+def test_sharded_equals_single_device_with_odd_population(rng):
+    chrom = GA.random_valid(rng, 7, 9)
+    one = PopulationEvaluator(from_dict({**SMALL, "sim": {"dt": 5e-4, "devices": 1}}), 7)
+    two = PopulationEvaluator(from_dict({**SMALL, "sim": {"dt": 5e-4, "devices": 2}}), 7)
+    assert (one.batch, two.batch) == (7, 8)  # padded to a multiple of the devices
+    a, b = one(chrom), two(chrom)
+    assert a["fitness"].shape == b["fitness"].shape == (7,)
+    for k in a:
+        # not bitwise: XLA compiles the per-device shape differently (observed ≤ 3e-8 relative)
+        np.testing.assert_allclose(a[k], b[k], rtol=1e-6, equal_nan=True)
+
+
+def test_tune_same_on_one_and_two_devices():
+    runs = [tune(from_dict({**SMALL, "sim": {"dt": 5e-4, "devices": d}, "ga": {"population": 5, "generations": 3}}))
+            for d in (1, 2)]
+    assert np.array_equal(runs[0].populations, runs[1].populations)
+    np.testing.assert_allclose(runs[0].fitnesses, runs[1].fitnesses, rtol=1e-6)
+
+
+def test_too_many_devices_is_a_config_error(tmp_path):
+    r = run_cli(["tune", "--devices", "64", "--out", str(tmp_path / "run")], cwd=tmp_path)
+    assert r.returncode == 2 and "sim.devices" in r.stderr
+    assert list(tmp_path.iterdir()) == []
