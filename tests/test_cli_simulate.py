@@ -82,3 +82,13 @@ def test_malformed_config_file(tmp_path):
     bad.write_text("[plant]\ncd = = 1\n")
     r = run_cli(["simulate", "--config", str(bad)])
     assert r.returncode == 2 and "line 2" in r.stderr and "column" in r.stderr
+
+
+def test_atomic_writes_get_the_usual_file_mode(tmp_path):
+    from jaxuw.io import atomic_write_text
+
+    p = tmp_path / "x.txt"
+    atomic_write_text(str(p), "hello")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert p.read_text() == "hello" and (p.stat().st_mode & 0o777) == (0o666 & ~mask)
