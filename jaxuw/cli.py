@@ -195,12 +195,22 @@ def cmd_tune(args) -> int:
 
 # ------------------------------------------------------------------------------------ compare, plot
 def cmd_compare(args) -> int:
-    from jaxuw.compare import comparison_markdown, compare, load_best_gains, read_history
+    from jaxuw.compare import comparison_markdown, compare, load_best_gains, load_run_config, read_history
     from jaxuw.tune import default_run_dir
 
-    cfg = from_dict(_config_data(args))
+    from jaxuw.simulate import make_config
+
+    base, history = None, None
     gains = load_best_gains(args.gains_file) if args.gains_file else None
-    history = read_history(os.path.dirname(os.path.abspath(args.gains_file))) if args.gains_file else None
+    if args.gains_file:
+        run_dir = os.path.dirname(os.path.abspath(args.gains_file))
+        history = read_history(run_dir)
+        if os.path.exists(os.path.join(run_dir, "config.toml")):
+            base = load_run_config(run_dir)  # compare on the scenario the gains were tuned on
+            print(f"scenario from {os.path.join(run_dir, 'config.toml')} (flags given override it)")
+    cfg = from_dict(_config_data(args), base=base)
+    if gains is not None:
+        make_config(gains, config=cfg)  # invalid gains are reported before anything is written
     out = args.out or default_run_dir(prefix="compare")
     _prepare_out(out)
     res = compare(cfg, ga_gains=gains, out=out, history=history)
@@ -210,9 +220,10 @@ def cmd_compare(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from jaxuw.compare import load_run_config, plot_run
+    from jaxuw.compare import load_best_gains, load_run_config, plot_run
 
-    load_run_config(args.run_dir)  # a clear error before any work
+    load_run_config(args.run_dir)  # clear errors before any work or output
+    load_best_gains(os.path.join(args.run_dir, "best.json"), "RUN_DIR")
     out = args.out or os.path.join(args.run_dir, "figures")
     _prepare_out(out)
     files = plot_run(args.run_dir, out)

@@ -25,16 +25,24 @@ PAPER_REPORTED = {
 }
 
 
-def load_best_gains(path: str) -> Gains:
+def load_best_gains(path: str, what: str = "--gains-file") -> Gains:
     """Gains from a tune run's ``best.json`` (or any JSON with a ``gains`` table by name)."""
+    from jaxuw.config import parse_gains
+
     try:
-        with open(path) as fh:
+        with open(path, encoding="utf-8") as fh:
             data = json.load(fh)
-        return Gains.from_dict(data["gains"])
+        table = data["gains"]
+        missing = [k for k in ("K1", "K2", "psi", "gamma1", "gamma2", "mu", "B") if k not in table]
+        if missing:
+            raise ConfigError(f"{what}: {path!r}: gains table lacks {', '.join(missing)}")
+        return parse_gains(table)
     except FileNotFoundError:
-        raise ConfigError(f"--gains-file: no such file {path!r}") from None
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-        raise ConfigError(f"--gains-file: {path!r} holds no gains table ({exc})") from None
+        raise ConfigError(f"{what}: no such file {path!r}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{what}: cannot read {path!r}: {getattr(exc, 'strerror', None) or exc}") from None
+    except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
+        raise ConfigError(f"{what}: {path!r} holds no gains table ({type(exc).__name__}: {exc})") from None
 
 
 def read_history(run_dir: str) -> Optional[List[Dict[str, Any]]]:
@@ -46,13 +54,12 @@ def read_history(run_dir: str) -> Optional[List[Dict[str, Any]]]:
 
 
 def load_run_config(run_dir: str) -> Config:
-    import tomllib
+    from jaxuw.config import load_toml
 
     path = os.path.join(run_dir, "config.toml")
     if not os.path.exists(path):
         raise ConfigError(f"RUN_DIR: {run_dir!r} holds no jaxuw run (no config.toml)")
-    with open(path, "rb") as fh:
-        return from_dict(tomllib.load(fh))
+    return from_dict(load_toml(path, "RUN_DIR"))
 
 
 def _row(name: str, res) -> Dict[str, Any]:
@@ -113,7 +120,7 @@ def plot_run(run_dir: str, out: Optional[str] = None) -> List[str]:
 
     cfg = load_run_config(run_dir)
     history = read_history(run_dir)
-    gains = load_best_gains(os.path.join(run_dir, "best.json"))
+    gains = load_best_gains(os.path.join(run_dir, "best.json"), "RUN_DIR")
     out = out or os.path.join(run_dir, "figures")
     tr = simulate(gains, config=cfg, trace=True).trace
     files = plotting.convergence(history, out) if history else []

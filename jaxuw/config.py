@@ -239,13 +239,17 @@ def parse_assignments(text: str, what: str) -> Dict[str, float]:
 
 
 # ------------------------------------------------------------------------------------ TOML
-def load_toml(path: str) -> Dict[str, Any]:
+def load_toml(path: str, what: str = "--config") -> Dict[str, Any]:
     """Read a TOML file; a syntax error becomes one line with the line and column."""
     try:
         with open(path, "rb") as fh:
             return tomllib.load(fh)
     except FileNotFoundError:
-        raise ConfigError(f"--config: no such file {path!r}") from None
+        raise ConfigError(f"{what}: no such file {path!r}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: invalid TOML: not UTF-8 text") from None
+    except OSError as exc:
+        raise ConfigError(f"{what}: cannot read {path!r}: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         msg = str(exc)
         if "end of document" in msg:  # tomllib gives no line there: the end is the last line
@@ -353,10 +357,12 @@ def validate(cfg: Config) -> None:
     if sim.dt > task.duration:
         raise ConfigError(f"sim.dt: must be in (0, task.duration = {task.duration}] s (got {sim.dt})")
     steps = task.duration / sim.dt
-    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+    if abs(steps - round(steps)) > 1e-6:
         raise ConfigError(
             f"sim.dt: must divide task.duration = {task.duration} s into whole steps (got {sim.dt})"
         )
+    if steps > 2**31 - 2:
+        raise ConfigError(f"sim.dt: at most 2^31 - 2 steps per simulation (got {steps:.3g} steps)")
     if ctrl.centre_low >= ctrl.centre_high:
         raise ConfigError(
             f"controller.centre_high: must be > centre_low = {ctrl.centre_low} (got {ctrl.centre_high})"

@@ -37,7 +37,8 @@ def rbf_centres(ctrl: Controller, n_links: int) -> np.ndarray:
     """Centres o_i of the RBF nodes, shape (N, 4n), computed on the host (MODEL.md §3 decision).
 
     ``diagonal``: o_i = c_i (1, …, 1), c_i = linspace(low, high, N) — Liu Jinkun's textbook layout.
-    ``grid``: the first N points of the tensor grid with L levels per coordinate, L^{4n} ≥ N.
+    ``grid``: N points spread evenly (by index) over the tensor grid with 3 levels per coordinate
+    (low, mid, high): 3^{4n} points, every s-th one taken, s ≤ 3^{4n}/N coprime with 3.
     ``halton``: points 1..N of the Halton sequence (bases: the first 4n primes) scaled to the box.
     ``random``: uniform in [low, high]^{4n}, seeded by ``centre_seed``.
     """
@@ -45,11 +46,15 @@ def rbf_centres(ctrl: Controller, n_links: int) -> np.ndarray:
     if ctrl.centres == "diagonal":
         return np.repeat(np.linspace(lo, hi, n)[:, None], d, axis=1)
     if ctrl.centres == "grid":
-        levels = 2
+        levels = 3
         while levels**d < n:
             levels += 1
         vals = np.linspace(lo, hi, levels)
-        idx = np.arange(n)[:, None] // levels ** np.arange(d)[None, :] % levels
+        stride = levels**d // n
+        while np.gcd(stride, levels) != 1:  # coprime, so that every coordinate varies
+            stride -= 1
+        flat = np.arange(n) * stride
+        idx = flat[:, None] // levels ** np.arange(d)[None, :] % levels
         return vals[idx]
     if ctrl.centres == "halton":
         primes = [p for p in range(2, 1000) if all(p % q for q in range(2, int(p**0.5) + 1))][:d]

@@ -59,10 +59,3 @@ def atomic_savez(path: str, **arrays) -> None:
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     atomic_write_bytes(path, buf.getvalue())
-
-
-def check_writable_dir(path: str) -> None:
-    """Create ``path`` if needed and check it can be written; raise ``OSError`` with the reason."""
-    os.makedirs(path, exist_ok=True)
-    if not os.access(path, os.W_OK | os.X_OK):
-        raise PermissionError(f"permission denied: {path}")

@@ -12,7 +12,8 @@ Shape of a run (evosax-like: an explicit state, host-side operators, one compile
 Only chromosomes never evaluated before are simulated (the elite and any repeated child come from
 the run's cache). The evaluator is compiled once per run, ahead of time, for a fixed batch of
 ``P − 1`` chromosomes with elitism (``P`` without), rounded up to a multiple of the number of devices
-the population is sharded over; a generation needing more takes two calls, fewer are padded. The checkpoint is the single source of truth: ``history.csv``,
+the population is sharded over (16 for the paper's P = 16 on 2 devices: one call per generation; on
+one device generation 0 takes two calls); fewer chromosomes are padded. The checkpoint is the single source of truth: ``history.csv``,
 ``best.json`` and ``population.npz`` are rewritten from it, so a run killed at any moment (even
 between two files) and resumed ends with the same files as an uninterrupted run.
 """
@@ -33,7 +34,7 @@ import numpy as np
 
 from jaxuw import ga as GA
 from jaxuw._version import __version__
-from jaxuw.config import Config, ConfigError, config_diff, dumps_toml, from_dict, to_dict, validate
+from jaxuw.config import Config, ConfigError, config_diff, dumps_toml, from_dict, load_toml, to_dict, validate
 from jaxuw.io import atomic_savez, atomic_write_json, atomic_write_text
 from jaxuw.params import GAIN_NAMES, Gains
 from jaxuw.rollout import rollout_metrics
@@ -274,10 +275,33 @@ def _evaluate_generation(run: _Run, evaluator: PopulationEvaluator, pop: np.ndar
     return {k: np.stack([r[k] for r in rows]) for k in rows[0]}, len(pending)
 
 
+def check_tunable(cfg: Config) -> None:
+    """Checks of a tune configuration beyond :func:`validate` (host side, before anything is written)."""
+    if cfg.controller.kind != "nn-do":
+        raise ConfigError(f"controller.kind: tune tunes the seven gains of nn-do (got {cfg.controller.kind!r})")
+    local_devices(cfg.sim)
+
+
+def _saved_checkpoint_config(ck: str) -> Dict[str, Any]:
+    try:
+        return _Run.saved_config(ck)
+    except Exception as exc:  # a damaged file: say so in one line
+        raise ConfigError(f"--resume: cannot read {ck!r} ({type(exc).__name__}: {exc})") from None
+
+
+def _clean_stale_temporaries(out: str) -> None:
+    """Remove temp files a killed run left behind (an atomic write interrupted before its rename)."""
+    for name in os.listdir(out):
+        if name.startswith(".") and name.endswith(".tmp"):
+            os.unlink(os.path.join(out, name))
+
+
 def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
     """Validate the run directory against ``resume``; returns the checkpoint path to load, if any."""
     ck = os.path.join(out, CHECKPOINT)
     if not resume:
+        if os.path.exists(out) and not os.path.isdir(out):
+            raise ConfigError(f"--out: {out!r} exists and is not a directory")
         if os.path.isdir(out) and os.listdir(out):
             raise ConfigError(f"--out: {out!r} is not empty (use --resume to continue a run there)")
         return None
@@ -285,12 +309,9 @@ def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
         raise ConfigError(f"--resume: no run directory {out!r}")
     saved = None
     if os.path.exists(ck):
-        saved = _Run.saved_config(ck)
+        saved = _saved_checkpoint_config(ck)
     elif os.path.exists(os.path.join(out, "config.toml")):
-        import tomllib
-
-        with open(os.path.join(out, "config.toml"), "rb") as fh:
-            saved = tomllib.load(fh)
+        saved = load_toml(os.path.join(out, "config.toml"), "--resume")
     else:
         raise ConfigError(f"--resume: {out!r} holds no jaxuw run (no config.toml or {CHECKPOINT})")
     diff = config_diff(saved, to_dict(cfg))
@@ -310,15 +331,19 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
     """
     cfg = config or Config()
     validate(cfg)
-    local_devices(cfg.sim)  # a bad device count is reported before anything is written
+    check_tunable(cfg)  # reported before anything is written
     ga = cfg.ga
     ck = None
     if out is not None:
         ck = check_run_dir(out, resume, cfg)
         os.makedirs(out, exist_ok=True)
+        _clean_stale_temporaries(out)
         if not os.path.exists(os.path.join(out, "config.toml")):
             atomic_write_text(os.path.join(out, "config.toml"), dumps_toml(to_dict(cfg)))
-    run = _Run.load(ck, cfg) if ck else _Run(cfg)
+    try:
+        run = _Run.load(ck, cfg) if ck else _Run(cfg)
+    except (OSError, ValueError, KeyError) as exc:
+        raise ConfigError(f"--resume: cannot read {ck!r} ({type(exc).__name__}: {exc})") from None
     if out is not None and run.pops:
         _write_outputs(run, out)
 
@@ -391,17 +416,16 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
 
     resume = args.resume is not None
     out = args.resume if isinstance(args.resume, str) else args.out
+    if isinstance(args.resume, str) and args.out and os.path.abspath(args.out) != os.path.abspath(args.resume):
+        raise ConfigError(f"--resume: names {args.resume!r} but --out names {args.out!r}; give one directory")
     if resume and out is None:
         raise ConfigError("--resume: name the run directory (--resume DIR or --out DIR --resume)")
     base = Config()
     if resume and os.path.exists(os.path.join(out, "config.toml")):
         # resume on top of the run's own configuration: flags given now must agree with it
-        import tomllib
-
-        with open(os.path.join(out, "config.toml"), "rb") as fh:
-            base = from_dict(tomllib.load(fh))
+        base = from_dict(load_toml(os.path.join(out, "config.toml"), "--resume"))
     cfg = from_dict(data, base=base)
-    local_devices(cfg.sim)
+    check_tunable(cfg)
     out = out or default_run_dir()
     check_run_dir(out, resume, cfg)
     _prepare_out(out)

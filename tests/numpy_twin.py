@@ -2,7 +2,7 @@
 
 Written from the specification, apart from the JAX code (it imports nothing from ``jaxuw``): plain
 dicts for parameters, a leading batch axis B on every state array, ``np.linalg.solve`` for φ̈.
-It is the oracle of ``tests/test_twin.py`` and the baseline of ``benchmarks/baseline.py``:
+It is the oracle of ``tests/test_closed_loop.py`` and ``tests/test_rollout.py`` and the baseline of ``benchmarks/baseline.py``:
 
 * :func:`closed_loop_rhs` — ẋ for a batch, with the signals at that (t, x);
 * :func:`rollout_rk4` — fixed-step RK4 vectorised over the batch (baseline b);

@@ -82,3 +82,19 @@ def test_reproduce_paper_script_quick(tmp_path):
     assert "8.14e-04" in rep or "0.000814" in rep
     for stem in FIGURES + ["fig06_convergence"]:
         assert f"({stem}.png)" in rep and (tmp_path / f"{stem}.png").stat().st_size > 1000
+
+
+def test_compare_and_plot_reject_bad_files_before_writing(tmp_path):
+    (tmp_path / "adir").mkdir()
+    (tmp_path / "bad.json").write_text('{"gains": {"K1": 1, "K2": 19, "psi": 470, "gamma1": 0.5, "gamma2": 0.05, '
+                                       '"mu": 0, "B": 27}}')
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.toml").write_text("[ga]\nseed = 0\n")  # a run folder without best.json
+    before = sorted(os.listdir(tmp_path))
+    for args, needle in [(["compare", "--gains-file", "adir", "--out", "o"], "--gains-file: cannot read"),
+                         (["compare", "--gains-file", "bad.json", "--out", "o"], "gains.mu: must be > 0"),
+                         (["plot", "run"], "RUN_DIR: no such file")]:
+        r = run_cli(args, cwd=tmp_path)
+        assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert sorted(os.listdir(tmp_path)) == before and os.listdir(run) == ["config.toml"]

@@ -192,3 +192,34 @@ def test_tune_bad_config_file_and_nonempty_out(tmp_path):
     assert r.returncode == 2 and "not empty" in r.stderr
     assert os.listdir(full) == ["keep.txt"]
     assert sorted(os.listdir(tmp_path)) == ["bad.toml", "full", "unknown.toml"]
+
+
+@pytest.mark.parametrize("make,args,needle", [
+    (None, ["--set", "controller.kind=pd"], "controller.kind: tune tunes"),
+    (lambda d: (d / "cfgdir").mkdir(), ["--config", "cfgdir"], "--config: cannot read"),
+    (lambda d: (d / "latin1.toml").write_bytes(b"[ga]\nseed = 1 # \xe9\n"), ["--config", "latin1.toml"], "not UTF-8"),
+    (lambda d: (d / "run").write_text("x"), [], "exists and is not a directory"),
+])
+def test_tune_bad_files_and_controller_exit_2(tmp_path, make, args, needle):
+    if make:
+        make(tmp_path)
+    before = sorted(os.listdir(tmp_path))
+    r = run_cli(["tune", *args, "--out", "run"], cwd=tmp_path)
+    assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert sorted(os.listdir(tmp_path)) == before
+
+
+def test_resume_with_damaged_config_is_one_line(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "config.toml").write_text("[ga\n")
+    r = run_cli(["tune", "--resume", str(out)])
+    assert r.returncode == 2 and "invalid TOML" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_whole_steps_are_checked_absolutely():
+    from jaxuw.config import ConfigError
+
+    with pytest.raises(ConfigError, match="whole steps"):
+        from_dict({"sim": {"dt": 9.99999333e-5}})  # 600000.4 steps
+    from_dict({"sim": {"dt": 1e-4}})  # 599999.99999999988 steps: fine
