@@ -10,6 +10,14 @@ if ROOT not in sys.path:  # so that `tests.numpy_twin` (the one NumPy twin) is i
     sys.path.insert(0, ROOT)
 
 
+def use_devices(n):
+    """Expose ``n`` JAX host devices (CPU cores) to this process; call before any JAX computation."""
+    import jax
+
+    if n:
+        jax.config.update("jax_num_cpu_devices", n)
+
+
 def machine():
     import jax
     import numpy as np

@@ -32,8 +32,10 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--horizon", type=float, default=0.2, help="simulated seconds per measurement")
     ap.add_argument("--populations", default="1,4,16,64,256")
+    ap.add_argument("--devices", type=int, default=2, help="host devices (CPU cores) to shard over; default 2")
     ap.add_argument("--json")
     args = ap.parse_args()
+    _common.use_devices(args.devices)
     dt = jaxuw.SimSettings().dt
     H = args.horizon
     out = {"horizon_s": H, "dt_s": dt, "rows": []}

@@ -22,8 +22,10 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--dt", type=float, help="integration step (default: jaxuw's)")
+    ap.add_argument("--devices", type=int, default=2, help="host devices (CPU cores) to shard over; default 2")
     ap.add_argument("--json")
     args = ap.parse_args()
+    _common.use_devices(args.devices)
     data = {"task": {"duration": 10.0}, "ga": {"generations": 3}} if args.quick else {}
     if args.dt:
         data.setdefault("sim", {})["dt"] = args.dt

@@ -22,8 +22,10 @@ def main():
     ap.add_argument("--populations", default="1,4,16,64,256,1024,4096")
     ap.add_argument("--budget", type=float, default=4e6, help="chromosome-steps per measurement")
     ap.add_argument("--plot")
+    ap.add_argument("--devices", type=int, default=2, help="host devices (CPU cores) to shard over; default 2")
     ap.add_argument("--json")
     args = ap.parse_args()
+    _common.use_devices(args.devices)
     rows = []
     for P in (int(p) for p in args.populations.split(",")):
         dt = from_dict({}).sim.dt

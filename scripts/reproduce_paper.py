@@ -38,6 +38,11 @@ def report(out, cfg, rows, traces, run_dir, tune_wall):
     e1 = ga["max_abs_e1_last10"]
     ratio = np.array(pd["max_abs_e1_last10"]) / np.array(e1)
     tau_late = peak_after(traces["GA-tuned"], 1.0)
+    tr = traces["GA-tuned"]
+    late = tr["t"] >= min(40.0, 0.5 * cfg.task.duration)
+    fdis_late = np.abs(tr["f_dis"][late]).max(axis=0)
+    e1_ratio = np.array(e1) / np.array(PAPER["e1"])
+    e1_word = "smaller than" if e1_ratio.max() < 1 else "larger than" if e1_ratio.min() > 1 else "mixed against"
     lines = [
         "# Reproducing the paper with jaxuw", "",
         f"jaxuw {jaxuw.__version__}. Scenario: {cfg.task.duration:g} s, dt = {cfg.sim.dt:g} s, RK4, "
@@ -60,23 +65,26 @@ def report(out, cfg, rows, traces, run_dir, tune_wall):
         f"{ga['fitness']:.4g} / {paper_ga.fitness:.4g} / {man['fitness']:.4g} |", "",
         "## Comparison table", "", comparison_markdown(rows, cfg),
         "## Why the numbers differ", "",
-        "- **Tracking error.** Our max|e1| is smaller than the paper's. The paper's drag model (eq. 39) is "
-        "garbled in print; MODEL.md lumps Morison drag at each link centre with the corrected Jacobians, "
-        "sets ρ = 1000 kg/m³ (not stated), starts on the trajectory (φ(0) = φ_d(0), φ̇(0) = 0) and places the "
-        "128 RBF centres on the diagonal of [−3, 3]⁸ (the paper gives none). Each choice changes the "
-        "residual error of a loop whose gains are high; the error is tiny next to the 3-rad signal in both.",
-        "- **PD ratio.** Our disturbance torque reaches ~10–30 N·m on joint 1 once the current is 1.5 m/s "
-        "(½ρC_dA‖u‖u with A = 2Rl = 0.07 m² at the link centre), so a PD loop with Kp = 70 is left with "
-        "~0.1–0.5 rad of error, while the adaptive controller cancels the disturbance: the ratio is in the "
-        "thousands, not twenty. The paper's ratio implies a disturbance about an order of magnitude smaller "
-        "than our Morison model gives — consistent with its drag term being smaller than the one printed.",
-        "- **Torques.** After the start-up transient (φ̇(0) = 0 while φ̇_d(0) = (1.5, 0) rad/s, so e2(0) ≠ 0) "
-        "the torques are of the paper's order; the first ~0.2 s has a large spike that the paper's plots "
-        "do not show (they may start from a different initial velocity).",
-        "- **GA vs manual.** Under the same fitness the GA-found gains beat the manual ones, as in the paper; "
-        "our own GA result can differ from the paper's gains because the fitness landscape differs with the "
-        "model decisions above, and because we integrate at a step where the fitness is converged "
-        "(README, *Step size*).", "",
+        f"- **Tracking error.** Our max|e1| is {e1_word} the paper's ({e1_ratio[0]:.2g}× and {e1_ratio[1]:.2g}× "
+        "the reported values). The paper's drag model (eq. 39) is garbled in print; MODEL.md lumps Morison drag "
+        "at each link centre with the corrected Jacobians, sets ρ = 1000 kg/m³ (not stated), starts on the "
+        "trajectory (φ(0) = φ_d(0), φ̇(0) = 0) and places the 128 RBF centres on the diagonal of [−3, 3]⁸ (the "
+        "paper gives none). Each choice changes the residual error of a loop whose gains are high.",
+        f"- **PD ratio.** Our disturbance torque reaches {fdis_late[0]:.3g} and {fdis_late[1]:.3g} N·m (joints 1, 2; "
+        "max |f_dis| once the current has stepped, t ≥ 40 s or the second half of a short run): Morison drag "
+        "½ρC_dA‖u‖u with A = 2Rl on each link. A PD loop with Kp = 70 is left with an error of the order "
+        f"f_dis/Kp, while the adaptive controller compensates the disturbance: the ratio is {ratio[0]:.3g}× and "
+        f"{ratio[1]:.3g}×, against the paper's twenty. The paper's ratio implies a much smaller disturbance than "
+        "this drag model gives.",
+        f"- **Torques.** After the first second the peaks are {tau_late[0]:.3g} and {tau_late[1]:.3g} N·m against the "
+        f"paper's bounds of {PAPER['tau'][0]} and {PAPER['tau'][1]}; they follow the disturbance above. The start-up "
+        "transient (φ̇(0) = 0 while φ̇_d(0) = (1.5, 0) rad/s) has a spike the paper's plots do not show "
+        "(it may start from a different initial velocity).",
+        f"- **GA vs manual.** Under the same fitness the GA-tuned gains score {ga['fitness']:.4g} and the manual ones "
+        f"{man['fitness']:.4g}: the GA result is {'better' if ga['fitness'] < man['fitness'] else 'not better'}"
+        f" (paper: better). The paper's own GA gains score {paper_ga.fitness:.4g} here. Our GA can find gains "
+        "other than the paper's because the fitness landscape changes with the model decisions above, and "
+        "because we integrate at a step where the fitness is converged (README, *Step size*).", "",
         "## Figures", "",
     ]
     for stem, cap in [("fig05_current", "Water current (Fig. 5)"), ("fig06_convergence", "GA convergence (Fig. 6)"),
