@@ -15,6 +15,7 @@ import time
 
 import _common  # noqa: F401
 import numpy as np
+import scipy.integrate  # noqa: F401  (imported before timing)
 
 import jaxuw
 from jaxuw import ga as GA
@@ -41,8 +42,8 @@ def main():
     out = {"horizon_s": H, "dt_s": dt, "rows": []}
 
     # (a) solve_ivp, one chromosome (the paper's GA gains)
-    one = {k: np.atleast_1d(v) for k, v in twin_gains(np.array([[1, 19, 470, 288, 29, 47, 27]])).items()}
-    one = {k: (v[0] if k == "gamma" else v[0]) for k, v in one.items()}
+    one = {k: v[0] for k, v in twin_gains(np.array([[1, 19, 470, 288, 29, 47, 27]])).items()}
+    twin.rollout_solve_ivp(one, 1e-3)  # warm-up
     t0 = time.perf_counter()
     sol = twin.rollout_solve_ivp(one, H)
     a_per_sim_s = (time.perf_counter() - t0) / H
