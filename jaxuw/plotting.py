@@ -30,6 +30,17 @@ def _save(fig, folder: str, stem: str) -> List[str]:
     return paths
 
 
+def _clip_startup(ax, t, ys, t0=1.0):
+    """Fit the y-range to t ≥ t0 so the start-up spike (φ̇(0) = 0 ≠ φ̇_d(0)) does not flatten the rest."""
+    keep = np.asarray(t) >= t0
+    if keep.sum() < 2:
+        return
+    lo = min(float(np.min(y[keep])) for y in ys)
+    hi = max(float(np.max(y[keep])) for y in ys)
+    pad = 0.08 * (hi - lo or 1.0)
+    ax.set_ylim(lo - pad, hi + pad)
+
+
 def _abs_log(ax, t, y, **kw):
     ax.semilogy(t, np.maximum(np.abs(y), 1e-16), **kw)
 
@@ -78,7 +89,8 @@ def disturbance(trace, folder: str) -> List[str]:
     for j in range(2):
         axes[0, j].plot(trace["t"], trace["f_dis"][:, j], "k", lw=1.0, label="f_dis (drag)")
         axes[0, j].plot(trace["t"], trace["fhat"][:, j], "C0--", lw=0.9, label="DO estimate f̂_T")
-        axes[0, j].set(ylabel=f"torque {j + 1} (N·m)", title=f"Link {j + 1} (Fig. {9 + j})")
+        axes[0, j].set(ylabel=f"torque {j + 1} (N·m)", title=f"Link {j + 1} (Fig. {9 + j}); y fitted to t ≥ 1 s")
+        _clip_startup(axes[0, j], trace["t"], [trace["f_dis"][:, j], trace["fhat"][:, j]])
         axes[0, j].legend(loc="upper right", fontsize=8)
         _abs_log(axes[1, j], trace["t"], trace["ftilde"][:, j], lw=0.8, color="C2")
         axes[1, j].set(xlabel="t (s)", ylabel=f"|f̃_T,{j + 1}| (N·m)")
@@ -95,9 +107,10 @@ def torques(traces: Dict[str, Dict], folder: str, stem: str, title: str) -> List
             axes[j].plot(tr["t"], tr["tau"][:, j], color=COLOURS.get(name), lw=0.9, label=name)
     for j in range(2):
         axes[j].set(ylabel=f"τ{j + 1} (N·m)")
+        _clip_startup(axes[j], next(iter(traces.values()))["t"], [tr["tau"][:, j] for tr in traces.values()])
         axes[j].grid(alpha=0.3)
         axes[j].legend(loc="upper right", fontsize=8)
-    axes[0].set_title(title)
+    axes[0].set_title(title + "; y fitted to t ≥ 1 s")
     axes[1].set_xlabel("t (s)")
     return _save(fig, folder, stem)
 
