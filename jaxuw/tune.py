@@ -376,7 +376,6 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
                                 evals_per_s=f"{n_evals / max(elapsed, 1e-9):.2f}")
                 bar.update(1)
             if callback is not None:
-                g, i = run.best()
                 callback(GenerationReport(row["generation"], row["best"], _best_json(run)["gains"], row["mean"],
                                           row["worst"], row["n_diverged"], n_eval, row["wall_s"], pop,
                                           metrics["fitness"]))
@@ -386,15 +385,29 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
     run_s = time.perf_counter() - t_run
     best = _best_json(run)
     if out is not None:
-        atomic_write_json(os.path.join(out, "timing.json"), {
-            "compile_s": evaluator.compile_s, "run_s": run_s, "evaluations_this_session": n_evals,
-            "evaluations_per_s": n_evals / run_s if run_s > 0 else None, "jax_version": jax.__version__,
-            "jaxuw_version": __version__, "device": str(jax.devices()[0]), "precision": cfg.sim.precision})
+        _write_timing(os.path.join(out, "timing.json"), {
+            "compile_s": evaluator.compile_s, "run_s": run_s, "evaluations": n_evals,
+            "evaluations_per_s": n_evals / run_s if run_s > 0 else None, "devices": len(evaluator.devices),
+            "device_kind": str(evaluator.devices[0].platform), "jax_version": jax.__version__,
+            "jaxuw_version": __version__, "precision": cfg.sim.precision})
     return TuneResult(
         best_gains=Gains.from_dict(best["gains"]), best_fitness=best["fitness"], best_chromosome=best["chromosome"],
         best_generation=best["generation"], best_metrics=best["metrics"], history=run.history(),
         populations=np.stack(run.pops), fitnesses=np.stack([m["fitness"] for m in run.metrics]), config=cfg,
         out=out, compile_s=evaluator.compile_s, run_s=run_s, n_evaluations=n_evals, n_traces=evaluator.n_traces)
+
+
+def _write_timing(path: str, session: Dict[str, Any]) -> None:
+    """``timing.json``: this session's timings at the top level, earlier sessions (resumes) kept."""
+    previous = []
+    if os.path.exists(path):
+        try:
+            with open(path) as fh:
+                old = json.load(fh)
+            previous = old.pop("previous_sessions", []) + [old]
+        except (OSError, ValueError):
+            previous = []
+    atomic_write_json(path, {**session, "previous_sessions": previous})
 
 
 # ------------------------------------------------------------------------------------ CLI glue

@@ -149,6 +149,8 @@ def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, sig, code):
     # resuming by directory alone takes the run's own configuration
     r = run_cli(["tune", "--resume", str(out), "--no-progress"])
     assert r.returncode == 0, r.stderr
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["evaluations"] == 0 and len(timing["previous_sessions"]) >= 1  # earlier sessions kept
 
 
 def test_resume_with_different_config_is_refused(tmp_path):
