@@ -133,6 +133,8 @@ def cmd_simulate(args) -> int:
     if args.controller:
         data.setdefault("controller", {})["kind"] = args.controller
     cfg = from_dict(data)
+    if args.gains and cfg.controller.kind == "pd":
+        raise ConfigError("--gains: sets the nn-do gains; the pd controller takes --pd-gains Kp=…,Kv=…")
     if args.gains:
         if args.gains in GAIN_PRESETS:
             cfg = cfg.replace(gains=GAIN_PRESETS[args.gains])
@@ -207,7 +209,8 @@ def cmd_compare(args) -> int:
         history = read_history(run_dir)
         if os.path.exists(os.path.join(run_dir, "config.toml")):
             base = load_run_config(run_dir)  # compare on the scenario the gains were tuned on
-            print(f"scenario from {os.path.join(run_dir, 'config.toml')} (flags given override it)")
+            print(f"scenario from {os.path.join(run_dir, 'config.toml')} (any --config/--set/--duration/--dt "
+                  "given override it)")
     cfg = from_dict(_config_data(args), base=base)
     if gains is not None:
         make_config(gains, config=cfg)  # invalid gains are reported before anything is written

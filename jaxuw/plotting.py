@@ -11,6 +11,7 @@ import os
 from typing import Dict, List, Sequence
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -63,6 +64,7 @@ def convergence(history: Sequence[Dict], folder: str) -> List[str]:
     ax.semilogy(g, best, "o-", ms=3, label="best so far")
     ax.semilogy(g, mean, ".--", alpha=0.7, label="mean (non-diverged)")
     ax.set(xlabel="generation", ylabel="fitness (eq. 40)", title="GA convergence (Fig. 6)")
+    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     ax.grid(alpha=0.3, which="both")
     ax.legend()
     return _save(fig, folder, "fig06_convergence")

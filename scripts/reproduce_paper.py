@@ -59,7 +59,7 @@ def report(out, cfg, rows, traces, run_dir, tune_wall):
         f"{tau_late[0]:.3g}, {tau_late[1]:.3g} |",
         f"| peak \\|τ1\\|, \\|τ2\\| including the start-up transient (N·m) | — | "
         f"{ga['tau_peak'][0]:.3g}, {ga['tau_peak'][1]:.3g} |",
-        f"| PD / proposed, max\\|e1\\| last 10 s, per link | about {PAPER['pd_ratio']:.0f}× | "
+        f"| PD / proposed, max\\|e1\\| last {cfg.task.eval_window:g} s, per link | about {PAPER['pd_ratio']:.0f}× | "
         f"{ratio[0]:.0f}×, {ratio[1]:.0f}× |",
         f"| fitness (eq. 40): GA-tuned / paper-GA gains / manual | GA better than manual | "
         f"{ga['fitness']:.4g} / {paper_ga.fitness:.4g} / {man['fitness']:.4g} |", "",
@@ -125,4 +125,10 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from jaxuw.config import ConfigError
+
+    try:
+        sys.exit(main())
+    except ConfigError as exc:
+        print(f"reproduce_paper: error: {exc}", file=sys.stderr)
+        sys.exit(2)

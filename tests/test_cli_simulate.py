@@ -58,6 +58,7 @@ def test_simulate_pd_and_explicit_gains(tmp_path):
     (["--set", "plant.colour=1"], "unknown key 'plant.colour'"),
     (["--set", "sim.integrator=rk7"], "sim.integrator: must be one of"),
     (["--controller", "lqr"], "invalid choice"),
+    (["--controller", "pd", "--gains", "paper-manual"], "takes --pd-gains"),
     (["--out", "/proc/forbidden/x"], "--out: cannot write"),
 ])
 def test_simulate_bad_input_exits_2_with_one_line(tmp_path, args, needle):
