@@ -105,11 +105,11 @@ def main(argv=None):
     ap.add_argument("--run", help="reuse this finished tune run instead of tuning")
     ap.add_argument("--quick", action="store_true", help="tiny settings (for tests and a first look)")
     args = ap.parse_args(argv)
-    os.makedirs(args.out, exist_ok=True)
     tune_wall = None
     if args.run:
         run_dir = args.run
         cfg = load_run_config(run_dir)
+        load_best_gains(os.path.join(run_dir, "best.json"), "--run")
     else:
         cfg = from_dict({"task": {"duration": 4.0, "eval_window": 2.0}, "sim": {"dt": 5e-4},
                          "ga": {"population": 4, "generations": 2}}) if args.quick else jaxuw.Config()
@@ -118,6 +118,7 @@ def main(argv=None):
         jaxuw.tune(cfg, out=run_dir, progress=not args.quick)
         tune_wall = time.perf_counter() - t0
     gains = load_best_gains(os.path.join(run_dir, "best.json"))
+    os.makedirs(args.out, exist_ok=True)
     res = compare(cfg, ga_gains=gains, out=args.out, history=read_history(run_dir))
     report(args.out, cfg, res["rows"], res["traces"], run_dir, tune_wall)
     print(f"wrote {os.path.join(args.out, 'REPORT.md')}")
