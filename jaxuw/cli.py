@@ -148,7 +148,6 @@ def cmd_simulate(args) -> int:
     if args.out:
         _prepare_out(args.out)
 
-    import numpy as np
 
     from jaxuw.io import atomic_savez, atomic_write_json
     from jaxuw.simulate import simulate

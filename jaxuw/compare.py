@@ -71,8 +71,8 @@ def _row(name: str, res) -> Dict[str, Any]:
 
 def comparison_markdown(rows: List[Dict[str, Any]], cfg: Config) -> str:
     w = cfg.task.eval_window
-    head = (f"| controller | max\\|e1\\| link 1 (rad) | max\\|e1\\| link 2 (rad) | max\\|f̃_T\\| 1 (N·m) | "
-            f"max\\|f̃_T\\| 2 (N·m) | fitness | peak \\|τ1\\| | peak \\|τ2\\| | RMS τ1 | RMS τ2 |")
+    head = ("| controller | max\\|e1\\| link 1 (rad) | max\\|e1\\| link 2 (rad) | max\\|f̃_T\\| 1 (N·m) | "
+            "max\\|f̃_T\\| 2 (N·m) | fitness | peak \\|τ1\\| | peak \\|τ2\\| | RMS τ1 | RMS τ2 |")
     lines = [f"Scenario: {cfg.task.duration:g} s, dt = {cfg.sim.dt:g} s, DO error `{cfg.controller.do_error}`; "
              f"maxima over the last {w:g} s, torques (N·m) over the whole run.", "", head,
              "|" + "---|" * 10]

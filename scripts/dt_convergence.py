@@ -15,7 +15,7 @@ import numpy as np
 
 import jaxuw
 from jaxuw import ga as GA
-from jaxuw.config import Config, from_dict
+from jaxuw.config import from_dict
 from jaxuw.params import Gains
 
 CORNERS = {

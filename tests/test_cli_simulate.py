@@ -38,6 +38,7 @@ def test_simulate_pd_and_explicit_gains(tmp_path):
     r = run_cli(["simulate", "--gains", "K1=5,K2=20,psi=400,gamma1=0.5,gamma2=0.05,mu=40,B=20",
                  "--out", str(tmp_path / "man"), *SHORT])
     r2 = run_cli(["simulate", "--gains", "paper-manual", "--out", str(tmp_path / "man2"), *SHORT])
+    assert r.returncode == 0 and r2.returncode == 0, r.stderr + r2.stderr
     a = json.loads((tmp_path / "man" / "metrics.json").read_text())
     b = json.loads((tmp_path / "man2" / "metrics.json").read_text())
     assert a["fitness"] == b["fitness"]

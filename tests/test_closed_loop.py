@@ -1,6 +1,5 @@
 """The controller's equations in the closed loop (MODEL.md §3) and agreement with the NumPy twin."""
 
-import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -123,7 +122,6 @@ def test_diagonal_fast_path_matches_general_basis(rng):
 
 def test_closed_loop_same_with_general_centre_code_path(rng):
     """The diagonal fast path and the general distance code give the same ẋ (same centres)."""
-    import dataclasses as dc
 
     g = as_arrays(PAPER_GA, jnp.float64)
     cen = jnp.asarray(C.rbf_centres(Controller(), 2))

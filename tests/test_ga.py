@@ -1,7 +1,6 @@
 """The GA operators (MODEL.md §5)."""
 
 import numpy as np
-import pytest
 
 from jaxuw import ga as GA
 from jaxuw.params import GASettings

@@ -1,6 +1,5 @@
 """Rollouts: RK4 order, vmap/jit equivalence, divergence as data, trace vs metrics, the NumPy twin."""
 
-import dataclasses
 
 import jax
 import jax.numpy as jnp

@@ -1,6 +1,5 @@
 """The population axis sharded over 2 host devices gives the single-device results."""
 
-import dataclasses
 
 import jax
 import numpy as np
