@@ -11,7 +11,7 @@ import argparse
 import os
 import sys
 import time
-from typing import Dict, List, Optional
+from typing import Any, Dict, List, Optional
 
 from jaxuw.config import ConfigError, apply_set, from_dict, load_toml, parse_assignments
 
@@ -182,8 +182,6 @@ def format_summary(res, wall: Optional[float] = None) -> str:
 
 # ------------------------------------------------------------------------------------ tune
 def cmd_tune(args) -> int:
-    from jaxuw.tune import run_tune_cli
-
     data = _config_data(args)
     for key, val in (("population", args.population), ("generations", args.generations),
                      ("mutation", args.mutation), ("seed", args.seed)):
@@ -192,6 +190,46 @@ def cmd_tune(args) -> int:
     if args.devices is not None:
         data.setdefault("sim", {})["devices"] = args.devices
     return run_tune_cli(args, data)
+
+
+def run_tune_cli(args, data: Dict[str, Any]) -> int:
+    """``jaxuw tune``: resolve the configuration and the run directory, run, report."""
+    import numpy as np
+
+    from jaxuw.config import Config
+    from jaxuw.params import Gains
+    from jaxuw.tune import CHECKPOINT, check_run_dir, check_tunable, default_run_dir, tune
+
+    resume = args.resume is not None
+    out = args.resume if isinstance(args.resume, str) else args.out
+    if isinstance(args.resume, str) and args.out and os.path.abspath(args.out) != os.path.abspath(args.resume):
+        raise ConfigError(f"--resume: names {args.resume!r} but --out names {args.out!r}; give one directory")
+    if resume and out is None:
+        raise ConfigError("--resume: name the run directory (--resume DIR or --out DIR --resume)")
+    base = Config()
+    if resume and os.path.exists(os.path.join(out, "config.toml")):
+        # resume on top of the run's own configuration: flags given now must agree with it
+        base = from_dict(load_toml(os.path.join(out, "config.toml"), "--resume"))
+    cfg = from_dict(data, base=base)
+    check_tunable(cfg)
+    out = out or default_run_dir()
+    check_run_dir(out, resume, cfg)
+    _prepare_out(out)
+    try:
+        res = tune(cfg, out=out, resume=resume, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        done = 0
+        if os.path.exists(os.path.join(out, CHECKPOINT)):
+            with np.load(os.path.join(out, CHECKPOINT)) as z:
+                done = len(z["populations"])
+        print(f"\ninterrupted after {done} generation(s); checkpoint in {out}; "
+              f"continue with: jaxuw tune --resume {out}", file=sys.stderr)
+        return 130
+    print(f"best fitness {res.best_fitness:.6g} (generation {res.best_generation}) gains "
+          + ", ".join(f"{k}={v:g}" for k, v in Gains.as_dict(res.best_gains).items()))
+    print(f"compile {res.compile_s:.1f} s, run {res.run_s:.1f} s, {res.n_evaluations} simulations; wrote {out}")
+    return 0
+
 
 
 # ------------------------------------------------------------------------------------ compare, plot

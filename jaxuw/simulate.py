@@ -78,7 +78,10 @@ class SimResult:
                 "config": to_dict(cfg), "jaxuw_version": __version__}
 
 
-def metrics_dict(m: Metrics) -> Dict[str, Any]:
+def metrics_dict(m) -> Dict[str, Any]:
+    """The JSON form of one rollout's metrics (a :class:`Metrics`, or a mapping with its field names)."""
+    if isinstance(m, dict):
+        m = Metrics(**{k: m[k] for k in Metrics._fields})
     return {
         "max_abs_e1_last10": [float(v) for v in np.asarray(m.max_abs_e1)],
         "max_abs_do_error_last10": [float(v) for v in np.asarray(m.max_abs_ftilde)],

@@ -34,11 +34,11 @@ import numpy as np
 
 from jaxuw import ga as GA
 from jaxuw._version import __version__
-from jaxuw.config import Config, ConfigError, config_diff, dumps_toml, from_dict, load_toml, to_dict, validate
+from jaxuw.config import Config, ConfigError, config_diff, dumps_toml, load_toml, to_dict, validate
 from jaxuw.io import atomic_savez, atomic_write_json, atomic_write_text
 from jaxuw.params import GAIN_NAMES, Gains
 from jaxuw.rollout import rollout_metrics
-from jaxuw.simulate import as_arrays, dtype_of, precision_context
+from jaxuw.simulate import as_arrays, dtype_of, metrics_dict, precision_context
 
 CHECKPOINT = "checkpoint.npz"
 HISTORY_COLUMNS = ("generation", "best", "mean", "worst", "n_diverged", "n_evaluated", "wall_s")
@@ -224,12 +224,6 @@ class _Run:
             return json.loads(str(z["config"]))
 
 
-def _metrics_json(m: Dict[str, Any]) -> Dict[str, Any]:
-    return {"max_abs_e1_last10": [float(v) for v in m["max_abs_e1"]],
-            "max_abs_do_error_last10": [float(v) for v in m["max_abs_ftilde"]],
-            "fitness": float(m["fitness"]), "diverged": bool(m["diverged"])}
-
-
 def _best_json(run: _Run) -> Dict[str, Any]:
     g, i = run.best()
     chrom = run.pops[g][i]
@@ -238,7 +232,7 @@ def _best_json(run: _Run) -> Dict[str, Any]:
     m = {k: v[i] for k, v in run.metrics[g].items()}
     return {"gains": dict(zip(GAIN_NAMES, (float(x) for x in (*gains[:3], *gains.gamma, gains.mu, gains.B)))),
             "fitness": float(m["fitness"]), "chromosome": GA.to_bitstring(chrom),
-            "genes": [int(v) for v in genes], "generation": g, "metrics": _metrics_json(m)}
+            "genes": [int(v) for v in genes], "generation": g, "metrics": metrics_dict(m)}
 
 
 def _history_csv(rows) -> str:
@@ -410,7 +404,7 @@ def _write_timing(path: str, session: Dict[str, Any]) -> None:
     atomic_write_json(path, {**session, "previous_sessions": previous})
 
 
-# ------------------------------------------------------------------------------------ CLI glue
+# ------------------------------------------------------------------------------------ run directories
 def default_run_dir(root: str = "runs", prefix: str = "tune") -> str:
     """A fresh ``runs/<prefix>-YYYYmmdd-HHMMSS`` (suffixed -2, -3, … if taken)."""
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
@@ -419,40 +413,3 @@ def default_run_dir(root: str = "runs", prefix: str = "tune") -> str:
         k += 1
         path = os.path.join(root, f"{prefix}-{stamp}-{k}")
     return path
-
-
-def run_tune_cli(args, data: Dict[str, Any]) -> int:
-    """``jaxuw tune``: resolve the configuration and the run directory, run, report."""
-    import sys
-
-    from jaxuw.cli import _prepare_out
-
-    resume = args.resume is not None
-    out = args.resume if isinstance(args.resume, str) else args.out
-    if isinstance(args.resume, str) and args.out and os.path.abspath(args.out) != os.path.abspath(args.resume):
-        raise ConfigError(f"--resume: names {args.resume!r} but --out names {args.out!r}; give one directory")
-    if resume and out is None:
-        raise ConfigError("--resume: name the run directory (--resume DIR or --out DIR --resume)")
-    base = Config()
-    if resume and os.path.exists(os.path.join(out, "config.toml")):
-        # resume on top of the run's own configuration: flags given now must agree with it
-        base = from_dict(load_toml(os.path.join(out, "config.toml"), "--resume"))
-    cfg = from_dict(data, base=base)
-    check_tunable(cfg)
-    out = out or default_run_dir()
-    check_run_dir(out, resume, cfg)
-    _prepare_out(out)
-    try:
-        res = tune(cfg, out=out, resume=resume, progress=not args.no_progress)
-    except KeyboardInterrupt:
-        done = 0
-        if os.path.exists(os.path.join(out, CHECKPOINT)):
-            with np.load(os.path.join(out, CHECKPOINT)) as z:
-                done = len(z["populations"])
-        print(f"\ninterrupted after {done} generation(s); checkpoint in {out}; "
-              f"continue with: jaxuw tune --resume {out}", file=sys.stderr)
-        return 130
-    print(f"best fitness {res.best_fitness:.6g} (generation {res.best_generation}) gains "
-          + ", ".join(f"{k}={v:g}" for k, v in Gains.as_dict(res.best_gains).items()))
-    print(f"compile {res.compile_s:.1f} s, run {res.run_s:.1f} s, {res.n_evaluations} simulations; wrote {out}")
-    return 0
