@@ -124,7 +124,7 @@ def _wait_for_generations(out, n, proc, timeout=120):
 
 @pytest.mark.parametrize("sig,code", [(signal.SIGKILL, -9), (signal.SIGINT, 130)])
 def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, sig, code):
-    args = ["--population", "6", "--generations", "8", "--duration", "1", "--dt", "0.0005", "--set", "task.eval_window=0.5",
+    args = ["--population", "6", "--generations", "30", "--duration", "1", "--dt", "0.0005", "--set", "task.eval_window=0.5",
             "--seed", "7", "--no-progress"]
     ref = tmp_path / "ref"
     assert run_cli(["tune", *args, "--out", str(ref)]).returncode == 0
@@ -134,8 +134,8 @@ def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, sig, code):
     assert _wait_for_generations(str(out), 2, proc), "run ended before it could be interrupted"
     time.sleep(np.random.default_rng().uniform(0, 0.3))  # an arbitrary moment
     proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
-    if proc.returncode == 0:
+    stdout, err = proc.communicate(timeout=60)
+    if proc.returncode == 0 or "best fitness" in stdout:
         pytest.skip("the run finished before the signal arrived")
     assert proc.returncode == code, err
     if sig == signal.SIGINT:
