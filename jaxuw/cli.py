@@ -76,6 +76,14 @@ def build_parser() -> Parser:
     t.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
                    help="continue the interrupted run in DIR (or in --out)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--stop-after", type=int, metavar="K",
+                   help="evaluate at most K generations now, then stop resumably (continue with --resume)")
+    d = t.add_argument_group("multi-process (jax.distributed; README: Scaling out)")
+    d.add_argument("--coordinator", metavar="HOST:PORT", help="coordinator address (env JAXUW_COORDINATOR)")
+    d.add_argument("--num-processes", type=int, metavar="N", help="number of processes (env JAXUW_NUM_PROCESSES)")
+    d.add_argument("--process-id", type=int, metavar="I", help="this process, 0..N-1 (env JAXUW_PROCESS_ID)")
+    d.add_argument("--distributed", action="store_true",
+                   help="join a multi-process run described by the environment (JAXUW_* or the cluster's, e.g. Slurm)")
 
     c = sub.add_parser("compare", help="GA-tuned vs paper-manual vs PD on one scenario, with the paper's figures")
     _add_config_args(c)
@@ -181,7 +189,30 @@ def format_summary(res, wall: Optional[float] = None) -> str:
 
 
 # ------------------------------------------------------------------------------------ tune
+def _start_distributed(args) -> None:
+    """``jax.distributed.initialize`` when a flag or ``JAXUW_*`` variable asks for a multi-process run."""
+    from jaxuw import distributed
+
+    env = any(os.environ.get(v) for v in (distributed.ENV_COORDINATOR, distributed.ENV_NUM_PROCESSES,
+                                            distributed.ENV_PROCESS_ID))
+    flags = (args.coordinator, args.num_processes, args.process_id)
+    if not (args.distributed or env or any(f is not None for f in flags)):
+        return
+    if args.num_processes is not None and args.num_processes < 1:
+        raise ConfigError(f"--num-processes: must be an integer >= 1 (got {args.num_processes})")
+    if args.process_id is not None and not (0 <= args.process_id < (args.num_processes or 1 << 30)):
+        raise ConfigError(f"--process-id: must be in [0, {(args.num_processes or 1) - 1}] (got {args.process_id})")
+    if args.coordinator is not None and ":" not in args.coordinator:
+        raise ConfigError(f"--coordinator: must be HOST:PORT (got {args.coordinator!r})")
+    try:
+        distributed.initialize(*flags)
+    except (ValueError, RuntimeError) as exc:
+        raise ConfigError(f"--coordinator/--num-processes/--process-id: cannot start jax.distributed "
+                          f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+
+
 def cmd_tune(args) -> int:
+    _start_distributed(args)
     data = _config_data(args)
     for key, val in (("population", args.population), ("generations", args.generations),
                      ("mutation", args.mutation), ("seed", args.seed)):
@@ -196,7 +227,8 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
     """``jaxuw tune``: resolve the configuration and the run directory, run, report."""
     import numpy as np
 
-    from jaxuw.config import Config
+    from jaxuw.config import to_dict
+    from jaxuw.distributed import is_leader, on_leader
     from jaxuw.params import Gains
     from jaxuw.tune import CHECKPOINT, check_run_dir, check_tunable, default_run_dir, tune
 
@@ -206,17 +238,28 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         raise ConfigError(f"--resume: names {args.resume!r} but --out names {args.out!r}; give one directory")
     if resume and out is None:
         raise ConfigError("--resume: name the run directory (--resume DIR or --out DIR --resume)")
-    base = Config()
-    if resume and os.path.exists(os.path.join(out, "config.toml")):
-        # resume on top of the run's own configuration: flags given now must agree with it
-        base = from_dict(load_toml(os.path.join(out, "config.toml"), "--resume"))
-    cfg = from_dict(data, base=base)
+    if args.stop_after is not None and args.stop_after < 1:
+        raise ConfigError(f"--stop-after: must be an integer >= 1 (got {args.stop_after})")
+
+    def prepare():  # on process 0 only (the one that owns the files); its errors reach every process
+        base = {}
+        if resume and os.path.exists(os.path.join(out, "config.toml")):
+            # resume on top of the run's own configuration: flags given now must agree with it
+            base = to_dict(from_dict(load_toml(os.path.join(out, "config.toml"), "--resume")))
+        cfg = from_dict(data, base=from_dict(base))
+        check_tunable(cfg)
+        run_dir = out or default_run_dir()
+        check_run_dir(run_dir, resume, cfg)
+        _prepare_out(run_dir)
+        return {"base": base, "out": run_dir}
+
+    prepared = on_leader(prepare)
+    cfg, out = from_dict(data, base=from_dict(prepared["base"])), prepared["out"]
     check_tunable(cfg)
-    out = out or default_run_dir()
-    check_run_dir(out, resume, cfg)
-    _prepare_out(out)
+    leader = is_leader()
     try:
-        res = tune(cfg, out=out, resume=resume, progress=not args.no_progress)
+        res = tune(cfg, out=out, resume=resume, progress=not args.no_progress and leader,
+                   stop_after=args.stop_after)
     except KeyboardInterrupt:
         done = 0
         if os.path.exists(os.path.join(out, CHECKPOINT)):
@@ -225,9 +268,14 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         print(f"\ninterrupted after {done} generation(s); checkpoint in {out}; "
               f"continue with: jaxuw tune --resume {out}", file=sys.stderr)
         return 130
+    if not leader:
+        return 0
     print(f"best fitness {res.best_fitness:.6g} (generation {res.best_generation}) gains "
           + ", ".join(f"{k}={v:g}" for k, v in Gains.as_dict(res.best_gains).items()))
     print(f"compile {res.compile_s:.1f} s, run {res.run_s:.1f} s, {res.n_evaluations} simulations; wrote {out}")
+    if not res.complete:
+        print(f"stopped after {len(res.populations)} of {cfg.ga.generations} generations (--stop-after); "
+              f"continue with: jaxuw tune --resume {out}")
     return 0
 
 

@@ -1,6 +1,6 @@
-"""``jaxuw tune``: the GA loop around one compiled population evaluator, with checkpoint and resume.
+"""``jaxuw tune``: the GA loop around a compiled population evaluator, with checkpoint and resume.
 
-Shape of a run (evosax-like: an explicit state, host-side operators, one compiled evaluator)::
+Shape of a run (evosax-like: an explicit state, host-side operators, a compiled evaluator)::
 
     rng = numpy.random.default_rng(seed)
     population = random_valid(rng, P)                    # generation 0
@@ -10,10 +10,11 @@ Shape of a run (evosax-like: an explicit state, host-side operators, one compile
         checkpoint(state after g)                         # atomic; then the derived files
 
 Only chromosomes never evaluated before are simulated (the elite and any repeated child come from
-the run's cache). The evaluator is compiled once per run, ahead of time, for a fixed batch of
-``P − 1`` chromosomes with elitism (``P`` without), rounded up to a multiple of the number of devices
-the population is sharded over (16 for the paper's P = 16 on 2 devices: one call per generation; on
-one device generation 0 takes two calls); fewer chromosomes are padded. The checkpoint is the single source of truth: ``history.csv``,
+the run's cache). The evaluator is compiled ahead of time for a batch of ``P − 1`` chromosomes with
+elitism (``P`` without), rounded up to a multiple of the number of devices the population is sharded
+over (16 for the paper's P = 16 on 2 devices); with ``sim.adaptive_batch`` a generation with fewer new
+chromosomes runs on a smaller compiled batch (sizes devices·2^k, each compiled once, on first use).
+The checkpoint is the single source of truth: ``history.csv``,
 ``best.json`` and ``population.npz`` are rewritten from it, so a run killed at any moment (even
 between two files) and resumed ends with the same files as an uninterrupted run.
 """
@@ -34,7 +35,8 @@ import numpy as np
 
 from jaxuw import ga as GA
 from jaxuw._version import __version__
-from jaxuw.config import Config, ConfigError, config_diff, dumps_toml, load_toml, to_dict, validate
+from jaxuw.distributed import broadcast_bytes, is_leader, on_leader, process_count
+from jaxuw.config import Config, ConfigError, config_diff, dumps_toml, from_dict, load_toml, to_dict, validate
 from jaxuw.io import atomic_savez, atomic_write_json, atomic_write_text
 from jaxuw.params import GAIN_NAMES, Gains
 from jaxuw.rollout import rollout_metrics
@@ -46,30 +48,49 @@ HISTORY_COLUMNS = ("generation", "best", "mean", "worst", "n_diverged", "n_evalu
 
 # ------------------------------------------------------------------------------------ evaluator
 def local_devices(sim) -> list:
-    """The devices a population is sharded over: the first ``sim.devices`` local ones (0: all)."""
+    """The devices a population is sharded over: the first ``sim.devices`` local ones (0: all).
+
+    In a multi-process run (:mod:`jaxuw.distributed`) the first ``sim.devices`` of *every*
+    process, ordered by process: the mesh spans all of them."""
     devs = jax.local_devices()
     if sim.devices > len(devs):
         raise ConfigError(f"sim.devices: must be in [0, {len(devs)}] on this machine (got {sim.devices})")
-    return devs[: sim.devices or len(devs)]
+    if jax.process_count() == 1:
+        return devs[: sim.devices or len(devs)]
+    per_process: Dict[int, list] = {}
+    for d in jax.devices():
+        per_process.setdefault(d.process_index, []).append(d)
+    return [d for p in sorted(per_process) for d in per_process[p][: sim.devices or len(per_process[p])]]
 
 
 class PopulationEvaluator:
     """Fitness of a batch of chromosomes in one compiled ``jit(vmap(rollout_metrics))`` call.
 
-    Compiled once, ahead of time, for ``batch`` chromosomes rounded up to a multiple of the number of
-    devices (the population axis is sharded over them with a ``NamedSharding``; padding slots repeat
-    a real chromosome and their results are dropped). ``n_traces`` counts how many times the rollout
-    was traced (1 for a whole run); ``compile_s`` is the tracing + XLA compilation time.
+    Compiled ahead of time for ``batch`` chromosomes rounded up to a multiple of the number of
+    devices ``nd`` (the population axis is sharded over them with a ``NamedSharding``; padding slots
+    repeat a real chromosome and their results are dropped).
+
+    With ``sim.adaptive_batch`` (default) a call with fewer chromosomes runs on the smallest of the
+    sizes ``nd, 2nd, 4nd, …, batch`` that holds them, each compiled on first use: late GA
+    generations have only a few new chromosomes, and a batch of 8 costs 0.6× a batch of 16 per step
+    on this 2-core CPU (NOTES.md). Different batch sizes are different XLA programs, so a
+    chromosome's fitness may differ in the 8th digit between them (tested within 1e-6).
+
+    ``n_traces`` counts how many times the rollout was traced (once per batch size used);
+    ``compile_s`` is the total tracing + XLA compilation time.
     """
 
     def __init__(self, cfg: Config, batch: int):
         from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-        self.cfg, self.n_traces, self.n_calls = cfg, 0, 0
+        self.cfg, self.n_traces, self.n_calls, self.compile_s = cfg, 0, 0, 0.0
         ctrl, sim = cfg.controller, cfg.sim
         self.devices = local_devices(sim)
         nd = len(self.devices)
         self.batch = -(-batch // nd) * nd
+        self.sizes = [self.batch]
+        if sim.adaptive_batch:
+            self.sizes = sorted({nd * 2 ** k for k in range(64) if nd * 2 ** k < self.batch} | {self.batch})
         mesh = Mesh(np.array(self.devices), ("population",))
         self._sharded = NamedSharding(mesh, PartitionSpec("population"))
         replicated = NamedSharding(mesh, PartitionSpec())
@@ -78,37 +99,61 @@ class PopulationEvaluator:
             self.n_traces += 1
             return jax.vmap(lambda g: rollout_metrics(g, plant, task, ctrl, sim))(gains)
 
-        t0 = time.perf_counter()
         with precision_context(sim):
             dt = dtype_of(sim)
-            self._plant = jax.device_put(as_arrays(cfg.plant, dt), replicated)
-            self._task = jax.device_put(as_arrays(cfg.task, dt), replicated)
-            example = self._gains(np.ones((self.batch, GA.N_GENES)))
-            fn = jax.jit(population_metrics, in_shardings=(self._sharded, replicated, replicated),
-                         out_shardings=self._sharded)
-            self._compiled = fn.lower(example, self._plant, self._task).compile()
-        self.compile_s = time.perf_counter() - t0
+            self._plant = _global(as_arrays(cfg.plant, dt), replicated)
+            self._task = _global(as_arrays(cfg.task, dt), replicated)
+            self._fn = jax.jit(population_metrics, in_shardings=(self._sharded, replicated, replicated),
+                               out_shardings=self._sharded)
+        self._compiled: Dict[int, Any] = {}
+        self._program(self.batch)  # the full size now: a problem shows before the run starts
+
+    def _program(self, size: int):
+        if size not in self._compiled:
+            t0 = time.perf_counter()
+            with precision_context(self.cfg.sim):
+                example = self._gains(np.ones((size, GA.N_GENES)))
+                self._compiled[size] = self._fn.lower(example, self._plant, self._task).compile()
+            self.compile_s += time.perf_counter() - t0
+        return self._compiled[size]
 
     def _gains(self, genes):
         g = GA.genes_to_gains(genes, self.cfg.ga)
-        return jax.device_put(jax.tree_util.tree_map(lambda a: np.asarray(a, dtype_of(self.cfg.sim)), g),
-                              self._sharded)
+        return _global(jax.tree_util.tree_map(lambda a: np.asarray(a, dtype_of(self.cfg.sim)), g), self._sharded)
 
     def __call__(self, chroms: np.ndarray) -> Dict[str, np.ndarray]:
         """Metrics of ``chroms`` (m, L): fitness (m,), diverged (m,), max_abs_e1/ftilde (m, n)."""
         m = len(chroms)
         genes = GA.decode(chroms, self.cfg.ga.bits)
         parts = []
-        with precision_context(self.cfg.sim):
-            for lo in range(0, m, self.batch):
-                chunk = genes[lo:lo + self.batch]
-                pad = self.batch - len(chunk)
-                if pad:
-                    chunk = np.concatenate([chunk, np.repeat(chunk[:1], pad, axis=0)])
-                out = self._compiled(self._gains(chunk), self._plant, self._task)
-                self.n_calls += 1
-                parts.append({k: np.asarray(v)[: self.batch - pad] for k, v in out._asdict().items()})
+        for lo in range(0, m, self.batch):
+            chunk = genes[lo:lo + self.batch]
+            size = next(s for s in self.sizes if s >= len(chunk))
+            program = self._program(size)
+            pad = size - len(chunk)
+            if pad:
+                chunk = np.concatenate([chunk, np.repeat(chunk[:1], pad, axis=0)])
+            with precision_context(self.cfg.sim):
+                out = program(self._gains(chunk), self._plant, self._task)
+                parts.append({k: _gather(v)[: size - pad] for k, v in out._asdict().items()})
+            self.n_calls += 1
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def _global(tree, sharding):
+    """Host arrays (the same on every process) as global arrays laid out by ``sharding``; each
+    process fills only its addressable shards (``jax.make_array_from_callback``)."""
+    return jax.tree_util.tree_map(
+        lambda a: jax.make_array_from_callback(np.shape(a), sharding, lambda idx: np.asarray(a)[idx]), tree)
+
+
+def _gather(x) -> np.ndarray:
+    """A (possibly multi-process) global array as one host array, on every process."""
+    if jax.process_count() == 1:
+        return np.asarray(x)
+    from jax.experimental import multihost_utils
+
+    return np.asarray(multihost_utils.process_allgather(x, tiled=True))
 
 
 # ------------------------------------------------------------------------------------ state
@@ -150,6 +195,7 @@ class TuneResult:
     run_s: float = 0.0
     n_evaluations: int = 0
     n_traces: int = 0
+    complete: bool = True
 
 
 class _Run:
@@ -276,6 +322,13 @@ def check_tunable(cfg: Config) -> None:
     local_devices(cfg.sim)
 
 
+def _load_checkpoint(ck: str, cfg: Config) -> "_Run":
+    try:
+        return _Run.load(ck, cfg)
+    except (OSError, ValueError, KeyError) as exc:
+        raise ConfigError(f"--resume: cannot read {ck!r} ({type(exc).__name__}: {exc})") from None
+
+
 def _saved_checkpoint_config(ck: str) -> Dict[str, Any]:
     try:
         return _Run.saved_config(ck)
@@ -308,6 +361,10 @@ def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
         saved = load_toml(os.path.join(out, "config.toml"), "--resume")
     else:
         raise ConfigError(f"--resume: {out!r} holds no jaxuw run (no config.toml or {CHECKPOINT})")
+    try:  # fields added since the run was written take their defaults
+        saved = to_dict(from_dict(saved))
+    except ConfigError:
+        pass
     diff = config_diff(saved, to_dict(cfg))
     if diff:
         raise ConfigError(f"--resume: the configuration differs from the run's: {'; '.join(diff)}")
@@ -315,44 +372,65 @@ def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
 
 
 def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: bool = False,
-         callback: Optional[Callable[[GenerationReport], Any]] = None, progress: bool = False) -> TuneResult:
+         callback: Optional[Callable[[GenerationReport], Any]] = None, progress: bool = False,
+         stop_after: Optional[int] = None) -> TuneResult:
     """Run the paper's GA on ``config`` (default: the paper's settings, MODEL.md §5).
 
     ``out``: run directory (``config.toml``, ``best.json``, ``history.csv``, ``population.npz``,
     ``checkpoint.npz``, ``timing.json``), written atomically after every generation; ``None`` keeps
     everything in memory. ``resume=True`` continues the run in ``out`` (same configuration only).
     ``callback(report)`` is called after every generation with a :class:`GenerationReport`.
+    ``stop_after=k`` evaluates at most ``k`` generations in this call and returns
+    (``TuneResult.complete`` False if generations remain): a later ``resume=True`` call continues
+    exactly where it stopped (e.g. a chain of time-limited cluster jobs).
+
+    In a multi-process run (:mod:`jaxuw.distributed`) every process calls ``tune`` with the same
+    arguments; process 0 alone reads and writes ``out``, and every process returns the same result.
     """
     cfg = config or Config()
     validate(cfg)
     check_tunable(cfg)  # reported before anything is written
+    if stop_after is not None and stop_after < 1:
+        raise ConfigError(f"--stop-after: must be an integer >= 1 (got {stop_after})")
     ga = cfg.ga
-    ck = None
-    if out is not None:
+    writes = out is not None and is_leader()
+
+    def prepare_run_dir():  # process 0 only; a ConfigError reaches every process
+        if out is None:
+            return None
         ck = check_run_dir(out, resume, cfg)
+        if ck and process_count() > 1:
+            _load_checkpoint(ck, cfg)  # a damaged checkpoint is reported to every process
         os.makedirs(out, exist_ok=True)
         _clean_stale_temporaries(out)
         if not os.path.exists(os.path.join(out, "config.toml")):
             atomic_write_text(os.path.join(out, "config.toml"), dumps_toml(to_dict(cfg)))
-    try:
-        run = _Run.load(ck, cfg) if ck else _Run(cfg)
-    except (OSError, ValueError, KeyError) as exc:
-        raise ConfigError(f"--resume: cannot read {ck!r} ({type(exc).__name__}: {exc})") from None
-    if out is not None and run.pops:
+        return ck
+
+    ck = on_leader(prepare_run_dir)
+    if ck is None:
+        run = _Run(cfg)
+    elif process_count() == 1:
+        run = _load_checkpoint(ck, cfg)
+    else:  # the checkpoint travels from process 0: no shared file system needed
+        blob = broadcast_bytes(open(ck, "rb").read() if is_leader() else None)
+        run = _Run.load(io.BytesIO(blob), cfg)
+    if writes and run.pops:
         _write_outputs(run, out)
 
     evaluator = PopulationEvaluator(cfg, batch=ga.population - 1 if ga.elitism else ga.population)
     bar = None
-    if progress:
+    if progress and is_leader():
         from tqdm.auto import tqdm
 
         bar = tqdm(total=ga.generations, initial=len(run.pops), unit="gen", desc="jaxuw tune", dynamic_ncols=True)
-    t_run = time.perf_counter()
-    n_evals = 0
+    t_run, compile0 = time.perf_counter(), evaluator.compile_s
+    n_evals, session_gens = 0, 0
     try:
         # generation 0 draws its population from the seed before anything else
         pop = GA.random_valid(run.rng, ga.population, ga.bits) if not run.pops else None
-        while len(run.pops) < ga.generations:
+        while len(run.pops) < ga.generations and (stop_after is None or session_gens < stop_after):
+            session_gens += 1
             t0 = time.perf_counter()
             if run.pops:
                 g, i = run.best()
@@ -360,7 +438,7 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
             metrics, n_eval = _evaluate_generation(run, evaluator, pop)
             run.add(pop, metrics, n_eval, time.perf_counter() - t0)
             n_evals += n_eval
-            if out is not None:
+            if writes:
                 run.save(os.path.join(out, CHECKPOINT))
                 _write_outputs(run, out)
             row = run.history()[-1]
@@ -376,19 +454,20 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
     finally:
         if bar is not None:
             bar.close()
-    run_s = time.perf_counter() - t_run
+    run_s = time.perf_counter() - t_run - (evaluator.compile_s - compile0)  # compile reported apart
     best = _best_json(run)
-    if out is not None:
+    if writes:
         _write_timing(os.path.join(out, "timing.json"), {
             "compile_s": evaluator.compile_s, "run_s": run_s, "evaluations": n_evals,
-            "evaluations_per_s": n_evals / run_s if run_s > 0 else None, "devices": len(evaluator.devices),
+            "evaluations_per_s": n_evals / run_s if run_s > 0 else None, "devices": len(evaluator.devices), "processes": process_count(),
             "device_kind": str(evaluator.devices[0].platform), "jax_version": jax.__version__,
             "jaxuw_version": __version__, "precision": cfg.sim.precision})
     return TuneResult(
         best_gains=Gains.from_dict(best["gains"]), best_fitness=best["fitness"], best_chromosome=best["chromosome"],
         best_generation=best["generation"], best_metrics=best["metrics"], history=run.history(),
         populations=np.stack(run.pops), fitnesses=np.stack([m["fitness"] for m in run.metrics]), config=cfg,
-        out=out, compile_s=evaluator.compile_s, run_s=run_s, n_evaluations=n_evals, n_traces=evaluator.n_traces)
+        out=out, compile_s=evaluator.compile_s, run_s=run_s, n_evaluations=n_evals, n_traces=evaluator.n_traces,
+        complete=len(run.pops) >= ga.generations)
 
 
 def _write_timing(path: str, session: Dict[str, Any]) -> None:

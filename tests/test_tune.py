@@ -1,6 +1,7 @@
 """`jaxuw tune` and `jaxuw.tune`: one compile, elitism, determinism, failures, checkpoint/resume."""
 
 import csv
+import dataclasses
 import json
 import os
 import signal
@@ -32,8 +33,16 @@ def run_a():
     return tune(small(seed=3))
 
 
-def test_one_compilation_elite_not_resimulated_best_never_worse(run_a):
-    assert run_a.n_traces == 1
+def test_fixed_batch_is_one_compilation_and_agrees_with_adaptive(run_a):
+    cfg = small(seed=3)
+    fixed = tune(cfg.replace(sim=dataclasses.replace(cfg.sim, adaptive_batch=False)))
+    assert fixed.n_traces == 1
+    assert np.array_equal(fixed.populations, run_a.populations)
+    np.testing.assert_allclose(fixed.fitnesses, run_a.fitnesses, rtol=1e-6)
+
+
+def test_one_compilation_per_batch_size_elite_not_resimulated_best_never_worse(run_a):
+    assert 1 <= run_a.n_traces <= 2  # batch sizes 2 and 6 (P - 1 = 5 rounded up to 2 devices)
     h = run_a.history
     assert len(h) == 5 and h[0]["n_evaluated"] == 6
     assert all(r["n_evaluated"] <= 5 for r in h[1:])  # the elite comes from the cache
