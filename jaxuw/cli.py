@@ -322,6 +322,14 @@ def cmd_plot(args) -> int:
 COMMANDS = {"simulate": cmd_simulate, "tune": cmd_tune, "compare": cmd_compare, "plot": cmd_plot}
 
 
+def _usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity: what Slurm's --cpus-per-task grants)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover  (not Linux)
+        return os.cpu_count() or 1
+
+
 def _expose_cpu_cores() -> None:
     """Give this process one JAX host device per CPU core (before JAX starts), so that a
     population can be sharded over the cores. The CLI owns its process; the library never does this."""
@@ -330,7 +338,7 @@ def _expose_cpu_cores() -> None:
     import jax
 
     try:
-        jax.config.update("jax_num_cpu_devices", max(1, os.cpu_count() or 1))
+        jax.config.update("jax_num_cpu_devices", max(1, _usable_cores()))
     except Exception:  # pragma: no cover  (backend already initialised, or an older JAX)
         pass
 

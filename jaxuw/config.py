@@ -2,7 +2,7 @@
 
 A :class:`Config` gathers every parameter object. It maps one-to-one onto a TOML file::
 
-    [plant]            m_dry, length, radius, rho, g, cd
+    [plant]            m_dry, length, radius, rho, g, cd, ca, drag_model, strip_points
     [plant.current]    base, step, step_time, steepness, direction, oscillation_amplitude, …
     [task]             amplitude, frequency, phase, offset, phi0, dphi0, duration, eval_window
     [controller]       kind, n_nodes, centres, centre_low, centre_high, centre_seed, do_error, mc_*, cc_*
@@ -61,6 +61,7 @@ CHOICES = {
     ("controller", "centres"): ("diagonal", "grid", "halton", "random"),
     ("controller", "do_error"): ("paper", "drag"),
     ("sim", "integrator"): ("rk4", "heun", "euler"),
+    ("plant", "drag_model"): ("lumped", "strip"),
     ("sim", "precision"): ("float64", "float32"),
 }
 
@@ -72,6 +73,8 @@ RULES = {
     ("plant", "rho"): (lambda v: v >= 0, ">= 0 kg/m^3"),
     ("plant", "g"): (lambda v: v >= 0, ">= 0 m/s^2"),
     ("plant", "cd"): (lambda v: v >= 0, ">= 0"),
+    ("plant", "ca"): (lambda v: v >= 0, ">= 0"),
+    ("plant", "strip_points"): (lambda v: 1 <= v <= 64, "an integer in [1, 64]"),
     ("task", "frequency"): (lambda v: v >= 0, ">= 0 rad/s"),
     ("task", "duration"): (lambda v: v > 0, "> 0 s"),
     ("task", "eval_window"): (lambda v: v > 0, "> 0 s"),

@@ -60,10 +60,18 @@ class Plant:
     """The planar 2-link underwater manipulator (MODEL.md §1, paper §5 and Table 1).
 
     Links are solid cylinders of radius R and length l; centre of mass at l/2. The water adds mass
-    m_a = ρ V and buoyancy b = ρ V with V = π R² l (eqs. 1, 29). Drag is Morison's quadratic law
-    with coefficient C_d on the projected area 2 R l, lumped at each link's centre.
+    m_a = C_a ρ V and buoyancy b = ρ V with V = π R² l (eqs. 1, 29; C_a = ``ca`` = 1, the paper's
+    m_a = ρV, is the potential-flow value of a cylinder in cross-flow). Drag is Morison's quadratic
+    law with coefficient C_d:
 
-    ``rho = 0`` gives the same arm in air (no added mass, buoyancy or drag).
+    * ``drag_model = "lumped"`` (default, MODEL.md §1): on the projected area 2 R l at each link's
+      centre, with the full relative velocity of the centre;
+    * ``drag_model = "strip"`` (higher fidelity, not in the paper): strip theory with the cross-flow
+      principle — per unit length ½ ρ C_d 2R |u_n| u_n on the velocity component u_n normal to the
+      link, integrated along each link by Gauss–Legendre quadrature with ``strip_points`` nodes.
+
+    ``rho = 0`` gives the same arm in air (no added mass, buoyancy or drag). ``drag_model`` and
+    ``strip_points`` are static (they choose the code path and shapes).
     """
 
     m_dry: Vec = (2.0, 0.85)  # kg
@@ -73,6 +81,9 @@ class Plant:
     g: float = 9.81  # m/s^2
     cd: float = 0.82  # drag coefficient
     current: Current = dataclasses.field(default_factory=Current)
+    ca: float = 1.0  # added-mass coefficient C_a
+    drag_model: str = "lumped"  # "lumped" or "strip" (static)
+    strip_points: int = 8  # Gauss–Legendre nodes per link for "strip" (static)
 
     @property
     def n_links(self) -> int:
@@ -219,7 +230,7 @@ PAPER_PD = PDGains(70.0, 30.0)
 GAIN_PRESETS = {"paper-ga": PAPER_GA, "paper-manual": PAPER_MANUAL}
 
 _register(Current)
-_register(Plant)
+_register(Plant, meta=("drag_model", "strip_points"))
 _register(Task, meta=("duration", "eval_window"))
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
 
 from jaxuw.params import Current, Plant
 
@@ -26,12 +27,12 @@ class MassProperties(NamedTuple):
 
 
 def mass_properties(plant: Plant) -> MassProperties:
-    """V_i = π R_i² l_i, m_a,i = ρ V_i (eq. 29), b_i = ρ V_i (eq. 1), A_i = 2 R_i l_i."""
+    """V_i = π R_i² l_i, m_a,i = C_a ρ V_i (eq. 29), b_i = ρ V_i (eq. 1), A_i = 2 R_i l_i."""
     l = jnp.asarray(plant.length)
     r = jnp.asarray(plant.radius)
     vol = jnp.pi * r**2 * l
     b = plant.rho * vol
-    return MassProperties(m=jnp.asarray(plant.m_dry) + b, b=b, l=l, lc=0.5 * l, area=2.0 * r * l)
+    return MassProperties(m=jnp.asarray(plant.m_dry) + plant.ca * b, b=b, l=l, lc=0.5 * l, area=2.0 * r * l)
 
 
 def inertia_matrix(plant: Plant, phi):
@@ -135,10 +136,54 @@ def drag_forces(plant: Plant, phi, dphi, v_w):
 
 
 def hydrodynamic_disturbance(plant: Plant, phi, dphi, t):
-    """f_dis = Σ_i J_iᵀ f_i (MODEL.md §1 decision for eqs. 2, 3, 33–39): it enters eq. 4 as −f_dis."""
-    f, _ = drag_forces(plant, phi, dphi, water_current(plant.current, t))
+    """f_dis, the generalised drag torque; it enters eq. 4 as −f_dis.
+
+    ``plant.drag_model == "lumped"``: f_dis = Σ_i J_iᵀ f_i (MODEL.md §1 decision for eqs. 2, 3, 33–39);
+    ``"strip"``: :func:`strip_drag_torque`.
+    """
+    v_w = water_current(plant.current, t)
+    if plant.drag_model == "strip":
+        return strip_drag_torque(plant, phi, dphi, v_w)
+    f, _ = drag_forces(plant, phi, dphi, v_w)
     jac = link_jacobians(plant, phi)
     return jnp.einsum("lxj,lx->j", jac, f)
+
+
+def strip_drag_torque(plant: Plant, phi, dphi, v_w):
+    r"""Strip-theory Morison drag with the cross-flow principle, as a generalised torque (N·m).
+
+    At arc length s ∈ [0, l_i] along link i (unit vector e_i, normal n_i), the point's velocity is
+    v(s) = J_i(s) φ̇ with J_1(s) = s n_1 [1, 0] and J_2(s) = l_1 n_1 [1, 0] + s n_2 [1, 1]; the
+    relative velocity u = v − v_w has the normal part u_n = (u·n_i) n_i, and the force per unit
+    length is f(s) = ½ ρ C_d (2R_i) |u·n_i| (u·n_i) n_i (the tangential part is neglected:
+    cross-flow principle). Then
+
+    .. math:: f_{dis} = \sum_i \int_0^{l_i} J_i(s)^T f(s)\, ds
+
+    by ``plant.strip_points``-node Gauss–Legendre quadrature on each link. In still water, for
+    one link rotating at ω, this is ½ ρ C_d 2R |ω| ω l⁴/4 about its joint (tested).
+    """
+    x, w = np.polynomial.legendre.leggauss(plant.strip_points)  # nodes on [-1, 1]
+    dt = jnp.asarray(phi).dtype
+    x, w = jnp.asarray(x, dt), jnp.asarray(w, dt)
+    l = jnp.asarray(plant.length)
+    r = jnp.asarray(plant.radius)
+    a1, a12 = phi[0], phi[0] + phi[1]
+    n1 = jnp.stack([-jnp.sin(a1), jnp.cos(a1)])
+    n2 = jnp.stack([-jnp.sin(a12), jnp.cos(a12)])
+    k = 0.5 * plant.rho * plant.cd * 2.0 * r  # per unit length, per link
+    # link 1: s ∈ [0, l1]; only φ̇1 moves it
+    s1 = 0.5 * l[0] * (x + 1.0)
+    un1 = s1 * dphi[0] - v_w @ n1  # (K,) normal relative speed u·n_1
+    f1 = k[0] * jnp.abs(un1) * un1  # force per length along n_1
+    tau1_link1 = 0.5 * l[0] * jnp.sum(w * s1 * f1)  # J_1(s)ᵀ n_1 = (s, 0)
+    # link 2: v(s) = l1 φ̇1 n1 + s (φ̇1 + φ̇2) n2
+    s2 = 0.5 * l[1] * (x + 1.0)
+    un2 = l[0] * dphi[0] * (n1 @ n2) + s2 * (dphi[0] + dphi[1]) - v_w @ n2
+    f2 = k[1] * jnp.abs(un2) * un2
+    c = n1 @ n2  # cos φ2: J_2(s)ᵀ n_2 = (l1 cos φ2 + s, s)
+    tau_link2 = 0.5 * l[1] * jnp.stack([jnp.sum(w * (l[0] * c + s2) * f2), jnp.sum(w * s2 * f2)])
+    return tau_link2 + jnp.stack([tau1_link1, jnp.zeros_like(tau1_link1)])
 
 
 def solve2(a, b):

@@ -31,6 +31,9 @@ def dtype_of(sim: SimSettings):
     return jnp.float64 if sim.precision == "float64" else jnp.float32
 
 
+STATIC_FIELDS = ("duration", "eval_window", "drag_model", "strip_points")
+
+
 def as_arrays(tree, dtype):
     """Convert every numeric field (tuples included) of a parameter dataclass/NamedTuple to arrays."""
     if tree is None:
@@ -38,7 +41,7 @@ def as_arrays(tree, dtype):
     if dataclasses.is_dataclass(tree):
         return dataclasses.replace(
             tree, **{f.name: as_arrays(getattr(tree, f.name), dtype) for f in dataclasses.fields(tree)
-                     if f.name not in ("duration", "eval_window")}
+                     if f.name not in STATIC_FIELDS}
         )
     if isinstance(tree, tuple) and hasattr(tree, "_fields"):
         return type(tree)(*(as_arrays(v, dtype) for v in tree))
