@@ -8,6 +8,7 @@ anything is computed or written.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -76,6 +77,10 @@ def build_parser() -> Parser:
     t.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
                    help="continue the interrupted run in DIR (or in --out)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--scenarios", metavar="FILE.toml",
+                   help="robust tuning: fitness aggregated over this scenario set (README: Robust tuning)")
+    t.add_argument("--aggregate", metavar="worst|mean|qNN",
+                   help="how to combine the scenarios' fitness (default: the file's, else worst)")
     t.add_argument("--stop-after", type=int, metavar="K",
                    help="evaluate at most K generations now, then stop resumably (continue with --resume)")
     d = t.add_argument_group("multi-process (jax.distributed; README: Scaling out)")
@@ -87,8 +92,11 @@ def build_parser() -> Parser:
 
     c = sub.add_parser("compare", help="GA-tuned vs paper-manual vs PD on one scenario, with the paper's figures")
     _add_config_args(c)
-    c.add_argument("--gains-file", metavar="RUN/best.json",
-                   help="GA-tuned gains from a tune run (default: the paper's GA gains)")
+    c.add_argument("--gains-file", metavar="RUN/best.json", action="append", default=[],
+                   help="GA-tuned gains from a tune run (default: the paper's GA gains); "
+                        "with --scenarios, repeat it to compare several runs")
+    c.add_argument("--scenarios", metavar="FILE.toml",
+                   help="fitness distribution over a (held-out) scenario set instead of one scenario")
     c.add_argument("--out", metavar="DIR", help="output folder (default: a fresh runs/compare-YYYYmmdd-HHMMSS)")
 
     pl = sub.add_parser("plot", help="redraw a tune run's figures without re-running the GA")
@@ -223,6 +231,19 @@ def cmd_tune(args) -> int:
     return run_tune_cli(args, data)
 
 
+def _scenario_set(text: str, cfg, how: Optional[str]):
+    """A scenario set from a file's text (every process parses the same text: no shared files)."""
+    import tomllib
+
+    from jaxuw import scenarios as S
+
+    try:
+        spec = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"--scenarios: invalid TOML: {exc}") from None
+    return S.from_spec(spec, cfg, source=text).with_aggregate(how)
+
+
 def run_tune_cli(args, data: Dict[str, Any]) -> int:
     """``jaxuw tune``: resolve the configuration and the run directory, run, report."""
     import numpy as np
@@ -230,7 +251,7 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
     from jaxuw.config import to_dict
     from jaxuw.distributed import is_leader, on_leader
     from jaxuw.params import Gains
-    from jaxuw.tune import CHECKPOINT, check_run_dir, check_tunable, default_run_dir, tune
+    from jaxuw.tune import CHECKPOINT, _saved_scenarios, check_run_dir, check_tunable, default_run_dir, tune
 
     resume = args.resume is not None
     out = args.resume if isinstance(args.resume, str) else args.out
@@ -249,17 +270,32 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         cfg = from_dict(data, base=from_dict(base))
         check_tunable(cfg)
         run_dir = out or default_run_dir()
-        check_run_dir(run_dir, resume, cfg)
+        ck = check_run_dir(run_dir, resume, cfg)
+        sc_text, sc_path, saved_aggregate = None, args.scenarios, None
+        if sc_path is None and resume and os.path.exists(os.path.join(run_dir, "scenarios.toml")):
+            sc_path = os.path.join(run_dir, "scenarios.toml")  # a robust run resumes on its own set
+        if ck and _saved_scenarios(ck):
+            saved_aggregate = json.loads(_saved_scenarios(ck))["aggregate"]
+        if sc_path is not None:
+            load_toml(sc_path, "--scenarios")  # one-line errors for a missing or malformed file
+            with open(sc_path, encoding="utf-8") as fh:
+                sc_text = fh.read()
+            _scenario_set(sc_text, cfg, args.aggregate or saved_aggregate)  # validated before writing
+        elif args.aggregate is not None:
+            raise ConfigError("--aggregate: needs --scenarios FILE.toml")
         _prepare_out(run_dir)
-        return {"base": base, "out": run_dir}
+        return {"base": base, "out": run_dir, "scenarios": sc_text, "aggregate": args.aggregate or saved_aggregate}
 
     prepared = on_leader(prepare)
     cfg, out = from_dict(data, base=from_dict(prepared["base"])), prepared["out"]
     check_tunable(cfg)
+    scenarios = None
+    if prepared["scenarios"] is not None:
+        scenarios = _scenario_set(prepared["scenarios"], cfg, prepared["aggregate"])
     leader = is_leader()
     try:
         res = tune(cfg, out=out, resume=resume, progress=not args.no_progress and leader,
-                   stop_after=args.stop_after)
+                   stop_after=args.stop_after, scenarios=scenarios)
     except KeyboardInterrupt:
         done = 0
         if os.path.exists(os.path.join(out, CHECKPOINT)):
@@ -270,7 +306,8 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         return 130
     if not leader:
         return 0
-    print(f"best fitness {res.best_fitness:.6g} (generation {res.best_generation}) gains "
+    robust = f" ({scenarios.aggregate} over {scenarios.size} scenarios)" if scenarios else ""
+    print(f"best fitness{robust} {res.best_fitness:.6g} (generation {res.best_generation}) gains "
           + ", ".join(f"{k}={v:g}" for k, v in Gains.as_dict(res.best_gains).items()))
     print(f"compile {res.compile_s:.1f} s, run {res.run_s:.1f} s, {res.n_evaluations} simulations; wrote {out}")
     if not res.complete:
@@ -288,21 +325,50 @@ def cmd_compare(args) -> int:
     from jaxuw.simulate import make_config
 
     base, history = None, None
-    gains = load_best_gains(args.gains_file) if args.gains_file else None
-    if args.gains_file:
-        run_dir = os.path.dirname(os.path.abspath(args.gains_file))
+    if len(args.gains_file) > 1 and not args.scenarios:
+        raise ConfigError("--gains-file: give one file (several only with --scenarios)")
+    gains_files = args.gains_file
+    gains = load_best_gains(gains_files[0]) if gains_files else None
+    if gains_files:
+        run_dir = os.path.dirname(os.path.abspath(gains_files[0]))
         history = read_history(run_dir)
         if os.path.exists(os.path.join(run_dir, "config.toml")):
             base = load_run_config(run_dir)  # compare on the scenario the gains were tuned on
             print(f"scenario from {os.path.join(run_dir, 'config.toml')} (any --config/--set/--duration/--dt "
                   "given override it)")
     cfg = from_dict(_config_data(args), base=base)
+    if args.scenarios:
+        return _compare_scenarios(args, cfg)
     if gains is not None:
         make_config(gains, config=cfg)  # invalid gains are reported before anything is written
     out = args.out or default_run_dir(prefix="compare")
     _prepare_out(out)
     res = compare(cfg, ga_gains=gains, out=out, history=history)
     print(comparison_markdown(res["rows"], cfg))
+    print(f"wrote {len(res['files'])} files to {out}")
+    return 0
+
+
+def _compare_scenarios(args, cfg) -> int:
+    """``jaxuw compare --scenarios``: paper-GA, paper-manual and every --gains-file over a scenario set."""
+    from jaxuw import scenarios as S
+    from jaxuw.compare import compare_scenarios, load_best_gains, scenarios_markdown
+    from jaxuw.params import PAPER_GA, PAPER_MANUAL
+    from jaxuw.simulate import make_config
+    from jaxuw.tune import default_run_dir
+
+    sc = S.load(args.scenarios, cfg)
+    controllers = {"paper-GA": PAPER_GA, "paper-manual": PAPER_MANUAL}
+    for path in args.gains_file:
+        label = os.path.basename(os.path.dirname(os.path.abspath(path))) or path
+        while label in controllers:
+            label += "'"
+        controllers[label] = load_best_gains(path)
+        make_config(controllers[label], config=cfg)
+    out = args.out or default_run_dir(prefix="compare")
+    _prepare_out(out)
+    res = compare_scenarios(cfg, sc, controllers, out=out)
+    print(scenarios_markdown(res["rows"], cfg, sc.size, os.path.basename(args.scenarios)))
     print(f"wrote {len(res['files'])} files to {out}")
     return 0
 

@@ -13,6 +13,8 @@ import json
 import os
 from typing import Any, Dict, List, Optional
 
+import numpy as np
+
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, from_dict, to_dict
 from jaxuw.io import atomic_write_json, atomic_write_text
@@ -111,6 +113,63 @@ def compare(config: Optional[Config] = None, *, ga_gains: Optional[Gains] = None
 
             files += plotting.all_figures(traces, out, history=history)
     return {"rows": rows, "traces": traces, "files": files}
+
+
+def scenario_stats(fitness: np.ndarray, diverged: np.ndarray) -> Dict[str, Any]:
+    """Median, mean, 90th percentile and worst fitness over a scenario set; a diverged scenario
+    counts as +inf (so one divergence makes the worst case inf) and is counted."""
+    f = np.where(np.asarray(diverged), np.inf, np.asarray(fitness, np.float64))
+    fin = f[np.isfinite(f)]
+    return {"median": float(np.median(f)), "mean": float(np.mean(f)),
+            "q90": float(np.quantile(f, 0.9, method="inverted_cdf")),  # an actual scenario's value
+            "worst": float(np.max(f)), "best": float(fin.min()) if len(fin) else float("inf"),
+            "n_diverged": int(np.sum(~np.isfinite(f))), "n_scenarios": int(len(f))}
+
+
+def scenarios_markdown(rows: List[Dict[str, Any]], cfg: Config, n: int, name: str = "") -> str:
+    lines = [f"Held-out scenario set{f' `{name}`' if name else ''}: {n} scenarios, {cfg.task.duration:g}-s "
+             f"simulations, dt = {cfg.sim.dt:g} s, fitness eq. 40 over the last {cfg.task.eval_window:g} s.", "",
+             "| controller | median | mean | q90 | worst | diverged |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        st = r["stats"]
+        lines.append(f"| {r['controller']} | " + " | ".join(
+            f"{st[k]:.4g}" for k in ("median", "mean", "q90", "worst")) + f" | {st['n_diverged']} / {n} |")
+    return "\n".join(lines) + "\n"
+
+
+def compare_scenarios(config: Optional[Config], scenarios, controllers: Dict[str, Gains], *,
+                      out: Optional[str] = None, figures: bool = True) -> Dict[str, Any]:
+    """Fitness distribution of NN-DO gain sets over a (held-out) scenario set, in one compiled
+    population × scenarios call. Writes ``scenarios.json``, ``scenarios.md`` and the box plot.
+
+    Returns ``{"rows": [{controller, gains, stats, fitness (S,), diverged (S,)}], "files": [...]}``.
+    """
+    from jaxuw.tune import PopulationEvaluator
+
+    cfg = config or Config()
+    names = list(controllers)
+    batch = Gains(*(np.stack([np.asarray(getattr(controllers[k], f), np.float64) for k in names])
+                    for f in Gains._fields))
+    res = PopulationEvaluator(cfg, len(names), scenarios=scenarios).of_gains(batch)
+    rows = []
+    for i, k in enumerate(names):
+        fit, div = res["scenario_fitness"][i], res["scenario_diverged"][i]
+        rows.append({"controller": k, "gains": Gains.as_dict(controllers[k]), "stats": scenario_stats(fit, div),
+                     "fitness": [float(v) for v in fit], "diverged": [bool(v) for v in div]})
+    files: List[str] = []
+    if out is not None:
+        os.makedirs(out, exist_ok=True)
+        atomic_write_json(os.path.join(out, "scenarios.json"), {
+            "rows": rows, "scenario_names": list(scenarios.names), "scenario_values": list(scenarios.values),
+            "config": to_dict(cfg), "jaxuw_version": __version__})
+        atomic_write_text(os.path.join(out, "scenarios.md"), scenarios_markdown(rows, cfg, scenarios.size))
+        files += [os.path.join(out, "scenarios.json"), os.path.join(out, "scenarios.md")]
+        if figures:
+            from jaxuw import plotting
+
+            files += plotting.scenario_distribution({r["controller"]: np.asarray(r["fitness"]) for r in rows},
+                                                    {r["controller"]: np.asarray(r["diverged"]) for r in rows}, out)
+    return {"rows": rows, "files": files}
 
 
 def plot_run(run_dir: str, out: Optional[str] = None) -> List[str]:

@@ -149,3 +149,21 @@ def all_figures(traces: Dict[str, Dict], folder: str, history=None) -> List[str]
         files += error_comparison({"PD": traces["PD"], "GA-tuned": ga}, folder, "fig15_16_pd_vs_proposed",
                                   "Tracking errors: PD vs proposed (Figs. 15–16)")
     return files
+
+
+def scenario_distribution(fitness: Dict[str, np.ndarray], diverged: Dict[str, np.ndarray], folder: str,
+                          title: str = "Fitness over the held-out scenarios") -> List[str]:
+    """Box plot (with the points) of log10 fitness per controller over a scenario set; diverged
+    scenarios are left out of the box and counted in the label."""
+    fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(fitness), 4.2))
+    names = list(fitness)
+    data = [np.log10(np.asarray(fitness[k])[~np.asarray(diverged[k])]) for k in names]
+    ax.boxplot([d if len(d) else [np.nan] for d in data], whis=(0, 100), widths=0.5)
+    for i, d in enumerate(data, start=1):
+        ax.plot(np.full(len(d), i) + np.linspace(-0.12, 0.12, len(d)), d, ".", alpha=0.5, color="C0")
+    ax.set_xticks(range(1, len(names) + 1),
+                  [f"{k}\n{int(np.sum(diverged[k]))} diverged" for k in names])
+    ax.set_ylabel("log10 fitness (eq. 40)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3, axis="y")
+    return _save(fig, folder, "scenarios_fitness")

@@ -40,6 +40,7 @@ from jaxuw.config import Config, ConfigError, config_diff, dumps_toml, from_dict
 from jaxuw.io import atomic_savez, atomic_write_json, atomic_write_text
 from jaxuw.params import GAIN_NAMES, Gains
 from jaxuw.rollout import rollout_metrics
+from jaxuw.scenarios import ScenarioSet, aggregate
 from jaxuw.simulate import as_arrays, dtype_of, metrics_dict, precision_context
 
 CHECKPOINT = "checkpoint.npz"
@@ -80,10 +81,11 @@ class PopulationEvaluator:
     ``compile_s`` is the total tracing + XLA compilation time.
     """
 
-    def __init__(self, cfg: Config, batch: int):
+    def __init__(self, cfg: Config, batch: int, scenarios: Optional[ScenarioSet] = None):
         from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
         self.cfg, self.n_traces, self.n_calls, self.compile_s = cfg, 0, 0, 0.0
+        self.scenarios = scenarios
         ctrl, sim = cfg.controller, cfg.sim
         self.devices = local_devices(sim)
         nd = len(self.devices)
@@ -97,12 +99,20 @@ class PopulationEvaluator:
 
         def population_metrics(gains, plant, task):
             self.n_traces += 1
-            return jax.vmap(lambda g: rollout_metrics(g, plant, task, ctrl, sim))(gains)
+            one = lambda g, p, t: rollout_metrics(g, p, t, ctrl, sim)  # noqa: E731
+            if scenarios is not None:  # population × scenarios: (B, S) rollouts in one call
+                per_scenario = jax.vmap(one, in_axes=(None, 0, 0))
+                return jax.vmap(per_scenario, in_axes=(0, None, None))(gains, plant, task)
+            return jax.vmap(one, in_axes=(0, None, None))(gains, plant, task)
 
         with precision_context(sim):
             dt = dtype_of(sim)
-            self._plant = _global(as_arrays(cfg.plant, dt), replicated)
-            self._task = _global(as_arrays(cfg.task, dt), replicated)
+            if scenarios is None:
+                plant, task = as_arrays(cfg.plant, dt), as_arrays(cfg.task, dt)
+            else:
+                plant, task = scenarios.stacked(dt)
+            self._plant = _global(plant, replicated)
+            self._task = _global(task, replicated)
             self._fn = jax.jit(population_metrics, in_shardings=(self._sharded, replicated, replicated),
                                out_shardings=self._sharded)
         self._compiled: Dict[int, Any] = {}
@@ -112,32 +122,49 @@ class PopulationEvaluator:
         if size not in self._compiled:
             t0 = time.perf_counter()
             with precision_context(self.cfg.sim):
-                example = self._gains(np.ones((size, GA.N_GENES)))
+                example = self._gains(GA.genes_to_gains(np.ones((size, GA.N_GENES)), self.cfg.ga))
                 self._compiled[size] = self._fn.lower(example, self._plant, self._task).compile()
             self.compile_s += time.perf_counter() - t0
         return self._compiled[size]
 
-    def _gains(self, genes):
-        g = GA.genes_to_gains(genes, self.cfg.ga)
-        return _global(jax.tree_util.tree_map(lambda a: np.asarray(a, dtype_of(self.cfg.sim)), g), self._sharded)
+    def _gains(self, gains):
+        cast = jax.tree_util.tree_map(lambda a: np.asarray(a, dtype_of(self.cfg.sim)), gains)
+        return _global(cast, self._sharded)
 
     def __call__(self, chroms: np.ndarray) -> Dict[str, np.ndarray]:
-        """Metrics of ``chroms`` (m, L): fitness (m,), diverged (m,), max_abs_e1/ftilde (m, n)."""
-        m = len(chroms)
-        genes = GA.decode(chroms, self.cfg.ga.bits)
+        """Metrics of ``chroms`` (m, L): fitness (m,), diverged (m,), max_abs_e1/ftilde (m, n);
+        with scenarios also ``scenario_fitness`` (m, S) (see :meth:`of_gains`)."""
+        return self.of_gains(GA.genes_to_gains(GA.decode(chroms, self.cfg.ga.bits), self.cfg.ga))
+
+    def of_gains(self, gains: Gains) -> Dict[str, np.ndarray]:
+        """Metrics of a batch of gain sets (host arrays with a leading axis m, any values).
+
+        With a scenario set: ``fitness`` is the set's aggregate (``+inf`` if any scenario
+        diverged), ``diverged`` any, ``max_abs_e1``/``max_abs_ftilde`` the worst over scenarios,
+        and ``scenario_fitness``/``scenario_diverged`` (m, S) the per-scenario values.
+        """
+        gains = jax.tree_util.tree_map(np.asarray, gains)
+        m = len(gains.K1)
         parts = []
         for lo in range(0, m, self.batch):
-            chunk = genes[lo:lo + self.batch]
-            size = next(s for s in self.sizes if s >= len(chunk))
+            chunk = jax.tree_util.tree_map(lambda a: a[lo:lo + self.batch], gains)
+            n = len(chunk.K1)
+            size = next(s for s in self.sizes if s >= n)
             program = self._program(size)
-            pad = size - len(chunk)
+            pad = size - n
             if pad:
-                chunk = np.concatenate([chunk, np.repeat(chunk[:1], pad, axis=0)])
+                chunk = jax.tree_util.tree_map(lambda a: np.concatenate([a, np.repeat(a[:1], pad, axis=0)]), chunk)
             with precision_context(self.cfg.sim):
                 out = program(self._gains(chunk), self._plant, self._task)
-                parts.append({k: _gather(v)[: size - pad] for k, v in out._asdict().items()})
+                parts.append({k: _gather(v)[:n] for k, v in out._asdict().items()})
             self.n_calls += 1
-        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        res = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        if self.scenarios is None:
+            return res
+        return {"fitness": aggregate(res["fitness"], res["diverged"], self.scenarios.aggregate),
+                "diverged": res["diverged"].any(axis=1),
+                "max_abs_e1": res["max_abs_e1"].max(axis=1), "max_abs_ftilde": res["max_abs_ftilde"].max(axis=1),
+                "scenario_fitness": res["fitness"], "scenario_diverged": res["diverged"]}
 
 
 def _global(tree, sharding):
@@ -201,8 +228,8 @@ class TuneResult:
 class _Run:
     """The run's complete state: everything else (best, cache, history) is derived from it."""
 
-    def __init__(self, cfg: Config):
-        self.cfg = cfg
+    def __init__(self, cfg: Config, scenarios: Optional[ScenarioSet] = None):
+        self.cfg, self.scenarios = cfg, scenarios
         self.rng = np.random.default_rng(cfg.ga.seed)
         self.pops: List[np.ndarray] = []
         self.metrics: List[Dict[str, np.ndarray]] = []
@@ -250,12 +277,13 @@ class _Run:
             wall_s=np.asarray(self.wall),
             rng_state=np.asarray(json.dumps(self.rng.bit_generator.state)),
             config=np.asarray(json.dumps(to_dict(self.cfg))),
+            scenarios=np.asarray(self.scenarios.fingerprint() if self.scenarios else ""),
             **{f"metric_{k}": np.stack([m[k] for m in self.metrics]) for k in keys},
         )
 
     @classmethod
-    def load(cls, path, cfg: Config) -> "_Run":
-        run = cls(cfg)
+    def load(cls, path, cfg: Config, scenarios: Optional[ScenarioSet] = None) -> "_Run":
+        run = cls(cfg, scenarios)
         with np.load(path) as z:
             run.rng.bit_generator.state = json.loads(str(z["rng_state"]))
             keys = [k[7:] for k in z.files if k.startswith("metric_")]
@@ -278,7 +306,15 @@ def _best_json(run: _Run) -> Dict[str, Any]:
     m = {k: v[i] for k, v in run.metrics[g].items()}
     return {"gains": dict(zip(GAIN_NAMES, (float(x) for x in (*gains[:3], *gains.gamma, gains.mu, gains.B)))),
             "fitness": float(m["fitness"]), "chromosome": GA.to_bitstring(chrom),
-            "genes": [int(v) for v in genes], "generation": g, "metrics": metrics_dict(m)}
+            "genes": [int(v) for v in genes], "generation": g, "metrics": metrics_dict(m),
+            **({"scenarios": _scenario_json(run.scenarios, m)} if run.scenarios else {})}
+
+
+def _scenario_json(sc: ScenarioSet, m) -> Dict[str, Any]:
+    """best.json's robust part: the aggregate and the fitness in every scenario."""
+    return {"count": sc.size, "aggregate": sc.aggregate, "names": list(sc.names),
+            "fitness": [float(v) for v in m["scenario_fitness"]],
+            "diverged": [bool(v) for v in m["scenario_diverged"]]}
 
 
 def _history_csv(rows) -> str:
@@ -322,10 +358,19 @@ def check_tunable(cfg: Config) -> None:
     local_devices(cfg.sim)
 
 
-def _load_checkpoint(ck: str, cfg: Config) -> "_Run":
+def _load_checkpoint(ck: str, cfg: Config, scenarios=None) -> "_Run":
     try:
-        return _Run.load(ck, cfg)
+        return _Run.load(ck, cfg, scenarios)
     except (OSError, ValueError, KeyError) as exc:
+        raise ConfigError(f"--resume: cannot read {ck!r} ({type(exc).__name__}: {exc})") from None
+
+
+def _saved_scenarios(ck: str) -> str:
+    """The scenario fingerprint a checkpoint was written with ("" for the nominal scenario)."""
+    try:
+        with np.load(ck) as z:
+            return str(z["scenarios"]) if "scenarios" in z.files else ""
+    except Exception as exc:
         raise ConfigError(f"--resume: cannot read {ck!r} ({type(exc).__name__}: {exc})") from None
 
 
@@ -373,7 +418,7 @@ def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
 
 def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: bool = False,
          callback: Optional[Callable[[GenerationReport], Any]] = None, progress: bool = False,
-         stop_after: Optional[int] = None) -> TuneResult:
+         stop_after: Optional[int] = None, scenarios: Optional[ScenarioSet] = None) -> TuneResult:
     """Run the paper's GA on ``config`` (default: the paper's settings, MODEL.md §5).
 
     ``out``: run directory (``config.toml``, ``best.json``, ``history.csv``, ``population.npz``,
@@ -383,6 +428,11 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
     ``stop_after=k`` evaluates at most ``k`` generations in this call and returns
     (``TuneResult.complete`` False if generations remain): a later ``resume=True`` call continues
     exactly where it stopped (e.g. a chain of time-limited cluster jobs).
+
+    ``scenarios`` (a :class:`~jaxuw.scenarios.ScenarioSet`): robust tuning — every chromosome is
+    simulated on every scenario (population × scenarios in one compiled call) and its fitness is
+    the set's aggregate (worst, mean or a quantile; ``+inf`` if it diverges in any scenario). The
+    run directory then also holds ``scenarios.toml``, and a resume must use the same set.
 
     In a multi-process run (:mod:`jaxuw.distributed`) every process calls ``tune`` with the same
     arguments; process 0 alone reads and writes ``out``, and every process returns the same result.
@@ -399,26 +449,34 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
         if out is None:
             return None
         ck = check_run_dir(out, resume, cfg)
+        if ck:
+            saved = _saved_scenarios(ck)
+            if saved != (scenarios.fingerprint() if scenarios else ""):
+                raise ConfigError("--scenarios: the scenario set (or --aggregate) differs from the run's "
+                                  f"({'none' if not saved else json.loads(saved)['aggregate'] + ' over its set'})")
         if ck and process_count() > 1:
-            _load_checkpoint(ck, cfg)  # a damaged checkpoint is reported to every process
+            _load_checkpoint(ck, cfg, scenarios)  # a damaged checkpoint is reported to every process
         os.makedirs(out, exist_ok=True)
         _clean_stale_temporaries(out)
         if not os.path.exists(os.path.join(out, "config.toml")):
             atomic_write_text(os.path.join(out, "config.toml"), dumps_toml(to_dict(cfg)))
+        if scenarios is not None and not os.path.exists(os.path.join(out, "scenarios.toml")):
+            atomic_write_text(os.path.join(out, "scenarios.toml"), scenarios.source or "")
         return ck
 
     ck = on_leader(prepare_run_dir)
     if ck is None:
-        run = _Run(cfg)
+        run = _Run(cfg, scenarios)
     elif process_count() == 1:
-        run = _load_checkpoint(ck, cfg)
+        run = _load_checkpoint(ck, cfg, scenarios)
     else:  # the checkpoint travels from process 0: no shared file system needed
         blob = broadcast_bytes(open(ck, "rb").read() if is_leader() else None)
-        run = _Run.load(io.BytesIO(blob), cfg)
+        run = _Run.load(io.BytesIO(blob), cfg, scenarios)
     if writes and run.pops:
         _write_outputs(run, out)
 
-    evaluator = PopulationEvaluator(cfg, batch=ga.population - 1 if ga.elitism else ga.population)
+    evaluator = PopulationEvaluator(cfg, batch=ga.population - 1 if ga.elitism else ga.population,
+                                    scenarios=scenarios)
     bar = None
     if progress and is_leader():
         from tqdm.auto import tqdm
@@ -460,6 +518,7 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
         _write_timing(os.path.join(out, "timing.json"), {
             "compile_s": evaluator.compile_s, "run_s": run_s, "evaluations": n_evals,
             "evaluations_per_s": n_evals / run_s if run_s > 0 else None, "devices": len(evaluator.devices), "processes": process_count(),
+            "scenarios": scenarios.size if scenarios else 1,
             "device_kind": str(evaluator.devices[0].platform), "jax_version": jax.__version__,
             "jaxuw_version": __version__, "precision": cfg.sim.precision})
     return TuneResult(

@@ -1,0 +1,165 @@
+"""Scenario ensembles: the file format, the aggregate, population × scenarios in one call, robust tune."""
+
+import dataclasses
+import json
+import os
+
+import numpy as np
+import pytest
+
+import jaxuw
+from jaxuw import ga as GA
+from jaxuw import scenarios as S
+from jaxuw.config import ConfigError, from_dict
+from jaxuw.tune import PopulationEvaluator, tune
+from tests.conftest import ROOT, run_cli
+
+SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4}}
+SPEC = {"include_nominal": True,
+        "sample": {"count": 3, "seed": 7, "current": {"base": [0.2, 1.0], "direction": [-0.5, 0.5],
+                                                      "step_time": [0.1, 0.4]},
+                   "plant": {"m_dry": [-0.2, 0.2], "cd": [-0.3, 0.3], "ca": [-0.3, 0.3], "rho": [-0.03, 0.03]},
+                   "task": {"amplitude": [-0.2, 0.2], "frequency": [-0.2, 0.2]}},
+        "scenario": [{"name": "cross", "current": {"base": 1.2, "direction": 1.5708}, "plant": {"cd": 0.5},
+                      "task": {"amplitude": -0.1}}]}
+
+
+def cfg_small(**ga):
+    return from_dict({**SMALL, "ga": {"population": 5, "generations": 3, **ga}})
+
+
+def test_scenario_file_builds_the_documented_set():
+    cfg = cfg_small()
+    sc = S.from_spec(SPEC, cfg)
+    assert sc.size == 5 and sc.names[0] == "nominal" and sc.names[-1] == "cross"
+    assert sc.plants[0] == cfg.plant and sc.tasks[0] == cfg.task
+    cross_p, cross_t = sc.plants[-1], sc.tasks[-1]
+    assert cross_p.current.base == 1.2 and cross_p.current.direction == 1.5708  # absolute
+    assert cross_p.cd == pytest.approx(cfg.plant.cd * 1.5)  # relative
+    assert cross_p.current.step == cfg.plant.current.step  # untouched fields stay
+    np.testing.assert_allclose(cross_t.amplitude, np.array(cfg.task.amplitude) * 0.9)
+    for p, t, v in zip(sc.plants[1:4], sc.tasks[1:4], sc.values[1:4]):
+        assert 0.2 <= p.current.base <= 1.0
+        np.testing.assert_allclose(p.m_dry, np.array(cfg.plant.m_dry) * (1 + v["plant.m_dry"]))
+        np.testing.assert_allclose(t.frequency, np.array(cfg.task.frequency) * (1 + v["task.frequency"]))
+    # a seed fixes the set; another seed gives another one
+    assert S.from_spec(SPEC, cfg).values == sc.values
+    other = json.loads(json.dumps(SPEC))
+    other["sample"]["seed"] = 8
+    assert S.from_spec(other, cfg).values != sc.values
+
+
+@pytest.mark.parametrize("spec, msg", [
+    ({"sample": {"count": 0}}, "sample.count"),
+    ({"sample": {"count": 2, "plant": {"length": [0, 1]}}}, "sample.plant.length"),
+    ({"sample": {"count": 2, "current": {"base": [1.0, 0.5]}}}, "sample.current.base"),
+    ({"scenario": [{"plant": {"cd": -1.0}}]}, "plant.cd"),
+    ({"scenario": [{"wind": {}}]}, "wind"),
+    ({"aggregate": "median"}, "aggregate"),
+    ({"colour": 1}, "colour"),
+    ({}, "no scenarios"),
+])
+def test_bad_scenario_files_name_the_field(spec, msg):
+    with pytest.raises(ConfigError, match=msg):
+        S.from_spec(spec, cfg_small())
+
+
+def test_aggregate_worst_mean_quantile_and_divergence():
+    fit = np.array([[1.0, 2.0, 3.0, 4.0], [1.0, 2.0, np.nan, 4.0], [1.0, 1.0, 1.0, 1.0]])
+    div = np.array([[False] * 4, [False, False, True, False], [False, False, False, True]])
+    np.testing.assert_array_equal(S.aggregate(fit, div, "worst"), [4.0, np.inf, np.inf])
+    np.testing.assert_array_equal(S.aggregate(fit[:1], div[:1], "mean"), [2.5])
+    np.testing.assert_allclose(S.aggregate(fit[:1], div[:1], "q50"), [2.5])
+    np.testing.assert_allclose(S.aggregate(fit[:1], div[:1], "q90"), [np.quantile([1, 2, 3, 4], 0.9)])
+    for bad in ("q101", "max", "q"):
+        with pytest.raises(ConfigError):
+            S.check_aggregate(bad)
+
+
+def test_population_times_scenarios_equals_one_simulation_each(rng):
+    cfg = cfg_small()
+    sc = S.from_spec(SPEC, cfg).with_aggregate("mean")
+    chroms = GA.random_valid(rng, 3, 9)
+    res = PopulationEvaluator(cfg, 3, scenarios=sc)(chroms)
+    assert res["scenario_fitness"].shape == (3, sc.size)
+    gains = GA.genes_to_gains(GA.decode(chroms, 9), cfg.ga)
+    singles = [jaxuw.evaluate(gains, cfg.replace(plant=p, task=t)) for p, t in zip(sc.plants, sc.tasks)]
+    for j, single in enumerate(singles):
+        # vmap over scenarios is another XLA program: equal to ~1e-8, not bitwise
+        np.testing.assert_allclose(res["scenario_fitness"][:, j], single["fitness"], rtol=1e-6)
+    np.testing.assert_allclose(res["fitness"], res["scenario_fitness"].mean(axis=1))
+    np.testing.assert_allclose(res["max_abs_e1"], np.max([s["max_abs_e1"] for s in singles], axis=0), rtol=1e-6)
+    assert len({float(v) for v in res["scenario_fitness"][0]}) == sc.size  # the scenarios really differ
+
+
+def test_divergence_in_one_scenario_is_divergence_of_the_chromosome(rng):
+    cfg = cfg_small()
+    # a 2000 m/s current blows any controller up: that scenario diverges, the nominal one does not
+    sc = S.from_spec({"include_nominal": True, "scenario": [{"current": {"base": 2000.0}}]}, cfg)
+    res = PopulationEvaluator(cfg, 2, scenarios=sc)(GA.random_valid(rng, 2, 9))
+    assert not res["scenario_diverged"][:, 0].any() and res["scenario_diverged"][:, 1].all()
+    assert res["diverged"].all() and np.isinf(res["fitness"]).all()
+
+
+def test_robust_tune_resumes_like_an_uninterrupted_run(tmp_path):
+    cfg = cfg_small(generations=4)
+    sc = S.from_spec(SPEC, cfg)
+    full = tune(cfg, scenarios=sc)
+    part = tune(cfg, scenarios=sc, out=str(tmp_path / "r"), stop_after=2)
+    rest = tune(cfg, scenarios=sc, out=str(tmp_path / "r"), resume=True)
+    assert not part.complete and rest.complete
+    assert np.array_equal(rest.populations, full.populations) and np.array_equal(rest.fitnesses, full.fitnesses)
+    best = json.load(open(tmp_path / "r" / "best.json"))
+    assert best["scenarios"]["count"] == 5 and best["scenarios"]["aggregate"] == "worst"
+    assert best["fitness"] == max(best["scenarios"]["fitness"])
+    with pytest.raises(ConfigError, match="scenario set"):
+        tune(cfg, scenarios=sc.with_aggregate("mean"), out=str(tmp_path / "r"), resume=True)
+    with pytest.raises(ConfigError, match="scenario set"):
+        tune(cfg, out=str(tmp_path / "r"), resume=True)
+    # the nominal-only fitness differs from the robust one: the set really is used
+    nominal = tune(cfg)
+    assert not np.array_equal(nominal.fitnesses, full.fitnesses)
+
+
+def test_cli_robust_tune_and_held_out_compare(tmp_path):
+    train = os.path.join(ROOT, "scripts", "scenarios", "train.toml")
+    held = os.path.join(ROOT, "scripts", "scenarios", "heldout.toml")
+    args = ["--duration", "0.5", "--set", "task.eval_window=0.25", "--dt", "5e-4", "--population", "4",
+            "--generations", "2", "--no-progress"]
+    run = tmp_path / "robust"
+    r = run_cli(["tune", *args, "--scenarios", train, "--aggregate", "q90", "--out", str(run), "--stop-after", "1"])
+    assert r.returncode == 0, r.stderr
+    assert "q90 over 16 scenarios" in r.stdout and (run / "scenarios.toml").exists()
+    # resuming needs no --scenarios: the run keeps its own set and aggregate
+    r = run_cli(["tune", "--resume", str(run), "--no-progress"])
+    assert r.returncode == 0, r.stderr
+    r = run_cli(["tune", "--resume", str(run), "--aggregate", "worst", "--no-progress"])
+    assert r.returncode == 2 and "scenario set" in r.stderr
+    out = tmp_path / "cmp"
+    r = run_cli(["compare", "--scenarios", held, "--gains-file", str(run / "best.json"), "--out", str(out)])
+    assert r.returncode == 0, r.stderr
+    data = json.load(open(out / "scenarios.json"))
+    assert [row["controller"] for row in data["rows"]] == ["paper-GA", "paper-manual", "robust"]
+    assert all(len(row["fitness"]) == 32 for row in data["rows"])
+    assert (out / "scenarios_fitness.png").exists() and "| robust |" in (out / "scenarios.md").read_text()
+
+
+def test_cli_bad_scenario_file_is_one_line(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[sample]\ncount = 4\n[sample.current]\nspeed = [0, 1]\n")
+    r = run_cli(["tune", "--scenarios", str(bad), "--out", str(tmp_path / "run")], cwd=tmp_path)
+    assert r.returncode == 2 and "sample.current.speed" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "run").exists()
+    r = run_cli(["tune", "--aggregate", "worst", "--out", str(tmp_path / "run")], cwd=tmp_path)
+    assert r.returncode == 2 and "--aggregate" in r.stderr
+    r = run_cli(["compare", "--gains-file", "a.json", "--gains-file", "b.json"], cwd=tmp_path)
+    assert r.returncode == 2 and "--gains-file" in r.stderr
+
+
+def test_scenario_set_carries_strip_drag_and_dataclass_equality():
+    cfg = from_dict({**SMALL, "plant": {"drag_model": "strip", "strip_points": 4}})
+    sc = S.from_spec({"sample": {"count": 2, "plant": {"cd": [-0.1, 0.1]}}}, cfg)
+    assert all(p.drag_model == "strip" and p.strip_points == 4 for p in sc.plants)
+    res = PopulationEvaluator(cfg, 2, scenarios=sc)(GA.random_valid(np.random.default_rng(0), 2, 9))
+    assert np.isfinite(res["fitness"]).all()
+    assert dataclasses.replace(sc, aggregate="mean").aggregate == "mean"
