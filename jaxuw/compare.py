@@ -35,7 +35,7 @@ def load_best_gains(path: str, what: str = "--gains-file") -> Gains:
         with open(path, encoding="utf-8") as fh:
             data = json.load(fh)
         table = data["gains"]
-        missing = [k for k in ("K1", "K2", "psi", "gamma1", "gamma2", "mu", "B") if k not in table]
+        missing = [k for k in ("K1", "K2", "psi", "gamma1", "mu", "B") if k not in table]
         if missing:
             raise ConfigError(f"{what}: {path!r}: gains table lacks {', '.join(missing)}")
         return parse_gains(table)

@@ -2,7 +2,7 @@
 
 A :class:`Config` gathers every parameter object. It maps one-to-one onto a TOML file::
 
-    [plant]            m_dry, length, radius, rho, g, cd, ca, drag_model, strip_points
+    [plant]            m_dry, length, radius, rho, g, cd, ca, drag_model, strip_points, model
     [plant.current]    base, step, step_time, steepness, direction, oscillation_amplitude, …
     [task]             amplitude, frequency, phase, offset, phi0, dphi0, duration, eval_window
     [controller]       kind, n_nodes, centres, centre_low, centre_high, centre_seed, do_error, mc_*, cc_*
@@ -62,6 +62,7 @@ CHOICES = {
     ("controller", "do_error"): ("paper", "drag"),
     ("sim", "integrator"): ("rk4", "heun", "euler"),
     ("plant", "drag_model"): ("lumped", "strip"),
+    ("plant", "model"): ("auto", "closed-form", "generic"),
     ("sim", "precision"): ("float64", "float32"),
 }
 
@@ -155,9 +156,8 @@ def _coerce(section: str, name: str, value, default):
             raise ConfigError(f"{field}: must be an integer (got {value!r})")
         return value
     if isinstance(default, (tuple, list)) or (name == "phi0" and value is not None):
-        n = len(default) if default is not None else 2
-        if not isinstance(value, (list, tuple)) or len(value) != n:
-            raise ConfigError(f"{field}: must be a list of {n} numbers, one per link (got {value!r})")
+        if not isinstance(value, (list, tuple)) or len(value) < 1:
+            raise ConfigError(f"{field}: must be a list of numbers, one per link (got {value!r})")
         return tuple(_number(field, v) for v in value)
     return _number(field, value)
 
@@ -212,9 +212,13 @@ def parse_gains(values: Dict[str, Any], base: Gains = PAPER_GA) -> Gains:
     """Gains from ``{name: value}`` with names among K1, K2, psi, gamma1, gamma2, mu, B."""
     d = base.as_dict()
     for k, v in values.items():
-        if k not in d:
-            _unknown("gains.", k, GAIN_NAMES)
+        if k not in d and not (k.startswith("gamma") and k[5:].isdigit() and int(k[5:]) >= 1):
+            _unknown("gains.", k, [*GAIN_NAMES, "gamma3", "…"])
         d[k] = _number(f"gains.{k}", v)
+    n = max(int(k[5:]) for k in d if k.startswith("gamma"))
+    missing = [f"gamma{j}" for j in range(1, n + 1) if f"gamma{j}" not in d]
+    if missing:
+        raise ConfigError(f"gains.{missing[0]}: needed, since gamma{n} is given (one γ per link)")
     return Gains.from_dict(d)
 
 
@@ -343,8 +347,12 @@ def validate(cfg: Config) -> None:
         if not math.isfinite(value):
             raise ConfigError(f"gains.{name}: must be a finite number (got {value!r})")
     n = len(cfg.plant.m_dry)
-    if n != 2:
-        raise ConfigError(f"plant.m_dry: the closed-form model has 2 links (got {n})")
+    if n < 2:
+        raise ConfigError(f"plant.m_dry: must have one entry per link, at least 2 (got {n})")
+    if n != 2 and cfg.plant.model == "closed-form":
+        raise ConfigError(f"plant.model: closed-form is the 2-link model; use auto or generic for {n} links")
+    if n != 2 and cfg.plant.drag_model == "strip":
+        raise ConfigError(f"plant.drag_model: strip is implemented for 2 links (got {n}); use lumped")
     for sec, dc in (("plant", cfg.plant), ("task", cfg.task)):
         for f in dataclasses.fields(dc):
             v = getattr(dc, f.name)

@@ -1,7 +1,8 @@
 """The classical Gray-coded genetic algorithm of the paper (§4–5, MODEL.md §5): host-side NumPy.
 
 A chromosome is a ``uint8`` bit array of length 7·bits (63 for 9 bits): the Gray codes of the seven
-integer genes (GK1, GK2, Gψ, Gγ1, Gγ2, Gμ, GB), most significant bit first. All randomness comes
+integer genes (GK1, GK2, Gψ, Gγ1, Gγ2, Gμ, GB), most significant bit first. For an n-link arm there
+is one γ per link, so n + 5 genes (:func:`n_genes`): (GK1, GK2, Gψ, Gγ1 … Gγn, Gμ, GB). All randomness comes
 from an explicit ``numpy.random.Generator``; nothing here touches JAX.
 
 Operators (each a small pure function of ``rng`` and arrays):
@@ -26,8 +27,13 @@ import numpy as np
 
 from jaxuw.params import GASettings, Gains
 
-N_GENES = 7
+N_GENES = 7  # the paper's 2-link arm
 MAX_RETRIES = 10_000
+
+
+def n_genes(n_links: int) -> int:
+    """Genes per chromosome: K1, K2, ψ, γ_1 … γ_n, μ, B."""
+    return n_links + 5
 
 
 # ------------------------------------------------------------------------------------ coding
@@ -64,8 +70,8 @@ def decode(chrom, bits: int) -> np.ndarray:
 def genes_to_gains(genes, ga: GASettings) -> Gains:
     """K1, K2, ψ, μ, B = v; γ_j = v · gamma_scale (MODEL.md §5). Leaves are float64 arrays."""
     v = np.asarray(genes, dtype=np.float64)
-    return Gains(K1=v[..., 0], K2=v[..., 1], psi=v[..., 2], gamma=v[..., 3:5] * ga.gamma_scale,
-                 mu=v[..., 5], B=v[..., 6])
+    return Gains(K1=v[..., 0], K2=v[..., 1], psi=v[..., 2], gamma=v[..., 3:-2] * ga.gamma_scale,
+                 mu=v[..., -2], B=v[..., -1])
 
 
 def is_valid_genes(genes) -> np.ndarray:
@@ -87,12 +93,12 @@ def from_bitstring(s: str) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------ operators
-def random_valid(rng: np.random.Generator, n: int, bits: int) -> np.ndarray:
+def random_valid(rng: np.random.Generator, n: int, bits: int, genes_per: int = N_GENES) -> np.ndarray:
     """n random valid chromosomes: uniform genes in [0, 2^bits − 1], invalid ones redrawn."""
-    out = np.empty((n, N_GENES * bits), dtype=np.uint8)
+    out = np.empty((n, genes_per * bits), dtype=np.uint8)
     for i in range(n):
         for _ in range(MAX_RETRIES):
-            genes = rng.integers(0, 2**bits, size=N_GENES)
+            genes = rng.integers(0, 2**bits, size=genes_per)
             if is_valid_genes(genes):
                 break
         out[i] = encode(genes, bits)
@@ -125,7 +131,7 @@ def crossover(rng: np.random.Generator, a, b, bits: int, cuts=None):
     ``cuts`` fixes the cut points (default: drawn by :func:`cut_points`).
     """
     x, y = crossover_at(a, b, cut_points(rng, len(a)) if cuts is None else cuts)
-    return tuple(c if is_valid(c, bits) else random_valid(rng, 1, bits)[0] for c in (x, y))
+    return tuple(c if is_valid(c, bits) else random_valid(rng, 1, bits, len(c) // bits)[0] for c in (x, y))
 
 
 def mutate(rng: np.random.Generator, chrom, p: float, bits: int) -> np.ndarray:

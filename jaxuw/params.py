@@ -72,6 +72,10 @@ class Plant:
 
     ``rho = 0`` gives the same arm in air (no added mass, buoyancy or drag). ``drag_model`` and
     ``strip_points`` are static (they choose the code path and shapes).
+
+    Any number of links n ≥ 2 (one entry per link in ``m_dry``, ``length``, ``radius``): ``model =
+    "auto"`` uses the closed form of eqs. 30–31 for two links and the generic model of
+    :mod:`jaxuw.nlink` (M from the kinetic energy, C from Christoffel symbols) otherwise.
     """
 
     m_dry: Vec = (2.0, 0.85)  # kg
@@ -84,10 +88,11 @@ class Plant:
     ca: float = 1.0  # added-mass coefficient C_a
     drag_model: str = "lumped"  # "lumped" or "strip" (static)
     strip_points: int = 8  # Gauss–Legendre nodes per link for "strip" (static)
+    model: str = "auto"  # "auto", "closed-form" (2 links) or "generic" (n links, jaxuw.nlink) (static)
 
     @property
     def n_links(self) -> int:
-        return len(self.m_dry) if isinstance(self.m_dry, (tuple, list)) else self.m_dry.shape[-1]
+        return len(self.m_dry) if isinstance(self.m_dry, (tuple, list)) else int(self.m_dry.shape[-1])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -230,7 +235,7 @@ PAPER_PD = PDGains(70.0, 30.0)
 GAIN_PRESETS = {"paper-ga": PAPER_GA, "paper-manual": PAPER_MANUAL}
 
 _register(Current)
-_register(Plant, meta=("drag_model", "strip_points"))
+_register(Plant, meta=("drag_model", "strip_points", "model"))
 _register(Task, meta=("duration", "eval_window"))
 
 

@@ -24,6 +24,7 @@ class MassProperties(NamedTuple):
     l: jnp.ndarray  # length, m
     lc: jnp.ndarray  # centre-of-mass distance, m
     area: jnp.ndarray  # projected area 2 R l, m²
+    m_dry: jnp.ndarray  # dry mass, kg (what gravity acts on)
 
 
 def mass_properties(plant: Plant) -> MassProperties:
@@ -32,7 +33,8 @@ def mass_properties(plant: Plant) -> MassProperties:
     r = jnp.asarray(plant.radius)
     vol = jnp.pi * r**2 * l
     b = plant.rho * vol
-    return MassProperties(m=jnp.asarray(plant.m_dry) + plant.ca * b, b=b, l=l, lc=0.5 * l, area=2.0 * r * l)
+    m_dry = jnp.asarray(plant.m_dry)
+    return MassProperties(m=m_dry + plant.ca * b, b=b, l=l, lc=0.5 * l, area=2.0 * r * l, m_dry=m_dry)
 
 
 def inertia_matrix(plant: Plant, phi):
@@ -65,20 +67,24 @@ def gravity_vector(plant: Plant, phi):
 
     G1 = g[(m1 − b1) lc1 + (m2 − b2) l1] cos φ1 + g (m2 − b2) lc2 cos(φ1 + φ2)
     G2 = g (m2 − b2) lc2 cos(φ1 + φ2)
+
+    With MODEL.md's definitions m_i − b_i = m_r,i (the dry mass: buoyancy cancels the added mass),
+    so the net weights are taken as m_r,i g directly; the added-mass coefficient C_a (``ca``) then
+    changes only M, as an added *inertia* should, and the paper's C_a = 1 gives the printed form.
     """
     mp = mass_properties(plant)
-    w1, w2 = plant.g * (mp.m[0] - mp.b[0]), plant.g * (mp.m[1] - mp.b[1])
+    w1, w2 = plant.g * mp.m_dry[0], plant.g * mp.m_dry[1]
     g2 = w2 * mp.lc[1] * jnp.cos(phi[0] + phi[1])
     g1 = (w1 * mp.lc[0] + w2 * mp.l[0]) * jnp.cos(phi[0]) + g2
     return jnp.stack([g1, g2])
 
 
 def potential_energy(plant: Plant, phi):
-    """U(φ) with G = ∂U/∂φ: heights of the centres of mass weighted by (m_i − b_i) g."""
+    """U(φ) with G = ∂U/∂φ: heights of the centres of mass weighted by (m_i − b_i) g = m_r,i g."""
     mp = mass_properties(plant)
     y1 = mp.lc[0] * jnp.sin(phi[0])
     y2 = mp.l[0] * jnp.sin(phi[0]) + mp.lc[1] * jnp.sin(phi[0] + phi[1])
-    return plant.g * ((mp.m[0] - mp.b[0]) * y1 + (mp.m[1] - mp.b[1]) * y2)
+    return plant.g * (mp.m_dry[0] * y1 + mp.m_dry[1] * y2)
 
 
 def kinetic_energy(plant: Plant, phi, dphi):
@@ -144,6 +150,10 @@ def hydrodynamic_disturbance(plant: Plant, phi, dphi, t):
     v_w = water_current(plant.current, t)
     if plant.drag_model == "strip":
         return strip_drag_torque(plant, phi, dphi, v_w)
+    if uses_generic_model(plant):
+        from jaxuw import nlink
+
+        return nlink.hydrodynamic_disturbance(plant, phi, dphi, v_w)
     f, _ = drag_forces(plant, phi, dphi, v_w)
     jac = link_jacobians(plant, phi)
     return jnp.einsum("lxj,lx->j", jac, f)
@@ -186,6 +196,12 @@ def strip_drag_torque(plant: Plant, phi, dphi, v_w):
     return tau_link2 + jnp.stack([tau1_link1, jnp.zeros_like(tau1_link1)])
 
 
+def uses_generic_model(plant: Plant) -> bool:
+    """``plant.model``: "closed-form" (2 links, this module), "generic" (:mod:`jaxuw.nlink`), or
+    "auto" (default): closed form for 2 links, generic otherwise."""
+    return plant.model == "generic" or (plant.model == "auto" and plant.n_links != 2)
+
+
 def solve2(a, b):
     """Explicit solve of the 2×2 system a x = b (Cramer's rule)."""
     det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
@@ -193,6 +209,11 @@ def solve2(a, b):
 
 
 def forward_dynamics(plant: Plant, phi, dphi, tau, f_dis):
-    """φ̈ = M(φ)⁻¹ (τ − f_dis − C(φ, φ̇) φ̇ − G(φ)) (eq. 4), explicit 2×2 solve."""
+    """φ̈ = M(φ)⁻¹ (τ − f_dis − C(φ, φ̇) φ̇ − G(φ)) (eq. 4), explicit 2×2 solve; for the generic
+    n-link model (:mod:`jaxuw.nlink`) an n×n solve."""
+    if uses_generic_model(plant):
+        from jaxuw import nlink
+
+        return nlink.forward_dynamics(plant, phi, dphi, tau, f_dis)
     rhs = tau - f_dis - coriolis_matrix(plant, phi, dphi) @ dphi - gravity_vector(plant, phi)
     return solve2(inertia_matrix(plant, phi), rhs)

@@ -38,7 +38,7 @@ from jaxuw._version import __version__
 from jaxuw.distributed import broadcast_bytes, is_leader, on_leader, process_count
 from jaxuw.config import Config, ConfigError, config_diff, dumps_toml, from_dict, load_toml, to_dict, validate
 from jaxuw.io import atomic_savez, atomic_write_json, atomic_write_text
-from jaxuw.params import GAIN_NAMES, Gains
+from jaxuw.params import Gains
 from jaxuw.rollout import rollout_metrics
 from jaxuw.scenarios import ScenarioSet, aggregate
 from jaxuw.simulate import as_arrays, dtype_of, metrics_dict, precision_context
@@ -122,7 +122,8 @@ class PopulationEvaluator:
         if size not in self._compiled:
             t0 = time.perf_counter()
             with precision_context(self.cfg.sim):
-                example = self._gains(GA.genes_to_gains(np.ones((size, GA.N_GENES)), self.cfg.ga))
+                genes = np.ones((size, GA.n_genes(len(self.cfg.plant.m_dry))))
+                example = self._gains(GA.genes_to_gains(genes, self.cfg.ga))
                 self._compiled[size] = self._fn.lower(example, self._plant, self._task).compile()
             self.compile_s += time.perf_counter() - t0
         return self._compiled[size]
@@ -304,7 +305,7 @@ def _best_json(run: _Run) -> Dict[str, Any]:
     genes = GA.decode(chrom, run.cfg.ga.bits)
     gains = GA.genes_to_gains(genes, run.cfg.ga)
     m = {k: v[i] for k, v in run.metrics[g].items()}
-    return {"gains": dict(zip(GAIN_NAMES, (float(x) for x in (*gains[:3], *gains.gamma, gains.mu, gains.B)))),
+    return {"gains": Gains.as_dict(gains),
             "fitness": float(m["fitness"]), "chromosome": GA.to_bitstring(chrom),
             "genes": [int(v) for v in genes], "generation": g, "metrics": metrics_dict(m),
             **({"scenarios": _scenario_json(run.scenarios, m)} if run.scenarios else {})}
@@ -486,7 +487,8 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
     n_evals, session_gens = 0, 0
     try:
         # generation 0 draws its population from the seed before anything else
-        pop = GA.random_valid(run.rng, ga.population, ga.bits) if not run.pops else None
+        genes_per = GA.n_genes(len(cfg.plant.m_dry))
+        pop = GA.random_valid(run.rng, ga.population, ga.bits, genes_per) if not run.pops else None
         while len(run.pops) < ga.generations and (stop_after is None or session_gens < stop_after):
             session_gens += 1
             t0 = time.perf_counter()

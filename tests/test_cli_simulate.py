@@ -55,7 +55,7 @@ def test_simulate_pd_and_explicit_gains(tmp_path):
     (["--duration", "5"], "--duration (task.duration): must be >= task.eval_window"),
     (["--set", "plant.length=[0.35,-0.31]"], "plant.length: must be > 0"),
     (["--set", "plant.m_dry=[0,1]"], "plant.m_dry: must be > 0"),
-    (["--set", "plant.radius=0.1"], "plant.radius: must be a list of 2 numbers"),
+    (["--set", "plant.radius=0.1"], "plant.radius: must be a list of numbers"),
     (["--set", "plant.colour=1"], "unknown key 'plant.colour'"),
     (["--set", "sim.integrator=rk7"], "sim.integrator: must be one of"),
     (["--controller", "lqr"], "invalid choice"),
