@@ -77,6 +77,8 @@ def build_parser() -> Parser:
     t.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
                    help="continue the interrupted run in DIR (or in --out)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--method", choices=("ga", "random", "cmaes", "gradient"), default="ga",
+                   help="tuner (default ga, the paper's; README: Other tuners): P candidates x G iterations each")
     t.add_argument("--scenarios", metavar="FILE.toml",
                    help="robust tuning: fitness aggregated over this scenario set (README: Robust tuning)")
     t.add_argument("--aggregate", metavar="worst|mean|qNN",
@@ -231,6 +233,19 @@ def cmd_tune(args) -> int:
     return run_tune_cli(args, data)
 
 
+def _run_other_method(args, cfg, out, scenarios, leader) -> int:
+    """``jaxuw tune --method random|cmaes|gradient`` (see :mod:`jaxuw.tuners`)."""
+    from jaxuw import tuners
+    from jaxuw.params import Gains
+
+    res = tuners.run(cfg, args.method, out=out, progress=not args.no_progress, scenarios=scenarios)
+    it = next((r["iteration"] for r in res.history if r["best"] == res.best_fitness), len(res.history) - 1)
+    print(f"best fitness {res.best_fitness:.6g} ({args.method}, iteration {it}) gains "
+          + ", ".join(f"{k}={v:g}" for k, v in Gains.as_dict(res.best_gains).items()))
+    print(f"compile {res.compile_s:.1f} s, run {res.run_s:.1f} s, {res.simulations} simulations; wrote {out}")
+    return 0
+
+
 def _scenario_set(text: str, cfg, how: Optional[str]):
     """A scenario set from a file's text (every process parses the same text: no shared files)."""
     import tomllib
@@ -261,6 +276,14 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         raise ConfigError("--resume: name the run directory (--resume DIR or --out DIR --resume)")
     if args.stop_after is not None and args.stop_after < 1:
         raise ConfigError(f"--stop-after: must be an integer >= 1 (got {args.stop_after})")
+    if args.method != "ga":
+        from jaxuw.distributed import process_count
+
+        for flag, given in (("--resume", resume), ("--stop-after", args.stop_after is not None),
+                            ("multi-process", process_count() > 1),
+                            ("--scenarios", args.method == "gradient" and args.scenarios is not None)):
+            if given:
+                raise ConfigError(f"--method: {args.method} does not support {flag} (the ga method does)")
 
     def prepare():  # on process 0 only (the one that owns the files); its errors reach every process
         base = {}
@@ -293,6 +316,8 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
     if prepared["scenarios"] is not None:
         scenarios = _scenario_set(prepared["scenarios"], cfg, prepared["aggregate"])
     leader = is_leader()
+    if args.method != "ga":
+        return _run_other_method(args, cfg, out, scenarios, leader)
     try:
         res = tune(cfg, out=out, resume=resume, progress=not args.no_progress and leader,
                    stop_after=args.stop_after, scenarios=scenarios)

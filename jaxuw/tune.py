@@ -425,7 +425,8 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
     ``out``: run directory (``config.toml``, ``best.json``, ``history.csv``, ``population.npz``,
     ``checkpoint.npz``, ``timing.json``), written atomically after every generation; ``None`` keeps
     everything in memory. ``resume=True`` continues the run in ``out`` (same configuration only).
-    ``callback(report)`` is called after every generation with a :class:`GenerationReport`.
+    ``callback(report)`` is called after every generation with a :class:`GenerationReport`; if it
+    returns ``True`` the run stops there (like ``stop_after``: resumable).
     ``stop_after=k`` evaluates at most ``k`` generations in this call and returns
     (``TuneResult.complete`` False if generations remain): a later ``resume=True`` call continues
     exactly where it stopped (e.g. a chain of time-limited cluster jobs).
@@ -508,9 +509,11 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
                                 evals_per_s=f"{n_evals / max(elapsed, 1e-9):.2f}")
                 bar.update(1)
             if callback is not None:
-                callback(GenerationReport(row["generation"], row["best"], _best_json(run)["gains"], row["mean"],
-                                          row["worst"], row["n_diverged"], n_eval, row["wall_s"], pop,
-                                          metrics["fitness"]))
+                stop = callback(GenerationReport(row["generation"], row["best"], _best_json(run)["gains"],
+                                                 row["mean"], row["worst"], row["n_diverged"], n_eval, row["wall_s"],
+                                                 pop, metrics["fitness"]))
+                if stop is True:  # the caller has enough: stop here, resumably
+                    break
     finally:
         if bar is not None:
             bar.close()

@@ -1,0 +1,54 @@
+r"""A differentiable surrogate of the fitness, for gradient-based tuning through the rollout.
+
+Eq. 40 is a sum of maxima over the evaluation window: its gradient is that of one time step. The
+surrogate replaces each maximum by a p-mean (a soft maximum that tends to the maximum as p → ∞):
+
+.. math:: \tilde F = \sum_j w_j \Big(\tfrac1K \sum_{k \in \text{window}} |e_{1,j}(t_k)|^p\Big)^{1/p}
+                   + \sum_j \Big(\tfrac1K \sum_{k} |\tilde f_{T,j}(t_k)|^p\Big)^{1/p}
+
+(w = (1, …, 1, 2) as in eq. 40) and is minimised as log F̃ (scale-free: the errors span 1e-9 to
+1e-1). The same scan also returns the exact :class:`~jaxuw.rollout.Metrics`, so each gradient
+iteration reports the true fitness of its iterates. The scan body is wrapped in
+``jax.checkpoint``, so reverse mode stores only the carried state per step (≈ 2 KB for the paper's
+N = 128), not every RK4 stage.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxuw.params import Controller, Plant, SimSettings, Task
+from jaxuw.rollout import Metrics, _finish, _is_bad, _setup, _grid, fitness
+
+
+def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings, p: float = 8.0):
+    """Returns ``(log F̃, Metrics)`` for one gain set; differentiable in ``gains`` (and the plant)."""
+    f, x0, step = _setup(gains, plant, task, ctrl, sim)
+    n, k_start = _grid(task, sim)
+    dtype = x0.phi.dtype
+    zeros = jnp.zeros_like(x0.phi)
+
+    @jax.checkpoint
+    def body(carry, k):
+        x, bad, me1, mft, se1, sft = carry
+        t = k.astype(dtype) * sim.dt
+        x_new, sig = step(f, t, x, sim.dt)
+        inwin = k >= k_start
+        me1 = jnp.where(inwin, jnp.maximum(me1, jnp.abs(sig.e1)), me1)
+        mft = jnp.where(inwin, jnp.maximum(mft, jnp.abs(sig.ftilde)), mft)
+        se1 = se1 + jnp.where(inwin, (sig.e1 * sig.e1) ** (p / 2), 0.0)
+        sft = sft + jnp.where(inwin, (sig.ftilde * sig.ftilde) ** (p / 2), 0.0)
+        return (x_new, bad | _is_bad(x_new, sim.max_speed), me1, mft, se1, sft), None
+
+    carry = (x0, _is_bad(x0, sim.max_speed), zeros, zeros, zeros, zeros)
+    carry, _ = jax.lax.scan(body, carry, jnp.arange(n, dtype=jnp.int32))
+    x, bad, me1, mft, se1, sft = carry
+    metrics = _finish(f, (x, bad, me1, mft, ()), jnp.asarray(n * sim.dt, dtype))[0]
+    count = n - k_start
+    w = jnp.ones_like(me1).at[-1].set(2.0)
+    soft = jnp.sum(w * (se1 / count) ** (1 / p)) + jnp.sum((sft / count) ** (1 / p))
+    return jnp.log(soft), metrics
+
+
+__all__ = ["rollout_surrogate", "Metrics", "fitness"]

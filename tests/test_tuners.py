@@ -1,0 +1,100 @@
+"""Other tuners (jaxuw.tuners) on the GA's evaluator, and the differentiable surrogate (jaxuw.gradient)."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxuw
+from jaxuw import tuners
+from jaxuw.config import ConfigError, from_dict
+from jaxuw.gradient import rollout_surrogate
+from jaxuw.simulate import as_arrays
+from tests.conftest import run_cli
+
+SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4}}
+
+
+def cfg_small(**ga):
+    return from_dict({**SMALL, "ga": {"population": 4, "generations": 3, **ga}})
+
+
+@pytest.fixture(scope="module")
+def results():
+    return {m: tuners.run(cfg_small(seed=2), m) for m in tuners.METHODS}
+
+
+@pytest.mark.parametrize("method", tuners.METHODS)
+def test_every_method_tunes_in_the_box_with_a_monotone_history(results, method):
+    res = results[method]
+    assert np.isfinite(res.best_fitness) and len(res.history) == 3
+    best = [r["best"] for r in res.history]
+    assert all(b1 <= b0 for b0, b1 in zip(best, best[1:])) and best[-1] == res.best_fitness
+    assert res.best_fitness == min(r["iteration_best"] for r in res.history)
+    lo, hi = tuners.gene_box(cfg_small())
+    assert np.all(res.best_genes >= lo - 1e-9) and np.all(res.best_genes <= hi + 1e-9)
+    if method != "ga":
+        assert res.simulations == 12  # P x G
+    # the reported best fitness is the fitness of the reported gains
+    sim = jaxuw.simulate(res.best_gains, config=cfg_small())
+    np.testing.assert_allclose(sim.fitness, res.best_fitness, rtol=1e-6)
+
+
+@pytest.mark.parametrize("method", ["random", "cmaes", "gradient"])
+def test_a_seed_fixes_the_run(results, method):
+    again = tuners.run(cfg_small(seed=2), method)
+    assert again.best_fitness == results[method].best_fitness
+    other = tuners.run(cfg_small(seed=3), method)
+    assert not np.array_equal(other.best_genes, results[method].best_genes)
+
+
+def test_surrogate_gradient_matches_finite_differences():
+    cfg = from_dict({"task": {"duration": 0.3, "eval_window": 0.15}, "sim": {"dt": 5e-4}})
+    plant, task = as_arrays(cfg.plant, jnp.float64), as_arrays(cfg.task, jnp.float64)
+
+    def loss(k1, b):
+        g = jaxuw.Gains(k1, jnp.asarray(19.0), jnp.asarray(470.0), jnp.asarray([0.5625, 0.0566]),
+                        jnp.asarray(47.0), b)
+        return rollout_surrogate(g, plant, task, cfg.controller, cfg.sim)[0]
+
+    with jax.enable_x64(True):
+        x = (jnp.asarray(5.0), jnp.asarray(27.0))
+        grad = jax.grad(loss, argnums=(0, 1))(*x)
+        for i, h in ((0, 1e-4), (1, 1e-3)):
+            up = list(x)
+            dn = list(x)
+            up[i] = up[i] + h
+            dn[i] = dn[i] - h
+            fd = (loss(*up) - loss(*dn)) / (2 * h)
+            np.testing.assert_allclose(grad[i], fd, rtol=1e-4)
+
+
+def test_surrogate_tends_to_the_fitness_as_p_grows():
+    cfg = from_dict({"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4}})
+    plant, task = as_arrays(cfg.plant, jnp.float64), as_arrays(cfg.task, jnp.float64)
+    g = as_arrays(jaxuw.PAPER_GA, jnp.float64)
+    with jax.enable_x64(True):
+        vals = [float(jnp.exp(rollout_surrogate(g, plant, task, cfg.controller, cfg.sim, p)[0])) for p in (2, 8, 64)]
+        fit = float(rollout_surrogate(g, plant, task, cfg.controller, cfg.sim)[1].fitness)
+    assert vals[0] < vals[1] < vals[2] <= fit * (1 + 1e-12)  # p-means grow towards the maxima
+    assert vals[2] > 0.8 * fit
+
+
+def test_cli_method_runs_and_refuses_ga_only_flags(tmp_path):
+    args = ["--duration", "0.5", "--set", "task.eval_window=0.25", "--dt", "5e-4", "--population", "4",
+            "--generations", "2", "--no-progress"]
+    r = run_cli(["tune", *args, "--method", "cmaes", "--out", str(tmp_path / "c")])
+    assert r.returncode == 0, r.stderr
+    best = json.load(open(tmp_path / "c" / "best.json"))
+    assert best["method"] == "cmaes" and best["simulations"] == 8
+    assert (tmp_path / "c" / "history.csv").read_text().startswith("iteration,simulations,best")
+    r = run_cli(["compare", "--gains-file", str(tmp_path / "c" / "best.json"), "--out", str(tmp_path / "cmp")])
+    assert r.returncode == 0, r.stderr
+    r = run_cli(["tune", *args, "--method", "random", "--stop-after", "1", "--out", str(tmp_path / "r")])
+    assert r.returncode == 2 and "--stop-after" in r.stderr
+    r = run_cli(["tune", "--method", "gradient", "--scenarios", "x.toml", "--out", str(tmp_path / "g")])
+    assert r.returncode == 2 and "--scenarios" in r.stderr
+    with pytest.raises(ConfigError, match="--method"):
+        tuners.run(cfg_small(), "annealing")
