@@ -4,7 +4,10 @@ Public API (see README.md)::
 
     jaxuw.simulate(gains, plant=..., task=..., controller=..., sim=..., trace=True) -> SimResult
     jaxuw.evaluate(gains_batch, config) -> metrics of a batch in one jit(vmap) call
-    jaxuw.tune(config, out=...) -> TuneResult
+    jaxuw.tune(config, out=..., scenarios=...) -> TuneResult
+    jaxuw.tuners.run(config, "ga" | "random" | "cmaes" | "gradient") -> TunerResult
+    jaxuw.scenarios.load("set.toml", config) -> ScenarioSet     (robust tuning, compare_scenarios)
+    jaxuw.distributed.initialize(...)                            (multi-process runs)
 
 Importing jaxuw does not change JAX's global configuration: float64 is enabled only inside jaxuw's
 own calls (``jax.enable_x64`` as a context manager).
@@ -29,12 +32,15 @@ from jaxuw.params import (
 from jaxuw.rollout import Metrics, Trace, fitness, rollout_metrics, rollout_trace
 from jaxuw.simulate import SimResult, evaluate, simulate, stack_gains
 from jaxuw.tune import GenerationReport, TuneResult, tune
-from jaxuw.compare import compare, plot_run
+from jaxuw.compare import compare, compare_scenarios, plot_run
+from jaxuw import distributed, nlink, scenarios, tuners
+from jaxuw.scenarios import ScenarioSet
 
 __all__ = [
     "__version__", "Config", "ConfigError", "from_dict", "load_toml", "to_dict", "validate",
     "GAIN_NAMES", "PAPER_GA", "PAPER_MANUAL", "PAPER_PD", "Controller", "Current", "Gains",
     "GASettings", "PDGains", "Plant", "SimSettings", "Task", "Metrics", "Trace", "fitness",
     "rollout_metrics", "rollout_trace", "SimResult", "evaluate", "simulate", "stack_gains",
-    "GenerationReport", "TuneResult", "tune", "compare", "plot_run",
+    "GenerationReport", "TuneResult", "tune", "compare", "compare_scenarios", "plot_run",
+    "distributed", "nlink", "scenarios", "tuners", "ScenarioSet",
 ]
