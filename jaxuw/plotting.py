@@ -56,14 +56,17 @@ def water_current(trace: Dict[str, np.ndarray], folder: str) -> List[str]:
 
 
 def convergence(history: Sequence[Dict], folder: str) -> List[str]:
-    """Fig. 6: best (so far) and mean fitness per generation, log scale."""
-    g = [int(r["generation"]) for r in history]
+    """Fig. 6: best (so far) and mean fitness per generation, log scale. A history of another
+    tuner (``jaxuw tune --method``: iteration, best, iteration_best) is drawn the same way."""
+    ga = "generation" in history[0]
+    g = [int(r["generation" if ga else "iteration"]) for r in history]
     best = [float(r["best"]) for r in history]
-    mean = [float(r["mean"]) for r in history]
+    second = [float(r["mean" if ga else "iteration_best"]) for r in history]
     fig, ax = plt.subplots(figsize=(6, 3.5))
     ax.semilogy(g, best, "o-", ms=3, label="best so far")
-    ax.semilogy(g, mean, ".--", alpha=0.7, label="mean (non-diverged)")
-    ax.set(xlabel="generation", ylabel="fitness (eq. 40)", title="GA convergence (Fig. 6)")
+    ax.semilogy(g, second, ".--", alpha=0.7, label="mean (non-diverged)" if ga else "best of the iteration")
+    ax.set(xlabel="generation" if ga else "iteration", ylabel="fitness (eq. 40)",
+           title="GA convergence (Fig. 6)" if ga else "Tuner convergence")
     ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     ax.grid(alpha=0.3, which="both")
     ax.legend()
