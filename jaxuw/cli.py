@@ -188,7 +188,7 @@ def format_summary(res, wall: Optional[float] = None) -> str:
         f"controller  {cfg.controller.kind}   gains  " + ", ".join(f"{k}={v:g}" for k, v in g.items()),
         f"scenario    {cfg.task.duration:g} s, dt = {cfg.sim.dt:g} s, {cfg.sim.integrator}, {cfg.sim.precision}, "
         f"DO error: {cfg.controller.do_error}",
-        f"{'':28s}{'link 1':>12s}{'link 2':>12s}",
+        f"{'':28s}" + "".join(f"{'link %d' % (j + 1):>12s}" for j in range(len(m["max_abs_e1_last10"]))),
         f"{'max|e1|, last %g s (rad)' % cfg.task.eval_window:28s}" + "".join(f"{v:12.4e}" for v in m["max_abs_e1_last10"]),
         f"{'max|f~_T|, last %g s (N m)' % cfg.task.eval_window:28s}" + "".join(f"{v:12.4e}" for v in m["max_abs_do_error_last10"]),
         f"{'fitness (eq. 40)':28s}{m['fitness']:12.6g}" + ("   DIVERGED" if m["diverged"] else ""),
