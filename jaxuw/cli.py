@@ -211,7 +211,8 @@ def _start_distributed(args) -> None:
     if args.num_processes is not None and args.num_processes < 1:
         raise ConfigError(f"--num-processes: must be an integer >= 1 (got {args.num_processes})")
     if args.process_id is not None and not (0 <= args.process_id < (args.num_processes or 1 << 30)):
-        raise ConfigError(f"--process-id: must be in [0, {(args.num_processes or 1) - 1}] (got {args.process_id})")
+        top = f"{args.num_processes - 1}" if args.num_processes else "num-processes - 1"
+        raise ConfigError(f"--process-id: must be in [0, {top}] (got {args.process_id})")
     if args.coordinator is not None and ":" not in args.coordinator:
         raise ConfigError(f"--coordinator: must be HOST:PORT (got {args.coordinator!r})")
     try:
@@ -383,7 +384,10 @@ def _compare_scenarios(args, cfg) -> int:
     from jaxuw.tune import default_run_dir
 
     sc = S.load(args.scenarios, cfg)
-    controllers = {"paper-GA": PAPER_GA, "paper-manual": PAPER_MANUAL}
+    # the paper's presets have one γ per link of the 2-link arm
+    controllers = {"paper-GA": PAPER_GA, "paper-manual": PAPER_MANUAL} if len(cfg.plant.m_dry) == 2 else {}
+    if not controllers and not args.gains_file:
+        raise ConfigError(f"--gains-file: needed for a {len(cfg.plant.m_dry)}-link arm (the paper's gains are 2-link)")
     for path in args.gains_file:
         label = os.path.basename(os.path.dirname(os.path.abspath(path))) or path
         while label in controllers:

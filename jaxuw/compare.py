@@ -117,7 +117,9 @@ def compare(config: Optional[Config] = None, *, ga_gains: Optional[Gains] = None
 
 def scenario_stats(fitness: np.ndarray, diverged: np.ndarray) -> Dict[str, Any]:
     """Median, mean, 90th percentile and worst fitness over a scenario set; a diverged scenario
-    counts as +inf (so one divergence makes the worst case inf) and is counted."""
+    counts as +inf (so one divergence makes the worst case inf) and is counted. The q90 here is
+    the value of an actual scenario (inverted CDF, defined with infinities); ``tune --aggregate
+    q90`` interpolates linearly between the two nearest (:func:`jaxuw.scenarios.aggregate`)."""
     f = np.where(np.asarray(diverged), np.inf, np.asarray(fitness, np.float64))
     fin = f[np.isfinite(f)]
     return {"median": float(np.median(f)), "mean": float(np.mean(f)),

@@ -20,7 +20,7 @@ run's configuration. A scenario file (TOML) lists them explicitly, samples them 
     m_dry = [-0.2, 0.2]            # dry mass (both links by the same factor)
     ca = [-0.3, 0.3]               # added-mass coefficient
     cd = [-0.3, 0.3]               # drag coefficient
-    rho = [-0.03, 0.03]            # water density (buoyancy, added mass and drag)
+    rho = [-0.03, 0.03]            # water density (added mass and drag; G uses m_i - b_i = m_dry)
     [sample.task]                  # relative, like [sample.plant]
     amplitude = [-0.2, 0.2]
     frequency = [-0.2, 0.2]
@@ -104,6 +104,24 @@ class ScenarioSet:
 
     def with_aggregate(self, how: Optional[str]) -> "ScenarioSet":
         return self if how is None else dataclasses.replace(self, aggregate=check_aggregate(how, "--aggregate"))
+
+    def to_toml(self) -> str:
+        """The set as a scenario file (the parsed spec with the effective aggregate): what a run
+        directory keeps as ``scenarios.toml``, so that a resume rebuilds exactly this set."""
+        from jaxuw.config import _toml_value, dumps_toml
+
+        spec = {k: v for k, v in self.spec.items() if k != "scenario"}
+        spec["aggregate"] = self.aggregate
+        text = "# written by jaxuw from the scenario set of this run\n" + dumps_toml(spec)
+        for sc in self.spec.get("scenario", []):
+            text += "\n[[scenario]]\n"
+            for k, v in sc.items():
+                if isinstance(v, dict):
+                    v = "{ " + ", ".join(f"{kk} = {_toml_value(vv)}" for kk, vv in v.items()) + " }"
+                    text += f"{k} = {v}\n"
+                else:
+                    text += f"{k} = {_toml_value(v)}\n"
+        return text
 
     def fingerprint(self) -> str:
         """What identifies the set for a resume check: the parsed file and the aggregate."""

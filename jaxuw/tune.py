@@ -463,7 +463,7 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
         if not os.path.exists(os.path.join(out, "config.toml")):
             atomic_write_text(os.path.join(out, "config.toml"), dumps_toml(to_dict(cfg)))
         if scenarios is not None and not os.path.exists(os.path.join(out, "scenarios.toml")):
-            atomic_write_text(os.path.join(out, "scenarios.toml"), scenarios.source or "")
+            atomic_write_text(os.path.join(out, "scenarios.toml"), scenarios.to_toml())
         return ck
 
     ck = on_leader(prepare_run_dir)

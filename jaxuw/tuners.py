@@ -18,7 +18,8 @@ explicit state; the host loop is :func:`run`.
   z ∈ R^d where gene = lo + (hi − lo)·sigmoid(z) (the box by reparametrisation), minimising the
   smooth surrogate of :mod:`jaxuw.gradient` (log of p-means of the window errors) by
   differentiating through the whole ``lax.scan`` rollout; the true fitness of every iterate is
-  reported. An iterate whose gradient is not finite keeps its parameters (counted in the history).
+  reported. An iterate whose gradient is not finite keeps its parameters and Adam moments
+  (counted in the history's ``n_diverged``).
 
 Resume (``--resume``), ``--stop-after``, multi-process runs and scenario sets are the GA's;
 ``random`` and ``cmaes`` accept ``--scenarios`` too.
@@ -93,8 +94,8 @@ class RandomSearch:
 
 
 class CMAES:
-    """pycma's ``CMAEvolutionStrategy`` on genes scaled to [0, 1]^d (bounds [0, 1]); a diverged
-    candidate (fitness +inf) is told a large finite value (twice the worst finite one)."""
+    """pycma's ``CMAEvolutionStrategy`` on genes scaled to [0, 1]^d (bounds [0, 1]); it is told
+    log fitness, and a diverged candidate (fitness +inf) the finite stand-in 2·|worst finite| + 1."""
 
     def __init__(self, cfg: Config, seed: int, sigma0: float = CMAES_SIGMA0):
         import cma
@@ -156,6 +157,10 @@ def run(config: Optional[Config] = None, method: str = "ga", *, out: Optional[st
         raise ConfigError(f"--method: must be one of {', '.join(METHODS)} (got {method!r})")
     if method == "ga":
         return _run_ga(cfg, out, progress, scenarios, callback, max_simulations)
+    from jaxuw.distributed import process_count
+
+    if process_count() > 1:
+        raise ConfigError(f"--method: {method} runs in one process only (multi-process runs are the ga method's)")
     if scenarios is not None and method == "gradient":
         raise ConfigError("--scenarios: the gradient method tunes on the nominal scenario only")
     from jaxuw.tune import check_run_dir, check_tunable
@@ -192,8 +197,10 @@ def run(config: Optional[Config] = None, method: str = "ga", *, out: Optional[st
         _tick(bar, rows[-1], callback)
     if bar is not None:
         bar.close()
-    if best[0] is None:
+    if best[0] is None:  # every candidate diverged: say so in best.json too
         best = (genes[0], np.inf, None)
+        if out is not None:
+            _write(out, method, cfg, best, rows, sims)
     return TunerResult(method, genes_to_gains(best[0], cfg), best[1], np.asarray(best[0]), rows, sims,
                        evaluator.compile_s, time.perf_counter() - t_run - (evaluator.compile_s - c0), out)
 
@@ -267,8 +274,12 @@ def _run_gradient(cfg: Config, seed: int, out, progress, callback) -> TunerResul
             (val, metrics), grad = jax.vmap(jax.value_and_grad(loss, has_aux=True))(z)
             ok = jnp.all(jnp.isfinite(grad), axis=1) & jnp.isfinite(val)
             grad = jnp.where(ok[:, None], grad, 0.0)
-            upd, state = opt.update(grad, state, z)
-            return optax.apply_updates(z, upd), state, metrics, ok
+            upd, new_state = opt.update(grad, state, z)
+            z_new = jnp.where(ok[:, None], optax.apply_updates(z, upd), z)  # a bad iterate keeps z ...
+            new_state = jax.tree_util.tree_map(  # ... and its Adam moments
+                lambda a, b: jnp.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, b) if a.ndim >= 1 and a.shape[:1] == ok.shape else a,
+                new_state, state)
+            return z_new, new_state, metrics, ok
 
         devs = local_devices(sim)
         z = jnp.asarray(z, dt)
@@ -293,7 +304,7 @@ def _run_gradient(cfg: Config, seed: int, out, progress, callback) -> TunerResul
             if fit[i] < best[1]:
                 best = (genes[i], float(fit[i]), {k: np.asarray(v)[i] for k, v in metrics._asdict().items()})
             rows.append(dict(iteration=it, simulations=sims, best=best[1], iteration_best=float(fit[i]),
-                             n_diverged=int(np.sum(~np.isfinite(fit)) + np.sum(~np.asarray(ok))),
+                             n_diverged=int(np.sum(~np.isfinite(fit) | ~np.asarray(ok))),
                              wall_s=time.perf_counter() - t0))
             if out is not None and best[0] is not None:
                 _write(out, "gradient", cfg, best, rows, sims)
@@ -302,5 +313,7 @@ def _run_gradient(cfg: Config, seed: int, out, progress, callback) -> TunerResul
             bar.close()
     if best[0] is None:
         best = (genes[0], np.inf, None)
+        if out is not None:
+            _write(out, "gradient", cfg, best, rows, sims)
     return TunerResult("gradient", genes_to_gains(best[0], cfg), best[1], np.asarray(best[0]), rows, sims,
                        compile_s, time.perf_counter() - t_run, out)
