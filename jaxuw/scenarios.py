@@ -125,7 +125,8 @@ class ScenarioSet:
 
     def fingerprint(self) -> str:
         """What identifies the set for a resume check: the parsed file and the aggregate."""
-        return json.dumps({"spec": self.spec, "aggregate": self.aggregate}, sort_keys=True)
+        spec = {k: v for k, v in self.spec.items() if k != "aggregate"}  # the effective one counts
+        return json.dumps({"spec": spec, "aggregate": self.aggregate}, sort_keys=True)
 
     def stacked(self, dtype):
         """(plants, tasks) as single pytrees whose leaves have a leading scenario axis (host arrays)."""

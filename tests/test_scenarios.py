@@ -163,3 +163,13 @@ def test_scenario_set_carries_strip_drag_and_dataclass_equality():
     res = PopulationEvaluator(cfg, 2, scenarios=sc)(GA.random_valid(np.random.default_rng(0), 2, 9))
     assert np.isfinite(res["fitness"]).all()
     assert dataclasses.replace(sc, aggregate="mean").aggregate == "mean"
+
+
+def test_run_directory_copy_of_a_set_rebuilds_the_same_set():
+    import tomllib
+
+    cfg = cfg_small()
+    sc = S.from_spec(SPEC, cfg).with_aggregate("q75")  # built in Python: no source text
+    again = S.from_spec(tomllib.loads(sc.to_toml()), cfg)
+    assert again.fingerprint() == sc.fingerprint() and again.aggregate == "q75"
+    assert again.values == sc.values and again.names == sc.names
