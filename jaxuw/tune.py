@@ -318,18 +318,19 @@ def _scenario_json(sc: ScenarioSet, m) -> Dict[str, Any]:
             "diverged": [bool(v) for v in m["scenario_diverged"]]}
 
 
-def _history_csv(rows) -> str:
+def history_csv(rows, columns=HISTORY_COLUMNS) -> str:
+    """Rows (dicts) as CSV text; floats by ``repr`` so that they read back exactly."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(HISTORY_COLUMNS)
+    w.writerow(columns)
     for r in rows:
-        w.writerow([repr(r[c]) if isinstance(r[c], float) else r[c] for c in HISTORY_COLUMNS])
+        w.writerow([repr(r[c]) if isinstance(r[c], float) else r[c] for c in columns])
     return buf.getvalue()
 
 
 def _write_outputs(run: _Run, out: str) -> None:
     """Derived files, each atomic, rewritten from the run state."""
-    atomic_write_text(os.path.join(out, "history.csv"), _history_csv(run.history()))
+    atomic_write_text(os.path.join(out, "history.csv"), history_csv(run.history()))
     atomic_write_json(os.path.join(out, "best.json"), _best_json(run))
     keys = run.metrics[0].keys()
     atomic_savez(os.path.join(out, "population.npz"), chromosomes=np.stack(run.pops),

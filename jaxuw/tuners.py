@@ -27,9 +27,7 @@ Resume (``--resume``), ``--stop-after``, multi-process runs and scenario sets ar
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 import os
 import time
 from typing import Any, Dict, List, Optional
@@ -121,20 +119,13 @@ class CMAES:
 
 
 # ------------------------------------------------------------------------------------ the loop
-def _history_csv(rows) -> str:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(HISTORY_COLUMNS)
-    for r in rows:
-        w.writerow([repr(r[c]) if isinstance(r[c], float) else r[c] for c in HISTORY_COLUMNS])
-    return buf.getvalue()
-
-
 def _write(out, method, cfg, best, rows, sims):
     from jaxuw.simulate import metrics_dict
 
     genes, fit, metrics = best
-    atomic_write_text(os.path.join(out, "history.csv"), _history_csv(rows))
+    from jaxuw.tune import history_csv
+
+    atomic_write_text(os.path.join(out, "history.csv"), history_csv(rows, HISTORY_COLUMNS))
     atomic_write_json(os.path.join(out, "best.json"), {
         "method": method, "gains": Gains.as_dict(genes_to_gains(genes, cfg)), "fitness": float(fit),
         "genes": [float(v) for v in genes], "iteration": next(
