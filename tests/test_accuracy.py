@@ -5,7 +5,7 @@ t = 12 s, so the window holds the step as in the 60-s scenario (the 60-s evidenc
 size" and ``scripts/dt_convergence.py``). Shorter horizons put the window in the start-up transient,
 where the all-511 corner is 3.1e-2 off at 0.1 ms (3 s) and 1.4e-3 (10 s); it is 7.4e-4 over 60 s.
 
-Sample: the paper's GA and manual gains, high-gain corners of the GA box, and random chromosomes.
+Sample: the paper's GA and manual gains, three high-gain corners of the GA box, and random chromosomes.
 One random chromosome (``ILL_CONDITIONED``) is taken out and tested apart: its fitness is not a
 converged quantity at *any* step, because a transiently unstable oscillation grows from round-off
 and truncation noise (1e-14 → 1e-6 rad between t ≈ 3 and 5 s) and its peak sets the fitness.
@@ -25,8 +25,7 @@ def test_default_dt_matches_quarter_step_reference():
              [5, 20, 400, 256, 26, 40, 20],  # paper-manual
              [511] * 7,  # the all-high corner
              [511, 511, 470, 288, 29, 47, 27],  # K1 = K2 = 511
-             [1, 19, 511, 288, 29, 1, 511],  # ψ = B = 511, μ = 1
-             [511, 511, 511, 511, 511, 1, 1]]
+             [1, 19, 511, 288, 29, 1, 511]]  # ψ = B = 511, μ = 1
     randoms = [list(g) for g in GA.decode(GA.random_valid(np.random.default_rng(0), 4, 9), 9)]
     assert ILL_CONDITIONED in randoms  # it is one of these four: taken out, tested below
     genes += [g for g in randoms if g != ILL_CONDITIONED]

@@ -15,8 +15,6 @@ import sys
 import numpy as np
 import pytest
 
-from jaxuw.config import from_dict
-from jaxuw.tune import tune
 from tests.conftest import ROOT, run_cli
 
 GA_ARGS = ["--duration", "0.5", "--set", "task.eval_window=0.25", "--dt", "5e-4", "--population", "5",
@@ -118,16 +116,3 @@ def test_bad_distributed_flags_are_one_line(tmp_path, flags, field):
     r = run_cli(["tune", *flags, "--out", str(tmp_path / "run")], cwd=tmp_path)
     assert r.returncode == 2 and field in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert list(tmp_path.iterdir()) == []
-
-
-def test_stop_after_then_resume_equals_uninterrupted(tmp_path):
-    cfg = from_dict({"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4},
-                     "ga": {"population": 5, "generations": 4}})
-    full = tune(cfg)
-    part = tune(cfg, out=str(tmp_path / "r"), stop_after=3)
-    assert not part.complete and len(part.populations) == 3
-    rest = tune(cfg, out=str(tmp_path / "r"), resume=True)
-    assert rest.complete and np.array_equal(rest.populations, full.populations)
-    assert np.array_equal(rest.fitnesses, full.fitnesses)
-    with pytest.raises(Exception, match="stop-after"):
-        tune(cfg, stop_after=0)

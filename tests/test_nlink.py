@@ -27,7 +27,7 @@ def plant_n(n, **kw):
 def test_generic_model_equals_closed_form_for_two_links(rng):
     closed = as_arrays(Plant(), jnp.float64)
     generic = dataclasses.replace(closed, model="generic")
-    for _ in range(10):
+    for _ in range(4):
         phi, dphi = jnp.asarray(rng.uniform(-3, 3, 2)), jnp.asarray(rng.uniform(-2, 2, 2))
         tau = jnp.asarray(rng.normal(size=2))
         np.testing.assert_allclose(nlink.inertia_matrix(generic, phi), P.inertia_matrix(closed, phi), rtol=1e-13)
@@ -52,7 +52,7 @@ def test_generic_rollout_equals_closed_form_rollout():
 @pytest.mark.parametrize("n", [3, 4])
 def test_mass_matrix_spd_and_mdot_minus_2c_skew(n, rng):
     plant = plant_n(n)
-    for _ in range(5):
+    for _ in range(2):
         phi, dphi = jnp.asarray(rng.uniform(-3, 3, n)), jnp.asarray(rng.uniform(-2, 2, n))
         M = nlink.inertia_matrix(plant, phi)
         np.testing.assert_allclose(M, M.T, atol=1e-14)

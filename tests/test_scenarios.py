@@ -116,9 +116,9 @@ def test_robust_tune_resumes_like_an_uninterrupted_run(tmp_path):
         tune(cfg, scenarios=sc.with_aggregate("mean"), out=str(tmp_path / "r"), resume=True)
     with pytest.raises(ConfigError, match="scenario set"):
         tune(cfg, out=str(tmp_path / "r"), resume=True)
-    # the nominal-only fitness differs from the robust one: the set really is used
-    nominal = tune(cfg)
-    assert not np.array_equal(nominal.fitnesses, full.fitnesses)
+    assert len(set(best["scenarios"]["fitness"])) == sc.size  # the set really is used
+    with pytest.raises(ConfigError, match="stop-after"):
+        tune(cfg, stop_after=0)
 
 
 def test_cli_robust_tune_and_held_out_compare(tmp_path):

@@ -6,7 +6,7 @@ import numpy as np
 
 from jaxuw import ga as GA
 from jaxuw.config import from_dict
-from jaxuw.tune import PopulationEvaluator, tune
+from jaxuw.tune import PopulationEvaluator
 from tests.conftest import run_cli
 
 SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4}}
@@ -28,11 +28,7 @@ def test_sharded_equals_single_device_with_odd_population(rng):
         np.testing.assert_allclose(a[k], b[k], rtol=1e-6, equal_nan=True)
 
 
-def test_tune_same_on_one_and_two_devices():
-    runs = [tune(from_dict({**SMALL, "sim": {"dt": 5e-4, "devices": d}, "ga": {"population": 5, "generations": 3}}))
-            for d in (1, 2)]
-    assert np.array_equal(runs[0].populations, runs[1].populations)
-    np.testing.assert_allclose(runs[0].fitnesses, runs[1].fitnesses, rtol=1e-6)
+# (whole runs on 1 vs 2 devices, and 2 processes, are compared in test_distributed.py)
 
 
 def test_too_many_devices_is_a_config_error(tmp_path):
