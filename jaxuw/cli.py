@@ -298,8 +298,9 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         sc_text, sc_path, saved_aggregate = None, args.scenarios, None
         if sc_path is None and resume and os.path.exists(os.path.join(run_dir, "scenarios.toml")):
             sc_path = os.path.join(run_dir, "scenarios.toml")  # a robust run resumes on its own set
-        if ck and _saved_scenarios(ck):
-            saved_aggregate = json.loads(_saved_scenarios(ck))["aggregate"]
+        saved = _saved_scenarios(ck) if ck else ""
+        if saved:
+            saved_aggregate = json.loads(saved)["aggregate"]
         if sc_path is not None:
             load_toml(sc_path, "--scenarios")  # one-line errors for a missing or malformed file
             with open(sc_path, encoding="utf-8") as fh:

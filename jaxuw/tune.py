@@ -293,12 +293,6 @@ class _Run:
                         int(z["n_evaluated"][g]), float(z["wall_s"][g]))
         return run
 
-    @staticmethod
-    def saved_config(path) -> Dict[str, Any]:
-        with np.load(path) as z:
-            return json.loads(str(z["config"]))
-
-
 def _best_json(run: _Run) -> Dict[str, Any]:
     g, i = run.best()
     chrom = run.pops[g][i]
@@ -367,20 +361,26 @@ def _load_checkpoint(ck: str, cfg: Config, scenarios=None) -> "_Run":
         raise ConfigError(f"--resume: cannot read {ck!r} ({type(exc).__name__}: {exc})") from None
 
 
-def _saved_scenarios(ck: str) -> str:
-    """The scenario fingerprint a checkpoint was written with ("" for the nominal scenario)."""
+def _checkpoint_text(ck: str, name: str, default: Optional[str] = None) -> str:
+    """One text field of a checkpoint (``default`` if absent; required if ``None``); a damaged file
+    is one ConfigError line."""
     try:
         with np.load(ck) as z:
-            return str(z["scenarios"]) if "scenarios" in z.files else ""
+            return str(z[name]) if name in z.files or default is None else default
     except Exception as exc:
         raise ConfigError(f"--resume: cannot read {ck!r} ({type(exc).__name__}: {exc})") from None
 
 
+def _saved_scenarios(ck: str) -> str:
+    """The scenario fingerprint a checkpoint was written with ("" for the nominal scenario)."""
+    return _checkpoint_text(ck, "scenarios", "")
+
+
 def _saved_checkpoint_config(ck: str) -> Dict[str, Any]:
     try:
-        return _Run.saved_config(ck)
-    except Exception as exc:  # a damaged file: say so in one line
-        raise ConfigError(f"--resume: cannot read {ck!r} ({type(exc).__name__}: {exc})") from None
+        return json.loads(_checkpoint_text(ck, "config"))
+    except ValueError as exc:
+        raise ConfigError(f"--resume: cannot read {ck!r} (ValueError: {exc})") from None
 
 
 def _clean_stale_temporaries(out: str) -> None:
