@@ -65,6 +65,9 @@ def build_parser() -> Parser:
                         "K1,K2,psi,gamma1,gamma2,mu,B (unnamed gains keep their paper-ga values)")
     s.add_argument("--pd-gains", metavar="Kp=…,Kv=…", help="PD gains (default Kp=70,Kv=30)")
     s.add_argument("--out", metavar="DIR", help="write DIR/metrics.json and DIR/trace.npz")
+    s.add_argument("--conditioning", action="store_true",
+                   help="also measure the fitness spread under ±1e-12 rad changes of phi(0) (uniform fine "
+                        "step; 2n+1 extra runs): is the fitness trustworthy to its digits?")
 
     t = sub.add_parser("tune", help="tune the seven gains with the Gray-coded GA")
     _add_config_args(t)
@@ -170,8 +173,17 @@ def cmd_simulate(args) -> int:
     from jaxuw.io import atomic_savez, atomic_write_json
     from jaxuw.simulate import simulate
 
+    if args.conditioning and cfg.controller.kind != "nn-do":
+        raise ConfigError("--conditioning: measures the nn-do fitness; the pd controller has no gains to tune")
     t0 = time.perf_counter()
     res = simulate(config=cfg, trace=bool(args.out))
+    if args.conditioning:
+        from jaxuw.conditioning import fitness_spread
+        from jaxuw.simulate import stack_gains
+
+        spread = fitness_spread(stack_gains([cfg.gains]), cfg)
+        res.metrics["conditioning"] = {"delta_rad": spread["delta"], "spread": float(spread["spread"][0]),
+                                       "fitness": [float(v) for v in spread["fitness"][0]]}
     wall = time.perf_counter() - t0
     print(format_summary(res, wall))
     if args.out:
@@ -181,18 +193,30 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def _policy_text(sim) -> str:
+    if sim.policy == "uniform":
+        return "uniform"
+    return f"multirate: {sim.coarse_dt:g} s until {sim.switch_margin:g} s before the window"
+
+
 def format_summary(res, wall: Optional[float] = None) -> str:
     m, cfg = res.metrics, res.config
     g = res.to_json()["gains"]
     lines = [
         f"controller  {cfg.controller.kind}   gains  " + ", ".join(f"{k}={v:g}" for k, v in g.items()),
-        f"scenario    {cfg.task.duration:g} s, dt = {cfg.sim.dt:g} s, {cfg.sim.integrator}, {cfg.sim.precision}, "
+        f"scenario    {cfg.task.duration:g} s, dt = {cfg.sim.dt:g} s ({_policy_text(cfg.sim)}), {cfg.sim.integrator}, "
+        f"{cfg.sim.precision}, "
         f"DO error: {cfg.controller.do_error}",
         f"{'':28s}" + "".join(f"{'link %d' % (j + 1):>12s}" for j in range(len(m["max_abs_e1_last10"]))),
         f"{'max|e1|, last %g s (rad)' % cfg.task.eval_window:28s}" + "".join(f"{v:12.4e}" for v in m["max_abs_e1_last10"]),
         f"{'max|f~_T|, last %g s (N m)' % cfg.task.eval_window:28s}" + "".join(f"{v:12.4e}" for v in m["max_abs_do_error_last10"]),
         f"{'fitness (eq. 40)':28s}{m['fitness']:12.6g}" + ("   DIVERGED" if m["diverged"] else ""),
     ]
+    if "conditioning" in m:
+        c = m["conditioning"]
+        verdict = "well-conditioned" if c["spread"] <= 1e-6 else (
+            "digits beyond the spread are noise" if c["spread"] <= 1e-3 else "ILL-CONDITIONED: not converged at any step")
+        lines.append(f"{'fitness spread, 1e-12 rad':28s}{c['spread']:12.2e}   ({verdict})")
     if wall is not None:
         lines.append(f"{'wall time (s)':28s}{wall:12.2f}")
     return "\n".join(lines)
@@ -442,6 +466,9 @@ def _expose_cpu_cores() -> None:
 def main(argv: Optional[List[str]] = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     _expose_cpu_cores()
+    from jaxuw import compile_cache
+
+    compile_cache.enable()  # JAXUW_COMPILE_CACHE=0 turns it off
     parser = build_parser()
     cmd = next((a for a in argv if not a.startswith("-")), "jaxuw")
     try:

@@ -6,7 +6,7 @@ A :class:`Config` gathers every parameter object. It maps one-to-one onto a TOML
     [plant.current]    base, step, step_time, steepness, direction, oscillation_amplitude, …
     [task]             amplitude, frequency, phase, offset, phi0, dphi0, duration, eval_window
     [controller]       kind, n_nodes, centres, centre_low, centre_high, centre_seed, do_error, mc_*, cc_*
-    [sim]              dt, integrator, precision, max_speed, record_every
+    [sim]              dt, policy, coarse_dt, switch_margin, kernel, integrator, precision, max_speed, record_every
     [gains]            K1, K2, psi, gamma1, gamma2, mu, B      (what ``simulate`` runs)
     [pd_gains]         Kp, Kv
     [ga]               population, generations, mutation, crossover, tournament, bits, gamma_scale,
@@ -61,6 +61,8 @@ CHOICES = {
     ("controller", "centres"): ("diagonal", "grid", "halton", "random"),
     ("controller", "do_error"): ("paper", "drag"),
     ("sim", "integrator"): ("rk4", "heun", "euler"),
+    ("sim", "policy"): ("multirate", "uniform"),
+    ("sim", "kernel"): ("auto", "generic"),
     ("plant", "drag_model"): ("lumped", "strip"),
     ("plant", "model"): ("auto", "closed-form", "generic"),
     ("sim", "precision"): ("float64", "float32"),
@@ -82,6 +84,8 @@ RULES = {
     ("controller", "n_nodes"): (lambda v: v >= 1, "an integer >= 1"),
     ("controller", "centre_seed"): (lambda v: v >= 0, "an integer >= 0"),
     ("sim", "dt"): (lambda v: v > 0, "> 0 s"),
+    ("sim", "coarse_dt"): (lambda v: v > 0, "> 0 s"),
+    ("sim", "switch_margin"): (lambda v: v >= 0, ">= 0 s"),
     ("sim", "max_speed"): (lambda v: v > 0, "> 0 rad/s"),
     ("sim", "record_every"): (lambda v: v >= 1, "an integer >= 1"),
     ("sim", "devices"): (lambda v: v >= 0, "an integer >= 0 (0: all local devices)"),
@@ -374,6 +378,9 @@ def validate(cfg: Config) -> None:
         )
     if steps > 2**31 - 2:
         raise ConfigError(f"sim.dt: at most 2^31 - 2 steps per simulation (got {steps:.3g} steps)")
+    ratio = sim.coarse_dt / sim.dt
+    if sim.policy == "multirate" and (ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6):
+        raise ConfigError(f"sim.coarse_dt: must be a whole multiple of sim.dt = {sim.dt} s (got {sim.coarse_dt})")
     if ctrl.centre_low >= ctrl.centre_high:
         raise ConfigError(
             f"controller.centre_high: must be > centre_low = {ctrl.centre_low} (got {ctrl.centre_high})"

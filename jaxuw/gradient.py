@@ -19,12 +19,15 @@ import jax
 import jax.numpy as jnp
 
 from jaxuw.params import Controller, Plant, SimSettings, Task
-from jaxuw.rollout import Metrics, _finish, _is_bad, _setup, _grid, fitness
+from jaxuw.rollout import Metrics, _finish, _grid, _is_bad, _setup, fitness
 
 
 def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings, p: float = 8.0):
-    """Returns ``(log F̃, Metrics)`` for one gain set; differentiable in ``gains`` (and the plant)."""
-    f, x0, step = _setup(gains, plant, task, ctrl, sim)
+    """Returns ``(log F̃, Metrics)`` for one gain set; differentiable in ``gains`` (and the plant).
+
+    Integrated on the uniform grid of ``sim.dt`` whatever ``sim.policy`` says (the surrogate sums
+    over every window step)."""
+    step, x0 = _setup(gains, plant, task, ctrl, sim)
     n, k_start = _grid(task, sim)
     dtype = x0.phi.dtype
     zeros = jnp.zeros_like(x0.phi)
@@ -33,7 +36,7 @@ def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: Si
     def body(carry, k):
         x, bad, me1, mft, se1, sft = carry
         t = k.astype(dtype) * sim.dt
-        x_new, sig = step(f, t, x, sim.dt)
+        x_new, sig = step(t, x, sim.dt)
         inwin = k >= k_start
         me1 = jnp.where(inwin, jnp.maximum(me1, jnp.abs(sig.e1)), me1)
         mft = jnp.where(inwin, jnp.maximum(mft, jnp.abs(sig.ftilde)), mft)
@@ -44,7 +47,7 @@ def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: Si
     carry = (x0, _is_bad(x0, sim.max_speed), zeros, zeros, zeros, zeros)
     carry, _ = jax.lax.scan(body, carry, jnp.arange(n, dtype=jnp.int32))
     x, bad, me1, mft, se1, sft = carry
-    metrics = _finish(f, (x, bad, me1, mft, ()), jnp.asarray(n * sim.dt, dtype))[0]
+    metrics = _finish(step, (x, bad, me1, mft, ()), jnp.asarray(n * sim.dt, dtype), sim.dt)[0]
     count = n - k_start
     w = jnp.ones_like(me1).at[-1].set(2.0)
     soft = jnp.sum(w * (se1 / count) ** (1 / p)) + jnp.sum((sft / count) ** (1 / p))

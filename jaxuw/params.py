@@ -149,20 +149,36 @@ class Controller:
 
 @dataclasses.dataclass(frozen=True)
 class SimSettings:
-    """Static settings of the numerical simulation (MODEL.md §4).
+    """Static settings of the numerical simulation (docs/MODEL.md §4).
 
-    dt            fixed step (s). Default 0.1 ms [decision, stricter than MODEL.md's 0.5 ms]: at 0.5 ms
-                  every chromosome of the GA box integrates *stably*, but the fitness of high-gain
-                  chromosomes is not *converged* — the DO error f̃_T (which contains the closed-loop
-                  acceleration, amplified by K1 and K2) is off by up to 40× at the all-511 corner.
-                  At 0.1 ms every sampled chromosome is within 1e-3 of the dt/2 fitness but one
-                  (see README "Step size" and ``scripts/dt_convergence.py``).
+    dt            fixed step (s) wherever the fitness is sampled. Default 0.1 ms [decision, stricter
+                  than MODEL.md's 0.5 ms]: at 0.5 ms every chromosome of the GA box integrates
+                  *stably*, but the fitness of high-gain chromosomes is not *converged* — the DO error
+                  f̃_T (which contains the closed-loop acceleration, amplified by K1 and K2) is off by
+                  up to 40× at the all-511 corner. At 0.1 ms every sampled chromosome is within 1e-3 of
+                  the dt/4 fitness (see README "Step-size policy" and ``tests/test_accuracy.py``).
+    policy        ``"multirate"`` (default) or ``"uniform"``. The state itself is accurate at 0.5 ms;
+                  only f̃_T, which the fitness samples inside the evaluation window, needs ``dt``. So
+                  ``multirate`` integrates at ``coarse_dt`` up to ``switch_margin`` seconds before the
+                  window and at ``dt`` from there on (60-s paper run: 201 000 steps instead of
+                  600 000; the fitness agrees with ``uniform`` within 1e-3, tested).
+                  ``uniform`` integrates at ``dt`` everywhere: the reference the accuracy guard uses.
+    coarse_dt     the multirate step before the window (s), a whole multiple of ``dt``. 0.5 ms is
+                  inside RK4's stability bound for the whole GA box (0.83 ms at its stiffest corner).
+    switch_margin seconds of fine steps before the window (0.1 s): the errors of the coarse steps in
+                  the fast observer/acceleration components need this long to decay; switching at
+                  the window start (margin 0) leaves f̃_T 4–18 % off for high gains.
+    kernel        ``"auto"`` (default): the fused RK4 step of :mod:`jaxuw.kernel` where it applies (two
+                  links, closed-form model, lumped drag, diagonal centres, NN-DO, RK4), else the generic
+                  step; ``"generic"``: always :func:`~jaxuw.rollout.rk4_step` (or ``integrator``) on
+                  :func:`~jaxuw.closed_loop.closed_loop_derivative`. Equal up to rounding (tested).
     integrator    ``"rk4"`` (classical, default), ``"heun"`` or ``"euler"``.
     precision     ``"float64"`` (default; float32 is off by several % in the last-10-s error).
     max_speed     divergence bound on |φ̇| (rad/s). The desired speeds are ≤ 1.5 rad/s; a stable
                   closed loop stays far below 50 rad/s, so a larger speed means the run has blown
                   up (numerically or physically) and it is flagged ``diverged``.
-    record_every  in trace mode, keep one sample every this many steps.
+    record_every  in trace mode, keep one sample every this many ``dt`` steps (in the coarse part
+                  every ``record_every·dt/coarse_dt`` coarse steps).
     devices       how many local devices share a population's evaluation (the population axis is
                   sharded over them); 0 = all. ``jaxuw`` on the CLI exposes every CPU core as a host
                   device; in your own process, call ``jax.config.update("jax_num_cpu_devices", 2)``
@@ -173,6 +189,10 @@ class SimSettings:
     """
 
     dt: float = 1e-4
+    policy: str = "multirate"
+    coarse_dt: float = 5e-4
+    switch_margin: float = 2.0
+    kernel: str = "auto"
     integrator: str = "rk4"
     precision: str = "float64"
     max_speed: float = 50.0

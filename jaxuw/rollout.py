@@ -19,6 +19,7 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 from jaxuw.closed_loop import AnyGains, ClosedLoopState, Signals, closed_loop_derivative, initial_state
+from jaxuw import kernel
 from jaxuw.controller import rbf_centres
 from jaxuw.params import Controller, Plant, SimSettings, Task
 
@@ -90,17 +91,66 @@ def fitness(max_abs_e1, max_abs_ftilde, diverged):
 
 
 # --------------------------------------------------------------------------------------- rollouts
+class Segment(NamedTuple):
+    """A stretch of the time grid integrated at one fixed step (host-side, static).
+
+    Step k of the segment goes from t_k = (k0 + k)·h to t_k + h; its sample (the signals at t_k) is in
+    the evaluation window when k >= ``k_window``. ``record_every``: trace-mode sampling stride.
+    """
+
+    k0: int  # index of the segment's first grid time on its own grid (t_0 = k0·h)
+    h: float  # step, s
+    n: int  # steps
+    k_window: int  # first step whose sample is in the window (n: none)
+    record_every: int
+
+
+def time_grid(task: Task, sim: SimSettings):
+    """The rollout's segments for ``sim.policy`` (docs/MODEL.md §4, README "Step-size policy").
+
+    ``"uniform"``: one segment of ``sim.dt`` steps (0 → duration). ``"multirate"`` (default): steps of
+    ``sim.coarse_dt`` from 0 up to the last coarse grid time t_s <= duration − eval_window −
+    ``sim.switch_margin``, then steps of ``sim.dt`` to the end. The fine grid is the uniform one
+    (``coarse_dt`` is a whole multiple of ``dt``), so every sample in the window is taken at the same
+    times as under ``"uniform"``; with no room for a coarse step the grid is uniform.
+    """
+    n_total = sim.n_steps(task.duration)
+    t_window = task.duration - task.eval_window
+    k0 = 0
+    segments = []
+    if sim.policy == "multirate":
+        ratio = int(round(sim.coarse_dt / sim.dt))
+        n_coarse = int(math.floor((t_window - sim.switch_margin) / sim.coarse_dt + 1e-9))
+        if ratio > 1 and n_coarse >= 1:
+            segments.append(Segment(0, sim.coarse_dt, n_coarse, n_coarse, max(1, round(sim.record_every / ratio))))
+            k0 = n_coarse * ratio
+    k_start = max(int(math.ceil(t_window / sim.dt - 1e-9)), 0)
+    segments.append(Segment(k0, sim.dt, n_total - k0, max(k_start - k0, 0), sim.record_every))
+    return tuple(segments)
+
+
+def steps_per_rollout(task: Task, sim: SimSettings) -> int:
+    """Total integrator steps of one rollout under ``sim.policy``."""
+    return sum(seg.n for seg in time_grid(task, sim))
+
+
 def _setup(gains, plant, task, ctrl: Controller, sim: SimSettings):
+    """x(0) and ``step(t, x, h) -> (x⁺, Signals at t)``: the fused kernel where it applies
+    (:mod:`jaxuw.kernel`), else ``sim.integrator`` on :func:`closed_loop_derivative`."""
     x0 = initial_state(gains, plant, task, ctrl)
     centres = None if ctrl.kind == "pd" else jnp.asarray(rbf_centres(ctrl, x0.phi.shape[0]), x0.phi.dtype)
+    if kernel.applies(plant, ctrl, sim):
+        return kernel.make_step(gains, plant, task, ctrl, centres), x0
+    integrate = INTEGRATORS[sim.integrator]
 
     def f(t, x):
         return closed_loop_derivative(t, x, gains, plant, task, ctrl, centres)
 
-    return f, x0, INTEGRATORS[sim.integrator]
+    return (lambda t, x, h: integrate(f, t, x, h)), x0
 
 
 def _grid(task: Task, sim: SimSettings):
+    """(steps, first in-window step) of the uniform grid (the gradient surrogate's)."""
     n = sim.n_steps(task.duration)
     k_start = int(math.ceil((task.duration - task.eval_window) / sim.dt - 1e-9))
     return n, max(k_start, 0)
@@ -111,79 +161,94 @@ def _is_bad(x: ClosedLoopState, max_speed):
     return ~finite | jnp.any(jnp.abs(x.dphi) > max_speed)
 
 
-def _make_body(f, step, sim: SimSettings, k_start: int, dtype, record: bool):
-    """One scan step: integrate, update the sticky divergence flag and the window maxima."""
+def _make_body(step, seg: Segment, sim: SimSettings, dtype, record: bool):
+    """One scan step of a segment: integrate, update the sticky divergence flag and the window maxima.
+
+    The scanned index is the step's number within the segment; in trace mode the torque statistics
+    weight each sample by its step h (a time average, equal to the plain mean on a uniform grid)."""
 
     def body(carry, k):
         x, bad, me1, mft, torque = carry
-        t = k.astype(dtype) * sim.dt
-        x_new, sig = step(f, t, x, sim.dt)
-        inwin = k >= k_start
-        me1 = jnp.where(inwin, jnp.maximum(me1, jnp.abs(sig.e1)), me1)
-        mft = jnp.where(inwin, jnp.maximum(mft, jnp.abs(sig.ftilde)), mft)
+        t = (k + seg.k0).astype(dtype) * seg.h
+        x_new, sig = step(t, x, seg.h)
+        if seg.k_window < seg.n:
+            inwin = k >= seg.k_window
+            me1 = jnp.where(inwin, jnp.maximum(me1, jnp.abs(sig.e1)), me1)
+            mft = jnp.where(inwin, jnp.maximum(mft, jnp.abs(sig.ftilde)), mft)
         out = None
-        if record:  # trace mode only: whole-run torque peak and sum of squares, and the samples
-            torque = (jnp.maximum(torque[0], jnp.abs(sig.tau)), torque[1] + sig.tau**2)
+        if record:  # trace mode only: whole-run torque peak and weighted sum of squares, and the samples
+            torque = (jnp.maximum(torque[0], jnp.abs(sig.tau)), torque[1] + seg.h * sig.tau**2)
             out = (t, x.phi, x.dphi, sig)
         return (x_new, bad | _is_bad(x_new, sim.max_speed), me1, mft, torque), out
 
     return body
 
 
-def _finish(f, carry, t_end):
-    """Add the final sample (t = duration) to the maxima and compute the fitness."""
+def _finish(step, carry, t_end, h_last):
+    """Add the final sample (t = duration, weight ``h_last``) to the maxima and compute the fitness."""
     x, bad, me1, mft, torque = carry
-    _, sig = f(t_end, x)
+    _, sig = step(t_end, x, 0.0)
     me1 = jnp.maximum(me1, jnp.abs(sig.e1))
     mft = jnp.maximum(mft, jnp.abs(sig.ftilde))
     if torque:
-        torque = (jnp.maximum(torque[0], jnp.abs(sig.tau)), torque[1] + sig.tau**2)
+        torque = (jnp.maximum(torque[0], jnp.abs(sig.tau)), torque[1] + h_last * sig.tau**2)
     fit, bad = fitness(me1, mft, bad)
     return Metrics(me1, mft, fit, bad), (t_end, x.phi, x.dphi, sig), torque
 
 
 def _start(gains, plant, task, ctrl, sim, record):
-    f, x0, step = _setup(gains, plant, task, ctrl, sim)
-    n, k_start = _grid(task, sim)
+    step, x0 = _setup(gains, plant, task, ctrl, sim)
     dtype = x0.phi.dtype
     zeros = jnp.zeros_like(x0.phi)
     carry = (x0, _is_bad(x0, sim.max_speed), zeros, zeros, (zeros, zeros) if record else ())
-    return f, step, n, k_start, dtype, carry
+    return step, time_grid(task, sim), dtype, carry
+
+
+def _t_end(task, sim, dtype):
+    return jnp.asarray(sim.n_steps(task.duration) * sim.dt, dtype)
 
 
 def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings) -> Metrics:
-    """Integrate 0 → duration and return the window maxima, fitness (eq. 40) and ``diverged``.
+    """Integrate 0 → duration on :func:`time_grid` and return the window maxima, fitness (eq. 40) and
+    ``diverged``.
 
     ``diverged`` is set when any state is non-finite or |φ̇| exceeds ``sim.max_speed`` at any step
     (it is sticky), or when a metric is non-finite.
     """
-    f, step, n, k_start, dtype, carry = _start(gains, plant, task, ctrl, sim, record=False)
-    body = _make_body(f, step, sim, k_start, dtype, record=False)
-    carry, _ = jax.lax.scan(body, carry, jnp.arange(n, dtype=jnp.int32))
-    return _finish(f, carry, jnp.asarray(n * sim.dt, dtype))[0]
+    step, segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=False)
+    for seg in segments:
+        body = _make_body(step, seg, sim, dtype, record=False)
+        carry, _ = jax.lax.scan(body, carry, jnp.arange(seg.n, dtype=jnp.int32))
+    return _finish(step, carry, _t_end(task, sim, dtype), sim.dt)[0]
 
 
 def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings):
-    """Integrate and record (t, φ, φ̇, Signals) at every ``record_every``-th grid time and at the end.
+    """Integrate and record (t, φ, φ̇, Signals) every ``record_every`` steps of each segment
+    (every ``sim.record_every·sim.dt`` seconds when that is a whole number of coarse steps) and at the end.
 
     Returns ``(Trace, Metrics)``; the metrics are computed from every step, exactly as in
-    :func:`rollout_metrics`, not from the recorded samples.
+    :func:`rollout_metrics`, not from the recorded samples. ``tau_rms`` is the time-weighted RMS over
+    every grid time.
     """
-    f, step, n, k_start, dtype, carry = _start(gains, plant, task, ctrl, sim, record=True)
-    body = _make_body(f, step, sim, k_start, dtype, record=True)
-    every = sim.record_every
+    step, segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=True)
+    parts = []
+    for seg in segments:
+        body = _make_body(step, seg, sim, dtype, record=True)
+        every = seg.record_every
 
-    def chunk(carry, k0):
-        carry, rec = jax.lax.scan(body, carry, k0 + jnp.arange(every, dtype=jnp.int32))
-        return carry, jax.tree_util.tree_map(lambda r: r[0], rec)
+        def chunk(carry, k0, body=body, every=every):
+            carry, rec = jax.lax.scan(body, carry, k0 + jnp.arange(every, dtype=jnp.int32))
+            return carry, jax.tree_util.tree_map(lambda r: r[0], rec)
 
-    n_chunks, rem = divmod(n, every)
-    carry, recs = jax.lax.scan(chunk, carry, jnp.arange(n_chunks, dtype=jnp.int32) * every)
-    if rem:
-        carry, _ = jax.lax.scan(body, carry, n_chunks * every + jnp.arange(rem, dtype=jnp.int32))
-    metrics, last, (peak, sumsq) = _finish(f, carry, jnp.asarray(n * sim.dt, dtype))
-    t, phi, dphi, sigs = jax.tree_util.tree_map(lambda r, l: jnp.concatenate([r, l[None]]), recs, last)
-    return Trace(t, phi, dphi, sigs, peak, jnp.sqrt(sumsq / (n + 1))), metrics
+        n_chunks, rem = divmod(seg.n, every)
+        carry, recs = jax.lax.scan(chunk, carry, jnp.arange(n_chunks, dtype=jnp.int32) * every)
+        parts.append(recs)
+        if rem:
+            carry, _ = jax.lax.scan(body, carry, n_chunks * every + jnp.arange(rem, dtype=jnp.int32))
+    metrics, last, (peak, sumsq) = _finish(step, carry, _t_end(task, sim, dtype), sim.dt)
+    t, phi, dphi, sigs = jax.tree_util.tree_map(lambda l, *r: jnp.concatenate([*r, l[None]]), last, *parts)
+    total = sum(seg.n * seg.h for seg in segments) + sim.dt
+    return Trace(t, phi, dphi, sigs, peak, jnp.sqrt(sumsq / total)), metrics
 
 
 rollout_metrics_jit = jax.jit(rollout_metrics, static_argnames=("ctrl", "sim"))

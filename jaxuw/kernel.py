@@ -1,0 +1,181 @@
+r"""The fused RK4 step of the 2-link NN-DO closed loop: the fast path of :mod:`jaxuw.rollout`.
+
+Mathematically this is :func:`jaxuw.rollout.rk4_step` applied to
+:func:`jaxuw.closed_loop.closed_loop_derivative`; it is written differently so that XLA on a CPU
+runs it in about half the time (``benchmarks/NOTES.md``, "Lean step"):
+
+* **Scalar form.** Plant (eqs. 4, 30, 31, G of docs/MODEL.md §1, lumped Morison drag) and
+  controller (eqs. 7–9, 13, 17–22) are written per joint with scalars, so that under ``vmap`` every
+  intermediate is a ``(P,)`` array and XLA fuses them, instead of many tiny 2×2 ``dot`` and
+  ``stack`` kernels (128 → 55 kernels in the loop body).
+* **Span form of the weights.** The adaptive law (eq. 14) is linear in each weight row with a scalar
+  coefficient, dŴ_j/dt = a_j Θ + b_j Ŵ_j with a_j = −ψ e2,j and b_j = −ψ γ_j |e2,j|. Within one
+  RK4 step every stage weight and every stage slope is therefore a combination of the step's initial
+  weights and the stage bases Θ_1, …, Θ_4:
+
+  .. math:: W^{(s)}_j = c^{(s)}_{j0} W_j + \sum_{r<s} c^{(s)}_{jr} \Theta_r, \qquad
+            W^{(s)}_j \cdot \Theta_s = c^{(s)}_{j0} (W_j\cdot\Theta_s) + \sum_{r<s} c^{(s)}_{jr}
+            (\Theta_r\cdot\Theta_s),
+
+  so a stage needs one small matrix-vector product [W; Θ_1..Θ_{s−1}] Θ_s and the weights are
+  written once per step, W⁺ = c_0 ⊙ W + Σ_r c_r Θ_r, instead of three stage copies and four
+  slopes of shape (2, N). The coefficients are the RK4 recursion applied to the coefficient vectors.
+
+Equal to the reference step up to rounding (tested in ``tests/test_kernel.py``: one step to 1e-13,
+rollouts to 1e-9 relative for well-conditioned gains). Used by :func:`jaxuw.rollout.rollout_metrics`
+and :func:`~jaxuw.rollout.rollout_trace` when :func:`applies` (the paper's configuration and any
+change of its numbers); ``sim.kernel = "generic"`` turns it off.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from jaxuw import controller as C
+from jaxuw import plant as P
+from jaxuw.closed_loop import ClosedLoopState, Signals
+from jaxuw.params import Controller, Plant, SimSettings
+
+#: RK4 nodes and weights (classical tableau).
+_NODES = (0.0, 0.5, 0.5, 1.0)
+_WEIGHTS = (1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0)
+
+
+def applies(plant: Plant, ctrl: Controller, sim: SimSettings) -> bool:
+    """Whether the fused step covers this configuration: NN-DO, two links with the closed-form model,
+    lumped drag, diagonal RBF centres, RK4, and ``sim.kernel == "auto"``."""
+    return (sim.kernel == "auto" and sim.integrator == "rk4" and ctrl.kind == "nn-do"
+            and ctrl.centres == "diagonal" and plant.drag_model == "lumped" and plant.n_links == 2
+            and not P.uses_generic_model(plant))
+
+
+def make_step(gains, plant: Plant, task, ctrl: Controller, centres):
+    """Build ``step(t, x, h) -> (x⁺, Signals at t)`` for one instance (``vmap`` it at the edge).
+
+    ``x`` is a :class:`~jaxuw.closed_loop.ClosedLoopState`; ``centres`` the (N, 8) diagonal centres.
+    Everything that does not change along the rollout (mass properties, RBF centre values) is computed
+    here, once.
+    """
+    c = centres[:, 0]  # diagonal layout: o_i = c_i (1, …, 1)
+    mp = P.mass_properties(plant)
+    m2 = mp.m[1]
+    l1, l2, lc1, lc2 = mp.l[0], mp.l[1], mp.lc[0], mp.lc[1]
+    # eq. 30: M22, the constant part of M11, and h = m2 l1 lc2 (eq. 31)
+    m22 = m2 * lc2**2 + 0.25 * m2 * l2**2
+    m11c = mp.m[0] * lc1**2 + 0.25 * mp.m[0] * l1**2 + m2 * l1**2 + m22
+    hc = m2 * l1 * lc2
+    w1, w2 = plant.g * mp.m_dry[0], plant.g * mp.m_dry[1]  # net weights (buoyancy cancels added mass)
+    kd1 = 0.5 * plant.rho * plant.cd * mp.area[0]  # ½ ρ C_d A_i (eq. 3)
+    kd2 = 0.5 * plant.rho * plant.cd * mp.area[1]
+    K1, K2, B, psi = gains.K1, gains.K2, gains.B, gains.psi
+    gam1, gam2 = gains.gamma[0], gains.gamma[1]
+    inv_mu2 = 1.0 / gains.mu**2
+    n_in = 8.0  # 4n inputs of the network
+    do_paper = ctrl.do_error == "paper"
+
+    def stage(t, p1, p2, d1, d2, e31, e32, network):
+        """ẋ at (t, x) without Ŵ: ``network(Θ) -> (Ŵ_1·Θ, Ŵ_2·Θ)`` supplies the NN output."""
+        ref = _desired(task, t)
+        mc, cc = C.nominal_model(ctrl, t)
+        e11, e12 = p1 - ref[0], p2 - ref[1]  # eq. 7
+        al1, al2 = -K1 * e11 + ref[2], -K1 * e12 + ref[3]  # eq. 8
+        e21, e22 = d1 - al1, d2 - al2  # eq. 9
+        da1, da2 = -K1 * (d1 - ref[2]) + ref[4], -K1 * (d2 - ref[3]) + ref[5]
+        # eq. 13, diagonal centres: ‖h − c_i 1‖² = ‖h‖² − 2 c_i Σh + 8 c_i²
+        hsum = p1 + p2 + d1 + d2 + al1 + al2 + da1 + da2
+        hsq = p1 * p1 + p2 * p2 + d1 * d1 + d2 * d2 + al1 * al1 + al2 * al2 + da1 * da1 + da2 * da2
+        theta = jnp.exp(-(hsq - 2.0 * c * hsum + n_in * c * c) * inv_mu2)
+        nn1, nn2 = network(theta)
+        # water current (Fig. 5) and lumped Morison drag at the link centres (eqs. 2, 3)
+        vw = P.water_current(plant.current, t)
+        s1, c1 = jnp.sin(p1), jnp.cos(p1)
+        s2, c2 = jnp.sin(p2), jnp.cos(p2)
+        s12, c12 = jnp.sin(p1 + p2), jnp.cos(p1 + p2)
+        j1x, j1y = -lc1 * s1, lc1 * c1  # J1 = [[j1x, 0], [j1y, 0]]
+        j2x1, j2x2 = -l1 * s1 - lc2 * s12, -lc2 * s12  # J2 rows
+        j2y1, j2y2 = l1 * c1 + lc2 * c12, lc2 * c12
+        u1x, u1y = j1x * d1 - vw[0], j1y * d1 - vw[1]
+        u2x, u2y = j2x1 * d1 + j2x2 * d2 - vw[0], j2y1 * d1 + j2y2 * d2 - vw[1]
+        n1, n2 = _norm(u1x, u1y), _norm(u2x, u2y)
+        f1x, f1y = kd1 * n1 * u1x, kd1 * n1 * u1y
+        f2x, f2y = kd2 * n2 * u2x, kd2 * n2 * u2y
+        fd1 = j1x * f1x + j1y * f1y + j2x1 * f2x + j2y1 * f2y  # f_dis = Σ J_iᵀ f_i
+        fd2 = j2x2 * f2x + j2y2 * f2y
+        # observer output (eqs. 17, 19) and control law (eq. 22)
+        fh1, fh2 = e31 - B * e21, e32 - B * e22
+        tau1 = -e11 - K2 * e21 + cc * al1 + nn1 + fh1
+        tau2 = -e12 - K2 * e22 + cc * al2 + nn2 + fh2
+        # eq. 4 with the closed-form M (30), C φ̇ (31), G; explicit 2×2 solve
+        h = hc * s2
+        b1 = tau1 - fd1 + h * d2 * d1 + h * (d1 + d2) * d2 - (w1 * lc1 + w2 * l1) * c1 - w2 * lc2 * c12
+        b2 = tau2 - fd2 - h * d1 * d1 - w2 * lc2 * c12
+        M11, M12 = m11c + 2.0 * hc * c2, m22 + hc * c2
+        det = M11 * m22 - M12 * M12
+        dd1, dd2 = (m22 * b1 - M12 * b2) / det, (M11 * b2 - M12 * b1) / det
+        de31, de32 = B / mc * (tau1 - cc * d1 - fh1), B / mc * (tau2 - cc * d2 - fh2)  # eqs. 18, 20
+        if do_paper:  # f̃_T = f̂_T − f_T, f_T = τ − C_c φ̇ − M_c ė2 − ŴᵀΘ (docs/MODEL.md §3)
+            ft1 = fh1 - (tau1 - cc * d1 - mc * (dd1 - da1) - nn1)
+            ft2 = fh2 - (tau2 - cc * d2 - mc * (dd2 - da2) - nn2)
+        else:
+            ft1, ft2 = fh1 - fd1, fh2 - fd2
+        slope = (d1, d2, dd1, dd2, de31, de32)
+        law = ((-psi * e21, -psi * gam1 * jnp.abs(e21)), (-psi * e22, -psi * gam2 * jnp.abs(e22)))  # eq. 14
+        sig = Signals(jnp.stack([ref[0], ref[1]]), jnp.stack([tau1, tau2]), jnp.stack([fd1, fd2]),
+                      jnp.stack([fh1, fh2]), jnp.stack([ft1, ft2]), jnp.stack([e11, e12]), vw)
+        return slope, theta, law, sig
+
+    def step(t, x: ClosedLoopState, h):
+        W, e3 = x.ctrl
+        x0 = (x.phi[0], x.phi[1], x.dphi[0], x.dphi[1], e3[0], e3[1])
+        thetas, slopes, wslopes = [], [], []  # wslopes: per joint (coefficient of W, coefficients of Θ_r)
+        sig0 = None
+        for s in range(4):
+            if s == 0:
+                xs, cw, cth = x0, (1.0, 1.0), ((), ())
+            else:
+                a = _NODES[s] * h
+                xs = tuple(xi + a * ki for xi, ki in zip(x0, slopes[-1]))
+                kw, kth = wslopes[-1]
+                cw = tuple(1.0 + a * v for v in kw)
+                cth = tuple(tuple(a * v for v in kth[j]) for j in range(2))
+
+            def network(theta, s=s, cw=cw, cth=cth):
+                rows = jnp.stack([W[0], W[1], *thetas]) if s else W
+                dots = rows @ theta  # [W_1·Θ, W_2·Θ, Θ_1·Θ, …, Θ_{s-1}·Θ]
+                return tuple(cw[j] * dots[j] + sum(cth[j][r] * dots[2 + r] for r in range(s)) for j in range(2))
+
+            slope, theta, law, sig = stage(t + _NODES[s] * h, *xs, network)
+            if s == 0:
+                sig0 = sig
+            thetas.append(theta)
+            slopes.append(slope)
+            # slope of W_j at this stage: a_j Θ_s + b_j W_j^(s), in the basis (W_j, Θ_1..Θ_s)
+            wslopes.append((tuple(law[j][1] * cw[j] for j in range(2)),
+                            tuple(tuple(law[j][1] * v for v in cth[j]) + (law[j][0],) for j in range(2))))
+        new = [xi + h * sum(w * k[i] for w, k in zip(_WEIGHTS, slopes)) for i, xi in enumerate(x0)]
+        rows = []
+        for j in range(2):
+            cw = 1.0 + h * sum(w * ws[0][j] for w, ws in zip(_WEIGHTS, wslopes))
+            cth = [h * sum(_WEIGHTS[s] * wslopes[s][1][j][r] for s in range(r, 4)) for r in range(4)]
+            rows.append(cw * W[j] + sum(cth[r] * thetas[r] for r in range(4)))
+        x_new = ClosedLoopState(jnp.stack(new[0:2]), jnp.stack(new[2:4]),
+                                C.NNDOState(jnp.stack(rows), jnp.stack(new[4:6])))
+        return x_new, sig0
+
+    return step
+
+
+def _norm(ux, uy):
+    """‖(ux, uy)‖ with a zero (not NaN) gradient at 0, as :func:`jaxuw.plant._safe_norm`."""
+    sq = ux * ux + uy * uy
+    pos = sq > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
+
+
+def _desired(task, t):
+    """(φ_d,1, φ_d,2, φ̇_d,1, φ̇_d,2, φ̈_d,1, φ̈_d,2) of :func:`jaxuw.task.desired_trajectory`, per joint."""
+    a, w, ph, off = task.amplitude, task.frequency, task.phase, task.offset
+    s1, c1 = jnp.sin(w[0] * t + ph[0]), jnp.cos(w[0] * t + ph[0])
+    s2, c2 = jnp.sin(w[1] * t + ph[1]), jnp.cos(w[1] * t + ph[1])
+    return (off[0] + a[0] * s1, off[1] + a[1] * s2, a[0] * w[0] * c1, a[1] * w[1] * c2,
+            -a[0] * w[0] * w[0] * s1, -a[1] * w[1] * w[1] * s2)

@@ -1,0 +1,128 @@
+"""The fast path: the fused RK4 kernel equals the generic step, and the multirate grid is what it says."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxuw
+from jaxuw import kernel
+from jaxuw.closed_loop import ClosedLoopState, closed_loop_derivative
+from jaxuw.config import ConfigError, from_dict
+from jaxuw.controller import NNDOState, rbf_centres
+from jaxuw.params import PAPER_GA, PAPER_MANUAL, Controller, Plant, SimSettings, Task
+from jaxuw.rollout import rk4_step, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit, time_grid
+from jaxuw.simulate import as_arrays
+from tests.conftest import random_gains
+
+F64 = jnp.float64
+PLANT = as_arrays(Plant(), F64)
+TASK = as_arrays(Task(duration=2.0, eval_window=1.0), F64)
+
+
+def _random_state(rng, n_nodes=128):
+    return ClosedLoopState(jnp.asarray(rng.uniform(-3, 3, 2)), jnp.asarray(rng.uniform(-2, 2, 2)),
+                           NNDOState(jnp.asarray(rng.normal(0, 0.5, (2, n_nodes))), jnp.asarray(rng.normal(0, 3, 2))))
+
+
+@pytest.mark.parametrize("do_error", ["paper", "drag"])
+def test_one_step_equals_generic_rk4(rng, do_error):
+    """At random states, times and steps, for random gains and a plant with a current direction and a
+    wave component: x⁺ and the stage-1 signals agree with rk4_step(closed_loop_derivative) to 1e-12."""
+    ctrl = Controller(do_error=do_error)
+    plant = as_arrays(Plant(current=jaxuw.Current(direction=0.4, oscillation_amplitude=0.2,
+                                                  oscillation_frequency=1.3)), F64)
+    centres = jnp.asarray(rbf_centres(ctrl, 2))
+
+    @jax.jit
+    def both(g, t, x):
+        h = 5e-4
+        fast = kernel.make_step(g, plant, TASK, ctrl, centres)(t, x, h)
+        ref = rk4_step(lambda s, y: closed_loop_derivative(s, y, g, plant, TASK, ctrl, centres), t, x, h)
+        return fast, ref
+
+    batch = random_gains(rng, 6)
+    for i in range(6):
+        g = as_arrays(jax.tree_util.tree_map(lambda a: a[i], batch), F64)
+        (xa, sa), (xb, sb) = both(g, float(rng.uniform(0, 60)), _random_state(rng))
+        for a, b in zip(jax.tree_util.tree_leaves((xa, sa)), jax.tree_util.tree_leaves((xb, sb))):
+            scale = max(1.0, float(jnp.max(jnp.abs(b))))
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-12 * scale)
+
+
+def test_rollout_equals_generic_kernel():
+    """Whole rollouts (uniform grid, 2 s) of well-conditioned gains: kernel vs generic within 1e-9."""
+    batch = jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL])
+    out = {}
+    for k in ("auto", "generic"):
+        sim = SimSettings(policy="uniform", kernel=k)
+        out[k] = rollout_metrics_batch(as_arrays(batch, F64), PLANT, TASK, ctrl=Controller(), sim=sim)
+    for a, b in zip(out["auto"], out["generic"]):
+        np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9)
+
+
+def test_kernel_vmap_equals_single():
+    """vmap(rollout)(batch)[i] equals rollout(batch[i]) on the fast path (multirate, 3 s), for gain
+    sets that do not amplify last-bit differences (the batched and single programs round differently)."""
+    task = as_arrays(Task(duration=3.0, eval_window=0.5), F64)
+    sim = SimSettings(switch_margin=0.5)
+    assert len(time_grid(Task(duration=3.0, eval_window=0.5), sim)) == 2
+    mild = jaxuw.Gains(K1=5.0, K2=30.0, psi=100.0, gamma=(0.3, 0.1), mu=20.0, B=50.0)
+    batch = as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL, mild]), F64)
+    out = rollout_metrics_batch(batch, PLANT, task, ctrl=Controller(), sim=sim)
+    for i in range(3):
+        gi = jax.tree_util.tree_map(lambda a: a[i], batch)
+        single = rollout_metrics_jit(gi, PLANT, task, ctrl=Controller(), sim=sim)
+        for a, b in zip(out, single):
+            np.testing.assert_allclose(np.asarray(a)[i], np.asarray(b), rtol=1e-8)
+
+
+def test_kernel_applies_only_where_it_is_exact():
+    s = SimSettings()
+    assert kernel.applies(Plant(), Controller(), s)
+    assert not kernel.applies(Plant(), Controller(), dataclasses.replace(s, kernel="generic"))
+    assert not kernel.applies(Plant(), Controller(kind="pd"), s)
+    assert not kernel.applies(Plant(), Controller(centres="halton"), s)
+    assert not kernel.applies(Plant(drag_model="strip"), Controller(), s)
+    assert not kernel.applies(Plant(m_dry=(1.0, 1.0, 1.0), length=(0.3,) * 3, radius=(0.1,) * 3), Controller(), s)
+    assert not kernel.applies(Plant(), Controller(), dataclasses.replace(s, integrator="heun"))
+
+
+def test_multirate_grid_of_the_paper_scenario():
+    """60 s, window 10 s, margin 2 s: 0.5-ms steps to 48 s, then 0.1-ms steps on the uniform grid."""
+    coarse, fine = time_grid(Task(), SimSettings())
+    assert (coarse.h, coarse.n, coarse.k_window) == (5e-4, 96000, 96000)  # no coarse sample in the window
+    assert (fine.h, fine.k0, fine.n) == (1e-4, 480000, 120000)
+    assert fine.k0 + fine.k_window == 500000  # first window sample at t = 50 s, as on the uniform grid
+    (uniform,) = time_grid(Task(), SimSettings(policy="uniform"))
+    assert (uniform.n, uniform.k_window) == (600000, 500000)
+    # no room for a coarse step before the window: the grid is uniform
+    (only,) = time_grid(Task(duration=2.0, eval_window=1.0), SimSettings())
+    assert (only.h, only.n, only.k_window) == (1e-4, 20000, 10000)
+
+
+def test_multirate_settings_are_validated():
+    with pytest.raises(ConfigError, match="sim.coarse_dt: must be a whole multiple of sim.dt"):
+        from_dict({"sim": {"coarse_dt": 2.5e-4, "dt": 1e-4}})
+    with pytest.raises(ConfigError, match="sim.policy"):
+        from_dict({"sim": {"policy": "adaptive"}})
+    with pytest.raises(ConfigError, match="sim.switch_margin"):
+        from_dict({"sim": {"switch_margin": -1.0}})
+
+
+def test_multirate_trace_samples_and_torque_statistics():
+    """A multirate trace samples every record_every·dt seconds in both parts; its metrics equal the
+    metrics rollout and its time-weighted torque RMS and peak are those of the uniform trace within 1e-3 (the coarse
+    part samples τ every 0.5 ms)."""
+    task = Task(duration=4.0, eval_window=1.0)
+    sims = {p: SimSettings(policy=p, switch_margin=0.5, record_every=50) for p in ("multirate", "uniform")}
+    g = as_arrays(PAPER_GA, F64)
+    tr, m = rollout_trace_jit(g, PLANT, as_arrays(task, F64), ctrl=Controller(), sim=sims["multirate"])
+    tu, _ = rollout_trace_jit(g, PLANT, as_arrays(task, F64), ctrl=Controller(), sim=sims["uniform"])
+    np.testing.assert_allclose(np.asarray(tr.t), np.asarray(tu.t), atol=1e-12)  # same sample times
+    mm = rollout_metrics_jit(g, PLANT, as_arrays(task, F64), ctrl=Controller(), sim=sims["multirate"])
+    np.testing.assert_allclose(float(m.fitness), float(mm.fitness), rtol=1e-9)
+    np.testing.assert_allclose(np.asarray(tr.tau_rms), np.asarray(tu.tau_rms), rtol=1e-3)
+    np.testing.assert_allclose(np.asarray(tr.tau_peak), np.asarray(tu.tau_peak), rtol=1e-3)
