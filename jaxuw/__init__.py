@@ -33,7 +33,7 @@ from jaxuw.rollout import Metrics, Trace, fitness, rollout_metrics, rollout_trac
 from jaxuw.simulate import SimResult, evaluate, simulate, stack_gains
 from jaxuw.tune import GenerationReport, TuneResult, tune
 from jaxuw.compare import compare, compare_scenarios, plot_run
-from jaxuw import distributed, nlink, scenarios, tuners
+from jaxuw import compile_cache, conditioning, distributed, nlink, scenarios, tuners
 from jaxuw.scenarios import ScenarioSet
 
 __all__ = [
@@ -42,5 +42,5 @@ __all__ = [
     "GASettings", "PDGains", "Plant", "SimSettings", "Task", "Metrics", "Trace", "fitness",
     "rollout_metrics", "rollout_trace", "SimResult", "evaluate", "simulate", "stack_gains",
     "GenerationReport", "TuneResult", "tune", "compare", "compare_scenarios", "plot_run",
-    "distributed", "nlink", "scenarios", "tuners", "ScenarioSet",
+    "compile_cache", "conditioning", "distributed", "nlink", "scenarios", "tuners", "ScenarioSet",
 ]

@@ -378,9 +378,6 @@ def validate(cfg: Config) -> None:
         )
     if steps > 2**31 - 2:
         raise ConfigError(f"sim.dt: at most 2^31 - 2 steps per simulation (got {steps:.3g} steps)")
-    ratio = sim.coarse_dt / sim.dt
-    if sim.policy == "multirate" and (ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6):
-        raise ConfigError(f"sim.coarse_dt: must be a whole multiple of sim.dt = {sim.dt} s (got {sim.coarse_dt})")
     if ctrl.centre_low >= ctrl.centre_high:
         raise ConfigError(
             f"controller.centre_high: must be > centre_low = {ctrl.centre_low} (got {ctrl.centre_high})"

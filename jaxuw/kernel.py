@@ -4,7 +4,7 @@ Mathematically this is :func:`jaxuw.rollout.rk4_step` applied to
 :func:`jaxuw.closed_loop.closed_loop_derivative`; it is written differently so that XLA on a CPU
 runs it in about half the time (``benchmarks/NOTES.md``, "Lean step"):
 
-* **Scalar form.** Plant (eqs. 4, 30, 31, G of docs/MODEL.md §1, lumped Morison drag) and
+* **Scalar form.** Plant (eqs. 4, 30, 31, G of MODEL.md §1, lumped Morison drag) and
   controller (eqs. 7–9, 13, 17–22) are written per joint with scalars, so that under ``vmap`` every
   intermediate is a ``(P,)`` array and XLA fuses them, instead of many tiny 2×2 ``dot`` and
   ``stack`` kernels (128 → 55 kernels in the loop body).
@@ -113,7 +113,7 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres):
         det = M11 * m22 - M12 * M12
         dd1, dd2 = (m22 * b1 - M12 * b2) / det, (M11 * b2 - M12 * b1) / det
         de31, de32 = B / mc * (tau1 - cc * d1 - fh1), B / mc * (tau2 - cc * d2 - fh2)  # eqs. 18, 20
-        if do_paper:  # f̃_T = f̂_T − f_T, f_T = τ − C_c φ̇ − M_c ė2 − ŴᵀΘ (docs/MODEL.md §3)
+        if do_paper:  # f̃_T = f̂_T − f_T, f_T = τ − C_c φ̇ − M_c ė2 − ŴᵀΘ (MODEL.md §3)
             ft1 = fh1 - (tau1 - cc * d1 - mc * (dd1 - da1) - nn1)
             ft2 = fh2 - (tau2 - cc * d2 - mc * (dd2 - da2) - nn2)
         else:

@@ -149,7 +149,7 @@ class Controller:
 
 @dataclasses.dataclass(frozen=True)
 class SimSettings:
-    """Static settings of the numerical simulation (docs/MODEL.md §4).
+    """Static settings of the numerical simulation (README "Step size and precision").
 
     dt            fixed step (s) wherever the fitness is sampled. Default 0.1 ms [decision, stricter
                   than MODEL.md's 0.5 ms]: at 0.5 ms every chromosome of the GA box integrates
@@ -160,14 +160,15 @@ class SimSettings:
     policy        ``"multirate"`` (default) or ``"uniform"``. The state itself is accurate at 0.5 ms;
                   only f̃_T, which the fitness samples inside the evaluation window, needs ``dt``. So
                   ``multirate`` integrates at ``coarse_dt`` up to ``switch_margin`` seconds before the
-                  window and at ``dt`` from there on (60-s paper run: 201 000 steps instead of
+                  window and at ``dt`` from there on (60-s paper run: 216 000 steps instead of
                   600 000; the fitness agrees with ``uniform`` within 1e-3, tested).
                   ``uniform`` integrates at ``dt`` everywhere: the reference the accuracy guard uses.
-    coarse_dt     the multirate step before the window (s), a whole multiple of ``dt``. 0.5 ms is
-                  inside RK4's stability bound for the whole GA box (0.83 ms at its stiffest corner).
-    switch_margin seconds of fine steps before the window (0.1 s): the errors of the coarse steps in
-                  the fast observer/acceleration components need this long to decay; switching at
-                  the window start (margin 0) leaves f̃_T 4–18 % off for high gains.
+    coarse_dt     the multirate step before the window (s); the step used is the largest whole multiple
+                  of ``dt`` not above it (with ``dt`` > ``coarse_dt/2``: uniform). 0.5 ms is inside
+                  RK4's stability bound for the whole GA box (0.83 ms at its stiffest corner).
+    switch_margin seconds of fine steps before the window (2 s): the errors of the coarse steps must
+                  decay before the window; with 0.1–1 s the default GA's best gains are 2e-2 to 1800×
+                  off on a 20-s scenario (README "Step size and precision"), with 2 s 7e-8.
     kernel        ``"auto"`` (default): the fused RK4 step of :mod:`jaxuw.kernel` where it applies (two
                   links, closed-form model, lumped drag, diagonal centres, NN-DO, RK4), else the generic
                   step; ``"generic"``: always :func:`~jaxuw.rollout.rk4_step` (or ``integrator``) on

@@ -106,23 +106,24 @@ class Segment(NamedTuple):
 
 
 def time_grid(task: Task, sim: SimSettings):
-    """The rollout's segments for ``sim.policy`` (docs/MODEL.md §4, README "Step-size policy").
+    """The rollout's segments for ``sim.policy`` (README "Step size and precision").
 
-    ``"uniform"``: one segment of ``sim.dt`` steps (0 → duration). ``"multirate"`` (default): steps of
-    ``sim.coarse_dt`` from 0 up to the last coarse grid time t_s <= duration − eval_window −
-    ``sim.switch_margin``, then steps of ``sim.dt`` to the end. The fine grid is the uniform one
-    (``coarse_dt`` is a whole multiple of ``dt``), so every sample in the window is taken at the same
-    times as under ``"uniform"``; with no room for a coarse step the grid is uniform.
+    ``"uniform"``: one segment of ``sim.dt`` steps (0 → duration). ``"multirate"`` (default): coarse
+    steps h from 0 up to the last coarse grid time t_s <= duration − eval_window − ``sim.switch_margin``,
+    then steps of ``sim.dt`` to the end; h is the largest whole multiple of ``dt`` not above
+    ``sim.coarse_dt``, so the fine grid is the uniform one and every sample in the window is taken at
+    the same times as under ``"uniform"``. With no room for a coarse step (or h = dt) the grid is uniform.
     """
     n_total = sim.n_steps(task.duration)
     t_window = task.duration - task.eval_window
     k0 = 0
     segments = []
     if sim.policy == "multirate":
-        ratio = int(round(sim.coarse_dt / sim.dt))
-        n_coarse = int(math.floor((t_window - sim.switch_margin) / sim.coarse_dt + 1e-9))
-        if ratio > 1 and n_coarse >= 1:
-            segments.append(Segment(0, sim.coarse_dt, n_coarse, n_coarse, max(1, round(sim.record_every / ratio))))
+        ratio = int(math.floor(sim.coarse_dt / sim.dt + 1e-9))
+        h = ratio * sim.dt
+        n_coarse = int(math.floor((t_window - sim.switch_margin) / h + 1e-9)) if ratio > 1 else 0
+        if n_coarse >= 1:
+            segments.append(Segment(0, h, n_coarse, n_coarse, max(1, round(sim.record_every / ratio))))
             k0 = n_coarse * ratio
     k_start = max(int(math.ceil(t_window / sim.dt - 1e-9)), 0)
     segments.append(Segment(k0, sim.dt, n_total - k0, max(k_start - k0, 0), sim.record_every))

@@ -45,7 +45,7 @@ def main():
     steps = [2 * args.dt, args.dt, args.dt / 2, args.dt / 4]
     table = {n: {} for n in names + ["pd"]}
     for dt in steps:
-        cfg = from_dict({"task": {"duration": args.duration}, "sim": {"dt": dt}})
+        cfg = from_dict({"task": {"duration": args.duration}, "sim": {"dt": dt, "policy": "uniform"}})
         t0 = time.perf_counter()
         out = jaxuw.evaluate(batch, cfg)
         pd = jaxuw.simulate(jaxuw.PAPER_PD, config=cfg)

@@ -32,7 +32,10 @@ def run_cli(args, cwd=None, timeout=600, env=None):
     """Run ``python -m jaxuw`` in a subprocess; returns the CompletedProcess."""
     import subprocess
 
+    import tempfile
+
     e = dict(os.environ)
+    e.setdefault("JAXUW_CACHE_DIR", os.path.join(tempfile.gettempdir(), "jaxuw-test-compile-cache"))
     e.update(env or {})
     return subprocess.run([sys.executable, "-m", "jaxuw", *args], cwd=cwd, capture_output=True, text=True,
                           timeout=timeout, env=e)

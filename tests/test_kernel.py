@@ -104,8 +104,12 @@ def test_multirate_grid_of_the_paper_scenario():
 
 
 def test_multirate_settings_are_validated():
-    with pytest.raises(ConfigError, match="sim.coarse_dt: must be a whole multiple of sim.dt"):
-        from_dict({"sim": {"coarse_dt": 2.5e-4, "dt": 1e-4}})
+    with pytest.raises(ConfigError, match="sim.coarse_dt"):
+        from_dict({"sim": {"coarse_dt": 0.0}})
+    # the coarse step is the largest whole multiple of dt not above coarse_dt
+    coarse, _ = time_grid(Task(), SimSettings(dt=2e-4))
+    assert coarse.h == pytest.approx(4e-4) and coarse.n == 120000
+    assert len(time_grid(Task(), SimSettings(dt=3e-4))) == 1  # 0.5 ms holds no 2 steps of 0.3 ms: uniform
     with pytest.raises(ConfigError, match="sim.policy"):
         from_dict({"sim": {"policy": "adaptive"}})
     with pytest.raises(ConfigError, match="sim.switch_margin"):
