@@ -34,6 +34,9 @@ def main():
     ap.add_argument("--horizon", type=float, default=0.2, help="simulated seconds per measurement")
     ap.add_argument("--populations", default="1,4,16,64,256")
     ap.add_argument("--devices", type=int, default=2, help="host devices (CPU cores) to shard over; default 2")
+    ap.add_argument("--scenario-population", type=int, default=16,
+                    help="also time one evaluation of this many chromosomes on the paper's 60-s scenario under "
+                         "the default step-size policy (multirate), per chromosome-second vs (a); 0: skip")
     ap.add_argument("--json")
     args = ap.parse_args()
     _common.use_devices(args.devices)
@@ -77,6 +80,20 @@ def main():
               f"{ev.compile_s:.1f} s)  numpy-rk4 {row['numpy_rk4_us_per_chromosome_step']:8.2f}  "
               f"x{row['speedup_vs_numpy_rk4']:.1f} vs (b)  x{row['speedup_vs_solve_ivp_per_chromosome']:.0f} vs (a)",
               flush=True)
+    if args.scenario_population:
+        P = args.scenario_population
+        cfg60 = from_dict({})
+        ev = PopulationEvaluator(cfg60, P)
+        chrom = GA.random_valid(np.random.default_rng(0), P, 9)
+        ev(chrom)
+        t0 = time.perf_counter()
+        ev(chrom)
+        j = time.perf_counter() - t0
+        per = j / (P * cfg60.task.duration)
+        out["scenario"] = {"population": P, "policy": cfg60.sim.policy, "run_s": j, "compile_s": ev.compile_s,
+                           "s_per_chromosome_second": per, "speedup_vs_solve_ivp": a_per_sim_s / per}
+        print(f"paper scenario (60 s, {cfg60.sim.policy}), P={P}: {j:.2f} s (compile {ev.compile_s:.1f} s), "
+              f"x{a_per_sim_s / per:.0f} vs (a) per chromosome-second")
     _common.write_json(args.json, out)
 
 

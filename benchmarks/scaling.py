@@ -1,6 +1,6 @@
 """Cost per chromosome-step of jaxuw's compiled population evaluator against the population size.
 
-    python benchmarks/scaling.py [--populations 1,4,16,64,256,1024,4096] [--plot scaling.png] [--json FILE]
+    python benchmarks/scaling.py [--populations 1,4,16,64,256,1024,4096] [--kernel generic] [--plot scaling.png] [--json FILE]
 
 Each size runs a fixed budget of about --budget chromosome-steps (at least 200 steps), after its
 compilation (reported apart).
@@ -23,6 +23,8 @@ def main():
     ap.add_argument("--budget", type=float, default=4e6, help="chromosome-steps per measurement")
     ap.add_argument("--plot")
     ap.add_argument("--devices", type=int, default=2, help="host devices (CPU cores) to shard over; default 2")
+    ap.add_argument("--kernel", default="auto", choices=("auto", "generic"),
+                    help="sim.kernel: the fused 2-link kernel (auto, default) or the generic step (the baseline)")
     ap.add_argument("--json")
     args = ap.parse_args()
     _common.use_devices(args.devices)
@@ -31,7 +33,7 @@ def main():
         dt = from_dict({}).sim.dt
         steps = max(200, int(args.budget / P))
         H = steps * dt
-        cfg = from_dict({"task": {"duration": H, "eval_window": H}})
+        cfg = from_dict({"task": {"duration": H, "eval_window": H}, "sim": {"kernel": args.kernel}})
         ev = PopulationEvaluator(cfg, P)
         chrom = GA.random_valid(np.random.default_rng(0), P, 9)
         ev(chrom)
