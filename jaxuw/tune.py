@@ -408,6 +408,10 @@ def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
         saved = load_toml(os.path.join(out, "config.toml"), "--resume")
     else:
         raise ConfigError(f"--resume: {out!r} holds no jaxuw run (no config.toml or {CHECKPOINT})")
+    if isinstance(saved.get("sim"), dict) and "policy" not in saved["sim"]:
+        # written before the step-size policy existed: that run integrated on the uniform grid, so a
+        # resume must say --set sim.policy=uniform rather than silently switch the integration
+        saved["sim"]["policy"] = "uniform"
     try:  # fields added since the run was written take their defaults
         saved = to_dict(from_dict(saved))
     except ConfigError:

@@ -234,3 +234,19 @@ def test_whole_steps_are_checked_absolutely():
     with pytest.raises(ConfigError, match="whole steps"):
         from_dict({"sim": {"dt": 9.99999333e-5}})  # 600000.4 steps
     from_dict({"sim": {"dt": 1e-4}})  # 599999.99999999988 steps: fine
+
+
+def test_resume_of_a_run_written_before_the_step_size_policy(tmp_path):
+    """A run directory from before sim.policy existed integrated on the uniform grid: resuming it under
+    the new multirate default is refused (naming sim.policy); with sim.policy=uniform it is accepted."""
+    from jaxuw.config import ConfigError, dumps_toml, to_dict
+    from jaxuw.tune import check_run_dir
+
+    cfg = small()
+    old = to_dict(cfg)
+    for key in ("policy", "coarse_dt", "switch_margin", "kernel"):
+        del old["sim"][key]
+    (tmp_path / "config.toml").write_text(dumps_toml(old))
+    with pytest.raises(ConfigError, match=r"sim\.policy \('uniform' vs 'multirate'\)"):
+        check_run_dir(str(tmp_path), True, cfg)
+    assert check_run_dir(str(tmp_path), True, cfg.replace(sim=dataclasses.replace(cfg.sim, policy="uniform"))) is None
