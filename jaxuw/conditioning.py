@@ -100,20 +100,25 @@ def _fitness_of(gains: Gains, cfg: Config) -> np.ndarray:
 
 
 def accuracy_guard(gains: Gains, config: Optional[Config] = None, *, tolerance: float = 1e-3,
-                   reference_divisor: int = 4, delta: float = DELTA) -> List[Dict[str, Any]]:
+                   exclude_above: Optional[float] = None, reference_divisor: int = 4,
+                   delta: float = DELTA) -> List[Dict[str, Any]]:
     """For each gain set: fitness under ``config``'s policy, a uniform ``dt / reference_divisor``
     reference, their relative difference, the conditioning spread, and whether the member is excluded
-    (spread > ``tolerance``) or passes (difference <= ``tolerance``)."""
+    (spread > ``exclude_above``, default ``tolerance``) or passes (difference <= ``tolerance``)."""
+    exclude_above = tolerance if exclude_above is None else exclude_above
     cfg = config or Config()
     validate(cfg)
     fast = _fitness_of(gains, cfg)
+    bad = ~np.isfinite(fast)
+    if cfg.sim.policy == "multirate" and bad.any():  # the stability fallback of jaxuw.evaluate
+        fast[bad] = _fitness_of(jax.tree_util.tree_map(lambda a: np.asarray(a)[bad], gains), _uniform(cfg))
     ref = _fitness_of(gains, _uniform(cfg, cfg.sim.dt / reference_divisor))
     spread = fitness_spread(gains, cfg, delta)["spread"]
     rows = []
     for i in range(len(fast)):
         f, r = float(fast[i]), float(ref[i])
         rel = abs(f / r - 1.0) if np.isfinite(f) and np.isfinite(r) else float("inf")
-        excluded = bool(spread[i] > tolerance)
+        excluded = bool(spread[i] > exclude_above)
         rows.append({"fitness": f, "reference": r, "rel_diff": rel, "spread": float(spread[i]),
                      "excluded": excluded, "passes": excluded or rel <= tolerance})
     return rows

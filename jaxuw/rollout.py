@@ -123,7 +123,7 @@ def time_grid(task: Task, sim: SimSettings):
         h = ratio * sim.dt
         n_coarse = int(math.floor((t_window - sim.switch_margin) / h + 1e-9)) if ratio > 1 else 0
         if n_coarse >= 1:
-            segments.append(Segment(0, h, n_coarse, n_coarse, max(1, round(sim.record_every / ratio))))
+            segments.append(Segment(0, h, n_coarse, n_coarse, max(1, int(sim.record_every / ratio + 0.5))))
             k0 = n_coarse * ratio
     k_start = max(int(math.ceil(t_window / sim.dt - 1e-9)), 0)
     segments.append(Segment(k0, sim.dt, n_total - k0, max(k_start - k0, 0), sim.record_every))
@@ -224,8 +224,9 @@ def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller,
 
 
 def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings):
-    """Integrate and record (t, φ, φ̇, Signals) every ``record_every`` steps of each segment
-    (every ``sim.record_every·sim.dt`` seconds when that is a whole number of coarse steps) and at the end.
+    """Integrate and record (t, φ, φ̇, Signals) at the grid times whose index on their segment's grid is
+    a multiple of its ``record_every`` (fine part: every ``sim.record_every`` steps of ``dt``, on the
+    uniform run's sample times; coarse part: about every ``record_every·dt`` seconds), and at the end.
 
     Returns ``(Trace, Metrics)``; the metrics are computed from every step, exactly as in
     :func:`rollout_metrics`, not from the recorded samples. ``tau_rms`` is the time-weighted RMS over
@@ -241,11 +242,16 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
             carry, rec = jax.lax.scan(body, carry, k0 + jnp.arange(every, dtype=jnp.int32))
             return carry, jax.tree_util.tree_map(lambda r: r[0], rec)
 
-        n_chunks, rem = divmod(seg.n, every)
-        carry, recs = jax.lax.scan(chunk, carry, jnp.arange(n_chunks, dtype=jnp.int32) * every)
+        # record at the segment's own multiples of `every` (global grid indices), so that the fine
+        # samples fall on the uniform grid's sample times whatever the switch time
+        head = min((-seg.k0) % every, seg.n)
+        if head:
+            carry, _ = jax.lax.scan(body, carry, jnp.arange(head, dtype=jnp.int32))
+        n_chunks, rem = divmod(seg.n - head, every)
+        carry, recs = jax.lax.scan(chunk, carry, head + jnp.arange(n_chunks, dtype=jnp.int32) * every)
         parts.append(recs)
         if rem:
-            carry, _ = jax.lax.scan(body, carry, n_chunks * every + jnp.arange(rem, dtype=jnp.int32))
+            carry, _ = jax.lax.scan(body, carry, head + n_chunks * every + jnp.arange(rem, dtype=jnp.int32))
     metrics, last, (peak, sumsq) = _finish(step, carry, _t_end(task, sim, dtype), sim.dt)
     t, phi, dphi, sigs = jax.tree_util.tree_map(lambda l, *r: jnp.concatenate([*r, l[None]]), last, *parts)
     total = sum(seg.n * seg.h for seg in segments) + sim.dt

@@ -27,6 +27,16 @@ def precision_context(sim: SimSettings):
     return jax.enable_x64(True) if sim.precision == "float64" else contextlib.nullcontext()
 
 
+def uniform_policy(cfg: Config) -> Config:
+    """``cfg`` with ``sim.policy = "uniform"``: the reference grid, and the stability fallback of a
+    multirate run that diverged (README "Step size and precision")."""
+    return cfg.replace(sim=dataclasses.replace(cfg.sim, policy="uniform"))
+
+
+def _falls_back(cfg: Config, diverged) -> bool:
+    return cfg.sim.policy == "multirate" and bool(np.any(diverged))
+
+
 def dtype_of(sim: SimSettings):
     return jnp.float64 if sim.precision == "float64" else jnp.float32
 
@@ -146,6 +156,15 @@ def simulate(gains=None, *, config: Optional[Config] = None, plant: Optional[Pla
     """
     cfg = make_config(gains, config=config, plant=plant, task=task, controller=controller, sim=sim,
                       pd_gains=pd_gains)
+    res = _simulate(cfg, trace)
+    if _falls_back(cfg, res.metrics["diverged"]):  # only the uniform grid may call a run diverged
+        res = _simulate(uniform_policy(cfg), trace)
+        res.config = cfg
+        res.metrics["stability_fallback"] = True
+    return res
+
+
+def _simulate(cfg: Config, trace: bool) -> SimResult:
     ctrl, s = cfg.controller, cfg.sim
     with precision_context(s):
         dt = dtype_of(s)
@@ -166,12 +185,23 @@ def evaluate(gains_batch: Gains, config: Optional[Config] = None) -> Dict[str, n
     """Metrics of a batch of NN-DO gain sets (leading axis on every leaf) in one compiled call.
 
     Returns NumPy arrays: ``max_abs_e1`` (B, n), ``max_abs_ftilde`` (B, n), ``fitness`` (B,),
-    ``diverged`` (B,). Diverged members get ``inf`` and never disturb the others.
+    ``diverged`` (B,). Diverged members get ``inf`` and never disturb the others. Under the multirate
+    policy a diverged member is simulated again on the uniform grid, and that result counts.
     """
     cfg = config or Config()
     validate(cfg)
+    out = _evaluate(gains_batch, cfg)
+    if _falls_back(cfg, out["diverged"]):
+        bad = out["diverged"]
+        redo = _evaluate(jax.tree_util.tree_map(lambda a: np.asarray(a)[bad], gains_batch), uniform_policy(cfg))
+        for k in out:
+            out[k][bad] = redo[k]
+    return out
+
+
+def _evaluate(gains_batch: Gains, cfg: Config) -> Dict[str, np.ndarray]:
     with precision_context(cfg.sim):
         dt = dtype_of(cfg.sim)
         m = rollout_metrics_batch(as_arrays(gains_batch, dt), as_arrays(cfg.plant, dt),
                                   as_arrays(cfg.task, dt), ctrl=cfg.controller, sim=cfg.sim)
-        return {k: np.asarray(v) for k, v in m._asdict().items()}
+        return {k: np.array(v) for k, v in m._asdict().items()}

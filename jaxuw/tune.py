@@ -41,7 +41,7 @@ from jaxuw.io import atomic_savez, atomic_write_json, atomic_write_text
 from jaxuw.params import Gains
 from jaxuw.rollout import rollout_metrics
 from jaxuw.scenarios import ScenarioSet, aggregate
-from jaxuw.simulate import as_arrays, dtype_of, metrics_dict, precision_context
+from jaxuw.simulate import as_arrays, dtype_of, metrics_dict, precision_context, uniform_policy
 
 CHECKPOINT = "checkpoint.npz"
 HISTORY_COLUMNS = ("generation", "best", "mean", "worst", "n_diverged", "n_evaluated", "wall_s")
@@ -77,6 +77,11 @@ class PopulationEvaluator:
     on this 2-core CPU (NOTES.md). Different batch sizes are different XLA programs, so a
     chromosome's fitness may differ in the 8th digit between them (tested within 1e-6).
 
+    Under ``sim.policy = "multirate"`` a member that diverges is simulated again on the uniform grid
+    (a second program, compiled on first need) and that result counts: the 0.5-ms coarse steps sit
+    near RK4's stability bound at the GA box's stiffest corners and past it for lighter plants, and a
+    numerical blow-up must never be scored as a bad controller (``n_fallback`` counts them).
+
     ``n_traces`` counts how many times the rollout was traced (once per batch size used);
     ``compile_s`` is the total tracing + XLA compilation time.
     """
@@ -86,6 +91,8 @@ class PopulationEvaluator:
 
         self.cfg, self.n_traces, self.n_calls, self.compile_s = cfg, 0, 0, 0.0
         self.scenarios = scenarios
+        self._fallback: Optional["PopulationEvaluator"] = None
+        self.n_fallback = 0  # rollouts re-simulated on the uniform grid after diverging under multirate
         ctrl, sim = cfg.controller, cfg.sim
         self.devices = local_devices(sim)
         nd = len(self.devices)
@@ -145,6 +152,30 @@ class PopulationEvaluator:
         and ``scenario_fitness``/``scenario_diverged`` (m, S) the per-scenario values.
         """
         gains = jax.tree_util.tree_map(np.asarray, gains)
+        res = self._raw(gains)
+        bad = res["diverged"] if res["diverged"].ndim == 1 else res["diverged"].any(axis=1)
+        if self.cfg.sim.policy == "multirate" and bad.any():
+            # stability fallback: the coarse steps may be past RK4's stability bound for this plant or
+            # these gains; only the uniform grid may call a controller diverged
+            if self._fallback is None:
+                self._fallback = PopulationEvaluator(uniform_policy(self.cfg), self.batch, self.scenarios)
+            before = self._fallback.compile_s
+            redo = self._fallback._raw(jax.tree_util.tree_map(lambda a: a[bad], gains))
+            self.compile_s += self._fallback.compile_s - before
+            self.n_traces += self._fallback.n_traces
+            self._fallback.n_traces = 0
+            self.n_fallback += int(bad.sum())
+            for k in res:
+                res[k][bad] = redo[k]
+        if self.scenarios is None:
+            return res
+        return {"fitness": aggregate(res["fitness"], res["diverged"], self.scenarios.aggregate),
+                "diverged": res["diverged"].any(axis=1),
+                "max_abs_e1": res["max_abs_e1"].max(axis=1), "max_abs_ftilde": res["max_abs_ftilde"].max(axis=1),
+                "scenario_fitness": res["fitness"], "scenario_diverged": res["diverged"]}
+
+    def _raw(self, gains: Gains) -> Dict[str, np.ndarray]:
+        """The compiled calls on ``gains`` in chunks of at most ``batch``: per-rollout metrics."""
         m = len(gains.K1)
         parts = []
         for lo in range(0, m, self.batch):
@@ -159,13 +190,7 @@ class PopulationEvaluator:
                 out = program(self._gains(chunk), self._plant, self._task)
                 parts.append({k: _gather(v)[:n] for k, v in out._asdict().items()})
             self.n_calls += 1
-        res = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-        if self.scenarios is None:
-            return res
-        return {"fitness": aggregate(res["fitness"], res["diverged"], self.scenarios.aggregate),
-                "diverged": res["diverged"].any(axis=1),
-                "max_abs_e1": res["max_abs_e1"].max(axis=1), "max_abs_ftilde": res["max_abs_ftilde"].max(axis=1),
-                "scenario_fitness": res["fitness"], "scenario_diverged": res["diverged"]}
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
 def _global(tree, sharding):

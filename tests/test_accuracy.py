@@ -4,8 +4,9 @@
 Scenario: 20 s with the paper's 10-s window and the current step moved to t = 12 s, so that the window
 holds the step as in the 60-s scenario (the 60-s table: ``scripts/accuracy_guard.py``, benchmarks/NOTES.md).
 Conditioning is measured, not hand-picked (:func:`jaxuw.conditioning.fitness_spread`): a member whose
-fitness moves by more than 1e-3 under ±1e-12 rad changes of φ(0) is excluded from the 1e-3 check
-(no step converges its digits), and at most a quarter of the sample may be excluded.
+fitness moves by more than 1e-4 (a tenth of the tolerance, for margin against round-off that differs
+between machines) under ±1e-12 rad changes of φ(0) is excluded from the 1e-3 check (no step converges
+its digits), and at most a quarter of the sample may be excluded.
 """
 
 import numpy as np
@@ -21,7 +22,9 @@ SCENARIO = {"task": {"duration": 20.0, "eval_window": 10.0}, "plant": {"current"
 def test_default_policy_matches_quarter_step_reference():
     names, genes = guard_sample()
     assert len(names) >= 15 and sum(n.startswith("random") for n in names) >= 8
-    rows = accuracy_guard(GA.genes_to_gains(genes, jaxuw.GASettings()), from_dict(SCENARIO))
+    # excluded above a tenth of the tolerance: the spread comes from round-off and moves with the CPU and
+    # XLA version (the ill-conditioned member measures 1.1e-3 here, its policy error 4.8e-2)
+    rows = accuracy_guard(GA.genes_to_gains(genes, jaxuw.GASettings()), from_dict(SCENARIO), exclude_above=1e-4)
     table = "\n".join(f"{n}: {r}" for n, r in zip(names, rows))
     excluded = [n for n, r in zip(names, rows) if r["excluded"]]
     assert len(excluded) <= len(names) // 4, table

@@ -29,18 +29,21 @@ def _random_state(rng, n_nodes=128):
 
 @pytest.mark.parametrize("do_error", ["paper", "drag"])
 def test_one_step_equals_generic_rk4(rng, do_error):
-    """At random states, times and steps, for random gains and a plant with a current direction and a
-    wave component: x⁺ and the stage-1 signals agree with rk4_step(closed_loop_derivative) to 1e-12."""
-    ctrl = Controller(do_error=do_error)
+    """At random states and times, for random gains, a plant with a current direction and a wave
+    component, a task and nominal model off the paper's values: x⁺ and the stage-1 signals agree with
+    rk4_step(closed_loop_derivative) to 1e-12."""
+    ctrl = Controller(do_error=do_error, mc_offset=2.5, mc_amplitude=0.7, cc_offset=1.2, cc_amplitude=0.3)
     plant = as_arrays(Plant(current=jaxuw.Current(direction=0.4, oscillation_amplitude=0.2,
                                                   oscillation_frequency=1.3)), F64)
+    task = as_arrays(Task(amplitude=(2.0, 1.0), frequency=(0.7, 0.3), phase=(0.2, 1.1), offset=(0.3, -0.4),
+                          duration=2.0, eval_window=1.0), F64)
     centres = jnp.asarray(rbf_centres(ctrl, 2))
 
     @jax.jit
     def both(g, t, x):
         h = 5e-4
-        fast = kernel.make_step(g, plant, TASK, ctrl, centres)(t, x, h)
-        ref = rk4_step(lambda s, y: closed_loop_derivative(s, y, g, plant, TASK, ctrl, centres), t, x, h)
+        fast = kernel.make_step(g, plant, task, ctrl, centres)(t, x, h)
+        ref = rk4_step(lambda s, y: closed_loop_derivative(s, y, g, plant, task, ctrl, centres), t, x, h)
         return fast, ref
 
     batch = random_gains(rng, 6)
@@ -130,3 +133,48 @@ def test_multirate_trace_samples_and_torque_statistics():
     np.testing.assert_allclose(float(m.fitness), float(mm.fitness), rtol=1e-9)
     np.testing.assert_allclose(np.asarray(tr.tau_rms), np.asarray(tu.tau_rms), rtol=1e-3)
     np.testing.assert_allclose(np.asarray(tr.tau_peak), np.asarray(tu.tau_peak), rtol=1e-3)
+
+
+LIGHT = {"plant": {"m_dry": [1.6, 0.68], "ca": 0.7}, "task": {"duration": 16.0, "eval_window": 3.0}}
+
+
+def test_a_multirate_blow_up_is_never_scored_as_a_bad_controller():
+    """A lighter arm (m_dry × 0.8, C_a = 0.7, inside the robust study's ranges) at the stiffest corners
+    of the GA box: RK4 at 0.5 ms is past its stability bound there and the raw multirate rollout blows
+    up, while the uniform 0.1-ms rollout is fine. evaluate, simulate and the GA's evaluator rerun such a
+    member on the uniform grid, so the verdict is the uniform one."""
+    from jaxuw import ga as GA
+    from jaxuw.simulate import uniform_policy
+    from jaxuw.tune import PopulationEvaluator
+
+    cfg = from_dict(LIGHT)
+    genes = np.array([[1, 511, 470, 288, 29, 47, 511], [511] * 7, [1, 19, 470, 288, 29, 47, 27]])
+    batch = GA.genes_to_gains(genes, jaxuw.GASettings())
+    raw = rollout_metrics_batch(as_arrays(batch, F64), as_arrays(cfg.plant, F64), as_arrays(cfg.task, F64),
+                                ctrl=cfg.controller, sim=cfg.sim)
+    assert np.asarray(raw.diverged).tolist()[:2] == [True, True]  # the hazard is real
+    ref = jaxuw.evaluate(batch, uniform_policy(cfg))
+    assert not ref["diverged"].any()
+    out = jaxuw.evaluate(batch, cfg)
+    assert not out["diverged"].any()
+    np.testing.assert_allclose(out["fitness"][:2], ref["fitness"][:2], rtol=1e-9)
+    ev = PopulationEvaluator(cfg, 3)
+    got = ev(GA.encode(genes, 9))
+    assert ev.n_fallback == 2 and not got["diverged"].any()
+    np.testing.assert_allclose(got["fitness"], ref["fitness"], rtol=1e-6)
+    corner = jaxuw.Gains(K1=1.0, K2=511.0, psi=470.0, gamma=(288 / 512, 29 / 512), mu=47.0, B=511.0)
+    sim = jaxuw.simulate(corner, config=cfg)
+    assert sim.metrics["stability_fallback"] and not sim.diverged
+
+
+def test_trace_samples_fall_on_the_uniform_grid_whatever_the_switch_time():
+    """Switch margin 0.123 s: the fine part starts off a record multiple, yet its samples are the
+    uniform trace's (every record_every·dt from the first multiple after the switch)."""
+    task = Task(duration=3.0, eval_window=0.5)
+    g = as_arrays(PAPER_GA, F64)
+    sims = {p: SimSettings(policy=p, switch_margin=0.123, record_every=50) for p in ("multirate", "uniform")}
+    tm, _ = rollout_trace_jit(g, PLANT, as_arrays(task, F64), ctrl=Controller(), sim=sims["multirate"])
+    tu, _ = rollout_trace_jit(g, PLANT, as_arrays(task, F64), ctrl=Controller(), sim=sims["uniform"])
+    t_switch = time_grid(task, sims["multirate"])[1].k0 * 1e-4
+    fine_m, fine_u = np.asarray(tm.t)[np.asarray(tm.t) >= t_switch], np.asarray(tu.t)[np.asarray(tu.t) >= t_switch]
+    np.testing.assert_allclose(fine_m, fine_u, atol=1e-12)
