@@ -17,6 +17,7 @@ import _common
 import numpy as np
 
 import jaxuw
+from jaxuw.rollout import steps_per_rollout
 from jaxuw import ga as GA
 from jaxuw.config import from_dict
 from jaxuw.tune import PopulationEvaluator
@@ -41,7 +42,7 @@ def population_case(devices, quick, population):
     t0 = time.perf_counter()
     out = ev(chroms)
     run = time.perf_counter() - t0
-    steps = cfg.sim.n_steps(duration)
+    steps = steps_per_rollout(cfg.task, cfg.sim)  # integrator steps under sim.policy
     return {"case": f"P = {population}, {duration:g}-s simulations", "devices": devices, "compile_s": ev.compile_s,
             "run_s": run, "simulations": population, "us_per_chromosome_step": 1e6 * run / (population * steps),
             "n_diverged": int(out["diverged"].sum()), "fitness_sum": float(np.sum(out["fitness"][~out["diverged"]]))}

@@ -15,6 +15,7 @@ import time
 import _common  # noqa: F401
 
 import jaxuw
+from jaxuw.rollout import steps_per_rollout
 from jaxuw.config import from_dict
 
 
@@ -34,7 +35,7 @@ def main():
         t0 = time.perf_counter()
         res = jaxuw.tune(cfg, out=out + "/run")
         total = time.perf_counter() - t0
-    steps = cfg.sim.n_steps(cfg.task.duration)
+    steps = steps_per_rollout(cfg.task, cfg.sim)  # integrator steps under sim.policy
     fig = {
         "population": cfg.ga.population, "generations": cfg.ga.generations, "duration_s": cfg.task.duration,
         "dt_s": cfg.sim.dt, "dtype": cfg.sim.precision, "compile_s": res.compile_s, "run_s": res.run_s,

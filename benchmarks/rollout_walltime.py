@@ -14,6 +14,7 @@ import jax
 import numpy as np
 
 import jaxuw
+from jaxuw.rollout import steps_per_rollout
 from jaxuw import ga as GA
 from jaxuw.config import from_dict
 from jaxuw.rollout import rollout_metrics_jit
@@ -29,7 +30,8 @@ def main():
     args = ap.parse_args()
     _common.use_devices(args.devices)
     cfg = from_dict({"task": {"duration": args.duration}})
-    out = {"duration_s": args.duration, "dt_s": cfg.sim.dt, "steps": cfg.sim.n_steps(args.duration)}
+    out = {"duration_s": args.duration, "dt_s": cfg.sim.dt, "policy": cfg.sim.policy,
+           "steps": steps_per_rollout(cfg.task, cfg.sim)}
     with jax.enable_x64(True):
         args64 = (as_arrays(jaxuw.PAPER_GA, np.float64), as_arrays(cfg.plant, np.float64),
                   as_arrays(cfg.task, np.float64))

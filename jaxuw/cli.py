@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -183,7 +184,7 @@ def cmd_simulate(args) -> int:
 
         spread = fitness_spread(stack_gains([cfg.gains]), cfg)
         res.metrics["conditioning"] = {"delta_rad": spread["delta"], "spread": float(spread["spread"][0]),
-                                       "fitness": [float(v) for v in spread["fitness"][0]]}
+                                       "grid": "uniform", "fitness": [float(v) for v in spread["fitness"][0]]}
     wall = time.perf_counter() - t0
     print(format_summary(res, wall))
     if args.out:
@@ -214,9 +215,12 @@ def format_summary(res, wall: Optional[float] = None) -> str:
     ]
     if "conditioning" in m:
         c = m["conditioning"]
-        verdict = "well-conditioned" if c["spread"] <= 1e-6 else (
-            "digits beyond the spread are noise" if c["spread"] <= 1e-3 else "ILL-CONDITIONED: not converged at any step")
-        lines.append(f"{'fitness spread, 1e-12 rad':28s}{c['spread']:12.2e}   ({verdict})")
+        if not math.isfinite(c["spread"]):
+            verdict = "a perturbed run diverged"
+        else:
+            verdict = "well-conditioned" if c["spread"] <= 1e-6 else (
+                "digits beyond the spread are noise" if c["spread"] <= 1e-3 else "ILL-CONDITIONED: not converged at any step")
+        lines.append(f"{'fitness spread, 1e-12 rad':28s}{c['spread']:12.2e}   ({verdict}; uniform grid)")
     if wall is not None:
         lines.append(f"{'wall time (s)':28s}{wall:12.2f}")
     return "\n".join(lines)
@@ -466,13 +470,13 @@ def _expose_cpu_cores() -> None:
 def main(argv: Optional[List[str]] = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     _expose_cpu_cores()
-    from jaxuw import compile_cache
-
-    compile_cache.enable()  # JAXUW_COMPILE_CACHE=0 turns it off
     parser = build_parser()
     cmd = next((a for a in argv if not a.startswith("-")), "jaxuw")
     try:
         args = parser.parse_args(argv)
+        from jaxuw import compile_cache
+
+        compile_cache.enable()  # JAXUW_COMPILE_CACHE=0 turns it off
         return COMMANDS[args.command](args)
     except UsageError as exc:
         print(f"jaxuw {cmd}: error: {exc}", file=sys.stderr)

@@ -21,7 +21,7 @@ runs it in about half the time (``benchmarks/NOTES.md``, "Lean step"):
   written once per step, W⁺ = c_0 ⊙ W + Σ_r c_r Θ_r, instead of three stage copies and four
   slopes of shape (2, N). The coefficients are the RK4 recursion applied to the coefficient vectors.
 
-Equal to the reference step up to rounding (tested in ``tests/test_kernel.py``: one step to 1e-13,
+Equal to the reference step up to rounding (tested in ``tests/test_kernel.py``: one step to 1e-12,
 rollouts to 1e-9 relative for well-conditioned gains). Used by :func:`jaxuw.rollout.rollout_metrics`
 and :func:`~jaxuw.rollout.rollout_trace` when :func:`applies` (the paper's configuration and any
 change of its numbers); ``sim.kernel = "generic"`` turns it off.

@@ -161,11 +161,14 @@ class SimSettings:
                   only f̃_T, which the fitness samples inside the evaluation window, needs ``dt``. So
                   ``multirate`` integrates at ``coarse_dt`` up to ``switch_margin`` seconds before the
                   window and at ``dt`` from there on (60-s paper run: 216 000 steps instead of
-                  600 000; the fitness agrees with ``uniform`` within 1e-3, tested).
+                  600 000; a fixed sample agrees with uniform RK4 at dt/4 within 1e-3, tested on a
+                  20-s scenario, and over 60 s by ``scripts/accuracy_guard.py``). A member that
+                  diverges under ``multirate`` is re-simulated under ``uniform`` (stability fallback).
                   ``uniform`` integrates at ``dt`` everywhere: the reference the accuracy guard uses.
     coarse_dt     the multirate step before the window (s); the step used is the largest whole multiple
                   of ``dt`` not above it (with ``dt`` > ``coarse_dt/2``: uniform). 0.5 ms is inside
-                  RK4's stability bound for the whole GA box (0.83 ms at its stiffest corner).
+                  RK4's stability bound at the nominal plant for the GA box, barely (0.508 ms at
+                  K2 = B = 511); hence the stability fallback.
     switch_margin seconds of fine steps before the window (2 s): the errors of the coarse steps must
                   decay before the window; with 0.1–1 s the default GA's best gains are 2e-2 to 1800×
                   off on a 20-s scenario (README "Step size and precision"), with 2 s 7e-8.

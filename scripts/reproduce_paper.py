@@ -45,7 +45,7 @@ def report(out, cfg, rows, traces, run_dir, tune_wall):
     e1_word = "smaller than" if e1_ratio.max() < 1 else "larger than" if e1_ratio.min() > 1 else "mixed against"
     lines = [
         "# Reproducing the paper with jaxuw", "",
-        f"jaxuw {jaxuw.__version__}. Scenario: {cfg.task.duration:g} s, dt = {cfg.sim.dt:g} s, RK4, "
+        f"jaxuw {jaxuw.__version__}. Scenario: {cfg.task.duration:g} s, dt = {cfg.sim.dt:g} s ({cfg.sim.policy}), RK4, "
         f"{cfg.sim.precision}, DO error `{cfg.controller.do_error}`. GA: population {cfg.ga.population}, "
         f"{cfg.ga.generations} generations, seed {cfg.ga.seed}"
         + (f", tune wall time {tune_wall:.0f} s" if tune_wall else "") + f" (run directory `{run_dir}`).", "",
