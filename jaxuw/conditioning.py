@@ -35,11 +35,14 @@ def _uniform(cfg: Config, dt: Optional[float] = None) -> Config:
     return cfg.replace(sim=dataclasses.replace(cfg.sim, policy="uniform", dt=dt or cfg.sim.dt))
 
 
-def _perturbed_tasks(cfg: Config, delta: float):
-    """φ(0) nominal, then +δ and −δ on each joint in turn: 2n + 1 initial states, as a list of Tasks."""
+def _perturbed_tasks(cfg: Config, delta: float, per_joint: bool = True):
+    """φ(0) nominal, then +δ and −δ on each joint in turn (2n + 1 initial states), or with
+    ``per_joint=False`` on all joints together (3 states); as a list of Tasks."""
     phi0 = np.asarray(initial_condition(cfg.task)[0], float)
     rows = [phi0]
-    for j in range(len(phi0)):
+    if not per_joint:
+        rows += [phi0 + delta, phi0 - delta]
+    for j in range(len(phi0) if per_joint else 0):
         for sign in (1.0, -1.0):
             p = phi0.copy()
             p[j] += sign * delta
@@ -47,16 +50,18 @@ def _perturbed_tasks(cfg: Config, delta: float):
     return [dataclasses.replace(cfg.task, phi0=tuple(float(v) for v in p)) for p in rows]
 
 
-def fitness_spread(gains: Gains, config: Optional[Config] = None, delta: float = DELTA) -> Dict[str, np.ndarray]:
+def fitness_spread(gains: Gains, config: Optional[Config] = None, delta: float = DELTA,
+                   per_joint: bool = True) -> Dict[str, np.ndarray]:
     """Fitness of each gain set (leading axis B) under φ(0) perturbations, uniform grid of ``sim.dt``.
 
-    Returns ``fitness`` (B, 2n+1: nominal first), ``spread`` (B,) as defined in the module docstring
+    Returns ``fitness`` (B, 2n+1: nominal first; (B, 3) with ``per_joint=False``, which moves all
+    joints together and costs fewer runs), ``spread`` (B,) as defined in the module docstring
     (``inf`` when any run diverged), and ``delta``.
     """
     cfg = config or Config()
     validate(cfg)
     ucfg = _uniform(cfg)
-    tasks = _perturbed_tasks(ucfg, delta)
+    tasks = _perturbed_tasks(ucfg, delta, per_joint)
     with precision_context(ucfg.sim):
         dt = dtype_of(ucfg.sim)
         stacked = jax.tree_util.tree_map(lambda *v: np.stack(v), *[as_arrays(t, dt) for t in tasks])
@@ -101,7 +106,7 @@ def _fitness_of(gains: Gains, cfg: Config) -> np.ndarray:
 
 def accuracy_guard(gains: Gains, config: Optional[Config] = None, *, tolerance: float = 1e-3,
                    exclude_above: Optional[float] = None, reference_divisor: int = 4,
-                   delta: float = DELTA) -> List[Dict[str, Any]]:
+                   delta: float = DELTA, per_joint: bool = True) -> List[Dict[str, Any]]:
     """For each gain set: fitness under ``config``'s policy, a uniform ``dt / reference_divisor``
     reference, their relative difference, the conditioning spread, and whether the member is excluded
     (spread > ``exclude_above``, default ``tolerance``) or passes (difference <= ``tolerance``)."""
@@ -113,7 +118,7 @@ def accuracy_guard(gains: Gains, config: Optional[Config] = None, *, tolerance: 
     if cfg.sim.policy == "multirate" and bad.any():  # the stability fallback of jaxuw.evaluate
         fast[bad] = _fitness_of(jax.tree_util.tree_map(lambda a: np.asarray(a)[bad], gains), _uniform(cfg))
     ref = _fitness_of(gains, _uniform(cfg, cfg.sim.dt / reference_divisor))
-    spread = fitness_spread(gains, cfg, delta)["spread"]
+    spread = fitness_spread(gains, cfg, delta, per_joint)["spread"]
     rows = []
     for i in range(len(fast)):
         f, r = float(fast[i]), float(ref[i])

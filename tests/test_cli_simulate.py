@@ -96,10 +96,12 @@ def test_atomic_writes_get_the_usual_file_mode(tmp_path):
     assert p.read_text() == "hello" and (p.stat().st_mode & 0o777) == (0o666 & ~mask)
 
 
-def test_conditioning_flag_reports_the_spread(tmp_path):
-    out = tmp_path / "run"
-    r = run_cli(["simulate", "--gains", "paper-ga", "--conditioning", "--out", str(out), *SHORT])
+def test_conditioning_flag_reports_the_spread_and_the_compile_cache_is_written(tmp_path):
+    out, cache = tmp_path / "run", tmp_path / "cache"
+    r = run_cli(["simulate", "--gains", "paper-ga", "--conditioning", "--out", str(out), *SHORT],
+                env={"JAXUW_CACHE_DIR": str(cache)})
     assert r.returncode == 0, r.stderr
+    assert cache.is_dir() and any(cache.iterdir())
     assert "fitness spread, 1e-12 rad" in r.stdout and "well-conditioned" in r.stdout
     c = json.loads((out / "metrics.json").read_text())["conditioning"]
     assert c["delta_rad"] == 1e-12 and len(c["fitness"]) == 5 and 0 <= c["spread"] < 1e-6
@@ -107,11 +109,7 @@ def test_conditioning_flag_reports_the_spread(tmp_path):
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--conditioning" in r.stderr
 
 
-def test_compile_cache_is_written_and_can_be_turned_off(tmp_path):
-    cache = tmp_path / "cache"
-    r = run_cli(["simulate", *SHORT], env={"JAXUW_CACHE_DIR": str(cache)})
-    assert r.returncode == 0, r.stderr
-    assert cache.is_dir() and any(cache.iterdir())
+def test_compile_cache_can_be_turned_off(tmp_path):
     off = tmp_path / "off"
     r = run_cli(["simulate", *SHORT], env={"JAXUW_CACHE_DIR": str(off), "JAXUW_COMPILE_CACHE": "0"})
     assert r.returncode == 0, r.stderr

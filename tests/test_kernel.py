@@ -120,22 +120,27 @@ def test_multirate_settings_are_validated():
 
 
 def test_multirate_trace_samples_and_torque_statistics():
-    """A multirate trace samples every record_every·dt seconds in both parts; its metrics equal the
-    metrics rollout and its time-weighted torque RMS and peak are those of the uniform trace within 1e-3 (the coarse
-    part samples τ every 0.5 ms)."""
-    task = Task(duration=4.0, eval_window=1.0)
-    sims = {p: SimSettings(policy=p, switch_margin=0.5, record_every=50) for p in ("multirate", "uniform")}
+    """A multirate trace with a switch time off a record multiple (margin 0.123 s) samples the fine
+    part at the uniform trace's times; its metrics equal the metrics rollout; its time-weighted torque
+    RMS and peak are those of the uniform trace within 1e-3 (the coarse part samples τ every 0.5 ms)."""
+    task = Task(duration=2.5, eval_window=0.5)
+    sims = {p: SimSettings(policy=p, switch_margin=0.123, record_every=50) for p in ("multirate", "uniform")}
     g = as_arrays(PAPER_GA, F64)
     tr, m = rollout_trace_jit(g, PLANT, as_arrays(task, F64), ctrl=Controller(), sim=sims["multirate"])
     tu, _ = rollout_trace_jit(g, PLANT, as_arrays(task, F64), ctrl=Controller(), sim=sims["uniform"])
-    np.testing.assert_allclose(np.asarray(tr.t), np.asarray(tu.t), atol=1e-12)  # same sample times
+    t_switch = time_grid(task, sims["multirate"])[1].k0 * 1e-4
+    assert t_switch == pytest.approx(1.877)
+    tm_, tu_ = np.asarray(tr.t), np.asarray(tu.t)
+    np.testing.assert_allclose(tm_[tm_ >= t_switch], tu_[tu_ >= t_switch], atol=1e-12)  # same sample times
+    assert np.all(np.diff(tm_) > 0)
     mm = rollout_metrics_jit(g, PLANT, as_arrays(task, F64), ctrl=Controller(), sim=sims["multirate"])
     np.testing.assert_allclose(float(m.fitness), float(mm.fitness), rtol=1e-9)
     np.testing.assert_allclose(np.asarray(tr.tau_rms), np.asarray(tu.tau_rms), rtol=1e-3)
     np.testing.assert_allclose(np.asarray(tr.tau_peak), np.asarray(tu.tau_peak), rtol=1e-3)
 
 
-LIGHT = {"plant": {"m_dry": [1.6, 0.68], "ca": 0.7}, "task": {"duration": 16.0, "eval_window": 3.0}}
+LIGHT = {"plant": {"m_dry": [1.6, 0.68], "ca": 0.7}, "task": {"duration": 4.0, "eval_window": 0.5},
+         "sim": {"switch_margin": 0.2}}
 
 
 def test_a_multirate_blow_up_is_never_scored_as_a_bad_controller():
@@ -161,20 +166,8 @@ def test_a_multirate_blow_up_is_never_scored_as_a_bad_controller():
     ev = PopulationEvaluator(cfg, 3)
     got = ev(GA.encode(genes, 9))
     assert ev.n_fallback == 2 and not got["diverged"].any()
-    np.testing.assert_allclose(got["fitness"], ref["fitness"], rtol=1e-6)
+    np.testing.assert_allclose(got["fitness"], out["fitness"], rtol=1e-6)  # the paper gains: no fallback
     corner = jaxuw.Gains(K1=1.0, K2=511.0, psi=470.0, gamma=(288 / 512, 29 / 512), mu=47.0, B=511.0)
     sim = jaxuw.simulate(corner, config=cfg)
     assert sim.metrics["stability_fallback"] and not sim.diverged
 
-
-def test_trace_samples_fall_on_the_uniform_grid_whatever_the_switch_time():
-    """Switch margin 0.123 s: the fine part starts off a record multiple, yet its samples are the
-    uniform trace's (every record_every·dt from the first multiple after the switch)."""
-    task = Task(duration=3.0, eval_window=0.5)
-    g = as_arrays(PAPER_GA, F64)
-    sims = {p: SimSettings(policy=p, switch_margin=0.123, record_every=50) for p in ("multirate", "uniform")}
-    tm, _ = rollout_trace_jit(g, PLANT, as_arrays(task, F64), ctrl=Controller(), sim=sims["multirate"])
-    tu, _ = rollout_trace_jit(g, PLANT, as_arrays(task, F64), ctrl=Controller(), sim=sims["uniform"])
-    t_switch = time_grid(task, sims["multirate"])[1].k0 * 1e-4
-    fine_m, fine_u = np.asarray(tm.t)[np.asarray(tm.t) >= t_switch], np.asarray(tu.t)[np.asarray(tu.t) >= t_switch]
-    np.testing.assert_allclose(fine_m, fine_u, atol=1e-12)

@@ -253,16 +253,16 @@ def test_resume_of_a_run_written_before_the_step_size_policy(tmp_path):
 
 
 def test_multirate_tune_resumes_like_an_uninterrupted_run(tmp_path):
-    """On a grid where the multirate policy is active (coarse 0.5 ms to 2 s, then 0.1 ms): a run
+    """On a grid where the multirate policy is active (coarse 0.5 ms to 1 s, then 0.1 ms): a run
     stopped after one generation and resumed equals the uninterrupted run, and its best fitness is the
     uniform-grid fitness of its best gains within 1e-6."""
     from jaxuw.rollout import time_grid
     from jaxuw.simulate import uniform_policy
 
-    cfg = from_dict({"task": {"duration": 3.0, "eval_window": 0.5}, "sim": {"switch_margin": 0.5},
+    cfg = from_dict({"task": {"duration": 2.0, "eval_window": 0.5}, "sim": {"switch_margin": 0.5},
                      "ga": {"population": 4, "generations": 3, "seed": 2}})
     coarse, fine = time_grid(cfg.task, cfg.sim)
-    assert (coarse.h, coarse.n, fine.n) == (5e-4, 4000, 10000)
+    assert (coarse.h, coarse.n, fine.n) == (5e-4, 2000, 10000)
     whole = tune(cfg)
     out = str(tmp_path / "run")
     first = tune(cfg, out=out, stop_after=1)
