@@ -38,3 +38,22 @@ def write_json(path, data):
         with open(path, "w") as fh:
             json.dump({"machine": machine(), **data}, fh, indent=2)
         print(f"wrote {path}")
+
+
+def timed_evaluation(cfg, population, chromosomes=None):
+    """A compiled ``PopulationEvaluator`` for ``population`` chromosomes (random valid ones, seed 0, unless
+    given), run once to warm up and once timed. Returns ``(evaluator, run_s)``; compile time is
+    ``evaluator.compile_s``, apart from ``run_s``."""
+    import time
+
+    import numpy as np
+
+    from jaxuw import ga as GA
+    from jaxuw.tune import PopulationEvaluator
+
+    ev = PopulationEvaluator(cfg, population)
+    chrom = GA.random_valid(np.random.default_rng(0), population, 9) if chromosomes is None else chromosomes
+    ev(chrom)
+    t0 = time.perf_counter()
+    ev(chrom)
+    return ev, time.perf_counter() - t0

@@ -13,14 +13,13 @@ population evaluator in the same process (compile time reported apart, not in th
 import argparse
 import time
 
-import _common  # noqa: F401
+import _common
 import numpy as np
 import scipy.integrate  # noqa: F401  (imported before timing)
 
 import jaxuw
 from jaxuw import ga as GA
 from jaxuw.config import from_dict
-from jaxuw.tune import PopulationEvaluator
 from tests import numpy_twin as twin
 
 
@@ -65,12 +64,7 @@ def main():
         twin.rollout_rk4(twin_gains(genes), H, dt, H)
         b = time.perf_counter() - t0
         # jaxuw
-        ev = PopulationEvaluator(cfg, P)
-        chrom = GA.encode(genes, 9)
-        ev(chrom)
-        t0 = time.perf_counter()
-        ev(chrom)
-        j = time.perf_counter() - t0
+        ev, j = _common.timed_evaluation(cfg, P, GA.encode(genes, 9))
         row = {"population": P, "jaxuw_compile_s": ev.compile_s, "jaxuw_s_per_sim_s": j / H,
                "numpy_rk4_s_per_sim_s": b / H, "jaxuw_us_per_chromosome_step": 1e6 * j / (steps * P),
                "numpy_rk4_us_per_chromosome_step": 1e6 * b / (steps * P),
@@ -83,12 +77,7 @@ def main():
     if args.scenario_population:
         P = args.scenario_population
         cfg60 = from_dict({})
-        ev = PopulationEvaluator(cfg60, P)
-        chrom = GA.random_valid(np.random.default_rng(0), P, 9)
-        ev(chrom)
-        t0 = time.perf_counter()
-        ev(chrom)
-        j = time.perf_counter() - t0
+        ev, j = _common.timed_evaluation(cfg60, P)
         per = j / (P * cfg60.task.duration)
         out["scenario"] = {"population": P, "policy": cfg60.sim.policy, "run_s": j, "compile_s": ev.compile_s,
                            "s_per_chromosome_second": per, "speedup_vs_solve_ivp": a_per_sim_s / per}

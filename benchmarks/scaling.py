@@ -7,14 +7,10 @@ compilation (reported apart).
 """
 
 import argparse
-import time
 
-import _common  # noqa: F401
-import numpy as np
+import _common
 
-from jaxuw import ga as GA
 from jaxuw.config import from_dict
-from jaxuw.tune import PopulationEvaluator
 
 
 def main():
@@ -34,12 +30,7 @@ def main():
         steps = max(200, int(args.budget / P))
         H = steps * dt
         cfg = from_dict({"task": {"duration": H, "eval_window": H}, "sim": {"kernel": args.kernel}})
-        ev = PopulationEvaluator(cfg, P)
-        chrom = GA.random_valid(np.random.default_rng(0), P, 9)
-        ev(chrom)
-        t0 = time.perf_counter()
-        ev(chrom)
-        run = time.perf_counter() - t0
+        ev, run = _common.timed_evaluation(cfg, P)
         rows.append({"population": P, "steps": steps, "compile_s": ev.compile_s, "run_s": run,
                      "us_per_step": 1e6 * run / steps, "us_per_chromosome_step": 1e6 * run / (steps * P)})
         print(f"P={P:5d}  {rows[-1]['us_per_chromosome_step']:8.3f} us/chrom-step  "

@@ -24,7 +24,7 @@ import numpy as np
 from jaxuw.config import Config, validate
 from jaxuw.params import Gains
 from jaxuw.rollout import rollout_metrics
-from jaxuw.simulate import as_arrays, dtype_of, precision_context
+from jaxuw.simulate import as_arrays, dtype_of, precision_context, uniform_fallback, uniform_policy
 from jaxuw.task import initial_condition
 
 #: default perturbation of φ(0), rad
@@ -32,7 +32,8 @@ DELTA = 1e-12
 
 
 def _uniform(cfg: Config, dt: Optional[float] = None) -> Config:
-    return cfg.replace(sim=dataclasses.replace(cfg.sim, policy="uniform", dt=dt or cfg.sim.dt))
+    ucfg = uniform_policy(cfg)
+    return ucfg if dt is None else ucfg.replace(sim=dataclasses.replace(ucfg.sim, dt=dt))
 
 
 def _perturbed_tasks(cfg: Config, delta: float, per_joint: bool = True):
@@ -114,9 +115,8 @@ def accuracy_guard(gains: Gains, config: Optional[Config] = None, *, tolerance: 
     cfg = config or Config()
     validate(cfg)
     fast = _fitness_of(gains, cfg)
-    bad = ~np.isfinite(fast)
-    if cfg.sim.policy == "multirate" and bad.any():  # the stability fallback of jaxuw.evaluate
-        fast[bad] = _fitness_of(jax.tree_util.tree_map(lambda a: np.asarray(a)[bad], gains), _uniform(cfg))
+    fast = uniform_fallback(cfg, gains, {"fitness": fast}, ~np.isfinite(fast),
+                            lambda g, u: {"fitness": _fitness_of(g, u)})["fitness"]
     ref = _fitness_of(gains, _uniform(cfg, cfg.sim.dt / reference_divisor))
     spread = fitness_spread(gains, cfg, delta, per_joint)["spread"]
     rows = []

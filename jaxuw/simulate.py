@@ -33,8 +33,17 @@ def uniform_policy(cfg: Config) -> Config:
     return cfg.replace(sim=dataclasses.replace(cfg.sim, policy="uniform"))
 
 
-def _falls_back(cfg: Config, diverged) -> bool:
-    return cfg.sim.policy == "multirate" and bool(np.any(diverged))
+def uniform_fallback(cfg: Config, gains, result: Dict[str, np.ndarray], bad, rerun) -> Dict[str, np.ndarray]:
+    """The stability fallback of a batch: under the multirate policy, the rows ``bad`` of ``result``
+    (host arrays with a leading batch axis) are replaced by ``rerun(gains[bad], uniform_policy(cfg))``,
+    so that only the uniform grid may call a run diverged. Returns ``result`` (updated in place)."""
+    bad = np.asarray(bad)
+    if cfg.sim.policy != "multirate" or not bad.any():
+        return result
+    redo = rerun(jax.tree_util.tree_map(lambda a: np.asarray(a)[bad], gains), uniform_policy(cfg))
+    for k in result:
+        result[k][bad] = redo[k]
+    return result
 
 
 def dtype_of(sim: SimSettings):
@@ -157,7 +166,7 @@ def simulate(gains=None, *, config: Optional[Config] = None, plant: Optional[Pla
     cfg = make_config(gains, config=config, plant=plant, task=task, controller=controller, sim=sim,
                       pd_gains=pd_gains)
     res = _simulate(cfg, trace)
-    if _falls_back(cfg, res.metrics["diverged"]):  # only the uniform grid may call a run diverged
+    if cfg.sim.policy == "multirate" and res.diverged:  # only the uniform grid may call a run diverged
         res = _simulate(uniform_policy(cfg), trace)
         res.config = cfg
         res.metrics["stability_fallback"] = True
@@ -191,12 +200,7 @@ def evaluate(gains_batch: Gains, config: Optional[Config] = None) -> Dict[str, n
     cfg = config or Config()
     validate(cfg)
     out = _evaluate(gains_batch, cfg)
-    if _falls_back(cfg, out["diverged"]):
-        bad = out["diverged"]
-        redo = _evaluate(jax.tree_util.tree_map(lambda a: np.asarray(a)[bad], gains_batch), uniform_policy(cfg))
-        for k in out:
-            out[k][bad] = redo[k]
-    return out
+    return uniform_fallback(cfg, gains_batch, out, out["diverged"], _evaluate)
 
 
 def _evaluate(gains_batch: Gains, cfg: Config) -> Dict[str, np.ndarray]:

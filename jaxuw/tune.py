@@ -41,7 +41,7 @@ from jaxuw.io import atomic_savez, atomic_write_json, atomic_write_text
 from jaxuw.params import Gains
 from jaxuw.rollout import rollout_metrics
 from jaxuw.scenarios import ScenarioSet, aggregate
-from jaxuw.simulate import as_arrays, dtype_of, metrics_dict, precision_context, uniform_policy
+from jaxuw.simulate import as_arrays, dtype_of, metrics_dict, precision_context, uniform_fallback
 
 CHECKPOINT = "checkpoint.npz"
 HISTORY_COLUMNS = ("generation", "best", "mean", "worst", "n_diverged", "n_evaluated", "wall_s")
@@ -154,25 +154,25 @@ class PopulationEvaluator:
         gains = jax.tree_util.tree_map(np.asarray, gains)
         res = self._raw(gains)
         bad = res["diverged"] if res["diverged"].ndim == 1 else res["diverged"].any(axis=1)
-        if self.cfg.sim.policy == "multirate" and bad.any():
-            # stability fallback: the coarse steps may be past RK4's stability bound for this plant or
-            # these gains; only the uniform grid may call a controller diverged
-            if self._fallback is None:
-                self._fallback = PopulationEvaluator(uniform_policy(self.cfg), self.batch, self.scenarios)
-            before = self._fallback.compile_s
-            redo = self._fallback._raw(jax.tree_util.tree_map(lambda a: a[bad], gains))
-            self.compile_s += self._fallback.compile_s - before
-            self.n_traces += self._fallback.n_traces
-            self._fallback.n_traces = 0
-            self.n_fallback += int(bad.sum())
-            for k in res:
-                res[k][bad] = redo[k]
+        res = uniform_fallback(self.cfg, gains, res, bad, self._uniform_raw)
         if self.scenarios is None:
             return res
         return {"fitness": aggregate(res["fitness"], res["diverged"], self.scenarios.aggregate),
                 "diverged": res["diverged"].any(axis=1),
                 "max_abs_e1": res["max_abs_e1"].max(axis=1), "max_abs_ftilde": res["max_abs_ftilde"].max(axis=1),
                 "scenario_fitness": res["fitness"], "scenario_diverged": res["diverged"]}
+
+    def _uniform_raw(self, gains: Gains, uniform_cfg: Config) -> Dict[str, np.ndarray]:
+        """Per-rollout metrics on the uniform grid (the stability fallback's evaluator, compiled on
+        first need; its compile time and traces count as this evaluator's)."""
+        if self._fallback is None:
+            self._fallback = PopulationEvaluator(uniform_cfg, self.batch, self.scenarios)
+        compile0, traces0 = self._fallback.compile_s, self._fallback.n_traces
+        out = self._fallback._raw(gains)
+        self.compile_s += self._fallback.compile_s - compile0
+        self.n_traces += self._fallback.n_traces - traces0
+        self.n_fallback += len(gains.K1)
+        return out
 
     def _raw(self, gains: Gains) -> Dict[str, np.ndarray]:
         """The compiled calls on ``gains`` in chunks of at most ``batch``: per-rollout metrics."""
