@@ -4,7 +4,7 @@ Mathematically this is :func:`jaxuw.rollout.rk4_step` applied to
 :func:`jaxuw.closed_loop.closed_loop_derivative`; it is written differently so that XLA on a CPU
 runs it in about half the time (``benchmarks/NOTES.md``, "Lean step"):
 
-* **Scalar form.** Plant (eqs. 4, 30, 31, G of MODEL.md §1, lumped Morison drag) and
+* **Scalar form.** Plant (eqs. 4, 30, 31, G of docs/MODEL.md §1, lumped Morison drag) and
   controller (eqs. 7–9, 13, 17–22) are written per joint with scalars, so that under ``vmap`` every
   intermediate is a ``(P,)`` array and XLA fuses them, instead of many tiny 2×2 ``dot`` and
   ``stack`` kernels (128 → 55 kernels in the loop body).
@@ -59,12 +59,12 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres):
     c = centres[:, 0]  # diagonal layout: o_i = c_i (1, …, 1)
     mp = P.mass_properties(plant)
     m2 = mp.m[1]
-    l1, l2, lc1, lc2 = mp.l[0], mp.l[1], mp.lc[0], mp.lc[1]
+    l1, lc1, lc2 = mp.l[0], mp.lc[0], mp.lc[1]
     # eq. 30: M22, the constant part of M11, and h = m2 l1 lc2 (eq. 31)
-    m22 = m2 * lc2**2 + 0.25 * m2 * l2**2
-    m11c = mp.m[0] * lc1**2 + 0.25 * mp.m[0] * l1**2 + m2 * l1**2 + m22
+    m22 = m2 * lc2**2 + mp.inertia[1]
+    m11c = mp.m[0] * lc1**2 + mp.inertia[0] + m2 * l1**2 + m22
     hc = m2 * l1 * lc2
-    w1, w2 = plant.g * mp.m_dry[0], plant.g * mp.m_dry[1]  # net weights (buoyancy cancels added mass)
+    w1, w2 = plant.g * mp.weight[0], plant.g * mp.weight[1]  # weights (dry by default: buoyancy cancels added mass)
     kd1 = 0.5 * plant.rho * plant.cd * mp.area[0]  # ½ ρ C_d A_i (eq. 3)
     kd2 = 0.5 * plant.rho * plant.cd * mp.area[1]
     K1, K2, B, psi = gains.K1, gains.K2, gains.B, gains.psi
@@ -113,7 +113,7 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres):
         det = M11 * m22 - M12 * M12
         dd1, dd2 = (m22 * b1 - M12 * b2) / det, (M11 * b2 - M12 * b1) / det
         de31, de32 = B / mc * (tau1 - cc * d1 - fh1), B / mc * (tau2 - cc * d2 - fh2)  # eqs. 18, 20
-        if do_paper:  # f̃_T = f̂_T − f_T, f_T = τ − C_c φ̇ − M_c ė2 − ŴᵀΘ (MODEL.md §3)
+        if do_paper:  # f̃_T = f̂_T − f_T, f_T = τ − C_c φ̇ − M_c ė2 − ŴᵀΘ (docs/MODEL.md §3)
             ft1 = fh1 - (tau1 - cc * d1 - mc * (dd1 - da1) - nn1)
             ft2 = fh2 - (tau2 - cc * d2 - mc * (dd2 - da2) - nn2)
         else:

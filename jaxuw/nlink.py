@@ -9,7 +9,7 @@ of mass at l_i/2, added mass C_a ρ V_i, buoyancy ρ V_i, lumped Morison drag at
   (the link inertia of eq. 30 as printed), so M(φ) = ∂²T/∂φ̇² (``jax.hessian``);
 * C_ij = Σ_k c_ijk φ̇_k with the Christoffel symbols
   c_ijk = ½ (∂M_ij/∂φ_k + ∂M_ik/∂φ_j − ∂M_jk/∂φ_i)  (``jax.jacfwd`` of M), so Ṁ − 2C is skew;
-* G = ∂U/∂φ (``jax.grad``) with U = g Σ_i (m_i − b_i) y_i = g Σ_i m_r,i y_i (MODEL.md §1: buoyancy
+* G = ∂U/∂φ (``jax.grad``) with U = g Σ_i (m_i − b_i) y_i = g Σ_i m_r,i y_i (docs/MODEL.md §1: buoyancy
   cancels the added mass; as in :func:`jaxuw.plant.gravity_vector`);
 * f_dis = Σ_i J_iᵀ f_i with the lumped Morison force of :func:`jaxuw.plant.drag_forces`.
 
@@ -26,17 +26,14 @@ from jaxuw.params import Plant
 
 
 def _props(plant: Plant):
-    l = jnp.asarray(plant.length)
-    r = jnp.asarray(plant.radius)
-    vol = jnp.pi * r**2 * l
-    b = plant.rho * vol
-    m_dry = jnp.asarray(plant.m_dry)
-    return m_dry, m_dry + plant.ca * b, b, l, r
+    from jaxuw.plant import mass_properties  # the one definition of the derived link quantities
+
+    return mass_properties(plant)
 
 
 def centre_positions(plant: Plant, phi):
     """p_i, shape (n, 2): joint 1 at the origin, link i's centre at Σ_{k<i} l_k e_k + (l_i/2) e_i."""
-    _, _, _, l, _ = _props(plant)
+    l = _props(plant).l
     a = jnp.cumsum(phi)
     e = jnp.stack([jnp.cos(a), jnp.sin(a)], axis=-1)  # (n, 2)
     joints = jnp.cumsum(l[:, None] * e, axis=0) - l[:, None] * e  # Σ_{k<i} l_k e_k
@@ -49,10 +46,11 @@ def centre_jacobians(plant: Plant, phi):
 
 
 def kinetic_energy(plant: Plant, phi, dphi):
-    _, m, _, l, _ = _props(plant)
+    """T = ½ Σ_i (m_i ‖v_i‖² + I_c,i ω_i²), ω_i = φ̇_1 + … + φ̇_i, I_c,i = inertia_factor · m_i l_i²."""
+    mp = _props(plant)
     v = centre_jacobians(plant, phi) @ dphi  # (n, 2)
     omega = jnp.cumsum(dphi)
-    return 0.5 * jnp.sum(m * jnp.sum(v * v, axis=-1)) + 0.5 * jnp.sum(0.25 * m * l**2 * omega**2)
+    return 0.5 * jnp.sum(mp.m * jnp.sum(v * v, axis=-1)) + 0.5 * jnp.sum(mp.inertia * omega**2)
 
 
 def inertia_matrix(plant: Plant, phi):
@@ -68,9 +66,8 @@ def coriolis_matrix(plant: Plant, phi, dphi):
 
 
 def potential_energy(plant: Plant, phi):
-    """U = g Σ_i (m_i − b_i) y_i = g Σ_i m_r,i y_i (gravity minus buoyancy at each centre)."""
-    m_dry = _props(plant)[0]
-    return plant.g * jnp.sum(m_dry * centre_positions(plant, phi)[:, 1])
+    """U = g Σ_i w_i y_i, w_i = m_r,i − net_weight · ρV_i (gravity minus buoyancy at each centre)."""
+    return plant.g * jnp.sum(_props(plant).weight * centre_positions(plant, phi)[:, 1])
 
 
 def gravity_vector(plant: Plant, phi):
@@ -78,13 +75,12 @@ def gravity_vector(plant: Plant, phi):
 
 
 def hydrodynamic_disturbance(plant: Plant, phi, dphi, v_w):
-    """f_dis = Σ_i J_iᵀ f_i, f_i = ½ ρ C_d (2 R_i l_i) |u_i| u_i, u_i = J_i φ̇ − v_w (lumped drag)."""
+    """f_dis = Σ_i J_iᵀ f_i, f_i = ½ ρ C_d A_i |u_i| u_i, u_i = J_i φ̇ − v_w (lumped drag)."""
     from jaxuw.plant import _safe_norm
 
-    _, _, _, l, r = _props(plant)
     jac = centre_jacobians(plant, phi)
     u = jac @ dphi - v_w
-    f = (0.5 * plant.rho * plant.cd * 2.0 * r * l * _safe_norm(u))[:, None] * u
+    f = (0.5 * plant.rho * plant.cd * _props(plant).area * _safe_norm(u))[:, None] * u
     return jnp.einsum("lxj,lx->j", jac, f)
 
 

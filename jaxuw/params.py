@@ -11,7 +11,7 @@ Following brax / gymnax, the *model* (what does not change during a rollout) is 
   code paths (number of RBF nodes, centre layout, integrator, dt, number of steps) and are passed to
   ``jit`` as static arguments.
 
-Every default is the one of ``shared/MODEL.md`` (section numbers below are that document's).
+Every default is the one of docs/MODEL.md (section numbers below are that document's).
 Values are validated once, on the host, by :func:`jaxuw.config.validate` before anything is traced.
 """
 
@@ -25,7 +25,7 @@ import jax
 
 Vec = Tuple[float, ...]
 
-#: Names of the seven tuned gains, in chromosome order (MODEL.md §5).
+#: Names of the seven tuned gains, in chromosome order (docs/MODEL.md §5).
 GAIN_NAMES = ("K1", "K2", "psi", "gamma1", "gamma2", "mu", "B")
 
 
@@ -36,7 +36,7 @@ def _register(cls, meta=()):
 
 @dataclasses.dataclass(frozen=True)
 class Current:
-    """Water current v_w(t) (MODEL.md §1, paper Fig. 5).
+    """Water current v_w(t) (docs/MODEL.md §1, paper Fig. 5).
 
     .. math:: |v_w|(t) = b + s / (1 + e^{k (t_s - t)}) + a \\sin(\\omega t),\\quad
               v_w = |v_w| (\\cos\\theta, \\sin\\theta)
@@ -57,18 +57,25 @@ class Current:
 
 @dataclasses.dataclass(frozen=True)
 class Plant:
-    """The planar 2-link underwater manipulator (MODEL.md §1, paper §5 and Table 1).
+    """The planar 2-link underwater manipulator (docs/MODEL.md §1, paper §5 and Table 1).
 
     Links are solid cylinders of radius R and length l; centre of mass at l/2. The water adds mass
     m_a = C_a ρ V and buoyancy b = ρ V with V = π R² l (eqs. 1, 29; C_a = ``ca`` = 1, the paper's
     m_a = ρV, is the potential-flow value of a cylinder in cross-flow). Drag is Morison's quadratic
     law with coefficient C_d:
 
-    * ``drag_model = "lumped"`` (default, MODEL.md §1): on the projected area 2 R l at each link's
+    * ``drag_model = "lumped"`` (default, docs/MODEL.md §1): on the projected area 2 R l at each link's
       centre, with the full relative velocity of the centre;
     * ``drag_model = "strip"`` (higher fidelity, not in the paper): strip theory with the cross-flow
       principle — per unit length ½ ρ C_d 2R |u_n| u_n on the velocity component u_n normal to the
       link, integrated along each link by Gauss–Legendre quadrature with ``strip_points`` nodes.
+
+    Three options cover what the paper leaves open (docs/MODEL.md §1; studied by
+    ``scripts/calibrate_paper.py``): ``inertia_factor`` (link inertia about its centre
+    I_c,i = inertia_factor · m_i l_i²; eq. 30 as printed implies ¼, a slender rod has 1/12),
+    ``net_weight`` (gravity acts on w_i = m_r,i − net_weight · ρV_i: 0 is the dry weight of the
+    printed G's consistent form, 1 the net weight with the buoyancy fully acting) and ``drag_area``
+    (lumped drag on A_i = 2 R_i l_i, ``"projected"``, or π R_i², ``"disc"``; static).
 
     ``rho = 0`` gives the same arm in air (no added mass, buoyancy or drag). ``drag_model`` and
     ``strip_points`` are static (they choose the code path and shapes).
@@ -86,6 +93,9 @@ class Plant:
     cd: float = 0.82  # drag coefficient
     current: Current = dataclasses.field(default_factory=Current)
     ca: float = 1.0  # added-mass coefficient C_a
+    inertia_factor: float = 0.25  # link inertia about its centre I_c = inertia_factor·m·l² (eq. 30: ¼)
+    net_weight: float = 0.0  # gravity acts on m_dry − net_weight·ρV: 0 dry weight (default), 1 net weight
+    drag_area: str = "projected"  # lumped drag's area: "projected" 2Rl (default) or "disc" πR² (static)
     drag_model: str = "lumped"  # "lumped" or "strip" (static)
     strip_points: int = 8  # Gauss–Legendre nodes per link for "strip" (static)
     model: str = "auto"  # "auto", "closed-form" (2 links) or "generic" (n links, jaxuw.nlink) (static)
@@ -97,7 +107,7 @@ class Plant:
 
 @dataclasses.dataclass(frozen=True)
 class Task:
-    """The tracking task (MODEL.md §2).
+    """The tracking task (docs/MODEL.md §2).
 
     Desired trajectory φ_d,j(t) = offset_j + amplitude_j · sin(frequency_j · t + phase_j); the
     defaults give the paper's φ_d = (3 sin 0.5t, 3 cos 0.5t). ``phi0 = None`` starts on the
@@ -119,7 +129,7 @@ class Task:
 
 @dataclasses.dataclass(frozen=True)
 class Controller:
-    """Static settings of the controller (MODEL.md §3).
+    """Static settings of the controller (docs/MODEL.md §3).
 
     kind        ``"nn-do"`` (adaptive RBF network + disturbance observer, eq. 22) or ``"pd"``
                 (the baseline τ = −Kp e1 − Kv ė1).
@@ -152,7 +162,7 @@ class SimSettings:
     """Static settings of the numerical simulation (README "Step size and precision").
 
     dt            fixed step (s) wherever the fitness is sampled. Default 0.1 ms [decision, stricter
-                  than MODEL.md's 0.5 ms]: at 0.5 ms every chromosome of the GA box integrates
+                  than the stability bound's 0.5 ms]: at 0.5 ms every chromosome of the GA box integrates
                   *stably*, but the fitness of high-gain chromosomes is not *converged* — the DO error
                   f̃_T (which contains the closed-loop acceleration, amplified by K1 and K2) is off by
                   up to 40× at the all-511 corner. At 0.1 ms every sampled chromosome is within 1e-3 of
@@ -209,7 +219,7 @@ class SimSettings:
 
 
 class Gains(NamedTuple):
-    """The seven gains of the NN-DO controller (MODEL.md §3): K1 = K1·I, K2 = K2·I, ψ, γ, μ, B.
+    """The seven gains of the NN-DO controller (docs/MODEL.md §3): K1 = K1·I, K2 = K2·I, ψ, γ, μ, B.
 
     ``gamma`` has one entry per link. Leaves may carry a leading batch axis (a GA population).
     """
@@ -259,13 +269,13 @@ PAPER_PD = PDGains(70.0, 30.0)
 GAIN_PRESETS = {"paper-ga": PAPER_GA, "paper-manual": PAPER_MANUAL}
 
 _register(Current)
-_register(Plant, meta=("drag_model", "strip_points", "model"))
+_register(Plant, meta=("drag_area", "drag_model", "strip_points", "model"))
 _register(Task, meta=("duration", "eval_window"))
 
 
 @dataclasses.dataclass(frozen=True)
 class GASettings:
-    """The Gray-coded genetic algorithm (MODEL.md §5, paper §4–5).
+    """The Gray-coded genetic algorithm (docs/MODEL.md §5, paper §4–5).
 
     population   chromosomes per generation (16)
     generations  evaluated populations, the first being the random one (50)

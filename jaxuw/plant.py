@@ -1,4 +1,4 @@
-"""The plant: rigid-body dynamics of the planar 2-link arm in water (MODEL.md §1).
+"""The plant: rigid-body dynamics of the planar 2-link arm in water (docs/MODEL.md §1).
 
 All functions are pure, single-instance and dtype-preserving; ``vmap`` them at the edge.
 Shapes: φ, φ̇ ∈ R², matrices 2×2. Joint 1 is at the origin, gravity acts along −y.
@@ -23,34 +23,44 @@ class MassProperties(NamedTuple):
     b: jnp.ndarray  # buoyancy mass ρV, kg
     l: jnp.ndarray  # length, m
     lc: jnp.ndarray  # centre-of-mass distance, m
-    area: jnp.ndarray  # projected area 2 R l, m²
-    m_dry: jnp.ndarray  # dry mass, kg (what gravity acts on)
+    area: jnp.ndarray  # drag area A (2 R l, or π R² with drag_area = "disc"), m²
+    m_dry: jnp.ndarray  # dry mass, kg
+    weight: jnp.ndarray  # gravitational mass w = m_dry − net_weight · b, kg (what gravity acts on)
+    inertia: jnp.ndarray  # link inertia about its centre I_c = inertia_factor · m l², kg m²
 
 
 def mass_properties(plant: Plant) -> MassProperties:
-    """V_i = π R_i² l_i, m_a,i = C_a ρ V_i (eq. 29), b_i = ρ V_i (eq. 1), A_i = 2 R_i l_i."""
+    """V_i = π R_i² l_i, m_a,i = C_a ρ V_i (eq. 29), b_i = ρ V_i (eq. 1), A_i = 2 R_i l_i (or π R_i²),
+    w_i = m_r,i − net_weight · b_i, I_c,i = inertia_factor · m_i l_i² (eq. 30: ¼).
+
+    The one place the derived link quantities are computed (the closed form, :mod:`jaxuw.nlink` and
+    the fused kernel all use it)."""
     l = jnp.asarray(plant.length)
     r = jnp.asarray(plant.radius)
     vol = jnp.pi * r**2 * l
     b = plant.rho * vol
     m_dry = jnp.asarray(plant.m_dry)
-    return MassProperties(m=m_dry + plant.ca * b, b=b, l=l, lc=0.5 * l, area=2.0 * r * l, m_dry=m_dry)
+    m = m_dry + plant.ca * b
+    area = jnp.pi * r**2 if plant.drag_area == "disc" else 2.0 * r * l
+    return MassProperties(m=m, b=b, l=l, lc=0.5 * l, area=area, m_dry=m_dry,
+                          weight=m_dry - plant.net_weight * b, inertia=plant.inertia_factor * m * l**2)
 
 
 def inertia_matrix(plant: Plant, phi):
-    """M(φ), eq. 30 as printed (link inertia 0.25 m_i l_i² about the centre of mass).
+    """M(φ), eq. 30 with link inertia I_c,i = κ m_i l_i² about the centre of mass (κ =
+    ``inertia_factor``; the printed eq. 30 has κ = ¼).
 
-    M11 = m1 lc1² + m2(l1² + lc2² + 2 l1 lc2 cos φ2) + ¼ m1 l1² + ¼ m2 l2²
-    M12 = M21 = m2(lc2² + l1 lc2 cos φ2) + ¼ m2 l2²,   M22 = m2 lc2² + ¼ m2 l2²
+    M11 = m1 lc1² + m2(l1² + lc2² + 2 l1 lc2 cos φ2) + I_c1 + I_c2
+    M12 = M21 = m2(lc2² + l1 lc2 cos φ2) + I_c2,   M22 = m2 lc2² + I_c2
     """
     mp = mass_properties(plant)
     m1, m2 = mp.m[0], mp.m[1]
-    l1, l2 = mp.l[0], mp.l[1]
+    l1 = mp.l[0]
     lc1, lc2 = mp.lc[0], mp.lc[1]
     c2 = jnp.cos(phi[1])
-    m22 = m2 * lc2**2 + 0.25 * m2 * l2**2
+    m22 = m2 * lc2**2 + mp.inertia[1]
     m12 = m22 + m2 * l1 * lc2 * c2
-    m11 = m1 * lc1**2 + 0.25 * m1 * l1**2 + m2 * (l1**2 + 2.0 * l1 * lc2 * c2) + m22
+    m11 = m1 * lc1**2 + mp.inertia[0] + m2 * (l1**2 + 2.0 * l1 * lc2 * c2) + m22
     return jnp.stack([jnp.stack([m11, m12]), jnp.stack([m12, m22])])
 
 
@@ -63,28 +73,29 @@ def coriolis_matrix(plant: Plant, phi, dphi):
 
 
 def gravity_vector(plant: Plant, phi):
-    """G(φ), gravity minus buoyancy [MODEL.md decision: consistent form of the printed G].
+    """G(φ), gravity minus buoyancy [docs/MODEL.md decision: consistent form of the printed G].
 
     G1 = g[(m1 − b1) lc1 + (m2 − b2) l1] cos φ1 + g (m2 − b2) lc2 cos(φ1 + φ2)
     G2 = g (m2 − b2) lc2 cos(φ1 + φ2)
 
-    With MODEL.md's definitions m_i − b_i = m_r,i (the dry mass: buoyancy cancels the added mass),
-    so the net weights are taken as m_r,i g directly; the added-mass coefficient C_a (``ca``) then
+    With docs/MODEL.md's definitions m_i − b_i = m_r,i (the dry mass: buoyancy cancels the added
+    mass), so the weights are taken as m_r,i g directly; the added-mass coefficient C_a (``ca``) then
     changes only M, as an added *inertia* should, and the paper's C_a = 1 gives the printed form.
+    ``net_weight = 1`` uses the net weight (m_r,i − ρV_i) g instead (w_i of :func:`mass_properties`).
     """
     mp = mass_properties(plant)
-    w1, w2 = plant.g * mp.m_dry[0], plant.g * mp.m_dry[1]
+    w1, w2 = plant.g * mp.weight[0], plant.g * mp.weight[1]
     g2 = w2 * mp.lc[1] * jnp.cos(phi[0] + phi[1])
     g1 = (w1 * mp.lc[0] + w2 * mp.l[0]) * jnp.cos(phi[0]) + g2
     return jnp.stack([g1, g2])
 
 
 def potential_energy(plant: Plant, phi):
-    """U(φ) with G = ∂U/∂φ: heights of the centres of mass weighted by (m_i − b_i) g = m_r,i g."""
+    """U(φ) with G = ∂U/∂φ: heights of the centres of mass weighted by w_i g (w_i = m_r,i by default)."""
     mp = mass_properties(plant)
     y1 = mp.lc[0] * jnp.sin(phi[0])
     y2 = mp.l[0] * jnp.sin(phi[0]) + mp.lc[1] * jnp.sin(phi[0] + phi[1])
-    return plant.g * (mp.m_dry[0] * y1 + mp.m_dry[1] * y2)
+    return plant.g * (mp.weight[0] * y1 + mp.weight[1] * y2)
 
 
 def kinetic_energy(plant: Plant, phi, dphi):
@@ -93,7 +104,7 @@ def kinetic_energy(plant: Plant, phi, dphi):
 
 
 def link_jacobians(plant: Plant, phi):
-    """Jacobians of the link-centre velocities, v_r,i = J_i φ̇ (MODEL.md §1, corrected signs).
+    """Jacobians of the link-centre velocities, v_r,i = J_i φ̇ (docs/MODEL.md §1, corrected signs).
 
     J1 = [[−lc1 s1, 0], [lc1 c1, 0]],
     J2 = [[−l1 s1 − lc2 s12, −lc2 s12], [l1 c1 + lc2 c12, lc2 c12]].  Returns shape (2, 2, 2).
@@ -144,7 +155,7 @@ def drag_forces(plant: Plant, phi, dphi, v_w):
 def hydrodynamic_disturbance(plant: Plant, phi, dphi, t):
     """f_dis, the generalised drag torque; it enters eq. 4 as −f_dis.
 
-    ``plant.drag_model == "lumped"``: f_dis = Σ_i J_iᵀ f_i (MODEL.md §1 decision for eqs. 2, 3, 33–39);
+    ``plant.drag_model == "lumped"``: f_dis = Σ_i J_iᵀ f_i (docs/MODEL.md §1 decision for eqs. 2, 3, 33–39);
     ``"strip"``: :func:`strip_drag_torque`.
     """
     v_w = water_current(plant.current, t)

@@ -1,4 +1,4 @@
-"""An independent plain-NumPy implementation of MODEL.md §1–4 and the fitness (eq. 40).
+"""An independent plain-NumPy implementation of docs/MODEL.md §1–4 and the fitness (eq. 40).
 
 Written from the specification, apart from the JAX code (it imports nothing from ``jaxuw``): plain
 dicts for parameters, a leading batch axis B on every state array, ``np.linalg.solve`` for φ̈.
@@ -22,12 +22,19 @@ N_NODES = 128
 
 
 def derived(P):
-    """Total masses, buoyancy masses, lengths, centre distances, drag factors ½ρC_dA."""
+    """Total masses, buoyancy masses, lengths, centre distances, drag factors ½ρC_dA, link inertias,
+    weights. Optional keys (the paper's choice when absent): ``ca`` (added-mass coefficient, 1),
+    ``inertia_factor`` (I_c = factor·m·l², ¼), ``net_weight`` (gravity on m_dry − net_weight·ρV, 0),
+    ``drag_area`` ("projected" 2Rl or "disc" πR²)."""
     l = np.array(P["length"], float)
     R = np.array(P["radius"], float)
     V = math.pi * R * R * l
-    m = np.array(P["m_dry"], float) + P["rho"] * V
-    return dict(m=m, b=P["rho"] * V, l=l, lc=l / 2, k=0.5 * P["rho"] * P["cd"] * 2 * R * l)
+    m_dry = np.array(P["m_dry"], float)
+    m = m_dry + P.get("ca", 1.0) * P["rho"] * V
+    area = math.pi * R * R if P.get("drag_area", "projected") == "disc" else 2 * R * l
+    return dict(m=m, b=P["rho"] * V, l=l, lc=l / 2, k=0.5 * P["rho"] * P["cd"] * area,
+                inertia=P.get("inertia_factor", 0.25) * m * l * l,
+                weight=m_dry - P.get("net_weight", 0.0) * P["rho"] * V)
 
 
 def centres(n_nodes=N_NODES, lo=-3.0, hi=3.0, dim=8):
@@ -48,7 +55,7 @@ def plant_terms(P, phi, dphi, t):
     a1, a2 = d["lc"]
     q1, q2 = phi[:, 0], phi[:, 1]
     w1, w2 = dphi[:, 0], dphi[:, 1]
-    I1, I2 = m1 * l1 * l1 / 4, m2 * l2 * l2 / 4
+    I1, I2 = d["inertia"]
     B = phi.shape[0]
     M = np.empty((B, 2, 2))
     M[:, 0, 0] = I1 + I2 + m1 * a1**2 + m2 * (l1**2 + a2**2 + 2 * l1 * a2 * np.cos(q2))
@@ -56,7 +63,7 @@ def plant_terms(P, phi, dphi, t):
     M[:, 1, 1] = I2 + m2 * a2**2
     hh = m2 * l1 * a2 * np.sin(q2)
     Cq = np.stack([-hh * w2 * w1 - hh * (w1 + w2) * w2, hh * w1 * w1], axis=1)
-    wet = (d["m"] - d["b"]) * P["g"]
+    wet = d["weight"] * P["g"]  # (m − b) g with m = m_dry + ρV: the dry weight unless net_weight > 0
     G = np.stack(
         [wet[0] * a1 * np.cos(q1) + wet[1] * (l1 * np.cos(q1) + a2 * np.cos(q1 + q2)),
          wet[1] * a2 * np.cos(q1 + q2)], axis=1)

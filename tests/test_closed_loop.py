@@ -1,4 +1,4 @@
-"""The controller's equations in the closed loop (MODEL.md §3) and agreement with the NumPy twin."""
+"""The controller's equations in the closed loop (docs/MODEL.md §3) and agreement with the NumPy twin."""
 
 
 import jax
@@ -34,7 +34,7 @@ deriv = jax.jit(closed_loop_derivative, static_argnames=("ctrl",))
 
 
 def test_do_error_identity_paper_reference(rng):
-    """f̃_T = e1 + (K2 + C_c) e2 + M_c ė2 under the `paper` reference (MODEL.md §3)."""
+    """f̃_T = e1 + (K2 + C_c) e2 + M_c ė2 under the `paper` reference (docs/MODEL.md §3)."""
     ctrl = Controller(do_error="paper")
     cen = jnp.asarray(C.rbf_centres(ctrl, 2))
     gains = random_gains(rng, 20)
@@ -64,20 +64,27 @@ def test_initial_observer_estimate_is_zero():
     assert float(jnp.abs(x0.ctrl.W).max()) == 0.0
 
 
-@pytest.mark.parametrize("do_error", ["paper", "drag"])
-def test_closed_loop_derivative_matches_numpy_twin(rng, do_error):
-    """JAX ẋ and signals agree with the independent NumPy implementation to ~1e-12 (float64)."""
+#: A plant off every open choice of the paper (docs/MODEL.md §1: C_a, link inertia, weight, drag area).
+VARIANT = dict(ca=0.6, inertia_factor=1.0 / 12.0, net_weight=1.0, drag_area="disc", cd=0.3)
+
+
+@pytest.mark.parametrize("do_error,variant", [("paper", False), ("drag", False), ("paper", True)])
+def test_closed_loop_derivative_matches_numpy_twin(rng, do_error, variant):
+    """JAX ẋ and signals agree with the independent NumPy implementation to ~1e-12 (float64), for the
+    paper's plant and for one with every calibration option changed (``VARIANT``)."""
     ctrl = Controller(do_error=do_error)
+    plant = as_arrays(Plant(**VARIANT), jnp.float64) if variant else PLANT
+    P = dict(twin.PLANT, **VARIANT) if variant else twin.PLANT
     cen = jnp.asarray(C.rbf_centres(ctrl, 2))
     np.testing.assert_array_equal(np.asarray(cen), twin.centres())
     gains = random_gains(rng, 30)
     for i in range(30):
         g, x, t = one(gains, i), random_state(rng), float(rng.uniform(0, 60))
-        dx, sig = deriv(t, x, g, PLANT, TASK, ctrl, cen)
+        dx, sig = deriv(t, x, g, plant, TASK, ctrl, cen)
         gd = {k: np.asarray(getattr(gains, k))[i:i + 1] for k in ("K1", "K2", "psi", "mu", "B", "gamma")}
         (dq, ddq, dW, de3), (e1, ft, tau) = twin.closed_loop_rhs(
             t, np.asarray(x.phi)[None], np.asarray(x.dphi)[None], np.asarray(x.ctrl.W).T[None],
-            np.asarray(x.ctrl.e3hat)[None], gd, do_error=do_error)
+            np.asarray(x.ctrl.e3hat)[None], gd, P, do_error=do_error)
         for a, b in [(dx.phi, dq), (dx.dphi, ddq), (dx.ctrl.W.T, dW), (dx.ctrl.e3hat, de3),
                      (sig.e1, e1), (sig.ftilde, ft), (sig.tau, tau)]:
             b = np.asarray(b)[0]

@@ -30,11 +30,13 @@ def _random_state(rng, n_nodes=128):
 @pytest.mark.parametrize("do_error", ["paper", "drag"])
 def test_one_step_equals_generic_rk4(rng, do_error):
     """At random states and times, for random gains, a plant with a current direction and a wave
-    component, a task and nominal model off the paper's values: x⁺ and the stage-1 signals agree with
+    component and every calibration option changed (C_a, link inertia, weight, drag area), a task and
+    nominal model off the paper's values: x⁺ and the stage-1 signals agree with
     rk4_step(closed_loop_derivative) to 1e-12."""
     ctrl = Controller(do_error=do_error, mc_offset=2.5, mc_amplitude=0.7, cc_offset=1.2, cc_amplitude=0.3)
     plant = as_arrays(Plant(current=jaxuw.Current(direction=0.4, oscillation_amplitude=0.2,
-                                                  oscillation_frequency=1.3)), F64)
+                                                  oscillation_frequency=1.3),
+                            ca=0.6, inertia_factor=1.0 / 12.0, net_weight=0.5, drag_area="disc"), F64)
     task = as_arrays(Task(amplitude=(2.0, 1.0), frequency=(0.7, 0.3), phase=(0.2, 1.1), offset=(0.3, -0.4),
                           duration=2.0, eval_window=1.0), F64)
     centres = jnp.asarray(rbf_centres(ctrl, 2))
