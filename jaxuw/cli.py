@@ -174,6 +174,13 @@ def cmd_simulate(args) -> int:
     from jaxuw.io import atomic_savez, atomic_write_json
     from jaxuw.simulate import simulate
 
+    if cfg.controller.kind == "nn-do":
+        from jaxuw.ga import design_violations
+
+        bad = design_violations(cfg.gains)
+        if bad:  # a legitimate experiment: warn, keep running
+            print(f"jaxuw simulate: warning: the gains violate the paper's design conditions (eq. 55): "
+                  f"{', '.join(bad)}", file=sys.stderr)
     if args.conditioning and cfg.controller.kind != "nn-do":
         raise ConfigError("--conditioning: measures the nn-do fitness; the pd controller has no gains to tune")
     t0 = time.perf_counter()
@@ -348,9 +355,18 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
     leader = is_leader()
     if args.method != "ga":
         return _run_other_method(args, cfg, out, scenarios, leader)
+    import signal
+
+    terminated = []
+
+    def on_sigterm(signum, frame):  # Slurm's time limit: finish and checkpoint the running generation
+        terminated.append(signum)
+        print("\nSIGTERM: stopping after the running generation's checkpoint", file=sys.stderr)
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
     try:
         res = tune(cfg, out=out, resume=resume, progress=not args.no_progress and leader,
-                   stop_after=args.stop_after, scenarios=scenarios)
+                   stop_after=args.stop_after, scenarios=scenarios, callback=lambda report: bool(terminated))
     except KeyboardInterrupt:
         done = 0
         if os.path.exists(os.path.join(out, CHECKPOINT)):
@@ -359,8 +375,16 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         print(f"\ninterrupted after {done} generation(s); checkpoint in {out}; "
               f"continue with: jaxuw tune --resume {out}", file=sys.stderr)
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    if terminated:
+        print(f"terminated after {len(res.populations)} of {cfg.ga.generations} generation(s); checkpoint in {out}; "
+              f"continue with: jaxuw tune --resume {out}", file=sys.stderr)
+        return 143
     if not leader:
         return 0
+    if resume and res.complete and res.n_evaluations == 0:
+        print(f"{out}: already complete ({len(res.populations)}/{cfg.ga.generations} generations); nothing to do")
     robust = f" ({scenarios.aggregate} over {scenarios.size} scenarios)" if scenarios else ""
     print(f"best fitness{robust} {res.best_fitness:.6g} (generation {res.best_generation}) gains "
           + ", ".join(f"{k}={v:g}" for k, v in Gains.as_dict(res.best_gains).items()))

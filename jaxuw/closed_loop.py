@@ -1,4 +1,4 @@
-"""The closed loop as one ODE in x = (φ, φ̇, Ŵ, ê3) (MODEL.md §4).
+"""The closed loop as one ODE in x = (φ, φ̇, Ŵ, ê3) (docs/MODEL.md §4).
 
 :func:`closed_loop_derivative` evaluates plant and controller at one time and state and returns
 ẋ together with the :class:`Signals` a trace or a metric needs. The controller is evaluated at every
@@ -35,7 +35,7 @@ class Signals(NamedTuple):
     tau: jnp.ndarray  # joint torques, N·m
     f_dis: jnp.ndarray  # hydrodynamic disturbance torque, N·m
     fhat: jnp.ndarray  # DO estimate f̂_T, N·m (0 for PD)
-    ftilde: jnp.ndarray  # DO estimation error f̃_T, N·m (MODEL.md §3)
+    ftilde: jnp.ndarray  # DO estimation error f̃_T, N·m (docs/MODEL.md §3)
     e1: jnp.ndarray  # tracking error φ − φ_d, rad
     v_w: jnp.ndarray  # water current (x, y), m/s
 
@@ -57,7 +57,7 @@ def closed_loop_derivative(t, x: ClosedLoopState, gains: AnyGains, plant: Plant,
                            ctrl: Controller, centres):
     """ẋ = f(t, x) of plant (eq. 4) + controller (eqs. 13, 14, 17–20, 22); returns (ẋ, Signals).
 
-    DO error f̃_T (MODEL.md §3): with ``do_error="paper"``, f̃_T = f̂_T − f_T where
+    DO error f̃_T (docs/MODEL.md §3): with ``do_error="paper"``, f̃_T = f̂_T − f_T where
     f_T = τ − C_c φ̇ − M_c ė2 − ŴᵀΘ (eq. 15 with Ŵ standing for W) and ė2 = φ̈ − α̇ from the plant's
     true acceleration; with ``"drag"``, f̃_T = f̂_T − f_dis. The PD baseline has no observer and no
     network (δ = 0, so f_T = f_dis): its f̃_T = −f_dis under either reference.

@@ -2,7 +2,7 @@
 
 :func:`compare` simulates, on one scenario, the GA-tuned controller (gains from a tune run's
 ``best.json``, or the paper's GA gains), the paper's manual gains and the PD baseline, and writes
-``comparison.json``, ``comparison.md`` and the figures of MODEL.md §6. :func:`plot_run` redraws a
+``comparison.json``, ``comparison.md`` and the figures of docs/MODEL.md §6. :func:`plot_run` redraws a
 tune run's figures without re-running the GA.
 """
 

@@ -2,7 +2,8 @@
 
 A :class:`Config` gathers every parameter object. It maps one-to-one onto a TOML file::
 
-    [plant]            m_dry, length, radius, rho, g, cd, ca, drag_model, strip_points, model
+    [plant]            m_dry, length, radius, rho, g, cd, ca, inertia_factor, net_weight, drag_area,
+                       drag_model, strip_points, model
     [plant.current]    base, step, step_time, steepness, direction, oscillation_amplitude, …
     [task]             amplitude, frequency, phase, offset, phi0, dphi0, duration, eval_window
     [controller]       kind, n_nodes, centres, centre_low, centre_high, centre_seed, do_error, mc_*, cc_*
@@ -64,6 +65,7 @@ CHOICES = {
     ("sim", "policy"): ("multirate", "uniform"),
     ("sim", "kernel"): ("auto", "generic"),
     ("plant", "drag_model"): ("lumped", "strip"),
+    ("plant", "drag_area"): ("projected", "disc"),
     ("plant", "model"): ("auto", "closed-form", "generic"),
     ("sim", "precision"): ("float64", "float32"),
 }
@@ -77,6 +79,8 @@ RULES = {
     ("plant", "g"): (lambda v: v >= 0, ">= 0 m/s^2"),
     ("plant", "cd"): (lambda v: v >= 0, ">= 0"),
     ("plant", "ca"): (lambda v: v >= 0, ">= 0"),
+    ("plant", "inertia_factor"): (lambda v: v >= 0, ">= 0 (0.25: eq. 30; 1/12: slender rod)"),
+    ("plant", "net_weight"): (lambda v: 0 <= v <= 1, "in [0, 1] (0: dry weight, 1: net weight)"),
     ("plant", "strip_points"): (lambda v: 1 <= v <= 64, "an integer in [1, 64]"),
     ("task", "frequency"): (lambda v: v >= 0, ">= 0 rad/s"),
     ("task", "duration"): (lambda v: v > 0, "> 0 s"),
@@ -90,7 +94,7 @@ RULES = {
     ("sim", "record_every"): (lambda v: v >= 1, "an integer >= 1"),
     ("sim", "devices"): (lambda v: v >= 0, "an integer >= 0 (0: all local devices)"),
     ("gains", "mu"): (lambda v: v > 0, "> 0"),
-    ("ga", "population"): (lambda v: v >= 2, "an integer >= 2"),
+    ("ga", "population"): (lambda v: 2 <= v <= 1_000_000, "an integer in [2, 1000000]"),
     ("ga", "generations"): (lambda v: v >= 1, "an integer >= 1"),
     ("ga", "mutation"): (lambda v: 0 <= v <= 1, "a probability in [0, 1]"),
     ("ga", "crossover"): (lambda v: 0 <= v <= 1, "a probability in [0, 1]"),
@@ -355,6 +359,8 @@ def validate(cfg: Config) -> None:
         raise ConfigError(f"plant.m_dry: must have one entry per link, at least 2 (got {n})")
     if n != 2 and cfg.plant.model == "closed-form":
         raise ConfigError(f"plant.model: closed-form is the 2-link model; use auto or generic for {n} links")
+    if cfg.plant.drag_model == "strip" and cfg.plant.drag_area != "projected":
+        raise ConfigError("plant.drag_area: strip drag integrates 2R per unit length; drag_area applies to lumped drag only")
     if n != 2 and cfg.plant.drag_model == "strip":
         raise ConfigError(f"plant.drag_model: strip is implemented for 2 links (got {n}); use lumped")
     for sec, dc in (("plant", cfg.plant), ("task", cfg.task)):

@@ -1,4 +1,4 @@
-"""The controller: adaptive RBF neural network with a disturbance observer (paper §3, MODEL.md §3).
+"""The controller: adaptive RBF neural network with a disturbance observer (paper §3, docs/MODEL.md §3).
 
 Single-instance pure functions, one per equation; shapes for n joints and N RBF nodes:
 e1, e2, α, α̇, τ, f̂_T, ê3 ∈ Rⁿ; h ∈ R^{4n}; Θ ∈ R^N; centres ∈ R^{N×4n}.
@@ -34,7 +34,7 @@ class TrackingErrors(NamedTuple):
 
 
 def rbf_centres(ctrl: Controller, n_links: int) -> np.ndarray:
-    """Centres o_i of the RBF nodes, shape (N, 4n), computed on the host (MODEL.md §3 decision).
+    """Centres o_i of the RBF nodes, shape (N, 4n), computed on the host (docs/MODEL.md §3 decision).
 
     ``diagonal``: o_i = c_i (1, …, 1), c_i = linspace(low, high, N) — Liu Jinkun's textbook layout.
     ``grid``: N points spread evenly (by index) over the tensor grid with 3 levels per coordinate

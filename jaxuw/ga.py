@@ -1,4 +1,4 @@
-"""The classical Gray-coded genetic algorithm of the paper (§4–5, MODEL.md §5): host-side NumPy.
+"""The classical Gray-coded genetic algorithm of the paper (§4–5, docs/MODEL.md §5): host-side NumPy.
 
 A chromosome is a ``uint8`` bit array of length 7·bits (63 for 9 bits): the Gray codes of the seven
 integer genes (GK1, GK2, Gψ, Gγ1, Gγ2, Gμ, GB), most significant bit first. For an n-link arm there
@@ -68,7 +68,7 @@ def decode(chrom, bits: int) -> np.ndarray:
 
 
 def genes_to_gains(genes, ga: GASettings) -> Gains:
-    """K1, K2, ψ, μ, B = v; γ_j = v · gamma_scale (MODEL.md §5). Leaves are float64 arrays."""
+    """K1, K2, ψ, μ, B = v; γ_j = v · gamma_scale (docs/MODEL.md §5). Leaves are float64 arrays."""
     v = np.asarray(genes, dtype=np.float64)
     return Gains(K1=v[..., 0], K2=v[..., 1], psi=v[..., 2], gamma=v[..., 3:-2] * ga.gamma_scale,
                  mu=v[..., -2], B=v[..., -1])
@@ -78,6 +78,20 @@ def is_valid_genes(genes) -> np.ndarray:
     """Design conditions on integer genes: K1, ψ, γ, μ, B > 0 and K2 > 1."""
     v = np.asarray(genes)
     return np.all(v >= 1, axis=-1) & (v[..., 1] > 1)
+
+
+def design_violations(gains: Gains) -> list:
+    """The design conditions (eq. 55, as checkable) that ``gains`` violates, as text: K1 > 0, K2 > 1,
+    ψ > 0, γ_j > 0, μ > 0, B > 0. Eq. 55's B condition can never hold and is not checked (docs/MODEL.md §5)."""
+    out = []
+    for name, value, low in (("K1", gains.K1, 0.0), ("K2", gains.K2, 1.0), ("psi", gains.psi, 0.0),
+                             ("mu", gains.mu, 0.0), ("B", gains.B, 0.0)):
+        if not float(value) > low:
+            out.append(f"{name} > {low:g} (got {float(value):g})")
+    for j, g in enumerate(np.atleast_1d(np.asarray(gains.gamma, float))):
+        if not g > 0:
+            out.append(f"gamma{j + 1} > 0 (got {g:g})")
+    return out
 
 
 def is_valid(chrom, bits: int) -> np.ndarray:

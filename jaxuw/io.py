@@ -59,3 +59,70 @@ def atomic_savez(path: str, **arrays) -> None:
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     atomic_write_bytes(path, buf.getvalue())
+
+
+class RunLock:
+    """An exclusive lock on a run directory: the file ``path`` holds ``"<pid> <host>"``.
+
+    :meth:`acquire` creates it atomically (``O_CREAT | O_EXCL``). If it exists and names a live
+    process on this host (other than this one) or a process on another host, acquiring fails with
+    :class:`LockedError`; a lock whose process is gone (a run killed with ``kill -9``) is taken over.
+    """
+
+    def __init__(self, path: str):
+        self.path = path
+        self.held = False
+
+    def _owner(self):
+        try:
+            with open(self.path) as fh:
+                pid, host = fh.read().split()[:2]
+            return int(pid), host
+        except (OSError, ValueError):
+            return None  # unreadable or half-written: treated as stale
+
+    def acquire(self) -> "RunLock":
+        import socket
+
+        me = f"{os.getpid()} {socket.gethostname()}\n"
+        for _ in range(3):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                owner = self._owner()
+                if owner is not None and owner[0] != os.getpid():
+                    pid, host = owner
+                    if host != socket.gethostname():
+                        raise LockedError(f"in use by process {pid} on {host} (lock {self.path}; delete it if that "
+                                          "process is gone)")
+                    if _alive(pid):
+                        raise LockedError(f"in use by process {pid} (lock {self.path})")
+                os.unlink(self.path)  # stale (dead owner) or our own: take it over
+                continue
+            with os.fdopen(fd, "w") as fh:
+                fh.write(me)
+            self.held = True
+            return self
+        raise LockedError(f"cannot take the lock {self.path}")
+
+    def release(self) -> None:
+        if self.held:
+            self.held = False
+            try:
+                os.unlink(self.path)
+            except FileNotFoundError:
+                pass
+
+
+class LockedError(RuntimeError):
+    """The run directory is locked by another live process."""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

@@ -1,4 +1,4 @@
-"""Figures of the paper (MODEL.md §6) from jaxuw traces and tune histories. Headless (Agg).
+"""Figures of the paper (docs/MODEL.md §6) from jaxuw traces and tune histories. Headless (Agg).
 
 Every function takes plain data (trace dicts as returned by ``simulate(trace=True).trace``, history
 rows) and writes ``<stem>.png`` and ``<stem>.pdf`` into a folder, closing its figure. The simulator
@@ -136,7 +136,7 @@ def error_comparison(traces: Dict[str, Dict], folder: str, stem: str, title: str
 
 
 def all_figures(traces: Dict[str, Dict], folder: str, history=None) -> List[str]:
-    """Every figure of MODEL.md §6 from the traces of 'GA-tuned', 'paper-manual' and 'PD'."""
+    """Every figure of docs/MODEL.md §6 from the traces of 'GA-tuned', 'paper-manual' and 'PD'."""
     ga = traces["GA-tuned"]
     files = water_current(ga, folder)
     if history:

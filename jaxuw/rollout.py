@@ -1,4 +1,4 @@
-"""Fixed-step integration of the closed loop with ``lax.scan`` (MODEL.md §4), and the fitness (eq. 40).
+"""Fixed-step integration of the closed loop with ``lax.scan`` (docs/MODEL.md §4), and the fitness (eq. 40).
 
 Two single-instance modes, both pure and jit-able (``ctrl`` and ``sim`` static):
 

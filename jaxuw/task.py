@@ -1,4 +1,4 @@
-"""The tracking task: the desired joint trajectory (MODEL.md §2)."""
+"""The tracking task: the desired joint trajectory (docs/MODEL.md §2)."""
 
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ def desired_trajectory(task: Task, t) -> Reference:
 
 
 def initial_condition(task: Task):
-    """(φ(0), φ̇(0)): φ(0) = φ_d(0) unless ``task.phi0`` is given [MODEL.md decision]."""
+    """(φ(0), φ̇(0)): φ(0) = φ_d(0) unless ``task.phi0`` is given [docs/MODEL.md decision]."""
     ref = desired_trajectory(task, 0.0)
     phi0 = ref.phi if task.phi0 is None else jnp.asarray(task.phi0, dtype=ref.phi.dtype)
     return phi0, jnp.asarray(task.dphi0, dtype=ref.phi.dtype)

@@ -37,13 +37,16 @@ from jaxuw import ga as GA
 from jaxuw._version import __version__
 from jaxuw.distributed import broadcast_bytes, is_leader, on_leader, process_count
 from jaxuw.config import Config, ConfigError, config_diff, dumps_toml, from_dict, load_toml, to_dict, validate
-from jaxuw.io import atomic_savez, atomic_write_json, atomic_write_text
+from jaxuw.io import LockedError, RunLock, atomic_savez, atomic_write_json, atomic_write_text
 from jaxuw.params import Gains
 from jaxuw.rollout import rollout_metrics
 from jaxuw.scenarios import ScenarioSet, aggregate
 from jaxuw.simulate import as_arrays, dtype_of, metrics_dict, precision_context, uniform_fallback
 
 CHECKPOINT = "checkpoint.npz"
+LOCK = ".jaxuw.lock"
+#: what a run directory may hold when ``--resume`` restarts it from generation 0 (no checkpoint yet)
+RESTARTABLE = {"config.toml", "scenarios.toml", LOCK}
 HISTORY_COLUMNS = ("generation", "best", "mean", "worst", "n_diverged", "n_evaluated", "wall_s")
 
 
@@ -402,10 +405,36 @@ def _saved_scenarios(ck: str) -> str:
 
 
 def _saved_checkpoint_config(ck: str) -> Dict[str, Any]:
+    text = _checkpoint_text(ck, "config")  # a damaged file: its own one-line error
     try:
-        return json.loads(_checkpoint_text(ck, "config"))
+        return json.loads(text)
     except ValueError as exc:
         raise ConfigError(f"--resume: cannot read {ck!r} (ValueError: {exc})") from None
+
+
+class RunWriteError(ConfigError):
+    """A run directory could not be written (disk full, permissions): one line naming the file, what
+    the checkpoint still holds and how to continue."""
+
+
+def _save_generation(run: "_Run", out: str, generations: int) -> None:
+    """Checkpoint first (atomic), then the derived files; an OSError becomes one RunWriteError line."""
+    ck = os.path.join(out, CHECKPOINT)
+    for path, write, kept in ((ck, lambda: run.save(ck), len(run.pops) - 1),
+                              (out, lambda: _write_outputs(run, out), len(run.pops))):
+        try:
+            write()
+        except OSError as exc:
+            where = getattr(exc, "filename", None) or path
+            raise RunWriteError(f"cannot write {where} ({exc.strerror or exc}); {ck} holds {kept} of {generations} "
+                                f"generations: free space, then continue with: jaxuw tune --resume {out}") from None
+
+
+def _lock(out: str) -> RunLock:
+    try:
+        return RunLock(os.path.join(out, LOCK)).acquire()
+    except LockedError as exc:
+        raise ConfigError(f"--resume: {out!r} is {exc}; wait for it to finish or stop it") from None
 
 
 def _clean_stale_temporaries(out: str) -> None:
@@ -427,6 +456,11 @@ def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
     if not os.path.isdir(out):
         raise ConfigError(f"--resume: no run directory {out!r}")
     saved = None
+    if not os.path.exists(ck):
+        others = sorted(set(os.listdir(out)) - RESTARTABLE)
+        if os.path.exists(os.path.join(out, "config.toml")) and others:
+            raise ConfigError(f"--resume: {out!r} has no {CHECKPOINT} but holds {', '.join(others)}: resuming would "
+                              "restart the run and overwrite them (move them away, or tune into a new --out)")
     if os.path.exists(ck):
         saved = _saved_checkpoint_config(ck)
     elif os.path.exists(os.path.join(out, "config.toml")):
@@ -450,7 +484,7 @@ def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
 def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: bool = False,
          callback: Optional[Callable[[GenerationReport], Any]] = None, progress: bool = False,
          stop_after: Optional[int] = None, scenarios: Optional[ScenarioSet] = None) -> TuneResult:
-    """Run the paper's GA on ``config`` (default: the paper's settings, MODEL.md §5).
+    """Run the paper's GA on ``config`` (default: the paper's settings, docs/MODEL.md §5).
 
     ``out``: run directory (``config.toml``, ``best.json``, ``history.csv``, ``population.npz``,
     ``checkpoint.npz``, ``timing.json``), written atomically after every generation; ``None`` keeps
@@ -474,7 +508,6 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
     check_tunable(cfg)  # reported before anything is written
     if stop_after is not None and stop_after < 1:
         raise ConfigError(f"--stop-after: must be an integer >= 1 (got {stop_after})")
-    ga = cfg.ga
     writes = out is not None and is_leader()
 
     def prepare_run_dir():  # process 0 only; a ConfigError reaches every process
@@ -489,6 +522,7 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
         if ck and process_count() > 1:
             _load_checkpoint(ck, cfg, scenarios)  # a damaged checkpoint is reported to every process
         os.makedirs(out, exist_ok=True)
+        lock[0] = _lock(out)  # held until this call returns; a second run on the directory exits 2
         _clean_stale_temporaries(out)
         if not os.path.exists(os.path.join(out, "config.toml")):
             atomic_write_text(os.path.join(out, "config.toml"), dumps_toml(to_dict(cfg)))
@@ -496,6 +530,16 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
             atomic_write_text(os.path.join(out, "scenarios.toml"), scenarios.to_toml())
         return ck
 
+    lock = [None]
+    try:
+        return _tune(cfg, out, resume, progress, callback, stop_after, scenarios, writes, lock, prepare_run_dir)
+    finally:
+        if lock[0] is not None:
+            lock[0].release()
+
+
+def _tune(cfg, out, resume, progress, callback, stop_after, scenarios, writes, lock, prepare_run_dir) -> TuneResult:
+    ga = cfg.ga
     ck = on_leader(prepare_run_dir)
     if ck is None:
         run = _Run(cfg, scenarios)
@@ -504,8 +548,8 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
     else:  # the checkpoint travels from process 0: no shared file system needed
         blob = broadcast_bytes(open(ck, "rb").read() if is_leader() else None)
         run = _Run.load(io.BytesIO(blob), cfg, scenarios)
-    if writes and run.pops:
-        _write_outputs(run, out)
+    if writes and run.pops and (len(run.pops) < ga.generations or not os.path.exists(os.path.join(out, "best.json"))):
+        _write_outputs(run, out)  # derived files of a run killed between its checkpoint and them
 
     evaluator = PopulationEvaluator(cfg, batch=ga.population - 1 if ga.elitism else ga.population,
                                     scenarios=scenarios)
@@ -530,8 +574,7 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
             run.add(pop, metrics, n_eval, time.perf_counter() - t0)
             n_evals += n_eval
             if writes:
-                run.save(os.path.join(out, CHECKPOINT))
-                _write_outputs(run, out)
+                _save_generation(run, out, ga.generations)
             row = run.history()[-1]
             if bar is not None:
                 elapsed = time.perf_counter() - t_run
@@ -549,8 +592,8 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
             bar.close()
     run_s = time.perf_counter() - t_run - (evaluator.compile_s - compile0)  # compile reported apart
     best = _best_json(run)
-    if writes:
-        _write_timing(os.path.join(out, "timing.json"), {
+    if writes and session_gens:  # a resume of a finished run leaves its files alone
+        _write_timing(out, {
             "compile_s": evaluator.compile_s, "run_s": run_s, "evaluations": n_evals,
             "evaluations_per_s": n_evals / run_s if run_s > 0 else None, "devices": len(evaluator.devices), "processes": process_count(),
             "scenarios": scenarios.size if scenarios else 1,
@@ -564,8 +607,9 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
         complete=len(run.pops) >= ga.generations)
 
 
-def _write_timing(path: str, session: Dict[str, Any]) -> None:
+def _write_timing(out: str, session: Dict[str, Any]) -> None:
     """``timing.json``: this session's timings at the top level, earlier sessions (resumes) kept."""
+    path = os.path.join(out, "timing.json")
     previous = []
     if os.path.exists(path):
         try:
@@ -574,7 +618,11 @@ def _write_timing(path: str, session: Dict[str, Any]) -> None:
             previous = old.pop("previous_sessions", []) + [old]
         except (OSError, ValueError):
             previous = []
-    atomic_write_json(path, {**session, "previous_sessions": previous})
+    try:
+        atomic_write_json(path, {**session, "previous_sessions": previous})
+    except OSError as exc:
+        raise RunWriteError(f"cannot write {path} ({exc.strerror or exc}); the checkpoint and results in {out} are "
+                            "complete, only this session's timings are lost") from None
 
 
 # ------------------------------------------------------------------------------------ run directories

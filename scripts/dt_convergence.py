@@ -1,4 +1,4 @@
-"""Step-size evidence for the default dt (MODEL.md §4): fitness at dt, dt/2, dt/4 (and 2·dt).
+"""Step-size evidence for the default dt (docs/MODEL.md §4): fitness at dt, dt/2, dt/4 (and 2·dt).
 
 Evaluates the paper's gain sets, the PD baseline and high-gain corners of the GA box over the full
 60-s scenario and prints, per gain set, the fitness at each step and its relative change from the

@@ -1,4 +1,4 @@
-"""The GA operators (MODEL.md §5)."""
+"""The GA operators (docs/MODEL.md §5)."""
 
 import numpy as np
 
@@ -29,7 +29,7 @@ def test_chromosome_encode_decode_round_trip(rng):
 def test_decoding_to_gains():
     gains = GA.genes_to_gains(np.array([1, 19, 470, 288, 29, 47, 27]), GASettings())
     assert (gains.K1, gains.K2, gains.psi, gains.mu, gains.B) == (1, 19, 470, 47, 27)
-    assert gains.gamma[0] == 0.5625  # the paper's γ1 = 288/512 (MODEL.md decision: /512, not /513)
+    assert gains.gamma[0] == 0.5625  # the paper's γ1 = 288/512 (docs/MODEL.md decision: /512, not /513)
 
 
 def test_design_conditions():

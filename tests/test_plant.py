@@ -1,4 +1,4 @@
-"""Invariants of the plant (MODEL.md §1): M SPD, Ṁ − 2C skew, energy, drag power."""
+"""Invariants of the plant (docs/MODEL.md §1): M SPD, Ṁ − 2C skew, energy, drag power."""
 
 import dataclasses
 

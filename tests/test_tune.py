@@ -69,7 +69,7 @@ def test_best_matches_a_direct_simulation(run_a):
 
 
 def test_diverging_chromosomes_are_data_not_crashes():
-    # dt = 4 ms: most random chromosomes blow up numerically (MODEL.md §4)
+    # dt = 4 ms: most random chromosomes blow up numerically (docs/MODEL.md §4)
     res = tune(from_dict({"task": {"duration": 1.0, "eval_window": 0.5}, "sim": {"dt": 0.004},
                           "ga": {"population": 8, "generations": 3, "seed": 1}}))
     n_div = sum(r["n_diverged"] for r in res.history)
@@ -131,7 +131,7 @@ def _wait_for_generations(out, n, proc, timeout=120):
     return False
 
 
-@pytest.mark.parametrize("sig,code", [(signal.SIGKILL, -9), (signal.SIGINT, 130)])
+@pytest.mark.parametrize("sig,code", [(signal.SIGKILL, -9), (signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, sig, code):
     args = ["--population", "6", "--generations", "30", "--duration", "1", "--dt", "0.0005", "--set", "task.eval_window=0.5",
             "--seed", "7", "--no-progress"]
@@ -147,19 +147,24 @@ def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, sig, code):
     if proc.returncode == 0 or "best fitness" in stdout:
         pytest.skip("the run finished before the signal arrived")
     assert proc.returncode == code, err
-    if sig == signal.SIGINT:
+    if sig != signal.SIGKILL:
         assert "--resume" in err
+    if sig == signal.SIGTERM:  # Slurm's stop: the running generation is finished and checkpointed first
+        assert "terminated after" in err and not os.path.exists(out / ".jaxuw.lock")
     r = run_cli(["tune", *args, "--out", str(out), "--resume"])
     assert r.returncode == 0, r.stderr
     assert (out / "best.json").read_text() == (ref / "best.json").read_text()
     assert read_history(out / "history.csv") == read_history(ref / "history.csv")
     a, b = np.load(out / "population.npz"), np.load(ref / "population.npz")
     assert np.array_equal(a["chromosomes"], b["chromosomes"]) and np.array_equal(a["fitness"], b["fitness"])
-    # resuming by directory alone takes the run's own configuration
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["evaluations"] > 0 and len(timing["previous_sessions"]) == (sig == signal.SIGTERM)
+    # resuming a finished run by directory alone says so and leaves every file alone
+    before = {n: (out / n).read_bytes() for n in os.listdir(out)}
     r = run_cli(["tune", "--resume", str(out), "--no-progress"])
     assert r.returncode == 0, r.stderr
-    timing = json.loads((out / "timing.json").read_text())
-    assert timing["evaluations"] == 0 and len(timing["previous_sessions"]) >= 1  # earlier sessions kept
+    assert "already complete (30/30 generations)" in r.stdout
+    assert {n: (out / n).read_bytes() for n in os.listdir(out)} == before
 
 
 def test_resume_with_different_config_is_refused(tmp_path):
@@ -170,7 +175,8 @@ def test_resume_with_different_config_is_refused(tmp_path):
 
 
 @pytest.mark.parametrize("args,needle", [
-    (["--population", "1"], "--population (ga.population): must be an integer >= 2"),
+    (["--population", "1"], "--population (ga.population): must be an integer in [2, 1000000]"),
+    (["--population", "1000000000"], "--population (ga.population): must be an integer in [2, 1000000]"),
     (["--population", "2", "--set", "ga.tournament=3"], "ga.tournament: must be in [1, ga.population = 2]"),
     (["--mutation", "1.5"], "--mutation (ga.mutation): must be a probability in [0, 1]"),
     (["--set", "ga.crossover=-0.1"], "ga.crossover: must be a probability in [0, 1]"),
