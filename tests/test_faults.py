@@ -1,0 +1,99 @@
+"""Faults a user meets: a full disk, two runs on one directory, a restart over results, damaged files,
+gains outside the design conditions. Each ends in one line (exit 2) or a warning, never a traceback."""
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import textwrap
+
+import numpy as np
+
+from jaxuw.tune import tune
+from tests.conftest import run_cli
+from tests.test_tune import SMALL_ARGS, small
+
+DISK_FULL = textwrap.dedent("""
+    import errno, sys
+    import jaxuw.tune
+    T = sys.modules["jaxuw.tune"]  # (jaxuw.tune the attribute is the function)
+    calls = []
+    def full(path, **arrays):
+        calls.extend([path] if path.endswith("checkpoint.npz") else [])
+        if len(calls) > 2:  # the third checkpoint finds the disk full
+            raise OSError(errno.ENOSPC, "No space left on device", path + ".tmp")
+        return real(path, **arrays)
+    real, T.atomic_savez = T.atomic_savez, full
+    from jaxuw.cli import main
+    sys.exit(main(sys.argv[1:]))
+""")
+
+
+def test_disk_full_is_one_line_and_resume_gives_the_uninterrupted_result(tmp_path):
+    out = tmp_path / "run"
+    env = dict(os.environ)
+    env.setdefault("JAXUW_CACHE_DIR", os.path.join(tempfile.gettempdir(), "jaxuw-test-compile-cache"))  # as run_cli
+    r = subprocess.run([sys.executable, "-c", DISK_FULL, "tune", *SMALL_ARGS, "--out", str(out)],
+                       capture_output=True, text=True, timeout=600, env=env)
+    assert r.returncode == 2, r.stderr
+    line = r.stderr.strip()
+    assert len(line.splitlines()) == 1 and "Traceback" not in line, line
+    assert "No space left on device" in line and "checkpoint.npz holds 2 of 5 generations" in line
+    assert f"jaxuw tune --resume {out}" in line
+    assert not any(n.endswith(".tmp") or n == ".jaxuw.lock" for n in os.listdir(out))
+    r = run_cli(["tune", "--resume", str(out)])
+    assert r.returncode == 0, r.stderr
+    ref = tune(small(seed=0))
+    best = json.loads((out / "best.json").read_text())
+    assert best["chromosome"] == ref.best_chromosome and best["fitness"] == ref.best_fitness
+    assert np.array_equal(np.load(out / "population.npz")["chromosomes"], ref.populations)
+
+
+def test_a_second_run_on_a_locked_directory_exits_2_and_a_stale_lock_is_taken_over(tmp_path):
+    out = tmp_path / "run"
+    assert run_cli(["tune", *SMALL_ARGS, "--out", str(out), "--stop-after", "1"]).returncode == 0
+    assert ".jaxuw.lock" not in os.listdir(out)  # released at the end of a run
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
+    try:
+        (out / ".jaxuw.lock").write_text(f"{other.pid} {os.uname().nodename}\n")
+        before = {n: (out / n).read_bytes() for n in os.listdir(out)}
+        r = run_cli(["tune", "--resume", str(out)])
+        assert r.returncode == 2 and f"in use by process {other.pid}" in r.stderr, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1
+        assert {n: (out / n).read_bytes() for n in os.listdir(out)} == before
+    finally:
+        other.kill()
+        other.wait()
+    r = run_cli(["tune", "--resume", str(out)])  # its owner is gone: the lock is stale
+    assert r.returncode == 0, r.stderr
+    assert ".jaxuw.lock" not in os.listdir(out)
+
+
+def test_resume_without_checkpoint_over_results_is_refused(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "config.toml").write_text("[ga]\nseed = 0\n")
+    (out / "best.json").write_text("{}")
+    r = run_cli(["tune", "--resume", str(out)])
+    assert r.returncode == 2 and "has no checkpoint.npz but holds best.json" in r.stderr, r.stderr
+    assert sorted(os.listdir(out)) == ["best.json", "config.toml"]
+
+
+def test_damaged_checkpoint_is_reported_once(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "config.toml").write_text("[ga]\nseed = 0\n")
+    (out / "checkpoint.npz").write_bytes(b"not a zip file")
+    r = run_cli(["tune", "--resume", str(out)])
+    assert r.returncode == 2 and r.stderr.count("cannot read") == 1, r.stderr
+
+
+def test_simulate_warns_about_gains_outside_the_design_conditions(tmp_path):
+    r = run_cli(["simulate", "--gains", "K1=0,K2=0.5,psi=470,gamma1=0.5,gamma2=0.05,mu=47,B=27", "--duration", "0.05",
+                 "--set", "task.eval_window=0.02"])
+    assert r.returncode == 0, r.stderr
+    warn = [line for line in r.stderr.splitlines() if "warning" in line]
+    assert len(warn) == 1 and "K1 > 0 (got 0)" in warn[0] and "K2 > 1 (got 0.5)" in warn[0]
+    r = run_cli(["simulate", "--gains", "paper-ga", "--duration", "0.05", "--set", "task.eval_window=0.02"])
+    assert r.returncode == 0 and "warning" not in r.stderr
