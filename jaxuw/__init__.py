@@ -32,7 +32,7 @@ from jaxuw.params import (
 from jaxuw.rollout import Metrics, Trace, fitness, rollout_metrics, rollout_trace
 from jaxuw.simulate import SimResult, evaluate, simulate, stack_gains
 from jaxuw.tune import GenerationReport, TuneResult, tune
-from jaxuw.compare import compare, compare_scenarios, plot_run
+from jaxuw.compare import compare, compare_scenarios, comparison_markdown, plot_run
 from jaxuw import compile_cache, conditioning, distributed, nlink, scenarios, tuners
 from jaxuw.scenarios import ScenarioSet
 
@@ -41,6 +41,6 @@ __all__ = [
     "GAIN_NAMES", "PAPER_GA", "PAPER_MANUAL", "PAPER_PD", "Controller", "Current", "Gains",
     "GASettings", "PDGains", "Plant", "SimSettings", "Task", "Metrics", "Trace", "fitness",
     "rollout_metrics", "rollout_trace", "SimResult", "evaluate", "simulate", "stack_gains",
-    "GenerationReport", "TuneResult", "tune", "compare", "compare_scenarios", "plot_run",
+    "GenerationReport", "TuneResult", "tune", "compare", "compare_scenarios", "comparison_markdown", "plot_run",
     "compile_cache", "conditioning", "distributed", "nlink", "scenarios", "tuners", "ScenarioSet",
 ]

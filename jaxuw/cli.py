@@ -51,26 +51,40 @@ def _add_config_args(p: argparse.ArgumentParser, do_error=True):
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds (task.duration, default 60)")
     p.add_argument("--dt", type=float, metavar="S", help="integration step (sim.dt, default 0.0001)")
     if do_error:
-        p.add_argument("--do-error", choices=("paper", "drag"), help="DO-error reference (controller.do_error)")
+        p.add_argument("--do-error", choices=("paper", "drag"),
+                       help="DO-error reference (controller.do_error, default paper: eq. 15; drag: f̂_T − f_dis)")
 
 
 def build_parser() -> Parser:
-    p = Parser(prog="jaxuw", description="Adaptive NN + DO control of an underwater 2-link arm, tuned by a GA.")
-    sub = p.add_subparsers(dest="command", parser_class=Parser, required=True)
+    from jaxuw._version import __version__
 
-    s = sub.add_parser("simulate", help="simulate one controller and report its metrics")
+    p = Parser(prog="jaxuw", description=(
+        "Simulate and tune an adaptive RBF neural-network controller with a disturbance observer for an "
+        "underwater robot arm (the paper's 2-link arm by default, any n-link arm by configuration), against "
+        "Morison drag from a stepping water current. Tuners: the paper's Gray-coded GA (default), random "
+        "search, CMA-ES, gradient. Every command takes --config/--set; see README.md."))
+    p.add_argument("--version", action="version", version=f"jaxuw {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="{simulate,tune,compare,plot}", parser_class=Parser, required=True)
+
+    s = sub.add_parser("simulate", help="simulate one controller and report its metrics",
+                       description="Simulate one controller (nn-do with preset or given gains, or pd) on the scenario "
+                                   "and print its metrics; with --out also write metrics.json and trace.npz.")
     _add_config_args(s)
     s.add_argument("--controller", choices=("nn-do", "pd"), help="controller (default nn-do)")
     s.add_argument("--gains", metavar="PRESET|K1=…,…",
                    help="paper-ga (default), paper-manual, or NAME=VALUE pairs among "
                         "K1,K2,psi,gamma1,gamma2,mu,B (unnamed gains keep their paper-ga values)")
     s.add_argument("--pd-gains", metavar="Kp=…,Kv=…", help="PD gains (default Kp=70,Kv=30)")
-    s.add_argument("--out", metavar="DIR", help="write DIR/metrics.json and DIR/trace.npz")
+    s.add_argument("--out", metavar="DIR", help="write DIR/metrics.json and DIR/trace.npz (DIR new or empty)")
+    s.add_argument("--force", action="store_true", help="write into a non-empty --out (same-named files are replaced)")
     s.add_argument("--conditioning", action="store_true",
                    help="also measure the fitness spread under ±1e-12 rad changes of phi(0) (uniform fine "
                         "step; 2n+1 extra runs): is the fitness trustworthy to its digits?")
 
-    t = sub.add_parser("tune", help="tune the seven gains with the Gray-coded GA")
+    t = sub.add_parser("tune", help="tune the seven gains with the Gray-coded GA",
+                       description="Tune the controller's gains (the paper's GA by default). The run directory gets "
+                                   "config.toml, checkpoint.npz, best.json, history.csv, population.npz and "
+                                   "timing.json, written atomically after every generation; --resume continues it.")
     _add_config_args(t)
     t.add_argument("--population", type=int, metavar="P", help="chromosomes per generation (ga.population, 16)")
     t.add_argument("--generations", type=int, metavar="G", help="evaluated generations (ga.generations, 50)")
@@ -96,16 +110,22 @@ def build_parser() -> Parser:
     d.add_argument("--distributed", action="store_true",
                    help="join a multi-process run described by the environment (JAXUW_* or the cluster's, e.g. Slurm)")
 
-    c = sub.add_parser("compare", help="GA-tuned vs paper-manual vs PD on one scenario, with the paper's figures")
+    c = sub.add_parser("compare", help="GA-tuned vs paper-manual vs PD on one scenario, with the paper's figures",
+                       description="Simulate GA-tuned (paper-GA or --gains-file), paper-manual and PD gains on one "
+                                   "scenario and write comparison.json, comparison.md and the paper's figures "
+                                   "(Figs. 5, 6, 7–8, 9–10, 11, 12, 14, 15–16) as PNG and PDF.")
     _add_config_args(c)
     c.add_argument("--gains-file", metavar="RUN/best.json", action="append", default=[],
                    help="GA-tuned gains from a tune run (default: the paper's GA gains); "
                         "with --scenarios, repeat it to compare several runs")
     c.add_argument("--scenarios", metavar="FILE.toml",
                    help="fitness distribution over a (held-out) scenario set instead of one scenario")
-    c.add_argument("--out", metavar="DIR", help="output folder (default: a fresh runs/compare-YYYYmmdd-HHMMSS)")
+    c.add_argument("--out", metavar="DIR", help="output folder, new or empty (default: a fresh runs/compare-YYYYmmdd-HHMMSS)")
+    c.add_argument("--force", action="store_true", help="write into a non-empty --out (same-named files are replaced)")
 
-    pl = sub.add_parser("plot", help="redraw a tune run's figures without re-running the GA")
+    pl = sub.add_parser("plot", help="redraw a tune run's figures without re-running the GA",
+                        description="Redraw a tune run's figures from its files: GA convergence (Fig. 6) and, "
+                                    "simulating the run's best gains once, Figs. 7–8, 9–10 and 11 (PNG and PDF).")
     pl.add_argument("run_dir", metavar="RUN_DIR")
     pl.add_argument("--out", metavar="DIR", help="figure folder (default RUN_DIR/figures)")
     return p
@@ -134,10 +154,14 @@ def _flagged(msg: str, used: List[str]) -> str:
     return msg
 
 
-def _prepare_out(path: str, what: str = "--out") -> None:
-    """Create ``path`` and check that it can be written, before any work is done."""
+def _prepare_out(path: str, what: str = "--out", force: Optional[bool] = None) -> None:
+    """Create ``path`` and check that it can be written, before any work is done. With ``force``
+    False, a non-empty folder is refused (its files would mix with the new ones); None: no check."""
     import tempfile
 
+    if force is False and os.path.isdir(path) and os.listdir(path):
+        raise ConfigError(f"{what}: {path!r} is not empty (an earlier run's files would stay beside the new ones); "
+                          "choose a new folder or add --force")
     try:
         os.makedirs(path, exist_ok=True)
         with tempfile.TemporaryFile(dir=path):
@@ -161,14 +185,15 @@ def cmd_simulate(args) -> int:
         if args.gains in GAIN_PRESETS:
             cfg = cfg.replace(gains=GAIN_PRESETS[args.gains])
         elif "=" in args.gains:
-            cfg = cfg.replace(gains=parse_gains(parse_assignments(args.gains, "--gains"), GAIN_PRESETS["paper-ga"]))
+            cfg = cfg.replace(gains=parse_gains(parse_assignments(args.gains, "--gains"), GAIN_PRESETS["paper-ga"],
+                                                what="--gains", n_links=len(cfg.plant.m_dry)))
         else:
             raise ConfigError(f"--gains: must be paper-ga, paper-manual or NAME=VALUE pairs (got {args.gains!r})")
     if args.pd_gains:
         cfg = cfg.replace(pd_gains=parse_pd_gains(parse_assignments(args.pd_gains, "--pd-gains")))
     cfg = from_dict({}, base=cfg)  # validate the result once more
     if args.out:
-        _prepare_out(args.out)
+        _prepare_out(args.out, force=args.force)
 
 
     from jaxuw.io import atomic_savez, atomic_write_json
@@ -199,6 +224,39 @@ def cmd_simulate(args) -> int:
         atomic_write_json(os.path.join(args.out, "metrics.json"), {**res.to_json(), "wall_s": wall})
         print(f"wrote {os.path.join(args.out, 'metrics.json')} and trace.npz")
     return 0
+
+
+def plain_table(markdown: str) -> str:
+    """A Markdown text for the terminal: tables as aligned columns, escaped pipes unescaped."""
+    out, block = [], []
+
+    def flush():
+        if not block:
+            return
+        rows = [[c.strip().replace("\\|", "|") for c in _cells(r)] for r in block
+                if not set(r.replace("|", "").strip()) <= set("-: ")]
+        widths = [max(len(r[i]) for r in rows if i < len(r)) for i in range(max(map(len, rows)))]
+        for k, r in enumerate(rows):
+            out.append("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
+            if k == 0:
+                out.append("  ".join("-" * w for w in widths))
+        block.clear()
+
+    for line in markdown.splitlines():
+        if line.startswith("|"):
+            block.append(line)
+        else:
+            flush()
+            out.append(line)
+    flush()
+    return "\n".join(out)
+
+
+def _cells(row: str) -> List[str]:
+    """Cells of a Markdown table row, splitting on pipes that are not escaped (``\\|``)."""
+    inner = row.strip()[1:]
+    inner = inner[:-1] if inner.endswith("|") and not inner.endswith("\\|") else inner
+    return [c.replace("\x00", "\\|") for c in inner.replace("\\|", "\x00").split("|")]
 
 
 def _policy_text(sim) -> str:
@@ -314,6 +372,11 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         raise ConfigError(f"--stop-after: must be an integer >= 1 (got {args.stop_after})")
     if args.method != "ga":
         from jaxuw.distributed import process_count
+        from jaxuw.tuners import require
+
+        for method, module in (("cmaes", "cma"), ("gradient", "optax")):
+            if args.method == method:
+                require(module, f"--method {method}")  # before anything is written
 
         for flag, given in (("--resume", resume), ("--stop-after", args.stop_after is not None),
                             ("multi-process", process_count() > 1),
@@ -421,9 +484,9 @@ def cmd_compare(args) -> int:
     if gains is not None:
         make_config(gains, config=cfg)  # invalid gains are reported before anything is written
     out = args.out or default_run_dir(prefix="compare")
-    _prepare_out(out)
+    _prepare_out(out, force=args.force)
     res = compare(cfg, ga_gains=gains, out=out, history=history)
-    print(comparison_markdown(res["rows"], cfg))
+    print(plain_table(comparison_markdown(res["rows"], cfg)))
     print(f"wrote {len(res['files'])} files to {out}")
     return 0
 
@@ -448,9 +511,9 @@ def _compare_scenarios(args, cfg) -> int:
         controllers[label] = load_best_gains(path)
         make_config(controllers[label], config=cfg)
     out = args.out or default_run_dir(prefix="compare")
-    _prepare_out(out)
+    _prepare_out(out, force=args.force)
     res = compare_scenarios(cfg, sc, controllers, out=out)
-    print(scenarios_markdown(res["rows"], cfg, sc.size, os.path.basename(args.scenarios)))
+    print(plain_table(scenarios_markdown(res["rows"], cfg, sc.size, os.path.basename(args.scenarios))))
     print(f"wrote {len(res['files'])} files to {out}")
     return 0
 
@@ -458,6 +521,8 @@ def _compare_scenarios(args, cfg) -> int:
 def cmd_plot(args) -> int:
     from jaxuw.compare import load_best_gains, load_run_config, plot_run
 
+    if not os.path.isdir(args.run_dir):
+        raise ConfigError(f"RUN_DIR: no such folder {args.run_dir!r}")
     load_run_config(args.run_dir)  # clear errors before any work or output
     load_best_gains(os.path.join(args.run_dir, "best.json"), "RUN_DIR")
     out = args.out or os.path.join(args.run_dir, "figures")
@@ -495,17 +560,22 @@ def main(argv: Optional[List[str]] = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     _expose_cpu_cores()
     parser = build_parser()
-    cmd = next((a for a in argv if not a.startswith("-")), "jaxuw")
+    cmd = next((a for a in argv if not a.startswith("-")), None)
     try:
+        if not argv:
+            parser.print_usage(sys.stderr)
+            print("jaxuw: error: name a command (simulate, tune, compare, plot); jaxuw --help explains each",
+                  file=sys.stderr)
+            return EXIT_USAGE
         args = parser.parse_args(argv)
         from jaxuw import compile_cache
 
         compile_cache.enable()  # JAXUW_COMPILE_CACHE=0 turns it off
         return COMMANDS[args.command](args)
     except UsageError as exc:
-        print(f"jaxuw {cmd}: error: {exc}", file=sys.stderr)
+        print(f"{'jaxuw ' + cmd if cmd in COMMANDS else 'jaxuw'}: error: {exc}", file=sys.stderr)
     except ConfigError as exc:
-        print(f"jaxuw {cmd}: error: {_flagged(str(exc), argv)}", file=sys.stderr)
+        print(f"{'jaxuw ' + cmd if cmd in COMMANDS else 'jaxuw'}: error: {_flagged(str(exc), argv)}", file=sys.stderr)
     return EXIT_USAGE
 
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
-from typing import Any, Dict
+from typing import Any, Dict, Optional
 
 from jaxuw.params import (
     GAIN_NAMES,
@@ -141,8 +141,15 @@ def _field_names(cls):
     return [f.name for f in dataclasses.fields(cls)]
 
 
-def _unknown(where: str, key: str, allowed):
-    raise ConfigError(f"unknown key '{where}{key}' (allowed: {', '.join(allowed)})")
+def _unknown(where: str, key: str, allowed, what: str = ""):
+    """One line naming the unknown key, what is allowed and, if one is close, the likely intended key."""
+    import difflib
+
+    names = [a for a in allowed if a != "…"]
+    close = [a for a in names if a.lower() == key.lower()] or difflib.get_close_matches(key, names, n=1, cutoff=0.6)
+    hint = f"; did you mean {close[0]}?" if close else ""
+    prefix = f"{what}: " if what else ""
+    raise ConfigError(f"{prefix}unknown key '{where}{key}' (allowed: {', '.join(allowed)}){hint}")
 
 
 def _coerce(section: str, name: str, value, default):
@@ -216,12 +223,16 @@ def from_dict(data: Dict[str, Any], base: Config | None = None) -> Config:
     return cfg
 
 
-def parse_gains(values: Dict[str, Any], base: Gains = PAPER_GA) -> Gains:
-    """Gains from ``{name: value}`` with names among K1, K2, psi, gamma1, gamma2, mu, B."""
+def parse_gains(values: Dict[str, Any], base: Gains = PAPER_GA, what: str = "", n_links: Optional[int] = None) -> Gains:
+    """Gains from ``{name: value}`` with names among K1, K2, psi, gamma1, gamma2, mu, B (one γ per link:
+    with ``n_links`` given, exactly gamma1 … gamma{n_links}). ``what`` names the flag in errors."""
     d = base.as_dict()
+    allowed = None if n_links is None else ["K1", "K2", "psi", *[f"gamma{j}" for j in range(1, n_links + 1)], "mu", "B"]
     for k, v in values.items():
-        if k not in d and not (k.startswith("gamma") and k[5:].isdigit() and int(k[5:]) >= 1):
-            _unknown("gains.", k, [*GAIN_NAMES, "gamma3", "…"])
+        known = k in allowed if allowed else (
+            k in d or (k.startswith("gamma") and k[5:].isdigit() and int(k[5:]) >= 1))
+        if not known:
+            _unknown("gains." if not what else "", k, allowed or [*GAIN_NAMES, "gamma3", "…"], what)
         d[k] = _number(f"gains.{k}", v)
     n = max(int(k[5:]) for k in d if k.startswith("gamma"))
     missing = [f"gamma{j}" for j in range(1, n + 1) if f"gamma{j}" not in d]

@@ -56,20 +56,22 @@ def water_current(trace: Dict[str, np.ndarray], folder: str) -> List[str]:
 
 
 def convergence(history: Sequence[Dict], folder: str) -> List[str]:
-    """Fig. 6: best (so far) and mean fitness per generation, log scale. A history of another
+    """Fig. 6: best (so far) fitness per generation, and below it on its own axis the mean, log scales. A history of another
     tuner (``jaxuw tune --method``: iteration, best, iteration_best) is drawn the same way."""
     ga = "generation" in history[0]
     g = [int(r["generation" if ga else "iteration"]) for r in history]
     best = [float(r["best"]) for r in history]
     second = [float(r["mean" if ga else "iteration_best"]) for r in history]
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    # two panels: the mean's spikes (a near-diverged member) would squash the best-so-far curve
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(6, 5), sharex=True, height_ratios=(3, 2))
     ax.semilogy(g, best, "o-", ms=3, label="best so far")
-    ax.semilogy(g, second, ".--", alpha=0.7, label="mean (non-diverged)" if ga else "best of the iteration")
-    ax.set(xlabel="generation" if ga else "iteration", ylabel="fitness (eq. 40)",
-           title="GA convergence (Fig. 6)" if ga else "Tuner convergence")
-    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
-    ax.grid(alpha=0.3, which="both")
-    ax.legend()
+    ax.set(ylabel="best fitness (eq. 40)", title="GA convergence (Fig. 6)" if ga else "Tuner convergence")
+    ax2.semilogy(g, second, ".--", color="C1", alpha=0.8, label="mean (non-diverged)" if ga else "best of the iteration")
+    ax2.set(xlabel="generation" if ga else "iteration", ylabel="fitness")
+    for a in (ax, ax2):
+        a.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+        a.grid(alpha=0.3, which="both")
+        a.legend()
     return _save(fig, folder, "fig06_convergence")
 
 

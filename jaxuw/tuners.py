@@ -91,12 +91,22 @@ class RandomSearch:
         pass
 
 
+def require(module: str, what: str):
+    """Import an optional dependency, or one ConfigError line naming the extra that provides it."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise ConfigError(f"{what}: needs the {module} package: pip install 'jaxuw[tuners]' (or pip install {module})") from None
+
+
 class CMAES:
     """pycma's ``CMAEvolutionStrategy`` on genes scaled to [0, 1]^d (bounds [0, 1]); it is told
     log fitness, and a diverged candidate (fitness +inf) the finite stand-in 2·|worst finite| + 1."""
 
     def __init__(self, cfg: Config, seed: int, sigma0: float = CMAES_SIGMA0):
-        import cma
+        cma = require("cma", "--method cmaes")
 
         self.lo, self.hi = gene_box(cfg)
         d = len(self.lo)
@@ -236,8 +246,8 @@ def _run_gradient(cfg: Config, seed: int, out, progress, callback) -> TunerResul
     """Adam on z with gene = lo + (hi − lo) σ(z), P independent starts, one jit(vmap(grad)) per step."""
     import jax
     import jax.numpy as jnp
-    import optax
 
+    optax = require("optax", "--method gradient")
     from jaxuw.gradient import rollout_surrogate
     from jaxuw.simulate import as_arrays, dtype_of, precision_context
     from jaxuw.tune import local_devices

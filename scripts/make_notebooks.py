@@ -62,7 +62,6 @@ tune_compare = nb([
     ("code", SWITCH),
     ("code", '''import matplotlib.pyplot as plt
 import jaxuw
-from jaxuw.compare import compare, comparison_markdown
 
 settings = {"task": {"duration": 2.0, "eval_window": 1.0}, "sim": {"dt": 5e-4},
             "ga": {"population": 4, "generations": 3}} if SMALL else \\
@@ -79,8 +78,8 @@ plt.semilogy(g, [r["best"] for r in result.history], "o-", label="best so far")
 plt.semilogy(g, [r["mean"] for r in result.history], ".--", label="mean")
 plt.xlabel("generation"); plt.ylabel("fitness (eq. 40)"); plt.legend();'''),
     ("md", "## Comparison on the same scenario"),
-    ("code", '''cmp = compare(cfg, ga_gains=result.best_gains, out=None)
-print(comparison_markdown(cmp["rows"], cfg))'''),
+    ("code", '''cmp = jaxuw.compare(cfg, ga_gains=result.best_gains, out=None)
+print(jaxuw.comparison_markdown(cmp["rows"], cfg))'''),
 ])
 
 if __name__ == "__main__":

@@ -45,7 +45,9 @@ def test_simulate_pd_and_explicit_gains(tmp_path):
 
 
 @pytest.mark.parametrize("args,needle", [
-    (["--gains", "K9=1"], "unknown key 'gains.K9'"),
+    (["--gains", "K9=1"], "--gains: unknown key 'K9' (allowed: K1, K2, psi, gamma1, gamma2, mu, B)"),
+    (["--gains", "k1=5"], "did you mean K1?"),
+    (["--gains", "gamma3=0.5"], "--gains: unknown key 'gamma3'"),  # a 2-link arm has two γ
     (["--gains", "K1=abc"], "must be a number"),
     (["--gains", "fastest"], "--gains"),
     (["--pd-gains", "Kq=1"], "pd_gains.Kq"),

@@ -45,7 +45,9 @@ def test_tune_then_compare_and_plot_cli(tmp_path):
     out = tmp_path / "cmp"
     r = run_cli(["compare", "--gains-file", str(run / "best.json"), *SCENARIO, "--out", str(out)])
     assert r.returncode == 0, r.stderr
-    assert "GA-tuned" in r.stdout
+    assert "GA-tuned" in r.stdout and "max|e1|" in r.stdout and "\\|" not in r.stdout  # a plain table
+    again = run_cli(["compare", "--gains-file", str(run / "best.json"), *SCENARIO, "--out", str(out)])
+    assert again.returncode == 2 and "is not empty" in again.stderr and "--force" in again.stderr
     for stem in FIGURES + ["fig06_convergence"]:
         assert (out / f"{stem}.png").stat().st_size > 1000 and (out / f"{stem}.pdf").stat().st_size > 1000
     rows = json.loads((out / "comparison.json").read_text())["rows"]
@@ -60,7 +62,7 @@ def test_tune_then_compare_and_plot_cli(tmp_path):
 
 @pytest.mark.parametrize("args,needle", [
     (["compare", "--gains-file", "missing.json"], "--gains-file: no such file"),
-    (["plot", "not-a-run"], "holds no jaxuw run"),
+    (["plot", "not-a-run"], "RUN_DIR: no such folder 'not-a-run'"),
     (["compare", "--dt", "-1"], "--dt (sim.dt)"),
 ])
 def test_compare_plot_bad_input(tmp_path, args, needle):

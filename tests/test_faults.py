@@ -97,3 +97,20 @@ def test_simulate_warns_about_gains_outside_the_design_conditions(tmp_path):
     assert len(warn) == 1 and "K1 > 0 (got 0)" in warn[0] and "K2 > 1 (got 0.5)" in warn[0]
     r = run_cli(["simulate", "--gains", "paper-ga", "--duration", "0.05", "--set", "task.eval_window=0.02"])
     assert r.returncode == 0 and "warning" not in r.stderr
+
+
+def test_a_missing_optional_dependency_names_its_extra(tmp_path):
+    code = ("import sys; sys.modules['cma'] = None; from jaxuw.cli import main; "
+            "sys.exit(main(['tune', '--method', 'cmaes', '--out', 'run']))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 2 and "pip install 'jaxuw[tuners]'" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and os.listdir(tmp_path) == []
+
+
+def test_first_contact_messages():
+    r = run_cli([])
+    assert r.returncode == 2 and r.stderr.startswith("usage: jaxuw") and "name a command" in r.stderr
+    r = run_cli(["--version"])
+    assert r.returncode == 0 and r.stdout.startswith("jaxuw ")
+    for cmd in ("simulate", "tune", "compare", "plot"):
+        assert len(run_cli([cmd, "--help"]).stdout.split("\n\n")[1]) > 40  # a description per subcommand

@@ -1,0 +1,81 @@
+"""scripts/calibrate_paper.py: the scoring against the paper's facts, and a --quick run's report."""
+
+import csv
+import importlib.util
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tests.conftest import ROOT
+
+spec = importlib.util.spec_from_file_location("calibrate_paper", os.path.join(ROOT, "scripts", "calibrate_paper.py"))
+cal = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(cal)
+
+
+def facts(e1, tau, pd_e1, ga_fit=1.0, manual_fit=2.0, bad=False):
+    one = lambda **k: {"bad": bad, **k}  # noqa: E731
+    return {"ga": one(e1=np.array(e1), peak=np.array(tau), fitness=ga_fit),
+            "manual": one(fitness=manual_fit), "pd": one(e1=np.array(pd_e1))}
+
+
+def test_score_is_the_worst_factor_against_the_paper():
+    e1 = np.array(cal.PAPER["e1"])
+    exact = cal.score(facts(e1, cal.PAPER["tau"], 20 * e1))
+    assert exact["distance"] == pytest.approx(1.0) and exact["ga_better"]
+    off = cal.score(facts(e1, (7.5, 4.5), 20 * e1))  # τ2 3× the bound: the worst fact
+    assert off["distance"] == pytest.approx(3.0) and off["worst_fact"] == "tau_2"
+    low = cal.score(facts(e1 / 5, cal.PAPER["tau"], 20 * e1))  # errors 5× smaller, so PD ratio 100
+    assert low["distance"] == pytest.approx(5.0)
+    assert math.isinf(cal.score(facts(e1, cal.PAPER["tau"], 20 * e1, ga_fit=3.0))["distance"])  # GA not better
+    assert math.isinf(cal.score(facts(e1, cal.PAPER["tau"], 20 * e1, bad=True))["distance"])
+
+
+def test_model_hypotheses_set_the_documented_fields():
+    from jaxuw.config import Config
+
+    cfg = cal.model_config(Config(), dict(drag="πR²/10", added_mass="off", inertia="1/12", gravity="net",
+                                          dphi0="desired"))
+    p = cfg.plant
+    assert (p.cd, p.drag_area, p.ca, p.inertia_factor, p.net_weight) == (pytest.approx(0.082), "disc", 0.0,
+                                                                        pytest.approx(1 / 12), 1.0)
+    np.testing.assert_allclose(cfg.task.dphi0, (1.5, 0.0), atol=1e-15)
+
+
+def test_quick_study_writes_a_consistent_report(tmp_path):
+    r = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "calibrate_paper.py"), "--quick",
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    md = (tmp_path / "CALIBRATION.md").read_text()
+    for section in ("## Hypotheses", "## Conclusion", "## jaxuw's defaults", "## Best combinations",
+                    "## Every combination"):
+        assert section in md
+    with open(tmp_path / "calibration.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 8  # 4 models × 2 solvers (RK4 converged, Dopri5)
+    assert {r["solver"] for r in rows} == set(cal.QUICK["solvers"])
+    for row in rows:  # the distance is the worst of the six factors it reports
+        if row["distance"] != "inf":
+            worst = max(float(row[f"x_{k}"]) for k in cal.FACT_NAMES)
+            assert float(row["distance"]) == pytest.approx(worst)
+    # the converged solver's two defaults-like models agree with jaxuw.simulate
+    ref = [r for r in rows if r["solver"] == "RK4 converged" and r["drag"] == "2Rl" and r["added_mass"] == "on"]
+    assert len(ref) == 1
+    import jaxuw
+    from jaxuw.config import from_dict
+
+    sim = jaxuw.simulate(jaxuw.PAPER_GA, config=from_dict({"task": {"duration": 4.0, "eval_window": 2.0}}))
+    np.testing.assert_allclose([float(ref[0]["e1_1"]), float(ref[0]["e1_2"])], sim.metrics["max_abs_e1_last10"], rtol=1e-9)
+    # the quick Dopri5 (ode45 tolerances) and converged RK4 rows differ: the solver hypothesis is live
+    dop = [r for r in rows if r["solver"].startswith("Dopri5") and r["drag"] == "2Rl" and r["added_mass"] == "on"][0]
+    assert abs(float(dop["e1_1"]) / float(ref[0]["e1_1"]) - 1) > 1e-6
+
+
+def test_bad_arguments_exit_2(tmp_path):
+    r = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "calibrate_paper.py"), "--out", str(tmp_path),
+                        "--solvers", "RK9"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "--solvers: unknown 'RK9'" in r.stderr and os.listdir(tmp_path) == []
