@@ -53,6 +53,10 @@ def inertia_matrix(plant: Plant, phi):
     M11 = m1 lc1² + m2(l1² + lc2² + 2 l1 lc2 cos φ2) + I_c1 + I_c2
     M12 = M21 = m2(lc2² + l1 lc2 cos φ2) + I_c2,   M22 = m2 lc2² + I_c2
     """
+    if uses_generic_model(plant):
+        from jaxuw import nlink
+
+        return nlink.inertia_matrix(plant, phi)
     mp = mass_properties(plant)
     m1, m2 = mp.m[0], mp.m[1]
     l1 = mp.l[0]
@@ -65,7 +69,12 @@ def inertia_matrix(plant: Plant, phi):
 
 
 def coriolis_matrix(plant: Plant, phi, dphi):
-    """C(φ, φ̇), eq. 31, h = m2 l1 lc2 sin φ2: C = [[−h φ̇2, −h(φ̇1+φ̇2)], [h φ̇1, 0]]."""
+    """C(φ, φ̇), eq. 31, h = m2 l1 lc2 sin φ2: C = [[−h φ̇2, −h(φ̇1+φ̇2)], [h φ̇1, 0]] (n links:
+    :func:`jaxuw.nlink.coriolis_matrix`)."""
+    if uses_generic_model(plant):
+        from jaxuw import nlink
+
+        return nlink.coriolis_matrix(plant, phi, dphi)
     mp = mass_properties(plant)
     h = mp.m[1] * mp.l[0] * mp.lc[1] * jnp.sin(phi[1])
     zero = jnp.zeros_like(h)
@@ -82,7 +91,12 @@ def gravity_vector(plant: Plant, phi):
     mass), so the weights are taken as m_r,i g directly; the added-mass coefficient C_a (``ca``) then
     changes only M, as an added *inertia* should, and the paper's C_a = 1 gives the printed form.
     ``net_weight = 1`` uses the net weight (m_r,i − ρV_i) g instead (w_i of :func:`mass_properties`).
+    For n links: :func:`jaxuw.nlink.gravity_vector`.
     """
+    if uses_generic_model(plant):
+        from jaxuw import nlink
+
+        return nlink.gravity_vector(plant, phi)
     mp = mass_properties(plant)
     w1, w2 = plant.g * mp.weight[0], plant.g * mp.weight[1]
     g2 = w2 * mp.lc[1] * jnp.cos(phi[0] + phi[1])
@@ -92,6 +106,10 @@ def gravity_vector(plant: Plant, phi):
 
 def potential_energy(plant: Plant, phi):
     """U(φ) with G = ∂U/∂φ: heights of the centres of mass weighted by w_i g (w_i = m_r,i by default)."""
+    if uses_generic_model(plant):
+        from jaxuw import nlink
+
+        return nlink.potential_energy(plant, phi)
     mp = mass_properties(plant)
     y1 = mp.lc[0] * jnp.sin(phi[0])
     y2 = mp.l[0] * jnp.sin(phi[0]) + mp.lc[1] * jnp.sin(phi[0] + phi[1])
@@ -107,8 +125,13 @@ def link_jacobians(plant: Plant, phi):
     """Jacobians of the link-centre velocities, v_r,i = J_i φ̇ (docs/MODEL.md §1, corrected signs).
 
     J1 = [[−lc1 s1, 0], [lc1 c1, 0]],
-    J2 = [[−l1 s1 − lc2 s12, −lc2 s12], [l1 c1 + lc2 c12, lc2 c12]].  Returns shape (2, 2, 2).
+    J2 = [[−l1 s1 − lc2 s12, −lc2 s12], [l1 c1 + lc2 c12, lc2 c12]].  Returns shape (2, 2, 2);
+    for n links :func:`jaxuw.nlink.centre_jacobians`, shape (n, 2, n).
     """
+    if uses_generic_model(plant):
+        from jaxuw import nlink
+
+        return nlink.centre_jacobians(plant, phi)
     mp = mass_properties(plant)
     s1, c1 = jnp.sin(phi[0]), jnp.cos(phi[0])
     s12, c12 = jnp.sin(phi[0] + phi[1]), jnp.cos(phi[0] + phi[1])

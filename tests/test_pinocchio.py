@@ -68,7 +68,8 @@ def pinocchio_terms(plant: Plant, q, v):
 
 @pytest.mark.parametrize("n", [2, 3, 4])
 def test_plant_terms_equal_pinocchio(rng, n):
-    """M, C·φ̇, G and the centre Jacobians agree with Pinocchio to 1e-12 at 20 random states."""
+    """M, C·φ̇, G and the centre Jacobians of jaxuw.nlink and of jaxuw.plant's public functions agree with
+    Pinocchio to 1e-12 at 20 random states."""
     plant = ARMS[n]
     pa = as_arrays(plant, jnp.float64)
     generic = jax.jit(lambda q, v: (nlink.inertia_matrix(pa, q), nlink.coriolis_matrix(pa, q, v) @ v,
@@ -78,7 +79,8 @@ def test_plant_terms_equal_pinocchio(rng, n):
     for _ in range(20):
         q, v = rng.uniform(-np.pi, np.pi, n), rng.uniform(-3, 3, n)
         ref = pinocchio_terms(plant, q, v)
-        for ours in [generic(jnp.asarray(q), jnp.asarray(v))] + ([closed(jnp.asarray(q), jnp.asarray(v))] if n == 2 else []):
+        # jaxuw.plant's public functions: the closed form at 2 links, jaxuw.nlink's beyond (not a 2-link answer)
+        for ours in (generic(jnp.asarray(q), jnp.asarray(v)), closed(jnp.asarray(q), jnp.asarray(v))):
             for name, a, b in zip(("M", "C·φ̇", "G", "J"), ours, ref):
                 scale = max(1.0, np.abs(b).max())
                 np.testing.assert_allclose(np.asarray(a), b, rtol=0, atol=1e-12 * scale, err_msg=f"{n} links: {name}")
