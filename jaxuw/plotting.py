@@ -1,4 +1,8 @@
-"""Figures of the paper (docs/MODEL.md §6) from jaxuw traces and tune histories. Headless (Agg).
+"""Figures of the paper (docs/MODEL.md §6) from jaxuw traces and tune histories.
+
+Figures are ``matplotlib.figure.Figure`` objects drawn on their own Agg canvas, not pyplot figures:
+importing this module never changes matplotlib's backend (a notebook keeps its own), and nothing is
+shown or left open.
 
 Every function takes plain data (trace dicts as returned by ``simulate(trace=True).trace``, history
 rows) and writes ``<stem>.png`` and ``<stem>.pdf`` into a folder, closing its figure. The simulator
@@ -12,12 +16,18 @@ from typing import Dict, List, Sequence
 
 import matplotlib
 import matplotlib.ticker
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 COLOURS = {"GA-tuned": "C0", "paper-manual": "C1", "PD": "C3", "desired": "k"}
+
+
+def _subplots(*args, figsize=None, **kw):
+    """``plt.subplots`` without pyplot: a Figure on an Agg canvas and its axes."""
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(*args, **kw)
 
 
 def _save(fig, folder: str, stem: str) -> List[str]:
@@ -27,7 +37,6 @@ def _save(fig, folder: str, stem: str) -> List[str]:
         p = os.path.join(folder, f"{stem}.{ext}")
         fig.savefig(p, dpi=130, bbox_inches="tight")
         paths.append(p)
-    plt.close(fig)
     return paths
 
 
@@ -48,7 +57,7 @@ def _abs_log(ax, t, y, **kw):
 
 def water_current(trace: Dict[str, np.ndarray], folder: str) -> List[str]:
     """Fig. 5: the water current speed."""
-    fig, ax = plt.subplots(figsize=(6, 3))
+    fig, ax = _subplots(figsize=(6, 3))
     ax.plot(trace["t"], np.hypot(trace["v_w"][:, 0], trace["v_w"][:, 1]))
     ax.set(xlabel="t (s)", ylabel="|v_w| (m/s)", title="Water current (Fig. 5)")
     ax.grid(alpha=0.3)
@@ -63,7 +72,7 @@ def convergence(history: Sequence[Dict], folder: str) -> List[str]:
     best = [float(r["best"]) for r in history]
     second = [float(r["mean" if ga else "iteration_best"]) for r in history]
     # two panels: the mean's spikes (a near-diverged member) would squash the best-so-far curve
-    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(6, 5), sharex=True, height_ratios=(3, 2))
+    fig, (ax, ax2) = _subplots(2, 1, figsize=(6, 5), sharex=True, height_ratios=(3, 2))
     ax.semilogy(g, best, "o-", ms=3, label="best so far")
     ax.set(ylabel="best fitness (eq. 40)", title="GA convergence (Fig. 6)" if ga else "Tuner convergence")
     ax2.semilogy(g, second, ".--", color="C1", alpha=0.8, label="mean (non-diverged)" if ga else "best of the iteration")
@@ -77,7 +86,7 @@ def convergence(history: Sequence[Dict], folder: str) -> List[str]:
 
 def tracking(trace, folder: str, label="GA-tuned") -> List[str]:
     """Figs. 7–8: actual vs desired trajectory and |tracking error| per link (log scale)."""
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    fig, axes = _subplots(2, 2, figsize=(10, 6), sharex=True)
     for j in range(2):
         axes[0, j].plot(trace["t"], trace["phi_d"][:, j], "k--", lw=1.2, label="desired φ_d")
         axes[0, j].plot(trace["t"], trace["phi"][:, j], COLOURS.get(label, "C0"), lw=0.9, label=f"actual φ ({label})")
@@ -92,7 +101,7 @@ def tracking(trace, folder: str, label="GA-tuned") -> List[str]:
 
 def disturbance(trace, folder: str) -> List[str]:
     """Figs. 9–10: external disturbance f_dis, its DO estimate, and the DO error per link."""
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    fig, axes = _subplots(2, 2, figsize=(10, 6), sharex=True)
     for j in range(2):
         axes[0, j].plot(trace["t"], trace["f_dis"][:, j], "k", lw=1.0, label="f_dis (drag)")
         axes[0, j].plot(trace["t"], trace["fhat"][:, j], "C0--", lw=0.9, label="DO estimate f̂_T")
@@ -108,7 +117,7 @@ def disturbance(trace, folder: str) -> List[str]:
 
 def torques(traces: Dict[str, Dict], folder: str, stem: str, title: str) -> List[str]:
     """Figs. 11 and 14: input torques per joint for one or several controllers."""
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    fig, axes = _subplots(2, 1, figsize=(8, 5.5), sharex=True)
     for name, tr in traces.items():
         for j in range(2):
             axes[j].plot(tr["t"], tr["tau"][:, j], color=COLOURS.get(name), lw=0.9, label=name)
@@ -124,7 +133,7 @@ def torques(traces: Dict[str, Dict], folder: str, stem: str, title: str) -> List
 
 def error_comparison(traces: Dict[str, Dict], folder: str, stem: str, title: str) -> List[str]:
     """Figs. 12, 15–16: |tracking error| per link for several controllers, log scale."""
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    fig, axes = _subplots(2, 1, figsize=(8, 5.5), sharex=True)
     for name, tr in traces.items():
         for j in range(2):
             _abs_log(axes[j], tr["t"], tr["e1"][:, j], color=COLOURS.get(name), lw=0.8, label=name)
@@ -160,7 +169,7 @@ def scenario_distribution(fitness: Dict[str, np.ndarray], diverged: Dict[str, np
                           title: str = "Fitness over the held-out scenarios") -> List[str]:
     """Box plot (with the points) of log10 fitness per controller over a scenario set; diverged
     scenarios are left out of the box and counted in the label."""
-    fig, ax = plt.subplots(figsize=(1.8 + 1.6 * len(fitness), 4.2))
+    fig, ax = _subplots(figsize=(1.8 + 1.6 * len(fitness), 4.2))
     names = list(fitness)
     data = [np.log10(np.asarray(fitness[k])[~np.asarray(diverged[k])]) for k in names]
     ax.boxplot([d if len(d) else [np.nan] for d in data], whis=(0, 100), widths=0.5)

@@ -100,3 +100,17 @@ def test_compare_and_plot_reject_bad_files_before_writing(tmp_path):
         r = run_cli(args, cwd=tmp_path)
         assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert sorted(os.listdir(tmp_path)) == before and os.listdir(run) == ["config.toml"]
+
+
+def test_plotting_leaves_the_matplotlib_backend_alone():
+    import subprocess
+    import sys
+
+    code = ("import matplotlib; before = matplotlib.get_backend(); import jaxuw.plotting, matplotlib.pyplot as plt; "
+            "assert matplotlib.get_backend() == before, matplotlib.get_backend(); "
+            "import numpy as np, tempfile; d = tempfile.mkdtemp(); "
+            "jaxuw.plotting.convergence([{'generation': 0, 'best': 1.0, 'mean': 2.0}, "
+            "{'generation': 1, 'best': 0.5, 'mean': 90.0}], d); assert plt.get_fignums() == []")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "MPLBACKEND": "svg"})
+    assert r.returncode == 0, r.stderr
