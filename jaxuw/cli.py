@@ -372,7 +372,7 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         raise ConfigError(f"--stop-after: must be an integer >= 1 (got {args.stop_after})")
     if args.method != "ga":
         from jaxuw.distributed import process_count
-        from jaxuw.tuners import require
+        from jaxuw.extras import require
 
         for method, module in (("cmaes", "cma"), ("gradient", "optax")):
             if args.method == method:
@@ -461,6 +461,9 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
 
 # ------------------------------------------------------------------------------------ compare, plot
 def cmd_compare(args) -> int:
+    from jaxuw.extras import require
+
+    require("matplotlib", "jaxuw compare")  # the figures; before anything is written
     from jaxuw.compare import comparison_markdown, compare, load_best_gains, load_run_config, read_history
     from jaxuw.tune import default_run_dir
 
@@ -519,6 +522,9 @@ def _compare_scenarios(args, cfg) -> int:
 
 
 def cmd_plot(args) -> int:
+    from jaxuw.extras import require
+
+    require("matplotlib", "jaxuw plot")
     from jaxuw.compare import load_best_gains, load_run_config, plot_run
 
     if not os.path.isdir(args.run_dir):

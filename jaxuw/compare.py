@@ -27,6 +27,16 @@ PAPER_REPORTED = {
 }
 
 
+def _plotting():
+    """jaxuw.plotting, or one line naming the ``plots`` extra when matplotlib is missing."""
+    from jaxuw.extras import require
+
+    require("matplotlib", "figures")
+    from jaxuw import plotting
+
+    return plotting
+
+
 def load_best_gains(path: str, what: str = "--gains-file") -> Gains:
     """Gains from a tune run's ``best.json`` (or any JSON with a ``gains`` table by name)."""
     from jaxuw.config import parse_gains
@@ -109,7 +119,7 @@ def compare(config: Optional[Config] = None, *, ga_gains: Optional[Gains] = None
         atomic_write_text(os.path.join(out, "comparison.md"), comparison_markdown(rows, cfg))
         files += [os.path.join(out, "comparison.json"), os.path.join(out, "comparison.md")]
         if figures:
-            from jaxuw import plotting
+            plotting = _plotting()
 
             files += plotting.all_figures(traces, out, history=history)
     return {"rows": rows, "traces": traces, "files": files}
@@ -167,7 +177,7 @@ def compare_scenarios(config: Optional[Config], scenarios, controllers: Dict[str
         atomic_write_text(os.path.join(out, "scenarios.md"), scenarios_markdown(rows, cfg, scenarios.size))
         files += [os.path.join(out, "scenarios.json"), os.path.join(out, "scenarios.md")]
         if figures:
-            from jaxuw import plotting
+            plotting = _plotting()
 
             files += plotting.scenario_distribution({r["controller"]: np.asarray(r["fitness"]) for r in rows},
                                                     {r["controller"]: np.asarray(r["diverged"]) for r in rows}, out)
@@ -176,7 +186,7 @@ def compare_scenarios(config: Optional[Config], scenarios, controllers: Dict[str
 
 def plot_run(run_dir: str, out: Optional[str] = None) -> List[str]:
     """Redraw a tune run's figures (convergence; trajectories of its best gains) into ``out``."""
-    from jaxuw import plotting
+    plotting = _plotting()
     from jaxuw.simulate import simulate
 
     cfg = load_run_config(run_dir)

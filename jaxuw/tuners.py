@@ -35,6 +35,7 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 from jaxuw.config import Config, ConfigError, dumps_toml, to_dict, validate
+from jaxuw.extras import require
 from jaxuw.io import atomic_write_json, atomic_write_text
 from jaxuw.params import Gains
 
@@ -89,16 +90,6 @@ class RandomSearch:
 
     def tell(self, genes, fitness) -> None:
         pass
-
-
-def require(module: str, what: str):
-    """Import an optional dependency, or one ConfigError line naming the extra that provides it."""
-    import importlib
-
-    try:
-        return importlib.import_module(module)
-    except ImportError:
-        raise ConfigError(f"{what}: needs the {module} package: pip install 'jaxuw[tuners]' (or pip install {module})") from None
 
 
 class CMAES:

@@ -9,6 +9,7 @@ import tempfile
 import textwrap
 
 import numpy as np
+import pytest
 
 from jaxuw.tune import tune
 from tests.conftest import run_cli
@@ -99,11 +100,15 @@ def test_simulate_warns_about_gains_outside_the_design_conditions(tmp_path):
     assert r.returncode == 0 and "warning" not in r.stderr
 
 
-def test_a_missing_optional_dependency_names_its_extra(tmp_path):
-    code = ("import sys; sys.modules['cma'] = None; from jaxuw.cli import main; "
-            "sys.exit(main(['tune', '--method', 'cmaes', '--out', 'run']))")
+@pytest.mark.parametrize("module,args,extra", [
+    ("cma", ["tune", "--method", "cmaes", "--out", "run"], "tuners"),
+    ("optax", ["tune", "--method", "gradient", "--out", "run"], "tuners"),
+    ("matplotlib", ["compare", "--out", "run"], "plots"),
+])
+def test_a_missing_optional_dependency_names_its_extra(tmp_path, module, args, extra):
+    code = f"import sys; sys.modules[{module!r}] = None; from jaxuw.cli import main; sys.exit(main({args!r}))"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path)
-    assert r.returncode == 2 and "pip install 'jaxuw[tuners]'" in r.stderr, r.stderr
+    assert r.returncode == 2 and f"pip install 'jaxuw[{extra}]'" in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and os.listdir(tmp_path) == []
 
 
