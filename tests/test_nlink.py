@@ -143,4 +143,3 @@ def test_n_link_validation_errors():
         from_dict({"gains": {"gamma4": 0.1}})
     with pytest.raises(ConfigError, match="plant.m_dry"):
         from_dict({"plant": {"m_dry": [1.0]}})
-    assert Current() == Current()

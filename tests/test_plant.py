@@ -42,9 +42,17 @@ def test_gravity_is_gradient_of_potential(rng):
                                    P.gravity_vector(PLANT, phi), atol=1e-12)
 
 
-def test_buoyancy_cancels_added_mass_in_gravity():
-    mp = P.mass_properties(PLANT)
-    np.testing.assert_allclose(mp.m - mp.b, PLANT.m_dry, rtol=1e-15)
+def test_gravity_of_the_horizontal_arm_dry_and_net_weight():
+    """At φ = 0 (arm along +x) G is the weights' moments about the joints, written out by hand from
+    Table 1: the dry weight (default; the added mass does not enter G, whatever C_a) or the net weight."""
+    g, l1, lc1, lc2 = 9.81, 0.35, 0.175, 0.155
+    V = np.pi * 0.1**2 * np.array([0.35, 0.31])
+    zero = jnp.zeros(2)
+    for w, plant in [(np.array([2.0, 0.85]), PLANT),
+                     (np.array([2.0, 0.85]), dataclasses.replace(PLANT, ca=jnp.asarray(0.3))),
+                     (np.array([2.0, 0.85]) - 1000.0 * V, dataclasses.replace(PLANT, net_weight=jnp.asarray(1.0)))]:
+        G2 = g * w[1] * lc2
+        np.testing.assert_allclose(P.gravity_vector(plant, zero), [g * (w[0] * lc1 + w[1] * l1) + G2, G2], rtol=1e-14)
 
 
 def _free_motion(plant, phi, dphi, dt, steps):
@@ -79,7 +87,9 @@ def test_drag_opposes_relative_motion(rng):
         for t in (0.0, 34.0, 60.0):
             v_w = P.water_current(plant.current, t)
             f, u = P.drag_forces(plant, jnp.asarray(phi), jnp.asarray(dphi), v_w)
-            assert float(jnp.sum(f * u)) >= 0.0  # force along u: the power −f·u on the arm is ≤ 0
+            # Morison: each link's force is ½ρC_dA‖u‖ times u, against the relative motion
+            k = 0.5 * 1000.0 * 0.82 * 2 * 0.1 * np.array([0.35, 0.31])
+            np.testing.assert_allclose(f, (k * np.linalg.norm(u, axis=1))[:, None] * u, rtol=1e-13)
     # in still water, the disturbance torque dissipates the arm's own motion: −f_disᵀ φ̇ ≤ 0
     still = dataclasses.replace(PLANT, current=as_arrays(Current(base=0.0, step=0.0), jnp.float64))
     for phi, dphi in zip(*states(rng)):

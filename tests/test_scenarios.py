@@ -162,7 +162,6 @@ def test_scenario_set_carries_strip_drag_and_dataclass_equality():
     assert all(p.drag_model == "strip" and p.strip_points == 4 for p in sc.plants)
     res = PopulationEvaluator(cfg, 2, scenarios=sc)(GA.random_valid(np.random.default_rng(0), 2, 9))
     assert np.isfinite(res["fitness"]).all()
-    assert dataclasses.replace(sc, aggregate="mean").aggregate == "mean"
 
 
 def test_run_directory_copy_of_a_set_rebuilds_the_same_set():

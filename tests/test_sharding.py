@@ -12,10 +12,6 @@ from tests.conftest import run_cli
 SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4}}
 
 
-def test_two_host_devices_are_available():
-    assert len(jax.local_devices()) == 2
-
-
 def test_sharded_equals_single_device_with_odd_population(rng):
     chrom = GA.random_valid(rng, 7, 9)
     one = PopulationEvaluator(from_dict({**SMALL, "sim": {"dt": 5e-4, "devices": 1}}), 7)

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 
+import jax
 import numpy as np
 import pytest
 
@@ -42,8 +43,14 @@ def test_fixed_batch_is_one_compilation_and_agrees_with_adaptive(run_a):
 
 
 def test_one_compilation_per_batch_size_elite_not_resimulated_best_never_worse(run_a):
-    assert 1 <= run_a.n_traces <= 2  # batch sizes 2 and 6 (P - 1 = 5 rounded up to 2 devices)
     h = run_a.history
+    # one compilation per distinct batch size used: the smallest devices·2^k (capped at the full
+    # batch, P − 1 = 5 rounded up to the devices) that holds each generation's new chromosomes
+    n_dev = len(jax.local_devices())
+    full = -(-5 // n_dev) * n_dev  # compiled up front
+    allowed = sorted({n_dev * 2 ** k for k in range(8) if n_dev * 2 ** k < full} | {full})
+    used = {full} | {next(s for s in allowed if s >= r["n_evaluated"]) for r in h if r["n_evaluated"]}
+    assert run_a.n_traces == len(used), (run_a.n_traces, used)
     assert len(h) == 5 and h[0]["n_evaluated"] == 6
     assert all(r["n_evaluated"] <= 5 for r in h[1:])  # the elite comes from the cache
     best = [r["best"] for r in h]
@@ -133,7 +140,8 @@ def _wait_for_generations(out, n, proc, timeout=120):
 
 @pytest.mark.parametrize("sig,code", [(signal.SIGKILL, -9), (signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, sig, code):
-    args = ["--population", "6", "--generations", "30", "--duration", "1", "--dt", "0.0005", "--set", "task.eval_window=0.5",
+    # 4-s simulations: a generation takes long enough (~0.1 s) that the signal always lands mid-run
+    args = ["--population", "6", "--generations", "30", "--duration", "4", "--dt", "0.0005", "--set", "task.eval_window=0.5",
             "--seed", "7", "--no-progress"]
     ref = tmp_path / "ref"
     assert run_cli(["tune", *args, "--out", str(ref)]).returncode == 0
@@ -141,12 +149,10 @@ def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, sig, code):
     proc = subprocess.Popen([sys.executable, "-m", "jaxuw", "tune", *args, "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert _wait_for_generations(str(out), 2, proc), "run ended before it could be interrupted"
-    time.sleep(np.random.default_rng().uniform(0, 0.3))  # an arbitrary moment
+    time.sleep(np.random.default_rng().uniform(0, 0.05))  # an arbitrary moment within a generation
     proc.send_signal(sig)
     stdout, err = proc.communicate(timeout=60)
-    if proc.returncode == 0 or "best fitness" in stdout:
-        pytest.skip("the run finished before the signal arrived")
-    assert proc.returncode == code, err
+    assert proc.returncode == code and "best fitness" not in stdout, (proc.returncode, err)
     if sig != signal.SIGKILL:
         assert "--resume" in err
     if sig == signal.SIGTERM:  # Slurm's stop: the running generation is finished and checkpointed first
