@@ -30,6 +30,7 @@ from jaxuw.params import (
     Current,
     Gains,
     GASettings,
+    GeneRange,
     PAPER_GA,
     PAPER_PD,
     PDGains,
@@ -134,7 +135,35 @@ def to_dict(cfg: Config) -> Dict[str, Any]:
     d["gains"] = cfg.gains.as_dict()
     d["pd_gains"] = {k: float(v) for k, v in cfg.pd_gains._asdict().items()}
     d["ga"] = _dc_dict(cfg.ga)
+    genes = d["ga"].pop("genes")
+    if genes:  # [ga.genes.NAME] tables; absent when the paper's box is used (old run files stay equal)
+        d["ga"]["genes"] = {k: {f: v for f, v in dataclasses.asdict(r).items() if v is not None} for k, r in genes.items()}
     return d
+
+
+def _gene_ranges(value, base) -> Dict[str, Any]:
+    """``[ga.genes.NAME]`` tables → {name: GeneRange}; the names and ranges are checked in :func:`validate`."""
+    if not isinstance(value, dict):
+        raise ConfigError("ga.genes: must be a table of gains, e.g. [ga.genes.K1] with low, high")
+    out = dict(base)
+    for name, tab in value.items():
+        where = f"ga.genes.{name}"
+        if not isinstance(tab, dict):
+            raise ConfigError(f"{where}: must be a table with low, high (and scale, bits)")
+        for k in tab:
+            if k not in ("low", "high", "scale", "bits"):
+                _unknown(f"{where}.", k, ["low", "high", "scale", "bits"])
+        for k in ("low", "high"):
+            if k not in tab:
+                raise ConfigError(f"{where}.{k}: needed (the range is low … high, inclusive)")
+        scale = tab.get("scale", "linear")
+        if scale not in ("linear", "log"):
+            raise ConfigError(f"{where}.scale: must be one of linear, log (got {scale!r})")
+        bits = tab.get("bits")
+        if bits is not None and (isinstance(bits, bool) or not isinstance(bits, int)):
+            raise ConfigError(f"{where}.bits: must be an integer in [1, 30] (got {bits!r})")
+        out[name] = GeneRange(_number(f"{where}.low", tab["low"]), _number(f"{where}.high", tab["high"]), scale, bits)
+    return out
 
 
 def _field_names(cls):
@@ -192,7 +221,9 @@ def _build(cls, section: str, data: Dict[str, Any], base):
         if key not in names:
             _unknown(f"{section}.", key, names)
         default = getattr(base, key)
-        if dataclasses.is_dataclass(default):
+        if section == "ga" and key == "genes":
+            kw[key] = _gene_ranges(value, default)
+        elif dataclasses.is_dataclass(default):
             if not isinstance(value, dict):
                 raise ConfigError(f"{section}.{key}: must be a table")
             kw[key] = _build(type(default), f"{section}.{key}", value, default)
@@ -404,6 +435,20 @@ def validate(cfg: Config) -> None:
             f"controller.mc_offset: must be > |mc_amplitude| = {abs(ctrl.mc_amplitude)} so M_c stays "
             f"positive (got {ctrl.mc_offset})"
         )
+    names = ("K1", "K2", "psi", *(f"gamma{j}" for j in range(1, n + 1)), "mu", "B")
+    for name, r in ga.genes.items():
+        where = f"ga.genes.{name}"
+        if name not in names:
+            _unknown("ga.genes.", name, names)
+        if not (math.isfinite(r.low) and math.isfinite(r.high)) or r.low >= r.high:
+            raise ConfigError(f"{where}: must have low < high, both finite (got low = {r.low}, high = {r.high})")
+        if r.scale == "log" and r.low <= 0:
+            raise ConfigError(f"{where}.low: must be > 0 with scale = \"log\" (got {r.low})")
+        if r.bits is not None and not 1 <= r.bits <= 30:
+            raise ConfigError(f"{where}.bits: must be an integer in [1, 30] (got {r.bits})")
+        floor = 1.0 if name == "K2" else 0.0
+        if r.high <= floor:
+            raise ConfigError(f"{where}.high: must be > {floor:g}, the design condition {name} > {floor:g} (got {r.high})")
     if ga.tournament > ga.population:
         raise ConfigError(f"ga.tournament: must be in [1, ga.population = {ga.population}] (got {ga.tournament})")
 

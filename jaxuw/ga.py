@@ -21,11 +21,11 @@ x − 1 − x²/2 < 0 for every real x; it is documented here and not checked.
 
 from __future__ import annotations
 
-from typing import Tuple
+from typing import NamedTuple, Optional, Tuple, Union
 
 import numpy as np
 
-from jaxuw.params import GASettings, Gains
+from jaxuw.params import GASettings, Gains, GeneRange
 
 N_GENES = 7  # the paper's 2-link arm
 MAX_RETRIES = 10_000
@@ -34,6 +34,60 @@ MAX_RETRIES = 10_000
 def n_genes(n_links: int) -> int:
     """Genes per chromosome: K1, K2, ψ, γ_1 … γ_n, μ, B."""
     return n_links + 5
+
+
+def gene_names(n_links: int) -> Tuple[str, ...]:
+    """Gain names in chromosome order: K1, K2, psi, gamma1 … gamma_n, mu, B."""
+    return ("K1", "K2", "psi", *(f"gamma{j}" for j in range(1, n_links + 1)), "mu", "B")
+
+
+class Layout(NamedTuple):
+    """The chromosome when ``ga.genes`` sets per-gain ranges: each gene's name, width in bits and
+    range (``None``: the paper's box, v as is, γ = v · gamma_scale). Without ranges the coding is the
+    plain integer ``ga.bits`` and every function below takes its original, paper path."""
+
+    names: Tuple[str, ...]
+    bits: Tuple[int, ...]
+    ranges: Tuple[Optional[GeneRange], ...]
+    gamma_scale: float
+
+
+Coding = Union[int, Layout]
+
+
+def coding(ga: GASettings, n_links: int) -> Coding:
+    """``ga.bits`` (the paper's chromosome) or a :class:`Layout` when ``ga.genes`` is set."""
+    if not ga.genes:
+        return ga.bits
+    names = gene_names(n_links)
+    ranges = tuple(ga.genes.get(k) for k in names)
+    bits = tuple(r.bits if r is not None and r.bits is not None else ga.bits for r in ranges)
+    return Layout(names, bits, ranges, ga.gamma_scale)
+
+
+def chromosome_length(c: Coding, n_links: int) -> int:
+    return sum(c.bits) if isinstance(c, Layout) else n_genes(n_links) * c
+
+
+def _value(v, r: Optional[GeneRange], width: int, is_gamma: bool, gamma_scale: float):
+    if r is None:
+        return v * gamma_scale if is_gamma else v * 1.0
+    frac = v / (2.0 ** width - 1)
+    if r.scale == "log":
+        return r.low * (r.high / r.low) ** frac
+    return r.low + frac * (r.high - r.low)
+
+
+def layout_values(levels, lay: Layout, xp=np):
+    """Gene levels (..., d) ↦ gain values (..., d) under ``lay`` (NumPy, or ``xp = jax.numpy``)."""
+    cols = [_value(levels[..., i], r, w, name.startswith("gamma"), lay.gamma_scale)
+            for i, (name, w, r) in enumerate(zip(lay.names, lay.bits, lay.ranges))]
+    return xp.stack(cols, axis=-1)
+
+
+def _valid_values(val) -> np.ndarray:
+    """The design conditions on gain values (..., d): K1, ψ, γ, μ, B > 0 and K2 > 1."""
+    return np.all(val > 0, axis=-1) & (val[..., 1] > 1)
 
 
 # ------------------------------------------------------------------------------------ coding
@@ -53,23 +107,35 @@ def gray_decode(g):
     return v
 
 
-def encode(genes, bits: int) -> np.ndarray:
-    """Integer genes (..., 7) → chromosome bits (..., 7·bits), Gray-coded, MSB first."""
+def encode(genes, bits: Coding) -> np.ndarray:
+    """Integer genes (..., 7) → chromosome bits (..., 7·bits), Gray-coded, MSB first (per-gene widths
+    under a :class:`Layout`)."""
+    if isinstance(bits, Layout):
+        genes = np.asarray(genes)
+        return np.concatenate([encode(genes[..., i:i + 1], w) for i, w in enumerate(bits.bits)], axis=-1)
     g = gray_encode(genes)
     powers = np.arange(bits - 1, -1, -1)
     return ((g[..., None] >> powers) & 1).astype(np.uint8).reshape(*g.shape[:-1], -1)
 
 
-def decode(chrom, bits: int) -> np.ndarray:
-    """Chromosome bits (..., 7·bits) → integer genes (..., 7)."""
+def decode(chrom, bits: Coding) -> np.ndarray:
+    """Chromosome bits (..., 7·bits) → integer genes (..., 7) (per-gene widths under a :class:`Layout`)."""
+    if isinstance(bits, Layout):
+        chrom = np.asarray(chrom)
+        edges = np.cumsum((0,) + bits.bits)
+        return np.concatenate([decode(chrom[..., lo:hi], hi - lo) for lo, hi in zip(edges[:-1], edges[1:])], axis=-1)
     c = np.asarray(chrom, dtype=np.int64).reshape(*np.shape(chrom)[:-1], -1, bits)
     g = (c << np.arange(bits - 1, -1, -1)).sum(axis=-1)
     return gray_decode(g)
 
 
 def genes_to_gains(genes, ga: GASettings) -> Gains:
-    """K1, K2, ψ, μ, B = v; γ_j = v · gamma_scale (docs/MODEL.md §5). Leaves are float64 arrays."""
+    """K1, K2, ψ, μ, B = v; γ_j = v · gamma_scale (docs/MODEL.md §5); a gain with a ``ga.genes``
+    range takes its level's value in that range. Leaves are float64 arrays."""
     v = np.asarray(genes, dtype=np.float64)
+    if ga.genes:  # values through each gain's range (γ without a range: v · gamma_scale, inside)
+        v = layout_values(v, coding(ga, v.shape[-1] - 5))
+        return Gains(K1=v[..., 0], K2=v[..., 1], psi=v[..., 2], gamma=v[..., 3:-2], mu=v[..., -2], B=v[..., -1])
     return Gains(K1=v[..., 0], K2=v[..., 1], psi=v[..., 2], gamma=v[..., 3:-2] * ga.gamma_scale,
                  mu=v[..., -2], B=v[..., -1])
 
@@ -94,7 +160,9 @@ def design_violations(gains: Gains) -> list:
     return out
 
 
-def is_valid(chrom, bits: int) -> np.ndarray:
+def is_valid(chrom, bits: Coding) -> np.ndarray:
+    if isinstance(bits, Layout):  # the design conditions on the decoded values
+        return _valid_values(layout_values(decode(chrom, bits).astype(np.float64), bits))
     return is_valid_genes(decode(chrom, bits))
 
 
@@ -107,8 +175,21 @@ def from_bitstring(s: str) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------ operators
-def random_valid(rng: np.random.Generator, n: int, bits: int, genes_per: int = N_GENES) -> np.ndarray:
+def random_valid(rng: np.random.Generator, n: int, bits: Coding, genes_per: int = N_GENES) -> np.ndarray:
     """n random valid chromosomes: uniform genes in [0, 2^bits − 1], invalid ones redrawn."""
+    if isinstance(bits, Layout):
+        top = 2 ** np.asarray(bits.bits, dtype=np.int64)
+        out = np.empty((n, sum(bits.bits)), dtype=np.uint8)
+        for i in range(n):
+            for _ in range(MAX_RETRIES):
+                levels = rng.integers(0, top)
+                if _valid_values(layout_values(levels.astype(np.float64), bits)):
+                    break
+            else:
+                raise ValueError("ga.genes: no valid chromosome found: check the ranges against the design "
+                                 "conditions (K2 > 1, the others > 0)")
+            out[i] = encode(levels, bits)
+        return out
     out = np.empty((n, genes_per * bits), dtype=np.uint8)
     for i in range(n):
         for _ in range(MAX_RETRIES):
@@ -145,10 +226,11 @@ def crossover(rng: np.random.Generator, a, b, bits: int, cuts=None):
     ``cuts`` fixes the cut points (default: drawn by :func:`cut_points`).
     """
     x, y = crossover_at(a, b, cut_points(rng, len(a)) if cuts is None else cuts)
-    return tuple(c if is_valid(c, bits) else random_valid(rng, 1, bits, len(c) // bits)[0] for c in (x, y))
+    per = None if isinstance(bits, Layout) else len(a) // bits
+    return tuple(c if is_valid(c, bits) else random_valid(rng, 1, bits, per)[0] for c in (x, y))
 
 
-def mutate(rng: np.random.Generator, chrom, p: float, bits: int) -> np.ndarray:
+def mutate(rng: np.random.Generator, chrom, p: float, bits: Coding) -> np.ndarray:
     """With probability p flip exactly one random bit; an invalid result is retried (another bit)."""
     if rng.random() >= p:
         return np.array(chrom, copy=True)
@@ -161,24 +243,27 @@ def mutate(rng: np.random.Generator, chrom, p: float, bits: int) -> np.ndarray:
     return np.array(chrom, copy=True)  # pragma: no cover  (no valid one-bit neighbour)
 
 
-def next_population(rng: np.random.Generator, population, fitness, elite, ga: GASettings) -> np.ndarray:
+def next_population(rng: np.random.Generator, population, fitness, elite, ga: GASettings,
+                    code: Optional[Coding] = None) -> np.ndarray:
     """One GA generation: [elite] + children of tournament-selected parents, then mutation.
 
     The elite (best chromosome so far) is carried unchanged and not mutated. Children are added in
     pairs until the population is full (the second child is dropped if only one slot is left).
+    ``code`` is the chromosome's :func:`coding` (default ``ga.bits``, the paper's).
     """
+    bits = ga.bits if code is None else code
     P = ga.population
     new = [np.array(elite, copy=True)] if ga.elitism else []
     while len(new) < P:
         a = population[tournament(rng, fitness, ga.tournament)]
         b = population[tournament(rng, fitness, ga.tournament)]
         if rng.random() < ga.crossover:
-            kids = crossover(rng, a, b, ga.bits)
+            kids = crossover(rng, a, b, bits)
         else:
             kids = (np.array(a, copy=True), np.array(b, copy=True))
         new.extend(kids[: P - len(new)])
     n_keep = 1 if ga.elitism else 0
     out = np.stack(new)
     for i in range(n_keep, P):
-        out[i] = mutate(rng, out[i], ga.mutation, ga.bits)
+        out[i] = mutate(rng, out[i], ga.mutation, bits)
     return out

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple, Optional, Tuple
+from typing import Dict, NamedTuple, Optional, Tuple
 
 import jax
 
@@ -274,6 +274,19 @@ _register(Task, meta=("duration", "eval_window"))
 
 
 @dataclasses.dataclass(frozen=True)
+class GeneRange:
+    """The search range of one gain (``[ga.genes.NAME]``): 2^bits levels from ``low`` to ``high``
+    inclusive, spaced evenly (``scale = "linear"``) or geometrically (``"log"``, needs low > 0);
+    ``bits = None`` takes ``ga.bits``. Level v ↦ low + v (high − low)/(2^bits − 1), or
+    low (high/low)^{v/(2^bits − 1)}."""
+
+    low: float
+    high: float
+    scale: str = "linear"
+    bits: Optional[int] = None
+
+
+@dataclasses.dataclass(frozen=True)
 class GASettings:
     """The Gray-coded genetic algorithm (docs/MODEL.md §5, paper §4–5).
 
@@ -286,6 +299,9 @@ class GASettings:
     gamma_scale  γ_j = v · gamma_scale (1/512 [decision: the printed 1/513 misses γ1 = 0.5625])
     elitism      carry the best chromosome so far unchanged into every new population
     seed         seeds the host ``numpy.random.Generator``: one seed fixes the whole run
+    genes        per-gain search ranges, ``{name: GeneRange}`` (``[ga.genes.K1]`` tables); gains not
+                 listed keep the paper's box (integer v, γ = v · gamma_scale). Empty (default): the
+                 paper's chromosome, bit for bit.
     """
 
     population: int = 16
@@ -297,3 +313,4 @@ class GASettings:
     gamma_scale: float = 1.0 / 512.0
     elitism: bool = True
     seed: int = 0
+    genes: Dict[str, GeneRange] = dataclasses.field(default_factory=dict)

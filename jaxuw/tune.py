@@ -145,7 +145,8 @@ class PopulationEvaluator:
     def __call__(self, chroms: np.ndarray) -> Dict[str, np.ndarray]:
         """Metrics of ``chroms`` (m, L): fitness (m,), diverged (m,), max_abs_e1/ftilde (m, n);
         with scenarios also ``scenario_fitness`` (m, S) (see :meth:`of_gains`)."""
-        return self.of_gains(GA.genes_to_gains(GA.decode(chroms, self.cfg.ga.bits), self.cfg.ga))
+        code = GA.coding(self.cfg.ga, len(self.cfg.plant.m_dry))
+        return self.of_gains(GA.genes_to_gains(GA.decode(chroms, code), self.cfg.ga))
 
     def of_gains(self, gains: Gains) -> Dict[str, np.ndarray]:
         """Metrics of a batch of gain sets (host arrays with a leading axis m, any values).
@@ -324,7 +325,7 @@ class _Run:
 def _best_json(run: _Run) -> Dict[str, Any]:
     g, i = run.best()
     chrom = run.pops[g][i]
-    genes = GA.decode(chrom, run.cfg.ga.bits)
+    genes = GA.decode(chrom, GA.coding(run.cfg.ga, len(run.cfg.plant.m_dry)))
     gains = GA.genes_to_gains(genes, run.cfg.ga)
     m = {k: v[i] for k, v in run.metrics[g].items()}
     return {"gains": Gains.as_dict(gains),
@@ -356,7 +357,7 @@ def _write_outputs(run: _Run, out: str) -> None:
     atomic_write_json(os.path.join(out, "best.json"), _best_json(run))
     keys = run.metrics[0].keys()
     atomic_savez(os.path.join(out, "population.npz"), chromosomes=np.stack(run.pops),
-                 genes=GA.decode(np.stack(run.pops), run.cfg.ga.bits),
+                 genes=GA.decode(np.stack(run.pops), GA.coding(run.cfg.ga, len(run.cfg.plant.m_dry))),
                  **{k: np.stack([m[k] for m in run.metrics]) for k in keys})
 
 
@@ -563,13 +564,14 @@ def _tune(cfg, out, resume, progress, callback, stop_after, scenarios, writes, l
     try:
         # generation 0 draws its population from the seed before anything else
         genes_per = GA.n_genes(len(cfg.plant.m_dry))
-        pop = GA.random_valid(run.rng, ga.population, ga.bits, genes_per) if not run.pops else None
+        code = GA.coding(ga, len(cfg.plant.m_dry))
+        pop = GA.random_valid(run.rng, ga.population, code, genes_per) if not run.pops else None
         while len(run.pops) < ga.generations and (stop_after is None or session_gens < stop_after):
             session_gens += 1
             t0 = time.perf_counter()
             if run.pops:
                 g, i = run.best()
-                pop = GA.next_population(run.rng, run.pops[-1], run.metrics[-1]["fitness"], run.pops[g][i], ga)
+                pop = GA.next_population(run.rng, run.pops[-1], run.metrics[-1]["fitness"], run.pops[g][i], ga, code)
             metrics, n_eval = _evaluate_generation(run, evaluator, pop)
             run.add(pop, metrics, n_eval, time.perf_counter() - t0)
             n_evals += n_eval

@@ -47,11 +47,33 @@ HISTORY_COLUMNS = ("iteration", "simulations", "best", "iteration_best", "n_dive
 
 
 def gene_box(cfg: Config):
-    """(lo, hi) of the genes, shape (n + 5,): 1 … 2^bits − 1, K2 from 2 (design condition K2 > 1)."""
-    d = len(cfg.plant.m_dry) + 5
-    lo = np.ones(d)
-    lo[1] = 2.0
-    return lo, np.full(d, 2.0**cfg.ga.bits - 1)
+    """(lo, hi) of the genes (levels), shape (n + 5,): 1 … 2^bits − 1, K2 from 2 (design condition
+    K2 > 1). A gain with a ``ga.genes`` range spans its levels 0 … 2^bits − 1, from the first level
+    whose value meets the design condition (K2 > 1, the others > 0)."""
+    from jaxuw import ga as GA
+
+    n = len(cfg.plant.m_dry)
+    d = n + 5
+    code = GA.coding(cfg.ga, n)
+    if not isinstance(code, GA.Layout):
+        lo = np.ones(d)
+        lo[1] = 2.0
+        return lo, np.full(d, 2.0**cfg.ga.bits - 1)
+    lo, hi = np.ones(d), np.empty(d)
+    for i, (name, width, r) in enumerate(zip(code.names, code.bits, code.ranges)):
+        hi[i] = 2.0**width - 1
+        floor = 1.0 if name == "K2" else 0.0
+        if r is None:
+            lo[i] = 2.0 if name == "K2" else 1.0
+            continue
+        levels = np.arange(2**width, dtype=np.float64)
+        one = np.zeros((levels.size, d))
+        one[:, i] = levels
+        ok = np.flatnonzero(GA.layout_values(one, code)[:, i] > floor)
+        if ok.size == 0:
+            raise ConfigError(f"ga.genes.{name}: no level of the range meets the design condition {name} > {floor:g}")
+        lo[i] = float(ok[0])
+    return lo, hi
 
 
 def genes_to_gains(genes, cfg: Config) -> Gains:
@@ -228,7 +250,7 @@ def _run_ga(cfg, out, progress, scenarios, callback, max_simulations=None) -> Tu
         return max_simulations is not None and sims >= max_simulations
 
     res = tune(cfg, out=out, progress=progress, scenarios=scenarios, callback=on_generation)
-    genes = GA.decode(GA.from_bitstring(res.best_chromosome), cfg.ga.bits).astype(np.float64)
+    genes = GA.decode(GA.from_bitstring(res.best_chromosome), GA.coding(cfg.ga, len(cfg.plant.m_dry))).astype(np.float64)
     return TunerResult("ga", res.best_gains, res.best_fitness, genes, rows, rows[-1]["simulations"],
                        res.compile_s, res.run_s, out)
 
@@ -257,9 +279,17 @@ def _run_gradient(cfg: Config, seed: int, out, progress, callback) -> TunerResul
         plant, task = as_arrays(cfg.plant, dt), as_arrays(cfg.task, dt)
         lo_j, hi_j = jnp.asarray(lo, dt), jnp.asarray(hi, dt)
 
+        from jaxuw import ga as GA
+
+        code = GA.coding(cfg.ga, len(cfg.plant.m_dry))
+
         def loss(zi):
             genes = lo_j + (hi_j - lo_j) * jax.nn.sigmoid(zi)
-            gains = Gains(genes[0], genes[1], genes[2], genes[3:-2] * cfg.ga.gamma_scale, genes[-2], genes[-1])
+            if isinstance(code, GA.Layout):  # continuous levels through each gain's range
+                genes = GA.layout_values(genes, code, jnp)
+                gains = Gains(genes[0], genes[1], genes[2], genes[3:-2], genes[-2], genes[-1])
+            else:
+                gains = Gains(genes[0], genes[1], genes[2], genes[3:-2] * cfg.ga.gamma_scale, genes[-2], genes[-1])
             return rollout_surrogate(gains, plant, task, ctrl, sim, SURROGATE_P)
 
         def step(z, state):

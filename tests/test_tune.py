@@ -62,6 +62,17 @@ def test_one_compilation_per_batch_size_elite_not_resimulated_best_never_worse(r
     assert run_a.n_evaluations == sum(r["n_evaluated"] for r in h)
 
 
+def test_default_run_is_bit_identical_to_the_stored_run(run_a):
+    """The paper's chromosome is unchanged by per-gain ranges (ga.genes empty): this run (small, seed 3)
+    was stored before they existed."""
+    import hashlib
+
+    assert run_a.best_chromosome == "011000100001111001111010111111000100000011000000100111010010100"
+    assert run_a.best_fitness == 0.00039469137164616086
+    assert hashlib.sha256(np.ascontiguousarray(run_a.populations).tobytes()).hexdigest() == (
+        "6cf41bcae4fa8d924f6be1e8d7ac77e704c033676fbd456d0e5dd689c412edf3")
+
+
 def test_same_seed_same_run_different_seed_different_run(run_a):
     again = tune(small(seed=3))
     assert np.array_equal(again.populations, run_a.populations)
