@@ -27,6 +27,12 @@ PAPER_REPORTED = {
 }
 
 
+def _waypoints(cfg):
+    """(t, phi) of a waypoint task, for the figures; None for the paper's sine."""
+    t = cfg.task
+    return (t.waypoint_t, t.waypoint_phi) if t.trajectory == "waypoints" else None
+
+
 def _plotting():
     """jaxuw.plotting, or one line naming the ``plots`` extra when matplotlib is missing."""
     from jaxuw.extras import require
@@ -121,7 +127,7 @@ def compare(config: Optional[Config] = None, *, ga_gains: Optional[Gains] = None
         if figures:
             plotting = _plotting()
 
-            files += plotting.all_figures(traces, out, history=history)
+            files += plotting.all_figures(traces, out, history=history, waypoints=_waypoints(cfg))
     return {"rows": rows, "traces": traces, "files": files}
 
 
@@ -195,7 +201,7 @@ def plot_run(run_dir: str, out: Optional[str] = None) -> List[str]:
     out = out or os.path.join(run_dir, "figures")
     tr = simulate(gains, config=cfg, trace=True).trace
     files = plotting.convergence(history, out) if history else []
-    files += plotting.tracking(tr, out)
+    files += plotting.tracking(tr, out, waypoints=_waypoints(cfg))
     files += plotting.disturbance(tr, out)
     files += plotting.torques({"GA-tuned": tr}, out, "fig11_torques", "Input torques, best gains of the run")
     return files

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import tomllib
 from typing import Any, Dict, Optional
 
@@ -67,6 +68,7 @@ CHOICES = {
     ("sim", "kernel"): ("auto", "generic"),
     ("plant", "drag_model"): ("lumped", "strip"),
     ("plant", "drag_area"): ("projected", "disc"),
+    ("task", "trajectory"): ("sine", "waypoints"),
     ("plant", "model"): ("auto", "closed-form", "generic"),
     ("sim", "precision"): ("float64", "float32"),
 }
@@ -132,6 +134,10 @@ def to_dict(cfg: Config) -> Dict[str, Any]:
     d = {name: _dc_dict(getattr(cfg, name)) for name in ("plant", "task", "controller", "sim")}
     if d["task"]["phi0"] is None:
         del d["task"]["phi0"]
+    del d["task"]["spline"]  # derived from the waypoints
+    for k in ("waypoint_t", "waypoint_phi"):  # written inline: a run directory needs no CSV file
+        if d["task"][k] is None:
+            del d["task"][k]
     d["gains"] = cfg.gains.as_dict()
     d["pd_gains"] = {k: float(v) for k, v in cfg.pd_gains._asdict().items()}
     d["ga"] = _dc_dict(cfg.ga)
@@ -199,7 +205,11 @@ def _coerce(section: str, name: str, value, default):
                 return int(value)
             raise ConfigError(f"{field}: must be an integer (got {value!r})")
         return value
-    if isinstance(default, (tuple, list)) or (name == "phi0" and value is not None):
+    if name == "waypoint_phi" and value is not None:
+        if not isinstance(value, (list, tuple)) or not all(isinstance(r, (list, tuple)) for r in value):
+            raise ConfigError(f"{field}: must be a list of rows, one per waypoint, each one angle per link")
+        return tuple(tuple(_number(field, v) for v in r) for r in value)
+    if isinstance(default, (tuple, list)) or (name in ("phi0", "waypoint_t") and value is not None):
         if not isinstance(value, (list, tuple)) or len(value) < 1:
             raise ConfigError(f"{field}: must be a list of numbers, one per link (got {value!r})")
         return tuple(_number(field, v) for v in value)
@@ -214,9 +224,63 @@ def _number(field: str, value) -> float:
     return float(value)
 
 
+def read_waypoints(path: str, n_links: Optional[int] = None):
+    """Waypoints from a CSV file: columns t, phi1 … phin (rad), one row per waypoint, t strictly
+    increasing; blank lines and ``#`` comments are skipped, and a first line starting with ``t`` is a
+    header. Returns (t, phi) as tuples; any problem is one ConfigError line naming file and line."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            lines = fh.read().splitlines()
+    except FileNotFoundError:
+        raise ConfigError(f"task.waypoints: no such file {path!r}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"task.waypoints: cannot read {path!r}: {getattr(exc, 'strerror', None) or exc}") from None
+    rows, width = [], None
+    for no, line in enumerate(lines, 1):
+        text = line.split("#", 1)[0].strip()
+        if not text or (not rows and width is None and text.lower().startswith("t")):
+            continue
+        cells = [c.strip() for c in text.split(",")]
+        try:
+            vals = [float(c) for c in cells]
+        except ValueError:
+            bad = next(c for c in cells if not _is_float(c))
+            raise ConfigError(f"{path}:{no}: not a number: {bad!r}") from None
+        if not all(math.isfinite(v) for v in vals):
+            raise ConfigError(f"{path}:{no}: must be finite numbers")
+        width = width or len(vals)
+        want = (n_links + 1) if n_links else width
+        if len(vals) != want or len(vals) < 2:
+            raise ConfigError(f"{path}:{no}: expected {want} columns (t, phi1 … phi{want - 1}), got {len(vals)}")
+        if rows and vals[0] <= rows[-1][0]:
+            raise ConfigError(f"{path}:{no}: t must be strictly increasing (t = {vals[0]:g} after {rows[-1][0]:g})")
+        rows.append(vals)
+    if len(rows) < 2:
+        raise ConfigError(f"{path}: needs at least 2 waypoints (got {len(rows)})")
+    return tuple(r[0] for r in rows), tuple(tuple(r[1:]) for r in rows)
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def _build(cls, section: str, data: Dict[str, Any], base):
     names = _field_names(cls)
     kw = {}
+    if section == "task" and "waypoints" in data:  # a CSV file: inline waypoints (and the duration)
+        data = dict(data)
+        path = data.pop("waypoints")
+        if not isinstance(path, str):
+            raise ConfigError(f"task.waypoints: must be a file name (got {path!r})")
+        wt, wphi = read_waypoints(path)
+        data.setdefault("waypoint_t", list(wt))
+        data.setdefault("waypoint_phi", [list(r) for r in wphi])
+        data.setdefault("trajectory", "waypoints")
+        data.setdefault("duration", wt[-1])
     for key, value in data.items():
         if key not in names:
             _unknown(f"{section}.", key, names)
@@ -300,7 +364,11 @@ def load_toml(path: str, what: str = "--config") -> Dict[str, Any]:
     """Read a TOML file; a syntax error becomes one line with the line and column."""
     try:
         with open(path, "rb") as fh:
-            return tomllib.load(fh)
+            data = tomllib.load(fh)
+        task = data.get("task")
+        if isinstance(task, dict) and isinstance(task.get("waypoints"), str):  # relative to this file
+            task["waypoints"] = os.path.join(os.path.dirname(os.path.abspath(path)), task["waypoints"])
+        return data
     except FileNotFoundError:
         raise ConfigError(f"{what}: no such file {path!r}") from None
     except UnicodeDecodeError:
@@ -408,11 +476,23 @@ def validate(cfg: Config) -> None:
     for sec, dc in (("plant", cfg.plant), ("task", cfg.task)):
         for f in dataclasses.fields(dc):
             v = getattr(dc, f.name)
-            if isinstance(v, (tuple, list)) and len(v) != n:
+            if isinstance(v, (tuple, list)) and len(v) != n and f.name not in ("waypoint_t", "waypoint_phi"):
                 raise ConfigError(f"{sec}.{f.name}: must have {n} entries, one per link (got {len(v)})")
     if len(cfg.gains.gamma) != n:
         raise ConfigError(f"gains: need gamma1..gamma{n}, one per link (got {len(cfg.gains.gamma)})")
     task, sim, ctrl, ga = cfg.task, cfg.sim, cfg.controller, cfg.ga
+    if task.trajectory == "waypoints":
+        if task.waypoint_t is None or task.waypoint_phi is None:
+            raise ConfigError("task.waypoints: trajectory = \"waypoints\" needs a waypoints file (or waypoint_t and "
+                              "waypoint_phi)")
+        wt, wphi = task.waypoint_t, task.waypoint_phi
+        if len(wt) < 2 or len(wphi) != len(wt):
+            raise ConfigError(f"task.waypoint_phi: needs one row per waypoint time, at least 2 (got {len(wphi)} rows "
+                              f"for {len(wt)} times)")
+        if any(len(r) != n for r in wphi):
+            raise ConfigError(f"task.waypoint_phi: each row needs {n} angles, one per link")
+        if any(b <= a for a, b in zip(wt, wt[1:])):
+            raise ConfigError("task.waypoint_t: must be strictly increasing")
     if task.eval_window > task.duration:
         raise ConfigError(
             f"task.duration: must be >= task.eval_window = {task.eval_window} s (got {task.duration})"

@@ -174,6 +174,11 @@ def _norm(ux, uy):
 
 def _desired(task, t):
     """(φ_d,1, φ_d,2, φ̇_d,1, φ̇_d,2, φ̈_d,1, φ̈_d,2) of :func:`jaxuw.task.desired_trajectory`, per joint."""
+    if task.trajectory == "waypoints":
+        from jaxuw.task import desired_trajectory
+
+        r = desired_trajectory(task, t)
+        return (r.phi[0], r.phi[1], r.dphi[0], r.dphi[1], r.ddphi[0], r.ddphi[1])
     a, w, ph, off = task.amplitude, task.frequency, task.phase, task.offset
     s1, c1 = jnp.sin(w[0] * t + ph[0]), jnp.cos(w[0] * t + ph[0])
     s2, c2 = jnp.sin(w[1] * t + ph[1]), jnp.cos(w[1] * t + ph[1])

@@ -115,6 +115,12 @@ class Task:
 
     ``duration`` and ``eval_window`` (seconds) are static: they fix the number of steps. The fitness
     and the reported maxima are taken over t ∈ [duration − eval_window, duration].
+
+    ``trajectory = "waypoints"``: φ_d is the C² cubic spline through (``waypoint_t``, ``waypoint_phi``),
+    clamped (zero velocity at the first and last waypoint), with exact φ̇_d, φ̈_d from the spline; it
+    holds the last waypoint after the last time (docs/MODEL.md §2). In a TOML file,
+    ``waypoints = "path.csv"`` (columns t, phi1 … phin; relative to the TOML file) fills both fields
+    and, unless ``duration`` is given, sets it to the last waypoint's time.
     """
 
     amplitude: Vec = (3.0, 3.0)  # rad
@@ -125,6 +131,10 @@ class Task:
     dphi0: Vec = (0.0, 0.0)  # rad/s
     duration: float = 60.0  # s (static)
     eval_window: float = 10.0  # s (static)
+    trajectory: str = "sine"  # "sine" (the paper's) or "waypoints" (static)
+    waypoint_t: Optional[Vec] = None  # s, strictly increasing (trajectory = "waypoints")
+    waypoint_phi: Optional[Tuple[Vec, ...]] = None  # rad, one row per waypoint time, one column per joint
+    spline: Optional[object] = None  # derived: the spline's second derivatives (jaxuw.task.prepare)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -270,7 +280,7 @@ GAIN_PRESETS = {"paper-ga": PAPER_GA, "paper-manual": PAPER_MANUAL}
 
 _register(Current)
 _register(Plant, meta=("drag_area", "drag_model", "strip_points", "model"))
-_register(Task, meta=("duration", "eval_window"))
+_register(Task, meta=("duration", "eval_window", "trajectory"))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -84,11 +84,15 @@ def convergence(history: Sequence[Dict], folder: str) -> List[str]:
     return _save(fig, folder, "fig06_convergence")
 
 
-def tracking(trace, folder: str, label="GA-tuned") -> List[str]:
-    """Figs. 7–8: actual vs desired trajectory and |tracking error| per link (log scale)."""
+def tracking(trace, folder: str, label="GA-tuned", waypoints=None) -> List[str]:
+    """Figs. 7–8: actual vs desired trajectory and |tracking error| per link (log scale); with
+    ``waypoints = (t, phi)`` the waypoints the desired spline passes through are marked."""
     fig, axes = _subplots(2, 2, figsize=(10, 6), sharex=True)
     for j in range(2):
         axes[0, j].plot(trace["t"], trace["phi_d"][:, j], "k--", lw=1.2, label="desired φ_d")
+        if waypoints is not None:
+            axes[0, j].plot(np.asarray(waypoints[0]), np.asarray(waypoints[1])[:, j], "ks", ms=4, mfc="none",
+                            label="waypoints")
         axes[0, j].plot(trace["t"], trace["phi"][:, j], COLOURS.get(label, "C0"), lw=0.9, label=f"actual φ ({label})")
         axes[0, j].set(ylabel=f"φ{j + 1} (rad)", title=f"Link {j + 1} (Fig. {7 + j})")
         axes[0, j].legend(loc="upper right", fontsize=8)
@@ -146,13 +150,13 @@ def error_comparison(traces: Dict[str, Dict], folder: str, stem: str, title: str
     return _save(fig, folder, stem)
 
 
-def all_figures(traces: Dict[str, Dict], folder: str, history=None) -> List[str]:
+def all_figures(traces: Dict[str, Dict], folder: str, history=None, waypoints=None) -> List[str]:
     """Every figure of docs/MODEL.md §6 from the traces of 'GA-tuned', 'paper-manual' and 'PD'."""
     ga = traces["GA-tuned"]
     files = water_current(ga, folder)
     if history:
         files += convergence(history, folder)
-    files += tracking(ga, folder)
+    files += tracking(ga, folder, waypoints=waypoints)
     files += disturbance(ga, folder)
     files += torques({"GA-tuned": ga}, folder, "fig11_torques", "Input torques, GA-tuned gains (Fig. 11)")
     if "paper-manual" in traces:

@@ -22,6 +22,7 @@ from jaxuw.closed_loop import AnyGains, ClosedLoopState, Signals, closed_loop_de
 from jaxuw import kernel
 from jaxuw.controller import rbf_centres
 from jaxuw.params import Controller, Plant, SimSettings, Task
+from jaxuw.task import prepare
 
 
 class Metrics(NamedTuple):
@@ -138,6 +139,7 @@ def steps_per_rollout(task: Task, sim: SimSettings) -> int:
 def _setup(gains, plant, task, ctrl: Controller, sim: SimSettings):
     """x(0) and ``step(t, x, h) -> (x⁺, Signals at t)``: the fused kernel where it applies
     (:mod:`jaxuw.kernel`), else ``sim.integrator`` on :func:`closed_loop_derivative`."""
+    task = prepare(task)  # a waypoint spline is solved once here, not at every step
     x0 = initial_state(gains, plant, task, ctrl)
     centres = None if ctrl.kind == "pd" else jnp.asarray(rbf_centres(ctrl, x0.phi.shape[0]), x0.phi.dtype)
     if kernel.applies(plant, ctrl, sim):

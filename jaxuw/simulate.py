@@ -50,7 +50,7 @@ def dtype_of(sim: SimSettings):
     return jnp.float64 if sim.precision == "float64" else jnp.float32
 
 
-STATIC_FIELDS = ("duration", "eval_window", "drag_area", "drag_model", "strip_points", "model")
+STATIC_FIELDS = ("duration", "eval_window", "trajectory", "drag_area", "drag_model", "strip_points", "model")
 
 
 def as_arrays(tree, dtype):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import jax.numpy as jnp
@@ -17,11 +18,59 @@ class Reference(NamedTuple):
     ddphi: jnp.ndarray
 
 
+def spline_moments(t, y):
+    """Second derivatives M (K, n) of the clamped cubic spline through (t_k, y_k), zero end velocities.
+
+    Interior rows: h_{k−1} M_{k−1} + 2(h_{k−1} + h_k) M_k + h_k M_{k+1} = 6(Δ_k − Δ_{k−1}), Δ_k = (y_{k+1} − y_k)/h_k;
+    ends: 2h_0 M_0 + h_0 M_1 = 6Δ_0 and h_{K−2} M_{K−2} + 2h_{K−2} M_{K−1} = −6Δ_{K−2} (y′ = 0 there).
+    One dense K × K solve, done once per rollout (:func:`prepare`).
+    """
+    t, y = jnp.asarray(t), jnp.asarray(y)
+    K = t.shape[0]
+    h = jnp.diff(t)
+    slope = jnp.diff(y, axis=0) / h[:, None]
+    A = jnp.zeros((K, K), t.dtype)
+    i = jnp.arange(1, K - 1)
+    A = A.at[i, i - 1].set(h[:-1]).at[i, i].set(2.0 * (h[:-1] + h[1:])).at[i, i + 1].set(h[1:])
+    A = A.at[0, 0].set(2.0 * h[0]).at[0, 1].set(h[0]).at[K - 1, K - 2].set(h[-1]).at[K - 1, K - 1].set(2.0 * h[-1])
+    r = jnp.concatenate([6.0 * slope[:1], 6.0 * (slope[1:] - slope[:-1]), -6.0 * slope[-1:]], axis=0)
+    return jnp.linalg.solve(A, r)
+
+
+def prepare(task: Task) -> Task:
+    """``task`` with its spline computed (waypoints only; otherwise ``task`` itself). The rollouts call
+    it once, outside the scan, so each step only evaluates polynomials."""
+    if task.trajectory != "waypoints" or task.spline is not None:
+        return task
+    return dataclasses.replace(task, spline=spline_moments(task.waypoint_t, task.waypoint_phi))
+
+
+def _spline_reference(task: Task, t) -> Reference:
+    tk, y = jnp.asarray(task.waypoint_t), jnp.asarray(task.waypoint_phi)
+    M = task.spline if task.spline is not None else spline_moments(tk, y)
+    inside = (t >= tk[0]) & (t <= tk[-1])
+    tc = jnp.clip(t, tk[0], tk[-1])
+    k = jnp.clip(jnp.searchsorted(tk, tc, side="right") - 1, 0, tk.shape[0] - 2)
+    h = tk[k + 1] - tk[k]
+    tau = tc - tk[k]
+    m0, m1, y0, y1 = M[k], M[k + 1], y[k], y[k + 1]
+    b = (y1 - y0) / h - h * (2.0 * m0 + m1) / 6.0
+    cubic = (m1 - m0) / (6.0 * h)
+    phi = y0 + tau * (b + tau * (0.5 * m0 + tau * cubic))
+    dphi = b + tau * (m0 + 3.0 * cubic * tau)
+    ddphi = m0 + 6.0 * cubic * tau
+    return Reference(phi, jnp.where(inside, dphi, 0.0), jnp.where(inside, ddphi, 0.0))
+
+
 def desired_trajectory(task: Task, t) -> Reference:
-    """φ_d = o + a sin(ωt + p), φ̇_d = aω cos(ωt + p), φ̈_d = −aω² sin(ωt + p) (analytic).
+    """φ_d = o + a sin(ωt + p), φ̇_d = aω cos(ωt + p), φ̈_d = −aω² sin(ωt + p) (analytic); or, with
+    ``task.trajectory = "waypoints"``, the clamped cubic spline through the waypoints and its exact
+    derivatives (held at the last waypoint after its time, at rest).
 
     The defaults give the paper's φ_d = (3 sin 0.5t, 3 cos 0.5t).
     """
+    if task.trajectory == "waypoints":
+        return _spline_reference(task, t)
     a, w = jnp.asarray(task.amplitude), jnp.asarray(task.frequency)
     arg = w * t + jnp.asarray(task.phase)
     s, c = jnp.sin(arg), jnp.cos(arg)
