@@ -5,13 +5,15 @@ A :class:`Config` gathers every parameter object. It maps one-to-one onto a TOML
     [plant]            m_dry, length, radius, rho, g, cd, ca, inertia_factor, net_weight, drag_area,
                        drag_model, strip_points, model
     [plant.current]    base, step, step_time, steepness, direction, oscillation_amplitude, …
-    [task]             amplitude, frequency, phase, offset, phi0, dphi0, duration, eval_window
+    [task]             amplitude, frequency, phase, offset, phi0, dphi0, duration, eval_window,
+                       trajectory, waypoints (a CSV file) or waypoint_t, waypoint_phi
     [controller]       kind, n_nodes, centres, centre_low, centre_high, centre_seed, do_error, mc_*, cc_*
     [sim]              dt, policy, coarse_dt, switch_margin, kernel, integrator, precision, max_speed, record_every
     [gains]            K1, K2, psi, gamma1, gamma2, mu, B      (what ``simulate`` runs)
     [pd_gains]         Kp, Kv
     [ga]               population, generations, mutation, crossover, tournament, bits, gamma_scale,
                        elitism, seed
+    [ga.genes.NAME]    low, high, scale, bits                   (per-gain search ranges)
 
 :func:`validate` runs once, before anything is traced, and raises :class:`ConfigError` with one line
 naming the field and the allowed range.

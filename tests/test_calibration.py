@@ -79,3 +79,31 @@ def test_bad_arguments_exit_2(tmp_path):
     r = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "calibrate_paper.py"), "--out", str(tmp_path),
                         "--solvers", "RK9"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "--solvers: unknown 'RK9'" in r.stderr and os.listdir(tmp_path) == []
+
+
+def test_report_explanations_follow_the_numbers():
+    """reproduce_paper's sentences are chosen by conditions on the numbers they cite."""
+    spec = importlib.util.spec_from_file_location("reproduce_paper", os.path.join(ROOT, "scripts", "reproduce_paper.py"))
+    rep = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rep)
+    from jaxuw.config import Config
+
+    class Sim:  # the paper-GA simulation's result
+        metrics = {"max_abs_e1_last10": [5e-5, 1e-5]}
+        fitness = 0.003
+
+    def lines(fdis, grav, e1=(2e-8, 5e-9), tau=(36.0, 12.0), ga_fit=0.002, man_fit=0.005):
+        e1 = np.array(e1)
+        pd = {"max_abs_e1_last10": [0.47, 0.14]}
+        return rep.explanations(Config(), e1, e1 / np.array(rep.PAPER["e1"]), Sim(), np.array(pd["max_abs_e1_last10"]) / e1,
+                                pd, np.array(tau), {"fitness": ga_fit, "tau_peak": [596.0, 31.0]}, {"fitness": man_fit},
+                                np.array(fdis), np.array(grav), np.array([1.5, 0.0]))
+
+    text = " ".join(lines(fdis=(35.0, 11.6), grav=(7.6, 1.3)))
+    assert "The drag dominates them" in text and "Gravity dominates" not in text
+    assert "paper's own GA gains also track better" in text and "start-up" in text
+    text = " ".join(lines(fdis=(2.0, 0.5), grav=(7.6, 1.3), tau=(8.0, 1.6)))
+    assert "Gravity dominates them" in text and "within 25 % of the gravity torque" in text
+    text = " ".join(lines(fdis=(2.0, 0.5), grav=(7.6, 1.3), tau=(7.0, 1.4)))
+    assert "dominates" not in text  # within the paper's bounds: no explanation needed
+    assert "not better" in " ".join(lines(fdis=(35.0, 11.6), grav=(7.6, 1.3), ga_fit=0.01))

@@ -82,6 +82,12 @@ def test_reproduce_paper_script_quick(tmp_path):
     assert r.returncode == 0, r.stderr
     rep = (tmp_path / "REPORT.md").read_text()
     assert "8.14e-04" in rep or "0.000814" in rep
+    why = rep.split("## Why the numbers differ")[1].split("## Figures")[0]
+    bullets = [line for line in why.splitlines() if line.startswith("- **")]
+    names = [b.split("**")[1] for b in bullets]
+    assert names[:4] == ["Tracking error.", "PD ratio.", "Torques.", "GA vs manual."]
+    # the calibration study is quoted when its CSV is there (the committed docs/calibration.csv)
+    assert ("Calibration." in names) == os.path.exists(os.path.join(ROOT, "docs", "calibration.csv"))
     for stem in FIGURES + ["fig06_convergence"]:
         assert f"({stem}.png)" in rep and (tmp_path / f"{stem}.png").stat().st_size > 1000
 
