@@ -70,9 +70,11 @@ def test_quick_study_writes_a_consistent_report(tmp_path):
 
     sim = jaxuw.simulate(jaxuw.PAPER_GA, config=from_dict({"task": {"duration": 4.0, "eval_window": 2.0}}))
     np.testing.assert_allclose([float(ref[0]["e1_1"]), float(ref[0]["e1_2"])], sim.metrics["max_abs_e1_last10"], rtol=1e-9)
-    # the quick Dopri5 (ode45 tolerances) and converged RK4 rows differ: the solver hypothesis is live
+    # the solver hypothesis is live: at ode45's tolerances the DO-error metric (so the fitness) is far
+    # from the converged one, while the tracking error agrees to ~1e-6
     dop = [r for r in rows if r["solver"].startswith("Dopri5") and r["drag"] == "2Rl" and r["added_mass"] == "on"][0]
-    assert abs(float(dop["e1_1"]) / float(ref[0]["e1_1"]) - 1) > 1e-6
+    assert float(dop["ga_fitness"]) > 2 * float(ref[0]["ga_fitness"])
+    assert float(dop["e1_1"]) == pytest.approx(float(ref[0]["e1_1"]), rel=1e-4)
 
 
 def test_bad_arguments_exit_2(tmp_path):
