@@ -180,6 +180,7 @@ def report(out, cfg, rows, traces, run_dir, tune_wall, calibration=None):
     grav_peak = gravity_peak(cfg, tr, 1.0)
     a, w, p = (np.asarray(getattr(cfg.task, k), float) for k in ("amplitude", "frequency", "phase"))
     dphi_d0 = a * w * np.cos(p)
+    dphi_d0 = np.where(np.abs(dphi_d0) < 1e-12, 0.0, dphi_d0)  # cos(π/2) is 6e-17, not 0
     lines = [
         "# Reproducing the paper with jaxuw", "",
         f"jaxuw {jaxuw.__version__}. Scenario: {cfg.task.duration:g} s, dt = {cfg.sim.dt:g} s ({cfg.sim.policy}), RK4, "
