@@ -339,12 +339,12 @@ def write_report(out, rows, timing, base, axes, solvers, t_transient, quick, wal
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", required=True, help="folder for CALIBRATION.md and calibration.csv")
-    ap.add_argument("--quick", action="store_true", help="4-s scenario, a few hypotheses (for the test suite)")
+    ap.add_argument("--quick", action="store_true", help="2-s scenario, a few hypotheses (for the test suite)")
     ap.add_argument("--transient", type=float, default=1.0, help="torque peaks are taken after this time (s)")
     ap.add_argument("--solvers", help="comma-separated subset of: " + "; ".join(SOLVERS))
     args = ap.parse_args(argv)
     if args.quick:
-        base = from_dict({"task": {"duration": 4.0, "eval_window": 2.0}})
+        base = from_dict({"task": {"duration": 2.0, "eval_window": 1.0}})
         axes = {a: QUICK[a] for a in AXES}
         solvers = QUICK["solvers"]
     else:

@@ -117,5 +117,8 @@ def test_first_contact_messages():
     assert r.returncode == 2 and r.stderr.startswith("usage: jaxuw") and "name a command" in r.stderr
     r = run_cli(["--version"])
     assert r.returncode == 0 and r.stdout.startswith("jaxuw ")
-    for cmd in ("simulate", "tune", "compare", "plot"):
-        assert len(run_cli([cmd, "--help"]).stdout.split("\n\n")[1]) > 40  # a description per subcommand
+    assert len(run_cli(["plot", "--help"]).stdout.split("\n\n")[1]) > 40  # a description per subcommand
+    from jaxuw.cli import build_parser
+
+    for name, sub in build_parser()._subparsers._group_actions[0].choices.items():
+        assert sub.description and len(sub.description) > 40, name

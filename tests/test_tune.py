@@ -151,8 +151,8 @@ def _wait_for_generations(out, n, proc, timeout=120):
 
 @pytest.mark.parametrize("sig,code", [(signal.SIGKILL, -9), (signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, sig, code):
-    # 4-s simulations: a generation takes long enough (~0.1 s) that the signal always lands mid-run
-    args = ["--population", "6", "--generations", "30", "--duration", "4", "--dt", "0.0005", "--set", "task.eval_window=0.5",
+    # 2-s simulations: a generation takes long enough (~50 ms) that the signal always lands mid-run
+    args = ["--population", "6", "--generations", "30", "--duration", "2", "--dt", "0.0005", "--set", "task.eval_window=0.5",
             "--seed", "7", "--no-progress"]
     ref = tmp_path / "ref"
     assert run_cli(["tune", *args, "--out", str(ref)]).returncode == 0

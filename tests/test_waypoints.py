@@ -96,7 +96,7 @@ def test_wrong_column_count_for_the_arm_and_missing_waypoints(tmp_path):
 
 
 def test_tune_and_compare_on_the_example_waypoints(tmp_path):
-    short = ["--config", EXAMPLE, "--dt", "0.0005", "--duration", "3", "--set", "task.eval_window=1.0"]
+    short = ["--config", EXAMPLE, "--dt", "0.0005", "--duration", "2", "--set", "task.eval_window=1.0"]
     out = tmp_path / "run"
     r = run_cli(["tune", *short, "--population", "4", "--generations", "2", "--no-progress", "--out", str(out)])
     assert r.returncode == 0, r.stderr
