@@ -12,6 +12,12 @@ jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_num_cpu_devices", 2)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+#: one persistent compile cache for the suite: the in-process tests here and the CLI subprocesses
+#: (run_cli) share it, so a program compiled once (a small GA's evaluator, say) is loaded after that
+TEST_CACHE = os.path.join(__import__("tempfile").gettempdir(), "jaxuw-test-compile-cache")
+from jaxuw import compile_cache  # noqa: E402
+
+compile_cache.enable(os.environ.get("JAXUW_CACHE_DIR", TEST_CACHE))
 
 
 @pytest.fixture
@@ -32,10 +38,8 @@ def run_cli(args, cwd=None, timeout=600, env=None):
     """Run ``python -m jaxuw`` in a subprocess; returns the CompletedProcess."""
     import subprocess
 
-    import tempfile
-
     e = dict(os.environ)
-    e.setdefault("JAXUW_CACHE_DIR", os.path.join(tempfile.gettempdir(), "jaxuw-test-compile-cache"))
+    e.setdefault("JAXUW_CACHE_DIR", TEST_CACHE)
     e.update(env or {})
     return subprocess.run([sys.executable, "-m", "jaxuw", *args], cwd=cwd, capture_output=True, text=True,
                           timeout=timeout, env=e)

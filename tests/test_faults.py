@@ -7,6 +7,7 @@ import subprocess
 import sys
 import tempfile
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -52,23 +53,46 @@ def test_disk_full_is_one_line_and_resume_gives_the_uninterrupted_result(tmp_pat
 
 
 def test_a_second_run_on_a_locked_directory_exits_2_and_a_stale_lock_is_taken_over(tmp_path):
+    """Two `jaxuw tune --resume DIR` at once: the second exits 2 naming the first; after the first is
+    killed (kill -9: its lock stays behind, its pid is gone) a resume takes the lock over."""
     out = tmp_path / "run"
-    assert run_cli(["tune", *SMALL_ARGS, "--out", str(out), "--stop-after", "1"]).returncode == 0
+    long = ["--population", "6", "--generations", "400", "--duration", "1", "--dt", "0.0005",
+            "--set", "task.eval_window=0.5", "--no-progress"]
+    assert run_cli(["tune", *long, "--out", str(out), "--stop-after", "1"]).returncode == 0
     assert ".jaxuw.lock" not in os.listdir(out)  # released at the end of a run
-    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
+    env = dict(os.environ)
+    env.setdefault("JAXUW_CACHE_DIR", os.path.join(tempfile.gettempdir(), "jaxuw-test-compile-cache"))
+    first = subprocess.Popen([sys.executable, "-m", "jaxuw", "tune", "--resume", str(out), "--no-progress"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
-        (out / ".jaxuw.lock").write_text(f"{other.pid} {os.uname().nodename}\n")
-        before = {n: (out / n).read_bytes() for n in os.listdir(out)}
-        r = run_cli(["tune", "--resume", str(out)])
-        assert r.returncode == 2 and f"in use by process {other.pid}" in r.stderr, r.stderr
+        deadline = time.time() + 120
+        while not (out / ".jaxuw.lock").exists():
+            assert first.poll() is None and time.time() < deadline, "the first run never took the lock"
+            time.sleep(0.05)
+        r = run_cli(["tune", "--resume", str(out), "--no-progress"])
+        assert first.poll() is None, "the first run ended before the second started"
+        assert r.returncode == 2 and f"in use by process {first.pid}" in r.stderr, r.stderr
         assert len(r.stderr.strip().splitlines()) == 1
-        assert {n: (out / n).read_bytes() for n in os.listdir(out)} == before
     finally:
-        other.kill()
-        other.wait()
-    r = run_cli(["tune", "--resume", str(out)])  # its owner is gone: the lock is stale
-    assert r.returncode == 0, r.stderr
+        first.kill()
+        first.communicate()
+    assert (out / ".jaxuw.lock").exists()  # kill -9 leaves it behind ...
+    r = run_cli(["tune", "--resume", str(out), "--no-progress", "--stop-after", "1"])
+    assert r.returncode == 0, r.stderr  # ... and a later run takes it over
     assert ".jaxuw.lock" not in os.listdir(out)
+
+
+def test_simulate_out_refuses_a_non_empty_folder_unless_forced(tmp_path):
+    out = tmp_path / "sim"
+    out.mkdir()
+    (out / "fig06_convergence.png").write_text("an earlier run's")
+    args = ["simulate", "--duration", "0.05", "--set", "task.eval_window=0.02", "--out", str(out)]
+    r = run_cli(args)
+    assert r.returncode == 2 and "is not empty" in r.stderr and "--force" in r.stderr
+    assert os.listdir(out) == ["fig06_convergence.png"]
+    r = run_cli([*args, "--force"])
+    assert r.returncode == 0, r.stderr
+    assert {"metrics.json", "trace.npz"} <= set(os.listdir(out))
 
 
 def test_resume_without_checkpoint_over_results_is_refused(tmp_path):

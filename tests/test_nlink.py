@@ -12,7 +12,7 @@ import jaxuw
 from jaxuw import nlink
 from jaxuw import plant as P
 from jaxuw.config import ConfigError, from_dict, load_toml
-from jaxuw.params import Current, Plant
+from jaxuw.params import Plant
 from jaxuw.simulate import as_arrays
 from tests.conftest import ROOT
 

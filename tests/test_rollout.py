@@ -52,9 +52,10 @@ def test_vmap_equals_single_and_jit_equals_eager(rng):
             # high-gain loop amplifies last-bit differences to ~1e-11 rad (on a 3-rad signal).
             np.testing.assert_allclose(np.asarray(a)[i], np.asarray(b), rtol=1e-6)
     gi = jax.tree_util.tree_map(lambda a: jnp.asarray(a[0]), batch)
+    tiny = as_arrays(Task(duration=0.01, eval_window=0.01), F64)  # eager is op by op: 20 steps
     with jax.disable_jit():
-        eager = rollout_metrics(gi, PLANT, as_arrays(Task(duration=0.05, eval_window=0.05), F64), CTRL, sim)
-    jitted = rollout_metrics_jit(gi, PLANT, as_arrays(Task(duration=0.05, eval_window=0.05), F64), ctrl=CTRL, sim=sim)
+        eager = rollout_metrics(gi, PLANT, tiny, CTRL, sim)
+    jitted = rollout_metrics_jit(gi, PLANT, tiny, ctrl=CTRL, sim=sim)
     for a, b in zip(eager, jitted):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12)
 

@@ -1,6 +1,5 @@
 """Scenario ensembles: the file format, the aggregate, population × scenarios in one call, robust tune."""
 
-import dataclasses
 import json
 import os
 

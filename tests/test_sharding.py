@@ -1,7 +1,6 @@
 """The population axis sharded over 2 host devices gives the single-device results."""
 
 
-import jax
 import numpy as np
 
 from jaxuw import ga as GA

@@ -149,13 +149,22 @@ def _wait_for_generations(out, n, proc, timeout=120):
     return False
 
 
+# 2-s simulations: a generation takes long enough (~50 ms) that the signal always lands mid-run
+INTERRUPT_ARGS = ["--population", "6", "--generations", "30", "--duration", "2", "--dt", "0.0005",
+                  "--set", "task.eval_window=0.5", "--seed", "7", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def interrupt_reference(tmp_path_factory):
+    """The uninterrupted run every interrupted one must equal after its resume."""
+    ref = tmp_path_factory.mktemp("interrupt") / "ref"
+    assert run_cli(["tune", *INTERRUPT_ARGS, "--out", str(ref)]).returncode == 0
+    return INTERRUPT_ARGS, ref
+
+
 @pytest.mark.parametrize("sig,code", [(signal.SIGKILL, -9), (signal.SIGINT, 130), (signal.SIGTERM, 143)])
-def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, sig, code):
-    # 2-s simulations: a generation takes long enough (~50 ms) that the signal always lands mid-run
-    args = ["--population", "6", "--generations", "30", "--duration", "2", "--dt", "0.0005", "--set", "task.eval_window=0.5",
-            "--seed", "7", "--no-progress"]
-    ref = tmp_path / "ref"
-    assert run_cli(["tune", *args, "--out", str(ref)]).returncode == 0
+def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, interrupt_reference, sig, code):
+    args, ref = interrupt_reference
     out = tmp_path / "cut"
     proc = subprocess.Popen([sys.executable, "-m", "jaxuw", "tune", *args, "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -98,7 +98,8 @@ def test_wrong_column_count_for_the_arm_and_missing_waypoints(tmp_path):
 def test_tune_and_compare_on_the_example_waypoints(tmp_path):
     short = ["--config", EXAMPLE, "--dt", "0.0005", "--duration", "2", "--set", "task.eval_window=1.0"]
     out = tmp_path / "run"
-    r = run_cli(["tune", *short, "--population", "4", "--generations", "2", "--no-progress", "--out", str(out)])
+    r = run_cli(["tune", *short, "--population", "2", "--generations", "2", "--set", "ga.tournament=2", "--no-progress",
+                 "--out", str(out)])
     assert r.returncode == 0, r.stderr
     assert "waypoint_t" in (out / "config.toml").read_text()
     r = run_cli(["compare", "--gains-file", str(out / "best.json"), "--out", str(tmp_path / "cmp")])
