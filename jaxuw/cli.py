@@ -360,7 +360,8 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
     from jaxuw.config import to_dict
     from jaxuw.distributed import is_leader, on_leader
     from jaxuw.params import Gains
-    from jaxuw.tune import CHECKPOINT, _saved_scenarios, check_run_dir, check_tunable, default_run_dir, tune
+    from jaxuw.rundir import CHECKPOINT, _saved_scenarios, check_run_dir, default_run_dir
+    from jaxuw.tune import check_tunable, tune
 
     resume = args.resume is not None
     out = args.resume if isinstance(args.resume, str) else args.out
@@ -465,7 +466,7 @@ def cmd_compare(args) -> int:
 
     require("matplotlib", "jaxuw compare")  # the figures; before anything is written
     from jaxuw.compare import comparison_markdown, compare, load_best_gains, load_run_config, read_history
-    from jaxuw.tune import default_run_dir
+    from jaxuw.rundir import default_run_dir
 
     from jaxuw.simulate import make_config
 
@@ -500,7 +501,7 @@ def _compare_scenarios(args, cfg) -> int:
     from jaxuw.compare import compare_scenarios, load_best_gains, scenarios_markdown
     from jaxuw.params import PAPER_GA, PAPER_MANUAL
     from jaxuw.simulate import make_config
-    from jaxuw.tune import default_run_dir
+    from jaxuw.rundir import default_run_dir
 
     sc = S.load(args.scenarios, cfg)
     # the paper's presets have one γ per link of the 2-link arm

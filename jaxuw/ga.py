@@ -69,7 +69,8 @@ def chromosome_length(c: Coding, n_links: int) -> int:
     return sum(c.bits) if isinstance(c, Layout) else n_genes(n_links) * c
 
 
-def _value(v, r: Optional[GeneRange], width: int, is_gamma: bool, gamma_scale: float):
+def gene_value(v, r: Optional[GeneRange], width: int, is_gamma: bool, gamma_scale: float):
+    """Level(s) v of one gene ↦ its gain value: the paper's box (v, or v · gamma_scale for γ) or ``r``'s range."""
     if r is None:
         return v * gamma_scale if is_gamma else v * 1.0
     frac = v / (2.0 ** width - 1)
@@ -80,7 +81,7 @@ def _value(v, r: Optional[GeneRange], width: int, is_gamma: bool, gamma_scale: f
 
 def layout_values(levels, lay: Layout, xp=np):
     """Gene levels (..., d) ↦ gain values (..., d) under ``lay`` (NumPy, or ``xp = jax.numpy``)."""
-    cols = [_value(levels[..., i], r, w, name.startswith("gamma"), lay.gamma_scale)
+    cols = [gene_value(levels[..., i], r, w, name.startswith("gamma"), lay.gamma_scale)
             for i, (name, w, r) in enumerate(zip(lay.names, lay.bits, lay.ranges))]
     return xp.stack(cols, axis=-1)
 

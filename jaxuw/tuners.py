@@ -66,10 +66,8 @@ def gene_box(cfg: Config):
         if r is None:
             lo[i] = 2.0 if name == "K2" else 1.0
             continue
-        levels = np.arange(2**width, dtype=np.float64)
-        one = np.zeros((levels.size, d))
-        one[:, i] = levels
-        ok = np.flatnonzero(GA.layout_values(one, code)[:, i] > floor)
+        values = GA.gene_value(np.arange(2**width, dtype=np.float64), r, width, name.startswith("gamma"), code.gamma_scale)
+        ok = np.flatnonzero(values > floor)
         if ok.size == 0:
             raise ConfigError(f"ga.genes.{name}: no level of the range meets the design condition {name} > {floor:g}")
         lo[i] = float(ok[0])

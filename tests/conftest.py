@@ -2,6 +2,7 @@
 
 import os
 import sys
+import tempfile
 
 import jax
 import numpy as np
@@ -14,7 +15,7 @@ jax.config.update("jax_num_cpu_devices", 2)
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: one persistent compile cache for the suite: the in-process tests here and the CLI subprocesses
 #: (run_cli) share it, so a program compiled once (a small GA's evaluator, say) is loaded after that
-TEST_CACHE = os.path.join(__import__("tempfile").gettempdir(), "jaxuw-test-compile-cache")
+TEST_CACHE = os.path.join(tempfile.gettempdir(), "jaxuw-test-compile-cache")
 from jaxuw import compile_cache  # noqa: E402
 
 compile_cache.enable(os.environ.get("JAXUW_CACHE_DIR", TEST_CACHE))

@@ -1,0 +1,185 @@
+"""The compiled population evaluator: one ``jit(vmap(rollout_metrics))`` call per GA generation.
+
+The population axis is sharded over ``sim.devices`` local devices (over every process's in a
+multi-process run); the program is compiled ahead of time for the full batch and, with
+``sim.adaptive_batch``, for smaller batch sizes devices·2^k on first use. Members that diverge
+under the multirate policy are simulated again on the uniform grid (stability fallback). Used by
+:func:`jaxuw.tune.tune`, the other tuners and the benchmarks.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Dict, Optional
+
+import jax
+import numpy as np
+
+from jaxuw import ga as GA
+from jaxuw.config import Config, ConfigError
+from jaxuw.params import Gains
+from jaxuw.rollout import rollout_metrics
+from jaxuw.scenarios import ScenarioSet, aggregate
+from jaxuw.simulate import as_arrays, dtype_of, precision_context, uniform_fallback
+
+
+def local_devices(sim) -> list:
+    """The devices a population is sharded over: the first ``sim.devices`` local ones (0: all).
+
+    In a multi-process run (:mod:`jaxuw.distributed`) the first ``sim.devices`` of *every*
+    process, ordered by process: the mesh spans all of them."""
+    devs = jax.local_devices()
+    if sim.devices > len(devs):
+        raise ConfigError(f"sim.devices: must be in [0, {len(devs)}] on this machine (got {sim.devices})")
+    if jax.process_count() == 1:
+        return devs[: sim.devices or len(devs)]
+    per_process: Dict[int, list] = {}
+    for d in jax.devices():
+        per_process.setdefault(d.process_index, []).append(d)
+    return [d for p in sorted(per_process) for d in per_process[p][: sim.devices or len(per_process[p])]]
+
+
+class PopulationEvaluator:
+    """Fitness of a batch of chromosomes in one compiled ``jit(vmap(rollout_metrics))`` call.
+
+    Compiled ahead of time for ``batch`` chromosomes rounded up to a multiple of the number of
+    devices ``nd`` (the population axis is sharded over them with a ``NamedSharding``; padding slots
+    repeat a real chromosome and their results are dropped).
+
+    With ``sim.adaptive_batch`` (default) a call with fewer chromosomes runs on the smallest of the
+    sizes ``nd, 2nd, 4nd, …, batch`` that holds them, each compiled on first use: late GA
+    generations have only a few new chromosomes, and a batch of 8 costs 0.6× a batch of 16 per step
+    on this 2-core CPU (NOTES.md). Different batch sizes are different XLA programs, so a
+    chromosome's fitness may differ in the 8th digit between them (tested within 1e-6).
+
+    Under ``sim.policy = "multirate"`` a member that diverges is simulated again on the uniform grid
+    (a second program, compiled on first need) and that result counts: the 0.5-ms coarse steps sit
+    near RK4's stability bound at the GA box's stiffest corners and past it for lighter plants, and a
+    numerical blow-up must never be scored as a bad controller (``n_fallback`` counts them).
+
+    ``n_traces`` counts how many times the rollout was traced (once per batch size used);
+    ``compile_s`` is the total tracing + XLA compilation time.
+    """
+
+    def __init__(self, cfg: Config, batch: int, scenarios: Optional[ScenarioSet] = None):
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+        self.cfg, self.n_traces, self.n_calls, self.compile_s = cfg, 0, 0, 0.0
+        self.scenarios = scenarios
+        self._fallback: Optional["PopulationEvaluator"] = None
+        self.n_fallback = 0  # rollouts re-simulated on the uniform grid after diverging under multirate
+        ctrl, sim = cfg.controller, cfg.sim
+        self.devices = local_devices(sim)
+        nd = len(self.devices)
+        self.batch = -(-batch // nd) * nd
+        self.sizes = [self.batch]
+        if sim.adaptive_batch:
+            self.sizes = sorted({nd * 2 ** k for k in range(64) if nd * 2 ** k < self.batch} | {self.batch})
+        mesh = Mesh(np.array(self.devices), ("population",))
+        self._sharded = NamedSharding(mesh, PartitionSpec("population"))
+        replicated = NamedSharding(mesh, PartitionSpec())
+
+        def population_metrics(gains, plant, task):
+            self.n_traces += 1
+            one = lambda g, p, t: rollout_metrics(g, p, t, ctrl, sim)  # noqa: E731
+            if scenarios is not None:  # population × scenarios: (B, S) rollouts in one call
+                per_scenario = jax.vmap(one, in_axes=(None, 0, 0))
+                return jax.vmap(per_scenario, in_axes=(0, None, None))(gains, plant, task)
+            return jax.vmap(one, in_axes=(0, None, None))(gains, plant, task)
+
+        with precision_context(sim):
+            dt = dtype_of(sim)
+            if scenarios is None:
+                plant, task = as_arrays(cfg.plant, dt), as_arrays(cfg.task, dt)
+            else:
+                plant, task = scenarios.stacked(dt)
+            self._plant = _global(plant, replicated)
+            self._task = _global(task, replicated)
+            self._fn = jax.jit(population_metrics, in_shardings=(self._sharded, replicated, replicated),
+                               out_shardings=self._sharded)
+        self._compiled: Dict[int, Any] = {}
+        self._program(self.batch)  # the full size now: a problem shows before the run starts
+
+    def _program(self, size: int):
+        if size not in self._compiled:
+            t0 = time.perf_counter()
+            with precision_context(self.cfg.sim):
+                genes = np.ones((size, GA.n_genes(len(self.cfg.plant.m_dry))))
+                example = self._gains(GA.genes_to_gains(genes, self.cfg.ga))
+                self._compiled[size] = self._fn.lower(example, self._plant, self._task).compile()
+            self.compile_s += time.perf_counter() - t0
+        return self._compiled[size]
+
+    def _gains(self, gains):
+        cast = jax.tree_util.tree_map(lambda a: np.asarray(a, dtype_of(self.cfg.sim)), gains)
+        return _global(cast, self._sharded)
+
+    def __call__(self, chroms: np.ndarray) -> Dict[str, np.ndarray]:
+        """Metrics of ``chroms`` (m, L): fitness (m,), diverged (m,), max_abs_e1/ftilde (m, n);
+        with scenarios also ``scenario_fitness`` (m, S) (see :meth:`of_gains`)."""
+        code = GA.coding(self.cfg.ga, len(self.cfg.plant.m_dry))
+        return self.of_gains(GA.genes_to_gains(GA.decode(chroms, code), self.cfg.ga))
+
+    def of_gains(self, gains: Gains) -> Dict[str, np.ndarray]:
+        """Metrics of a batch of gain sets (host arrays with a leading axis m, any values).
+
+        With a scenario set: ``fitness`` is the set's aggregate (``+inf`` if any scenario
+        diverged), ``diverged`` any, ``max_abs_e1``/``max_abs_ftilde`` the worst over scenarios,
+        and ``scenario_fitness``/``scenario_diverged`` (m, S) the per-scenario values.
+        """
+        gains = jax.tree_util.tree_map(np.asarray, gains)
+        res = self._raw(gains)
+        bad = res["diverged"] if res["diverged"].ndim == 1 else res["diverged"].any(axis=1)
+        res = uniform_fallback(self.cfg, gains, res, bad, self._uniform_raw)
+        if self.scenarios is None:
+            return res
+        return {"fitness": aggregate(res["fitness"], res["diverged"], self.scenarios.aggregate),
+                "diverged": res["diverged"].any(axis=1),
+                "max_abs_e1": res["max_abs_e1"].max(axis=1), "max_abs_ftilde": res["max_abs_ftilde"].max(axis=1),
+                "scenario_fitness": res["fitness"], "scenario_diverged": res["diverged"]}
+
+    def _uniform_raw(self, gains: Gains, uniform_cfg: Config) -> Dict[str, np.ndarray]:
+        """Per-rollout metrics on the uniform grid (the stability fallback's evaluator, compiled on
+        first need; its compile time and traces count as this evaluator's)."""
+        if self._fallback is None:
+            self._fallback = PopulationEvaluator(uniform_cfg, self.batch, self.scenarios)
+        compile0, traces0 = self._fallback.compile_s, self._fallback.n_traces
+        out = self._fallback._raw(gains)
+        self.compile_s += self._fallback.compile_s - compile0
+        self.n_traces += self._fallback.n_traces - traces0
+        self.n_fallback += len(gains.K1)
+        return out
+
+    def _raw(self, gains: Gains) -> Dict[str, np.ndarray]:
+        """The compiled calls on ``gains`` in chunks of at most ``batch``: per-rollout metrics."""
+        m = len(gains.K1)
+        parts = []
+        for lo in range(0, m, self.batch):
+            chunk = jax.tree_util.tree_map(lambda a: a[lo:lo + self.batch], gains)
+            n = len(chunk.K1)
+            size = next(s for s in self.sizes if s >= n)
+            program = self._program(size)
+            pad = size - n
+            if pad:
+                chunk = jax.tree_util.tree_map(lambda a: np.concatenate([a, np.repeat(a[:1], pad, axis=0)]), chunk)
+            with precision_context(self.cfg.sim):
+                out = program(self._gains(chunk), self._plant, self._task)
+                parts.append({k: _gather(v)[:n] for k, v in out._asdict().items()})
+            self.n_calls += 1
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def _global(tree, sharding):
+    """Host arrays (the same on every process) as global arrays laid out by ``sharding``; each
+    process fills only its addressable shards (``jax.make_array_from_callback``)."""
+    return jax.tree_util.tree_map(
+        lambda a: jax.make_array_from_callback(np.shape(a), sharding, lambda idx: np.asarray(a)[idx]), tree)
+
+
+def _gather(x) -> np.ndarray:
+    """A (possibly multi-process) global array as one host array, on every process."""
+    if jax.process_count() == 1:
+        return np.asarray(x)
+    from jax.experimental import multihost_utils
+
+    return np.asarray(multihost_utils.process_allgather(x, tiled=True))

@@ -1,0 +1,130 @@
+"""The run directory of ``jaxuw tune``: its checks, its lock, its timing file and its default name.
+
+A run directory holds ``config.toml``, ``checkpoint.npz`` (the single source of truth), the files
+derived from it, ``timing.json`` and, while a run is on, the lock ``.jaxuw.lock``. Everything
+here runs on process 0 only and reports problems as one :class:`~jaxuw.config.ConfigError` line.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+from typing import Any, Dict, Optional
+
+import numpy as np
+
+from jaxuw.config import Config, ConfigError, config_diff, from_dict, load_toml, to_dict
+from jaxuw.io import LockedError, RunLock, atomic_write_json
+
+CHECKPOINT = "checkpoint.npz"
+LOCK = ".jaxuw.lock"
+#: what a run directory may hold when ``--resume`` restarts it from generation 0 (no checkpoint yet)
+RESTARTABLE = {"config.toml", "scenarios.toml", LOCK}
+
+
+class RunWriteError(ConfigError):
+    """A run directory could not be written (disk full, permissions): one line naming the file, what
+    the checkpoint still holds and how to continue."""
+
+
+def _checkpoint_text(ck: str, name: str, default: Optional[str] = None) -> str:
+    """One text field of a checkpoint (``default`` if absent; required if ``None``); a damaged file
+    is one ConfigError line."""
+    try:
+        with np.load(ck) as z:
+            return str(z[name]) if name in z.files or default is None else default
+    except Exception as exc:
+        raise ConfigError(f"--resume: cannot read {ck!r} ({type(exc).__name__}: {exc})") from None
+
+
+def _saved_scenarios(ck: str) -> str:
+    """The scenario fingerprint a checkpoint was written with ("" for the nominal scenario)."""
+    return _checkpoint_text(ck, "scenarios", "")
+
+
+def _saved_checkpoint_config(ck: str) -> Dict[str, Any]:
+    text = _checkpoint_text(ck, "config")  # a damaged file: its own one-line error
+    try:
+        return json.loads(text)
+    except ValueError as exc:
+        raise ConfigError(f"--resume: cannot read {ck!r} (ValueError: {exc})") from None
+
+
+def _lock(out: str) -> RunLock:
+    try:
+        return RunLock(os.path.join(out, LOCK)).acquire()
+    except LockedError as exc:
+        raise ConfigError(f"--resume: {out!r} is {exc}; wait for it to finish or stop it") from None
+
+
+def _clean_stale_temporaries(out: str) -> None:
+    """Remove temp files a killed run left behind (an atomic write interrupted before its rename)."""
+    for name in os.listdir(out):
+        if name.startswith(".") and name.endswith(".tmp"):
+            os.unlink(os.path.join(out, name))
+
+
+def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
+    """Validate the run directory against ``resume``; returns the checkpoint path to load, if any."""
+    ck = os.path.join(out, CHECKPOINT)
+    if not resume:
+        if os.path.exists(out) and not os.path.isdir(out):
+            raise ConfigError(f"--out: {out!r} exists and is not a directory")
+        if os.path.isdir(out) and os.listdir(out):
+            raise ConfigError(f"--out: {out!r} is not empty (use --resume to continue a run there)")
+        return None
+    if not os.path.isdir(out):
+        raise ConfigError(f"--resume: no run directory {out!r}")
+    saved = None
+    if not os.path.exists(ck):
+        others = sorted(set(os.listdir(out)) - RESTARTABLE)
+        if os.path.exists(os.path.join(out, "config.toml")) and others:
+            raise ConfigError(f"--resume: {out!r} has no {CHECKPOINT} but holds {', '.join(others)}: resuming would "
+                              "restart the run and overwrite them (move them away, or tune into a new --out)")
+    if os.path.exists(ck):
+        saved = _saved_checkpoint_config(ck)
+    elif os.path.exists(os.path.join(out, "config.toml")):
+        saved = load_toml(os.path.join(out, "config.toml"), "--resume")
+    else:
+        raise ConfigError(f"--resume: {out!r} holds no jaxuw run (no config.toml or {CHECKPOINT})")
+    if isinstance(saved.get("sim"), dict) and "policy" not in saved["sim"]:
+        # written before the step-size policy existed: that run integrated on the uniform grid, so a
+        # resume must say --set sim.policy=uniform rather than silently switch the integration
+        saved["sim"]["policy"] = "uniform"
+    try:  # fields added since the run was written take their defaults
+        saved = to_dict(from_dict(saved))
+    except ConfigError:
+        pass
+    diff = config_diff(saved, to_dict(cfg))
+    if diff:
+        raise ConfigError(f"--resume: the configuration differs from the run's: {'; '.join(diff)}")
+    return ck if os.path.exists(ck) else None
+
+
+def _write_timing(out: str, session: Dict[str, Any]) -> None:
+    """``timing.json``: this session's timings at the top level, earlier sessions (resumes) kept."""
+    path = os.path.join(out, "timing.json")
+    previous = []
+    if os.path.exists(path):
+        try:
+            with open(path) as fh:
+                old = json.load(fh)
+            previous = old.pop("previous_sessions", []) + [old]
+        except (OSError, ValueError):
+            previous = []
+    try:
+        atomic_write_json(path, {**session, "previous_sessions": previous})
+    except OSError as exc:
+        raise RunWriteError(f"cannot write {path} ({exc.strerror or exc}); the checkpoint and results in {out} are "
+                            "complete, only this session's timings are lost") from None
+
+
+def default_run_dir(root: str = "runs", prefix: str = "tune") -> str:
+    """A fresh ``runs/<prefix>-YYYYmmdd-HHMMSS`` (suffixed -2, -3, … if taken)."""
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    path, k = os.path.join(root, f"{prefix}-{stamp}"), 1
+    while os.path.exists(path):
+        k += 1
+        path = os.path.join(root, f"{prefix}-{stamp}-{k}")
+    return path
