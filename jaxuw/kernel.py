@@ -88,9 +88,9 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres):
         nn1, nn2 = network(theta)
         # water current (Fig. 5) and lumped Morison drag at the link centres (eqs. 2, 3)
         vw = P.water_current(plant.current, t)
-        s1, c1 = jnp.sin(p1), jnp.cos(p1)
-        s2, c2 = jnp.sin(p2), jnp.cos(p2)
-        s12, c12 = jnp.sin(p1 + p2), jnp.cos(p1 + p2)
+        s1, c1 = sincos(p1)
+        s2, c2 = sincos(p2)
+        s12, c12 = sincos(p1 + p2)
         j1x, j1y = -lc1 * s1, lc1 * c1  # J1 = [[j1x, 0], [j1y, 0]]
         j2x1, j2x2 = -l1 * s1 - lc2 * s12, -lc2 * s12  # J2 rows
         j2y1, j2y2 = l1 * c1 + lc2 * c12, lc2 * c12
@@ -163,6 +163,39 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres):
         return x_new, sig0
 
     return step
+
+
+# fdlibm's minimax polynomials on [−π/4, π/4] (k_sin.c, k_cos.c) and its two-part π/2 (e_rem_pio2.c)
+_SIN = (-1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04,
+        2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10)
+_COS = (4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05,
+        -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11)
+_TWO_OVER_PI = 6.36619772367581382433e-01
+_PIO2_HI, _PIO2_LO = 1.57079632673412561417e+00, 6.07710050650619224932e-11  # π/2 = hi + lo, hi has 33 bits
+
+
+def sincos(x):
+    r"""(sin x, cos x) in plain arithmetic that XLA vectorises and fuses, within 2 ulp of libm for
+    |x| ≤ 1e5 (``tests/test_kernel.py::test_sincos_matches_numpy``); NaN for non-finite x.
+
+    XLA on a CPU calls libm's scalar ``sincos`` for float64, once per element of every fusion that
+    uses the value (it duplicates cheap element-wise ops into each consumer): about a tenth of a
+    batch-of-8 step (``perf``, benchmarks/NOTES.md). Here: k = round(2x/π), r = x − k·π/2 in two
+    parts (exact products for |k| < 2²⁰), the fdlibm polynomials for sin r and cos r, and the quadrant
+    k mod 4 picks (±sin r, ±cos r).
+    """
+    k = jnp.round(x * _TWO_OVER_PI)
+    r = (x - k * _PIO2_HI) - k * _PIO2_LO
+    z = r * r
+    ps, pc = _SIN[-1], _COS[-1]
+    for a, b in zip(_SIN[-2::-1], _COS[-2::-1]):
+        ps, pc = a + z * ps, b + z * pc
+    s = r + r * z * ps
+    c = 1.0 - 0.5 * z + z * z * pc
+    q = k - 4.0 * jnp.floor(0.25 * k)  # quadrant 0..3
+    sin = jnp.where(q == 0, s, jnp.where(q == 1, c, jnp.where(q == 2, -s, -c)))
+    cos = jnp.where(q == 0, c, jnp.where(q == 1, -s, jnp.where(q == 2, -c, s)))
+    return sin, cos
 
 
 def _norm(ux, uy):

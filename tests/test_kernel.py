@@ -58,14 +58,16 @@ def test_one_step_equals_generic_rk4(rng, do_error):
 
 
 def test_rollout_equals_generic_kernel():
-    """Whole rollouts (uniform grid, 2 s) of well-conditioned gains: kernel vs generic within 1e-9."""
+    """Whole rollouts (uniform grid, 2 s) of well-conditioned gains: kernel vs generic within 1e-9
+    relative or 1e-12 absolute (rad, N·m): 20 000 steps of last-bit differences (the kernel's
+    polynomial ``sincos`` against libm's) reach ~4e-13 rad on a 1e-4-rad max|e1|."""
     batch = jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL])
     out = {}
     for k in ("auto", "generic"):
         sim = SimSettings(policy="uniform", kernel=k)
         out[k] = rollout_metrics_batch(as_arrays(batch, F64), PLANT, TASK, ctrl=Controller(), sim=sim)
     for a, b in zip(out["auto"], out["generic"]):
-        np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9)
+        np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9, atol=1e-12)
 
 
 def test_kernel_vmap_equals_single():
@@ -173,3 +175,16 @@ def test_a_multirate_blow_up_is_never_scored_as_a_bad_controller():
     sim = jaxuw.simulate(corner, config=cfg)
     assert sim.metrics["stability_fallback"] and not sim.diverged
 
+
+
+def test_sincos_matches_numpy():
+    """The kernel's polynomial (sin, cos) is within 2 ulp (of 1) of libm's over |x| <= 1e5, and NaN
+    for non-finite input."""
+    rng = np.random.default_rng(0)
+    x = np.concatenate([rng.uniform(-r, r, 50_000) for r in (1.0, 10.0, 1e3, 1e5)]
+                       + [np.arange(-64, 65) * np.pi / 4, [0.0, 1e-300, np.pi / 4, -np.pi / 4]])
+    s, c = jax.jit(kernel.sincos)(x)
+    assert np.abs(np.asarray(s) - np.sin(x)).max() <= 2.3e-16
+    assert np.abs(np.asarray(c) - np.cos(x)).max() <= 2.3e-16
+    s, c = jax.jit(kernel.sincos)(np.array([np.nan, np.inf, -np.inf]))
+    assert np.isnan(np.asarray(s)).all() and np.isnan(np.asarray(c)).all()

@@ -68,9 +68,11 @@ def test_default_run_is_bit_identical_to_the_stored_run(run_a):
     import hashlib
 
     assert run_a.best_chromosome == "011000100001111001111010111111000100000011000000100111010010100"
-    assert run_a.best_fitness == 0.00039469137164616086
     assert hashlib.sha256(np.ascontiguousarray(run_a.populations).tobytes()).hexdigest() == (
         "6cf41bcae4fa8d924f6be1e8d7ac77e704c033676fbd456d0e5dd689c412edf3")
+    # the GA's decisions are bit-identical; the fitness value itself moves in the 10th digit when the
+    # simulator's rounding changes (the kernel's polynomial sincos: 0.00039469137164616086 before)
+    assert run_a.best_fitness == pytest.approx(0.00039469137164616086, rel=1e-8)
 
 
 def test_same_seed_same_run_different_seed_different_run(run_a):
