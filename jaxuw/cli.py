@@ -103,6 +103,9 @@ def build_parser() -> Parser:
                    help="how to combine the scenarios' fitness (default: the file's, else worst)")
     t.add_argument("--stop-after", type=int, metavar="K",
                    help="evaluate at most K generations now, then stop resumably (continue with --resume)")
+    t.add_argument("--seeds", type=int, metavar="N",
+                   help="N independent GAs (seeds ga.seed … ga.seed+N-1) in lock-step, one compiled call per "
+                        "generation: DIR/seed-K/ each, DIR/seeds.csv, DIR/seeds.png (README: Many seeds)")
     d = t.add_argument_group("multi-process (jax.distributed; README: Scaling out)")
     d.add_argument("--coordinator", metavar="HOST:PORT", help="coordinator address (env JAXUW_COORDINATOR)")
     d.add_argument("--num-processes", type=int, metavar="N", help="number of processes (env JAXUW_NUM_PROCESSES)")
@@ -371,6 +374,13 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         raise ConfigError("--resume: name the run directory (--resume DIR or --out DIR --resume)")
     if args.stop_after is not None and args.stop_after < 1:
         raise ConfigError(f"--stop-after: must be an integer >= 1 (got {args.stop_after})")
+    from jaxuw import seeds as SEEDS
+
+    n_seeds = None if args.seeds is None else SEEDS.check_seeds(args.seeds)
+    if resume and n_seeds is None and os.path.isdir(out) and SEEDS.saved_seeds(out):
+        n_seeds = len(SEEDS.saved_seeds(out))  # a multi-seed run resumes every seed
+    if n_seeds is not None and args.method != "ga":
+        raise ConfigError(f"--seeds: runs the ga method only (got --method {args.method})")
     if args.method != "ga":
         from jaxuw.distributed import process_count
         from jaxuw.extras import require
@@ -393,7 +403,12 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         cfg = from_dict(data, base=from_dict(base))
         check_tunable(cfg)
         run_dir = out or default_run_dir()
-        ck = check_run_dir(run_dir, resume, cfg)
+        if n_seeds is None:
+            ck = check_run_dir(run_dir, resume, cfg)
+        else:
+            if cfg.ga.seed + n_seeds - 1 >= 2**63:
+                raise ConfigError(f"--seeds: ga.seed + N - 1 must be below 2^63 (got {cfg.ga.seed} + {n_seeds} - 1)")
+            ck = SEEDS.check_seeds_dir(run_dir, resume, SEEDS.seed_configs(cfg, n_seeds))[0]
         sc_text, sc_path, saved_aggregate = None, args.scenarios, None
         if sc_path is None and resume and os.path.exists(os.path.join(run_dir, "scenarios.toml")):
             sc_path = os.path.join(run_dir, "scenarios.toml")  # a robust run resumes on its own set
@@ -429,12 +444,19 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
 
     previous = signal.signal(signal.SIGTERM, on_sigterm)
     try:
-        res = tune(cfg, out=out, resume=resume, progress=not args.no_progress and leader,
-                   stop_after=args.stop_after, scenarios=scenarios, callback=lambda report: bool(terminated))
+        if n_seeds is not None:
+            seeds_res = SEEDS.tune_seeds(cfg, n_seeds, out=out, resume=resume, progress=not args.no_progress,
+                                         stop_after=args.stop_after, scenarios=scenarios,
+                                         callback=lambda generation, rows: bool(terminated))
+            res = seeds_res.results[0]
+        else:
+            res = tune(cfg, out=out, resume=resume, progress=not args.no_progress and leader,
+                       stop_after=args.stop_after, scenarios=scenarios, callback=lambda report: bool(terminated))
     except KeyboardInterrupt:
         done = 0
-        if os.path.exists(os.path.join(out, CHECKPOINT)):
-            with np.load(os.path.join(out, CHECKPOINT)) as z:
+        ck = os.path.join(out if n_seeds is None else SEEDS.seed_dir(out, cfg.ga.seed), CHECKPOINT)
+        if os.path.exists(ck):
+            with np.load(ck) as z:
                 done = len(z["populations"])
         print(f"\ninterrupted after {done} generation(s); checkpoint in {out}; "
               f"continue with: jaxuw tune --resume {out}", file=sys.stderr)
@@ -446,6 +468,14 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
               f"continue with: jaxuw tune --resume {out}", file=sys.stderr)
         return 143
     if not leader:
+        return 0
+    if n_seeds is not None:
+        if resume and seeds_res.complete and seeds_res.n_evaluations == 0:
+            print(f"{out}: already complete ({n_seeds} seeds × {cfg.ga.generations} generations); nothing to do")
+        print(SEEDS.report(seeds_res))
+        if not seeds_res.complete:
+            print(f"stopped after {len(res.populations)} of {cfg.ga.generations} generations (--stop-after); "
+                  f"continue with: jaxuw tune --resume {out}")
         return 0
     if resume and res.complete and res.n_evaluations == 0:
         print(f"{out}: already complete ({len(res.populations)}/{cfg.ga.generations} generations); nothing to do")

@@ -2,7 +2,7 @@
 
 The population axis is sharded over ``sim.devices`` local devices (over every process's in a
 multi-process run); the program is compiled ahead of time for the full batch and, with
-``sim.adaptive_batch``, for smaller batch sizes devices·2^k on first use. Members that diverge
+``sim.adaptive_batch``, for smaller batch sizes 2·devices·2^k on first use. Members that diverge
 under the multirate policy are simulated again on the uniform grid (stability fallback). Used by
 :func:`jaxuw.tune.tune`, the other tuners and the benchmarks.
 """
@@ -42,15 +42,16 @@ def local_devices(sim) -> list:
 class PopulationEvaluator:
     """Fitness of a batch of chromosomes in one compiled ``jit(vmap(rollout_metrics))`` call.
 
-    Compiled ahead of time for ``batch`` chromosomes rounded up to a multiple of the number of
-    devices ``nd`` (the population axis is sharded over them with a ``NamedSharding``; padding slots
-    repeat a real chromosome and their results are dropped).
+    Compiled ahead of time for ``batch`` chromosomes rounded up to ``nd`` (the number of devices)
+    times a power of two, at least 2; the population axis is sharded over the devices with a
+    ``NamedSharding``, and padding slots repeat a real chromosome (their results are dropped).
 
     With ``sim.adaptive_batch`` (default) a call with fewer chromosomes runs on the smallest of the
-    sizes ``nd, 2nd, 4nd, …, batch`` that holds them, each compiled on first use: late GA
+    sizes ``2nd, 4nd, 8nd, …, batch`` that holds them, each compiled on first use: late GA
     generations have only a few new chromosomes, and a batch of 8 costs 0.6× a batch of 16 per step
-    on this 2-core CPU (NOTES.md). Different batch sizes are different XLA programs, so a
-    chromosome's fitness may differ in the 8th digit between them (tested within 1e-6).
+    on this 2-core CPU (NOTES.md). On the fused kernel's path these programs give a chromosome the
+    same fitness bits whatever the size (tested); on the generic step they may differ in the 10th
+    digit (tested within 1e-6).
 
     Under ``sim.policy = "multirate"`` a member that diverges is simulated again on the uniform grid
     (a second program, compiled on first need) and that result counts: the 0.5-ms coarse steps sit
@@ -71,10 +72,16 @@ class PopulationEvaluator:
         ctrl, sim = cfg.controller, cfg.sim
         self.devices = local_devices(sim)
         nd = len(self.devices)
-        self.batch = -(-batch // nd) * nd
+        # a power of two, at least 2, chromosomes per device: those programs give every row the same
+        # bits whatever the batch size and the row's position (tests/test_tune.py::
+        # test_fitness_bits_do_not_depend_on_the_batch), which lets `jaxuw tune --seeds N` evaluate N
+        # runs in one call and still equal N single runs; one per device (XLA drops the batch axis) or
+        # 3 per device (a vector remainder) round some rows differently, in the 9th–12th digit
+        per_device = max(2, -(-batch // nd))
+        self.batch = nd * (1 << (per_device - 1).bit_length())
         self.sizes = [self.batch]
         if sim.adaptive_batch:
-            self.sizes = sorted({nd * 2 ** k for k in range(64) if nd * 2 ** k < self.batch} | {self.batch})
+            self.sizes = sorted({nd * 2 ** k for k in range(1, 64) if nd * 2 ** k < self.batch} | {self.batch})
         mesh = Mesh(np.array(self.devices), ("population",))
         self._sharded = NamedSharding(mesh, PartitionSpec("population"))
         replicated = NamedSharding(mesh, PartitionSpec())

@@ -185,3 +185,28 @@ def scenario_distribution(fitness: Dict[str, np.ndarray], diverged: Dict[str, np
     ax.set_title(title)
     ax.grid(alpha=0.3, axis="y")
     return _save(fig, folder, "scenarios_fitness")
+
+
+def seeds_spread(curves: Dict[int, Sequence[float]], gene_names: Sequence[str], positions: np.ndarray,
+                 folder: str, stem: str = "seeds") -> List[str]:
+    """Many GA seeds (``jaxuw tune --seeds``): best fitness so far per seed (left) and where each
+    seed's best gains lie in their search range, 0 = lowest level, 1 = highest (right; one dot per
+    seed, the median as a bar)."""
+    fig, (a, b) = _subplots(1, 2, figsize=(10, 3.8), gridspec_kw={"width_ratios": [3, 2]})
+    for s, c in curves.items():
+        a.semilogy(np.arange(len(c)), np.where(np.isfinite(c), c, np.nan), lw=1, label=f"seed {s}")
+    a.set(xlabel="generation", ylabel="best fitness so far (eq. 40)", title=f"{len(curves)} GA seeds")
+    a.grid(alpha=0.3, which="both")
+    if len(curves) <= 10:
+        a.legend(fontsize=7, ncol=2)
+    pos = np.asarray(positions, float)
+    rng = np.random.default_rng(0)
+    for j, name in enumerate(gene_names):
+        x = j + 0.15 * (rng.random(len(pos)) - 0.5)
+        b.plot(x, pos[:, j], "o", ms=4, alpha=0.7, color="C0")
+        b.plot([j - 0.3, j + 0.3], [np.median(pos[:, j])] * 2, "k-", lw=2)
+    b.set_xticks(range(len(gene_names)), gene_names)
+    b.set(ylim=(-0.03, 1.03), ylabel="position in the search range", title="best gains across seeds")
+    b.grid(alpha=0.3, axis="y")
+    paths = _save(fig, folder, stem)
+    return paths

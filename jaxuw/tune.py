@@ -13,7 +13,7 @@ Only chromosomes never evaluated before are simulated (the elite and any repeate
 the run's cache). The evaluator is compiled ahead of time for a batch of ``P − 1`` chromosomes with
 elitism (``P`` without), rounded up to a multiple of the number of devices the population is sharded
 over (16 for the paper's P = 16 on 2 devices); with ``sim.adaptive_batch`` a generation with fewer new
-chromosomes runs on a smaller compiled batch (sizes devices·2^k, each compiled once, on first use).
+chromosomes runs on a smaller compiled batch (sizes 2·devices·2^k, each compiled once, on first use).
 The checkpoint is the single source of truth: ``history.csv``,
 ``best.json`` and ``population.npz`` are rewritten from it, so a run killed at any moment (even
 between two files) and resumed ends with the same files as an uninterrupted run.
@@ -198,18 +198,29 @@ def _write_outputs(run: _Run, out: str) -> None:
 
 
 # ------------------------------------------------------------------------------------ the loop
-def _evaluate_generation(run: _Run, evaluator: PopulationEvaluator, pop: np.ndarray):
-    """Simulate only the chromosomes not in the cache (each unique one once)."""
+def _pending(run: _Run, pop: np.ndarray) -> List[np.ndarray]:
+    """The chromosomes of ``pop`` not in the run's cache, each unique one once, in order."""
     pending, seen = [], set()
     for c in pop:
         key = c.tobytes()
         if key not in run.cache and key not in seen:
             seen.add(key)
             pending.append(c)
-    fresh = evaluator(np.stack(pending)) if pending else {}
+    return pending
+
+
+def _assemble(run: _Run, pop: np.ndarray, pending: List[np.ndarray], fresh: Dict[str, np.ndarray]):
+    """The generation's metrics: ``fresh`` (rows of ``pending``) for new chromosomes, the cache for the rest."""
     new = {c.tobytes(): {k: v[j] for k, v in fresh.items()} for j, c in enumerate(pending)}
     rows = [run.cache.get(c.tobytes()) or new[c.tobytes()] for c in pop]
-    return {k: np.stack([r[k] for r in rows]) for k in rows[0]}, len(pending)
+    return {k: np.stack([r[k] for r in rows]) for k in rows[0]}
+
+
+def _evaluate_generation(run: _Run, evaluator: PopulationEvaluator, pop: np.ndarray):
+    """Simulate only the chromosomes not in the cache (each unique one once)."""
+    pending = _pending(run, pop)
+    fresh = evaluator(np.stack(pending)) if pending else {}
+    return _assemble(run, pop, pending, fresh), len(pending)
 
 
 def check_tunable(cfg: Config) -> None:
@@ -226,8 +237,9 @@ def _load_checkpoint(ck: str, cfg: Config, scenarios=None) -> "_Run":
         raise ConfigError(f"--resume: cannot read {ck!r} ({type(exc).__name__}: {exc})") from None
 
 
-def _save_generation(run: "_Run", out: str, generations: int) -> None:
-    """Checkpoint first (atomic), then the derived files; an OSError becomes one RunWriteError line."""
+def _save_generation(run: "_Run", out: str, generations: int, resume_dir: Optional[str] = None) -> None:
+    """Checkpoint first (atomic), then the derived files; an OSError becomes one RunWriteError line
+    (naming ``jaxuw tune --resume resume_dir``, default ``out``)."""
     ck = os.path.join(out, CHECKPOINT)
     for path, write, kept in ((ck, lambda: run.save(ck), len(run.pops) - 1),
                               (out, lambda: _write_outputs(run, out), len(run.pops))):
@@ -236,7 +248,7 @@ def _save_generation(run: "_Run", out: str, generations: int) -> None:
         except OSError as exc:
             where = getattr(exc, "filename", None) or path
             raise RunWriteError(f"cannot write {where} ({exc.strerror or exc}); {ck} holds {kept} of {generations} "
-                                f"generations: free space, then continue with: jaxuw tune --resume {out}") from None
+                                f"generations: free space, then continue with: jaxuw tune --resume {resume_dir or out}") from None
 
 
 def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: bool = False,
@@ -350,7 +362,6 @@ def _tune(cfg, out, resume, progress, callback, stop_after, scenarios, writes, l
         if bar is not None:
             bar.close()
     run_s = time.perf_counter() - t_run - (evaluator.compile_s - compile0)  # compile reported apart
-    best = _best_json(run)
     if writes and session_gens:  # a resume of a finished run leaves its files alone
         _write_timing(out, {
             "compile_s": evaluator.compile_s, "run_s": run_s, "evaluations": n_evals,
@@ -358,9 +369,16 @@ def _tune(cfg, out, resume, progress, callback, stop_after, scenarios, writes, l
             "scenarios": scenarios.size if scenarios else 1,
             "device_kind": str(evaluator.devices[0].platform), "jax_version": jax.__version__,
             "jaxuw_version": __version__, "precision": cfg.sim.precision})
+    return result_of(run, cfg, out, evaluator.compile_s, run_s, n_evals, evaluator.n_traces)
+
+
+def result_of(run: _Run, cfg: Config, out: Optional[str], compile_s: float, run_s: float, n_evals: int,
+              n_traces: int) -> TuneResult:
+    """The :class:`TuneResult` of a run's state."""
+    best = _best_json(run)
     return TuneResult(
         best_gains=Gains.from_dict(best["gains"]), best_fitness=best["fitness"], best_chromosome=best["chromosome"],
         best_generation=best["generation"], best_metrics=best["metrics"], history=run.history(),
         populations=np.stack(run.pops), fitnesses=np.stack([m["fitness"] for m in run.metrics]), config=cfg,
-        out=out, compile_s=evaluator.compile_s, run_s=run_s, n_evaluations=n_evals, n_traces=evaluator.n_traces,
-        complete=len(run.pops) >= ga.generations)
+        out=out, compile_s=compile_s, run_s=run_s, n_evaluations=n_evals, n_traces=n_traces,
+        complete=len(run.pops) >= cfg.ga.generations)

@@ -44,11 +44,12 @@ def test_fixed_batch_is_one_compilation_and_agrees_with_adaptive(run_a):
 
 def test_one_compilation_per_batch_size_elite_not_resimulated_best_never_worse(run_a):
     h = run_a.history
-    # one compilation per distinct batch size used: the smallest devices·2^k (capped at the full
-    # batch, P − 1 = 5 rounded up to the devices) that holds each generation's new chromosomes
+    # one compilation per distinct batch size used: the smallest devices·2^k, k >= 1 (capped at the
+    # full batch: P − 1 = 5 rounded up to devices × a power of two >= 2) that holds each generation's
+    # new chromosomes
     n_dev = len(jax.local_devices())
-    full = -(-5 // n_dev) * n_dev  # compiled up front
-    allowed = sorted({n_dev * 2 ** k for k in range(8) if n_dev * 2 ** k < full} | {full})
+    full = n_dev * (1 << (max(2, -(-5 // n_dev)) - 1).bit_length())  # compiled up front
+    allowed = sorted({n_dev * 2 ** k for k in range(1, 8) if n_dev * 2 ** k < full} | {full})
     used = {full} | {next(s for s in allowed if s >= r["n_evaluated"]) for r in h if r["n_evaluated"]}
     assert run_a.n_traces == len(used), (run_a.n_traces, used)
     assert len(h) == 5 and h[0]["n_evaluated"] == 6
@@ -306,3 +307,23 @@ def test_multirate_tune_resumes_like_an_uninterrupted_run(tmp_path):
     assert np.array_equal(resumed.fitnesses, whole.fitnesses)
     ref = jaxuw.evaluate(jaxuw.stack_gains([whole.best_gains]), uniform_policy(cfg))["fitness"][0]
     np.testing.assert_allclose(whole.best_fitness, ref, rtol=1e-6)
+
+
+def test_fitness_bits_do_not_depend_on_the_batch():
+    """The evaluator's programs (a power of two, >= 2, chromosomes per device) give each row the same
+    bits at every batch size and position (what `tune --seeds` relies on to equal single-seed runs)."""
+    from jaxuw import ga as GA
+    from jaxuw.evaluator import PopulationEvaluator
+
+    cfg = from_dict({"task": {"duration": 0.3, "eval_window": 0.2}})
+    ev = PopulationEvaluator(cfg, 11)  # rounded up to 16 on 1 or 2 devices
+    nd = len(ev.devices)
+    assert ev.sizes == [nd * 2 ** k for k in range(1, 5) if nd * 2 ** k <= 16]
+    chrom = GA.random_valid(np.random.default_rng(0), 16, 9)
+    ref = ev(chrom)["fitness"]
+    for n in (1, 3, 5, 6, 9):
+        assert np.array_equal(ev(chrom[:n])["fitness"], ref[:n]), n
+    for seed in (1, 2):
+        perm = np.random.default_rng(seed).permutation(16)
+        assert np.array_equal(ev(chrom[perm])["fitness"], ref[perm])
+        assert np.array_equal(ev(chrom[perm[:7]])["fitness"], ref[perm[:7]])

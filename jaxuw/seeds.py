@@ -1,0 +1,322 @@
+"""``jaxuw tune --seeds N``: N independent GA runs in lock-step, one compiled call per generation.
+
+A late GA generation has only 3–9 new chromosomes, so one run leaves most of a compiled batch idle
+(and pays the per-step fixed cost for a handful of lanes). N seeds side by side fill it: every
+generation, the new chromosomes of all N runs go through **one** evaluator call. Each run keeps its
+own state (RNG, cache, checkpoint), so ``DIR/seed-K/`` holds exactly the files of
+``jaxuw tune --seed K`` — bit-identical to them where the fused kernel applies (a chromosome's
+fitness bits do not depend on the batch it runs in, ``tests/test_tune.py``); elsewhere (the generic
+step, scenario sets) the lock-step makes one call per seed on the single-seed program, which keeps
+the identity at the cost of the speed-up.
+
+Layout of a multi-seed run directory::
+
+    DIR/config.toml       the base configuration (ga.seed = the first seed)
+    DIR/seeds.json        {"seeds": [...]}: marks the run; ``jaxuw tune --resume DIR`` continues all
+    DIR/seed-K/           config.toml, checkpoint.npz, best.json, history.csv, population.npz, timing.json
+    DIR/seeds.csv         seed, best fitness, generation found, gains, chromosome (every generation)
+    DIR/seeds.png, .pdf   best-fitness curves and the gains' spread across seeds (needs matplotlib)
+    DIR/timing.json       the whole run's compile and run time
+
+Each ``seed-K/`` is also an ordinary run directory: ``jaxuw tune --resume DIR/seed-K`` continues
+that seed alone.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import os
+import time
+from typing import Any, Callable, Dict, List, Optional
+
+import jax
+import numpy as np
+
+from jaxuw import ga as GA
+from jaxuw import kernel
+from jaxuw._version import __version__
+from jaxuw.config import Config, ConfigError, dumps_toml, to_dict, validate
+from jaxuw.distributed import process_count
+from jaxuw.evaluator import PopulationEvaluator
+from jaxuw.io import atomic_write_json, atomic_write_text
+from jaxuw.rundir import _clean_stale_temporaries, _lock, _write_timing, check_run_dir
+from jaxuw.scenarios import ScenarioSet
+from jaxuw.tune import (TuneResult, _assemble, _best_json, _load_checkpoint, _pending, _Run, _save_generation,
+                        check_tunable, result_of)
+
+SEEDS_FILE = "seeds.json"
+MAX_SEEDS = 1000
+SUMMARY_COLUMNS = ("seed", "best_fitness", "best_generation", "generations_done", "K1", "K2", "psi", "gamma1",
+                   "gamma2", "mu", "B", "chromosome")
+
+
+@dataclasses.dataclass
+class SeedsResult:
+    """Outcome of :func:`tune_seeds`: one :class:`~jaxuw.tune.TuneResult` per seed (in seed order) and
+    the shared timings (s). ``n_calls``: evaluator calls made (one per generation on the lock-step path)."""
+
+    seeds: List[int]
+    results: List[TuneResult]
+    out: Optional[str]
+    compile_s: float
+    run_s: float
+    n_evaluations: int
+    n_calls: int
+    lockstep: bool
+
+    rows: List[Dict[str, Any]]  # seeds.csv's rows
+
+    @property
+    def complete(self) -> bool:
+        return all(r.complete for r in self.results)
+
+
+def seed_dir(out: str, seed: int) -> str:
+    return os.path.join(out, f"seed-{seed}")
+
+
+def saved_seeds(out: str) -> Optional[List[int]]:
+    """The seeds of the multi-seed run in ``out`` (``None`` if ``out`` holds none)."""
+    path = os.path.join(out, SEEDS_FILE)
+    if not os.path.exists(path):
+        return None
+    try:
+        with open(path) as fh:
+            seeds = json.load(fh)["seeds"]
+        return [int(s) for s in seeds]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ConfigError(f"--resume: cannot read {path!r} ({type(exc).__name__}: {exc})") from None
+
+
+def check_seeds(n: Any) -> int:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= int(n) <= MAX_SEEDS:
+        raise ConfigError(f"--seeds: must be an integer in [1, {MAX_SEEDS}] (got {n!r})")
+    return int(n)
+
+
+def seed_configs(cfg: Config, n: int) -> List[Config]:
+    """``cfg`` with ga.seed, ga.seed + 1, …, ga.seed + n − 1."""
+    return [cfg.replace(ga=dataclasses.replace(cfg.ga, seed=cfg.ga.seed + k)) for k in range(n)]
+
+
+def check_seeds_dir(out: str, resume: bool, cfgs: List[Config]) -> List[Optional[str]]:
+    """Validate a multi-seed run directory; returns each seed's checkpoint path (or None: starts fresh)."""
+    seeds = [c.ga.seed for c in cfgs]
+    if not resume:
+        check_run_dir(out, False, cfgs[0])  # new or empty
+        return [None] * len(cfgs)
+    have = saved_seeds(out) if os.path.isdir(out) else None
+    if have is None:
+        raise ConfigError(f"--resume: {out!r} holds no multi-seed run (no {SEEDS_FILE}); resume a single run "
+                          "without --seeds")
+    if have != seeds:
+        raise ConfigError(f"--seeds: the run in {out!r} has seeds {have[0]}…{have[-1]} ({len(have)}); "
+                          f"got {seeds[0]}…{seeds[-1]} ({len(seeds)})")
+    return [check_run_dir(seed_dir(out, c.ga.seed), True, c) if os.path.isdir(seed_dir(out, c.ga.seed)) else None
+            for c in cfgs]
+
+
+def summary_csv(rows: List[Dict[str, Any]]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(SUMMARY_COLUMNS)
+    for r in rows:
+        w.writerow([repr(r[c]) if isinstance(r[c], float) else r[c] for c in SUMMARY_COLUMNS])
+    return buf.getvalue()
+
+
+def tune_seeds(config: Optional[Config] = None, seeds: int = 8, *, out: Optional[str] = None, resume: bool = False,
+               progress: bool = False, stop_after: Optional[int] = None, scenarios: Optional[ScenarioSet] = None,
+               callback: Optional[Callable[[int, List[Dict[str, Any]]], Any]] = None) -> SeedsResult:
+    """Run ``seeds`` GAs (seeds ``config.ga.seed`` … ``+ seeds − 1``) in lock-step (module docstring).
+
+    ``out``: the multi-seed run directory (``None``: in memory). ``resume``: continue every seed in
+    ``out``. ``stop_after=k``: at most k generations (of every seed) now. ``callback(generation,
+    summary_rows)`` after every lock-step generation; returning ``True`` stops there, resumably.
+    One process only (not with :mod:`jaxuw.distributed`).
+    """
+    cfg = config or Config()
+    validate(cfg)
+    check_tunable(cfg)
+    n = check_seeds(seeds)
+    if stop_after is not None and stop_after < 1:
+        raise ConfigError(f"--stop-after: must be an integer >= 1 (got {stop_after})")
+    if process_count() > 1:
+        raise ConfigError("--seeds: runs in one process (not with --coordinator/--num-processes)")
+    cfgs = seed_configs(cfg, n)
+    locks = []
+    try:
+        cks = [None] * n
+        if out is not None:
+            cks = check_seeds_dir(out, resume, cfgs)
+            os.makedirs(out, exist_ok=True)
+            locks.append(_lock(out))
+            _clean_stale_temporaries(out)
+            if not os.path.exists(os.path.join(out, "config.toml")):
+                atomic_write_text(os.path.join(out, "config.toml"), dumps_toml(to_dict(cfg)))
+            if scenarios is not None and not os.path.exists(os.path.join(out, "scenarios.toml")):
+                atomic_write_text(os.path.join(out, "scenarios.toml"), scenarios.to_toml())
+            if not os.path.exists(os.path.join(out, SEEDS_FILE)):
+                atomic_write_json(os.path.join(out, SEEDS_FILE), {"seeds": [c.ga.seed for c in cfgs]})
+            for c in cfgs:
+                d = seed_dir(out, c.ga.seed)
+                os.makedirs(d, exist_ok=True)
+                locks.append(_lock(d))  # a `jaxuw tune --resume DIR/seed-K` beside this run exits 2
+                _clean_stale_temporaries(d)
+                if not os.path.exists(os.path.join(d, "config.toml")):
+                    atomic_write_text(os.path.join(d, "config.toml"), dumps_toml(to_dict(c)))
+                if scenarios is not None and not os.path.exists(os.path.join(d, "scenarios.toml")):
+                    atomic_write_text(os.path.join(d, "scenarios.toml"), scenarios.to_toml())
+        runs = [_load_checkpoint(ck, c, scenarios) if ck else _Run(c, scenarios) for ck, c in zip(cks, cfgs)]
+        return _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback)
+    finally:
+        for lock in locks:
+            lock.release()
+
+
+def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -> SeedsResult:
+    ga = cfg.ga
+    per_run = ga.population - 1 if ga.elitism else ga.population
+    # one call for every seed where a row's bits do not depend on its batch (the fused kernel); else
+    # one call per seed on the single-seed run's own program, so that seed-K/ still equals it
+    lockstep = scenarios is None and kernel.applies(cfg.plant, cfg.controller, cfg.sim)
+    # generation 0 evaluates whole populations: one call holds them all
+    evaluator = PopulationEvaluator(cfg, batch=ga.population * len(runs) if lockstep else per_run, scenarios=scenarios)
+    code = GA.coding(ga, len(cfg.plant.m_dry))
+    genes_per = GA.n_genes(len(cfg.plant.m_dry))
+    firsts = [GA.random_valid(r.rng, ga.population, code, genes_per) if not r.pops else None for r in runs]
+    if out is not None:
+        for r, c in zip(runs, cfgs):
+            if r.pops:  # derived files of a run killed between its checkpoint and them
+                _save_generation(r, seed_dir(out, c.ga.seed), ga.generations, resume_dir=out)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=ga.generations, initial=min(len(r.pops) for r in runs), unit="gen",
+                   desc=f"jaxuw tune --seeds {len(runs)}", dynamic_ncols=True)
+    t_run, compile0, calls0 = time.perf_counter(), evaluator.compile_s, evaluator.n_calls
+    n_evals = [0] * len(runs)
+    session = 0
+    try:
+        while any(len(r.pops) < ga.generations for r in runs) and (stop_after is None or session < stop_after):
+            session += 1
+            t0 = time.perf_counter()
+            active = [i for i, r in enumerate(runs) if len(r.pops) < ga.generations]
+            pops, pendings = {}, {}
+            for i in active:
+                r = runs[i]
+                if r.pops:
+                    g, j = r.best()
+                    pops[i] = GA.next_population(r.rng, r.pops[-1], r.metrics[-1]["fitness"], r.pops[g][j], ga, code)
+                else:
+                    pops[i] = firsts[i]
+                pendings[i] = _pending(r, pops[i])
+            fresh = _evaluate(evaluator, [pendings[i] for i in active], lockstep)
+            wall = time.perf_counter() - t0
+            for i, f in zip(active, fresh):
+                runs[i].add(pops[i], _assemble(runs[i], pops[i], pendings[i], f), len(pendings[i]), wall)
+                n_evals[i] += len(pendings[i])
+                if out is not None:
+                    _save_generation(runs[i], seed_dir(out, cfgs[i].ga.seed), ga.generations, resume_dir=out)
+            rows = _summary(runs, cfgs)
+            if out is not None:
+                _write_summary(out, rows)
+            if bar is not None:
+                bar.set_postfix(best=f"{min(r['best_fitness'] for r in rows):.4g}", new=sum(map(len, pendings.values())))
+                bar.update(1)
+            if callback is not None and callback(max(len(r.pops) for r in runs) - 1, rows) is True:
+                break
+    finally:
+        if bar is not None:
+            bar.close()
+    compile_s = evaluator.compile_s
+    run_s = time.perf_counter() - t_run - (compile_s - compile0)
+    results = [result_of(r, c, seed_dir(out, c.ga.seed) if out else None, compile_s, run_s, k, evaluator.n_traces)
+               for r, c, k in zip(runs, cfgs, n_evals)]
+    res = SeedsResult([c.ga.seed for c in cfgs], results, out, compile_s, run_s, sum(n_evals),
+                      evaluator.n_calls - calls0, lockstep, _summary(runs, cfgs))
+    if out is not None and session:
+        timing = {"compile_s": compile_s, "run_s": run_s, "evaluations": sum(n_evals), "calls": res.n_calls,
+                  "seeds": len(runs), "lockstep": lockstep, "devices": len(evaluator.devices), "processes": 1,
+                  "scenarios": scenarios.size if scenarios else 1, "device_kind": str(evaluator.devices[0].platform),
+                  "jax_version": jax.__version__, "jaxuw_version": __version__, "precision": cfg.sim.precision}
+        _write_timing(out, timing)
+        for c, k in zip(cfgs, n_evals):  # each seed's share; the times are the lock-step run's
+            _write_timing(seed_dir(out, c.ga.seed), {**timing, "evaluations": k, "lockstep_run": os.path.abspath(out)})
+        write_figure(out, res)
+    return res
+
+
+def _evaluate(evaluator: PopulationEvaluator, pendings: List[List[np.ndarray]], lockstep: bool):
+    """Fresh metrics for each run's pending chromosomes: one call for all (lock-step) or one per run."""
+    if not lockstep:
+        return [evaluator(np.stack(p)) if p else {} for p in pendings]
+    flat = [c for p in pendings for c in p]
+    if not flat:
+        return [{} for _ in pendings]
+    allm = evaluator(np.stack(flat))
+    out, lo = [], 0
+    for p in pendings:
+        out.append({k: v[lo:lo + len(p)] for k, v in allm.items()} if p else {})
+        lo += len(p)
+    return out
+
+
+def _summary(runs, cfgs) -> List[Dict[str, Any]]:
+    rows = []
+    for r, c in zip(runs, cfgs):
+        b = _best_json(r)
+        rows.append({"seed": c.ga.seed, "best_fitness": b["fitness"], "best_generation": b["generation"],
+                     "generations_done": len(r.pops), **{k: b["gains"][k] for k in ("K1", "K2", "psi", "gamma1", "gamma2", "mu", "B")},
+                     "chromosome": b["chromosome"]})
+    return rows
+
+
+def _write_summary(out: str, rows) -> None:
+    path = os.path.join(out, "seeds.csv")
+    try:
+        atomic_write_text(path, summary_csv(rows))
+    except OSError as exc:
+        from jaxuw.rundir import RunWriteError
+
+        raise RunWriteError(f"cannot write {path} ({exc.strerror or exc}); every seed's checkpoint is complete: "
+                            f"free space, then continue with: jaxuw tune --resume {out}") from None
+
+
+def write_figure(out: str, res: SeedsResult) -> List[str]:
+    """``seeds.png``/``.pdf`` (left: best fitness so far per seed; right: each gain's position in its
+    search range, one dot per seed). Skipped, with an empty list, when matplotlib is not installed."""
+    try:
+        from jaxuw import plotting
+    except ImportError:
+        return []
+    cfg = res.results[0].config
+    code = GA.coding(cfg.ga, len(cfg.plant.m_dry))
+    names = GA.gene_names(len(cfg.plant.m_dry))
+    widths = list(code.bits) if isinstance(code, GA.Layout) else [cfg.ga.bits] * len(names)
+    pos = np.array([GA.decode(GA.from_bitstring(r.best_chromosome), code) / (2.0 ** np.asarray(widths) - 1)
+                    for r in res.results])
+    curves = {s: [h["best"] for h in r.history] for s, r in zip(res.seeds, res.results)}
+    return plotting.seeds_spread(curves, names, pos, out)
+
+
+def report(res: SeedsResult) -> str:
+    """The terminal summary: one row per seed, the spread of the best fitness, the timings."""
+    head = ["seed", "best fitness", "gen", "K1", "K2", "psi", "gamma1", "gamma2", "mu", "B"]
+    rows = [head] + [[str(r["seed"]), f"{r['best_fitness']:.6g}", str(r["best_generation"])]
+                     + [f"{r[k]:g}" for k in head[3:]] for r in res.rows]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
+    fit = np.array([r["best_fitness"] for r in res.rows])
+    ok = fit[np.isfinite(fit)]
+    if ok.size:
+        lines.append(f"best fitness over {len(fit)} seeds: min {ok.min():.6g}, median {np.median(ok):.6g}, "
+                     f"max {ok.max():.6g} (max/min {ok.max() / ok.min():.3g})")
+    how = "one call per generation for all seeds" if res.lockstep else "one call per seed and generation"
+    lines.append(f"compile {res.compile_s:.1f} s, run {res.run_s:.1f} s, {res.n_evaluations} simulations in "
+                 f"{res.n_calls} calls ({how})" + (f"; wrote {res.out}" if res.out else ""))
+    return "\n".join(lines)

@@ -1,0 +1,123 @@
+"""``jaxuw tune --seeds N``: lock-step GA runs equal single-seed runs, files, resume, errors."""
+
+import csv
+import dataclasses
+import json
+import os
+
+import numpy as np
+import pytest
+
+from jaxuw import seeds as S
+from jaxuw.config import ConfigError, from_dict
+from jaxuw.tune import tune
+
+from tests.conftest import run_cli
+
+TINY = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4},
+        "ga": {"population": 6, "generations": 4, "seed": 3}}
+TINY_ARGS = ["--population", "6", "--generations", "4", "--duration", "0.5", "--dt", "0.0005", "--seed", "3",
+             "--set", "task.eval_window=0.25", "--no-progress"]
+
+
+def tiny(**sim):
+    d = json.loads(json.dumps(TINY))
+    d["sim"].update(sim)
+    return from_dict(d)
+
+
+@pytest.fixture(scope="module")
+def lockstep(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("seeds") / "run")
+    return S.tune_seeds(tiny(), 3, out=out)
+
+
+def test_each_seed_equals_its_single_seed_run_in_one_call_per_generation(lockstep):
+    assert lockstep.lockstep and lockstep.seeds == [3, 4, 5]
+    assert lockstep.n_calls == 4  # every seed's new chromosomes in one evaluator call per generation
+    cfg = tiny()
+    for seed, res in zip(lockstep.seeds, lockstep.results):
+        one = tune(cfg.replace(ga=dataclasses.replace(cfg.ga, seed=seed)))
+        assert np.array_equal(one.populations, res.populations), seed
+        assert np.array_equal(one.fitnesses, res.fitnesses), seed  # bit for bit
+        assert one.best_chromosome == res.best_chromosome
+    assert lockstep.n_evaluations == sum(r.n_evaluations for r in lockstep.results)
+
+
+def test_run_directory_files(lockstep):
+    out = lockstep.out
+    assert json.load(open(os.path.join(out, "seeds.json"))) == {"seeds": [3, 4, 5]}
+    for f in ("config.toml", "seeds.csv", "seeds.png", "seeds.pdf", "timing.json"):
+        assert os.path.exists(os.path.join(out, f)), f
+    rows = list(csv.DictReader(open(os.path.join(out, "seeds.csv"))))
+    assert tuple(rows[0]) == S.SUMMARY_COLUMNS and [int(r["seed"]) for r in rows] == [3, 4, 5]
+    for r in rows:
+        d = S.seed_dir(out, int(r["seed"]))
+        assert sorted(os.listdir(d)) == ["best.json", "checkpoint.npz", "config.toml", "history.csv",
+                                         "population.npz", "timing.json"]
+        best = json.load(open(os.path.join(d, "best.json")))
+        assert float(r["best_fitness"]) == best["fitness"] and r["chromosome"] == best["chromosome"]
+        assert int(r["best_generation"]) == best["generation"] and int(r["generations_done"]) == 4
+        assert float(r["K1"]) == best["gains"]["K1"] and float(r["gamma2"]) == best["gains"]["gamma2"]
+        assert "seed = %s" % r["seed"] in open(os.path.join(d, "config.toml")).read()
+    timing = json.load(open(os.path.join(out, "timing.json")))
+    assert timing["seeds"] == 3 and timing["calls"] == 4 and timing["lockstep"] is True
+
+
+def test_resume_continues_every_seed_and_equals_the_uninterrupted_run(lockstep, tmp_path):
+    out = str(tmp_path / "run")
+    part = S.tune_seeds(tiny(), 3, out=out, stop_after=2)
+    assert not part.complete and all(len(r.populations) == 2 for r in part.results)
+    rest = S.tune_seeds(tiny(), 3, out=out, resume=True)
+    assert rest.complete and rest.n_calls == 2
+    for a, b in zip(rest.results, lockstep.results):
+        assert np.array_equal(a.populations, b.populations) and np.array_equal(a.fitnesses, b.fitnesses)
+    assert open(os.path.join(out, "seeds.csv")).read() == open(os.path.join(lockstep.out, "seeds.csv")).read()
+
+
+def test_a_seed_directory_is_an_ordinary_resumable_run(tmp_path):
+    out = str(tmp_path / "run")
+    S.tune_seeds(tiny(), 2, out=out, stop_after=1)
+    cfg = tiny()
+    alone = tune(cfg.replace(ga=dataclasses.replace(cfg.ga, seed=4)), out=S.seed_dir(out, 4), resume=True)
+    single = tune(cfg.replace(ga=dataclasses.replace(cfg.ga, seed=4)))
+    assert np.array_equal(alone.populations, single.populations)
+    assert np.array_equal(alone.fitnesses, single.fitnesses)
+
+
+def test_generic_step_runs_one_call_per_seed_and_still_equals_single_runs():
+    cfg = tiny(kernel="generic")
+    res = S.tune_seeds(cfg, 2)
+    assert not res.lockstep  # one call per seed (and generation with new chromosomes)
+    assert res.n_calls == sum(1 for r in res.results for h in r.history if h["n_evaluated"])
+    one = tune(cfg.replace(ga=dataclasses.replace(cfg.ga, seed=4)))
+    assert np.array_equal(one.fitnesses, res.results[1].fitnesses)
+
+
+def test_bad_seed_counts_and_mismatched_resume_are_one_line_errors(lockstep, tmp_path):
+    for bad in (0, -1, 1001, 2.5, True):
+        with pytest.raises(ConfigError, match=r"--seeds: must be an integer in \[1, 1000\]"):
+            S.tune_seeds(tiny(), bad)
+    with pytest.raises(ConfigError, match="has seeds 3…5 \\(3\\); got 3…6 \\(4\\)"):
+        S.tune_seeds(tiny(), 4, out=lockstep.out, resume=True)
+    with pytest.raises(ConfigError, match="no multi-seed run"):
+        S.tune_seeds(tiny(), 2, out=str(tmp_path), resume=True)
+    with pytest.raises(ConfigError, match="not empty"):
+        S.tune_seeds(tiny(), 3, out=lockstep.out)
+
+
+def test_cli_seeds_and_resume(tmp_path):
+    out = str(tmp_path / "run")
+    r = run_cli(["tune", *TINY_ARGS, "--seeds", "2", "--out", out, "--stop-after", "2"])
+    assert r.returncode == 0, r.stderr
+    assert "seed  best fitness" in r.stdout and "in 2 calls (one call per generation for all seeds)" in r.stdout
+    assert f"continue with: jaxuw tune --resume {out}" in r.stdout
+    r = run_cli(["tune", "--resume", out, "--no-progress"])  # the seeds are found in seeds.json
+    assert r.returncode == 0, r.stderr
+    assert "best fitness over 2 seeds" in r.stdout
+    for args, msg in ((["--seeds", "0"], "--seeds: must be an integer in [1, 1000]"),
+                      (["--seeds", "2", "--method", "random"], "--seeds: runs the ga method only"),
+                      (["--resume", out, "--seeds", "3"], "--seeds: the run in")):
+        bad = run_cli(["tune", *TINY_ARGS, *args, *([] if "--resume" in args else ["--out", str(tmp_path / "x")])])
+        assert bad.returncode == 2 and msg in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
+    assert not os.path.exists(tmp_path / "x")
