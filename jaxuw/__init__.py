@@ -33,7 +33,8 @@ from jaxuw.rollout import Metrics, Trace, fitness, rollout_metrics, rollout_trac
 from jaxuw.simulate import SimResult, evaluate, simulate, stack_gains
 from jaxuw.tune import GenerationReport, TuneResult, tune
 from jaxuw.compare import compare, compare_scenarios, comparison_markdown, plot_run
-from jaxuw import compile_cache, conditioning, distributed, nlink, scenarios, tuners
+from jaxuw import compile_cache, conditioning, distributed, nlink, scenarios, seeds, tuners
+from jaxuw.seeds import SeedsResult, tune_seeds
 from jaxuw.scenarios import ScenarioSet
 
 __all__ = [
@@ -42,5 +43,6 @@ __all__ = [
     "GASettings", "PDGains", "Plant", "SimSettings", "Task", "Metrics", "Trace", "fitness",
     "rollout_metrics", "rollout_trace", "SimResult", "evaluate", "simulate", "stack_gains",
     "GenerationReport", "TuneResult", "tune", "compare", "compare_scenarios", "comparison_markdown", "plot_run",
-    "compile_cache", "conditioning", "distributed", "nlink", "scenarios", "tuners", "ScenarioSet",
+    "compile_cache", "conditioning", "distributed", "nlink", "scenarios", "seeds", "tuners", "ScenarioSet",
+    "SeedsResult", "tune_seeds",
 ]

@@ -205,7 +205,9 @@ def seeds_spread(curves: Dict[int, Sequence[float]], gene_names: Sequence[str], 
         x = j + 0.15 * (rng.random(len(pos)) - 0.5)
         b.plot(x, pos[:, j], "o", ms=4, alpha=0.7, color="C0")
         b.plot([j - 0.3, j + 0.3], [np.median(pos[:, j])] * 2, "k-", lw=2)
-    b.set_xticks(range(len(gene_names)), gene_names)
+    greek = {"psi": "ψ", "mu": "μ"}
+    labels = [greek.get(n, n.replace("gamma", "γ")) for n in gene_names]
+    b.set_xticks(range(len(gene_names)), labels)
     b.set(ylim=(-0.03, 1.03), ylabel="position in the search range", title="best gains across seeds")
     b.grid(alpha=0.3, axis="y")
     paths = _save(fig, folder, stem)

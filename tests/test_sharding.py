@@ -15,7 +15,7 @@ def test_sharded_equals_single_device_with_odd_population(rng):
     chrom = GA.random_valid(rng, 7, 9)
     one = PopulationEvaluator(from_dict({**SMALL, "sim": {"dt": 5e-4, "devices": 1}}), 7)
     two = PopulationEvaluator(from_dict({**SMALL, "sim": {"dt": 5e-4, "devices": 2}}), 7)
-    assert (one.batch, two.batch) == (7, 8)  # padded to a multiple of the devices
+    assert (one.batch, two.batch) == (8, 8)  # padded to the devices × a power of two (>= 2)
     a, b = one(chrom), two(chrom)
     assert a["fitness"].shape == b["fitness"].shape == (7,)
     for k in a:
