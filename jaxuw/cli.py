@@ -560,6 +560,9 @@ def cmd_plot(args) -> int:
 
     if not os.path.isdir(args.run_dir):
         raise ConfigError(f"RUN_DIR: no such folder {args.run_dir!r}")
+    if os.path.exists(os.path.join(args.run_dir, "seeds.json")) and not os.path.exists(os.path.join(args.run_dir, "best.json")):
+        raise ConfigError(f"RUN_DIR: {args.run_dir!r} is a multi-seed run (tune --seeds): plot one seed with "
+                          f"jaxuw plot {os.path.join(args.run_dir, 'seed-K')}; {os.path.join(args.run_dir, 'seeds.png')} shows every seed")
     load_run_config(args.run_dir)  # clear errors before any work or output
     load_best_gains(os.path.join(args.run_dir, "best.json"), "RUN_DIR")
     out = args.out or os.path.join(args.run_dir, "figures")

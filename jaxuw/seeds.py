@@ -24,9 +24,7 @@ that seed alone.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 import json
 import os
 import time
@@ -45,7 +43,7 @@ from jaxuw.io import atomic_write_json, atomic_write_text
 from jaxuw.rundir import _clean_stale_temporaries, _lock, _write_timing, check_run_dir
 from jaxuw.scenarios import ScenarioSet
 from jaxuw.tune import (TuneResult, _assemble, _best_json, _load_checkpoint, _pending, _Run, _save_generation,
-                        check_tunable, result_of)
+                        check_tunable, history_csv, result_of)
 
 SEEDS_FILE = "seeds.json"
 MAX_SEEDS = 1000
@@ -117,15 +115,6 @@ def check_seeds_dir(out: str, resume: bool, cfgs: List[Config]) -> List[Optional
                           f"got {seeds[0]}…{seeds[-1]} ({len(seeds)})")
     return [check_run_dir(seed_dir(out, c.ga.seed), True, c) if os.path.isdir(seed_dir(out, c.ga.seed)) else None
             for c in cfgs]
-
-
-def summary_csv(rows: List[Dict[str, Any]]) -> str:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(SUMMARY_COLUMNS)
-    for r in rows:
-        w.writerow([repr(r[c]) if isinstance(r[c], float) else r[c] for c in SUMMARY_COLUMNS])
-    return buf.getvalue()
 
 
 def tune_seeds(config: Optional[Config] = None, seeds: int = 8, *, out: Optional[str] = None, resume: bool = False,
@@ -279,7 +268,7 @@ def _summary(runs, cfgs) -> List[Dict[str, Any]]:
 def _write_summary(out: str, rows) -> None:
     path = os.path.join(out, "seeds.csv")
     try:
-        atomic_write_text(path, summary_csv(rows))
+        atomic_write_text(path, history_csv(rows, SUMMARY_COLUMNS))
     except OSError as exc:
         from jaxuw.rundir import RunWriteError
 

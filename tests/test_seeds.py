@@ -121,3 +121,5 @@ def test_cli_seeds_and_resume(tmp_path):
         bad = run_cli(["tune", *TINY_ARGS, *args, *([] if "--resume" in args else ["--out", str(tmp_path / "x")])])
         assert bad.returncode == 2 and msg in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
     assert not os.path.exists(tmp_path / "x")
+    r = run_cli(["plot", out])
+    assert r.returncode == 2 and "is a multi-seed run" in r.stderr and "seed-K" in r.stderr, r.stderr
