@@ -13,10 +13,10 @@ CORE = ("params", "plant", "nlink", "task", "controller", "closed_loop", "kernel
 def _module_imports():
     """{module: set of jaxuw modules it imports at module level} from the source (no import run)."""
     graph = {}
-    for f in sorted(os.listdir(ROOT)):
-        if not f.endswith(".py"):
-            continue
-        name = "jaxuw" if f == "__init__.py" else f"jaxuw.{f[:-3]}"
+    files = sorted(os.path.relpath(os.path.join(d, f), ROOT) for d, _, fs in os.walk(ROOT) for f in fs if f.endswith(".py"))
+    for f in files:
+        parts = ["jaxuw", *f[:-3].split(os.sep)]
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
         deps = set()
         for node in ast.parse(open(os.path.join(ROOT, f), encoding="utf-8").read()).body:
             if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "jaxuw":
@@ -49,7 +49,7 @@ def _cycles(graph):
 
 def test_no_import_cycles():
     graph = _module_imports()
-    assert len(graph) > 20
+    assert len(graph) > 20 and "jaxuw.cli.tune_cmd" in graph
     assert _cycles(graph) == []
 
 

@@ -1,0 +1,72 @@
+"""Command line: ``jaxuw simulate | tune | compare | plot``.
+
+Every user error (bad flag, bad value, malformed config, unwritable output) ends with one line on
+stderr, ``jaxuw <command>: error: <field>: <what is allowed> (got …)``, and exit code 2, before
+anything is computed or written.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from typing import List, Optional
+
+from jaxuw.config import ConfigError
+
+from jaxuw.cli.parser import (  # noqa: F401  (the public names of the former jaxuw/cli.py)
+    EXIT_USAGE, FLAG_FIELDS, Parser, UsageError, _add_config_args, _config_data, _flagged, _prepare_out, build_parser,
+)
+from jaxuw.cli.simulate_cmd import cmd_simulate, format_summary, plain_table  # noqa: F401
+from jaxuw.cli.tune_cmd import cmd_tune, run_tune_cli  # noqa: F401
+from jaxuw.cli.compare_cmd import cmd_compare, cmd_plot  # noqa: F401
+
+
+COMMANDS = {"simulate": cmd_simulate, "tune": cmd_tune, "compare": cmd_compare, "plot": cmd_plot}
+
+
+def _usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity: what Slurm's --cpus-per-task grants)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover  (not Linux)
+        return os.cpu_count() or 1
+
+
+def _expose_cpu_cores() -> None:
+    """Give this process one JAX host device per CPU core (before JAX starts), so that a
+    population can be sharded over the cores. The CLI owns its process; the library never does this."""
+    if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
+        return
+    import jax
+
+    try:
+        jax.config.update("jax_num_cpu_devices", max(1, _usable_cores()))
+    except Exception:  # pragma: no cover  (backend already initialised, or an older JAX)
+        pass
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    _expose_cpu_cores()
+    parser = build_parser()
+    cmd = next((a for a in argv if not a.startswith("-")), None)
+    try:
+        if not argv:
+            parser.print_usage(sys.stderr)
+            print("jaxuw: error: name a command (simulate, tune, compare, plot); jaxuw --help explains each",
+                  file=sys.stderr)
+            return EXIT_USAGE
+        args = parser.parse_args(argv)
+        from jaxuw import compile_cache
+
+        compile_cache.enable()  # JAXUW_COMPILE_CACHE=0 turns it off
+        return COMMANDS[args.command](args)
+    except UsageError as exc:
+        print(f"{'jaxuw ' + cmd if cmd in COMMANDS else 'jaxuw'}: error: {exc}", file=sys.stderr)
+    except ConfigError as exc:
+        print(f"{'jaxuw ' + cmd if cmd in COMMANDS else 'jaxuw'}: error: {_flagged(str(exc), argv)}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,136 @@
+"""``jaxuw simulate`` and the terminal formatting of results."""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from typing import List, Optional
+
+from jaxuw.config import ConfigError, from_dict, parse_assignments
+
+from jaxuw.cli.parser import _config_data, _prepare_out
+
+
+def cmd_simulate(args) -> int:
+    from jaxuw.params import GAIN_PRESETS
+    from jaxuw.config import parse_gains, parse_pd_gains
+
+    data = _config_data(args)
+    if args.controller:
+        data.setdefault("controller", {})["kind"] = args.controller
+    cfg = from_dict(data)
+    if args.gains and cfg.controller.kind == "pd":
+        raise ConfigError("--gains: sets the nn-do gains; the pd controller takes --pd-gains Kp=…,Kv=…")
+    if args.gains:
+        if args.gains in GAIN_PRESETS:
+            cfg = cfg.replace(gains=GAIN_PRESETS[args.gains])
+        elif "=" in args.gains:
+            cfg = cfg.replace(gains=parse_gains(parse_assignments(args.gains, "--gains"), GAIN_PRESETS["paper-ga"],
+                                                what="--gains", n_links=len(cfg.plant.m_dry)))
+        else:
+            raise ConfigError(f"--gains: must be paper-ga, paper-manual or NAME=VALUE pairs (got {args.gains!r})")
+    if args.pd_gains:
+        cfg = cfg.replace(pd_gains=parse_pd_gains(parse_assignments(args.pd_gains, "--pd-gains")))
+    cfg = from_dict({}, base=cfg)  # validate the result once more
+    if args.out:
+        _prepare_out(args.out, force=args.force)
+
+
+    from jaxuw.io import atomic_savez, atomic_write_json
+    from jaxuw.simulate import simulate
+
+    if cfg.controller.kind == "nn-do":
+        from jaxuw.ga import design_violations
+
+        bad = design_violations(cfg.gains)
+        if bad:  # a legitimate experiment: warn, keep running
+            print(f"jaxuw simulate: warning: the gains violate the paper's design conditions (eq. 55): "
+                  f"{', '.join(bad)}", file=sys.stderr)
+    if args.conditioning and cfg.controller.kind != "nn-do":
+        raise ConfigError("--conditioning: measures the nn-do fitness; the pd controller has no gains to tune")
+    t0 = time.perf_counter()
+    res = simulate(config=cfg, trace=bool(args.out))
+    if args.conditioning:
+        from jaxuw.conditioning import fitness_spread
+        from jaxuw.simulate import stack_gains
+
+        spread = fitness_spread(stack_gains([cfg.gains]), cfg)
+        res.metrics["conditioning"] = {"delta_rad": spread["delta"], "spread": float(spread["spread"][0]),
+                                       "grid": "uniform", "fitness": [float(v) for v in spread["fitness"][0]]}
+    wall = time.perf_counter() - t0
+    print(format_summary(res, wall))
+    if args.out:
+        atomic_savez(os.path.join(args.out, "trace.npz"), **res.trace)
+        atomic_write_json(os.path.join(args.out, "metrics.json"), {**res.to_json(), "wall_s": wall})
+        print(f"wrote {os.path.join(args.out, 'metrics.json')} and trace.npz")
+    return 0
+
+
+def plain_table(markdown: str) -> str:
+    """A Markdown text for the terminal: tables as aligned columns, escaped pipes unescaped."""
+    out, block = [], []
+
+    def flush():
+        if not block:
+            return
+        rows = [[c.strip().replace("\\|", "|") for c in _cells(r)] for r in block
+                if not set(r.replace("|", "").strip()) <= set("-: ")]
+        widths = [max(len(r[i]) for r in rows if i < len(r)) for i in range(max(map(len, rows)))]
+        for k, r in enumerate(rows):
+            out.append("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
+            if k == 0:
+                out.append("  ".join("-" * w for w in widths))
+        block.clear()
+
+    for line in markdown.splitlines():
+        if line.startswith("|"):
+            block.append(line)
+        else:
+            flush()
+            out.append(line)
+    flush()
+    return "\n".join(out)
+
+
+def _cells(row: str) -> List[str]:
+    """Cells of a Markdown table row, splitting on pipes that are not escaped (``\\|``)."""
+    inner = row.strip()[1:]
+    inner = inner[:-1] if inner.endswith("|") and not inner.endswith("\\|") else inner
+    return [c.replace("\x00", "\\|") for c in inner.replace("\\|", "\x00").split("|")]
+
+
+def _policy_text(sim) -> str:
+    if sim.policy == "uniform":
+        return "uniform"
+    return f"multirate: {sim.coarse_dt:g} s until {sim.switch_margin:g} s before the window"
+
+
+def format_summary(res, wall: Optional[float] = None) -> str:
+    m, cfg = res.metrics, res.config
+    g = res.to_json()["gains"]
+    lines = [
+        f"controller  {cfg.controller.kind}   gains  " + ", ".join(f"{k}={v:g}" for k, v in g.items()),
+        f"scenario    {cfg.task.duration:g} s, dt = {cfg.sim.dt:g} s ({_policy_text(cfg.sim)}), {cfg.sim.integrator}, "
+        f"{cfg.sim.precision}, "
+        f"DO error: {cfg.controller.do_error}",
+        f"{'':28s}" + "".join(f"{'link %d' % (j + 1):>12s}" for j in range(len(m["max_abs_e1_last10"]))),
+        f"{'max|e1|, last %g s (rad)' % cfg.task.eval_window:28s}" + "".join(f"{v:12.4e}" for v in m["max_abs_e1_last10"]),
+        f"{'max|f~_T|, last %g s (N m)' % cfg.task.eval_window:28s}" + "".join(f"{v:12.4e}" for v in m["max_abs_do_error_last10"]),
+        f"{'fitness (eq. 40)':28s}{m['fitness']:12.6g}" + ("   DIVERGED" if m["diverged"] else ""),
+    ]
+    if "conditioning" in m:
+        c = m["conditioning"]
+        if not math.isfinite(c["spread"]):
+            verdict = "a perturbed run diverged"
+        else:
+            verdict = "well-conditioned" if c["spread"] <= 1e-6 else (
+                "digits beyond the spread are noise" if c["spread"] <= 1e-3 else "ILL-CONDITIONED: not converged at any step")
+        lines.append(f"{'fitness spread, 1e-12 rad':28s}{c['spread']:12.2e}   ({verdict}; uniform grid)")
+    if wall is not None:
+        lines.append(f"{'wall time (s)':28s}{wall:12.2f}")
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------------ tune

@@ -1,0 +1,206 @@
+"""``jaxuw tune``: configuration and run directory, the GA (one seed or ``--seeds``), other methods, signals."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from typing import Any, Dict, Optional
+
+from jaxuw.config import ConfigError, from_dict, load_toml
+
+from jaxuw.cli.parser import _config_data, _prepare_out
+
+
+def _start_distributed(args) -> None:
+    """``jax.distributed.initialize`` when a flag or ``JAXUW_*`` variable asks for a multi-process run."""
+    from jaxuw import distributed
+
+    env = any(os.environ.get(v) for v in (distributed.ENV_COORDINATOR, distributed.ENV_NUM_PROCESSES,
+                                            distributed.ENV_PROCESS_ID))
+    flags = (args.coordinator, args.num_processes, args.process_id)
+    if not (args.distributed or env or any(f is not None for f in flags)):
+        return
+    if args.num_processes is not None and args.num_processes < 1:
+        raise ConfigError(f"--num-processes: must be an integer >= 1 (got {args.num_processes})")
+    if args.process_id is not None and not (0 <= args.process_id < (args.num_processes or 1 << 30)):
+        top = f"{args.num_processes - 1}" if args.num_processes else "num-processes - 1"
+        raise ConfigError(f"--process-id: must be in [0, {top}] (got {args.process_id})")
+    if args.coordinator is not None and ":" not in args.coordinator:
+        raise ConfigError(f"--coordinator: must be HOST:PORT (got {args.coordinator!r})")
+    try:
+        distributed.initialize(*flags)
+    except (ValueError, RuntimeError) as exc:
+        raise ConfigError(f"--coordinator/--num-processes/--process-id: cannot start jax.distributed "
+                          f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+
+
+def cmd_tune(args) -> int:
+    _start_distributed(args)
+    data = _config_data(args)
+    for key, val in (("population", args.population), ("generations", args.generations),
+                     ("mutation", args.mutation), ("seed", args.seed)):
+        if val is not None:
+            data.setdefault("ga", {})[key] = val
+    if args.devices is not None:
+        data.setdefault("sim", {})["devices"] = args.devices
+    return run_tune_cli(args, data)
+
+
+def _run_other_method(args, cfg, out, scenarios, leader) -> int:
+    """``jaxuw tune --method random|cmaes|gradient`` (see :mod:`jaxuw.tuners`)."""
+    from jaxuw import tuners
+    from jaxuw.params import Gains
+
+    res = tuners.run(cfg, args.method, out=out, progress=not args.no_progress, scenarios=scenarios)
+    it = next((r["iteration"] for r in res.history if r["best"] == res.best_fitness), len(res.history) - 1)
+    print(f"best fitness {res.best_fitness:.6g} ({args.method}, iteration {it}) gains "
+          + ", ".join(f"{k}={v:g}" for k, v in Gains.as_dict(res.best_gains).items()))
+    print(f"compile {res.compile_s:.1f} s, run {res.run_s:.1f} s, {res.simulations} simulations; wrote {out}")
+    return 0
+
+
+def _scenario_set(text: str, cfg, how: Optional[str]):
+    """A scenario set from a file's text (every process parses the same text: no shared files)."""
+    import tomllib
+
+    from jaxuw import scenarios as S
+
+    try:
+        spec = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"--scenarios: invalid TOML: {exc}") from None
+    return S.from_spec(spec, cfg, source=text).with_aggregate(how)
+
+
+def run_tune_cli(args, data: Dict[str, Any]) -> int:
+    """``jaxuw tune``: resolve the configuration and the run directory, run, report."""
+    import numpy as np
+
+    from jaxuw.config import to_dict
+    from jaxuw.distributed import is_leader, on_leader
+    from jaxuw.params import Gains
+    from jaxuw.rundir import CHECKPOINT, _saved_scenarios, check_run_dir, default_run_dir
+    from jaxuw.tune import check_tunable, tune
+
+    resume = args.resume is not None
+    out = args.resume if isinstance(args.resume, str) else args.out
+    if isinstance(args.resume, str) and args.out and os.path.abspath(args.out) != os.path.abspath(args.resume):
+        raise ConfigError(f"--resume: names {args.resume!r} but --out names {args.out!r}; give one directory")
+    if resume and out is None:
+        raise ConfigError("--resume: name the run directory (--resume DIR or --out DIR --resume)")
+    if args.stop_after is not None and args.stop_after < 1:
+        raise ConfigError(f"--stop-after: must be an integer >= 1 (got {args.stop_after})")
+    from jaxuw import seeds as SEEDS
+
+    n_seeds = None if args.seeds is None else SEEDS.check_seeds(args.seeds)
+    if resume and n_seeds is None and os.path.isdir(out) and SEEDS.saved_seeds(out):
+        n_seeds = len(SEEDS.saved_seeds(out))  # a multi-seed run resumes every seed
+    if n_seeds is not None and args.method != "ga":
+        raise ConfigError(f"--seeds: runs the ga method only (got --method {args.method})")
+    if args.method != "ga":
+        from jaxuw.distributed import process_count
+        from jaxuw.extras import require
+
+        for method, module in (("cmaes", "cma"), ("gradient", "optax")):
+            if args.method == method:
+                require(module, f"--method {method}")  # before anything is written
+
+        for flag, given in (("--resume", resume), ("--stop-after", args.stop_after is not None),
+                            ("multi-process", process_count() > 1),
+                            ("--scenarios", args.method == "gradient" and args.scenarios is not None)):
+            if given:
+                raise ConfigError(f"--method: {args.method} does not support {flag} (the ga method does)")
+
+    def prepare():  # on process 0 only (the one that owns the files); its errors reach every process
+        base = {}
+        if resume and os.path.exists(os.path.join(out, "config.toml")):
+            # resume on top of the run's own configuration: flags given now must agree with it
+            base = to_dict(from_dict(load_toml(os.path.join(out, "config.toml"), "--resume")))
+        cfg = from_dict(data, base=from_dict(base))
+        check_tunable(cfg)
+        run_dir = out or default_run_dir()
+        if n_seeds is None:
+            ck = check_run_dir(run_dir, resume, cfg)
+        else:
+            if cfg.ga.seed + n_seeds - 1 >= 2**63:
+                raise ConfigError(f"--seeds: ga.seed + N - 1 must be below 2^63 (got {cfg.ga.seed} + {n_seeds} - 1)")
+            ck = SEEDS.check_seeds_dir(run_dir, resume, SEEDS.seed_configs(cfg, n_seeds))[0]
+        sc_text, sc_path, saved_aggregate = None, args.scenarios, None
+        if sc_path is None and resume and os.path.exists(os.path.join(run_dir, "scenarios.toml")):
+            sc_path = os.path.join(run_dir, "scenarios.toml")  # a robust run resumes on its own set
+        saved = _saved_scenarios(ck) if ck else ""
+        if saved:
+            saved_aggregate = json.loads(saved)["aggregate"]
+        if sc_path is not None:
+            load_toml(sc_path, "--scenarios")  # one-line errors for a missing or malformed file
+            with open(sc_path, encoding="utf-8") as fh:
+                sc_text = fh.read()
+            _scenario_set(sc_text, cfg, args.aggregate or saved_aggregate)  # validated before writing
+        elif args.aggregate is not None:
+            raise ConfigError("--aggregate: needs --scenarios FILE.toml")
+        _prepare_out(run_dir)
+        return {"base": base, "out": run_dir, "scenarios": sc_text, "aggregate": args.aggregate or saved_aggregate}
+
+    prepared = on_leader(prepare)
+    cfg, out = from_dict(data, base=from_dict(prepared["base"])), prepared["out"]
+    check_tunable(cfg)
+    scenarios = None
+    if prepared["scenarios"] is not None:
+        scenarios = _scenario_set(prepared["scenarios"], cfg, prepared["aggregate"])
+    leader = is_leader()
+    if args.method != "ga":
+        return _run_other_method(args, cfg, out, scenarios, leader)
+    import signal
+
+    terminated = []
+
+    def on_sigterm(signum, frame):  # Slurm's time limit: finish and checkpoint the running generation
+        terminated.append(signum)
+        print("\nSIGTERM: stopping after the running generation's checkpoint", file=sys.stderr)
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        if n_seeds is not None:
+            seeds_res = SEEDS.tune_seeds(cfg, n_seeds, out=out, resume=resume, progress=not args.no_progress,
+                                         stop_after=args.stop_after, scenarios=scenarios,
+                                         callback=lambda generation, rows: bool(terminated))
+            res = seeds_res.results[0]
+        else:
+            res = tune(cfg, out=out, resume=resume, progress=not args.no_progress and leader,
+                       stop_after=args.stop_after, scenarios=scenarios, callback=lambda report: bool(terminated))
+    except KeyboardInterrupt:
+        done = 0
+        ck = os.path.join(out if n_seeds is None else SEEDS.seed_dir(out, cfg.ga.seed), CHECKPOINT)
+        if os.path.exists(ck):
+            with np.load(ck) as z:
+                done = len(z["populations"])
+        print(f"\ninterrupted after {done} generation(s); checkpoint in {out}; "
+              f"continue with: jaxuw tune --resume {out}", file=sys.stderr)
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    if terminated:
+        print(f"terminated after {len(res.populations)} of {cfg.ga.generations} generation(s); checkpoint in {out}; "
+              f"continue with: jaxuw tune --resume {out}", file=sys.stderr)
+        return 143
+    if not leader:
+        return 0
+    if n_seeds is not None:
+        if resume and seeds_res.complete and seeds_res.n_evaluations == 0:
+            print(f"{out}: already complete ({n_seeds} seeds × {cfg.ga.generations} generations); nothing to do")
+        print(SEEDS.report(seeds_res))
+        if not seeds_res.complete:
+            print(f"stopped after {len(res.populations)} of {cfg.ga.generations} generations (--stop-after); "
+                  f"continue with: jaxuw tune --resume {out}")
+        return 0
+    if resume and res.complete and res.n_evaluations == 0:
+        print(f"{out}: already complete ({len(res.populations)}/{cfg.ga.generations} generations); nothing to do")
+    robust = f" ({scenarios.aggregate} over {scenarios.size} scenarios)" if scenarios else ""
+    print(f"best fitness{robust} {res.best_fitness:.6g} (generation {res.best_generation}) gains "
+          + ", ".join(f"{k}={v:g}" for k, v in Gains.as_dict(res.best_gains).items()))
+    print(f"compile {res.compile_s:.1f} s, run {res.run_s:.1f} s, {res.n_evaluations} simulations; wrote {out}")
+    if not res.complete:
+        print(f"stopped after {len(res.populations)} of {cfg.ga.generations} generations (--stop-after); "
+              f"continue with: jaxuw tune --resume {out}")
+    return 0
