@@ -108,7 +108,7 @@ class ScenarioSet:
     def to_toml(self) -> str:
         """The set as a scenario file (the parsed spec with the effective aggregate): what a run
         directory keeps as ``scenarios.toml``, so that a resume rebuilds exactly this set."""
-        from jaxuw.config import _toml_value, dumps_toml
+        from jaxuw.config_text import dumps_toml, toml_value
 
         spec = {k: v for k, v in self.spec.items() if k != "scenario"}
         spec["aggregate"] = self.aggregate
@@ -117,10 +117,10 @@ class ScenarioSet:
             text += "\n[[scenario]]\n"
             for k, v in sc.items():
                 if isinstance(v, dict):
-                    v = "{ " + ", ".join(f"{kk} = {_toml_value(vv)}" for kk, vv in v.items()) + " }"
+                    v = "{ " + ", ".join(f"{kk} = {toml_value(vv)}" for kk, vv in v.items()) + " }"
                     text += f"{k} = {v}\n"
                 else:
-                    text += f"{k} = {_toml_value(v)}\n"
+                    text += f"{k} = {toml_value(v)}\n"
         return text
 
     def fingerprint(self) -> str:
