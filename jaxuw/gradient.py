@@ -19,7 +19,8 @@ import jax
 import jax.numpy as jnp
 
 from jaxuw.params import Controller, Plant, SimSettings, Task
-from jaxuw.rollout import Metrics, _finish, _grid, _is_bad, _setup, fitness
+from jaxuw.rollout import (Metrics, finish_metrics, fitness, is_bad, step_and_initial_state, tracking_weights,
+                           uniform_grid)
 
 
 def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings, p: float = 8.0):
@@ -27,8 +28,8 @@ def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: Si
 
     Integrated on the uniform grid of ``sim.dt`` whatever ``sim.policy`` says (the surrogate sums
     over every window step)."""
-    step, x0 = _setup(gains, plant, task, ctrl, sim)
-    n, k_start = _grid(task, sim)
+    step, x0 = step_and_initial_state(gains, plant, task, ctrl, sim)
+    n, k_start = uniform_grid(task, sim)
     dtype = x0.phi.dtype
     zeros = jnp.zeros_like(x0.phi)
 
@@ -42,15 +43,14 @@ def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: Si
         mft = jnp.where(inwin, jnp.maximum(mft, jnp.abs(sig.ftilde)), mft)
         se1 = se1 + jnp.where(inwin, (sig.e1 * sig.e1) ** (p / 2), 0.0)
         sft = sft + jnp.where(inwin, (sig.ftilde * sig.ftilde) ** (p / 2), 0.0)
-        return (x_new, bad | _is_bad(x_new, sim.max_speed), me1, mft, se1, sft), None
+        return (x_new, bad | is_bad(x_new, sim.max_speed), me1, mft, se1, sft), None
 
-    carry = (x0, _is_bad(x0, sim.max_speed), zeros, zeros, zeros, zeros)
+    carry = (x0, is_bad(x0, sim.max_speed), zeros, zeros, zeros, zeros)
     carry, _ = jax.lax.scan(body, carry, jnp.arange(n, dtype=jnp.int32))
     x, bad, me1, mft, se1, sft = carry
-    metrics = _finish(step, (x, bad, me1, mft, ()), jnp.asarray(n * sim.dt, dtype), sim.dt)[0]
+    metrics = finish_metrics(step, (x, bad, me1, mft, ()), jnp.asarray(n * sim.dt, dtype), sim.dt)[0]
     count = n - k_start
-    w = jnp.ones_like(me1).at[-1].set(2.0)
-    soft = jnp.sum(w * (se1 / count) ** (1 / p)) + jnp.sum((sft / count) ** (1 / p))
+    soft = jnp.sum(tracking_weights(me1) * (se1 / count) ** (1 / p)) + jnp.sum((sft / count) ** (1 / p))
     return jnp.log(soft), metrics
 
 

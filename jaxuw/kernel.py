@@ -199,7 +199,7 @@ def sincos(x):
 
 
 def _norm(ux, uy):
-    """‖(ux, uy)‖ with a zero (not NaN) gradient at 0, as :func:`jaxuw.plant._safe_norm`."""
+    """‖(ux, uy)‖ with a zero (not NaN) gradient at 0, as :func:`jaxuw.plant.safe_norm`."""
     sq = ux * ux + uy * uy
     pos = sq > 0
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)

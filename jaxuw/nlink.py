@@ -76,11 +76,11 @@ def gravity_vector(plant: Plant, phi):
 
 def hydrodynamic_disturbance(plant: Plant, phi, dphi, v_w):
     """f_dis = Σ_i J_iᵀ f_i, f_i = ½ ρ C_d A_i |u_i| u_i, u_i = J_i φ̇ − v_w (lumped drag)."""
-    from jaxuw.plant import _safe_norm
+    from jaxuw.plant import safe_norm
 
     jac = centre_jacobians(plant, phi)
     u = jac @ dphi - v_w
-    f = (0.5 * plant.rho * plant.cd * _props(plant).area * _safe_norm(u))[:, None] * u
+    f = (0.5 * plant.rho * plant.cd * _props(plant).area * safe_norm(u))[:, None] * u
     return jnp.einsum("lxj,lx->j", jac, f)
 
 

@@ -156,7 +156,7 @@ def water_current(current: Current, t):
     return speed * jnp.stack([jnp.cos(jnp.asarray(current.direction)), jnp.sin(jnp.asarray(current.direction))])
 
 
-def _safe_norm(u):
+def safe_norm(u):
     """‖u‖ along the last axis with a zero (not NaN) gradient at u = 0."""
     sq = jnp.sum(u * u, axis=-1)
     pos = sq > 0
@@ -171,7 +171,7 @@ def drag_forces(plant: Plant, phi, dphi, v_w):
     mp = mass_properties(plant)
     v = link_jacobians(plant, phi) @ dphi  # (2 links, 2 xy)
     u = v - v_w
-    f = (0.5 * plant.rho * plant.cd * mp.area * _safe_norm(u))[:, None] * u
+    f = (0.5 * plant.rho * plant.cd * mp.area * safe_norm(u))[:, None] * u
     return f, u
 
 

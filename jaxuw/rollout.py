@@ -80,13 +80,18 @@ INTEGRATORS = {"rk4": rk4_step, "heun": heun_step, "euler": euler_step}
 
 
 # --------------------------------------------------------------------------------------- fitness
+def tracking_weights(e1):
+    """w = (1, …, 1, 2), shaped like ``e1``: eq. 28's weights of the joints' tracking errors (the last
+    joint's counts twice; eq. 40 for two links)."""
+    return jnp.ones_like(e1).at[-1].set(2.0)
+
+
 def fitness(max_abs_e1, max_abs_ftilde, diverged):
     """Eq. 40, minimised: Σ_j w_j max|e1_j| + Σ_j max|f̃_T,j| with w = (1, …, 1, 2) (eq. 28).
 
     A diverged or non-finite result is +inf, so it can never be selected as the best.
     """
-    w = jnp.ones_like(max_abs_e1).at[-1].set(2.0)
-    fit = jnp.sum(w * max_abs_e1) + jnp.sum(max_abs_ftilde)
+    fit = jnp.sum(tracking_weights(max_abs_e1) * max_abs_e1) + jnp.sum(max_abs_ftilde)
     bad = diverged | ~jnp.isfinite(fit)
     return jnp.where(bad, jnp.inf, fit), bad
 
@@ -136,7 +141,7 @@ def steps_per_rollout(task: Task, sim: SimSettings) -> int:
     return sum(seg.n for seg in time_grid(task, sim))
 
 
-def _setup(gains, plant, task, ctrl: Controller, sim: SimSettings):
+def step_and_initial_state(gains, plant, task, ctrl: Controller, sim: SimSettings):
     """x(0) and ``step(t, x, h) -> (x⁺, Signals at t)``: the fused kernel where it applies
     (:mod:`jaxuw.kernel`), else ``sim.integrator`` on :func:`closed_loop_derivative`."""
     task = prepare(task)  # a waypoint spline is solved once here, not at every step
@@ -152,14 +157,14 @@ def _setup(gains, plant, task, ctrl: Controller, sim: SimSettings):
     return (lambda t, x, h: integrate(f, t, x, h)), x0
 
 
-def _grid(task: Task, sim: SimSettings):
+def uniform_grid(task: Task, sim: SimSettings):
     """(steps, first in-window step) of the uniform grid (the gradient surrogate's)."""
     n = sim.n_steps(task.duration)
     k_start = int(math.ceil((task.duration - task.eval_window) / sim.dt - 1e-9))
     return n, max(k_start, 0)
 
 
-def _is_bad(x: ClosedLoopState, max_speed):
+def is_bad(x: ClosedLoopState, max_speed):
     finite = jnp.all(jnp.isfinite(x.phi)) & jnp.all(jnp.isfinite(x.dphi))
     return ~finite | jnp.any(jnp.abs(x.dphi) > max_speed)
 
@@ -182,12 +187,12 @@ def _make_body(step, seg: Segment, sim: SimSettings, dtype, record: bool):
         if record:  # trace mode only: whole-run torque peak and weighted sum of squares, and the samples
             torque = (jnp.maximum(torque[0], jnp.abs(sig.tau)), torque[1] + seg.h * sig.tau**2)
             out = (t, x.phi, x.dphi, sig)
-        return (x_new, bad | _is_bad(x_new, sim.max_speed), me1, mft, torque), out
+        return (x_new, bad | is_bad(x_new, sim.max_speed), me1, mft, torque), out
 
     return body
 
 
-def _finish(step, carry, t_end, h_last):
+def finish_metrics(step, carry, t_end, h_last):
     """Add the final sample (t = duration, weight ``h_last``) to the maxima and compute the fitness."""
     x, bad, me1, mft, torque = carry
     _, sig = step(t_end, x, 0.0)
@@ -200,10 +205,10 @@ def _finish(step, carry, t_end, h_last):
 
 
 def _start(gains, plant, task, ctrl, sim, record):
-    step, x0 = _setup(gains, plant, task, ctrl, sim)
+    step, x0 = step_and_initial_state(gains, plant, task, ctrl, sim)
     dtype = x0.phi.dtype
     zeros = jnp.zeros_like(x0.phi)
-    carry = (x0, _is_bad(x0, sim.max_speed), zeros, zeros, (zeros, zeros) if record else ())
+    carry = (x0, is_bad(x0, sim.max_speed), zeros, zeros, (zeros, zeros) if record else ())
     return step, time_grid(task, sim), dtype, carry
 
 
@@ -222,7 +227,7 @@ def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller,
     for seg in segments:
         body = _make_body(step, seg, sim, dtype, record=False)
         carry, _ = jax.lax.scan(body, carry, jnp.arange(seg.n, dtype=jnp.int32))
-    return _finish(step, carry, _t_end(task, sim, dtype), sim.dt)[0]
+    return finish_metrics(step, carry, _t_end(task, sim, dtype), sim.dt)[0]
 
 
 def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings):
@@ -254,7 +259,7 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
         parts.append(recs)
         if rem:
             carry, _ = jax.lax.scan(body, carry, head + n_chunks * every + jnp.arange(rem, dtype=jnp.int32))
-    metrics, last, (peak, sumsq) = _finish(step, carry, _t_end(task, sim, dtype), sim.dt)
+    metrics, last, (peak, sumsq) = finish_metrics(step, carry, _t_end(task, sim, dtype), sim.dt)
     t, phi, dphi, sigs = jax.tree_util.tree_map(lambda l, *r: jnp.concatenate([*r, l[None]]), last, *parts)
     total = sum(seg.n * seg.h for seg in segments) + sim.dt
     return Trace(t, phi, dphi, sigs, peak, jnp.sqrt(sumsq / total)), metrics

@@ -38,7 +38,7 @@ def _checkpoint_text(ck: str, name: str, default: Optional[str] = None) -> str:
         raise ConfigError(f"--resume: cannot read {ck!r} ({type(exc).__name__}: {exc})") from None
 
 
-def _saved_scenarios(ck: str) -> str:
+def saved_scenarios(ck: str) -> str:
     """The scenario fingerprint a checkpoint was written with ("" for the nominal scenario)."""
     return _checkpoint_text(ck, "scenarios", "")
 
@@ -51,14 +51,14 @@ def _saved_checkpoint_config(ck: str) -> Dict[str, Any]:
         raise ConfigError(f"--resume: cannot read {ck!r} (ValueError: {exc})") from None
 
 
-def _lock(out: str) -> RunLock:
+def lock_run_dir(out: str) -> RunLock:
     try:
         return RunLock(os.path.join(out, LOCK)).acquire()
     except LockedError as exc:
         raise ConfigError(f"--resume: {out!r} is {exc}; wait for it to finish or stop it") from None
 
 
-def _clean_stale_temporaries(out: str) -> None:
+def clean_stale_temporaries(out: str) -> None:
     """Remove temp files a killed run left behind (an atomic write interrupted before its rename)."""
     for name in os.listdir(out):
         if name.startswith(".") and name.endswith(".tmp"):
@@ -102,7 +102,7 @@ def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
     return ck if os.path.exists(ck) else None
 
 
-def _write_timing(out: str, session: Dict[str, Any]) -> None:
+def write_timing(out: str, session: Dict[str, Any]) -> None:
     """``timing.json``: this session's timings at the top level, earlier sessions (resumes) kept."""
     path = os.path.join(out, "timing.json")
     previous = []

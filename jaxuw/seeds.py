@@ -40,10 +40,10 @@ from jaxuw.config import Config, ConfigError, dumps_toml, to_dict, validate
 from jaxuw.distributed import process_count
 from jaxuw.evaluator import PopulationEvaluator
 from jaxuw.io import atomic_write_json, atomic_write_text
-from jaxuw.rundir import _clean_stale_temporaries, _lock, _write_timing, check_run_dir
+from jaxuw.rundir import check_run_dir, clean_stale_temporaries, lock_run_dir, write_timing
 from jaxuw.scenarios import ScenarioSet
-from jaxuw.tune import (TuneResult, _assemble, _best_json, _load_checkpoint, _pending, _Run, _save_generation,
-                        check_tunable, history_csv, result_of)
+from jaxuw.tune import (GARun, TuneResult, assemble_metrics, best_record, check_tunable, history_csv, load_checkpoint,
+                        pending_chromosomes, result_of, save_generation)
 
 SEEDS_FILE = "seeds.json"
 MAX_SEEDS = 1000
@@ -142,8 +142,8 @@ def tune_seeds(config: Optional[Config] = None, seeds: int = 8, *, out: Optional
         if out is not None:
             cks = check_seeds_dir(out, resume, cfgs)
             os.makedirs(out, exist_ok=True)
-            locks.append(_lock(out))
-            _clean_stale_temporaries(out)
+            locks.append(lock_run_dir(out))
+            clean_stale_temporaries(out)
             if not os.path.exists(os.path.join(out, "config.toml")):
                 atomic_write_text(os.path.join(out, "config.toml"), dumps_toml(to_dict(cfg)))
             if scenarios is not None and not os.path.exists(os.path.join(out, "scenarios.toml")):
@@ -153,13 +153,13 @@ def tune_seeds(config: Optional[Config] = None, seeds: int = 8, *, out: Optional
             for c in cfgs:
                 d = seed_dir(out, c.ga.seed)
                 os.makedirs(d, exist_ok=True)
-                locks.append(_lock(d))  # a `jaxuw tune --resume DIR/seed-K` beside this run exits 2
-                _clean_stale_temporaries(d)
+                locks.append(lock_run_dir(d))  # a `jaxuw tune --resume DIR/seed-K` beside this run exits 2
+                clean_stale_temporaries(d)
                 if not os.path.exists(os.path.join(d, "config.toml")):
                     atomic_write_text(os.path.join(d, "config.toml"), dumps_toml(to_dict(c)))
                 if scenarios is not None and not os.path.exists(os.path.join(d, "scenarios.toml")):
                     atomic_write_text(os.path.join(d, "scenarios.toml"), scenarios.to_toml())
-        runs = [_load_checkpoint(ck, c, scenarios) if ck else _Run(c, scenarios) for ck, c in zip(cks, cfgs)]
+        runs = [load_checkpoint(ck, c, scenarios) if ck else GARun(c, scenarios) for ck, c in zip(cks, cfgs)]
         return _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback)
     finally:
         for lock in locks:
@@ -180,7 +180,7 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
     if out is not None:
         for r, c in zip(runs, cfgs):
             if r.pops:  # derived files of a run killed between its checkpoint and them
-                _save_generation(r, seed_dir(out, c.ga.seed), ga.generations, resume_dir=out)
+                save_generation(r, seed_dir(out, c.ga.seed), ga.generations, resume_dir=out)
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -203,14 +203,14 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
                     pops[i] = GA.next_population(r.rng, r.pops[-1], r.metrics[-1]["fitness"], r.pops[g][j], ga, code)
                 else:
                     pops[i] = firsts[i]
-                pendings[i] = _pending(r, pops[i])
+                pendings[i] = pending_chromosomes(r, pops[i])
             fresh = _evaluate(evaluator, [pendings[i] for i in active], lockstep)
             wall = time.perf_counter() - t0
             for i, f in zip(active, fresh):
-                runs[i].add(pops[i], _assemble(runs[i], pops[i], pendings[i], f), len(pendings[i]), wall)
+                runs[i].add(pops[i], assemble_metrics(runs[i], pops[i], pendings[i], f), len(pendings[i]), wall)
                 n_evals[i] += len(pendings[i])
                 if out is not None:
-                    _save_generation(runs[i], seed_dir(out, cfgs[i].ga.seed), ga.generations, resume_dir=out)
+                    save_generation(runs[i], seed_dir(out, cfgs[i].ga.seed), ga.generations, resume_dir=out)
             rows = _summary(runs, cfgs)
             if out is not None:
                 _write_summary(out, rows)
@@ -233,9 +233,9 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
                   "seeds": len(runs), "lockstep": lockstep, "devices": len(evaluator.devices), "processes": 1,
                   "scenarios": scenarios.size if scenarios else 1, "device_kind": str(evaluator.devices[0].platform),
                   "jax_version": jax.__version__, "jaxuw_version": __version__, "precision": cfg.sim.precision}
-        _write_timing(out, timing)
+        write_timing(out, timing)
         for c, k in zip(cfgs, n_evals):  # each seed's share; the times are the lock-step run's
-            _write_timing(seed_dir(out, c.ga.seed), {**timing, "evaluations": k, "lockstep_run": os.path.abspath(out)})
+            write_timing(seed_dir(out, c.ga.seed), {**timing, "evaluations": k, "lockstep_run": os.path.abspath(out)})
         write_figure(out, res)
     return res
 
@@ -258,7 +258,7 @@ def _evaluate(evaluator: PopulationEvaluator, pendings: List[List[np.ndarray]], 
 def _summary(runs, cfgs) -> List[Dict[str, Any]]:
     rows = []
     for r, c in zip(runs, cfgs):
-        b = _best_json(r)
+        b = best_record(r)
         rows.append({"seed": c.ga.seed, "best_fitness": b["fitness"], "best_generation": b["generation"],
                      "generations_done": len(r.pops), **{k: b["gains"][k] for k in ("K1", "K2", "psi", "gamma1", "gamma2", "mu", "B")},
                      "chromosome": b["chromosome"]})

@@ -40,7 +40,7 @@ from jaxuw.evaluator import PopulationEvaluator, local_devices
 from jaxuw.io import atomic_savez, atomic_write_json, atomic_write_text
 from jaxuw.params import Gains
 from jaxuw.rundir import (  # noqa: F401  (RunWriteError, default_run_dir: importable from here as before)
-    CHECKPOINT, RunWriteError, _clean_stale_temporaries, _lock, _saved_scenarios, _write_timing, check_run_dir,
+    CHECKPOINT, RunWriteError, clean_stale_temporaries, lock_run_dir, saved_scenarios, write_timing, check_run_dir,
     default_run_dir,
 )
 from jaxuw.scenarios import ScenarioSet
@@ -91,7 +91,7 @@ class TuneResult:
     complete: bool = True
 
 
-class _Run:
+class GARun:
     """The run's complete state: everything else (best, cache, history) is derived from it."""
 
     def __init__(self, cfg: Config, scenarios: Optional[ScenarioSet] = None):
@@ -148,7 +148,7 @@ class _Run:
         )
 
     @classmethod
-    def load(cls, path, cfg: Config, scenarios: Optional[ScenarioSet] = None) -> "_Run":
+    def load(cls, path, cfg: Config, scenarios: Optional[ScenarioSet] = None) -> "GARun":
         run = cls(cfg, scenarios)
         with np.load(path) as z:
             run.rng.bit_generator.state = json.loads(str(z["rng_state"]))
@@ -158,7 +158,7 @@ class _Run:
                         int(z["n_evaluated"][g]), float(z["wall_s"][g]))
         return run
 
-def _best_json(run: _Run) -> Dict[str, Any]:
+def best_record(run: GARun) -> Dict[str, Any]:
     g, i = run.best()
     chrom = run.pops[g][i]
     genes = GA.decode(chrom, GA.coding(run.cfg.ga, len(run.cfg.plant.m_dry)))
@@ -187,10 +187,10 @@ def history_csv(rows, columns=HISTORY_COLUMNS) -> str:
     return buf.getvalue()
 
 
-def _write_outputs(run: _Run, out: str) -> None:
+def _write_outputs(run: GARun, out: str) -> None:
     """Derived files, each atomic, rewritten from the run state."""
     atomic_write_text(os.path.join(out, "history.csv"), history_csv(run.history()))
-    atomic_write_json(os.path.join(out, "best.json"), _best_json(run))
+    atomic_write_json(os.path.join(out, "best.json"), best_record(run))
     keys = run.metrics[0].keys()
     atomic_savez(os.path.join(out, "population.npz"), chromosomes=np.stack(run.pops),
                  genes=GA.decode(np.stack(run.pops), GA.coding(run.cfg.ga, len(run.cfg.plant.m_dry))),
@@ -198,7 +198,7 @@ def _write_outputs(run: _Run, out: str) -> None:
 
 
 # ------------------------------------------------------------------------------------ the loop
-def _pending(run: _Run, pop: np.ndarray) -> List[np.ndarray]:
+def pending_chromosomes(run: GARun, pop: np.ndarray) -> List[np.ndarray]:
     """The chromosomes of ``pop`` not in the run's cache, each unique one once, in order."""
     pending, seen = [], set()
     for c in pop:
@@ -209,18 +209,18 @@ def _pending(run: _Run, pop: np.ndarray) -> List[np.ndarray]:
     return pending
 
 
-def _assemble(run: _Run, pop: np.ndarray, pending: List[np.ndarray], fresh: Dict[str, np.ndarray]):
+def assemble_metrics(run: GARun, pop: np.ndarray, pending: List[np.ndarray], fresh: Dict[str, np.ndarray]):
     """The generation's metrics: ``fresh`` (rows of ``pending``) for new chromosomes, the cache for the rest."""
     new = {c.tobytes(): {k: v[j] for k, v in fresh.items()} for j, c in enumerate(pending)}
     rows = [run.cache.get(c.tobytes()) or new[c.tobytes()] for c in pop]
     return {k: np.stack([r[k] for r in rows]) for k in rows[0]}
 
 
-def _evaluate_generation(run: _Run, evaluator: PopulationEvaluator, pop: np.ndarray):
+def _evaluate_generation(run: GARun, evaluator: PopulationEvaluator, pop: np.ndarray):
     """Simulate only the chromosomes not in the cache (each unique one once)."""
-    pending = _pending(run, pop)
+    pending = pending_chromosomes(run, pop)
     fresh = evaluator(np.stack(pending)) if pending else {}
-    return _assemble(run, pop, pending, fresh), len(pending)
+    return assemble_metrics(run, pop, pending, fresh), len(pending)
 
 
 def check_tunable(cfg: Config) -> None:
@@ -230,14 +230,14 @@ def check_tunable(cfg: Config) -> None:
     local_devices(cfg.sim)
 
 
-def _load_checkpoint(ck: str, cfg: Config, scenarios=None) -> "_Run":
+def load_checkpoint(ck: str, cfg: Config, scenarios=None) -> "GARun":
     try:
-        return _Run.load(ck, cfg, scenarios)
+        return GARun.load(ck, cfg, scenarios)
     except (OSError, ValueError, KeyError) as exc:
         raise ConfigError(f"--resume: cannot read {ck!r} ({type(exc).__name__}: {exc})") from None
 
 
-def _save_generation(run: "_Run", out: str, generations: int, resume_dir: Optional[str] = None) -> None:
+def save_generation(run: "GARun", out: str, generations: int, resume_dir: Optional[str] = None) -> None:
     """Checkpoint first (atomic), then the derived files; an OSError becomes one RunWriteError line
     (naming ``jaxuw tune --resume resume_dir``, default ``out``)."""
     ck = os.path.join(out, CHECKPOINT)
@@ -285,15 +285,15 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
             return None
         ck = check_run_dir(out, resume, cfg)
         if ck:
-            saved = _saved_scenarios(ck)
+            saved = saved_scenarios(ck)
             if saved != (scenarios.fingerprint() if scenarios else ""):
                 raise ConfigError("--scenarios: the scenario set (or --aggregate) differs from the run's "
                                   f"({'none' if not saved else json.loads(saved)['aggregate'] + ' over its set'})")
         if ck and process_count() > 1:
-            _load_checkpoint(ck, cfg, scenarios)  # a damaged checkpoint is reported to every process
+            load_checkpoint(ck, cfg, scenarios)  # a damaged checkpoint is reported to every process
         os.makedirs(out, exist_ok=True)
-        lock[0] = _lock(out)  # held until this call returns; a second run on the directory exits 2
-        _clean_stale_temporaries(out)
+        lock[0] = lock_run_dir(out)  # held until this call returns; a second run on the directory exits 2
+        clean_stale_temporaries(out)
         if not os.path.exists(os.path.join(out, "config.toml")):
             atomic_write_text(os.path.join(out, "config.toml"), dumps_toml(to_dict(cfg)))
         if scenarios is not None and not os.path.exists(os.path.join(out, "scenarios.toml")):
@@ -312,12 +312,12 @@ def _tune(cfg, out, resume, progress, callback, stop_after, scenarios, writes, l
     ga = cfg.ga
     ck = on_leader(prepare_run_dir)
     if ck is None:
-        run = _Run(cfg, scenarios)
+        run = GARun(cfg, scenarios)
     elif process_count() == 1:
-        run = _load_checkpoint(ck, cfg, scenarios)
+        run = load_checkpoint(ck, cfg, scenarios)
     else:  # the checkpoint travels from process 0: no shared file system needed
         blob = broadcast_bytes(open(ck, "rb").read() if is_leader() else None)
-        run = _Run.load(io.BytesIO(blob), cfg, scenarios)
+        run = GARun.load(io.BytesIO(blob), cfg, scenarios)
     if writes and run.pops and (len(run.pops) < ga.generations or not os.path.exists(os.path.join(out, "best.json"))):
         _write_outputs(run, out)  # derived files of a run killed between its checkpoint and them
 
@@ -345,7 +345,7 @@ def _tune(cfg, out, resume, progress, callback, stop_after, scenarios, writes, l
             run.add(pop, metrics, n_eval, time.perf_counter() - t0)
             n_evals += n_eval
             if writes:
-                _save_generation(run, out, ga.generations)
+                save_generation(run, out, ga.generations)
             row = run.history()[-1]
             if bar is not None:
                 elapsed = time.perf_counter() - t_run
@@ -353,7 +353,7 @@ def _tune(cfg, out, resume, progress, callback, stop_after, scenarios, writes, l
                                 evals_per_s=f"{n_evals / max(elapsed, 1e-9):.2f}")
                 bar.update(1)
             if callback is not None:
-                stop = callback(GenerationReport(row["generation"], row["best"], _best_json(run)["gains"],
+                stop = callback(GenerationReport(row["generation"], row["best"], best_record(run)["gains"],
                                                  row["mean"], row["worst"], row["n_diverged"], n_eval, row["wall_s"],
                                                  pop, metrics["fitness"]))
                 if stop is True:  # the caller has enough: stop here, resumably
@@ -363,7 +363,7 @@ def _tune(cfg, out, resume, progress, callback, stop_after, scenarios, writes, l
             bar.close()
     run_s = time.perf_counter() - t_run - (evaluator.compile_s - compile0)  # compile reported apart
     if writes and session_gens:  # a resume of a finished run leaves its files alone
-        _write_timing(out, {
+        write_timing(out, {
             "compile_s": evaluator.compile_s, "run_s": run_s, "evaluations": n_evals,
             "evaluations_per_s": n_evals / run_s if run_s > 0 else None, "devices": len(evaluator.devices), "processes": process_count(),
             "scenarios": scenarios.size if scenarios else 1,
@@ -372,10 +372,10 @@ def _tune(cfg, out, resume, progress, callback, stop_after, scenarios, writes, l
     return result_of(run, cfg, out, evaluator.compile_s, run_s, n_evals, evaluator.n_traces)
 
 
-def result_of(run: _Run, cfg: Config, out: Optional[str], compile_s: float, run_s: float, n_evals: int,
+def result_of(run: GARun, cfg: Config, out: Optional[str], compile_s: float, run_s: float, n_evals: int,
               n_traces: int) -> TuneResult:
     """The :class:`TuneResult` of a run's state."""
-    best = _best_json(run)
+    best = best_record(run)
     return TuneResult(
         best_gains=Gains.from_dict(best["gains"]), best_fitness=best["fitness"], best_chromosome=best["chromosome"],
         best_generation=best["generation"], best_metrics=best["metrics"], history=run.history(),

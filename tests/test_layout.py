@@ -63,3 +63,18 @@ def test_core_modules_import_no_cli_plotting_or_orchestration():
     banned = {"jaxuw.cli", "jaxuw.plotting", "jaxuw.compare", "jaxuw.tune", "jaxuw.seeds", "jaxuw.tuners"}
     for m in CORE:
         assert not graph[f"jaxuw.{m}"] & banned, (m, graph[f"jaxuw.{m}"] & banned)
+
+
+def test_no_module_imports_another_modules_private_names():
+    """A name with one leading underscore stays inside its module (anywhere in the file, also in
+    function-level imports); what another module needs is public."""
+    bad = []
+    for d, _, fs in os.walk(ROOT):
+        for f in fs:
+            if f.endswith(".py"):
+                path = os.path.join(d, f)
+                for node in ast.walk(ast.parse(open(path, encoding="utf-8").read())):
+                    if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "jaxuw":
+                        bad += [(os.path.relpath(path, ROOT), node.lineno, a.name) for a in node.names
+                                if a.name.startswith("_") and not a.name.startswith("__")]
+    assert bad == []

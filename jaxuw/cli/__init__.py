@@ -14,7 +14,7 @@ from typing import List, Optional
 from jaxuw.config import ConfigError
 
 from jaxuw.cli.parser import (  # noqa: F401  (the public names of the former jaxuw/cli.py)
-    EXIT_USAGE, FLAG_FIELDS, Parser, UsageError, _add_config_args, _config_data, _flagged, _prepare_out, build_parser,
+    EXIT_USAGE, FLAG_FIELDS, Parser, UsageError, build_parser, config_data, flagged, prepare_out,
 )
 from jaxuw.cli.simulate_cmd import cmd_simulate, format_summary, plain_table  # noqa: F401
 from jaxuw.cli.tune_cmd import cmd_tune, run_tune_cli  # noqa: F401
@@ -64,7 +64,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     except UsageError as exc:
         print(f"{'jaxuw ' + cmd if cmd in COMMANDS else 'jaxuw'}: error: {exc}", file=sys.stderr)
     except ConfigError as exc:
-        print(f"{'jaxuw ' + cmd if cmd in COMMANDS else 'jaxuw'}: error: {_flagged(str(exc), argv)}", file=sys.stderr)
+        print(f"{'jaxuw ' + cmd if cmd in COMMANDS else 'jaxuw'}: error: {flagged(str(exc), argv)}", file=sys.stderr)
     return EXIT_USAGE
 
 

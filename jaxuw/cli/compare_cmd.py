@@ -6,7 +6,7 @@ import os
 
 from jaxuw.config import ConfigError, from_dict
 
-from jaxuw.cli.parser import _config_data, _prepare_out
+from jaxuw.cli.parser import config_data, prepare_out
 from jaxuw.cli.simulate_cmd import plain_table
 
 
@@ -32,13 +32,13 @@ def cmd_compare(args) -> int:
             base = load_run_config(run_dir)  # compare on the scenario the gains were tuned on
             print(f"scenario from {os.path.join(run_dir, 'config.toml')} (any --config/--set/--duration/--dt "
                   "given override it)")
-    cfg = from_dict(_config_data(args), base=base)
+    cfg = from_dict(config_data(args), base=base)
     if args.scenarios:
         return _compare_scenarios(args, cfg)
     if gains is not None:
         make_config(gains, config=cfg)  # invalid gains are reported before anything is written
     out = args.out or default_run_dir(prefix="compare")
-    _prepare_out(out, force=args.force)
+    prepare_out(out, force=args.force)
     res = compare(cfg, ga_gains=gains, out=out, history=history)
     print(plain_table(comparison_markdown(res["rows"], cfg)))
     print(f"wrote {len(res['files'])} files to {out}")
@@ -65,7 +65,7 @@ def _compare_scenarios(args, cfg) -> int:
         controllers[label] = load_best_gains(path)
         make_config(controllers[label], config=cfg)
     out = args.out or default_run_dir(prefix="compare")
-    _prepare_out(out, force=args.force)
+    prepare_out(out, force=args.force)
     res = compare_scenarios(cfg, sc, controllers, out=out)
     print(plain_table(scenarios_markdown(res["rows"], cfg, sc.size, os.path.basename(args.scenarios))))
     print(f"wrote {len(res['files'])} files to {out}")
@@ -86,7 +86,7 @@ def cmd_plot(args) -> int:
     load_run_config(args.run_dir)  # clear errors before any work or output
     load_best_gains(os.path.join(args.run_dir, "best.json"), "RUN_DIR")
     out = args.out or os.path.join(args.run_dir, "figures")
-    _prepare_out(out)
+    prepare_out(out)
     files = plot_run(args.run_dir, out)
     print(f"wrote {len(files)} files to {out}")
     return 0

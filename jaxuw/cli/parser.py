@@ -125,7 +125,7 @@ def build_parser() -> Parser:
     return p
 
 
-def _config_data(args) -> Dict:
+def config_data(args) -> Dict:
     data = load_toml(args.config) if args.config else {}
     for a in args.set:
         apply_set(data, a)
@@ -140,7 +140,7 @@ def _config_data(args) -> Dict:
     return data
 
 
-def _flagged(msg: str, used: List[str]) -> str:
+def flagged(msg: str, used: List[str]) -> str:
     field = msg.split(":", 1)[0]
     flag = FLAG_FIELDS.get(field)
     if flag and any(a == flag or a.startswith(flag + "=") for a in used):
@@ -148,7 +148,7 @@ def _flagged(msg: str, used: List[str]) -> str:
     return msg
 
 
-def _prepare_out(path: str, what: str = "--out", force: Optional[bool] = None) -> None:
+def prepare_out(path: str, what: str = "--out", force: Optional[bool] = None) -> None:
     """Create ``path`` and check that it can be written, before any work is done. With ``force``
     False, a non-empty folder is refused (its files would mix with the new ones); None: no check."""
     import tempfile

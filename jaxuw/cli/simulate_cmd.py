@@ -10,14 +10,14 @@ from typing import List, Optional
 
 from jaxuw.config import ConfigError, from_dict, parse_assignments
 
-from jaxuw.cli.parser import _config_data, _prepare_out
+from jaxuw.cli.parser import config_data, prepare_out
 
 
 def cmd_simulate(args) -> int:
     from jaxuw.params import GAIN_PRESETS
     from jaxuw.config import parse_gains, parse_pd_gains
 
-    data = _config_data(args)
+    data = config_data(args)
     if args.controller:
         data.setdefault("controller", {})["kind"] = args.controller
     cfg = from_dict(data)
@@ -35,7 +35,7 @@ def cmd_simulate(args) -> int:
         cfg = cfg.replace(pd_gains=parse_pd_gains(parse_assignments(args.pd_gains, "--pd-gains")))
     cfg = from_dict({}, base=cfg)  # validate the result once more
     if args.out:
-        _prepare_out(args.out, force=args.force)
+        prepare_out(args.out, force=args.force)
 
 
     from jaxuw.io import atomic_savez, atomic_write_json

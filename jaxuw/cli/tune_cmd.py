@@ -9,7 +9,7 @@ from typing import Any, Dict, Optional
 
 from jaxuw.config import ConfigError, from_dict, load_toml
 
-from jaxuw.cli.parser import _config_data, _prepare_out
+from jaxuw.cli.parser import config_data, prepare_out
 
 
 def _start_distributed(args) -> None:
@@ -37,7 +37,7 @@ def _start_distributed(args) -> None:
 
 def cmd_tune(args) -> int:
     _start_distributed(args)
-    data = _config_data(args)
+    data = config_data(args)
     for key, val in (("population", args.population), ("generations", args.generations),
                      ("mutation", args.mutation), ("seed", args.seed)):
         if val is not None:
@@ -80,7 +80,7 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
     from jaxuw.config import to_dict
     from jaxuw.distributed import is_leader, on_leader
     from jaxuw.params import Gains
-    from jaxuw.rundir import CHECKPOINT, _saved_scenarios, check_run_dir, default_run_dir
+    from jaxuw.rundir import CHECKPOINT, saved_scenarios, check_run_dir, default_run_dir
     from jaxuw.tune import check_tunable, tune
 
     resume = args.resume is not None
@@ -129,7 +129,7 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         sc_text, sc_path, saved_aggregate = None, args.scenarios, None
         if sc_path is None and resume and os.path.exists(os.path.join(run_dir, "scenarios.toml")):
             sc_path = os.path.join(run_dir, "scenarios.toml")  # a robust run resumes on its own set
-        saved = _saved_scenarios(ck) if ck else ""
+        saved = saved_scenarios(ck) if ck else ""
         if saved:
             saved_aggregate = json.loads(saved)["aggregate"]
         if sc_path is not None:
@@ -139,7 +139,7 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
             _scenario_set(sc_text, cfg, args.aggregate or saved_aggregate)  # validated before writing
         elif args.aggregate is not None:
             raise ConfigError("--aggregate: needs --scenarios FILE.toml")
-        _prepare_out(run_dir)
+        prepare_out(run_dir)
         return {"base": base, "out": run_dir, "scenarios": sc_text, "aggregate": args.aggregate or saved_aggregate}
 
     prepared = on_leader(prepare)
