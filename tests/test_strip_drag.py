@@ -70,7 +70,7 @@ def test_strip_drag_matches_numpy_twin_and_converges_in_points(rng):
     error falls as the number of points grows, and 32 points match the adaptive NumPy integral."""
     t = 40.0  # after the current step: 1.5 m/s along +x
     v_w = np.array([1.5, 0.0])
-    kinked = 0
+    kinked, table = 0, []
     for _ in range(12):
         # joint speeds up to 8 rad/s: the normal relative speed changes sign along a link
         phi, dphi = rng.uniform(-np.pi, np.pi, 2), rng.uniform(-8, 8, 2)
@@ -79,11 +79,15 @@ def test_strip_drag_matches_numpy_twin_and_converges_in_points(rng):
         for k in (2, 4, 8, 16, 32):
             tau = P.hydrodynamic_disturbance(strip_plant(k), jnp.asarray(phi), jnp.asarray(dphi), t)
             errs.append(float(np.max(np.abs(np.asarray(tau) - ref))) / float(np.max(np.abs(ref))))
+        table.append(errs)
         assert errs[-1] < 2e-3, errs
         if errs[0] > 1e-8:  # a kink inside a link: convergence, not exactness
             kinked += 1
             assert errs[-1] < errs[0] / 10 and errs[-2] < errs[0], errs
     assert kinked >= 3
+    # README's medians (2, 4, 8, 16, 32 nodes: 9.7e-2, 6.4e-3, 6.1e-4, 6.9e-5, 3.2e-6), within 3×
+    median = np.median(np.array(table), axis=0)
+    assert np.all(median < 3 * np.array([9.7e-2, 6.4e-3, 6.1e-4, 6.9e-5, 3.2e-6])), median
     # a flow with no sign change along either link is smooth: 8 points are exact to 1e-10
     phi, dphi = np.array([np.pi / 2, 0.0]), np.array([0.1, 0.0])  # arm vertical, current across it
     ref = _numpy_strip(phi, dphi, v_w)
@@ -104,7 +108,8 @@ def test_strip_and_lumped_are_close_but_not_equal_for_the_paper_gains():
     strip = jaxuw.simulate(jaxuw.PAPER_GA, config=from_dict({**base, "plant": {"drag_model": "strip"}}), trace=True)
     assert not strip.diverged
     a, b = np.abs(lumped.trace["f_dis"]).max(axis=0), np.abs(strip.trace["f_dis"]).max(axis=0)
-    assert np.all(b > 0.3 * a) and np.all(b < 3 * a) and not np.allclose(a, b, rtol=1e-3)
+    # strip theory lowers the peak drag torque (README: −28 % / −18 % over 60 s; −23 % / −25 % here, 2 s)
+    assert np.all(b > 0.65 * a) and np.all(b < 0.9 * a), b / a
 
 
 def test_strip_settings_are_validated():
