@@ -83,13 +83,21 @@ def test_mutation_rate(rng):
     assert 0.22 < changed < 0.28
 
 
-def test_tournament_picks_lowest_fitness_of_its_members():
+def test_tournament_win_frequencies_are_those_of_k_distinct_members():
+    """A k-tournament of n distinct members picks the r-th best with probability C(n − r, k − 1)/C(n, k)
+    (best first): 10/20, 6/20, 3/20, 1/20, 0, 0 for n = 6, k = 3 — so the two worst never win and a
+    diverged (inf) member only wins against other infs."""
+    from math import comb
+
     fit = np.array([5.0, 1.0, np.inf, 3.0, 0.5, 2.0])
-    for seed in range(50):
-        r1, r2 = np.random.default_rng(seed), np.random.default_rng(seed)
-        members = r2.choice(6, size=3, replace=False)
-        assert GA.tournament(r1, fit, 3) == members[np.argmin(fit[members])]
-    assert GA.tournament(np.random.default_rng(0), fit, 6) == 4
+    order = np.argsort(fit)  # best first: 4, 1, 5, 3, 0, 2
+    rng = np.random.default_rng(0)
+    wins = np.bincount([GA.tournament(rng, fit, 3) for _ in range(20_000)], minlength=6) / 20_000
+    expected = np.array([comb(6 - r, 2) / comb(6, 3) for r in range(1, 7)])
+    np.testing.assert_allclose(wins[order], expected, atol=0.015)
+    assert wins[order[-2:]].sum() == 0
+    assert GA.tournament(np.random.default_rng(0), fit, 6) == 4  # everyone in: the best
+    assert GA.tournament(np.random.default_rng(0), np.full(4, np.inf), 2) in range(4)
 
 
 def test_next_population_keeps_elite_and_validity(rng):

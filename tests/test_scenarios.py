@@ -1,8 +1,10 @@
 """Scenario ensembles: the file format, the aggregate, population × scenarios in one call, robust tune."""
 
+import dataclasses
 import json
 import os
 
+import jax
 import numpy as np
 import pytest
 
@@ -159,8 +161,17 @@ def test_scenario_set_carries_strip_drag_and_dataclass_equality():
     cfg = from_dict({**SMALL, "plant": {"drag_model": "strip", "strip_points": 4}})
     sc = S.from_spec({"sample": {"count": 2, "plant": {"cd": [-0.1, 0.1]}}}, cfg)
     assert all(p.drag_model == "strip" and p.strip_points == 4 for p in sc.plants)
-    res = PopulationEvaluator(cfg, 2, scenarios=sc)(GA.random_valid(np.random.default_rng(0), 2, 9))
-    assert np.isfinite(res["fitness"]).all()
+    chrom = GA.random_valid(np.random.default_rng(0), 2, 9)
+    res = PopulationEvaluator(cfg, 2, scenarios=sc)(chrom)
+    gains = GA.genes_to_gains(GA.decode(chrom, cfg.ga.bits), cfg.ga)
+    for i in range(2):  # each (chromosome, scenario) is that plant's strip-drag simulation
+        g = jax.tree_util.tree_map(lambda a: a[i], gains)
+        for j, plant in enumerate(sc.plants):
+            direct = jaxuw.simulate(g, config=cfg.replace(plant=plant)).fitness
+            assert res["scenario_fitness"][i, j] == pytest.approx(direct, rel=1e-9)
+    lumped = jaxuw.simulate(jax.tree_util.tree_map(lambda a: a[0], gains),
+                            config=cfg.replace(plant=dataclasses.replace(sc.plants[0], drag_model="lumped"))).fitness
+    assert res["scenario_fitness"][0, 0] != pytest.approx(lumped, rel=1e-3)
 
 
 def test_run_directory_copy_of_a_set_rebuilds_the_same_set():
