@@ -65,8 +65,13 @@ def coding(ga: GASettings, n_links: int) -> Coding:
     return Layout(names, bits, ranges, ga.gamma_scale)
 
 
+def gene_widths(c: Coding, n_links: int) -> Tuple[int, ...]:
+    """Each gene's width in bits."""
+    return c.bits if isinstance(c, Layout) else (c,) * n_genes(n_links)
+
+
 def chromosome_length(c: Coding, n_links: int) -> int:
-    return sum(c.bits) if isinstance(c, Layout) else n_genes(n_links) * c
+    return sum(gene_widths(c, n_links))
 
 
 def gene_value(v, r: Optional[GeneRange], width: int, is_gamma: bool, gamma_scale: float):

@@ -14,8 +14,8 @@ from typing import Any, Dict, Optional
 
 import numpy as np
 
-from jaxuw.config import Config, ConfigError, config_diff, from_dict, load_toml, to_dict
-from jaxuw.io import LockedError, RunLock, atomic_write_json
+from jaxuw.config import Config, ConfigError, config_diff, dumps_toml, from_dict, load_toml, to_dict
+from jaxuw.io import LockedError, RunLock, atomic_write_json, atomic_write_text
 
 CHECKPOINT = "checkpoint.npz"
 LOCK = ".jaxuw.lock"
@@ -63,6 +63,29 @@ def clean_stale_temporaries(out: str) -> None:
     for name in os.listdir(out):
         if name.startswith(".") and name.endswith(".tmp"):
             os.unlink(os.path.join(out, name))
+
+
+def check_scenarios(ck: Optional[str], scenarios) -> None:
+    """A resumed run (checkpoint ``ck``) must use the scenario set it was written with."""
+    if not ck:
+        return
+    saved = saved_scenarios(ck)
+    if saved != (scenarios.fingerprint() if scenarios else ""):
+        raise ConfigError("--scenarios: the scenario set (or --aggregate) differs from the run's "
+                          f"({'none' if not saved else json.loads(saved)['aggregate'] + ' over its set'})")
+
+
+def open_run_dir(out: str, cfg: Config, scenarios=None) -> RunLock:
+    """Create ``out`` and take its lock (held until released; a second run on it exits 2), remove a
+    killed run's temporaries, and write ``config.toml`` (and ``scenarios.toml``) if absent."""
+    os.makedirs(out, exist_ok=True)
+    lock = lock_run_dir(out)
+    clean_stale_temporaries(out)
+    if not os.path.exists(os.path.join(out, "config.toml")):
+        atomic_write_text(os.path.join(out, "config.toml"), dumps_toml(to_dict(cfg)))
+    if scenarios is not None and not os.path.exists(os.path.join(out, "scenarios.toml")):
+        atomic_write_text(os.path.join(out, "scenarios.toml"), scenarios.to_toml())
+    return lock
 
 
 def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:

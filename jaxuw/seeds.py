@@ -36,19 +36,23 @@ import numpy as np
 from jaxuw import ga as GA
 from jaxuw import kernel
 from jaxuw._version import __version__
-from jaxuw.config import Config, ConfigError, dumps_toml, to_dict, validate
+from jaxuw.config import Config, ConfigError, validate
 from jaxuw.distributed import process_count
 from jaxuw.evaluator import PopulationEvaluator
 from jaxuw.io import atomic_write_json, atomic_write_text
-from jaxuw.rundir import check_run_dir, clean_stale_temporaries, lock_run_dir, write_timing
+from jaxuw.rundir import RunWriteError, check_run_dir, check_scenarios, open_run_dir, write_timing
 from jaxuw.scenarios import ScenarioSet
 from jaxuw.tune import (GARun, TuneResult, assemble_metrics, best_record, check_tunable, history_csv, load_checkpoint,
                         pending_chromosomes, result_of, save_generation)
 
 SEEDS_FILE = "seeds.json"
 MAX_SEEDS = 1000
-SUMMARY_COLUMNS = ("seed", "best_fitness", "best_generation", "generations_done", "K1", "K2", "psi", "gamma1",
-                   "gamma2", "mu", "B", "chromosome")
+def summary_columns(n_links: int = 2):
+    """``seeds.csv``'s columns: seed, best fitness, generation found, generations done, the gains, chromosome."""
+    return ("seed", "best_fitness", "best_generation", "generations_done", *GA.gene_names(n_links), "chromosome")
+
+
+SUMMARY_COLUMNS = summary_columns(2)  # the paper's 2-link arm
 
 
 @dataclasses.dataclass
@@ -141,24 +145,13 @@ def tune_seeds(config: Optional[Config] = None, seeds: int = 8, *, out: Optional
         cks = [None] * n
         if out is not None:
             cks = check_seeds_dir(out, resume, cfgs)
-            os.makedirs(out, exist_ok=True)
-            locks.append(lock_run_dir(out))
-            clean_stale_temporaries(out)
-            if not os.path.exists(os.path.join(out, "config.toml")):
-                atomic_write_text(os.path.join(out, "config.toml"), dumps_toml(to_dict(cfg)))
-            if scenarios is not None and not os.path.exists(os.path.join(out, "scenarios.toml")):
-                atomic_write_text(os.path.join(out, "scenarios.toml"), scenarios.to_toml())
+            for ck in cks:
+                check_scenarios(ck, scenarios)
+            locks.append(open_run_dir(out, cfg, scenarios))
             if not os.path.exists(os.path.join(out, SEEDS_FILE)):
                 atomic_write_json(os.path.join(out, SEEDS_FILE), {"seeds": [c.ga.seed for c in cfgs]})
-            for c in cfgs:
-                d = seed_dir(out, c.ga.seed)
-                os.makedirs(d, exist_ok=True)
-                locks.append(lock_run_dir(d))  # a `jaxuw tune --resume DIR/seed-K` beside this run exits 2
-                clean_stale_temporaries(d)
-                if not os.path.exists(os.path.join(d, "config.toml")):
-                    atomic_write_text(os.path.join(d, "config.toml"), dumps_toml(to_dict(c)))
-                if scenarios is not None and not os.path.exists(os.path.join(d, "scenarios.toml")):
-                    atomic_write_text(os.path.join(d, "scenarios.toml"), scenarios.to_toml())
+            # each seed's own lock: a `jaxuw tune --resume DIR/seed-K` beside this run exits 2
+            locks += [open_run_dir(seed_dir(out, c.ga.seed), c, scenarios) for c in cfgs]
         runs = [load_checkpoint(ck, c, scenarios) if ck else GARun(c, scenarios) for ck, c in zip(cks, cfgs)]
         return _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback)
     finally:
@@ -213,7 +206,7 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
                     save_generation(runs[i], seed_dir(out, cfgs[i].ga.seed), ga.generations, resume_dir=out)
             rows = _summary(runs, cfgs)
             if out is not None:
-                _write_summary(out, rows)
+                _write_summary(out, rows, len(cfg.plant.m_dry))
             if bar is not None:
                 bar.set_postfix(best=f"{min(r['best_fitness'] for r in rows):.4g}", new=sum(map(len, pendings.values())))
                 bar.update(1)
@@ -260,18 +253,15 @@ def _summary(runs, cfgs) -> List[Dict[str, Any]]:
     for r, c in zip(runs, cfgs):
         b = best_record(r)
         rows.append({"seed": c.ga.seed, "best_fitness": b["fitness"], "best_generation": b["generation"],
-                     "generations_done": len(r.pops), **{k: b["gains"][k] for k in ("K1", "K2", "psi", "gamma1", "gamma2", "mu", "B")},
-                     "chromosome": b["chromosome"]})
+                     "generations_done": len(r.pops), **b["gains"], "chromosome": b["chromosome"]})
     return rows
 
 
-def _write_summary(out: str, rows) -> None:
+def _write_summary(out: str, rows, n_links: int) -> None:
     path = os.path.join(out, "seeds.csv")
     try:
-        atomic_write_text(path, history_csv(rows, SUMMARY_COLUMNS))
+        atomic_write_text(path, history_csv(rows, summary_columns(n_links)))
     except OSError as exc:
-        from jaxuw.rundir import RunWriteError
-
         raise RunWriteError(f"cannot write {path} ({exc.strerror or exc}); every seed's checkpoint is complete: "
                             f"free space, then continue with: jaxuw tune --resume {out}") from None
 
@@ -284,20 +274,21 @@ def write_figure(out: str, res: SeedsResult) -> List[str]:
     except ImportError:
         return []
     cfg = res.results[0].config
-    code = GA.coding(cfg.ga, len(cfg.plant.m_dry))
-    names = GA.gene_names(len(cfg.plant.m_dry))
-    widths = list(code.bits) if isinstance(code, GA.Layout) else [cfg.ga.bits] * len(names)
-    pos = np.array([GA.decode(GA.from_bitstring(r.best_chromosome), code) / (2.0 ** np.asarray(widths) - 1)
-                    for r in res.results])
+    n = len(cfg.plant.m_dry)
+    code = GA.coding(cfg.ga, n)
+    names = GA.gene_names(n)
+    top = 2.0 ** np.asarray(GA.gene_widths(code, n)) - 1
+    pos = np.array([GA.decode(GA.from_bitstring(r.best_chromosome), code) / top for r in res.results])
     curves = {s: [h["best"] for h in r.history] for s, r in zip(res.seeds, res.results)}
     return plotting.seeds_spread(curves, names, pos, out)
 
 
 def report(res: SeedsResult) -> str:
     """The terminal summary: one row per seed, the spread of the best fitness, the timings."""
-    head = ["seed", "best fitness", "gen", "K1", "K2", "psi", "gamma1", "gamma2", "mu", "B"]
+    gains = GA.gene_names(len(res.results[0].config.plant.m_dry))
+    head = ["seed", "best fitness", "gen", *gains]
     rows = [head] + [[str(r["seed"]), f"{r['best_fitness']:.6g}", str(r["best_generation"])]
-                     + [f"{r[k]:g}" for k in head[3:]] for r in res.rows]
+                     + [f"{r[k]:g}" for k in gains] for r in res.rows]
     widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
     lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
     fit = np.array([r["best_fitness"] for r in res.rows])

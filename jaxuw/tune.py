@@ -35,13 +35,12 @@ import numpy as np
 from jaxuw import ga as GA
 from jaxuw._version import __version__
 from jaxuw.distributed import broadcast_bytes, is_leader, on_leader, process_count
-from jaxuw.config import Config, ConfigError, dumps_toml, to_dict, validate
+from jaxuw.config import Config, ConfigError, to_dict, validate
 from jaxuw.evaluator import PopulationEvaluator, local_devices
 from jaxuw.io import atomic_savez, atomic_write_json, atomic_write_text
 from jaxuw.params import Gains
 from jaxuw.rundir import (  # noqa: F401  (RunWriteError, default_run_dir: importable from here as before)
-    CHECKPOINT, RunWriteError, clean_stale_temporaries, lock_run_dir, saved_scenarios, write_timing, check_run_dir,
-    default_run_dir,
+    CHECKPOINT, RunWriteError, check_run_dir, check_scenarios, default_run_dir, open_run_dir, write_timing,
 )
 from jaxuw.scenarios import ScenarioSet
 from jaxuw.simulate import metrics_dict
@@ -284,20 +283,10 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
         if out is None:
             return None
         ck = check_run_dir(out, resume, cfg)
-        if ck:
-            saved = saved_scenarios(ck)
-            if saved != (scenarios.fingerprint() if scenarios else ""):
-                raise ConfigError("--scenarios: the scenario set (or --aggregate) differs from the run's "
-                                  f"({'none' if not saved else json.loads(saved)['aggregate'] + ' over its set'})")
+        check_scenarios(ck, scenarios)
         if ck and process_count() > 1:
             load_checkpoint(ck, cfg, scenarios)  # a damaged checkpoint is reported to every process
-        os.makedirs(out, exist_ok=True)
-        lock[0] = lock_run_dir(out)  # held until this call returns; a second run on the directory exits 2
-        clean_stale_temporaries(out)
-        if not os.path.exists(os.path.join(out, "config.toml")):
-            atomic_write_text(os.path.join(out, "config.toml"), dumps_toml(to_dict(cfg)))
-        if scenarios is not None and not os.path.exists(os.path.join(out, "scenarios.toml")):
-            atomic_write_text(os.path.join(out, "scenarios.toml"), scenarios.to_toml())
+        lock[0] = open_run_dir(out, cfg, scenarios)  # held until this call returns
         return ck
 
     lock = [None]

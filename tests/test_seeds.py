@@ -123,3 +123,19 @@ def test_cli_seeds_and_resume(tmp_path):
     assert not os.path.exists(tmp_path / "x")
     r = run_cli(["plot", out])
     assert r.returncode == 2 and "is a multi-seed run" in r.stderr and "seed-K" in r.stderr, r.stderr
+
+
+def test_three_link_seeds_summary_has_every_gain(tmp_path):
+    """seeds.csv and the terminal table carry one γ per link (columns follow the arm)."""
+    from jaxuw.config import load_toml
+    from tests.conftest import ROOT
+
+    base = from_dict(load_toml(os.path.join(ROOT, "scripts", "configs", "three_link.toml")))
+    cfg = from_dict({"task": {"duration": 0.3, "eval_window": 0.2}, "sim": {"dt": 5e-4},
+                     "ga": {"population": 4, "generations": 1}}, base=base)
+    res = S.tune_seeds(cfg, 2, out=str(tmp_path / "run"))
+    rows = list(csv.DictReader(open(tmp_path / "run" / "seeds.csv")))
+    assert tuple(rows[0]) == S.summary_columns(3) and "gamma3" in rows[0]
+    for r, one in zip(rows, res.results):
+        assert float(r["gamma3"]) == float(one.best_gains.gamma[2])
+    assert "gamma3" in S.report(res).splitlines()[0]

@@ -94,8 +94,9 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
     from jaxuw import seeds as SEEDS
 
     n_seeds = None if args.seeds is None else SEEDS.check_seeds(args.seeds)
-    if resume and n_seeds is None and os.path.isdir(out) and SEEDS.saved_seeds(out):
-        n_seeds = len(SEEDS.saved_seeds(out))  # a multi-seed run resumes every seed
+    on_disk = SEEDS.saved_seeds(out) if resume and n_seeds is None and os.path.isdir(out) else None
+    if on_disk:
+        n_seeds = len(on_disk)  # a multi-seed run resumes every seed
     if n_seeds is not None and args.method != "ga":
         raise ConfigError(f"--seeds: runs the ga method only (got --method {args.method})")
     if args.method != "ga":
