@@ -100,8 +100,8 @@ class PopulationEvaluator:
                 plant, task = as_arrays(cfg.plant, dt), as_arrays(cfg.task, dt)
             else:
                 plant, task = scenarios.stacked(dt)
-            self._plant = _global(plant, replicated)
-            self._task = _global(task, replicated)
+            self._plant = global_array(plant, replicated)
+            self._task = global_array(task, replicated)
             self._fn = jax.jit(population_metrics, in_shardings=(self._sharded, replicated, replicated),
                                out_shardings=self._sharded)
         self._compiled: Dict[int, Any] = {}
@@ -119,7 +119,7 @@ class PopulationEvaluator:
 
     def _gains(self, gains):
         cast = jax.tree_util.tree_map(lambda a: np.asarray(a, dtype_of(self.cfg.sim)), gains)
-        return _global(cast, self._sharded)
+        return global_array(cast, self._sharded)
 
     def __call__(self, chroms: np.ndarray) -> Dict[str, np.ndarray]:
         """Metrics of ``chroms`` (m, L): fitness (m,), diverged (m,), max_abs_e1/ftilde (m, n);
@@ -171,19 +171,19 @@ class PopulationEvaluator:
                 chunk = jax.tree_util.tree_map(lambda a: np.concatenate([a, np.repeat(a[:1], pad, axis=0)]), chunk)
             with precision_context(self.cfg.sim):
                 out = program(self._gains(chunk), self._plant, self._task)
-                parts.append({k: _gather(v)[:n] for k, v in out._asdict().items()})
+                parts.append({k: gather(v)[:n] for k, v in out._asdict().items()})
             self.n_calls += 1
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
-def _global(tree, sharding):
+def global_array(tree, sharding):
     """Host arrays (the same on every process) as global arrays laid out by ``sharding``; each
     process fills only its addressable shards (``jax.make_array_from_callback``)."""
     return jax.tree_util.tree_map(
         lambda a: jax.make_array_from_callback(np.shape(a), sharding, lambda idx: np.asarray(a)[idx]), tree)
 
 
-def _gather(x) -> np.ndarray:
+def gather(x) -> np.ndarray:
     """A (possibly multi-process) global array as one host array, on every process."""
     if jax.process_count() == 1:
         return np.asarray(x)

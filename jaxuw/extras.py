@@ -8,7 +8,7 @@ import importlib
 from jaxuw.config import ConfigError
 
 #: module -> the jaxuw extra that installs it
-EXTRAS = {"cma": "tuners", "optax": "tuners", "matplotlib": "plots", "diffrax": "paper", "scipy": "bench"}
+EXTRAS = {"optax": "tuners", "matplotlib": "plots", "diffrax": "paper", "scipy": "bench"}
 
 
 def require(module: str, what: str):

@@ -43,6 +43,11 @@ def saved_scenarios(ck: str) -> str:
     return _checkpoint_text(ck, "scenarios", "")
 
 
+def saved_method(ck: str) -> str:
+    """The tuner a checkpoint was written by (``"ga"`` for checkpoints from before there were others)."""
+    return _checkpoint_text(ck, "method", "ga")
+
+
 def _saved_checkpoint_config(ck: str) -> Dict[str, Any]:
     text = _checkpoint_text(ck, "config")  # a damaged file: its own one-line error
     try:

@@ -42,8 +42,9 @@ from jaxuw.evaluator import PopulationEvaluator
 from jaxuw.io import atomic_write_json, atomic_write_text
 from jaxuw.rundir import RunWriteError, check_run_dir, check_scenarios, open_run_dir, write_timing
 from jaxuw.scenarios import ScenarioSet
-from jaxuw.tune import (GARun, TuneResult, assemble_metrics, best_record, check_tunable, history_csv, load_checkpoint,
-                        pending_chromosomes, result_of, save_generation)
+from jaxuw.opt.genetic import GeneticAlgorithm
+from jaxuw.opt.record import Run, history_csv, load_checkpoint, save_iteration
+from jaxuw.tune import TuneResult, check_tunable, result_of
 
 SEEDS_FILE = "seeds.json"
 MAX_SEEDS = 1000
@@ -152,7 +153,8 @@ def tune_seeds(config: Optional[Config] = None, seeds: int = 8, *, out: Optional
                 atomic_write_json(os.path.join(out, SEEDS_FILE), {"seeds": [c.ga.seed for c in cfgs]})
             # each seed's own lock: a `jaxuw tune --resume DIR/seed-K` beside this run exits 2
             locks += [open_run_dir(seed_dir(out, c.ga.seed), c, scenarios) for c in cfgs]
-        runs = [load_checkpoint(ck, c, scenarios) if ck else GARun(c, scenarios) for ck, c in zip(cks, cfgs)]
+        runs = [load_checkpoint(ck, GeneticAlgorithm(c), c, scenarios) if ck else Run(GeneticAlgorithm(c), c, scenarios)
+                for ck, c in zip(cks, cfgs)]
         return _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback)
     finally:
         for lock in locks:
@@ -167,13 +169,10 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
     lockstep = scenarios is None and kernel.applies(cfg.plant, cfg.controller, cfg.sim)
     # generation 0 evaluates whole populations: one call holds them all
     evaluator = PopulationEvaluator(cfg, batch=ga.population * len(runs) if lockstep else per_run, scenarios=scenarios)
-    code = GA.coding(ga, len(cfg.plant.m_dry))
-    genes_per = GA.n_genes(len(cfg.plant.m_dry))
-    firsts = [GA.random_valid(r.rng, ga.population, code, genes_per) if not r.pops else None for r in runs]
     if out is not None:
         for r, c in zip(runs, cfgs):
             if r.pops:  # derived files of a run killed between its checkpoint and them
-                save_generation(r, seed_dir(out, c.ga.seed), ga.generations, resume_dir=out)
+                save_iteration(r, seed_dir(out, c.ga.seed), ga.generations, resume_dir=out)
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -188,22 +187,20 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
             session += 1
             t0 = time.perf_counter()
             active = [i for i, r in enumerate(runs) if len(r.pops) < ga.generations]
-            pops, pendings = {}, {}
+            pops, states, pendings = {}, {}, {}
             for i in active:
                 r = runs[i]
-                if r.pops:
-                    g, j = r.best()
-                    pops[i] = GA.next_population(r.rng, r.pops[-1], r.metrics[-1]["fitness"], r.pops[g][j], ga, code)
-                else:
-                    pops[i] = firsts[i]
-                pendings[i] = pending_chromosomes(r, pops[i])
+                pops[i], states[i] = r.strategy.ask(r.state)
+                pendings[i] = r.pending(pops[i])
             fresh = _evaluate(evaluator, [pendings[i] for i in active], lockstep)
             wall = time.perf_counter() - t0
             for i, f in zip(active, fresh):
-                runs[i].add(pops[i], assemble_metrics(runs[i], pops[i], pendings[i], f), len(pendings[i]), wall)
+                r = runs[i]
+                m = r.assemble(pops[i], pendings[i], f)
+                r.add(pops[i], m, len(pendings[i]), wall, r.strategy.tell(states[i], pops[i], m["fitness"], m))
                 n_evals[i] += len(pendings[i])
                 if out is not None:
-                    save_generation(runs[i], seed_dir(out, cfgs[i].ga.seed), ga.generations, resume_dir=out)
+                    save_iteration(runs[i], seed_dir(out, cfgs[i].ga.seed), ga.generations, resume_dir=out)
             rows = _summary(runs, cfgs)
             if out is not None:
                 _write_summary(out, rows, len(cfg.plant.m_dry))
@@ -251,7 +248,7 @@ def _evaluate(evaluator: PopulationEvaluator, pendings: List[List[np.ndarray]], 
 def _summary(runs, cfgs) -> List[Dict[str, Any]]:
     rows = []
     for r, c in zip(runs, cfgs):
-        b = best_record(r)
+        b = r.best_record()
         rows.append({"seed": c.ga.seed, "best_fitness": b["fitness"], "best_generation": b["generation"],
                      "generations_done": len(r.pops), **b["gains"], "chromosome": b["chromosome"]})
     return rows

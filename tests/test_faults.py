@@ -18,8 +18,7 @@ from tests.test_tune import SMALL_ARGS, small
 
 DISK_FULL = textwrap.dedent("""
     import errno, sys
-    import jaxuw.tune
-    T = sys.modules["jaxuw.tune"]  # (jaxuw.tune the attribute is the function)
+    import jaxuw.opt.record as T  # the module that writes checkpoints, for every method
     calls = []
     def full(path, **arrays):
         calls.extend([path] if path.endswith("checkpoint.npz") else [])
@@ -125,7 +124,6 @@ def test_simulate_warns_about_gains_outside_the_design_conditions(tmp_path):
 
 
 @pytest.mark.parametrize("module,args,extra", [
-    ("cma", ["tune", "--method", "cmaes", "--out", "run"], "tuners"),
     ("optax", ["tune", "--method", "gradient", "--out", "run"], "tuners"),
     ("matplotlib", ["compare", "--out", "run"], "plots"),
 ])

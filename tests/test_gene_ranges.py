@@ -8,7 +8,7 @@ import pytest
 
 from jaxuw import ga as GA
 from jaxuw.config import ConfigError, from_dict
-from jaxuw.tuners import RandomSearch, gene_box
+from jaxuw.opt import RandomSearch, gene_box
 from tests.conftest import run_cli
 
 RANGES = {"K1": {"low": 0.1, "high": 50.0, "scale": "log", "bits": 6}, "K2": {"low": 0.0, "high": 30.0, "bits": 4},
@@ -40,7 +40,8 @@ def test_validity_is_checked_on_the_decoded_values():
     assert (GA.decode(pop, code)[:, 1] == 0).sum() == 0  # K2 level 0 is 0.0: invalid, never drawn
     lo, hi = gene_box(cfg)  # the other tuners' box, in levels: K2 from its first valid level (1 → 2.0)
     assert lo[1] == 1 and hi[1] == 15 and lo[0] == 0 and hi[0] == 63
-    genes = RandomSearch(cfg, 0).ask()
+    rs = RandomSearch(cfg)
+    genes, _ = rs.ask(rs.init(0))
     assert (genes >= lo).all() and (genes <= hi).all()
 
 

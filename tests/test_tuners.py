@@ -84,7 +84,7 @@ def test_surrogate_tends_to_the_fitness_as_p_grows():
     assert vals[2] > 0.8 * fit
 
 
-def test_cli_method_runs_and_refuses_ga_only_flags(tmp_path):
+def test_cli_method_runs_stops_resumes_and_refuses_scenarios_for_gradient(tmp_path):
     args = ["--duration", "0.5", "--set", "task.eval_window=0.25", "--dt", "5e-4", "--population", "4",
             "--generations", "2", "--no-progress"]
     r = run_cli(["tune", *args, "--method", "cmaes", "--out", str(tmp_path / "c")])
@@ -95,7 +95,10 @@ def test_cli_method_runs_and_refuses_ga_only_flags(tmp_path):
     r = run_cli(["compare", "--gains-file", str(tmp_path / "c" / "best.json"), "--out", str(tmp_path / "cmp")])
     assert r.returncode == 0, r.stderr
     r = run_cli(["tune", *args, "--method", "random", "--stop-after", "1", "--out", str(tmp_path / "r")])
-    assert r.returncode == 2 and "--stop-after" in r.stderr
+    assert r.returncode == 0 and "stopped after 1 of 2 iterations" in r.stdout, r.stderr
+    r = run_cli(["tune", "--resume", str(tmp_path / "r"), "--no-progress"])
+    assert r.returncode == 0 and "(random, iteration" in r.stdout, r.stderr
+    assert json.load(open(tmp_path / "r" / "best.json"))["simulations"] == 8
     r = run_cli(["tune", "--method", "gradient", "--scenarios", "x.toml", "--out", str(tmp_path / "g")])
     assert r.returncode == 2 and "--scenarios" in r.stderr
     with pytest.raises(ConfigError, match="--method"):

@@ -86,14 +86,15 @@ def build_parser() -> Parser:
     t.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
                    help="continue the interrupted run in DIR (or in --out)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
-    t.add_argument("--method", choices=("ga", "random", "cmaes", "gradient"), default="ga",
-                   help="tuner (default ga, the paper's; README: Other tuners): P candidates x G iterations each")
+    t.add_argument("--method", choices=("ga", "random", "cmaes", "gradient"), default=None,
+                   help="tuner (default ga, the paper's; a --resume continues with the run's own; README: Other "
+                        "tuners): P candidates x G iterations each")
     t.add_argument("--scenarios", metavar="FILE.toml",
                    help="robust tuning: fitness aggregated over this scenario set (README: Robust tuning)")
     t.add_argument("--aggregate", metavar="worst|mean|qNN",
                    help="how to combine the scenarios' fitness (default: the file's, else worst)")
     t.add_argument("--stop-after", type=int, metavar="K",
-                   help="evaluate at most K generations now, then stop resumably (continue with --resume)")
+                   help="evaluate at most K generations (iterations) now, then stop resumably (continue with --resume)")
     t.add_argument("--seeds", type=int, metavar="N",
                    help="N independent GAs (seeds ga.seed … ga.seed+N-1) in lock-step, one compiled call per "
                         "generation: DIR/seed-K/ each, DIR/seeds.csv, DIR/seeds.png (README: Many seeds)")

@@ -47,17 +47,26 @@ def cmd_tune(args) -> int:
     return run_tune_cli(args, data)
 
 
-def _run_other_method(args, cfg, out, scenarios, leader) -> int:
+def _run_other_method(args, cfg, out, scenarios, resume, stop):
     """``jaxuw tune --method random|cmaes|gradient`` (see :mod:`jaxuw.tuners`)."""
     from jaxuw import tuners
+    from jaxuw.distributed import is_leader
     from jaxuw.params import Gains
 
-    res = tuners.run(cfg, args.method, out=out, progress=not args.no_progress, scenarios=scenarios)
+    res = tuners.run(cfg, args.method, out=out, resume=resume, progress=not args.no_progress and is_leader(),
+                     scenarios=scenarios, stop_after=args.stop_after, callback=lambda row: stop())
+    if stop() or not is_leader():
+        return res
+    if resume and res.complete and res.n_evaluations == 0:
+        print(f"{out}: already complete ({len(res.history)}/{cfg.ga.generations} iterations); nothing to do")
     it = next((r["iteration"] for r in res.history if r["best"] == res.best_fitness), len(res.history) - 1)
     print(f"best fitness {res.best_fitness:.6g} ({args.method}, iteration {it}) gains "
           + ", ".join(f"{k}={v:g}" for k, v in Gains.as_dict(res.best_gains).items()))
     print(f"compile {res.compile_s:.1f} s, run {res.run_s:.1f} s, {res.simulations} simulations; wrote {out}")
-    return 0
+    if not res.complete:
+        print(f"stopped after {len(res.history)} of {cfg.ga.generations} iterations (--stop-after); "
+              f"continue with: jaxuw tune --resume {out}")
+    return res
 
 
 def _scenario_set(text: str, cfg, how: Optional[str]):
@@ -80,7 +89,7 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
     from jaxuw.config import to_dict
     from jaxuw.distributed import is_leader, on_leader
     from jaxuw.params import Gains
-    from jaxuw.rundir import CHECKPOINT, saved_scenarios, check_run_dir, default_run_dir
+    from jaxuw.rundir import CHECKPOINT, check_run_dir, default_run_dir, saved_method, saved_scenarios
     from jaxuw.tune import check_tunable, tune
 
     resume = args.resume is not None
@@ -93,25 +102,20 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         raise ConfigError(f"--stop-after: must be an integer >= 1 (got {args.stop_after})")
     from jaxuw import seeds as SEEDS
 
+    given_method = args.method
+    args.method = args.method or "ga"  # until a resumed run's checkpoint says otherwise (below)
     n_seeds = None if args.seeds is None else SEEDS.check_seeds(args.seeds)
     on_disk = SEEDS.saved_seeds(out) if resume and n_seeds is None and os.path.isdir(out) else None
     if on_disk:
         n_seeds = len(on_disk)  # a multi-seed run resumes every seed
     if n_seeds is not None and args.method != "ga":
         raise ConfigError(f"--seeds: runs the ga method only (got --method {args.method})")
-    if args.method != "ga":
-        from jaxuw.distributed import process_count
+    if args.method == "gradient":
         from jaxuw.extras import require
 
-        for method, module in (("cmaes", "cma"), ("gradient", "optax")):
-            if args.method == method:
-                require(module, f"--method {method}")  # before anything is written
-
-        for flag, given in (("--resume", resume), ("--stop-after", args.stop_after is not None),
-                            ("multi-process", process_count() > 1),
-                            ("--scenarios", args.method == "gradient" and args.scenarios is not None)):
-            if given:
-                raise ConfigError(f"--method: {args.method} does not support {flag} (the ga method does)")
+        require("optax", "--method gradient")  # before anything is written
+        if args.scenarios is not None:
+            raise ConfigError("--scenarios: the gradient method tunes on the nominal scenario only")
 
     def prepare():  # on process 0 only (the one that owns the files); its errors reach every process
         base = {}
@@ -127,6 +131,12 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
             if cfg.ga.seed + n_seeds - 1 >= 2**63:
                 raise ConfigError(f"--seeds: ga.seed + N - 1 must be below 2^63 (got {cfg.ga.seed} + {n_seeds} - 1)")
             ck = SEEDS.check_seeds_dir(run_dir, resume, SEEDS.seed_configs(cfg, n_seeds))[0]
+        method = args.method
+        if ck and n_seeds is None:
+            method = saved_method(ck)
+            if given_method is not None and given_method != method:
+                raise ConfigError(f"--method: the run in {run_dir!r} was tuned with {method}, not {given_method} "
+                                  f"(resume it without --method, or with --method {method})")
         sc_text, sc_path, saved_aggregate = None, args.scenarios, None
         if sc_path is None and resume and os.path.exists(os.path.join(run_dir, "scenarios.toml")):
             sc_path = os.path.join(run_dir, "scenarios.toml")  # a robust run resumes on its own set
@@ -141,17 +151,17 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         elif args.aggregate is not None:
             raise ConfigError("--aggregate: needs --scenarios FILE.toml")
         prepare_out(run_dir)
-        return {"base": base, "out": run_dir, "scenarios": sc_text, "aggregate": args.aggregate or saved_aggregate}
+        return {"base": base, "out": run_dir, "scenarios": sc_text, "aggregate": args.aggregate or saved_aggregate,
+                "method": method}
 
     prepared = on_leader(prepare)
+    args.method = prepared["method"]
     cfg, out = from_dict(data, base=from_dict(prepared["base"])), prepared["out"]
     check_tunable(cfg)
     scenarios = None
     if prepared["scenarios"] is not None:
         scenarios = _scenario_set(prepared["scenarios"], cfg, prepared["aggregate"])
     leader = is_leader()
-    if args.method != "ga":
-        return _run_other_method(args, cfg, out, scenarios, leader)
     import signal
 
     terminated = []
@@ -162,7 +172,9 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
 
     previous = signal.signal(signal.SIGTERM, on_sigterm)
     try:
-        if n_seeds is not None:
+        if args.method != "ga":
+            res = _run_other_method(args, cfg, out, scenarios, resume, lambda: bool(terminated))
+        elif n_seeds is not None:
             seeds_res = SEEDS.tune_seeds(cfg, n_seeds, out=out, resume=resume, progress=not args.no_progress,
                                          stop_after=args.stop_after, scenarios=scenarios,
                                          callback=lambda generation, rows: bool(terminated))
@@ -176,16 +188,19 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         if os.path.exists(ck):
             with np.load(ck) as z:
                 done = len(z["populations"])
-        print(f"\ninterrupted after {done} generation(s); checkpoint in {out}; "
+        unit = "generation(s)" if args.method == "ga" else "iteration(s)"
+        print(f"\ninterrupted after {done} {unit}; checkpoint in {out}; "
               f"continue with: jaxuw tune --resume {out}", file=sys.stderr)
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous)
     if terminated:
-        print(f"terminated after {len(res.populations)} of {cfg.ga.generations} generation(s); checkpoint in {out}; "
+        done = len(res.populations) if args.method == "ga" else len(res.history)
+        unit = "generation(s)" if args.method == "ga" else "iteration(s)"
+        print(f"terminated after {done} of {cfg.ga.generations} {unit}; checkpoint in {out}; "
               f"continue with: jaxuw tune --resume {out}", file=sys.stderr)
         return 143
-    if not leader:
+    if not leader or args.method != "ga":
         return 0
     if n_seeds is not None:
         if resume and seeds_res.complete and seeds_res.n_evaluations == 0:

@@ -1,0 +1,35 @@
+"""Tuners as ask/tell strategies around an explicit state, and the one driver that runs them all.
+
+``jaxuw tune --method ga|random|cmaes|gradient``. Every method searches the GA's box with
+``ga.population`` candidates per iteration for ``ga.generations`` iterations, through
+:func:`~jaxuw.opt.driver.drive` (checkpoint, resume, ``--stop-after``, callback, multi-process).
+
+* :class:`GeneticAlgorithm` — the paper's GA (:mod:`jaxuw.ga`'s operators).
+* :class:`RandomSearch` — uniform integer levels in the box.
+* :class:`CMAES` — CMA-ES on [0, 1]^d by reflection (:mod:`jaxuw.opt.search`).
+* :class:`GradientDescent` — Adam through the rollout on a smooth surrogate (:mod:`jaxuw.opt.descent`).
+"""
+
+from jaxuw.opt.descent import GradientDescent, GradientEvaluator, GradientState
+from jaxuw.opt.driver import Drive, drive, evaluate_iteration
+from jaxuw.opt.genetic import GAState, GeneticAlgorithm
+from jaxuw.opt.record import Run, load_checkpoint
+from jaxuw.opt.search import CMAES, CMAState, RandomSearch, RandomState, gene_box
+from jaxuw.opt.state import Strategy, rng_array, rng_from
+
+METHODS = ("ga", "random", "cmaes", "gradient")
+_CLASSES = {"ga": GeneticAlgorithm, "random": RandomSearch, "cmaes": CMAES, "gradient": GradientDescent}
+
+
+def strategy_for(method: str, cfg):
+    """The strategy object of ``method`` for ``cfg`` (one ConfigError line for an unknown method)."""
+    from jaxuw.config import ConfigError
+
+    if method not in _CLASSES:
+        raise ConfigError(f"--method: must be one of {', '.join(METHODS)} (got {method!r})")
+    return _CLASSES[method](cfg)
+
+
+__all__ = ["CMAES", "CMAState", "Drive", "GAState", "GeneticAlgorithm", "GradientDescent", "GradientEvaluator",
+           "GradientState", "METHODS", "RandomSearch", "RandomState", "Run", "Strategy", "drive", "evaluate_iteration",
+           "gene_box", "load_checkpoint", "rng_array", "rng_from", "strategy_for"]
