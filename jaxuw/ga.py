@@ -135,12 +135,13 @@ def decode(chrom, bits: Coding) -> np.ndarray:
     return gray_decode(g)
 
 
-def genes_to_gains(genes, ga: GASettings) -> Gains:
+def genes_to_gains(genes, ga: GASettings, xp=np) -> Gains:
     """K1, K2, ψ, μ, B = v; γ_j = v · gamma_scale (docs/MODEL.md §5); a gain with a ``ga.genes``
-    range takes its level's value in that range. Leaves are float64 arrays."""
-    v = np.asarray(genes, dtype=np.float64)
+    range takes its level's value in that range. Leaves are float64 arrays (NumPy; with
+    ``xp = jax.numpy`` traceable, for continuous levels under a gradient)."""
+    v = np.asarray(genes, dtype=np.float64) if xp is np else genes
     if ga.genes:  # values through each gain's range (γ without a range: v · gamma_scale, inside)
-        v = layout_values(v, coding(ga, v.shape[-1] - 5))
+        v = layout_values(v, coding(ga, v.shape[-1] - 5), xp)
         return Gains(K1=v[..., 0], K2=v[..., 1], psi=v[..., 2], gamma=v[..., 3:-2], mu=v[..., -2], B=v[..., -1])
     return Gains(K1=v[..., 0], K2=v[..., 1], psi=v[..., 2], gamma=v[..., 3:-2] * ga.gamma_scale,
                  mu=v[..., -2], B=v[..., -1])

@@ -52,12 +52,16 @@ def test_state_is_arrays_and_the_same_state_gives_the_same_ask(method):
         assert not np.array_equal(c1, a)
 
 
+def _sphere_target(lo, hi):
+    return lo + (hi - lo) * np.linspace(0.2, 0.7, len(lo))
+
+
 def _sphere_run(d_target=1e-10, seed=0):
-    """CMA-ES on f(x) = Σ (g − c)² over the unit box in gene units (no simulations): evaluations needed."""
+    """CMA-ES on f(x) = Σ ((g − c)/(hi − lo))² in the GA's box (no simulations): evaluations needed."""
     cfg = from_dict({"ga": {"population": 8, "generations": 1}})
     s = opt.CMAES(cfg)
     lo, hi = s.lo, s.hi
-    target = lo + (hi - lo) * np.linspace(0.2, 0.7, len(lo))
+    target = _sphere_target(lo, hi)
     state = s.init(seed)
     for it in range(1, 400):
         x, state = s.ask(state)
@@ -73,6 +77,30 @@ def test_cmaes_converges_on_a_quadratic_like_cma_es_should():
     (wrong sign, no covariance or step-size adaptation) needs far more or never gets there."""
     evals = [_sphere_run(seed=k) for k in range(3)]
     assert max(evals) < 2500, evals
+
+
+def test_cmaes_needs_as_many_evaluations_as_pycma_on_the_sphere():
+    """Against Hansen's reference implementation (pycma, same λ, σ0, start and box [0, 1]):
+    the median number of evaluations to 1e-10 over 6 seeds within 20 % (observed: 1052 vs 1004)."""
+    import cma  # pycma, the oracle (test extra)
+    lo, hi = opt.gene_box(from_dict({}))
+    target = _sphere_target(lo, hi)
+    ref = []
+    for seed in range(6):
+        es = cma.CMAEvolutionStrategy(np.random.default_rng(seed).uniform(0, 1, len(lo)), 0.3, {
+            "popsize": 8, "bounds": [0, 1], "seed": seed + 1, "verbose": -9, "tolx": 0, "tolfun": 0,
+            "tolfunhist": 0, "tolstagnation": 10**9})
+        n = 0
+        while n < 4000:
+            x = np.asarray(es.ask())
+            f = np.sum(((lo + (hi - lo) * np.clip(x, 0, 1) - target) / (hi - lo)) ** 2, axis=1)
+            es.tell(list(x), list(f))
+            n += len(x)
+            if f.min() < 1e-10:
+                break
+        ref.append(n)
+    ours = [_sphere_run(seed=k) for k in range(6)]
+    assert np.median(ours) <= 1.2 * np.median(ref), (ours, ref)
 
 
 def test_cmaes_handles_diverged_candidates_and_stays_in_the_box():

@@ -6,7 +6,7 @@
 
 * :class:`GeneticAlgorithm` — the paper's GA (:mod:`jaxuw.ga`'s operators).
 * :class:`RandomSearch` — uniform integer levels in the box.
-* :class:`CMAES` — CMA-ES on [0, 1]^d by reflection (:mod:`jaxuw.opt.search`).
+* :class:`CMAES` — CMA-ES (active) on [0, 1]^d, the box by repair and penalty (:mod:`jaxuw.opt.search`).
 * :class:`GradientDescent` — Adam through the rollout on a smooth surrogate (:mod:`jaxuw.opt.descent`).
 """
 

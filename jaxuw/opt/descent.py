@@ -94,7 +94,6 @@ class GradientEvaluator:
 
         from jaxuw.evaluator import global_array, local_devices
         from jaxuw.gradient import rollout_surrogate
-        from jaxuw.params import Gains
         from jaxuw.simulate import as_arrays, dtype_of, precision_context
 
         self.cfg, self.n_traces, self.n_fallback = cfg, 0, 0
@@ -102,22 +101,15 @@ class GradientEvaluator:
         nd = len(self.devices)
         self.batch = -(-batch // nd) * nd
         ctrl, sim = cfg.controller, cfg.sim
-        code = GA.coding(cfg.ga, len(cfg.plant.m_dry))
         mesh = Mesh(np.array(self.devices), ("population",))
         self._sharded = NamedSharding(mesh, PartitionSpec("population"))
-        replicated = NamedSharding(mesh, PartitionSpec())
         self._precision = lambda: precision_context(sim)
         with precision_context(sim):
             self._dt = dt = dtype_of(sim)
             plant, task = as_arrays(cfg.plant, dt), as_arrays(cfg.task, dt)
 
-            def loss(genes):
-                if isinstance(code, GA.Layout):  # continuous levels through each gain's range
-                    v = GA.layout_values(genes, code, jnp)
-                    gains = Gains(v[0], v[1], v[2], v[3:-2], v[-2], v[-1])
-                else:
-                    gains = Gains(genes[0], genes[1], genes[2], genes[3:-2] * cfg.ga.gamma_scale, genes[-2], genes[-1])
-                return rollout_surrogate(gains, plant, task, ctrl, sim, SURROGATE_P)
+            def loss(genes):  # continuous levels, through each gain's range where ga.genes sets one
+                return rollout_surrogate(GA.genes_to_gains(genes, cfg.ga, jnp), plant, task, ctrl, sim, SURROGATE_P)
 
             def batch_fn(genes):
                 self.n_traces += 1
@@ -125,8 +117,7 @@ class GradientEvaluator:
                 return val, metrics, grad
 
             t0 = time.perf_counter()
-            example = global_array(np.ones((self.batch, len(code.names) if isinstance(code, GA.Layout)
-                                            else GA.n_genes(len(cfg.plant.m_dry))), dt), self._sharded)
+            example = global_array(np.ones((self.batch, GA.n_genes(len(cfg.plant.m_dry))), dt), self._sharded)
             self._compiled = jax.jit(batch_fn, in_shardings=(self._sharded,), out_shardings=self._sharded) \
                 .lower(example).compile()
             self.compile_s = time.perf_counter() - t0

@@ -4,12 +4,14 @@ The box (:func:`gene_box`): levels 1 … 2^bits − 1 per gene (K2 from 2: the d
 K2 > 1); a gain with a ``ga.genes`` range spans its levels from the first whose value meets the
 design condition. Candidates are float levels (m, n + 5), turned into gains like the GA's genes.
 
-**CMA-ES** (Hansen, *The CMA Evolution Strategy: A Tutorial*, 2016; its default parameters) on
-x ∈ ℝ^d, evaluated at genes = lo + (hi − lo)·r(x), where r mirrors ℝ onto [0, 1]
-(r(x) = 1 − |1 − (x mod 2)|): the box by reflection, the update on x itself. λ = ``ga.population``,
-μ = ⌊λ/2⌋ log-weights, σ0 = ``CMAES_SIGMA0``, m0 uniform in [0, 1]^d from the seed. It is told
-log fitness (the fitness spans decades) and a diverged candidate the stand-in
-2·|worst finite| + 1. With C = B diag(D²) Bᵀ,
+**CMA-ES** (Hansen, *The CMA Evolution Strategy: A Tutorial*, 2016; its default parameters with
+active covariance update) on x ∈ ℝ^d, evaluated at genes = lo + (hi − lo)·clip(x, 0, 1) and told
+log fitness (the fitness spans decades) plus the penalty ‖x − clip(x, 0, 1)‖² (the box by repair
+and penalty: optima on the box's faces — B at its top in every GA run — stay reachable, and the
+mean cannot drift off where the fitness is flat). A diverged candidate is told the stand-in
+log(2·|worst finite| + 1). λ = ``ga.population``, μ = ⌊λ/2⌋ positive log-weights and negative
+ones for the worse half, σ0 = ``CMAES_SIGMA0``, m0 uniform in [0, 1]^d from the seed. With
+C = B diag(D²) Bᵀ and y the ranked steps (x − m)/σ,
 
 .. math::
     x_k = m + σ B D z_k,\quad z_k \sim N(0, I);\qquad
@@ -19,10 +21,16 @@ log fitness (the fitness spans decades) and a diverged candidate the stand-in
     σ ← σ \exp\big(\tfrac{c_σ}{d_σ}(\lVert p_σ\rVert / E\lVert N(0, I)\rVert − 1)\big);
 
     p_c ← (1 − c_c) p_c + h_σ \sqrt{c_c(2 − c_c)μ_{eff}}\, y_w,\quad
-    C ← (1 − c_1 − c_μ) C + c_1 (p_c p_cᵀ + (1 − h_σ) c_c(2 − c_c) C) + c_μ \textstyle\sum_i w_i y_{i:λ} y_{i:λ}ᵀ.
+    C ← (1 + c_1 δ(h_σ) − c_1 − c_μ \textstyle\sum_i w_i) C + c_1 p_c p_cᵀ + c_μ \sum_{i \le λ} w_i^∘ y_{i:λ} y_{i:λ}ᵀ,
+
+with δ(h_σ) = (1 − h_σ) c_c (2 − c_c) and w_i^∘ = w_i for w_i ≥ 0, w_i d / ‖C^{-1/2} y_{i:λ}‖² for
+the negative ones.
 
 [decision] Written here rather than taken from pycma: the state must be explicit arrays for the
-driver's checkpoint and bit-exact resume, which pycma's object is not.
+driver's checkpoint and bit-exact resume, which pycma's object is not. pycma stays the oracle:
+on a 7-d quadratic both need ≈ 1 000 evaluations to 1e-10 (``tests/test_strategies.py``); on the
+tuners benchmark this version reaches 7.56e-6 at 160 and 480 simulations in all 5 seeds, pycma
+9.1e-6 / 7.8e-6 (benchmarks/NOTES.md).
 """
 
 from __future__ import annotations
@@ -140,12 +148,7 @@ class CMAState(NamedTuple):
     cov: np.ndarray         # (d, d)
     p_sigma: np.ndarray     # (d,)
     p_c: np.ndarray         # (d,)
-    x: np.ndarray           # (λ, d): the last ask's points (before reflection)
-
-
-def reflect(x):
-    """ℝ → [0, 1] by mirroring at 0 and 1 (period 2)."""
-    return 1.0 - np.abs(1.0 - np.mod(x, 2.0))
+    x: np.ndarray           # (λ, d): the last ask's points (before clipping)
 
 
 class CMAES(GeneStrategy):
@@ -160,15 +163,21 @@ class CMAES(GeneStrategy):
             raise ConfigError(f"ga.population: CMA-ES needs at least 2 candidates per iteration (got {lam})")
         self.sigma0 = sigma0
         mu = lam // 2
-        w = np.log(mu + 0.5) - np.log(np.arange(1, mu + 1))
-        self.weights = w / w.sum()
-        self.mu_eff = 1.0 / np.sum(self.weights**2)
+        w = np.log((lam + 1) / 2) - np.log(np.arange(1, lam + 1))  # tutorial eq. 49: all λ ranks
+        pos, neg = w[:mu], w[mu:]
+        self.mu_eff = pos.sum() ** 2 / np.sum(pos**2)
         me = self.mu_eff
         self.c_sigma = (me + 2) / (d + me + 5)
         self.d_sigma = 1 + 2 * max(0.0, np.sqrt((me - 1) / (d + 1)) - 1) + self.c_sigma
         self.c_c = (4 + me / d) / (d + 4 + 2 * me / d)
         self.c_1 = 2 / ((d + 1.3) ** 2 + me)
         self.c_mu = min(1 - self.c_1, 2 * (me - 2 + 1 / me) / ((d + 2) ** 2 + me))
+        # active CMA (tutorial eqs. 50-53): the worse half gets negative weights in the covariance update
+        neg = neg[neg < 0]
+        me_neg = neg.sum() ** 2 / np.sum(neg**2) if neg.size else 0.0
+        scale = min(1 + self.c_1 / self.c_mu, 1 + 2 * me_neg / (me + 2), (1 - self.c_1 - self.c_mu) / (d * self.c_mu))
+        self.weights = np.concatenate([pos / pos.sum(), scale * w[mu:] / max(abs(neg.sum()), 1e-300)])
+        self.mu = mu
         self.chi_d = np.sqrt(d) * (1 - 1 / (4 * d) + 1 / (21 * d * d))
 
     def init(self, seed: int) -> CMAState:
@@ -188,25 +197,31 @@ class CMAES(GeneStrategy):
         B, D = self._eig(state.cov)
         z = rng.standard_normal((self.popsize, len(self.lo)))
         x = state.mean + state.sigma * (z * D) @ B.T
-        return self.lo + (self.hi - self.lo) * reflect(x), state._replace(rng=rng_array(rng), x=x)
+        return self.lo + (self.hi - self.lo) * np.clip(x, 0.0, 1.0), state._replace(rng=rng_array(rng), x=x)
 
     def tell(self, state: CMAState, candidates, fitness, results=None) -> CMAState:
         d = len(self.lo)
-        order = np.argsort(told_values(fitness), kind="stable")[: len(self.weights)]
-        y = (state.x[order] - state.mean) / state.sigma
-        y_w = self.weights @ y
+        outside = np.sum((state.x - np.clip(state.x, 0.0, 1.0)) ** 2, axis=1)
+        order = np.argsort(told_values(fitness) + outside, kind="stable")
+        y = (state.x[order] - state.mean) / state.sigma  # ranked, best first
+        w = self.weights
+        y_w = w[: self.mu] @ y[: self.mu]
         mean = state.mean + state.sigma * y_w
         B, D = self._eig(state.cov)
-        inv_sqrt_y = B @ ((B.T @ y_w) / D)
+        inv_sqrt = lambda v: (v @ B) / D @ B.T  # noqa: E731  (C^{-1/2} v, row-wise)
         cs, cc, me = self.c_sigma, self.c_c, self.mu_eff
-        p_sigma = (1 - cs) * state.p_sigma + np.sqrt(cs * (2 - cs) * me) * inv_sqrt_y
+        p_sigma = (1 - cs) * state.p_sigma + np.sqrt(cs * (2 - cs) * me) * inv_sqrt(y_w)
         g = int(state.iteration) + 1
         norm = np.linalg.norm(p_sigma)
         h_sigma = float(norm / np.sqrt(1 - (1 - cs) ** (2 * g)) < (1.4 + 2 / (d + 1)) * self.chi_d)
         p_c = (1 - cc) * state.p_c + h_sigma * np.sqrt(cc * (2 - cc) * me) * y_w
-        rank_mu = (y * self.weights[:, None]).T @ y
-        cov = ((1 - self.c_1 - self.c_mu) * state.cov
-               + self.c_1 * (np.outer(p_c, p_c) + (1 - h_sigma) * cc * (2 - cc) * state.cov) + self.c_mu * rank_mu)
+        w_o = w.copy()  # negative weights rescaled by d / ‖C^{-1/2} y‖² (tutorial eq. 46)
+        neg = w < 0
+        w_o[neg] *= d / np.maximum(np.sum(inv_sqrt(y[neg]) ** 2, axis=1), 1e-300)
+        rank_mu = (y * w_o[:, None]).T @ y
+        delta = (1 - h_sigma) * cc * (2 - cc)
+        cov = ((1 + self.c_1 * delta - self.c_1 - self.c_mu * w.sum()) * state.cov
+               + self.c_1 * np.outer(p_c, p_c) + self.c_mu * rank_mu)
         sigma = state.sigma * np.exp((cs / self.d_sigma) * (norm / self.chi_d - 1))
         return state._replace(iteration=np.int64(g), mean=mean, sigma=np.float64(sigma), cov=0.5 * (cov + cov.T),
                               p_sigma=p_sigma, p_c=p_c)
