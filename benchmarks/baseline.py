@@ -18,7 +18,7 @@ import numpy as np
 import scipy.integrate  # noqa: F401  (imported before timing)
 
 import jaxuw
-from jaxuw import ga as GA
+from jaxuw.opt import ga as GA
 from jaxuw.config import from_dict
 from tests import numpy_twin as twin
 

@@ -17,10 +17,10 @@ import _common
 import numpy as np
 
 import jaxuw
-from jaxuw.rollout import steps_per_rollout
-from jaxuw import ga as GA
+from jaxuw.sim.rollout import steps_per_rollout
+from jaxuw.opt import ga as GA
 from jaxuw.config import from_dict
-from jaxuw.tune import PopulationEvaluator
+from jaxuw.opt.tune import PopulationEvaluator
 
 
 def ga_case(devices, quick):

@@ -15,7 +15,7 @@ import time
 import _common  # noqa: F401
 
 import jaxuw
-from jaxuw.rollout import steps_per_rollout
+from jaxuw.sim.rollout import steps_per_rollout
 from jaxuw.config import from_dict
 
 

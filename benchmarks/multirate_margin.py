@@ -13,7 +13,7 @@ import _common
 import numpy as np
 
 import jaxuw
-from jaxuw import ga as GA
+from jaxuw.opt import ga as GA
 from jaxuw.config import from_dict
 
 GENES = {"default-GA-best": [293, 230, 508, 178, 478, 378, 463], "all-511": [511] * 7,

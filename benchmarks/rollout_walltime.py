@@ -2,7 +2,7 @@
 
     python benchmarks/rollout_walltime.py [--duration 60] [--devices 2] [--json FILE]
 
-Single rollout: ``jaxuw.rollout.rollout_metrics_jit`` on the paper's GA gains. Batch of 16: the GA's
+Single rollout: ``jaxuw.sim.rollout.rollout_metrics_jit`` on the paper's GA gains. Batch of 16: the GA's
 ``PopulationEvaluator`` (one jit(vmap) call, population sharded over 1 and over ``--devices`` devices).
 """
 
@@ -14,12 +14,12 @@ import jax
 import numpy as np
 
 import jaxuw
-from jaxuw.rollout import steps_per_rollout
-from jaxuw import ga as GA
+from jaxuw.sim.rollout import steps_per_rollout
+from jaxuw.opt import ga as GA
 from jaxuw.config import from_dict
-from jaxuw.rollout import rollout_metrics_jit
-from jaxuw.simulate import as_arrays
-from jaxuw.tune import PopulationEvaluator
+from jaxuw.sim.rollout import rollout_metrics_jit
+from jaxuw.sim.simulate import as_arrays
+from jaxuw.opt.tune import PopulationEvaluator
 
 
 def main():

@@ -26,10 +26,10 @@ def main():
     _common.use_devices(args.devices)
     import numpy as np
 
-    from jaxuw import ga as GA
+    from jaxuw.opt import ga as GA
     from jaxuw.config import from_dict
-    from jaxuw.evaluator import PopulationEvaluator
-    from jaxuw.rollout import steps_per_rollout
+    from jaxuw.opt.evaluator import PopulationEvaluator
+    from jaxuw.sim.rollout import steps_per_rollout
 
     cfg = from_dict({"task": {"duration": args.horizon, "eval_window": args.horizon / 2},
                      "sim": {"policy": "uniform", "kernel": args.kernel, "adaptive_batch": False}})

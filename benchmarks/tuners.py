@@ -5,7 +5,7 @@
     python benchmarks/tuners.py --json t.json --plot benchmarks/tuners.png --markdown benchmarks/tuners.md
 
 Every method runs ``--population`` candidates per iteration for ``budget / population``
-iterations through ``jaxuw.tuners.run`` (the code of ``jaxuw tune --method``); the best fitness
+iterations through ``jaxuw.opt.tuners.run`` (the code of ``jaxuw tune --method``); the best fitness
 at the smaller budget is read off the same run's best-so-far curve (all four are anytime
 methods). The budget counts forward simulations: the GA simulates fewer than P per generation
 (its cache spares the elite and repeated children), so it is credited only with what it simulated
@@ -20,7 +20,7 @@ import _common
 
 import numpy as np
 
-from jaxuw import tuners
+from jaxuw.opt import tuners
 from jaxuw.config import from_dict
 
 

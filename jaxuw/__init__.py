@@ -5,9 +5,9 @@ Public API (see README.md)::
     jaxuw.simulate(gains, plant=..., task=..., controller=..., sim=..., trace=True) -> SimResult
     jaxuw.evaluate(gains_batch, config) -> metrics of a batch in one jit(vmap) call
     jaxuw.tune(config, out=..., scenarios=...) -> TuneResult
-    jaxuw.tuners.run(config, "ga" | "random" | "cmaes" | "gradient") -> TunerResult
-    jaxuw.scenarios.load("set.toml", config) -> ScenarioSet     (robust tuning, compare_scenarios)
-    jaxuw.distributed.initialize(...)                            (multi-process runs)
+    jaxuw.opt.tuners.run(config, "ga" | "random" | "cmaes" | "gradient") -> TunerResult
+    jaxuw.sim.scenarios.load("set.toml", config) -> ScenarioSet     (robust tuning, compare_scenarios)
+    jaxuw.run.distributed.initialize(...)                            (multi-process runs)
 
 Importing jaxuw does not change JAX's global configuration: float64 is enabled only inside jaxuw's
 own calls (``jax.enable_x64`` as a context manager).
@@ -29,13 +29,16 @@ from jaxuw.params import (
     SimSettings,
     Task,
 )
-from jaxuw.rollout import Metrics, Trace, fitness, rollout_metrics, rollout_trace
-from jaxuw.simulate import SimResult, evaluate, simulate, stack_gains
-from jaxuw.tune import GenerationReport, TuneResult, tune
-from jaxuw.compare import compare, compare_scenarios, comparison_markdown, plot_run
-from jaxuw import compile_cache, conditioning, distributed, nlink, scenarios, seeds, tuners
-from jaxuw.seeds import SeedsResult, tune_seeds
-from jaxuw.scenarios import ScenarioSet
+from jaxuw.sim.rollout import Metrics, Trace, fitness, rollout_metrics, rollout_trace
+from jaxuw.sim.simulate import SimResult, evaluate, simulate, stack_gains
+from jaxuw.opt.tune import GenerationReport, TuneResult, tune
+from jaxuw.report.compare import compare, compare_scenarios, comparison_markdown, plot_run
+from jaxuw.run import compile_cache, distributed
+from jaxuw.sim import conditioning, scenarios
+from jaxuw.model import nlink
+from jaxuw.opt import seeds, tuners
+from jaxuw.opt.seeds import SeedsResult, tune_seeds
+from jaxuw.sim.scenarios import ScenarioSet
 
 __all__ = [
     "__version__", "Config", "ConfigError", "from_dict", "load_toml", "to_dict", "validate",

@@ -1,7 +1,7 @@
 """Parameter types: the plant, the task, the controller, the gains and the simulation settings.
 
 Following brax / gymnax, the *model* (what does not change during a rollout) is kept apart from the
-*state* that the scan carries (:mod:`jaxuw.closed_loop`):
+*state* that the scan carries (:mod:`jaxuw.sim.closed_loop`):
 
 * :class:`Plant` (with its :class:`Current`) and the trajectory part of :class:`Task` are pytrees
   whose leaves are numbers or arrays, so a batch of plants or tasks can be ``vmap``-ed over.
@@ -82,7 +82,7 @@ class Plant:
 
     Any number of links n ≥ 2 (one entry per link in ``m_dry``, ``length``, ``radius``): ``model =
     "auto"`` uses the closed form of eqs. 30–31 for two links and the generic model of
-    :mod:`jaxuw.nlink` (M from the kinetic energy, C from Christoffel symbols) otherwise.
+    :mod:`jaxuw.model.nlink` (M from the kinetic energy, C from Christoffel symbols) otherwise.
     """
 
     m_dry: Vec = (2.0, 0.85)  # kg
@@ -98,7 +98,7 @@ class Plant:
     drag_area: str = "projected"  # lumped drag's area: "projected" 2Rl (default) or "disc" πR² (static)
     drag_model: str = "lumped"  # "lumped" or "strip" (static)
     strip_points: int = 8  # Gauss–Legendre nodes per link for "strip" (static)
-    model: str = "auto"  # "auto", "closed-form" (2 links) or "generic" (n links, jaxuw.nlink) (static)
+    model: str = "auto"  # "auto", "closed-form" (2 links) or "generic" (n links, jaxuw.model.nlink) (static)
 
     @property
     def n_links(self) -> int:
@@ -134,7 +134,7 @@ class Task:
     trajectory: str = "sine"  # "sine" (the paper's) or "waypoints" (static)
     waypoint_t: Optional[Vec] = None  # s, strictly increasing (trajectory = "waypoints")
     waypoint_phi: Optional[Tuple[Vec, ...]] = None  # rad, one row per waypoint time, one column per joint
-    spline: Optional[object] = None  # derived: the spline's second derivatives (jaxuw.task.prepare)
+    spline: Optional[object] = None  # derived: the spline's second derivatives (jaxuw.model.task.prepare)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -192,10 +192,10 @@ class SimSettings:
     switch_margin seconds of fine steps before the window (2 s): the errors of the coarse steps must
                   decay before the window; with 0.1–1 s the default GA's best gains are 2e-2 to 1800×
                   off on a 20-s scenario (README "Step size and precision"), with 2 s 7e-8.
-    kernel        ``"auto"`` (default): the fused RK4 step of :mod:`jaxuw.kernel` where it applies (two
+    kernel        ``"auto"`` (default): the fused RK4 step of :mod:`jaxuw.sim.kernel` where it applies (two
                   links, closed-form model, lumped drag, diagonal centres, NN-DO, RK4), else the generic
-                  step; ``"generic"``: always :func:`~jaxuw.rollout.rk4_step` (or ``integrator``) on
-                  :func:`~jaxuw.closed_loop.closed_loop_derivative`. Equal up to rounding (tested).
+                  step; ``"generic"``: always :func:`~jaxuw.sim.rollout.rk4_step` (or ``integrator``) on
+                  :func:`~jaxuw.sim.closed_loop.closed_loop_derivative`. Equal up to rounding (tested).
     integrator    ``"rk4"`` (classical, default), ``"heun"`` or ``"euler"``.
     precision     ``"float64"`` (default; float32 is off by several % in the last-10-s error).
     max_speed     divergence bound on |φ̇| (rad/s). The desired speeds are ≤ 1.5 rad/s; a stable

@@ -1,6 +1,6 @@
 """The accuracy guard over the full scenario: the default step-size policy against a uniform dt/4 reference.
 
-Same sample and rules as ``tests/test_accuracy.py`` (:func:`jaxuw.conditioning.accuracy_guard`): the
+Same sample and rules as ``tests/test_accuracy.py`` (:func:`jaxuw.sim.conditioning.accuracy_guard`): the
 paper's GA and manual gains, four high-gain corners, eight seeded random chromosomes and the default GA
 run's best; a member whose fitness spread under ±1e-12 rad changes of φ(0) exceeds the tolerance is
 excluded. Prints a Markdown table (the one in benchmarks/NOTES.md). Usage::
@@ -19,8 +19,8 @@ import jax
 jax.config.update("jax_num_cpu_devices", max(1, len(os.sched_getaffinity(0))))
 
 import jaxuw  # noqa: E402
-from jaxuw import ga as GA  # noqa: E402
-from jaxuw.conditioning import accuracy_guard, guard_sample  # noqa: E402
+from jaxuw.opt import ga as GA  # noqa: E402
+from jaxuw.sim.conditioning import accuracy_guard, guard_sample  # noqa: E402
 from jaxuw.config import ConfigError, apply_set, from_dict  # noqa: E402
 
 

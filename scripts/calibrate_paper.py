@@ -43,13 +43,13 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxuw
-from jaxuw.closed_loop import closed_loop_derivative, initial_state
+from jaxuw.sim.closed_loop import closed_loop_derivative, initial_state
 from jaxuw.config import Config, dumps_toml, from_dict, to_dict
-from jaxuw.controller import rbf_centres
-from jaxuw.io import atomic_write_text
+from jaxuw.control.controller import rbf_centres
+from jaxuw.run.io import atomic_write_text
 from jaxuw.params import PAPER_GA, PAPER_MANUAL, PAPER_PD
-from jaxuw.rollout import rollout_trace
-from jaxuw.simulate import as_arrays, dtype_of, precision_context
+from jaxuw.sim.rollout import rollout_trace
+from jaxuw.sim.simulate import as_arrays, dtype_of, precision_context
 
 PAPER = {"e1": (8.14e-4, 8.24e-4), "tau": (7.5, 1.5), "pd_ratio": 20.0}
 

@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 import jaxuw
-from jaxuw import ga as GA
+from jaxuw.opt import ga as GA
 from jaxuw.config import from_dict
 from jaxuw.params import Gains
 

@@ -4,7 +4,7 @@
     python scripts/gradient_horizon.py --horizons 1 2 --json g.json
 
 For the paper-GA gains and one random chromosome, at each horizon (fitness window = the last half,
-at most 10 s): the reverse-mode gradient of log F̃ (jaxuw.gradient) with respect to log-gains,
+at most 10 s): the reverse-mode gradient of log F̃ (jaxuw.sim.gradient) with respect to log-gains,
 whether it is finite, its norm, and its agreement with central finite differences at two step
 sizes (1e-3 and 1e-4 in log-gain): when the loss is smooth the three agree; when the rollout is
 long enough for the surrogate to become rough, they do not — the gradient is then exact for the
@@ -21,8 +21,8 @@ import numpy as np
 
 import jaxuw
 from jaxuw.config import from_dict
-from jaxuw.gradient import rollout_surrogate
-from jaxuw.simulate import as_arrays
+from jaxuw.sim.gradient import rollout_surrogate
+from jaxuw.sim.simulate import as_arrays
 
 
 def main():

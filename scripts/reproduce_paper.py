@@ -21,9 +21,9 @@ import time
 import numpy as np
 
 import jaxuw
-from jaxuw.compare import compare, comparison_markdown, load_best_gains, load_run_config, read_history
+from jaxuw.report.compare import compare, comparison_markdown, load_best_gains, load_run_config, read_history
 from jaxuw.config import from_dict
-from jaxuw.io import atomic_write_text
+from jaxuw.run.io import atomic_write_text
 from jaxuw.params import PAPER_PD
 
 PAPER = {"e1": (8.14e-4, 8.24e-4), "tau": (7.5, 1.5), "pd_ratio": 20.0}
@@ -39,8 +39,8 @@ def gravity_peak(cfg, trace, t0):
     import jax
     import jax.numpy as jnp
 
-    from jaxuw.plant import gravity_vector
-    from jaxuw.simulate import as_arrays
+    from jaxuw.model.plant import gravity_vector
+    from jaxuw.sim.simulate import as_arrays
 
     with jax.enable_x64(True):
         plant = as_arrays(cfg.plant, jnp.float64)

@@ -33,8 +33,8 @@ def main():
 
     jax.config.update("jax_num_cpu_devices", max(1, len(os.sched_getaffinity(0))))
     import jaxuw
-    from jaxuw import scenarios as S
-    from jaxuw.compare import compare_scenarios, scenarios_markdown
+    from jaxuw.sim import scenarios as S
+    from jaxuw.report.compare import compare_scenarios, scenarios_markdown
     from jaxuw.config import ConfigError, from_dict, load_toml
 
     try:

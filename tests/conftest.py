@@ -16,7 +16,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: one persistent compile cache for the suite: the in-process tests here and the CLI subprocesses
 #: (run_cli) share it, so a program compiled once (a small GA's evaluator, say) is loaded after that
 TEST_CACHE = os.path.join(tempfile.gettempdir(), "jaxuw-test-compile-cache")
-from jaxuw import compile_cache  # noqa: E402
+from jaxuw.run import compile_cache  # noqa: E402
 
 compile_cache.enable(os.environ.get("JAXUW_CACHE_DIR", TEST_CACHE))
 

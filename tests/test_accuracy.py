@@ -3,7 +3,7 @@
 
 Scenario: 20 s with the paper's 10-s window and the current step moved to t = 12 s, so that the window
 holds the step as in the 60-s scenario (the 60-s table: ``scripts/accuracy_guard.py``, benchmarks/NOTES.md).
-Conditioning is measured, not hand-picked (:func:`jaxuw.conditioning.fitness_spread`): a member whose
+Conditioning is measured, not hand-picked (:func:`jaxuw.sim.conditioning.fitness_spread`): a member whose
 fitness moves by more than 1e-4 (a tenth of the tolerance, for margin against round-off that differs
 between machines) under ±1e-12 rad changes of φ(0) is excluded from the 1e-3 check (no step converges
 its digits), and at most a quarter of the sample may be excluded.
@@ -12,8 +12,8 @@ its digits), and at most a quarter of the sample may be excluded.
 import numpy as np
 
 import jaxuw
-from jaxuw import ga as GA
-from jaxuw.conditioning import accuracy_guard, fitness_spread, guard_sample
+from jaxuw.opt import ga as GA
+from jaxuw.sim.conditioning import accuracy_guard, fitness_spread, guard_sample
 from jaxuw.config import from_dict
 
 SCENARIO = {"task": {"duration": 20.0, "eval_window": 10.0}, "plant": {"current": {"step_time": 12.0}}}

@@ -89,7 +89,7 @@ def test_malformed_config_file(tmp_path):
 
 
 def test_atomic_writes_get_the_usual_file_mode(tmp_path):
-    from jaxuw.io import atomic_write_text
+    from jaxuw.run.io import atomic_write_text
 
     p = tmp_path / "x.txt"
     atomic_write_text(str(p), "hello")

@@ -6,11 +6,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxuw import controller as C
-from jaxuw.closed_loop import ClosedLoopState, closed_loop_derivative, initial_state
+from jaxuw.control import controller as C
+from jaxuw.sim.closed_loop import ClosedLoopState, closed_loop_derivative, initial_state
 from jaxuw.params import PAPER_GA, Controller, Plant, Task
-from jaxuw.simulate import as_arrays
-from jaxuw.task import desired_trajectory
+from jaxuw.sim.simulate import as_arrays
+from jaxuw.model.task import desired_trajectory
 from tests import numpy_twin as twin
 from tests.conftest import random_gains
 

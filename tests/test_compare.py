@@ -6,7 +6,7 @@ import os
 import numpy as np
 import pytest
 
-from jaxuw.compare import compare
+from jaxuw.report.compare import compare
 from jaxuw.config import from_dict
 from tests.conftest import run_cli
 
@@ -112,10 +112,10 @@ def test_plotting_leaves_the_matplotlib_backend_alone():
     import subprocess
     import sys
 
-    code = ("import matplotlib; before = matplotlib.get_backend(); import jaxuw.plotting, matplotlib.pyplot as plt; "
+    code = ("import matplotlib; before = matplotlib.get_backend(); import jaxuw.report.plotting, matplotlib.pyplot as plt; "
             "assert matplotlib.get_backend() == before, matplotlib.get_backend(); "
             "import numpy as np, tempfile; d = tempfile.mkdtemp(); "
-            "jaxuw.plotting.convergence([{'generation': 0, 'best': 1.0, 'mean': 2.0}, "
+            "jaxuw.report.plotting.convergence([{'generation': 0, 'best': 1.0, 'mean': 2.0}, "
             "{'generation': 1, 'best': 0.5, 'mean': 90.0}], d); assert plt.get_fignums() == []")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
                        env={**os.environ, "MPLBACKEND": "svg"})

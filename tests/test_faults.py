@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from jaxuw.tune import tune
+from jaxuw.opt.tune import tune
 from tests.conftest import run_cli
 from tests.test_tune import SMALL_ARGS, small
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from jaxuw import ga as GA
+from jaxuw.opt import ga as GA
 from jaxuw.params import GASettings
 
 BITS = 9

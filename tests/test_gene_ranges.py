@@ -6,7 +6,7 @@ import os
 import numpy as np
 import pytest
 
-from jaxuw import ga as GA
+from jaxuw.opt import ga as GA
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.opt import RandomSearch, gene_box
 from tests.conftest import run_cli

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 import jaxuw
-from jaxuw import kernel
-from jaxuw.closed_loop import ClosedLoopState, closed_loop_derivative
+from jaxuw.sim import kernel
+from jaxuw.sim.closed_loop import ClosedLoopState, closed_loop_derivative
 from jaxuw.config import ConfigError, from_dict
-from jaxuw.controller import NNDOState, rbf_centres
+from jaxuw.control.controller import NNDOState, rbf_centres
 from jaxuw.params import PAPER_GA, PAPER_MANUAL, Controller, Plant, SimSettings, Task
-from jaxuw.rollout import rk4_step, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit, time_grid
-from jaxuw.simulate import as_arrays
+from jaxuw.sim.rollout import rk4_step, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit, time_grid
+from jaxuw.sim.simulate import as_arrays
 from tests.conftest import random_gains
 
 F64 = jnp.float64
@@ -152,9 +152,9 @@ def test_a_multirate_blow_up_is_never_scored_as_a_bad_controller():
     of the GA box: RK4 at 0.5 ms is past its stability bound there and the raw multirate rollout blows
     up, while the uniform 0.1-ms rollout is fine. evaluate, simulate and the GA's evaluator rerun such a
     member on the uniform grid, so the verdict is the uniform one."""
-    from jaxuw import ga as GA
-    from jaxuw.simulate import uniform_policy
-    from jaxuw.tune import PopulationEvaluator
+    from jaxuw.opt import ga as GA
+    from jaxuw.sim.simulate import uniform_policy
+    from jaxuw.opt.tune import PopulationEvaluator
 
     cfg = from_dict(LIGHT)
     genes = np.array([[1, 511, 470, 288, 29, 47, 511], [511] * 7, [1, 19, 470, 288, 29, 47, 27]])

@@ -1,4 +1,4 @@
-"""The generic n-link model (jaxuw.nlink): equal to the closed form for n = 2, invariants for n = 3, 4."""
+"""The generic n-link model (jaxuw.model.nlink): equal to the closed form for n = 2, invariants for n = 3, 4."""
 
 import dataclasses
 import os
@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 import jaxuw
-from jaxuw import nlink
-from jaxuw import plant as P
+from jaxuw.model import nlink
+from jaxuw.model import plant as P
 from jaxuw.config import ConfigError, from_dict, load_toml
 from jaxuw.params import Plant
-from jaxuw.simulate import as_arrays
+from jaxuw.sim.simulate import as_arrays
 from tests.conftest import ROOT
 
 

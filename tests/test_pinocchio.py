@@ -5,7 +5,7 @@ The arm of docs/MODEL.md §1 as a Pinocchio model: revolute joints about z, link
 −y. Then M = CRBA, C·φ̇ = RNEA(φ, φ̇, 0) with gravity off, G = the generalised gravity of a second model
 whose link masses are the weights w_i (gravity acts on w, inertia on m: the paper's decision), and the
 centre Jacobians are the linear x–y rows of each centre frame's Jacobian in the world frame.
-Compared with the closed form (2 links, :mod:`jaxuw.plant`) and :mod:`jaxuw.nlink` (2, 3, 4 links).
+Compared with the closed form (2 links, :mod:`jaxuw.model.plant`) and :mod:`jaxuw.model.nlink` (2, 3, 4 links).
 """
 
 import jax
@@ -14,10 +14,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from jaxuw import nlink
-from jaxuw import plant as P
+from jaxuw.model import nlink
+from jaxuw.model import plant as P
 from jaxuw.params import Plant
-from jaxuw.simulate import as_arrays
+from jaxuw.sim.simulate import as_arrays
 
 ARMS = {
     2: Plant(),
@@ -68,7 +68,7 @@ def pinocchio_terms(plant: Plant, q, v):
 
 @pytest.mark.parametrize("n", [2, 3, 4])
 def test_plant_terms_equal_pinocchio(rng, n):
-    """M, C·φ̇, G and the centre Jacobians of jaxuw.nlink and of jaxuw.plant's public functions agree with
+    """M, C·φ̇, G and the centre Jacobians of jaxuw.model.nlink and of jaxuw.model.plant's public functions agree with
     Pinocchio to 1e-12 at 20 random states."""
     plant = ARMS[n]
     pa = as_arrays(plant, jnp.float64)
@@ -79,7 +79,7 @@ def test_plant_terms_equal_pinocchio(rng, n):
     for _ in range(20):
         q, v = rng.uniform(-np.pi, np.pi, n), rng.uniform(-3, 3, n)
         ref = pinocchio_terms(plant, q, v)
-        # jaxuw.plant's public functions: the closed form at 2 links, jaxuw.nlink's beyond (not a 2-link answer)
+        # jaxuw.model.plant's public functions: the closed form at 2 links, jaxuw.model.nlink's beyond (not a 2-link answer)
         for ours in (generic(jnp.asarray(q), jnp.asarray(v)), closed(jnp.asarray(q), jnp.asarray(v))):
             for name, a, b in zip(("M", "C·φ̇", "G", "J"), ours, ref):
                 scale = max(1.0, np.abs(b).max())

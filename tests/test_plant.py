@@ -7,10 +7,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxuw import plant as P
+from jaxuw.model import plant as P
 from jaxuw.params import Current, Plant
-from jaxuw.rollout import rk4_step
-from jaxuw.simulate import as_arrays
+from jaxuw.sim.rollout import rk4_step
+from jaxuw.sim.simulate import as_arrays
 
 PLANT = as_arrays(Plant(), jnp.float64)
 

@@ -8,8 +8,8 @@ import pytest
 
 import jaxuw
 from jaxuw.params import PAPER_GA, PAPER_MANUAL, Controller, Gains, Plant, SimSettings, Task
-from jaxuw.rollout import rollout_metrics, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit
-from jaxuw.simulate import as_arrays, stack_gains
+from jaxuw.sim.rollout import rollout_metrics, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit
+from jaxuw.sim.simulate import as_arrays, stack_gains
 from tests import numpy_twin as twin
 from tests.conftest import random_gains
 

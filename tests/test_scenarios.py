@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import jaxuw
-from jaxuw import ga as GA
-from jaxuw import scenarios as S
+from jaxuw.opt import ga as GA
+from jaxuw.sim import scenarios as S
 from jaxuw.config import ConfigError, from_dict
-from jaxuw.tune import PopulationEvaluator, tune
+from jaxuw.opt.tune import PopulationEvaluator, tune
 from tests.conftest import ROOT, run_cli
 
 SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4}}

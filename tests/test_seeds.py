@@ -8,9 +8,9 @@ import os
 import numpy as np
 import pytest
 
-from jaxuw import seeds as S
+from jaxuw.opt import seeds as S
 from jaxuw.config import ConfigError, from_dict
-from jaxuw.tune import tune
+from jaxuw.opt.tune import tune
 
 from tests.conftest import run_cli
 

@@ -3,9 +3,9 @@
 
 import numpy as np
 
-from jaxuw import ga as GA
+from jaxuw.opt import ga as GA
 from jaxuw.config import from_dict
-from jaxuw.tune import PopulationEvaluator
+from jaxuw.opt.tune import PopulationEvaluator
 from tests.conftest import run_cli
 
 SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4}}

@@ -118,7 +118,7 @@ def test_cmaes_handles_diverged_candidates_and_stays_in_the_box():
 def test_unknown_method_and_a_resume_with_another_method_are_one_line(tmp_path):
     with pytest.raises(ConfigError, match="--method"):
         opt.strategy_for("annealing", from_dict(SMALL))
-    from jaxuw import tuners
+    from jaxuw.opt import tuners
 
     cfg = from_dict(SMALL)
     out = str(tmp_path / "r")
@@ -131,7 +131,7 @@ def test_unknown_method_and_a_resume_with_another_method_are_one_line(tmp_path):
 
 @pytest.mark.parametrize("method", ["random", "cmaes", "gradient"])
 def test_stop_after_and_resume_equal_the_uninterrupted_run(method):
-    from jaxuw import tuners
+    from jaxuw.opt import tuners
 
     cfg = from_dict(SMALL)
     whole = tuners.run(cfg, method)

@@ -9,10 +9,10 @@ import pytest
 from scipy.integrate import quad
 
 import jaxuw
-from jaxuw import plant as P
+from jaxuw.model import plant as P
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.params import Current, Plant
-from jaxuw.simulate import as_arrays
+from jaxuw.sim.simulate import as_arrays
 
 
 def strip_plant(points=8, **current):

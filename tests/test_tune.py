@@ -15,7 +15,7 @@ import pytest
 
 import jaxuw
 from jaxuw.config import from_dict
-from jaxuw.tune import tune
+from jaxuw.opt.tune import tune
 from tests.conftest import run_cli
 
 SMALL = {"task": {"duration": 1.0, "eval_window": 0.5}, "sim": {"dt": 5e-4}, "ga": {"population": 6, "generations": 5}}
@@ -275,7 +275,7 @@ def test_resume_of_a_run_written_before_the_step_size_policy(tmp_path):
     """A run directory from before sim.policy existed integrated on the uniform grid: resuming it under
     the new multirate default is refused (naming sim.policy); with sim.policy=uniform it is accepted."""
     from jaxuw.config import ConfigError, dumps_toml, to_dict
-    from jaxuw.tune import check_run_dir
+    from jaxuw.opt.tune import check_run_dir
 
     cfg = small()
     old = to_dict(cfg)
@@ -291,8 +291,8 @@ def test_multirate_tune_resumes_like_an_uninterrupted_run(tmp_path):
     """On a grid where the multirate policy is active (coarse 0.5 ms to 1 s, then 0.1 ms): a run
     stopped after one generation and resumed equals the uninterrupted run, and its best fitness is the
     uniform-grid fitness of its best gains within 1e-6."""
-    from jaxuw.rollout import time_grid
-    from jaxuw.simulate import uniform_policy
+    from jaxuw.sim.rollout import time_grid
+    from jaxuw.sim.simulate import uniform_policy
 
     cfg = from_dict({"task": {"duration": 2.0, "eval_window": 0.5}, "sim": {"switch_margin": 0.5},
                      "ga": {"population": 4, "generations": 3, "seed": 2}})
@@ -312,8 +312,8 @@ def test_multirate_tune_resumes_like_an_uninterrupted_run(tmp_path):
 def test_fitness_bits_do_not_depend_on_the_batch():
     """The evaluator's programs (a power of two, >= 2, chromosomes per device) give each row the same
     bits at every batch size and position (what `tune --seeds` relies on to equal single-seed runs)."""
-    from jaxuw import ga as GA
-    from jaxuw.evaluator import PopulationEvaluator
+    from jaxuw.opt import ga as GA
+    from jaxuw.opt.evaluator import PopulationEvaluator
 
     cfg = from_dict({"task": {"duration": 0.3, "eval_window": 0.2}})
     ev = PopulationEvaluator(cfg, 11)  # rounded up to 16 on 1 or 2 devices

@@ -1,4 +1,4 @@
-"""Other tuners (jaxuw.tuners) on the GA's evaluator, and the differentiable surrogate (jaxuw.gradient)."""
+"""Other tuners (jaxuw.opt.tuners) on the GA's evaluator, and the differentiable surrogate (jaxuw.sim.gradient)."""
 
 import json
 
@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import jaxuw
-from jaxuw import tuners
+from jaxuw.opt import tuners
 from jaxuw.config import ConfigError, from_dict
-from jaxuw.gradient import rollout_surrogate
-from jaxuw.simulate import as_arrays
+from jaxuw.sim.gradient import rollout_surrogate
+from jaxuw.sim.simulate import as_arrays
 from tests.conftest import run_cli
 
 SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4}}

@@ -13,9 +13,9 @@ from scipy.interpolate import CubicSpline
 import jaxuw
 from jaxuw.config import ConfigError, from_dict, load_toml, read_waypoints
 from jaxuw.params import PAPER_GA, Controller, Plant, SimSettings, Task
-from jaxuw.rollout import rollout_metrics
-from jaxuw.simulate import as_arrays
-from jaxuw.task import desired_trajectory, prepare
+from jaxuw.sim.rollout import rollout_metrics
+from jaxuw.sim.simulate import as_arrays
+from jaxuw.model.task import desired_trajectory, prepare
 from tests.conftest import ROOT, run_cli
 
 EXAMPLE = os.path.join(ROOT, "scripts", "configs", "waypoints.toml")

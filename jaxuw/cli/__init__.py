@@ -57,7 +57,7 @@ def main(argv: Optional[List[str]] = None) -> int:
                   file=sys.stderr)
             return EXIT_USAGE
         args = parser.parse_args(argv)
-        from jaxuw import compile_cache
+        from jaxuw.run import compile_cache
 
         compile_cache.enable()  # JAXUW_COMPILE_CACHE=0 turns it off
         return COMMANDS[args.command](args)

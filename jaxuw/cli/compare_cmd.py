@@ -15,10 +15,10 @@ def cmd_compare(args) -> int:
     from jaxuw.extras import require
 
     require("matplotlib", "jaxuw compare")  # the figures; before anything is written
-    from jaxuw.compare import comparison_markdown, compare, load_best_gains, load_run_config, read_history
-    from jaxuw.rundir import default_run_dir
+    from jaxuw.report.compare import comparison_markdown, compare, load_best_gains, load_run_config, read_history
+    from jaxuw.run.rundir import default_run_dir
 
-    from jaxuw.simulate import make_config
+    from jaxuw.sim.simulate import make_config
 
     base, history = None, None
     if len(args.gains_file) > 1 and not args.scenarios:
@@ -47,11 +47,11 @@ def cmd_compare(args) -> int:
 
 def _compare_scenarios(args, cfg) -> int:
     """``jaxuw compare --scenarios``: paper-GA, paper-manual and every --gains-file over a scenario set."""
-    from jaxuw import scenarios as S
-    from jaxuw.compare import compare_scenarios, load_best_gains, scenarios_markdown
+    from jaxuw.sim import scenarios as S
+    from jaxuw.report.compare import compare_scenarios, load_best_gains, scenarios_markdown
     from jaxuw.params import PAPER_GA, PAPER_MANUAL
-    from jaxuw.simulate import make_config
-    from jaxuw.rundir import default_run_dir
+    from jaxuw.sim.simulate import make_config
+    from jaxuw.run.rundir import default_run_dir
 
     sc = S.load(args.scenarios, cfg)
     # the paper's presets have one γ per link of the 2-link arm
@@ -76,7 +76,7 @@ def cmd_plot(args) -> int:
     from jaxuw.extras import require
 
     require("matplotlib", "jaxuw plot")
-    from jaxuw.compare import load_best_gains, load_run_config, plot_run
+    from jaxuw.report.compare import load_best_gains, load_run_config, plot_run
 
     if not os.path.isdir(args.run_dir):
         raise ConfigError(f"RUN_DIR: no such folder {args.run_dir!r}")

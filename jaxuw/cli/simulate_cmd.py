@@ -38,11 +38,11 @@ def cmd_simulate(args) -> int:
         prepare_out(args.out, force=args.force)
 
 
-    from jaxuw.io import atomic_savez, atomic_write_json
-    from jaxuw.simulate import simulate
+    from jaxuw.run.io import atomic_savez, atomic_write_json
+    from jaxuw.sim.simulate import simulate
 
     if cfg.controller.kind == "nn-do":
-        from jaxuw.ga import design_violations
+        from jaxuw.opt.ga import design_violations
 
         bad = design_violations(cfg.gains)
         if bad:  # a legitimate experiment: warn, keep running
@@ -53,8 +53,8 @@ def cmd_simulate(args) -> int:
     t0 = time.perf_counter()
     res = simulate(config=cfg, trace=bool(args.out))
     if args.conditioning:
-        from jaxuw.conditioning import fitness_spread
-        from jaxuw.simulate import stack_gains
+        from jaxuw.sim.conditioning import fitness_spread
+        from jaxuw.sim.simulate import stack_gains
 
         spread = fitness_spread(stack_gains([cfg.gains]), cfg)
         res.metrics["conditioning"] = {"delta_rad": spread["delta"], "spread": float(spread["spread"][0]),

@@ -14,7 +14,7 @@ from jaxuw.cli.parser import config_data, prepare_out
 
 def _start_distributed(args) -> None:
     """``jax.distributed.initialize`` when a flag or ``JAXUW_*`` variable asks for a multi-process run."""
-    from jaxuw import distributed
+    from jaxuw.run import distributed
 
     env = any(os.environ.get(v) for v in (distributed.ENV_COORDINATOR, distributed.ENV_NUM_PROCESSES,
                                             distributed.ENV_PROCESS_ID))
@@ -48,9 +48,9 @@ def cmd_tune(args) -> int:
 
 
 def _run_other_method(args, cfg, out, scenarios, resume, stop):
-    """``jaxuw tune --method random|cmaes|gradient`` (see :mod:`jaxuw.tuners`)."""
-    from jaxuw import tuners
-    from jaxuw.distributed import is_leader
+    """``jaxuw tune --method random|cmaes|gradient`` (see :mod:`jaxuw.opt.tuners`)."""
+    from jaxuw.opt import tuners
+    from jaxuw.run.distributed import is_leader
     from jaxuw.params import Gains
 
     res = tuners.run(cfg, args.method, out=out, resume=resume, progress=not args.no_progress and is_leader(),
@@ -73,7 +73,7 @@ def _scenario_set(text: str, cfg, how: Optional[str]):
     """A scenario set from a file's text (every process parses the same text: no shared files)."""
     import tomllib
 
-    from jaxuw import scenarios as S
+    from jaxuw.sim import scenarios as S
 
     try:
         spec = tomllib.loads(text)
@@ -87,10 +87,10 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
     import numpy as np
 
     from jaxuw.config import to_dict
-    from jaxuw.distributed import is_leader, on_leader
+    from jaxuw.run.distributed import is_leader, on_leader
     from jaxuw.params import Gains
-    from jaxuw.rundir import CHECKPOINT, check_run_dir, default_run_dir, saved_method, saved_scenarios
-    from jaxuw.tune import check_tunable, tune
+    from jaxuw.run.rundir import CHECKPOINT, check_run_dir, default_run_dir, saved_method, saved_scenarios
+    from jaxuw.opt.tune import check_tunable, tune
 
     resume = args.resume is not None
     out = args.resume if isinstance(args.resume, str) else args.out
@@ -100,7 +100,7 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         raise ConfigError("--resume: name the run directory (--resume DIR or --out DIR --resume)")
     if args.stop_after is not None and args.stop_after < 1:
         raise ConfigError(f"--stop-after: must be an integer >= 1 (got {args.stop_after})")
-    from jaxuw import seeds as SEEDS
+    from jaxuw.opt import seeds as SEEDS
 
     given_method = args.method
     args.method = args.method or "ga"  # until a resumed run's checkpoint says otherwise (below)

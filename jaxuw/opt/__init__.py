@@ -4,7 +4,7 @@
 ``ga.population`` candidates per iteration for ``ga.generations`` iterations, through
 :func:`~jaxuw.opt.driver.drive` (checkpoint, resume, ``--stop-after``, callback, multi-process).
 
-* :class:`GeneticAlgorithm` — the paper's GA (:mod:`jaxuw.ga`'s operators).
+* :class:`GeneticAlgorithm` — the paper's GA (:mod:`jaxuw.opt.ga`'s operators).
 * :class:`RandomSearch` — uniform integer levels in the box.
 * :class:`CMAES` — CMA-ES (active) on [0, 1]^d, the box by repair and penalty (:mod:`jaxuw.opt.search`).
 * :class:`GradientDescent` — Adam through the rollout on a smooth surrogate (:mod:`jaxuw.opt.descent`).

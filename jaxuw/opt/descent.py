@@ -2,7 +2,7 @@ r"""Gradient descent through the rollout (optax Adam) as an ask/tell strategy.
 
 P starting points are drawn like random search; each is optimised on z ∈ ℝ^d with
 genes = lo + (hi − lo)·σ(z) (the box by reparametrisation), minimising the smooth surrogate of
-:mod:`jaxuw.gradient` (log of p-means of the window errors, p = ``SURROGATE_P``), differentiated
+:mod:`jaxuw.sim.gradient` (log of p-means of the window errors, p = ``SURROGATE_P``), differentiated
 through the whole ``lax.scan`` rollout. ``ask`` returns the genes of the current z; the evaluator
 (:class:`GradientEvaluator`) returns the true metrics of every candidate and ∂ log F̃ / ∂genes;
 ``tell`` applies the chain rule ∂genes/∂z = (hi − lo) σ(z)(1 − σ(z)) and one Adam step
@@ -17,7 +17,7 @@ from typing import Any, Dict, NamedTuple
 
 import numpy as np
 
-from jaxuw import ga as GA
+from jaxuw.opt import ga as GA
 from jaxuw.config import Config
 from jaxuw.extras import require
 from jaxuw.opt.search import RandomSearch, GeneStrategy
@@ -92,9 +92,9 @@ class GradientEvaluator:
         import jax.numpy as jnp
         from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-        from jaxuw.evaluator import global_array, local_devices
-        from jaxuw.gradient import rollout_surrogate
-        from jaxuw.simulate import as_arrays, dtype_of, precision_context
+        from jaxuw.opt.evaluator import global_array, local_devices
+        from jaxuw.sim.gradient import rollout_surrogate
+        from jaxuw.sim.simulate import as_arrays, dtype_of, precision_context
 
         self.cfg, self.n_traces, self.n_fallback = cfg, 0, 0
         self.devices = local_devices(cfg.sim)
@@ -124,7 +124,7 @@ class GradientEvaluator:
         self._global = lambda a: global_array(np.asarray(a, dt), self._sharded)
 
     def __call__(self, genes) -> Dict[str, np.ndarray]:
-        from jaxuw.evaluator import gather
+        from jaxuw.opt.evaluator import gather
 
         genes = np.asarray(genes, np.float64)
         m = len(genes)

@@ -2,7 +2,7 @@
 
 Every strategy (:mod:`jaxuw.opt`) runs through :func:`drive`, so every method gets the same run
 directory, atomic checkpoint after each iteration, bit-exact resume (also after ``kill -9``),
-``stop_after``, the per-iteration callback and multi-process runs (:mod:`jaxuw.distributed`: every
+``stop_after``, the per-iteration callback and multi-process runs (:mod:`jaxuw.run.distributed`: every
 process runs the same loop on the same state, the evaluator spans all their devices, process 0
 alone reads and writes the run directory and the checkpoint travels from it to the others).
 """
@@ -19,9 +19,9 @@ import jax
 
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, validate
-from jaxuw.distributed import broadcast_bytes, is_leader, on_leader, process_count
+from jaxuw.run.distributed import broadcast_bytes, is_leader, on_leader, process_count
 from jaxuw.opt.record import Run, load_checkpoint, save_iteration, write_outputs  # noqa: F401
-from jaxuw.rundir import check_run_dir, check_scenarios, open_run_dir, write_timing
+from jaxuw.run.rundir import check_run_dir, check_scenarios, open_run_dir, write_timing
 
 
 @dataclasses.dataclass
@@ -49,7 +49,7 @@ def drive(strategy, cfg: Config, *, out: Optional[str] = None, resume: bool = Fa
           callback: Optional[Callable[[Run, Dict[str, Any]], Any]] = None, progress: bool = False,
           stop_after: Optional[int] = None, scenarios=None) -> Drive:
     """Run ``strategy`` for ``cfg.ga.generations`` iterations (``out``, ``resume``, ``stop_after``,
-    ``scenarios`` as in :func:`jaxuw.tune.tune`). ``callback(run, row)`` is called after every
+    ``scenarios`` as in :func:`jaxuw.opt.tune.tune`). ``callback(run, row)`` is called after every
     iteration (``row``: the history row); if it returns ``True`` the run stops there, resumably."""
     validate(cfg)
     if stop_after is not None and stop_after < 1:

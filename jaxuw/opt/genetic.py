@@ -1,8 +1,8 @@
-"""The paper's Gray-coded GA (docs/MODEL.md §5) as an ask/tell strategy; operators in :mod:`jaxuw.ga`.
+"""The paper's Gray-coded GA (docs/MODEL.md §5) as an ask/tell strategy; operators in :mod:`jaxuw.opt.ga`.
 
 State (:class:`GAState`): the generator, the generation count, the last population and its
 fitness, and the best chromosome so far (the elite). ``ask`` draws generation 0 with
-:func:`~jaxuw.ga.random_valid` and every later one with :func:`~jaxuw.ga.next_population`
+:func:`~jaxuw.opt.ga.random_valid` and every later one with :func:`~jaxuw.opt.ga.next_population`
 (selection, crossover, mutation, elitism), in the order of the GA loop this replaces, so a seed
 gives the same populations bit for bit (``tests/test_tune.py`` checks a stored run).
 """
@@ -13,7 +13,7 @@ from typing import Any, Dict, NamedTuple
 
 import numpy as np
 
-from jaxuw import ga as GA
+from jaxuw.opt import ga as GA
 from jaxuw.config import Config
 from jaxuw.opt.state import rng_array, rng_from, seeded
 
@@ -73,7 +73,7 @@ class GeneticAlgorithm:
         return {"chromosome": GA.to_bitstring(chrom), "genes": [int(v) for v in self.genes(chrom)]}
 
     def evaluator(self, scenarios=None):
-        from jaxuw.evaluator import PopulationEvaluator
+        from jaxuw.opt.evaluator import PopulationEvaluator
 
         ga = self.cfg.ga
         return PopulationEvaluator(self.cfg, batch=ga.population - 1 if ga.elitism else ga.population, scenarios=scenarios)

@@ -19,11 +19,11 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 from jaxuw.config import Config, ConfigError, to_dict
-from jaxuw.io import atomic_savez, atomic_write_json, atomic_write_text
+from jaxuw.run.io import atomic_savez, atomic_write_json, atomic_write_text
 from jaxuw.opt.state import state_arrays, state_from_arrays
 from jaxuw.params import Gains
-from jaxuw.rundir import CHECKPOINT, RunWriteError
-from jaxuw.simulate import metrics_dict
+from jaxuw.run.rundir import CHECKPOINT, RunWriteError
+from jaxuw.sim.simulate import metrics_dict
 
 
 class Run:

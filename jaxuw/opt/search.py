@@ -39,7 +39,7 @@ from typing import Any, Dict, NamedTuple
 
 import numpy as np
 
-from jaxuw import ga as GA
+from jaxuw.opt import ga as GA
 from jaxuw.config import Config, ConfigError
 from jaxuw.opt.state import rng_array, rng_from, seeded
 
@@ -100,13 +100,13 @@ class GeneStrategy:
         return {"genes": [float(v) for v in candidate]}
 
     def evaluator(self, scenarios=None):
-        from jaxuw.evaluator import PopulationEvaluator
+        from jaxuw.opt.evaluator import PopulationEvaluator
 
         return GainsEvaluator(PopulationEvaluator(self.cfg, self.popsize, scenarios=scenarios), self.gains)
 
 
 class GainsEvaluator:
-    """A :class:`~jaxuw.evaluator.PopulationEvaluator` called on candidates through ``to_gains``."""
+    """A :class:`~jaxuw.opt.evaluator.PopulationEvaluator` called on candidates through ``to_gains``."""
 
     def __init__(self, evaluator, to_gains):
         self.inner, self.to_gains = evaluator, to_gains

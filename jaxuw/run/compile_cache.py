@@ -3,7 +3,7 @@
 A paper GA compiles one XLA program per batch size (≈ 2 s each on a 2-core CPU); with the cache a
 second identical run loads them from disk instead. ``jaxuw`` on the command line calls
 :func:`enable` at start-up; the library does not (it never changes a caller's global JAX settings),
-so in your own process call ``jaxuw.compile_cache.enable()`` once, before the first compilation.
+so in your own process call ``jaxuw.run.compile_cache.enable()`` once, before the first compilation.
 
 Location: ``$JAXUW_CACHE_DIR``, else ``$XDG_CACHE_HOME/jaxuw``, else ``~/.cache/jaxuw``.
 ``JAXUW_COMPILE_CACHE=0`` turns it off. Entries are keyed by JAX on the program, the JAX/XLA version

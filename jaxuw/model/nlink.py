@@ -10,10 +10,10 @@ of mass at l_i/2, added mass C_a ρ V_i, buoyancy ρ V_i, lumped Morison drag at
 * C_ij = Σ_k c_ijk φ̇_k with the Christoffel symbols
   c_ijk = ½ (∂M_ij/∂φ_k + ∂M_ik/∂φ_j − ∂M_jk/∂φ_i)  (``jax.jacfwd`` of M), so Ṁ − 2C is skew;
 * G = ∂U/∂φ (``jax.grad``) with U = g Σ_i (m_i − b_i) y_i = g Σ_i m_r,i y_i (docs/MODEL.md §1: buoyancy
-  cancels the added mass; as in :func:`jaxuw.plant.gravity_vector`);
-* f_dis = Σ_i J_iᵀ f_i with the lumped Morison force of :func:`jaxuw.plant.drag_forces`.
+  cancels the added mass; as in :func:`jaxuw.model.plant.gravity_vector`);
+* f_dis = Σ_i J_iᵀ f_i with the lumped Morison force of :func:`jaxuw.model.plant.drag_forces`.
 
-For n = 2 this equals the closed form of :mod:`jaxuw.plant` (tested), which stays the fast default;
+For n = 2 this equals the closed form of :mod:`jaxuw.model.plant` (tested), which stays the fast default;
 ``plant.model = "generic"`` forces this path for two links too.
 """
 
@@ -26,7 +26,7 @@ from jaxuw.params import Plant
 
 
 def _props(plant: Plant):
-    from jaxuw.plant import mass_properties  # the one definition of the derived link quantities
+    from jaxuw.model.plant import mass_properties  # the one definition of the derived link quantities
 
     return mass_properties(plant)
 
@@ -76,7 +76,7 @@ def gravity_vector(plant: Plant, phi):
 
 def hydrodynamic_disturbance(plant: Plant, phi, dphi, v_w):
     """f_dis = Σ_i J_iᵀ f_i, f_i = ½ ρ C_d A_i |u_i| u_i, u_i = J_i φ̇ − v_w (lumped drag)."""
-    from jaxuw.plant import safe_norm
+    from jaxuw.model.plant import safe_norm
 
     jac = centre_jacobians(plant, phi)
     u = jac @ dphi - v_w

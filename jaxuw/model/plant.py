@@ -33,7 +33,7 @@ def mass_properties(plant: Plant) -> MassProperties:
     """V_i = π R_i² l_i, m_a,i = C_a ρ V_i (eq. 29), b_i = ρ V_i (eq. 1), A_i = 2 R_i l_i (or π R_i²),
     w_i = m_r,i − net_weight · b_i, I_c,i = inertia_factor · m_i l_i² (eq. 30: ¼).
 
-    The one place the derived link quantities are computed (the closed form, :mod:`jaxuw.nlink` and
+    The one place the derived link quantities are computed (the closed form, :mod:`jaxuw.model.nlink` and
     the fused kernel all use it)."""
     l = jnp.asarray(plant.length)
     r = jnp.asarray(plant.radius)
@@ -54,7 +54,7 @@ def inertia_matrix(plant: Plant, phi):
     M12 = M21 = m2(lc2² + l1 lc2 cos φ2) + I_c2,   M22 = m2 lc2² + I_c2
     """
     if uses_generic_model(plant):
-        from jaxuw import nlink
+        from jaxuw.model import nlink
 
         return nlink.inertia_matrix(plant, phi)
     mp = mass_properties(plant)
@@ -70,9 +70,9 @@ def inertia_matrix(plant: Plant, phi):
 
 def coriolis_matrix(plant: Plant, phi, dphi):
     """C(φ, φ̇), eq. 31, h = m2 l1 lc2 sin φ2: C = [[−h φ̇2, −h(φ̇1+φ̇2)], [h φ̇1, 0]] (n links:
-    :func:`jaxuw.nlink.coriolis_matrix`)."""
+    :func:`jaxuw.model.nlink.coriolis_matrix`)."""
     if uses_generic_model(plant):
-        from jaxuw import nlink
+        from jaxuw.model import nlink
 
         return nlink.coriolis_matrix(plant, phi, dphi)
     mp = mass_properties(plant)
@@ -91,10 +91,10 @@ def gravity_vector(plant: Plant, phi):
     mass), so the weights are taken as m_r,i g directly; the added-mass coefficient C_a (``ca``) then
     changes only M, as an added *inertia* should, and the paper's C_a = 1 gives the printed form.
     ``net_weight = 1`` uses the net weight (m_r,i − ρV_i) g instead (w_i of :func:`mass_properties`).
-    For n links: :func:`jaxuw.nlink.gravity_vector`.
+    For n links: :func:`jaxuw.model.nlink.gravity_vector`.
     """
     if uses_generic_model(plant):
-        from jaxuw import nlink
+        from jaxuw.model import nlink
 
         return nlink.gravity_vector(plant, phi)
     mp = mass_properties(plant)
@@ -107,7 +107,7 @@ def gravity_vector(plant: Plant, phi):
 def potential_energy(plant: Plant, phi):
     """U(φ) with G = ∂U/∂φ: heights of the centres of mass weighted by w_i g (w_i = m_r,i by default)."""
     if uses_generic_model(plant):
-        from jaxuw import nlink
+        from jaxuw.model import nlink
 
         return nlink.potential_energy(plant, phi)
     mp = mass_properties(plant)
@@ -126,10 +126,10 @@ def link_jacobians(plant: Plant, phi):
 
     J1 = [[−lc1 s1, 0], [lc1 c1, 0]],
     J2 = [[−l1 s1 − lc2 s12, −lc2 s12], [l1 c1 + lc2 c12, lc2 c12]].  Returns shape (2, 2, 2);
-    for n links :func:`jaxuw.nlink.centre_jacobians`, shape (n, 2, n).
+    for n links :func:`jaxuw.model.nlink.centre_jacobians`, shape (n, 2, n).
     """
     if uses_generic_model(plant):
-        from jaxuw import nlink
+        from jaxuw.model import nlink
 
         return nlink.centre_jacobians(plant, phi)
     mp = mass_properties(plant)
@@ -185,7 +185,7 @@ def hydrodynamic_disturbance(plant: Plant, phi, dphi, t):
     if plant.drag_model == "strip":
         return strip_drag_torque(plant, phi, dphi, v_w)
     if uses_generic_model(plant):
-        from jaxuw import nlink
+        from jaxuw.model import nlink
 
         return nlink.hydrodynamic_disturbance(plant, phi, dphi, v_w)
     f, _ = drag_forces(plant, phi, dphi, v_w)
@@ -231,7 +231,7 @@ def strip_drag_torque(plant: Plant, phi, dphi, v_w):
 
 
 def uses_generic_model(plant: Plant) -> bool:
-    """``plant.model``: "closed-form" (2 links, this module), "generic" (:mod:`jaxuw.nlink`), or
+    """``plant.model``: "closed-form" (2 links, this module), "generic" (:mod:`jaxuw.model.nlink`), or
     "auto" (default): closed form for 2 links, generic otherwise."""
     return plant.model == "generic" or (plant.model == "auto" and plant.n_links != 2)
 
@@ -244,9 +244,9 @@ def solve2(a, b):
 
 def forward_dynamics(plant: Plant, phi, dphi, tau, f_dis):
     """φ̈ = M(φ)⁻¹ (τ − f_dis − C(φ, φ̇) φ̇ − G(φ)) (eq. 4), explicit 2×2 solve; for the generic
-    n-link model (:mod:`jaxuw.nlink`) an n×n solve."""
+    n-link model (:mod:`jaxuw.model.nlink`) an n×n solve."""
     if uses_generic_model(plant):
-        from jaxuw import nlink
+        from jaxuw.model import nlink
 
         return nlink.forward_dynamics(plant, phi, dphi, tau, f_dis)
     rhs = tau - f_dis - coriolis_matrix(plant, phi, dphi) @ dphi - gravity_vector(plant, phi)

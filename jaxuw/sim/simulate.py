@@ -19,7 +19,7 @@ import numpy as np
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, to_dict, validate
 from jaxuw.params import GAIN_PRESETS, Controller, Gains, PDGains, Plant, SimSettings, Task
-from jaxuw.rollout import Metrics, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit
+from jaxuw.sim.rollout import Metrics, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit
 
 
 def precision_context(sim: SimSettings):

@@ -23,9 +23,9 @@ import numpy as np
 
 from jaxuw.config import Config, validate
 from jaxuw.params import Gains
-from jaxuw.rollout import rollout_metrics
-from jaxuw.simulate import as_arrays, dtype_of, precision_context, uniform_fallback, uniform_policy
-from jaxuw.task import initial_condition
+from jaxuw.sim.rollout import rollout_metrics
+from jaxuw.sim.simulate import as_arrays, dtype_of, precision_context, uniform_fallback, uniform_policy
+from jaxuw.model.task import initial_condition
 
 #: default perturbation of φ(0), rad
 DELTA = 1e-12
@@ -133,7 +133,7 @@ def guard_sample(n_random: int = 8, seed: int = 0):
     """The accuracy guard's fixed sample as (names, genes (M, 7)): the paper's GA and manual gains, four
     high-gain corners of the GA box, ``n_random`` valid chromosomes of a seeded draw, and the default
     GA run's best (seed 0: K1 = 293, K2 = 230, ψ = 508, γ = (178, 478)/512, μ = 378, B = 463)."""
-    from jaxuw import ga as GA
+    from jaxuw.opt import ga as GA
 
     named = [("paper-ga", [1, 19, 470, 288, 29, 47, 27]), ("paper-manual", [5, 20, 400, 256, 26, 40, 20]),
              ("all-511", [511] * 7), ("K1=K2=511", [511, 511, 470, 288, 29, 47, 27]),

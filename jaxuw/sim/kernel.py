@@ -1,7 +1,7 @@
-r"""The fused RK4 step of the 2-link NN-DO closed loop: the fast path of :mod:`jaxuw.rollout`.
+r"""The fused RK4 step of the 2-link NN-DO closed loop: the fast path of :mod:`jaxuw.sim.rollout`.
 
-Mathematically this is :func:`jaxuw.rollout.rk4_step` applied to
-:func:`jaxuw.closed_loop.closed_loop_derivative`; it is written differently so that XLA on a CPU
+Mathematically this is :func:`jaxuw.sim.rollout.rk4_step` applied to
+:func:`jaxuw.sim.closed_loop.closed_loop_derivative`; it is written differently so that XLA on a CPU
 runs it in about half the time (``benchmarks/NOTES.md``, "Lean step"):
 
 * **Scalar form.** Plant (eqs. 4, 30, 31, G of docs/MODEL.md §1, lumped Morison drag) and
@@ -22,8 +22,8 @@ runs it in about half the time (``benchmarks/NOTES.md``, "Lean step"):
   slopes of shape (2, N). The coefficients are the RK4 recursion applied to the coefficient vectors.
 
 Equal to the reference step up to rounding (tested in ``tests/test_kernel.py``: one step to 1e-12,
-rollouts to 1e-9 relative for well-conditioned gains). Used by :func:`jaxuw.rollout.rollout_metrics`
-and :func:`~jaxuw.rollout.rollout_trace` when :func:`applies` (the paper's configuration and any
+rollouts to 1e-9 relative for well-conditioned gains). Used by :func:`jaxuw.sim.rollout.rollout_metrics`
+and :func:`~jaxuw.sim.rollout.rollout_trace` when :func:`applies` (the paper's configuration and any
 change of its numbers); ``sim.kernel = "generic"`` turns it off.
 """
 
@@ -31,9 +31,9 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxuw import controller as C
-from jaxuw import plant as P
-from jaxuw.closed_loop import ClosedLoopState, Signals
+from jaxuw.control import controller as C
+from jaxuw.model import plant as P
+from jaxuw.sim.closed_loop import ClosedLoopState, Signals
 from jaxuw.params import Controller, Plant, SimSettings
 
 #: RK4 nodes and weights (classical tableau).
@@ -52,7 +52,7 @@ def applies(plant: Plant, ctrl: Controller, sim: SimSettings) -> bool:
 def make_step(gains, plant: Plant, task, ctrl: Controller, centres):
     """Build ``step(t, x, h) -> (x⁺, Signals at t)`` for one instance (``vmap`` it at the edge).
 
-    ``x`` is a :class:`~jaxuw.closed_loop.ClosedLoopState`; ``centres`` the (N, 8) diagonal centres.
+    ``x`` is a :class:`~jaxuw.sim.closed_loop.ClosedLoopState`; ``centres`` the (N, 8) diagonal centres.
     Everything that does not change along the rollout (mass properties, RBF centre values) is computed
     here, once.
     """
@@ -199,16 +199,16 @@ def sincos(x):
 
 
 def _norm(ux, uy):
-    """‖(ux, uy)‖ with a zero (not NaN) gradient at 0, as :func:`jaxuw.plant.safe_norm`."""
+    """‖(ux, uy)‖ with a zero (not NaN) gradient at 0, as :func:`jaxuw.model.plant.safe_norm`."""
     sq = ux * ux + uy * uy
     pos = sq > 0
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
 
 
 def _desired(task, t):
-    """(φ_d,1, φ_d,2, φ̇_d,1, φ̇_d,2, φ̈_d,1, φ̈_d,2) of :func:`jaxuw.task.desired_trajectory`, per joint."""
+    """(φ_d,1, φ_d,2, φ̇_d,1, φ̇_d,2, φ̈_d,1, φ̈_d,2) of :func:`jaxuw.model.task.desired_trajectory`, per joint."""
     if task.trajectory == "waypoints":
-        from jaxuw.task import desired_trajectory
+        from jaxuw.model.task import desired_trajectory
 
         r = desired_trajectory(task, t)
         return (r.phi[0], r.phi[1], r.dphi[0], r.dphi[1], r.ddphi[0], r.ddphi[1])

@@ -33,18 +33,18 @@ from typing import Any, Callable, Dict, List, Optional
 import jax
 import numpy as np
 
-from jaxuw import ga as GA
-from jaxuw import kernel
+from jaxuw.opt import ga as GA
+from jaxuw.sim import kernel
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, validate
-from jaxuw.distributed import process_count
-from jaxuw.evaluator import PopulationEvaluator
-from jaxuw.io import atomic_write_json, atomic_write_text
-from jaxuw.rundir import RunWriteError, check_run_dir, check_scenarios, open_run_dir, write_timing
-from jaxuw.scenarios import ScenarioSet
+from jaxuw.run.distributed import process_count
+from jaxuw.opt.evaluator import PopulationEvaluator
+from jaxuw.run.io import atomic_write_json, atomic_write_text
+from jaxuw.run.rundir import RunWriteError, check_run_dir, check_scenarios, open_run_dir, write_timing
+from jaxuw.sim.scenarios import ScenarioSet
 from jaxuw.opt.genetic import GeneticAlgorithm
 from jaxuw.opt.record import Run, history_csv, load_checkpoint, save_iteration
-from jaxuw.tune import TuneResult, check_tunable, result_of
+from jaxuw.opt.tune import TuneResult, check_tunable, result_of
 
 SEEDS_FILE = "seeds.json"
 MAX_SEEDS = 1000
@@ -58,7 +58,7 @@ SUMMARY_COLUMNS = summary_columns(2)  # the paper's 2-link arm
 
 @dataclasses.dataclass
 class SeedsResult:
-    """Outcome of :func:`tune_seeds`: one :class:`~jaxuw.tune.TuneResult` per seed (in seed order) and
+    """Outcome of :func:`tune_seeds`: one :class:`~jaxuw.opt.tune.TuneResult` per seed (in seed order) and
     the shared timings (s). ``n_calls``: evaluator calls made (one per generation on the lock-step path)."""
 
     seeds: List[int]
@@ -130,7 +130,7 @@ def tune_seeds(config: Optional[Config] = None, seeds: int = 8, *, out: Optional
     ``out``: the multi-seed run directory (``None``: in memory). ``resume``: continue every seed in
     ``out``. ``stop_after=k``: at most k generations (of every seed) now. ``callback(generation,
     summary_rows)`` after every lock-step generation; returning ``True`` stops there, resumably.
-    One process only (not with :mod:`jaxuw.distributed`).
+    One process only (not with :mod:`jaxuw.run.distributed`).
     """
     cfg = config or Config()
     validate(cfg)
@@ -267,7 +267,7 @@ def write_figure(out: str, res: SeedsResult) -> List[str]:
     """``seeds.png``/``.pdf`` (left: best fitness so far per seed; right: each gain's position in its
     search range, one dot per seed). Skipped, with an empty list, when matplotlib is not installed."""
     try:
-        from jaxuw import plotting
+        from jaxuw.report import plotting
     except ImportError:
         return []
     cfg = res.results[0].config

@@ -29,15 +29,15 @@ from typing import Any, Callable, Dict, List, Optional
 import numpy as np
 
 from jaxuw.config import Config, ConfigError, validate
-from jaxuw.evaluator import PopulationEvaluator, local_devices  # noqa: F401  (importable from here as before)
+from jaxuw.opt.evaluator import PopulationEvaluator, local_devices  # noqa: F401  (importable from here as before)
 from jaxuw.opt.driver import drive
 from jaxuw.opt.genetic import GeneticAlgorithm
 from jaxuw.opt.record import Run, history_csv, load_checkpoint, save_iteration  # noqa: F401
 from jaxuw.params import Gains
-from jaxuw.rundir import (  # noqa: F401  (RunWriteError, default_run_dir: importable from here as before)
+from jaxuw.run.rundir import (  # noqa: F401  (RunWriteError, default_run_dir: importable from here as before)
     CHECKPOINT, RunWriteError, check_run_dir, default_run_dir,
 )
-from jaxuw.scenarios import ScenarioSet
+from jaxuw.sim.scenarios import ScenarioSet
 
 HISTORY_COLUMNS = ("generation", "best", "mean", "worst", "n_diverged", "n_evaluated", "wall_s")
 
@@ -109,12 +109,12 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
     (``TuneResult.complete`` False if generations remain): a later ``resume=True`` call continues
     exactly where it stopped (e.g. a chain of time-limited cluster jobs).
 
-    ``scenarios`` (a :class:`~jaxuw.scenarios.ScenarioSet`): robust tuning — every chromosome is
+    ``scenarios`` (a :class:`~jaxuw.sim.scenarios.ScenarioSet`): robust tuning — every chromosome is
     simulated on every scenario (population × scenarios in one compiled call) and its fitness is
     the set's aggregate (worst, mean or a quantile; ``+inf`` if it diverges in any scenario). The
     run directory then also holds ``scenarios.toml``, and a resume must use the same set.
 
-    In a multi-process run (:mod:`jaxuw.distributed`) every process calls ``tune`` with the same
+    In a multi-process run (:mod:`jaxuw.run.distributed`) every process calls ``tune`` with the same
     arguments; process 0 alone reads and writes ``out``, and every process returns the same result.
     """
     cfg = config or Config()

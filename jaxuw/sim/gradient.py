@@ -7,7 +7,7 @@ surrogate replaces each maximum by a p-mean (a soft maximum that tends to the ma
                    + \sum_j \Big(\tfrac1K \sum_{k} |\tilde f_{T,j}(t_k)|^p\Big)^{1/p}
 
 (w = (1, …, 1, 2) as in eq. 40) and is minimised as log F̃ (scale-free: the errors span 1e-9 to
-1e-1). The same scan also returns the exact :class:`~jaxuw.rollout.Metrics`, so each gradient
+1e-1). The same scan also returns the exact :class:`~jaxuw.sim.rollout.Metrics`, so each gradient
 iteration reports the true fitness of its iterates. The scan body is wrapped in
 ``jax.checkpoint``, so reverse mode stores only the carried state per step (≈ 2 KB for the paper's
 N = 128), not every RK4 stage.
@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxuw.params import Controller, Plant, SimSettings, Task
-from jaxuw.rollout import (Metrics, finish_metrics, fitness, is_bad, step_and_initial_state, tracking_weights,
+from jaxuw.sim.rollout import (Metrics, finish_metrics, fitness, is_bad, step_and_initial_state, tracking_weights,
                            uniform_grid)
 
 

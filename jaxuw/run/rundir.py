@@ -15,7 +15,7 @@ from typing import Any, Dict, Optional
 import numpy as np
 
 from jaxuw.config import Config, ConfigError, config_diff, dumps_toml, from_dict, load_toml, to_dict
-from jaxuw.io import LockedError, RunLock, atomic_write_json, atomic_write_text
+from jaxuw.run.io import LockedError, RunLock, atomic_write_json, atomic_write_text
 
 CHECKPOINT = "checkpoint.npz"
 LOCK = ".jaxuw.lock"

@@ -18,11 +18,11 @@ from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
-from jaxuw.closed_loop import AnyGains, ClosedLoopState, Signals, closed_loop_derivative, initial_state
-from jaxuw import kernel
-from jaxuw.controller import rbf_centres
+from jaxuw.sim.closed_loop import AnyGains, ClosedLoopState, Signals, closed_loop_derivative, initial_state
+from jaxuw.sim import kernel
+from jaxuw.control.controller import rbf_centres
 from jaxuw.params import Controller, Plant, SimSettings, Task
-from jaxuw.task import prepare
+from jaxuw.model.task import prepare
 
 
 class Metrics(NamedTuple):
@@ -143,7 +143,7 @@ def steps_per_rollout(task: Task, sim: SimSettings) -> int:
 
 def step_and_initial_state(gains, plant, task, ctrl: Controller, sim: SimSettings):
     """x(0) and ``step(t, x, h) -> (x⁺, Signals at t)``: the fused kernel where it applies
-    (:mod:`jaxuw.kernel`), else ``sim.integrator`` on :func:`closed_loop_derivative`."""
+    (:mod:`jaxuw.sim.kernel`), else ``sim.integrator`` on :func:`closed_loop_derivative`."""
     task = prepare(task)  # a waypoint spline is solved once here, not at every step
     x0 = initial_state(gains, plant, task, ctrl)
     centres = None if ctrl.kind == "pd" else jnp.asarray(rbf_centres(ctrl, x0.phi.shape[0]), x0.phi.dtype)

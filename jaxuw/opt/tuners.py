@@ -9,13 +9,13 @@ GA's elite and repeated children). The strategies are in :mod:`jaxuw.opt`; each 
 method the run directory, checkpoint, bit-exact resume, ``stop_after``, the callback and
 multi-process runs.
 
-* ``ga``: the paper's GA (:class:`jaxuw.opt.GeneticAlgorithm`; :func:`jaxuw.tune.tune` is this
+* ``ga``: the paper's GA (:class:`jaxuw.opt.GeneticAlgorithm`; :func:`jaxuw.opt.tune.tune` is this
   method with the GA's own result type).
 * ``random``: uniform integer genes in the box (the GA's initial distribution), P per iteration.
 * ``cmaes``: CMA-ES on genes scaled to [0, 1]^d (box by reflection), λ = P, σ0 = ``CMAES_SIGMA0`` = 0.3,
   log fitness (:mod:`jaxuw.opt.search`).
 * ``gradient``: P starts drawn like ``random``, each optimised with optax Adam on z ∈ R^d where
-  gene = lo + (hi − lo)·sigmoid(z), minimising the smooth surrogate of :mod:`jaxuw.gradient` by
+  gene = lo + (hi − lo)·sigmoid(z), minimising the smooth surrogate of :mod:`jaxuw.sim.gradient` by
   differentiating through the whole ``lax.scan`` rollout; the true fitness of every iterate is
   reported. An iterate whose gradient is not finite keeps its parameters and Adam moments
   (counted in the history's ``n_diverged``). Nominal scenario only.
@@ -36,7 +36,7 @@ from jaxuw.params import Gains
 
 
 def genes_to_gains(genes, cfg: Config) -> Gains:
-    from jaxuw import ga as GA
+    from jaxuw.opt import ga as GA
 
     return GA.genes_to_gains(np.asarray(genes, np.float64), cfg.ga)
 
@@ -73,7 +73,7 @@ def run(config: Optional[Config] = None, method: str = "ga", *, out: Optional[st
     cfg = config or Config()
     validate(cfg)
     strategy = strategy_for(method, cfg)
-    from jaxuw.tune import check_tunable
+    from jaxuw.opt.tune import check_tunable
 
     check_tunable(cfg)
     if scenarios is not None and method == "gradient":

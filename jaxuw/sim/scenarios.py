@@ -132,7 +132,7 @@ class ScenarioSet:
         """(plants, tasks) as single pytrees whose leaves have a leading scenario axis (host arrays)."""
         import jax
 
-        from jaxuw.simulate import as_arrays
+        from jaxuw.sim.simulate import as_arrays
 
         def stack(items):
             arrs = [as_arrays(x, dtype) for x in items]

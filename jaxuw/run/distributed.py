@@ -9,8 +9,8 @@ file. The other processes therefore need no shared file system.
 Call :func:`initialize` once, before anything else uses JAX (the CLI does it for ``jaxuw tune
 --coordinator …`` or ``--distributed``)::
 
-    jaxuw.distributed.initialize("10.0.0.1:12355", num_processes=2, process_id=0)   # explicit
-    jaxuw.distributed.initialize()   # JAXUW_* environment variables, else JAX's cluster detection (Slurm, …)
+    jaxuw.run.distributed.initialize("10.0.0.1:12355", num_processes=2, process_id=0)   # explicit
+    jaxuw.run.distributed.initialize()   # JAXUW_* environment variables, else JAX's cluster detection (Slurm, …)
 
 On CPU the collectives are Gloo's (``jax_cpu_collectives_implementation = "gloo"``).
 """

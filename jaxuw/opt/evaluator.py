@@ -4,7 +4,7 @@ The population axis is sharded over ``sim.devices`` local devices (over every pr
 multi-process run); the program is compiled ahead of time for the full batch and, with
 ``sim.adaptive_batch``, for smaller batch sizes 2·devices·2^k on first use. Members that diverge
 under the multirate policy are simulated again on the uniform grid (stability fallback). Used by
-:func:`jaxuw.tune.tune`, the other tuners and the benchmarks.
+:func:`jaxuw.opt.tune.tune`, the other tuners and the benchmarks.
 """
 
 from __future__ import annotations
@@ -15,18 +15,18 @@ from typing import Any, Dict, Optional
 import jax
 import numpy as np
 
-from jaxuw import ga as GA
+from jaxuw.opt import ga as GA
 from jaxuw.config import Config, ConfigError
 from jaxuw.params import Gains
-from jaxuw.rollout import rollout_metrics
-from jaxuw.scenarios import ScenarioSet, aggregate
-from jaxuw.simulate import as_arrays, dtype_of, precision_context, uniform_fallback
+from jaxuw.sim.rollout import rollout_metrics
+from jaxuw.sim.scenarios import ScenarioSet, aggregate
+from jaxuw.sim.simulate import as_arrays, dtype_of, precision_context, uniform_fallback
 
 
 def local_devices(sim) -> list:
     """The devices a population is sharded over: the first ``sim.devices`` local ones (0: all).
 
-    In a multi-process run (:mod:`jaxuw.distributed`) the first ``sim.devices`` of *every*
+    In a multi-process run (:mod:`jaxuw.run.distributed`) the first ``sim.devices`` of *every*
     process, ordered by process: the mesh spans all of them."""
     devs = jax.local_devices()
     if sim.devices > len(devs):

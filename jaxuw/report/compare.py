@@ -17,7 +17,7 @@ import numpy as np
 
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, from_dict, to_dict
-from jaxuw.io import atomic_write_json, atomic_write_text
+from jaxuw.run.io import atomic_write_json, atomic_write_text
 from jaxuw.params import PAPER_GA, PAPER_MANUAL, Gains
 
 PAPER_REPORTED = {
@@ -34,11 +34,11 @@ def _waypoints(cfg):
 
 
 def _plotting():
-    """jaxuw.plotting, or one line naming the ``plots`` extra when matplotlib is missing."""
+    """jaxuw.report.plotting, or one line naming the ``plots`` extra when matplotlib is missing."""
     from jaxuw.extras import require
 
     require("matplotlib", "figures")
-    from jaxuw import plotting
+    from jaxuw.report import plotting
 
     return plotting
 
@@ -109,7 +109,7 @@ def compare(config: Optional[Config] = None, *, ga_gains: Optional[Gains] = None
     Returns ``{"rows": [...], "traces": {name: trace}, "files": [...]}``. Each row: controller, gains,
     max_abs_e1_last10, max_abs_do_error_last10, fitness, diverged, tau_peak, tau_rms.
     """
-    from jaxuw.simulate import simulate
+    from jaxuw.sim.simulate import simulate
 
     cfg = config or Config()
     runs = {"GA-tuned": simulate(ga_gains or PAPER_GA, config=cfg, trace=True),
@@ -135,7 +135,7 @@ def scenario_stats(fitness: np.ndarray, diverged: np.ndarray) -> Dict[str, Any]:
     """Median, mean, 90th percentile and worst fitness over a scenario set; a diverged scenario
     counts as +inf (so one divergence makes the worst case inf) and is counted. The q90 here is
     the value of an actual scenario (inverted CDF, defined with infinities); ``tune --aggregate
-    q90`` interpolates linearly between the two nearest (:func:`jaxuw.scenarios.aggregate`)."""
+    q90`` interpolates linearly between the two nearest (:func:`jaxuw.sim.scenarios.aggregate`)."""
     f = np.where(np.asarray(diverged), np.inf, np.asarray(fitness, np.float64))
     fin = f[np.isfinite(f)]
     return {"median": float(np.median(f)), "mean": float(np.mean(f)),
@@ -162,7 +162,7 @@ def compare_scenarios(config: Optional[Config], scenarios, controllers: Dict[str
 
     Returns ``{"rows": [{controller, gains, stats, fitness (S,), diverged (S,)}], "files": [...]}``.
     """
-    from jaxuw.tune import PopulationEvaluator
+    from jaxuw.opt.tune import PopulationEvaluator
 
     cfg = config or Config()
     names = list(controllers)
@@ -193,7 +193,7 @@ def compare_scenarios(config: Optional[Config], scenarios, controllers: Dict[str
 def plot_run(run_dir: str, out: Optional[str] = None) -> List[str]:
     """Redraw a tune run's figures (convergence; trajectories of its best gains) into ``out``."""
     plotting = _plotting()
-    from jaxuw.simulate import simulate
+    from jaxuw.sim.simulate import simulate
 
     cfg = load_run_config(run_dir)
     history = read_history(run_dir)

@@ -11,16 +11,16 @@ from typing import NamedTuple, Optional, Union
 
 import jax.numpy as jnp
 
-from jaxuw import controller as C
-from jaxuw import plant as P
+from jaxuw.control import controller as C
+from jaxuw.model import plant as P
 from jaxuw.params import Controller, Gains, PDGains, Plant, Task
-from jaxuw.task import desired_trajectory, initial_condition
+from jaxuw.model.task import desired_trajectory, initial_condition
 
 
 class ClosedLoopState(NamedTuple):
     """The scan's carried state: joint angles φ, rates φ̇ and the controller's state (Ŵᵀ, ê3).
 
-    ``ctrl`` is an :class:`~jaxuw.controller.NNDOState` for ``nn-do`` and ``None`` for ``pd``.
+    ``ctrl`` is an :class:`~jaxuw.control.controller.NNDOState` for ``nn-do`` and ``None`` for ``pd``.
     """
 
     phi: jnp.ndarray

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxuw.params import Controller, Gains, PDGains
-from jaxuw.task import Reference
+from jaxuw.model.task import Reference
 
 
 class NNDOState(NamedTuple):

@@ -1,0 +1,3 @@
+"""Around a run: the run directory's checks, lock and timing file (:mod:`~jaxuw.run.rundir`), atomic
+writes (:mod:`~jaxuw.run.io`), multi-process start-up and broadcasts (:mod:`~jaxuw.run.distributed`)
+and JAX's persistent compilation cache (:mod:`~jaxuw.run.compile_cache`). No physics here."""
