@@ -19,38 +19,31 @@ import jax
 import jax.numpy as jnp
 
 from jaxuw.params import Controller, Plant, SimSettings, Task
-from jaxuw.sim.rollout import (Metrics, finish_metrics, fitness, is_bad, step_and_initial_state, tracking_weights,
-                           uniform_grid)
+from jaxuw.sim.rollout import (Metrics, Segment, finish_metrics, fitness, is_bad, make_body, step_and_initial_state,
+                               tracking_weights, uniform_grid)
 
 
 def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings, p: float = 8.0):
     """Returns ``(log F̃, Metrics)`` for one gain set; differentiable in ``gains`` (and the plant).
 
     Integrated on the uniform grid of ``sim.dt`` whatever ``sim.policy`` says (the surrogate sums
-    over every window step)."""
+    over every window step), with the rollouts' one scan body (:func:`~jaxuw.sim.rollout.make_body`)
+    and the p-sums as its reducer."""
     step, x0 = step_and_initial_state(gains, plant, task, ctrl, sim)
     n, k_start = uniform_grid(task, sim)
-    dtype = x0.phi.dtype
     zeros = jnp.zeros_like(x0.phi)
 
-    @jax.checkpoint
-    def body(carry, k):
-        x, bad, me1, mft, se1, sft = carry
-        t = k.astype(dtype) * sim.dt
-        x_new, sig = step(t, x, sim.dt)
-        inwin = k >= k_start
-        me1 = jnp.where(inwin, jnp.maximum(me1, jnp.abs(sig.e1)), me1)
-        mft = jnp.where(inwin, jnp.maximum(mft, jnp.abs(sig.ftilde)), mft)
-        se1 = se1 + jnp.where(inwin, (sig.e1 * sig.e1) ** (p / 2), 0.0)
-        sft = sft + jnp.where(inwin, (sig.ftilde * sig.ftilde) ** (p / 2), 0.0)
-        return (x_new, bad | is_bad(x_new, sim.max_speed), me1, mft, se1, sft), None
+    def p_sums(acc, sig, in_window, h):
+        se1, sft = acc
+        return (se1 + jnp.where(in_window, (sig.e1 * sig.e1) ** (p / 2), 0.0),
+                sft + jnp.where(in_window, (sig.ftilde * sig.ftilde) ** (p / 2), 0.0))
 
-    carry = (x0, is_bad(x0, sim.max_speed), zeros, zeros, zeros, zeros)
+    body = jax.checkpoint(make_body(step, Segment(0, sim.dt, n, k_start, 1), sim, x0.phi.dtype, False, p_sums))
+    carry = (x0, is_bad(x0, sim.max_speed), zeros, zeros, (zeros, zeros))
     carry, _ = jax.lax.scan(body, carry, jnp.arange(n, dtype=jnp.int32))
-    x, bad, me1, mft, se1, sft = carry
-    metrics = finish_metrics(step, (x, bad, me1, mft, ()), jnp.asarray(n * sim.dt, dtype), sim.dt)[0]
+    metrics, _, (se1, sft) = finish_metrics(step, carry, jnp.asarray(n * sim.dt, x0.phi.dtype), sim.dt)
     count = n - k_start
-    soft = jnp.sum(tracking_weights(me1) * (se1 / count) ** (1 / p)) + jnp.sum((sft / count) ** (1 / p))
+    soft = jnp.sum(tracking_weights(metrics.max_abs_e1) * (se1 / count) ** (1 / p)) + jnp.sum((sft / count) ** (1 / p))
     return jnp.log(soft), metrics
 
 

@@ -14,7 +14,7 @@ integrator stage, so they cost nothing extra.
 from __future__ import annotations
 
 import math
-from typing import Callable, NamedTuple
+from typing import Callable, NamedTuple, Optional
 
 import jax
 import jax.numpy as jnp
@@ -169,39 +169,48 @@ def is_bad(x: ClosedLoopState, max_speed):
     return ~finite | jnp.any(jnp.abs(x.dphi) > max_speed)
 
 
-def _make_body(step, seg: Segment, sim: SimSettings, dtype, record: bool):
-    """One scan step of a segment: integrate, update the sticky divergence flag and the window maxima.
+def make_body(step, seg: Segment, sim: SimSettings, dtype, record: bool, reduce: Optional[Callable] = None):
+    """One scan step of a segment: integrate, update the sticky divergence flag and the window maxima,
+    and fold the step's signals into the carry's last slot with ``reduce(acc, sig, in_window, h)``.
 
-    The scanned index is the step's number within the segment; in trace mode the torque statistics
-    weight each sample by its step h (a time average, equal to the plain mean on a uniform grid)."""
+    The one scan body of every rollout: metrics (``reduce=None``), trace (:func:`torque_statistics`,
+    and the samples as the scan's output) and the gradient surrogate's p-sums (:mod:`jaxuw.sim.gradient`).
+    The scanned index is the step's number within the segment."""
 
     def body(carry, k):
-        x, bad, me1, mft, torque = carry
+        x, bad, me1, mft, acc = carry
         t = (k + seg.k0).astype(dtype) * seg.h
         x_new, sig = step(t, x, seg.h)
+        inwin = False
         if seg.k_window < seg.n:
             inwin = k >= seg.k_window
             me1 = jnp.where(inwin, jnp.maximum(me1, jnp.abs(sig.e1)), me1)
             mft = jnp.where(inwin, jnp.maximum(mft, jnp.abs(sig.ftilde)), mft)
-        out = None
-        if record:  # trace mode only: whole-run torque peak and weighted sum of squares, and the samples
-            torque = (jnp.maximum(torque[0], jnp.abs(sig.tau)), torque[1] + seg.h * sig.tau**2)
-            out = (t, x.phi, x.dphi, sig)
-        return (x_new, bad | is_bad(x_new, sim.max_speed), me1, mft, torque), out
+        if reduce is not None:
+            acc = reduce(acc, sig, inwin, seg.h)
+        out = (t, x.phi, x.dphi, sig) if record else None
+        return (x_new, bad | is_bad(x_new, sim.max_speed), me1, mft, acc), out
 
     return body
 
 
-def finish_metrics(step, carry, t_end, h_last):
-    """Add the final sample (t = duration, weight ``h_last``) to the maxima and compute the fitness."""
-    x, bad, me1, mft, torque = carry
+def torque_statistics(acc, sig, in_window, h):
+    """Trace mode's reducer: the whole run's torque peak and time-weighted sum of squares (each sample
+    weighted by its step h: a time average, the plain mean on a uniform grid)."""
+    return jnp.maximum(acc[0], jnp.abs(sig.tau)), acc[1] + h * sig.tau**2
+
+
+def finish_metrics(step, carry, t_end, h_last, reduce: Optional[Callable] = None):
+    """Add the final sample (t = duration, weight ``h_last``) to the maxima (and to ``reduce``'s
+    accumulator, if given) and compute the fitness."""
+    x, bad, me1, mft, acc = carry
     _, sig = step(t_end, x, 0.0)
     me1 = jnp.maximum(me1, jnp.abs(sig.e1))
     mft = jnp.maximum(mft, jnp.abs(sig.ftilde))
-    if torque:
-        torque = (jnp.maximum(torque[0], jnp.abs(sig.tau)), torque[1] + h_last * sig.tau**2)
+    if reduce is not None:
+        acc = reduce(acc, sig, True, h_last)
     fit, bad = fitness(me1, mft, bad)
-    return Metrics(me1, mft, fit, bad), (t_end, x.phi, x.dphi, sig), torque
+    return Metrics(me1, mft, fit, bad), (t_end, x.phi, x.dphi, sig), acc
 
 
 def _start(gains, plant, task, ctrl, sim, record):
@@ -225,7 +234,7 @@ def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller,
     """
     step, segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=False)
     for seg in segments:
-        body = _make_body(step, seg, sim, dtype, record=False)
+        body = make_body(step, seg, sim, dtype, record=False)
         carry, _ = jax.lax.scan(body, carry, jnp.arange(seg.n, dtype=jnp.int32))
     return finish_metrics(step, carry, _t_end(task, sim, dtype), sim.dt)[0]
 
@@ -242,7 +251,7 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
     step, segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=True)
     parts = []
     for seg in segments:
-        body = _make_body(step, seg, sim, dtype, record=True)
+        body = make_body(step, seg, sim, dtype, record=True, reduce=torque_statistics)
         every = seg.record_every
 
         def chunk(carry, k0, body=body, every=every):
@@ -259,7 +268,7 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
         parts.append(recs)
         if rem:
             carry, _ = jax.lax.scan(body, carry, head + n_chunks * every + jnp.arange(rem, dtype=jnp.int32))
-    metrics, last, (peak, sumsq) = finish_metrics(step, carry, _t_end(task, sim, dtype), sim.dt)
+    metrics, last, (peak, sumsq) = finish_metrics(step, carry, _t_end(task, sim, dtype), sim.dt, torque_statistics)
     t, phi, dphi, sigs = jax.tree_util.tree_map(lambda l, *r: jnp.concatenate([*r, l[None]]), last, *parts)
     total = sum(seg.n * seg.h for seg in segments) + sim.dt
     return Trace(t, phi, dphi, sigs, peak, jnp.sqrt(sumsq / total)), metrics
