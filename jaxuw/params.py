@@ -227,6 +227,13 @@ class SimSettings:
     def n_steps(self, duration: float) -> int:
         return int(round(duration / self.dt))
 
+    def program_key(self, trace: bool = False) -> "SimSettings":
+        """These settings with the fields that do not change a rollout's traced program set to their
+        defaults (``devices``, ``adaptive_batch``; ``record_every`` unless ``trace``): what to pass
+        as a static ``jit`` argument, so that changing them reuses the compiled rollout."""
+        return dataclasses.replace(self, devices=0, adaptive_batch=True,
+                                   record_every=self.record_every if trace else 100)
+
 
 class Gains(NamedTuple):
     """The seven gains of the NN-DO controller (docs/MODEL.md §3): K1 = K1·I, K2 = K2·I, ψ, γ, μ, B.

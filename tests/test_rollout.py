@@ -131,3 +131,23 @@ def test_float32_option_runs_and_is_close():
     assert not r32.diverged
     # observed 8e-4 on this 1-s run; float32's error grows with the horizon (README "Precision")
     assert r32.fitness == pytest.approx(r64.fitness, rel=1e-2)
+
+
+def test_orchestration_settings_do_not_recompile_the_rollout():
+    """sim.devices / adaptive_batch (and record_every outside trace mode) do not change the traced
+    rollout, so they are normalised out of the static jit argument: no second compilation."""
+    import dataclasses
+
+    import jaxuw
+    from jaxuw.sim.rollout import rollout_metrics_batch
+
+    cfg = jaxuw.from_dict({"task": {"duration": 0.05, "eval_window": 0.02}, "sim": {"dt": 5e-4}})
+    batch = jaxuw.stack_gains([jaxuw.PAPER_GA])
+    first = jaxuw.evaluate(batch, cfg)["fitness"]
+    size = rollout_metrics_batch._cache_size()
+    other = cfg.replace(sim=dataclasses.replace(cfg.sim, devices=1, adaptive_batch=False, record_every=7))
+    assert jaxuw.evaluate(batch, other)["fitness"] == first
+    assert rollout_metrics_batch._cache_size() == size
+    changed = cfg.replace(sim=dataclasses.replace(cfg.sim, max_speed=40.0))  # a real change does compile
+    jaxuw.evaluate(batch, changed)
+    assert rollout_metrics_batch._cache_size() == size + 1

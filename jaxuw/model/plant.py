@@ -175,13 +175,15 @@ def drag_forces(plant: Plant, phi, dphi, v_w):
     return f, u
 
 
-def hydrodynamic_disturbance(plant: Plant, phi, dphi, t):
+def hydrodynamic_disturbance(plant: Plant, phi, dphi, t, v_w=None):
     """f_dis, the generalised drag torque; it enters eq. 4 as −f_dis.
 
     ``plant.drag_model == "lumped"``: f_dis = Σ_i J_iᵀ f_i (docs/MODEL.md §1 decision for eqs. 2, 3, 33–39);
-    ``"strip"``: :func:`strip_drag_torque`.
+    ``"strip"``: :func:`strip_drag_torque`. ``v_w``: the current at ``t`` if the caller has it
+    (:func:`water_current`, computed here otherwise).
     """
-    v_w = water_current(plant.current, t)
+    if v_w is None:
+        v_w = water_current(plant.current, t)
     if plant.drag_model == "strip":
         return strip_drag_torque(plant, phi, dphi, v_w)
     if uses_generic_model(plant):

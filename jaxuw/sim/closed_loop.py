@@ -64,7 +64,7 @@ def closed_loop_derivative(t, x: ClosedLoopState, gains: AnyGains, plant: Plant,
     """
     ref = desired_trajectory(task, t)
     v_w = P.water_current(plant.current, t)
-    f_dis = P.hydrodynamic_disturbance(plant, x.phi, x.dphi, t)
+    f_dis = P.hydrodynamic_disturbance(plant, x.phi, x.dphi, t, v_w)
     if ctrl.kind == "pd":
         tau = C.pd_control(gains, x.phi - ref.phi, x.dphi - ref.dphi)
         ddphi = P.forward_dynamics(plant, x.phi, x.dphi, tau, f_dis)

@@ -180,9 +180,9 @@ def _simulate(cfg: Config, trace: bool) -> SimResult:
         g = as_arrays(cfg.pd_gains if ctrl.kind == "pd" else cfg.gains, dt)
         args = (g, as_arrays(cfg.plant, dt), as_arrays(cfg.task, dt))
         if trace:
-            tr, m = rollout_trace_jit(*args, ctrl=ctrl, sim=s)
+            tr, m = rollout_trace_jit(*args, ctrl=ctrl, sim=s.program_key(trace=True))
             return SimResult({**metrics_dict(m), **_torque_dict(tr)}, cfg, _trace_dict(tr))
-        return SimResult(metrics_dict(rollout_metrics_jit(*args, ctrl=ctrl, sim=s)), cfg)
+        return SimResult(metrics_dict(rollout_metrics_jit(*args, ctrl=ctrl, sim=s.program_key())), cfg)
 
 
 def stack_gains(gains_list) -> Gains:
@@ -207,5 +207,5 @@ def _evaluate(gains_batch: Gains, cfg: Config) -> Dict[str, np.ndarray]:
     with precision_context(cfg.sim):
         dt = dtype_of(cfg.sim)
         m = rollout_metrics_batch(as_arrays(gains_batch, dt), as_arrays(cfg.plant, dt),
-                                  as_arrays(cfg.task, dt), ctrl=cfg.controller, sim=cfg.sim)
+                                  as_arrays(cfg.task, dt), ctrl=cfg.controller, sim=cfg.sim.program_key())
         return {k: np.array(v) for k, v in m._asdict().items()}
