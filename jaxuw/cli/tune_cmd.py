@@ -51,21 +51,14 @@ def _run_other_method(args, cfg, out, scenarios, resume, stop):
     """``jaxuw tune --method random|cmaes|gradient`` (see :mod:`jaxuw.opt.tuners`)."""
     from jaxuw.opt import tuners
     from jaxuw.run.distributed import is_leader
-    from jaxuw.params import Gains
 
     res = tuners.run(cfg, args.method, out=out, resume=resume, progress=not args.no_progress and is_leader(),
                      scenarios=scenarios, stop_after=args.stop_after, callback=lambda row: stop())
     if stop() or not is_leader():
         return res
-    if resume and res.complete and res.n_evaluations == 0:
-        print(f"{out}: already complete ({len(res.history)}/{cfg.ga.generations} iterations); nothing to do")
     it = next((r["iteration"] for r in res.history if r["best"] == res.best_fitness), len(res.history) - 1)
-    print(f"best fitness {res.best_fitness:.6g} ({args.method}, iteration {it}) gains "
-          + ", ".join(f"{k}={v:g}" for k, v in Gains.as_dict(res.best_gains).items()))
-    print(f"compile {res.compile_s:.1f} s, run {res.run_s:.1f} s, {res.simulations} simulations; wrote {out}")
-    if not res.complete:
-        print(f"stopped after {len(res.history)} of {cfg.ga.generations} iterations (--stop-after); "
-              f"continue with: jaxuw tune --resume {out}")
+    _report(out, cfg.ga.generations, len(res.history), "iterations", res.n_evaluations, res.best_fitness,
+            f"{args.method}, iteration {it}", res.best_gains, res.compile_s, res.run_s)
     return res
 
 
@@ -88,7 +81,6 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
 
     from jaxuw.config import to_dict
     from jaxuw.run.distributed import is_leader, on_leader
-    from jaxuw.params import Gains
     from jaxuw.run.rundir import CHECKPOINT, check_run_dir, default_run_dir, saved_method, saved_scenarios
     from jaxuw.opt.tune import check_tunable, tune
 
@@ -210,13 +202,20 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
             print(f"stopped after {len(res.populations)} of {cfg.ga.generations} generations (--stop-after); "
                   f"continue with: jaxuw tune --resume {out}")
         return 0
-    if resume and res.complete and res.n_evaluations == 0:
-        print(f"{out}: already complete ({len(res.populations)}/{cfg.ga.generations} generations); nothing to do")
     robust = f" ({scenarios.aggregate} over {scenarios.size} scenarios)" if scenarios else ""
-    print(f"best fitness{robust} {res.best_fitness:.6g} (generation {res.best_generation}) gains "
-          + ", ".join(f"{k}={v:g}" for k, v in Gains.as_dict(res.best_gains).items()))
-    print(f"compile {res.compile_s:.1f} s, run {res.run_s:.1f} s, {res.n_evaluations} simulations; wrote {out}")
-    if not res.complete:
-        print(f"stopped after {len(res.populations)} of {cfg.ga.generations} generations (--stop-after); "
-              f"continue with: jaxuw tune --resume {out}")
+    _report(out, cfg.ga.generations, len(res.populations), "generations", res.n_evaluations, res.best_fitness,
+            f"generation {res.best_generation}", res.best_gains, res.compile_s, res.run_s, robust)
     return 0
+
+
+def _report(out, total, done, unit, n_evaluations, best, where, gains, compile_s, run_s, robust="") -> None:
+    """The closing lines of ``jaxuw tune`` (one run, any method)."""
+    from jaxuw.params import Gains
+
+    if done >= total and n_evaluations == 0:
+        print(f"{out}: already complete ({done}/{total} {unit}); nothing to do")
+    print(f"best fitness{robust} {best:.6g} ({where}) gains "
+          + ", ".join(f"{k}={v:g}" for k, v in Gains.as_dict(gains).items()))
+    print(f"compile {compile_s:.1f} s, run {run_s:.1f} s, {n_evaluations} simulations; wrote {out}")
+    if done < total:
+        print(f"stopped after {done} of {total} {unit} (--stop-after); continue with: jaxuw tune --resume {out}")
