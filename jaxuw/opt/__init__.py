@@ -8,6 +8,11 @@
 * :class:`RandomSearch` — uniform integer levels in the box.
 * :class:`CMAES` — CMA-ES (active) on [0, 1]^d, the box by repair and penalty (:mod:`jaxuw.opt.search`).
 * :class:`GradientDescent` — Adam through the rollout on a smooth surrogate (:mod:`jaxuw.opt.descent`).
+
+Also here: the GA's coding and operators (:mod:`jaxuw.opt.ga`), the compiled population evaluator
+(:mod:`jaxuw.opt.evaluator`), a run's record and checkpoint (:mod:`jaxuw.opt.record`), and the entry
+points :func:`jaxuw.opt.tune.tune` (the GA), :func:`jaxuw.opt.tuners.run` (any method) and
+:func:`jaxuw.opt.seeds.tune_seeds` (many GA seeds in lock-step, on the same ask/tell).
 """
 
 from jaxuw.opt.descent import GradientDescent, GradientEvaluator, GradientState
