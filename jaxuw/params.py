@@ -139,7 +139,8 @@ class Task:
 
 @dataclasses.dataclass(frozen=True)
 class Controller:
-    """Static settings of the controller (docs/MODEL.md §3).
+    """Settings of the controller (docs/MODEL.md §3); a pytree whose leaves are the nominal model's
+    ``mc_*``/``cc_*`` (traced), every other field static (it fixes code paths or shapes).
 
     kind        ``"nn-do"`` (adaptive RBF network + disturbance observer, eq. 22) or ``"pd"``
                 (the baseline τ = −Kp e1 − Kv ė1).
@@ -288,6 +289,9 @@ GAIN_PRESETS = {"paper-ga": PAPER_GA, "paper-manual": PAPER_MANUAL}
 _register(Current)
 _register(Plant, meta=("drag_area", "drag_model", "strip_points", "model"))
 _register(Task, meta=("duration", "eval_window", "trajectory"))
+# the nominal model's four numbers are leaves (traced: a new value reuses the compiled rollout, and a
+# batch of controllers can be vmapped); everything that chooses code paths or shapes is static
+_register(Controller, meta=("kind", "n_nodes", "centres", "centre_low", "centre_high", "centre_seed", "do_error"))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -151,3 +151,29 @@ def test_orchestration_settings_do_not_recompile_the_rollout():
     changed = cfg.replace(sim=dataclasses.replace(cfg.sim, max_speed=40.0))  # a real change does compile
     jaxuw.evaluate(batch, changed)
     assert rollout_metrics_batch._cache_size() == size + 1
+
+
+def test_nominal_model_numbers_are_traced_leaves():
+    """controller.mc_*/cc_* are pytree leaves: a new value reuses the compiled rollout, and a batch of
+    controllers vmaps to the same fitness as each one alone."""
+    import dataclasses
+
+    import jax
+    import jax.numpy as jnp
+
+    import jaxuw
+    from jaxuw.sim.rollout import rollout_metrics, rollout_metrics_batch
+    from jaxuw.sim.simulate import as_arrays
+
+    cfg = jaxuw.from_dict({"task": {"duration": 0.05, "eval_window": 0.02}, "sim": {"dt": 5e-4}})
+    batch = jaxuw.stack_gains([jaxuw.PAPER_GA])
+    base = jaxuw.evaluate(batch, cfg)["fitness"][0]
+    size = rollout_metrics_batch._cache_size()
+    other = cfg.replace(controller=dataclasses.replace(cfg.controller, mc_offset=2.5, cc_amplitude=0.25))
+    moved = jaxuw.evaluate(batch, other)["fitness"][0]
+    assert rollout_metrics_batch._cache_size() == size and moved != base
+    assert set(jax.tree_util.tree_leaves(cfg.controller)) == {2.0, 1.0, 0.5}
+    g, plant, task = (as_arrays(x, jnp.float64) for x in (jaxuw.PAPER_GA, cfg.plant, cfg.task))
+    ctrls = jax.tree_util.tree_map(lambda *v: jnp.asarray(v), cfg.controller, other.controller)
+    fits = jax.vmap(lambda c: rollout_metrics(g, plant, task, c, cfg.sim).fitness)(ctrls)
+    np.testing.assert_allclose(fits, [base, moved], rtol=1e-12)

@@ -129,7 +129,7 @@ def test_unknown_method_and_a_resume_with_another_method_are_one_line(tmp_path):
     assert r.returncode == 2 and "tuned with random" in r.stderr and "Traceback" not in r.stderr
 
 
-@pytest.mark.parametrize("method", ["random", "cmaes", "gradient"])
+@pytest.mark.parametrize("method", ["random", "cmaes"])  # the gradient method's resume: the kill -9 test below
 def test_stop_after_and_resume_equal_the_uninterrupted_run(method):
     from jaxuw.opt import tuners
 
@@ -147,13 +147,15 @@ def test_stop_after_and_resume_equal_the_uninterrupted_run(method):
 
 
 # long enough per iteration (~0.1 s) that the kill lands mid-run, short enough for the suite
-KILL_ARGS = {"random": ["--duration", "2"], "cmaes": ["--duration", "2"], "gradient": ["--duration", "1"]}
+KILL_ARGS = {"random": ["--duration", "2", "--set", "task.eval_window=0.5"],
+             "cmaes": ["--duration", "2", "--set", "task.eval_window=0.5"],
+             "gradient": ["--duration", "0.5", "--set", "task.eval_window=0.25"]}
 
 
 @pytest.mark.parametrize("method", ["random", "cmaes", "gradient"])
 def test_kill_9_and_resume_equals_uninterrupted(tmp_path, method):
     args = ["tune", "--method", method, "--population", "4", "--generations", "10", "--dt", "0.0005",
-            "--set", "task.eval_window=0.5", "--seed", "4", "--no-progress", *KILL_ARGS[method]]
+            "--seed", "4", "--no-progress", *KILL_ARGS[method]]
     ref = tmp_path / "ref"
     r = run_cli([*args, "--out", str(ref)])
     assert r.returncode == 0, r.stderr

@@ -274,8 +274,9 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
     return Trace(t, phi, dphi, sigs, peak, jnp.sqrt(sumsq / total)), metrics
 
 
-rollout_metrics_jit = jax.jit(rollout_metrics, static_argnames=("ctrl", "sim"))
-rollout_trace_jit = jax.jit(rollout_trace, static_argnames=("ctrl", "sim"))
+# ctrl is a pytree (its nominal-model numbers traced, the rest static metadata); sim is static
+rollout_metrics_jit = jax.jit(rollout_metrics, static_argnames=("sim",))
+rollout_trace_jit = jax.jit(rollout_trace, static_argnames=("sim",))
 
 
 def _batched(gains, plant, task, ctrl, sim):
@@ -283,4 +284,4 @@ def _batched(gains, plant, task, ctrl, sim):
 
 
 #: vmap over a batch of gains (leading axis on every leaf), one jit-compiled call.
-rollout_metrics_batch = jax.jit(_batched, static_argnames=("ctrl", "sim"))
+rollout_metrics_batch = jax.jit(_batched, static_argnames=("sim",))
