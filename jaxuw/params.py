@@ -170,7 +170,9 @@ class Controller:
 
 @dataclasses.dataclass(frozen=True)
 class SimSettings:
-    """Static settings of the numerical simulation (README "Step size and precision").
+    """Settings of the numerical simulation (README "Step size and precision"); a pytree whose one
+    leaf is ``max_speed`` (traced), every other field static (it fixes shapes or code paths; the
+    ones that fix neither, devices and adaptive_batch, are dropped from the jit key by program_key).
 
     dt            fixed step (s) wherever the fitness is sampled. Default 0.1 ms [decision, stricter
                   than the stability bound's 0.5 ms]: at 0.5 ms every chromosome of the GA box integrates
@@ -291,6 +293,7 @@ _register(Plant, meta=("drag_area", "drag_model", "strip_points", "model"))
 _register(Task, meta=("duration", "eval_window", "trajectory"))
 # the nominal model's four numbers are leaves (traced: a new value reuses the compiled rollout, and a
 # batch of controllers can be vmapped); everything that chooses code paths or shapes is static
+_register(SimSettings, meta=tuple(f.name for f in dataclasses.fields(SimSettings) if f.name != "max_speed"))
 _register(Controller, meta=("kind", "n_nodes", "centres", "centre_low", "centre_high", "centre_seed", "do_error"))
 
 

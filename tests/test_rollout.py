@@ -135,7 +135,8 @@ def test_float32_option_runs_and_is_close():
 
 def test_orchestration_settings_do_not_recompile_the_rollout():
     """sim.devices / adaptive_batch (and record_every outside trace mode) do not change the traced
-    rollout, so they are normalised out of the static jit argument: no second compilation."""
+    rollout, so they are normalised out of the jit key, and sim.max_speed is a traced leaf: no second
+    compilation; a field that fixes shapes (dt) compiles."""
     import dataclasses
 
     import jaxuw
@@ -148,7 +149,10 @@ def test_orchestration_settings_do_not_recompile_the_rollout():
     other = cfg.replace(sim=dataclasses.replace(cfg.sim, devices=1, adaptive_batch=False, record_every=7))
     assert jaxuw.evaluate(batch, other)["fitness"] == first
     assert rollout_metrics_batch._cache_size() == size
-    changed = cfg.replace(sim=dataclasses.replace(cfg.sim, max_speed=40.0))  # a real change does compile
+    traced = cfg.replace(sim=dataclasses.replace(cfg.sim, max_speed=40.0))  # a leaf: no compile either
+    assert jaxuw.evaluate(batch, traced)["fitness"] == first
+    assert rollout_metrics_batch._cache_size() == size
+    changed = cfg.replace(sim=dataclasses.replace(cfg.sim, dt=2.5e-4))  # fixes the step count: compiles
     jaxuw.evaluate(batch, changed)
     assert rollout_metrics_batch._cache_size() == size + 1
 

@@ -274,9 +274,10 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
     return Trace(t, phi, dphi, sigs, peak, jnp.sqrt(sumsq / total)), metrics
 
 
-# ctrl is a pytree (its nominal-model numbers traced, the rest static metadata); sim is static
-rollout_metrics_jit = jax.jit(rollout_metrics, static_argnames=("sim",))
-rollout_trace_jit = jax.jit(rollout_trace, static_argnames=("sim",))
+# ctrl and sim are pytrees: their numbers that fix no shape or code path (the nominal model's
+# mc_*/cc_*, sim.max_speed) are traced leaves, every other field static metadata
+rollout_metrics_jit = jax.jit(rollout_metrics)
+rollout_trace_jit = jax.jit(rollout_trace)
 
 
 def _batched(gains, plant, task, ctrl, sim):
@@ -284,4 +285,4 @@ def _batched(gains, plant, task, ctrl, sim):
 
 
 #: vmap over a batch of gains (leading axis on every leaf), one jit-compiled call.
-rollout_metrics_batch = jax.jit(_batched, static_argnames=("sim",))
+rollout_metrics_batch = jax.jit(_batched)
