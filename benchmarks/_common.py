@@ -49,7 +49,7 @@ def timed_evaluation(cfg, population, chromosomes=None):
     import numpy as np
 
     from jaxuw.opt import ga as GA
-    from jaxuw.opt.tune import PopulationEvaluator
+    from jaxuw.opt.evaluator import PopulationEvaluator
 
     ev = PopulationEvaluator(cfg, population)
     chrom = GA.random_valid(np.random.default_rng(0), population, 9) if chromosomes is None else chromosomes

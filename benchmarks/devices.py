@@ -20,7 +20,7 @@ import jaxuw
 from jaxuw.sim.rollout import steps_per_rollout
 from jaxuw.opt import ga as GA
 from jaxuw.config import from_dict
-from jaxuw.opt.tune import PopulationEvaluator
+from jaxuw.opt.evaluator import PopulationEvaluator
 
 
 def ga_case(devices, quick):

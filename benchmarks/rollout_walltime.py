@@ -19,7 +19,7 @@ from jaxuw.opt import ga as GA
 from jaxuw.config import from_dict
 from jaxuw.sim.rollout import rollout_metrics_jit
 from jaxuw.sim.simulate import as_arrays
-from jaxuw.opt.tune import PopulationEvaluator
+from jaxuw.opt.evaluator import PopulationEvaluator
 
 
 def main():

@@ -154,7 +154,7 @@ def test_a_multirate_blow_up_is_never_scored_as_a_bad_controller():
     member on the uniform grid, so the verdict is the uniform one."""
     from jaxuw.opt import ga as GA
     from jaxuw.sim.simulate import uniform_policy
-    from jaxuw.opt.tune import PopulationEvaluator
+    from jaxuw.opt.evaluator import PopulationEvaluator
 
     cfg = from_dict(LIGHT)
     genes = np.array([[1, 511, 470, 288, 29, 47, 511], [511] * 7, [1, 19, 470, 288, 29, 47, 27]])

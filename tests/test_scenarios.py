@@ -12,7 +12,8 @@ import jaxuw
 from jaxuw.opt import ga as GA
 from jaxuw.sim import scenarios as S
 from jaxuw.config import ConfigError, from_dict
-from jaxuw.opt.tune import PopulationEvaluator, tune
+from jaxuw.opt.evaluator import PopulationEvaluator
+from jaxuw.opt.tune import tune
 from tests.conftest import ROOT, run_cli
 
 SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4}}

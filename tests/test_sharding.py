@@ -5,7 +5,7 @@ import numpy as np
 
 from jaxuw.opt import ga as GA
 from jaxuw.config import from_dict
-from jaxuw.opt.tune import PopulationEvaluator
+from jaxuw.opt.evaluator import PopulationEvaluator
 from tests.conftest import run_cli
 
 SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4}}

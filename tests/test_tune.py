@@ -275,7 +275,7 @@ def test_resume_of_a_run_written_before_the_step_size_policy(tmp_path):
     """A run directory from before sim.policy existed integrated on the uniform grid: resuming it under
     the new multirate default is refused (naming sim.policy); with sim.policy=uniform it is accepted."""
     from jaxuw.config import ConfigError, dumps_toml, to_dict
-    from jaxuw.opt.tune import check_run_dir
+    from jaxuw.run.rundir import check_run_dir
 
     cfg = small()
     old = to_dict(cfg)

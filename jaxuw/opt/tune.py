@@ -29,17 +29,14 @@ from typing import Any, Callable, Dict, List, Optional
 import numpy as np
 
 from jaxuw.config import Config, ConfigError, validate
-from jaxuw.opt.evaluator import PopulationEvaluator, local_devices  # noqa: F401  (importable from here as before)
+from jaxuw.opt.evaluator import local_devices
 from jaxuw.opt.driver import drive
 from jaxuw.opt.genetic import GeneticAlgorithm
-from jaxuw.opt.record import Run, history_csv, load_checkpoint, save_iteration  # noqa: F401
+from jaxuw.opt.record import Run
 from jaxuw.params import Gains
-from jaxuw.run.rundir import (  # noqa: F401  (RunWriteError, default_run_dir: importable from here as before)
-    CHECKPOINT, RunWriteError, check_run_dir, default_run_dir,
-)
 from jaxuw.sim.scenarios import ScenarioSet
 
-HISTORY_COLUMNS = ("generation", "best", "mean", "worst", "n_diverged", "n_evaluated", "wall_s")
+HISTORY_COLUMNS = GeneticAlgorithm.history_columns  # history.csv of a GA run
 
 
 @dataclasses.dataclass

@@ -162,7 +162,7 @@ def compare_scenarios(config: Optional[Config], scenarios, controllers: Dict[str
 
     Returns ``{"rows": [{controller, gains, stats, fitness (S,), diverged (S,)}], "files": [...]}``.
     """
-    from jaxuw.opt.tune import PopulationEvaluator
+    from jaxuw.opt.evaluator import PopulationEvaluator
 
     cfg = config or Config()
     names = list(controllers)
