@@ -33,7 +33,6 @@ class Drive:
     run_s: float
     n_evaluations: int
     n_traces: int
-    sessions_iterations: int
 
 
 def evaluate_iteration(run: Run, evaluator, candidates):
@@ -126,4 +125,4 @@ def _loop(run: Run, strategy, cfg, out, writes, progress, callback, stop_after, 
             "processes": process_count(), "scenarios": scenarios.size if scenarios else 1,
             "device_kind": str(evaluator.devices[0].platform), "jax_version": jax.__version__,
             "jaxuw_version": __version__, "precision": cfg.sim.precision})
-    return Drive(run, evaluator.compile_s, run_s, n_evals, evaluator.n_traces, session)
+    return Drive(run, evaluator.compile_s, run_s, n_evals, evaluator.n_traces)

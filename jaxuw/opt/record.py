@@ -38,10 +38,6 @@ class Run:
         self.wall: List[float] = []
         self.cache: Dict[bytes, Dict[str, Any]] = {}
 
-    @property
-    def pops(self) -> List[np.ndarray]:  # the GA's name for the candidates
-        return self.candidates
-
     def __len__(self) -> int:
         return len(self.candidates)
 

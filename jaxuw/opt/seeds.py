@@ -171,22 +171,22 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
     evaluator = PopulationEvaluator(cfg, batch=ga.population * len(runs) if lockstep else per_run, scenarios=scenarios)
     if out is not None:
         for r, c in zip(runs, cfgs):
-            if r.pops:  # derived files of a run killed between its checkpoint and them
+            if len(r):  # derived files of a run killed between its checkpoint and them
                 save_iteration(r, seed_dir(out, c.ga.seed), ga.generations, resume_dir=out)
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=ga.generations, initial=min(len(r.pops) for r in runs), unit="gen",
+        bar = tqdm(total=ga.generations, initial=min(len(r) for r in runs), unit="gen",
                    desc=f"jaxuw tune --seeds {len(runs)}", dynamic_ncols=True)
     t_run, compile0, calls0 = time.perf_counter(), evaluator.compile_s, evaluator.n_calls
     n_evals = [0] * len(runs)
     session = 0
     try:
-        while any(len(r.pops) < ga.generations for r in runs) and (stop_after is None or session < stop_after):
+        while any(len(r) < ga.generations for r in runs) and (stop_after is None or session < stop_after):
             session += 1
             t0 = time.perf_counter()
-            active = [i for i, r in enumerate(runs) if len(r.pops) < ga.generations]
+            active = [i for i, r in enumerate(runs) if len(r) < ga.generations]
             pops, states, pendings = {}, {}, {}
             for i in active:
                 r = runs[i]
@@ -207,7 +207,7 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
             if bar is not None:
                 bar.set_postfix(best=f"{min(r['best_fitness'] for r in rows):.4g}", new=sum(map(len, pendings.values())))
                 bar.update(1)
-            if callback is not None and callback(max(len(r.pops) for r in runs) - 1, rows) is True:
+            if callback is not None and callback(max(len(r) for r in runs) - 1, rows) is True:
                 break
     finally:
         if bar is not None:
@@ -250,7 +250,7 @@ def _summary(runs, cfgs) -> List[Dict[str, Any]]:
     for r, c in zip(runs, cfgs):
         b = r.best_record()
         rows.append({"seed": c.ga.seed, "best_fitness": b["fitness"], "best_generation": b["generation"],
-                     "generations_done": len(r.pops), **b["gains"], "chromosome": b["chromosome"]})
+                     "generations_done": len(r), **b["gains"], "chromosome": b["chromosome"]})
     return rows
 
 

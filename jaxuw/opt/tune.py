@@ -80,11 +80,6 @@ class TuneResult:
     complete: bool = True
 
 
-def best_record(run: Run) -> Dict[str, Any]:
-    """``best.json`` of a run (see :meth:`jaxuw.opt.record.Run.best_record`)."""
-    return run.best_record()
-
-
 def check_tunable(cfg: Config) -> None:
     """Checks of a tune configuration beyond :func:`validate` (host side, before anything is written)."""
     if cfg.controller.kind != "nn-do":
@@ -133,10 +128,10 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
 def result_of(run: Run, cfg: Config, out: Optional[str], compile_s: float, run_s: float, n_evals: int,
               n_traces: int) -> TuneResult:
     """The :class:`TuneResult` of a run's state."""
-    best = best_record(run)
+    best = run.best_record()
     return TuneResult(
         best_gains=Gains.from_dict(best["gains"]), best_fitness=best["fitness"], best_chromosome=best["chromosome"],
         best_generation=best["generation"], best_metrics=best["metrics"], history=run.history(),
-        populations=np.stack(run.pops), fitnesses=np.stack([m["fitness"] for m in run.metrics]), config=cfg,
+        populations=np.stack(run.candidates), fitnesses=np.stack([m["fitness"] for m in run.metrics]), config=cfg,
         out=out, compile_s=compile_s, run_s=run_s, n_evaluations=n_evals, n_traces=n_traces,
-        complete=len(run.pops) >= cfg.ga.generations)
+        complete=len(run) >= cfg.ga.generations)

@@ -30,15 +30,8 @@ import numpy as np
 
 from jaxuw.config import Config, ConfigError, validate
 from jaxuw.opt import METHODS, drive, gene_box, strategy_for  # noqa: F401  (gene_box: importable from here)
-from jaxuw.opt.descent import GRADIENT_LR, SURROGATE_P  # noqa: F401
-from jaxuw.opt.search import CMAES_SIGMA0, HISTORY_COLUMNS, RandomSearch  # noqa: F401
+from jaxuw.opt.search import HISTORY_COLUMNS
 from jaxuw.params import Gains
-
-
-def genes_to_gains(genes, cfg: Config) -> Gains:
-    from jaxuw.opt import ga as GA
-
-    return GA.genes_to_gains(np.asarray(genes, np.float64), cfg.ga)
 
 
 @dataclasses.dataclass
