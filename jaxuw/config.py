@@ -62,7 +62,7 @@ CHOICES = {
     ("controller", "kind"): ("nn-do", "pd"),
     ("controller", "centres"): ("diagonal", "grid", "halton", "random"),
     ("controller", "do_error"): ("paper", "drag"),
-    ("sim", "integrator"): ("rk4", "heun", "euler"),
+    ("sim", "integrator"): ("rk4", "dp5", "heun", "euler"),
     ("sim", "policy"): ("multirate", "uniform"),
     ("sim", "kernel"): ("auto", "generic"),
     ("plant", "drag_model"): ("lumped", "strip"),

@@ -199,7 +199,8 @@ class SimSettings:
                   links, closed-form model, lumped drag, diagonal centres, NN-DO, RK4), else the generic
                   step; ``"generic"``: always :func:`~jaxuw.sim.rollout.rk4_step` (or ``integrator``) on
                   :func:`~jaxuw.sim.closed_loop.closed_loop_derivative`. Equal up to rounding (tested).
-    integrator    ``"rk4"`` (classical, default), ``"heun"`` or ``"euler"``.
+    integrator    ``"rk4"`` (classical, default), ``"dp5"`` (Dormand–Prince, 5th order, 6 stages,
+                  fixed step), ``"heun"`` or ``"euler"``.
     precision     ``"float64"`` (default; float32 is off by several % in the last-10-s error).
     max_speed     divergence bound on |φ̇| (rad/s). The desired speeds are ≤ 1.5 rad/s; a stable
                   closed loop stays far below 50 rad/s, so a larger speed means the run has blown

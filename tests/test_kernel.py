@@ -13,7 +13,7 @@ from jaxuw.sim.closed_loop import ClosedLoopState, closed_loop_derivative
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.control.controller import NNDOState, rbf_centres
 from jaxuw.params import PAPER_GA, PAPER_MANUAL, Controller, Plant, SimSettings, Task
-from jaxuw.sim.rollout import rk4_step, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit, time_grid
+from jaxuw.sim.rollout import INTEGRATORS, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit, time_grid
 from jaxuw.sim.simulate import as_arrays
 from tests.conftest import random_gains
 
@@ -27,12 +27,13 @@ def _random_state(rng, n_nodes=128):
                            NNDOState(jnp.asarray(rng.normal(0, 0.5, (2, n_nodes))), jnp.asarray(rng.normal(0, 3, 2))))
 
 
-@pytest.mark.parametrize("do_error", ["paper", "drag"])
-def test_one_step_equals_generic_rk4(rng, do_error):
+@pytest.mark.parametrize("do_error,integrator", [("paper", "rk4"), ("drag", "rk4"), ("paper", "dp5")])
+def test_one_step_equals_generic_rk4(rng, do_error, integrator):
     """At random states and times, for random gains, a plant with a current direction and a wave
     component and every calibration option changed (C_a, link inertia, weight, drag area), a task and
     nominal model off the paper's values: x⁺ and the stage-1 signals agree with
-    rk4_step(closed_loop_derivative) to 1e-12."""
+    rk4_step(closed_loop_derivative) to 1e-12; the same for the Dormand–Prince tableau against
+    explicit_rk_step."""
     ctrl = Controller(do_error=do_error, mc_offset=2.5, mc_amplitude=0.7, cc_offset=1.2, cc_amplitude=0.3)
     plant = as_arrays(Plant(current=jaxuw.Current(direction=0.4, oscillation_amplitude=0.2,
                                                   oscillation_frequency=1.3),
@@ -44,8 +45,8 @@ def test_one_step_equals_generic_rk4(rng, do_error):
     @jax.jit
     def both(g, t, x):
         h = 5e-4
-        fast = kernel.make_step(g, plant, task, ctrl, centres)(t, x, h)
-        ref = rk4_step(lambda s, y: closed_loop_derivative(s, y, g, plant, task, ctrl, centres), t, x, h)
+        fast = kernel.make_step(g, plant, task, ctrl, centres, integrator)(t, x, h)
+        ref = INTEGRATORS[integrator](lambda s, y: closed_loop_derivative(s, y, g, plant, task, ctrl, centres), t, x, h)
         return fast, ref
 
     batch = random_gains(rng, 6)

@@ -20,9 +20,9 @@ CTRL = Controller()
 FAST = SimSettings(dt=5e-4)  # short test horizons: the default 0.1 ms is for converged 60-s fitness
 
 
-def final_state(gains, dt, duration=0.5):
+def final_state(gains, dt, duration=0.5, integrator="rk4", kernel="auto"):
     task = as_arrays(Task(duration=duration, eval_window=duration), F64)
-    sim = SimSettings(dt=dt, record_every=10**9)
+    sim = SimSettings(dt=dt, record_every=10**9, integrator=integrator, kernel=kernel)
     tr, _ = rollout_trace_jit(as_arrays(gains, F64), PLANT, task, ctrl=CTRL, sim=sim)
     return np.concatenate([tr.phi[-1], tr.dphi[-1]])
 
@@ -38,6 +38,15 @@ def test_rk4_observed_order_is_four():
     errs = [np.abs(final_state(SMOOTH, dt) - ref).max() for dt in (4e-3, 2e-3, 1e-3)]
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all((orders > 3.6) & (orders < 4.4)), (errs, orders)
+
+
+@pytest.mark.parametrize("kernel", ["auto", "generic"])
+def test_dp5_observed_order_is_five(kernel):
+    """The Dormand–Prince tableau (``sim.integrator = "dp5"``), fused kernel and generic step: order 5."""
+    ref = final_state(SMOOTH, 1.25e-4, integrator="dp5", kernel=kernel)
+    errs = [np.abs(final_state(SMOOTH, dt, integrator="dp5", kernel=kernel) - ref).max() for dt in (4e-3, 2e-3, 1e-3)]
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all((orders > 4.5) & (orders < 5.5)), (errs, orders)
 
 
 def test_vmap_equals_single_and_jit_equals_eager(rng):

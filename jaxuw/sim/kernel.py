@@ -1,6 +1,7 @@
-r"""The fused RK4 step of the 2-link NN-DO closed loop: the fast path of :mod:`jaxuw.sim.rollout`.
+r"""The fused Runge–Kutta step of the 2-link NN-DO closed loop: the fast path of :mod:`jaxuw.sim.rollout`.
 
-Mathematically this is :func:`jaxuw.sim.rollout.rk4_step` applied to
+Mathematically this is :func:`jaxuw.sim.rollout.rk4_step` (or, for ``sim.integrator = "dp5"``,
+:func:`~jaxuw.sim.rollout.explicit_rk_step` with :data:`jaxuw.sim.tableau.DP5`) applied to
 :func:`jaxuw.sim.closed_loop.closed_loop_derivative`; it is written differently so that XLA on a CPU
 runs it in about half the time (``benchmarks/NOTES.md``, "Lean step"):
 
@@ -10,8 +11,8 @@ runs it in about half the time (``benchmarks/NOTES.md``, "Lean step"):
   ``stack`` kernels (128 → 55 kernels in the loop body).
 * **Span form of the weights.** The adaptive law (eq. 14) is linear in each weight row with a scalar
   coefficient, dŴ_j/dt = a_j Θ + b_j Ŵ_j with a_j = −ψ e2,j and b_j = −ψ γ_j |e2,j|. Within one
-  RK4 step every stage weight and every stage slope is therefore a combination of the step's initial
-  weights and the stage bases Θ_1, …, Θ_4:
+  step every stage weight and every stage slope is therefore a combination of the step's initial
+  weights and the stage bases Θ_1, …, Θ_s:
 
   .. math:: W^{(s)}_j = c^{(s)}_{j0} W_j + \sum_{r<s} c^{(s)}_{jr} \Theta_r, \qquad
             W^{(s)}_j \cdot \Theta_s = c^{(s)}_{j0} (W_j\cdot\Theta_s) + \sum_{r<s} c^{(s)}_{jr}
@@ -19,7 +20,7 @@ runs it in about half the time (``benchmarks/NOTES.md``, "Lean step"):
 
   so a stage needs one small matrix-vector product [W; Θ_1..Θ_{s−1}] Θ_s and the weights are
   written once per step, W⁺ = c_0 ⊙ W + Σ_r c_r Θ_r, instead of three stage copies and four
-  slopes of shape (2, N). The coefficients are the RK4 recursion applied to the coefficient vectors.
+  slopes of shape (2, N). The coefficients are the tableau's recursion applied to the coefficient vectors.
 
 Equal to the reference step up to rounding (tested in ``tests/test_kernel.py``: one step to 1e-12,
 rollouts to 1e-9 relative for well-conditioned gains). Used by :func:`jaxuw.sim.rollout.rollout_metrics`
@@ -35,22 +36,22 @@ from jaxuw.control import controller as C
 from jaxuw.model import plant as P
 from jaxuw.sim.closed_loop import ClosedLoopState, Signals
 from jaxuw.params import Controller, Plant, SimSettings
+from jaxuw.sim.tableau import TABLEAUX
 
-#: RK4 nodes and weights (classical tableau).
-_NODES = (0.0, 0.5, 0.5, 1.0)
-_WEIGHTS = (1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0)
 
 
 def applies(plant: Plant, ctrl: Controller, sim: SimSettings) -> bool:
     """Whether the fused step covers this configuration: NN-DO, two links with the closed-form model,
-    lumped drag, diagonal RBF centres, RK4, and ``sim.kernel == "auto"``."""
-    return (sim.kernel == "auto" and sim.integrator == "rk4" and ctrl.kind == "nn-do"
+    lumped drag, diagonal RBF centres, an integrator with a tableau (``rk4``, ``dp5``), and
+    ``sim.kernel == "auto"``."""
+    return (sim.kernel == "auto" and sim.integrator in TABLEAUX and ctrl.kind == "nn-do"
             and ctrl.centres == "diagonal" and plant.drag_model == "lumped" and plant.n_links == 2
             and not P.uses_generic_model(plant))
 
 
-def make_step(gains, plant: Plant, task, ctrl: Controller, centres):
-    """Build ``step(t, x, h) -> (x⁺, Signals at t)`` for one instance (``vmap`` it at the edge).
+def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: str = "rk4"):
+    """Build ``step(t, x, h) -> (x⁺, Signals at t)`` for one instance (``vmap`` it at the edge), one
+    step of the tableau ``TABLEAUX[integrator]`` (:mod:`jaxuw.sim.tableau`).
 
     ``x`` is a :class:`~jaxuw.sim.closed_loop.ClosedLoopState`; ``centres`` the (N, 8) diagonal centres.
     Everything that does not change along the rollout (mass properties, RBF centre values) is computed
@@ -72,6 +73,8 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres):
     inv_mu2 = 1.0 / gains.mu**2
     n_in = 8.0  # 4n inputs of the network
     do_paper = ctrl.do_error == "paper"
+    tab = TABLEAUX[integrator]
+    n_stages = tab.stages
 
     def stage(t, p1, p2, d1, d2, e31, e32, network):
         """ẋ at (t, x) without Ŵ: ``network(Θ) -> (Ŵ_1·Θ, Ŵ_2·Θ)`` supplies the NN output."""
@@ -129,22 +132,22 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres):
         x0 = (x.phi[0], x.phi[1], x.dphi[0], x.dphi[1], e3[0], e3[1])
         thetas, slopes, wslopes = [], [], []  # wslopes: per joint (coefficient of W, coefficients of Θ_r)
         sig0 = None
-        for s in range(4):
+        for s in range(n_stages):
             if s == 0:
                 xs, cw, cth = x0, (1.0, 1.0), ((), ())
-            else:
-                a = _NODES[s] * h
-                xs = tuple(xi + a * ki for xi, ki in zip(x0, slopes[-1]))
-                kw, kth = wslopes[-1]
-                cw = tuple(1.0 + a * v for v in kw)
-                cth = tuple(tuple(a * v for v in kth[j]) for j in range(2))
+            else:  # x + h Σ_r a_sr k_r, and the same combination of the weights' coefficient vectors
+                nz = [(r, a * h) for r, a in enumerate(tab.a[s][:s]) if a != 0.0]
+                xs = tuple(xi + sum(a * slopes[r][i] for r, a in nz) for i, xi in enumerate(x0))
+                cw = tuple(1.0 + sum(a * wslopes[r][0][j] for r, a in nz) for j in range(2))
+                cth = tuple(tuple(sum(a * wslopes[r][1][j][q] for r, a in nz if q <= r) for q in range(s))
+                            for j in range(2))
 
             def network(theta, s=s, cw=cw, cth=cth):
                 rows = jnp.stack([W[0], W[1], *thetas]) if s else W
                 dots = rows @ theta  # [W_1·Θ, W_2·Θ, Θ_1·Θ, …, Θ_{s-1}·Θ]
                 return tuple(cw[j] * dots[j] + sum(cth[j][r] * dots[2 + r] for r in range(s)) for j in range(2))
 
-            slope, theta, law, sig = stage(t + _NODES[s] * h, *xs, network)
+            slope, theta, law, sig = stage(t + tab.c[s] * h, *xs, network)
             if s == 0:
                 sig0 = sig
             thetas.append(theta)
@@ -152,12 +155,13 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres):
             # slope of W_j at this stage: a_j Θ_s + b_j W_j^(s), in the basis (W_j, Θ_1..Θ_s)
             wslopes.append((tuple(law[j][1] * cw[j] for j in range(2)),
                             tuple(tuple(law[j][1] * v for v in cth[j]) + (law[j][0],) for j in range(2))))
-        new = [xi + h * sum(w * k[i] for w, k in zip(_WEIGHTS, slopes)) for i, xi in enumerate(x0)]
+        wb = [(s, w) for s, w in enumerate(tab.b) if w != 0.0]
+        new = [xi + h * sum(w * slopes[s][i] for s, w in wb) for i, xi in enumerate(x0)]
         rows = []
         for j in range(2):
-            cw = 1.0 + h * sum(w * ws[0][j] for w, ws in zip(_WEIGHTS, wslopes))
-            cth = [h * sum(_WEIGHTS[s] * wslopes[s][1][j][r] for s in range(r, 4)) for r in range(4)]
-            rows.append(cw * W[j] + sum(cth[r] * thetas[r] for r in range(4)))
+            cw = 1.0 + h * sum(w * wslopes[s][0][j] for s, w in wb)
+            cth = [h * sum(w * wslopes[s][1][j][r] for s, w in wb if s >= r) for r in range(n_stages)]
+            rows.append(cw * W[j] + sum(cth[r] * thetas[r] for r in range(n_stages)))
         x_new = ClosedLoopState(jnp.stack(new[0:2]), jnp.stack(new[2:4]),
                                 C.NNDOState(jnp.stack(rows), jnp.stack(new[4:6])))
         return x_new, sig0

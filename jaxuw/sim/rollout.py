@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 from jaxuw.sim.closed_loop import AnyGains, ClosedLoopState, Signals, closed_loop_derivative, initial_state
 from jaxuw.sim import kernel
+from jaxuw.sim.tableau import DP5, Tableau
 from jaxuw.control.controller import rbf_centres
 from jaxuw.params import Controller, Plant, SimSettings, Task
 from jaxuw.model.task import prepare
@@ -63,6 +64,23 @@ def rk4_step(f: Callable, t, x, dt):
     return _combine(x, dt, (k1, k2, k3, k4), (1 / 6, 1 / 3, 1 / 3, 1 / 6)), aux
 
 
+def explicit_rk_step(f: Callable, t, x, dt, tableau: Tableau = DP5):
+    """One step of an explicit Runge–Kutta method given by its Butcher ``tableau``
+    (:mod:`jaxuw.sim.tableau`): k_i = f(t + c_i dt, x + dt Σ_j a_ij k_j), x⁺ = x + dt Σ_i b_i k_i."""
+    ks, aux = [], None
+    for i in range(tableau.stages):
+        xi = x
+        if i:
+            terms = [(a, k) for a, k in zip(tableau.a[i][:i], ks) if a != 0.0]
+            xi = jax.tree_util.tree_map(lambda x0, *k: x0 + dt * sum(a * kk for (a, _), kk in zip(terms, k)),
+                                        x, *[k for _, k in terms])
+        k, a_i = f(t + tableau.c[i] * dt, xi)
+        ks.append(k)
+        aux = a_i if i == 0 else aux
+    kept = [(w, k) for w, k in zip(tableau.b, ks) if w != 0.0]
+    return _combine(x, dt, [k for _, k in kept], [w for w, _ in kept]), aux
+
+
 def heun_step(f: Callable, t, x, dt):
     """Heun's method (explicit trapezoid, order 2)."""
     k1, aux = f(t, x)
@@ -76,7 +94,7 @@ def euler_step(f: Callable, t, x, dt):
     return _axpy(dt, k1, x), aux
 
 
-INTEGRATORS = {"rk4": rk4_step, "heun": heun_step, "euler": euler_step}
+INTEGRATORS = {"rk4": rk4_step, "dp5": explicit_rk_step, "heun": heun_step, "euler": euler_step}
 
 
 # --------------------------------------------------------------------------------------- fitness
@@ -148,7 +166,7 @@ def step_and_initial_state(gains, plant, task, ctrl: Controller, sim: SimSetting
     x0 = initial_state(gains, plant, task, ctrl)
     centres = None if ctrl.kind == "pd" else jnp.asarray(rbf_centres(ctrl, x0.phi.shape[0]), x0.phi.dtype)
     if kernel.applies(plant, ctrl, sim):
-        return kernel.make_step(gains, plant, task, ctrl, centres), x0
+        return kernel.make_step(gains, plant, task, ctrl, centres, sim.integrator), x0
     integrate = INTEGRATORS[sim.integrator]
 
     def f(t, x):
