@@ -40,11 +40,11 @@ def test_rk4_observed_order_is_four():
     assert np.all((orders > 3.6) & (orders < 4.4)), (errs, orders)
 
 
-@pytest.mark.parametrize("kernel", ["auto", "generic"])
-def test_dp5_observed_order_is_five(kernel):
-    """The Dormand–Prince tableau (``sim.integrator = "dp5"``), fused kernel and generic step: order 5."""
-    ref = final_state(SMOOTH, 1.25e-4, integrator="dp5", kernel=kernel)
-    errs = [np.abs(final_state(SMOOTH, dt, integrator="dp5", kernel=kernel) - ref).max() for dt in (4e-3, 2e-3, 1e-3)]
+def test_dp5_observed_order_is_five():
+    """The Dormand–Prince tableau (``sim.integrator = "dp5"``) on the fused kernel: order 5 (the generic
+    step equals the kernel's to 1e-12 per step, tests/test_kernel.py)."""
+    ref = final_state(SMOOTH, 1.25e-4, integrator="dp5")
+    errs = [np.abs(final_state(SMOOTH, dt, integrator="dp5") - ref).max() for dt in (4e-3, 2e-3, 1e-3)]
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all((orders > 4.5) & (orders < 5.5)), (errs, orders)
 
