@@ -39,7 +39,6 @@ from jaxuw.params import Controller, Plant, SimSettings
 from jaxuw.sim.tableau import TABLEAUX
 
 
-
 def applies(plant: Plant, ctrl: Controller, sim: SimSettings) -> bool:
     """Whether the fused step covers this configuration: NN-DO, two links with the closed-form model,
     lumped drag, diagonal RBF centres, an integrator with a tableau (``rk4``, ``dp5``), and
