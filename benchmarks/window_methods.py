@@ -9,7 +9,7 @@ larger step does the same work for less: RK4 at 0.5 ms up to the margin, then th
 1. Accuracy: |F / F_ref − 1| for the accuracy guard's sample (``guard_sample``), F_ref = uniform RK4
    at 25 µs; scenario ``20`` is the guard's (20 s, current step at 12 s), ``60`` the paper's.
 2. Cost: µs per step of a batch of P on one device for the fused RK4 and DP5 kernels (minimum of 7
-   calls of 4 000 steps, compile excluded) and the fusions in the compiled loop.
+   calls of 4 000 steps, compile excluded) and the fusions in the compiled loop's body.
 
 The window segments are built from the rollout's own pieces (``kernel.make_step`` with the method,
 ``rollout.make_body``, ``finish_metrics``), so the comparison differs only in the window's integrator.
@@ -17,6 +17,7 @@ The window segments are built from the rollout's own pieces (``kernel.make_step`
 
 import argparse
 import math
+import re
 import time
 
 import _common
@@ -50,11 +51,9 @@ def plan(task, coarse, margin, h):
     return segs, ts, int(round((task.duration - ts) / h)), int(math.ceil((tw - ts) / h - 1e-9))
 
 
-def fitness(gains, cfg, integrator, h, coarse=5e-4, margin=2.0):
-    segs, ts, nw, kw = plan(cfg.task, coarse, margin, h)
-    if abs(ts / h - round(ts / h)) > 1e-9:
-        raise SystemExit(f"switch time {ts} s is not on the {h}-s grid")
-    segs.append((integrator, h, nw, kw))
+def segments_rollout(cfg, segs):
+    """jit(vmap(gains -> (fitness, max|f̃_T|))) over ``segs`` = [(integrator, step, n, first in-window step)],
+    run one after the other from t = 0 with the rollout's own scan body."""
     plant, ctrl, sim = cfg.plant, cfg.controller, cfg.sim
 
     def one(g):
@@ -68,36 +67,40 @@ def fitness(gains, cfg, integrator, h, coarse=5e-4, margin=2.0):
             body = R.make_body(step, R.Segment(int(round(t0 / hs)), hs, n, kwin, 1), sim, x0.phi.dtype, record=False)
             carry, _ = jax.lax.scan(body, carry, jnp.arange(n, dtype=jnp.int32))
             t0 += n * hs
-        return R.finish_metrics(step, carry, jnp.asarray(t0), hs)[0].fitness
+        metrics = R.finish_metrics(step, carry, jnp.asarray(t0), hs)[0]
+        return metrics.fitness, metrics.max_abs_ftilde
 
-    return np.asarray(jax.jit(jax.vmap(one))(gains)), sum(s[2] for s in segs)
+    return jax.jit(jax.vmap(one))
+
+
+def fitness(gains, cfg, integrator, h, coarse=5e-4, margin=2.0):
+    segs, ts, nw, kw = plan(cfg.task, coarse, margin, h)
+    if abs(ts / h - round(ts / h)) > 1e-9:
+        raise SystemExit(f"switch time {ts} s is not on the {h}-s grid")
+    segs.append((integrator, h, nw, kw))
+    return np.asarray(segments_rollout(cfg, segs)(gains)[0]), sum(s[2] for s in segs)
 
 
 def latency(integrator, P, n=4000, repeats=7):
-    cfg = Config()
+    """µs per step of a batch of P random valid chromosomes, one segment of n steps at 0.1 ms."""
     genes = GA.decode(GA.random_valid(np.random.default_rng(0), P, 9), 9)
     gains = GA.genes_to_gains(genes, jaxuw.GASettings())
-    plant, ctrl, sim = cfg.plant, cfg.controller, cfg.sim
-
-    def one(g):
-        task = prepare(cfg.task)
-        x0 = initial_state(g, plant, task, ctrl)
-        step = kernel.make_step(g, plant, task, ctrl, jnp.asarray(rbf_centres(ctrl, 2)), integrator)
-        body = R.make_body(step, R.Segment(0, 1e-4, n, n // 2, 1), sim, x0.phi.dtype, record=False)
-        zeros = jnp.zeros_like(x0.phi)
-        carry, _ = jax.lax.scan(body, (x0, R.is_bad(x0, sim.max_speed), zeros, zeros, ()),
-                                jnp.arange(n, dtype=jnp.int32))
-        return carry[3]
-
     t = time.perf_counter()
-    compiled = jax.jit(jax.vmap(one)).lower(gains).compile()
+    compiled = segments_rollout(Config(), [(integrator, 1e-4, n, n // 2)]).lower(gains).compile()
     compile_s = time.perf_counter() - t
     best = math.inf
     for _ in range(repeats):
         t = time.perf_counter()
         jax.block_until_ready(compiled(gains))
         best = min(best, time.perf_counter() - t)
-    return {"compile_s": compile_s, "us_per_step": best / n * 1e6, "fusions": compiled.as_text().count("fusion(")}
+    return {"compile_s": compile_s, "us_per_step": best / n * 1e6, "fusions": loop_fusions(compiled.as_text())}
+
+
+def loop_fusions(hlo: str) -> int:
+    """Fusions in the body of the compiled program's (one) while loop: the kernels launched per step."""
+    name = re.search(r"body=%([\w.\-]+)", hlo).group(1)
+    start = hlo.index(f"%{name} (")
+    return hlo[start:hlo.index("\n}\n", start)].count(" fusion(")
 
 
 def main():

@@ -8,7 +8,7 @@ A :class:`Config` gathers every parameter object. It maps one-to-one onto a TOML
     [task]             amplitude, frequency, phase, offset, phi0, dphi0, duration, eval_window,
                        trajectory, waypoints (a CSV file) or waypoint_t, waypoint_phi
     [controller]       kind, n_nodes, centres, centre_low, centre_high, centre_seed, do_error, mc_*, cc_*
-    [sim]              dt, policy, coarse_dt, switch_margin, kernel, integrator, precision, max_speed, record_every
+    [sim]              dt, policy, coarse_dt, switch_margin, kernel, integrator, coarse_integrator, precision, …
     [gains]            K1, K2, psi, gamma1, gamma2, mu, B      (what ``simulate`` runs)
     [pd_gains]         Kp, Kv
     [ga]               population, generations, mutation, crossover, tournament, bits, gamma_scale,
@@ -62,7 +62,7 @@ CHOICES = {
     ("controller", "kind"): ("nn-do", "pd"),
     ("controller", "centres"): ("diagonal", "grid", "halton", "random"),
     ("controller", "do_error"): ("paper", "drag"),
-    ("sim", "integrator"): ("rk4", "dp5", "heun", "euler"),
+    ("sim", "integrator"): ("rk4", "dp5", "heun", "euler"), ("sim", "coarse_integrator"): ("rk4", "dp5", "heun", "euler"),
     ("sim", "policy"): ("multirate", "uniform"),
     ("sim", "kernel"): ("auto", "generic"),
     ("plant", "drag_model"): ("lumped", "strip"),

@@ -200,7 +200,12 @@ class SimSettings:
                   step; ``"generic"``: always :func:`~jaxuw.sim.rollout.rk4_step` (or ``integrator``) on
                   :func:`~jaxuw.sim.closed_loop.closed_loop_derivative`. Equal up to rounding (tested).
     integrator    ``"rk4"`` (classical, default), ``"dp5"`` (Dormand–Prince, 5th order, 6 stages,
-                  fixed step), ``"heun"`` or ``"euler"``.
+                  fixed step), ``"heun"`` or ``"euler"``: the step at ``dt`` (under ``multirate``: the
+                  margin and the window).
+    coarse_integrator  the step at ``coarse_dt`` before the margin under ``multirate`` (``"rk4"``).
+                  ``integrator = "dp5"`` with ``dt = 2.5e-4`` (RK4 before the margin, DP5 in it and in
+                  the window) met the accuracy guard and ran the paper GA in 112 s instead of 148–167 s
+                  (benchmarks/NOTES.md, "Issue 12, third session"); not yet the default.
     precision     ``"float64"`` (default; float32 is off by several % in the last-10-s error).
     max_speed     divergence bound on |φ̇| (rad/s). The desired speeds are ≤ 1.5 rad/s; a stable
                   closed loop stays far below 50 rad/s, so a larger speed means the run has blown
@@ -222,6 +227,7 @@ class SimSettings:
     switch_margin: float = 2.0
     kernel: str = "auto"
     integrator: str = "rk4"
+    coarse_integrator: str = "rk4"
     precision: str = "float64"
     max_speed: float = 50.0
     record_every: int = 100

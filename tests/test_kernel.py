@@ -111,6 +111,24 @@ def test_multirate_grid_of_the_paper_scenario():
     assert (only.h, only.n, only.k_window) == (1e-4, 20000, 10000)
 
 
+def test_coarse_integrator_is_the_step_before_the_margin():
+    """``sim.coarse_integrator`` sets the coarse segment's method, ``sim.integrator`` the fine one's; under
+    ``uniform`` only the latter exists. The opt-in fast setting (RK4 0.5 ms, then DP5 0.25 ms) is within
+    the guard's 1e-3 of uniform DP5 at 0.25 ms on a 4-s scenario with a 1-s margin (observed 5.1e-5,
+    paper GA: the coarse error decays with its slow K1 = 1 mode)."""
+    mixed = SimSettings(integrator="dp5", dt=2.5e-4)
+    assert [(s.integrator, s.h) for s in time_grid(Task(), mixed)] == [("rk4", 5e-4), ("dp5", 2.5e-4)]
+    assert [s.integrator for s in time_grid(Task(), SimSettings(policy="uniform", coarse_integrator="euler"))] == ["rk4"]
+    task = as_arrays(Task(duration=4.0, eval_window=1.0), F64)
+    g = as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F64)
+    sims = {"mixed": dataclasses.replace(mixed, switch_margin=1.0),
+            "euler": dataclasses.replace(mixed, switch_margin=1.0, coarse_integrator="euler"),
+            "uniform": dataclasses.replace(mixed, policy="uniform")}
+    fit = {k: np.asarray(rollout_metrics_batch(g, PLANT, task, ctrl=Controller(), sim=s).fitness) for k, s in sims.items()}
+    np.testing.assert_allclose(fit["mixed"], fit["uniform"], rtol=1e-3)
+    assert np.all(np.abs(fit["euler"] / fit["uniform"] - 1) > 1e-5), fit  # the coarse method is used
+
+
 def test_multirate_settings_are_validated():
     with pytest.raises(ConfigError, match="sim.coarse_dt"):
         from_dict({"sim": {"coarse_dt": 0.0}})
@@ -120,6 +138,8 @@ def test_multirate_settings_are_validated():
     assert len(time_grid(Task(), SimSettings(dt=3e-4))) == 1  # 0.5 ms holds no 2 steps of 0.3 ms: uniform
     with pytest.raises(ConfigError, match="sim.policy"):
         from_dict({"sim": {"policy": "adaptive"}})
+    with pytest.raises(ConfigError, match="sim.coarse_integrator"):
+        from_dict({"sim": {"coarse_integrator": "rk5"}})
     with pytest.raises(ConfigError, match="sim.switch_margin"):
         from_dict({"sim": {"switch_margin": -1.0}})
 

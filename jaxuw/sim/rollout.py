@@ -13,6 +13,7 @@ integrator stage, so they cost nothing extra.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Callable, NamedTuple, Optional
 
@@ -66,19 +67,18 @@ def rk4_step(f: Callable, t, x, dt):
 
 def explicit_rk_step(f: Callable, t, x, dt, tableau: Tableau = DP5):
     """One step of an explicit Runge–Kutta method given by its Butcher ``tableau``
-    (:mod:`jaxuw.sim.tableau`): k_i = f(t + c_i dt, x + dt Σ_j a_ij k_j), x⁺ = x + dt Σ_i b_i k_i."""
-    ks, aux = [], None
-    for i in range(tableau.stages):
-        xi = x
-        if i:
-            terms = [(a, k) for a, k in zip(tableau.a[i][:i], ks) if a != 0.0]
-            xi = jax.tree_util.tree_map(lambda x0, *k: x0 + dt * sum(a * kk for (a, _), kk in zip(terms, k)),
-                                        x, *[k for _, k in terms])
-        k, a_i = f(t + tableau.c[i] * dt, xi)
-        ks.append(k)
-        aux = a_i if i == 0 else aux
-    kept = [(w, k) for w, k in zip(tableau.b, ks) if w != 0.0]
-    return _combine(x, dt, [k for _, k in kept], [w for w, _ in kept]), aux
+    (:mod:`jaxuw.sim.tableau`): k_i = f(t + c_i dt, x + dt Σ_j a_ij k_j), x⁺ = x + dt Σ_i b_i k_i.
+    Returns (x⁺, aux of the stage at t)."""
+
+    def nonzero(coeffs, ks):
+        kept = [(c, k) for c, k in zip(coeffs, ks) if c != 0.0]
+        return [k for _, k in kept], [c for c, _ in kept]
+
+    k1, aux = f(t, x)
+    ks = [k1]
+    for i in range(1, tableau.stages):
+        ks.append(f(t + tableau.c[i] * dt, _combine(x, dt, *nonzero(tableau.a[i][:i], ks)))[0])
+    return _combine(x, dt, *nonzero(tableau.b, ks)), aux
 
 
 def heun_step(f: Callable, t, x, dt):
@@ -127,6 +127,7 @@ class Segment(NamedTuple):
     n: int  # steps
     k_window: int  # first step whose sample is in the window (n: none)
     record_every: int
+    integrator: str = "rk4"  # sim.integrator (fine and uniform segments) or sim.coarse_integrator
 
 
 def time_grid(task: Task, sim: SimSettings):
@@ -147,10 +148,11 @@ def time_grid(task: Task, sim: SimSettings):
         h = ratio * sim.dt
         n_coarse = int(math.floor((t_window - sim.switch_margin) / h + 1e-9)) if ratio > 1 else 0
         if n_coarse >= 1:
-            segments.append(Segment(0, h, n_coarse, n_coarse, max(1, int(sim.record_every / ratio + 0.5))))
+            segments.append(Segment(0, h, n_coarse, n_coarse, max(1, int(sim.record_every / ratio + 0.5)),
+                                    sim.coarse_integrator))
             k0 = n_coarse * ratio
     k_start = max(int(math.ceil(t_window / sim.dt - 1e-9)), 0)
-    segments.append(Segment(k0, sim.dt, n_total - k0, max(k_start - k0, 0), sim.record_every))
+    segments.append(Segment(k0, sim.dt, n_total - k0, max(k_start - k0, 0), sim.record_every, sim.integrator))
     return tuple(segments)
 
 
@@ -159,9 +161,12 @@ def steps_per_rollout(task: Task, sim: SimSettings) -> int:
     return sum(seg.n for seg in time_grid(task, sim))
 
 
-def step_and_initial_state(gains, plant, task, ctrl: Controller, sim: SimSettings):
-    """x(0) and ``step(t, x, h) -> (x⁺, Signals at t)``: the fused kernel where it applies
-    (:mod:`jaxuw.sim.kernel`), else ``sim.integrator`` on :func:`closed_loop_derivative`."""
+def step_and_initial_state(gains, plant, task, ctrl: Controller, sim: SimSettings, integrator: Optional[str] = None):
+    """x(0) and ``step(t, x, h) -> (x⁺, Signals at t)`` of ``integrator`` (default ``sim.integrator``):
+    the fused kernel where it applies (:mod:`jaxuw.sim.kernel`), else that integrator on
+    :func:`closed_loop_derivative`."""
+    if integrator is not None and integrator != sim.integrator:
+        sim = dataclasses.replace(sim, integrator=integrator)
     task = prepare(task)  # a waypoint spline is solved once here, not at every step
     x0 = initial_state(gains, plant, task, ctrl)
     centres = None if ctrl.kind == "pd" else jnp.asarray(rbf_centres(ctrl, x0.phi.shape[0]), x0.phi.dtype)
@@ -232,11 +237,16 @@ def finish_metrics(step, carry, t_end, h_last, reduce: Optional[Callable] = None
 
 
 def _start(gains, plant, task, ctrl, sim, record):
-    step, x0 = step_and_initial_state(gains, plant, task, ctrl, sim)
+    """The segments, each with its step, the dtype and the initial carry."""
+    segments = time_grid(task, sim)
+    steps = {}
+    for seg in segments:
+        if seg.integrator not in steps:
+            steps[seg.integrator], x0 = step_and_initial_state(gains, plant, task, ctrl, sim, seg.integrator)
     dtype = x0.phi.dtype
     zeros = jnp.zeros_like(x0.phi)
     carry = (x0, is_bad(x0, sim.max_speed), zeros, zeros, (zeros, zeros) if record else ())
-    return step, time_grid(task, sim), dtype, carry
+    return [(seg, steps[seg.integrator]) for seg in segments], dtype, carry
 
 
 def _t_end(task, sim, dtype):
@@ -250,8 +260,8 @@ def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller,
     ``diverged`` is set when any state is non-finite or |φ̇| exceeds ``sim.max_speed`` at any step
     (it is sticky), or when a metric is non-finite.
     """
-    step, segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=False)
-    for seg in segments:
+    segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=False)
+    for seg, step in segments:
         body = make_body(step, seg, sim, dtype, record=False)
         carry, _ = jax.lax.scan(body, carry, jnp.arange(seg.n, dtype=jnp.int32))
     return finish_metrics(step, carry, _t_end(task, sim, dtype), sim.dt)[0]
@@ -266,9 +276,9 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
     :func:`rollout_metrics`, not from the recorded samples. ``tau_rms`` is the time-weighted RMS over
     every grid time.
     """
-    step, segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=True)
+    segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=True)
     parts = []
-    for seg in segments:
+    for seg, step in segments:
         body = make_body(step, seg, sim, dtype, record=True, reduce=torque_statistics)
         every = seg.record_every
 
@@ -288,7 +298,7 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
             carry, _ = jax.lax.scan(body, carry, head + n_chunks * every + jnp.arange(rem, dtype=jnp.int32))
     metrics, last, (peak, sumsq) = finish_metrics(step, carry, _t_end(task, sim, dtype), sim.dt, torque_statistics)
     t, phi, dphi, sigs = jax.tree_util.tree_map(lambda l, *r: jnp.concatenate([*r, l[None]]), last, *parts)
-    total = sum(seg.n * seg.h for seg in segments) + sim.dt
+    total = sum(seg.n * seg.h for seg, _ in segments) + sim.dt
     return Trace(t, phi, dphi, sigs, peak, jnp.sqrt(sumsq / total)), metrics
 
 
