@@ -204,7 +204,7 @@ class SimSettings:
                   margin and the window).
     coarse_integrator  the step at ``coarse_dt`` before the margin under ``multirate`` (``"rk4"``).
                   ``integrator = "dp5"`` with ``dt = 2.5e-4`` (RK4 before the margin, DP5 in it and in
-                  the window) met the accuracy guard and ran the paper GA in 112 s instead of 148–167 s
+                  the window) met the accuracy guard and ran the paper GA in 112–137 s instead of 148–167 s
                   (benchmarks/NOTES.md, "Issue 12, third session"); not yet the default.
     precision     ``"float64"`` (default; float32 is off by several % in the last-10-s error).
     max_speed     divergence bound on |φ̇| (rad/s). The desired speeds are ≤ 1.5 rad/s; a stable
