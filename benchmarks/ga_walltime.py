@@ -22,7 +22,7 @@ from jaxuw.config import from_dict
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--dt", type=float, help="integration step (default: jaxuw's)")
+    ap.add_argument("--dt", type=float, help="sim.dt, the reference (uniform-policy) step (default: jaxuw's)")
     ap.add_argument("--devices", type=int, default=2, help="host devices (CPU cores) to shard over; default 2")
     ap.add_argument("--json")
     args = ap.parse_args()

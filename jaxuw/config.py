@@ -8,7 +8,7 @@ A :class:`Config` gathers every parameter object. It maps one-to-one onto a TOML
     [task]             amplitude, frequency, phase, offset, phi0, dphi0, duration, eval_window,
                        trajectory, waypoints (a CSV file) or waypoint_t, waypoint_phi
     [controller]       kind, n_nodes, centres, centre_low, centre_high, centre_seed, do_error, mc_*, cc_*
-    [sim]              dt, policy, coarse_dt, switch_margin, kernel, integrator, coarse_integrator, precision, …
+    [sim]              dt, integrator, policy, window_dt, window_integrator, coarse_dt, coarse_integrator, …
     [gains]            K1, K2, psi, gamma1, gamma2, mu, B      (what ``simulate`` runs)
     [pd_gains]         Kp, Kv
     [ga]               population, generations, mutation, crossover, tournament, bits, gamma_scale,
@@ -62,7 +62,7 @@ CHOICES = {
     ("controller", "kind"): ("nn-do", "pd"),
     ("controller", "centres"): ("diagonal", "grid", "halton", "random"),
     ("controller", "do_error"): ("paper", "drag"),
-    ("sim", "integrator"): ("rk4", "dp5", "heun", "euler"), ("sim", "coarse_integrator"): ("rk4", "dp5", "heun", "euler"),
+    **{("sim", f): ("rk4", "dp5", "heun", "euler") for f in ("integrator", "coarse_integrator", "window_integrator")},
     ("sim", "policy"): ("multirate", "uniform"),
     ("sim", "kernel"): ("auto", "generic"),
     ("plant", "drag_model"): ("lumped", "strip"),
@@ -91,6 +91,7 @@ RULES = {
     ("controller", "centre_seed"): (lambda v: v >= 0, "an integer >= 0"),
     ("sim", "dt"): (lambda v: v > 0, "> 0 s"),
     ("sim", "coarse_dt"): (lambda v: v > 0, "> 0 s"),
+    ("sim", "window_dt"): (lambda v: v > 0, "> 0 s"),
     ("sim", "switch_margin"): (lambda v: v >= 0, ">= 0 s"),
     ("sim", "max_speed"): (lambda v: v > 0, "> 0 rad/s"),
     ("sim", "record_every"): (lambda v: v >= 1, "an integer >= 1"),
@@ -361,15 +362,14 @@ def validate(cfg: Config) -> None:
         raise ConfigError(
             f"task.duration: must be >= task.eval_window = {task.eval_window} s (got {task.duration})"
         )
-    if sim.dt > task.duration:
-        raise ConfigError(f"sim.dt: must be in (0, task.duration = {task.duration}] s (got {sim.dt})")
-    steps = task.duration / sim.dt
-    if abs(steps - round(steps)) > 1e-6:
-        raise ConfigError(
-            f"sim.dt: must divide task.duration = {task.duration} s into whole steps (got {sim.dt})"
-        )
-    if steps > 2**31 - 2:
-        raise ConfigError(f"sim.dt: at most 2^31 - 2 steps per simulation (got {steps:.3g} steps)")
+    for field in ("dt", "window_dt") if sim.policy == "multirate" else ("dt",):
+        h = getattr(sim, field)
+        steps = task.duration / h
+        if h > task.duration or abs(steps - round(steps)) > 1e-6:
+            raise ConfigError(f"sim.{field}: must be in (0, task.duration = {task.duration}] s and divide it into "
+                              f"whole steps (got {h})")
+        if steps > 2**31 - 2:
+            raise ConfigError(f"sim.{field}: at most 2^31 - 2 steps per simulation (got {steps:.3g} steps)")
     if ctrl.centre_low >= ctrl.centre_high:
         raise ConfigError(
             f"controller.centre_high: must be > centre_low = {ctrl.centre_low} (got {ctrl.centre_high})"

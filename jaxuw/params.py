@@ -174,44 +174,49 @@ class SimSettings:
     leaf is ``max_speed`` (traced), every other field static (it fixes shapes or code paths; the
     ones that fix neither, devices and adaptive_batch, are dropped from the jit key by program_key).
 
-    dt            fixed step (s) wherever the fitness is sampled. Default 0.1 ms [decision, stricter
-                  than the stability bound's 0.5 ms]: at 0.5 ms every chromosome of the GA box integrates
-                  *stably*, but the fitness of high-gain chromosomes is not *converged* — the DO error
-                  f̃_T (which contains the closed-loop acceleration, amplified by K1 and K2) is off by
-                  up to 40× at the all-511 corner. At 0.1 ms every sampled chromosome is within 1e-3 of
-                  the dt/4 fitness (see README "Step-size policy" and ``tests/test_accuracy.py``).
+    dt            the reference step (s): the step of the ``uniform`` policy, of the stability fallback,
+                  of ``--conditioning`` and of the gradient surrogate, with ``integrator``. Default 0.1 ms
+                  [decision]: RK4 at 0.1 ms puts every sampled chromosome of the GA box within 1e-3 of
+                  its dt/4 fitness (``tests/test_accuracy.py``). 0.5 ms integrates the whole box
+                  *stably*, but the DO error f̃_T (which contains the closed-loop acceleration,
+                  amplified by K1 and K2) is off by up to 40× at the all-511 corner there.
+    integrator    the method at ``dt``: ``"rk4"`` (classical, default), ``"dp5"`` (Dormand–Prince,
+                  5th order, 6 stages, fixed step), ``"heun"`` or ``"euler"``.
     policy        ``"multirate"`` (default) or ``"uniform"``. The state itself is accurate at 0.5 ms;
-                  only f̃_T, which the fitness samples inside the evaluation window, needs ``dt``. So
-                  ``multirate`` integrates at ``coarse_dt`` up to ``switch_margin`` seconds before the
-                  window and at ``dt`` from there on (60-s paper run: 216 000 steps instead of
-                  600 000; a fixed sample agrees with uniform RK4 at dt/4 within 1e-3, tested on a
-                  20-s scenario, and over 60 s by ``scripts/accuracy_guard.py``). A member that
-                  diverges under ``multirate`` is re-simulated under ``uniform`` (stability fallback).
-                  ``uniform`` integrates at ``dt`` everywhere: the reference the accuracy guard uses.
-    coarse_dt     the multirate step before the window (s); the step used is the largest whole multiple
-                  of ``dt`` not above it (with ``dt`` > ``coarse_dt/2``: uniform). 0.5 ms is inside
-                  RK4's stability bound at the nominal plant for the GA box, barely (0.508 ms at
-                  K2 = B = 511); hence the stability fallback.
-    switch_margin seconds of fine steps before the window (2 s): the errors of the coarse steps must
+                  only f̃_T, which the fitness samples inside the evaluation window, needs a fine step.
+                  ``multirate`` integrates with ``coarse_integrator`` at ``coarse_dt`` up to
+                  ``switch_margin`` seconds before the window and with ``window_integrator`` at
+                  ``window_dt`` from there to the end (60-s paper run: 96 000 RK4 steps at 0.5 ms and
+                  48 000 DP5 steps at 0.25 ms, instead of 600 000 RK4 steps; a fixed sample agrees with
+                  uniform RK4 at dt/4 within 1e-3, tested on a 20-s scenario and over 60 s by
+                  ``scripts/accuracy_guard.py``). A member that diverges under ``multirate`` is
+                  re-simulated under ``uniform`` (stability fallback). ``uniform`` integrates with
+                  ``integrator`` at ``dt`` everywhere: the reference the accuracy guard uses.
+    window_dt     the multirate step from ``switch_margin`` before the window to the end (s). Default
+                  0.25 ms with ``window_integrator = "dp5"`` [decision]: over the guard's sample it is
+                  closer to the dt/4 reference than RK4 at 0.1 ms (max 1.7e-4 against 2.8e-4 on the
+                  20-s scenario, 1.6e-4 against 7.4e-4 over 60 s) in 2.5× fewer steps, each costing
+                  ≈ 1.7 RK4 steps (benchmarks/NOTES.md, "Issue 12, third session"). RK4 at 0.2 ms is
+                  4.6e-3 off, DP5 at 0.4 ms 0.23.
+    window_integrator  the method at ``window_dt`` (``"dp5"``; same choices as ``integrator``).
+    coarse_dt     the multirate step before the margin (s); the step used is the largest whole multiple
+                  of ``window_dt`` not above it (with ``window_dt`` > ``coarse_dt/2``: ``window_dt``
+                  throughout). 0.5 ms is inside RK4's stability bound at the nominal plant for the GA
+                  box, barely (0.508 ms at K2 = B = 511); hence the stability fallback.
+    coarse_integrator  the method at ``coarse_dt`` (``"rk4"``).
+    switch_margin seconds of window steps before the window (2 s): the errors of the coarse steps must
                   decay before the window; with 0.1–1 s the default GA's best gains are 2e-2 to 1800×
                   off on a 20-s scenario (README "Step size and precision"), with 2 s 7e-8.
-    kernel        ``"auto"`` (default): the fused RK4 step of :mod:`jaxuw.sim.kernel` where it applies (two
-                  links, closed-form model, lumped drag, diagonal centres, NN-DO, RK4), else the generic
-                  step; ``"generic"``: always :func:`~jaxuw.sim.rollout.rk4_step` (or ``integrator``) on
+    kernel        ``"auto"`` (default): the fused step of :mod:`jaxuw.sim.kernel` where it applies (two
+                  links, closed-form model, lumped drag, diagonal centres, NN-DO, RK4 or DP5), else the
+                  generic step; ``"generic"``: always the integrator of :mod:`jaxuw.sim.rollout` on
                   :func:`~jaxuw.sim.closed_loop.closed_loop_derivative`. Equal up to rounding (tested).
-    integrator    ``"rk4"`` (classical, default), ``"dp5"`` (Dormand–Prince, 5th order, 6 stages,
-                  fixed step), ``"heun"`` or ``"euler"``: the step at ``dt`` (under ``multirate``: the
-                  margin and the window).
-    coarse_integrator  the step at ``coarse_dt`` before the margin under ``multirate`` (``"rk4"``).
-                  ``integrator = "dp5"`` with ``dt = 2.5e-4`` (RK4 before the margin, DP5 in it and in
-                  the window) met the accuracy guard and ran the paper GA in 112–137 s instead of 148–167 s
-                  (benchmarks/NOTES.md, "Issue 12, third session"); not yet the default.
     precision     ``"float64"`` (default; float32 is off by several % in the last-10-s error).
     max_speed     divergence bound on |φ̇| (rad/s). The desired speeds are ≤ 1.5 rad/s; a stable
                   closed loop stays far below 50 rad/s, so a larger speed means the run has blown
                   up (numerically or physically) and it is flagged ``diverged``.
-    record_every  in trace mode, keep one sample every this many ``dt`` steps (in the coarse part
-                  every ``record_every·dt/coarse_dt`` coarse steps).
+    record_every  in trace mode, keep one sample every ``record_every·dt`` seconds (on a grid of step h:
+                  every round(record_every·dt/h) steps).
     devices       how many local devices share a population's evaluation (the population axis is
                   sharded over them); 0 = all. ``jaxuw`` on the CLI exposes every CPU core as a host
                   device; in your own process, call ``jax.config.update("jax_num_cpu_devices", 2)``
@@ -222,12 +227,14 @@ class SimSettings:
     """
 
     dt: float = 1e-4
+    integrator: str = "rk4"
     policy: str = "multirate"
+    window_dt: float = 2.5e-4
+    window_integrator: str = "dp5"
     coarse_dt: float = 5e-4
+    coarse_integrator: str = "rk4"
     switch_margin: float = 2.0
     kernel: str = "auto"
-    integrator: str = "rk4"
-    coarse_integrator: str = "rk4"
     precision: str = "float64"
     max_speed: float = 50.0
     record_every: int = 100
@@ -235,7 +242,16 @@ class SimSettings:
     adaptive_batch: bool = True
 
     def n_steps(self, duration: float) -> int:
+        """Steps of the uniform (reference) grid over ``duration``."""
         return int(round(duration / self.dt))
+
+    def describe(self) -> str:
+        """One line naming the grid, e.g. ``multirate: rk4 at 0.0005 s, dp5 at 0.00025 s from 2 s
+        before the window``."""
+        if self.policy == "uniform":
+            return f"uniform: {self.integrator} at {self.dt:g} s"
+        return (f"multirate: {self.coarse_integrator} at {self.coarse_dt:g} s, {self.window_integrator} at "
+                f"{self.window_dt:g} s from {self.switch_margin:g} s before the window")
 
     def program_key(self, trace: bool = False) -> "SimSettings":
         """These settings with the fields that do not change a rollout's traced program set to their

@@ -2,7 +2,7 @@
 
 Same sample and rules as ``tests/test_accuracy.py`` (:func:`jaxuw.sim.conditioning.accuracy_guard`): the
 paper's GA and manual gains, four high-gain corners, eight seeded random chromosomes and the default GA
-run's best; a member whose fitness spread under ±1e-12 rad changes of φ(0) exceeds the tolerance is
+run's best (with the RK4 and with the DP5 window step); a member whose fitness spread under ±1e-12 rad changes of φ(0) exceeds the tolerance is
 excluded. Prints a Markdown table (the one in benchmarks/NOTES.md). Usage::
 
     python scripts/accuracy_guard.py [--duration 60] [--set sim.switch_margin=0.1 ...] [--json FILE]
@@ -44,8 +44,8 @@ def main():
     rows = accuracy_guard(GA.genes_to_gains(genes, jaxuw.GASettings()), cfg, tolerance=args.tolerance)
     wall = time.perf_counter() - t0
     s = cfg.sim
-    print(f"{cfg.task.duration:g}-s scenario, policy {s.policy} (coarse {s.coarse_dt:g} s, margin {s.switch_margin:g} s), "
-          f"reference uniform {s.dt / 4:g} s; {wall:.0f} s wall\n")
+    print(f"{cfg.task.duration:g}-s scenario, {s.describe()}; "
+          f"reference uniform {s.integrator} at {s.dt / 4:g} s; {wall:.0f} s wall\n")
     print("| member | genes | fitness (default) | fitness (reference) | rel. diff | spread (1e-12 rad) | verdict |")
     print("|---|---|---|---|---|---|---|")
     for n, g, r in zip(names, genes, rows):

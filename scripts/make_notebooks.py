@@ -27,7 +27,7 @@ import numpy as np
 import jaxuw
 
 task = jaxuw.Task(duration=4.0, eval_window=2.0) if SMALL else jaxuw.Task()
-sim = jaxuw.SimSettings(dt=5e-4) if SMALL else jaxuw.SimSettings()
+sim = jaxuw.SimSettings(policy="uniform", dt=5e-4) if SMALL else jaxuw.SimSettings()
 res = jaxuw.simulate("paper-ga", task=task, sim=sim, trace=True)
 res.metrics'''),
     ("md", "## Tracking (paper Figs. 7–8)"),
@@ -63,9 +63,9 @@ tune_compare = nb([
     ("code", '''import matplotlib.pyplot as plt
 import jaxuw
 
-settings = {"task": {"duration": 2.0, "eval_window": 1.0}, "sim": {"dt": 5e-4},
+settings = {"task": {"duration": 2.0, "eval_window": 1.0}, "sim": {"policy": "uniform", "dt": 5e-4},
             "ga": {"population": 4, "generations": 3}} if SMALL else \\
-           {"task": {"duration": 20.0, "eval_window": 10.0}, "sim": {"dt": 2e-4},
+           {"task": {"duration": 20.0, "eval_window": 10.0},
             "ga": {"population": 16, "generations": 10}}
 cfg = jaxuw.from_dict(settings)
 log = []

@@ -183,7 +183,7 @@ def report(out, cfg, rows, traces, run_dir, tune_wall, calibration=None):
     dphi_d0 = np.where(np.abs(dphi_d0) < 1e-12, 0.0, dphi_d0)  # cos(π/2) is 6e-17, not 0
     lines = [
         "# Reproducing the paper with jaxuw", "",
-        f"jaxuw {jaxuw.__version__}. Scenario: {cfg.task.duration:g} s, dt = {cfg.sim.dt:g} s ({cfg.sim.policy}), RK4, "
+        f"jaxuw {jaxuw.__version__}. Scenario: {cfg.task.duration:g} s, {cfg.sim.describe()}, "
         f"{cfg.sim.precision}, DO error `{cfg.controller.do_error}`. GA: population {cfg.ga.population}, "
         f"{cfg.ga.generations} generations, seed {cfg.ga.seed}"
         + (f", tune wall time {tune_wall:.0f} s" if tune_wall else "") + f" (run directory `{run_dir}`).", "",
@@ -235,7 +235,7 @@ def main(argv=None):
         cfg = load_run_config(run_dir)
         load_best_gains(os.path.join(run_dir, "best.json"), "--run")
     else:
-        cfg = from_dict({"task": {"duration": 4.0, "eval_window": 2.0}, "sim": {"dt": 5e-4},
+        cfg = from_dict({"task": {"duration": 4.0, "eval_window": 2.0}, "sim": {"policy": "uniform", "dt": 5e-4},
                          "ga": {"population": 4, "generations": 2}}) if args.quick else jaxuw.Config()
         run_dir = os.path.join(args.out, "tune")
         t0 = time.perf_counter()

@@ -8,7 +8,7 @@ import pytest
 
 from tests.conftest import run_cli
 
-SHORT = ["--duration", "1", "--dt", "0.0005", "--set", "task.eval_window=0.5"]
+SHORT = ["--duration", "1", "--dt", "0.0005", "--set", "sim.policy=uniform", "--set", "task.eval_window=0.5"]
 
 
 def test_simulate_writes_metrics_and_trace(tmp_path):

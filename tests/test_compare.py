@@ -10,7 +10,7 @@ from jaxuw.report.compare import compare
 from jaxuw.config import from_dict
 from tests.conftest import run_cli
 
-SCENARIO = ["--duration", "2", "--dt", "0.0005", "--set", "task.eval_window=1"]
+SCENARIO = ["--duration", "2", "--dt", "0.0005", "--set", "sim.policy=uniform", "--set", "task.eval_window=1"]
 FIGURES = ["fig05_current", "fig07_08_tracking", "fig09_10_disturbance", "fig11_torques",
            "fig12_errors_ga_vs_manual", "fig14_torques_ga_vs_manual", "fig15_16_pd_vs_proposed"]
 
@@ -24,7 +24,7 @@ def check_rows(rows):
 
 
 def test_compare_api_writes_everything(tmp_path):
-    cfg = from_dict({"task": {"duration": 2.0, "eval_window": 1.0}, "sim": {"dt": 5e-4}})
+    cfg = from_dict({"task": {"duration": 2.0, "eval_window": 1.0}, "sim": {"dt": 5e-4, "policy": "uniform"}})
     res = compare(cfg, out=str(tmp_path))
     check_rows(res["rows"])
     for stem in FIGURES:

@@ -17,7 +17,7 @@ import pytest
 
 from tests.conftest import ROOT, run_cli
 
-GA_ARGS = ["--duration", "0.5", "--set", "task.eval_window=0.25", "--dt", "5e-4", "--population", "5",
+GA_ARGS = ["--duration", "0.5", "--set", "task.eval_window=0.25", "--dt", "5e-4", "--set", "sim.policy=uniform", "--population", "5",
            "--generations", "4", "--no-progress"]
 
 

@@ -55,7 +55,7 @@ def test_a_second_run_on_a_locked_directory_exits_2_and_a_stale_lock_is_taken_ov
     """Two `jaxuw tune --resume DIR` at once: the second exits 2 naming the first; after the first is
     killed (kill -9: its lock stays behind, its pid is gone) a resume takes the lock over."""
     out = tmp_path / "run"
-    long = ["--population", "6", "--generations", "400", "--duration", "1", "--dt", "0.0005",
+    long = ["--population", "6", "--generations", "400", "--duration", "1", "--dt", "0.0005", "--set", "sim.policy=uniform",
             "--set", "task.eval_window=0.5", "--no-progress"]
     assert run_cli(["tune", *long, "--out", str(out), "--stop-after", "1"]).returncode == 0
     assert ".jaxuw.lock" not in os.listdir(out)  # released at the end of a run

@@ -51,7 +51,7 @@ def test_ga_with_ranges_through_the_cli(tmp_path):
                     "[ga.genes.K2]\nlow = 0.0\nhigh = 30.0\nbits = 4\n")
     out = tmp_path / "run"
     r = run_cli(["tune", "--config", str(toml), "--population", "6", "--generations", "3", "--duration", "1",
-                 "--dt", "0.0005", "--set", "task.eval_window=0.5", "--no-progress", "--out", str(out)])
+                 "--dt", "0.0005", "--set", "sim.policy=uniform", "--set", "task.eval_window=0.5", "--no-progress", "--out", str(out)])
     assert r.returncode == 0, r.stderr
     best = json.loads((out / "best.json").read_text())
     assert len(best["chromosome"]) == 55

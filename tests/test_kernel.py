@@ -13,7 +13,8 @@ from jaxuw.sim.closed_loop import ClosedLoopState, closed_loop_derivative
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.control.controller import NNDOState, rbf_centres
 from jaxuw.params import PAPER_GA, PAPER_MANUAL, Controller, Plant, SimSettings, Task
-from jaxuw.sim.rollout import INTEGRATORS, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit, time_grid
+from jaxuw.sim.rollout import (INTEGRATORS, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit,
+                               steps_per_rollout, time_grid)
 from jaxuw.sim.simulate import as_arrays
 from tests.conftest import random_gains
 
@@ -99,31 +100,31 @@ def test_kernel_applies_only_where_it_is_exact():
 
 
 def test_multirate_grid_of_the_paper_scenario():
-    """60 s, window 10 s, margin 2 s: 0.5-ms steps to 48 s, then 0.1-ms steps on the uniform grid."""
+    """60 s, window 10 s, margin 2 s: RK4 at 0.5 ms to 48 s, then DP5 at 0.25 ms; uniform: RK4 at 0.1 ms."""
     coarse, fine = time_grid(Task(), SimSettings())
-    assert (coarse.h, coarse.n, coarse.k_window) == (5e-4, 96000, 96000)  # no coarse sample in the window
-    assert (fine.h, fine.k0, fine.n) == (1e-4, 480000, 120000)
-    assert fine.k0 + fine.k_window == 500000  # first window sample at t = 50 s, as on the uniform grid
+    assert (coarse.integrator, coarse.h, coarse.n, coarse.k_window) == ("rk4", 5e-4, 96000, 96000)  # no coarse sample in the window
+    assert (fine.integrator, fine.h, fine.k0, fine.n) == ("dp5", 2.5e-4, 192000, 48000)
+    assert fine.k0 + fine.k_window == 200000  # first window sample at t = 50 s, as on the uniform grid
+    assert steps_per_rollout(Task(), SimSettings()) == 144000
     (uniform,) = time_grid(Task(), SimSettings(policy="uniform"))
-    assert (uniform.n, uniform.k_window) == (600000, 500000)
-    # no room for a coarse step before the window: the grid is uniform
+    assert (uniform.integrator, uniform.h, uniform.n, uniform.k_window) == ("rk4", 1e-4, 600000, 500000)
+    # no room for a coarse step before the window: one segment of window steps
     (only,) = time_grid(Task(duration=2.0, eval_window=1.0), SimSettings())
-    assert (only.h, only.n, only.k_window) == (1e-4, 20000, 10000)
+    assert (only.integrator, only.h, only.n, only.k_window) == ("dp5", 2.5e-4, 8000, 4000)
 
 
 def test_coarse_integrator_is_the_step_before_the_margin():
-    """``sim.coarse_integrator`` sets the coarse segment's method, ``sim.integrator`` the fine one's; under
-    ``uniform`` only the latter exists. The opt-in fast setting (RK4 0.5 ms, then DP5 0.25 ms) is within
+    """``sim.coarse_integrator`` sets the coarse segment's method, ``sim.window_integrator`` the window's;
+    under ``uniform`` only ``sim.integrator`` exists. The default (RK4 0.5 ms, then DP5 0.25 ms) is within
     the guard's 1e-3 of uniform DP5 at 0.25 ms on a 4-s scenario with a 1-s margin (observed 5.1e-5,
     paper GA: the coarse error decays with its slow K1 = 1 mode)."""
-    mixed = SimSettings(integrator="dp5", dt=2.5e-4)
-    assert [(s.integrator, s.h) for s in time_grid(Task(), mixed)] == [("rk4", 5e-4), ("dp5", 2.5e-4)]
-    assert [s.integrator for s in time_grid(Task(), SimSettings(policy="uniform", coarse_integrator="euler"))] == ["rk4"]
+    mixed = SimSettings(switch_margin=1.0)
+    assert [s.integrator for s in time_grid(Task(), SimSettings(policy="uniform", coarse_integrator="euler",
+                                                                 window_integrator="heun"))] == ["rk4"]
     task = as_arrays(Task(duration=4.0, eval_window=1.0), F64)
     g = as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F64)
-    sims = {"mixed": dataclasses.replace(mixed, switch_margin=1.0),
-            "euler": dataclasses.replace(mixed, switch_margin=1.0, coarse_integrator="euler"),
-            "uniform": dataclasses.replace(mixed, policy="uniform")}
+    sims = {"mixed": mixed, "euler": dataclasses.replace(mixed, coarse_integrator="euler"),
+            "uniform": dataclasses.replace(mixed, policy="uniform", integrator="dp5", dt=2.5e-4)}
     fit = {k: np.asarray(rollout_metrics_batch(g, PLANT, task, ctrl=Controller(), sim=s).fitness) for k, s in sims.items()}
     np.testing.assert_allclose(fit["mixed"], fit["uniform"], rtol=1e-3)
     assert np.all(np.abs(fit["euler"] / fit["uniform"] - 1) > 1e-5), fit  # the coarse method is used
@@ -132,16 +133,16 @@ def test_coarse_integrator_is_the_step_before_the_margin():
 def test_multirate_settings_are_validated():
     with pytest.raises(ConfigError, match="sim.coarse_dt"):
         from_dict({"sim": {"coarse_dt": 0.0}})
-    # the coarse step is the largest whole multiple of dt not above coarse_dt
-    coarse, _ = time_grid(Task(), SimSettings(dt=2e-4))
+    # the coarse step is the largest whole multiple of window_dt not above coarse_dt
+    coarse, _ = time_grid(Task(), SimSettings(window_dt=2e-4))
     assert coarse.h == pytest.approx(4e-4) and coarse.n == 120000
-    assert len(time_grid(Task(), SimSettings(dt=3e-4))) == 1  # 0.5 ms holds no 2 steps of 0.3 ms: uniform
-    with pytest.raises(ConfigError, match="sim.policy"):
-        from_dict({"sim": {"policy": "adaptive"}})
-    with pytest.raises(ConfigError, match="sim.coarse_integrator"):
-        from_dict({"sim": {"coarse_integrator": "rk5"}})
-    with pytest.raises(ConfigError, match="sim.switch_margin"):
-        from_dict({"sim": {"switch_margin": -1.0}})
+    assert len(time_grid(Task(), SimSettings(window_dt=3e-4))) == 1  # 0.5 ms holds no 2 steps of 0.3 ms
+    for bad, field in (({"policy": "adaptive"}, "sim.policy"), ({"coarse_integrator": "rk5"}, "sim.coarse_integrator"),
+                       ({"window_integrator": "rk5"}, "sim.window_integrator"), ({"switch_margin": -1.0}, "sim.switch_margin"),
+                       ({"window_dt": 0.0}, "sim.window_dt"), ({"window_dt": 7e-4}, "sim.window_dt: must be in")):
+        with pytest.raises(ConfigError, match=field):
+            from_dict({"sim": bad})
+    from_dict({"sim": {"window_dt": 7e-4, "policy": "uniform"}})  # the uniform grid never uses it
 
 
 def test_multirate_trace_samples_and_torque_statistics():
@@ -153,7 +154,8 @@ def test_multirate_trace_samples_and_torque_statistics():
     g = as_arrays(PAPER_GA, F64)
     tr, m = rollout_trace_jit(g, PLANT, as_arrays(task, F64), ctrl=Controller(), sim=sims["multirate"])
     tu, _ = rollout_trace_jit(g, PLANT, as_arrays(task, F64), ctrl=Controller(), sim=sims["uniform"])
-    t_switch = time_grid(task, sims["multirate"])[1].k0 * 1e-4
+    window = time_grid(task, sims["multirate"])[1]
+    t_switch = window.k0 * window.h
     assert t_switch == pytest.approx(1.877)
     tm_, tu_ = np.asarray(tr.t), np.asarray(tu.t)
     np.testing.assert_allclose(tm_[tm_ >= t_switch], tu_[tu_ >= t_switch], atol=1e-12)  # same sample times

@@ -43,7 +43,7 @@ def test_generic_model_equals_closed_form_for_two_links(rng):
 
 
 def test_generic_rollout_equals_closed_form_rollout():
-    base = {"task": {"duration": 1.0, "eval_window": 0.5}, "sim": {"dt": 5e-4}}
+    base = {"task": {"duration": 1.0, "eval_window": 0.5}, "sim": {"dt": 5e-4, "policy": "uniform"}}
     a = jaxuw.simulate(jaxuw.PAPER_GA, config=from_dict(base))
     b = jaxuw.simulate(jaxuw.PAPER_GA, config=from_dict({**base, "plant": {"model": "generic"}}))
     np.testing.assert_allclose(b.fitness, a.fitness, rtol=1e-8)
@@ -117,7 +117,7 @@ def test_three_link_energy_conserved_without_drag_and_torque():
 def test_three_link_config_simulates_and_tunes_end_to_end():
     cfg = from_dict(load_toml(os.path.join(ROOT, "scripts", "configs", "three_link.toml")))
     assert len(cfg.plant.m_dry) == 3 and len(cfg.gains.gamma) == 3
-    small = from_dict({"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4},
+    small = from_dict({"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"},
                        "ga": {"population": 4, "generations": 2}}, base=cfg)
     res = jaxuw.tune(small)
     assert res.populations.shape == (2, 4, 8 * 9)  # 8 genes: one γ per link

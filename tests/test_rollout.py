@@ -17,12 +17,12 @@ F64 = jnp.float64
 PLANT = as_arrays(Plant(), F64)
 SHORT = as_arrays(Task(duration=1.0, eval_window=0.5), F64)
 CTRL = Controller()
-FAST = SimSettings(dt=5e-4)  # short test horizons: the default 0.1 ms is for converged 60-s fitness
+FAST = SimSettings(policy="uniform", dt=5e-4)  # short test horizons: the default 0.1 ms is for converged 60-s fitness
 
 
 def final_state(gains, dt, duration=0.5, integrator="rk4", kernel="auto"):
     task = as_arrays(Task(duration=duration, eval_window=duration), F64)
-    sim = SimSettings(dt=dt, record_every=10**9, integrator=integrator, kernel=kernel)
+    sim = SimSettings(policy="uniform", dt=dt, record_every=10**9, integrator=integrator, kernel=kernel)
     tr, _ = rollout_trace_jit(as_arrays(gains, F64), PLANT, task, ctrl=CTRL, sim=sim)
     return np.concatenate([tr.phi[-1], tr.dphi[-1]])
 
@@ -81,7 +81,7 @@ def test_diverging_member_is_flagged_and_isolated():
 
 
 def test_trace_metrics_equal_metrics_mode():
-    sim = SimSettings(dt=5e-4, record_every=7)  # 2000 steps: 285 chunks and a remainder of 5
+    sim = SimSettings(policy="uniform", dt=5e-4, record_every=7)  # 2000 steps: 285 chunks and a remainder of 5
     g = as_arrays(PAPER_GA, F64)
     tr, m_tr = rollout_trace_jit(g, PLANT, SHORT, ctrl=CTRL, sim=sim)
     m = rollout_metrics_jit(g, PLANT, SHORT, ctrl=CTRL, sim=sim)
@@ -111,7 +111,7 @@ def test_rollout_matches_numpy_twin(rng):
     """The whole closed-loop rollout (RK4, windowed maxima, fitness) agrees with the NumPy twin."""
     batch = random_gains(rng, 3)
     task = Task(duration=0.4, eval_window=0.2)
-    sim = SimSettings(dt=1e-3)
+    sim = SimSettings(policy="uniform", dt=1e-3)
     out = rollout_metrics_batch(as_arrays(batch, F64), PLANT, as_arrays(task, F64), ctrl=CTRL, sim=sim)
     gd = {k: np.asarray(getattr(batch, k), float) for k in ("K1", "K2", "psi", "mu", "B", "gamma")}
     me1, mft, fit, bad = twin.rollout_rk4(gd, task.duration, sim.dt, task.eval_window)
@@ -151,7 +151,7 @@ def test_orchestration_settings_do_not_recompile_the_rollout():
     import jaxuw
     from jaxuw.sim.rollout import rollout_metrics_batch
 
-    cfg = jaxuw.from_dict({"task": {"duration": 0.05, "eval_window": 0.02}, "sim": {"dt": 5e-4}})
+    cfg = jaxuw.from_dict({"task": {"duration": 0.05, "eval_window": 0.02}, "sim": {"dt": 5e-4, "policy": "uniform"}})
     batch = jaxuw.stack_gains([jaxuw.PAPER_GA])
     first = jaxuw.evaluate(batch, cfg)["fitness"]
     size = rollout_metrics_batch._cache_size()
@@ -178,7 +178,7 @@ def test_nominal_model_numbers_are_traced_leaves():
     from jaxuw.sim.rollout import rollout_metrics, rollout_metrics_batch
     from jaxuw.sim.simulate import as_arrays
 
-    cfg = jaxuw.from_dict({"task": {"duration": 0.05, "eval_window": 0.02}, "sim": {"dt": 5e-4}})
+    cfg = jaxuw.from_dict({"task": {"duration": 0.05, "eval_window": 0.02}, "sim": {"dt": 5e-4, "policy": "uniform"}})
     batch = jaxuw.stack_gains([jaxuw.PAPER_GA])
     base = jaxuw.evaluate(batch, cfg)["fitness"][0]
     size = rollout_metrics_batch._cache_size()

@@ -16,7 +16,7 @@ from jaxuw.opt.evaluator import PopulationEvaluator
 from jaxuw.opt.tune import tune
 from tests.conftest import ROOT, run_cli
 
-SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4}}
+SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}}
 SPEC = {"include_nominal": True,
         "sample": {"count": 3, "seed": 7, "current": {"base": [0.2, 1.0], "direction": [-0.5, 0.5],
                                                       "step_time": [0.1, 0.4]},
@@ -126,7 +126,7 @@ def test_robust_tune_resumes_like_an_uninterrupted_run(tmp_path):
 def test_cli_robust_tune_and_held_out_compare(tmp_path):
     train = os.path.join(ROOT, "scripts", "scenarios", "train.toml")
     held = os.path.join(ROOT, "scripts", "scenarios", "heldout.toml")
-    args = ["--duration", "0.5", "--set", "task.eval_window=0.25", "--dt", "5e-4", "--population", "4",
+    args = ["--duration", "0.5", "--set", "task.eval_window=0.25", "--dt", "5e-4", "--set", "sim.policy=uniform", "--population", "4",
             "--generations", "2", "--no-progress"]
     run = tmp_path / "robust"
     r = run_cli(["tune", *args, "--scenarios", train, "--aggregate", "q90", "--out", str(run), "--stop-after", "1"])

@@ -14,9 +14,9 @@ from jaxuw.opt.tune import tune
 
 from tests.conftest import run_cli
 
-TINY = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4},
+TINY = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"},
         "ga": {"population": 6, "generations": 4, "seed": 3}}
-TINY_ARGS = ["--population", "6", "--generations", "4", "--duration", "0.5", "--dt", "0.0005", "--seed", "3",
+TINY_ARGS = ["--population", "6", "--generations", "4", "--duration", "0.5", "--dt", "0.0005", "--set", "sim.policy=uniform", "--seed", "3",
              "--set", "task.eval_window=0.25", "--no-progress"]
 
 
@@ -131,7 +131,7 @@ def test_three_link_seeds_summary_has_every_gain(tmp_path):
     from tests.conftest import ROOT
 
     base = from_dict(load_toml(os.path.join(ROOT, "scripts", "configs", "three_link.toml")))
-    cfg = from_dict({"task": {"duration": 0.3, "eval_window": 0.2}, "sim": {"dt": 5e-4},
+    cfg = from_dict({"task": {"duration": 0.3, "eval_window": 0.2}, "sim": {"dt": 5e-4, "policy": "uniform"},
                      "ga": {"population": 4, "generations": 1}}, base=base)
     res = S.tune_seeds(cfg, 2, out=str(tmp_path / "run"))
     rows = list(csv.DictReader(open(tmp_path / "run" / "seeds.csv")))

@@ -8,13 +8,13 @@ from jaxuw.config import from_dict
 from jaxuw.opt.evaluator import PopulationEvaluator
 from tests.conftest import run_cli
 
-SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4}}
+SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}}
 
 
 def test_sharded_equals_single_device_with_odd_population(rng):
     chrom = GA.random_valid(rng, 7, 9)
-    one = PopulationEvaluator(from_dict({**SMALL, "sim": {"dt": 5e-4, "devices": 1}}), 7)
-    two = PopulationEvaluator(from_dict({**SMALL, "sim": {"dt": 5e-4, "devices": 2}}), 7)
+    one = PopulationEvaluator(from_dict({**SMALL, "sim": {"dt": 5e-4, "policy": "uniform", "devices": 1}}), 7)
+    two = PopulationEvaluator(from_dict({**SMALL, "sim": {"dt": 5e-4, "policy": "uniform", "devices": 2}}), 7)
     assert (one.batch, two.batch) == (8, 8)  # padded to the devices × a power of two (>= 2)
     a, b = one(chrom), two(chrom)
     assert a["fitness"].shape == b["fitness"].shape == (7,)

@@ -15,7 +15,7 @@ from jaxuw.opt.state import rng_array, rng_from, state_arrays, state_from_arrays
 from tests.conftest import run_cli
 from tests.test_tune import _wait_for_generations, read_history
 
-SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4}, "ga": {"population": 4, "generations": 3}}
+SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}, "ga": {"population": 4, "generations": 3}}
 
 
 def test_rng_state_round_trips_mid_stream():
@@ -154,7 +154,7 @@ KILL_ARGS = {"random": ["--duration", "2", "--set", "task.eval_window=0.5"],
 
 @pytest.mark.parametrize("method", ["random", "cmaes", "gradient"])
 def test_kill_9_and_resume_equals_uninterrupted(tmp_path, method):
-    args = ["tune", "--method", method, "--population", "4", "--generations", "10", "--dt", "0.0005",
+    args = ["tune", "--method", method, "--population", "4", "--generations", "10", "--dt", "0.0005", "--set", "sim.policy=uniform",
             "--seed", "4", "--no-progress", *KILL_ARGS[method]]
     ref = tmp_path / "ref"
     r = run_cli([*args, "--out", str(ref)])

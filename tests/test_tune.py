@@ -18,8 +18,8 @@ from jaxuw.config import from_dict
 from jaxuw.opt.tune import tune
 from tests.conftest import run_cli
 
-SMALL = {"task": {"duration": 1.0, "eval_window": 0.5}, "sim": {"dt": 5e-4}, "ga": {"population": 6, "generations": 5}}
-SMALL_ARGS = ["--population", "6", "--generations", "5", "--duration", "1", "--dt", "0.0005", "--set", "task.eval_window=0.5",
+SMALL = {"task": {"duration": 1.0, "eval_window": 0.5}, "sim": {"dt": 5e-4, "policy": "uniform"}, "ga": {"population": 6, "generations": 5}}
+SMALL_ARGS = ["--population", "6", "--generations", "5", "--duration", "1", "--dt", "0.0005", "--set", "sim.policy=uniform", "--set", "task.eval_window=0.5",
               "--no-progress"]
 
 
@@ -91,7 +91,7 @@ def test_best_matches_a_direct_simulation(run_a):
 
 def test_diverging_chromosomes_are_data_not_crashes():
     # dt = 4 ms: most random chromosomes blow up numerically (docs/MODEL.md §4)
-    res = tune(from_dict({"task": {"duration": 1.0, "eval_window": 0.5}, "sim": {"dt": 0.004},
+    res = tune(from_dict({"task": {"duration": 1.0, "eval_window": 0.5}, "sim": {"dt": 0.004, "policy": "uniform"},
                           "ga": {"population": 8, "generations": 3, "seed": 1}}))
     n_div = sum(r["n_diverged"] for r in res.history)
     assert n_div > 0
@@ -153,7 +153,7 @@ def _wait_for_generations(out, n, proc, timeout=120):
 
 
 # 2-s simulations: a generation takes long enough (~50 ms) that the signal always lands mid-run
-INTERRUPT_ARGS = ["--population", "6", "--generations", "30", "--duration", "2", "--dt", "0.0005",
+INTERRUPT_ARGS = ["--population", "6", "--generations", "30", "--duration", "2", "--dt", "0.0005", "--set", "sim.policy=uniform",
                   "--set", "task.eval_window=0.5", "--seed", "7", "--no-progress"]
 
 
@@ -278,8 +278,9 @@ def test_resume_of_a_run_written_before_the_step_size_policy(tmp_path):
     from jaxuw.run.rundir import check_run_dir
 
     cfg = small()
+    cfg = cfg.replace(sim=dataclasses.replace(cfg.sim, policy="multirate"))
     old = to_dict(cfg)
-    for key in ("policy", "coarse_dt", "switch_margin", "kernel"):
+    for key in ("policy", "coarse_dt", "switch_margin", "kernel", "coarse_integrator", "window_dt", "window_integrator"):
         del old["sim"][key]
     (tmp_path / "config.toml").write_text(dumps_toml(old))
     with pytest.raises(ConfigError, match=r"sim\.policy \('uniform' vs 'multirate'\)"):
@@ -288,16 +289,16 @@ def test_resume_of_a_run_written_before_the_step_size_policy(tmp_path):
 
 
 def test_multirate_tune_resumes_like_an_uninterrupted_run(tmp_path):
-    """On a grid where the multirate policy is active (coarse 0.5 ms to 1 s, then 0.1 ms): a run
+    """On a grid where the multirate policy is active (RK4 at 0.5 ms to 1 s, then DP5 at 0.25 ms): a run
     stopped after one generation and resumed equals the uninterrupted run, and its best fitness is the
-    uniform-grid fitness of its best gains within 1e-6."""
+    uniform-grid (RK4 0.1 ms) fitness of its best gains within the guard's 1e-3."""
     from jaxuw.sim.rollout import time_grid
     from jaxuw.sim.simulate import uniform_policy
 
     cfg = from_dict({"task": {"duration": 2.0, "eval_window": 0.5}, "sim": {"switch_margin": 0.5},
                      "ga": {"population": 4, "generations": 3, "seed": 2}})
     coarse, fine = time_grid(cfg.task, cfg.sim)
-    assert (coarse.h, coarse.n, fine.n) == (5e-4, 2000, 10000)
+    assert (coarse.h, coarse.n, fine.h, fine.n) == (5e-4, 2000, 2.5e-4, 4000)
     whole = tune(cfg)
     out = str(tmp_path / "run")
     first = tune(cfg, out=out, stop_after=1)
@@ -306,7 +307,7 @@ def test_multirate_tune_resumes_like_an_uninterrupted_run(tmp_path):
     assert np.array_equal(resumed.populations, whole.populations)
     assert np.array_equal(resumed.fitnesses, whole.fitnesses)
     ref = jaxuw.evaluate(jaxuw.stack_gains([whole.best_gains]), uniform_policy(cfg))["fitness"][0]
-    np.testing.assert_allclose(whole.best_fitness, ref, rtol=1e-6)
+    np.testing.assert_allclose(whole.best_fitness, ref, rtol=1e-3)  # the guard's tolerance; observed 1.1e-4
 
 
 def test_fitness_bits_do_not_depend_on_the_batch():

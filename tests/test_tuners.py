@@ -14,7 +14,7 @@ from jaxuw.sim.gradient import rollout_surrogate
 from jaxuw.sim.simulate import as_arrays
 from tests.conftest import run_cli
 
-SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4}}
+SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}}
 
 
 def cfg_small(**ga):
@@ -37,9 +37,15 @@ def test_every_method_tunes_in_the_box_with_a_monotone_history(results, method):
     assert np.all(res.best_genes >= lo - 1e-9) and np.all(res.best_genes <= hi + 1e-9)
     if method != "ga":
         assert res.simulations == 12  # P x G
-    # the reported best fitness is the fitness of the reported gains
+    # the reported best fitness is the fitness of the reported gains: in the batched program that scored
+    # it, and in simulate's single-rollout program within 1e-5 (cmaes' best, K1 = 317, ψ = 511, B = 487,
+    # differs by 1.8e-6 there: the batched fused kernel's max|f̃_T2| is 3.3e-6 off the unbatched and
+    # generic programs', which agree with each other to 5e-9 — a rounding difference this high-gain set
+    # amplifies; its φ(0) spread is 3.7e-10)
+    batch = jaxuw.evaluate(jaxuw.stack_gains([res.best_gains]), cfg_small())["fitness"][0]
+    np.testing.assert_allclose(batch, res.best_fitness, rtol=1e-8)
     sim = jaxuw.simulate(res.best_gains, config=cfg_small())
-    np.testing.assert_allclose(sim.fitness, res.best_fitness, rtol=1e-6)
+    np.testing.assert_allclose(sim.fitness, res.best_fitness, rtol=1e-5)
 
 
 @pytest.mark.parametrize("method", ["random", "cmaes"])
@@ -52,7 +58,7 @@ def test_a_seed_fixes_the_run(results, method):
 
 
 def test_surrogate_gradient_matches_finite_differences():
-    cfg = from_dict({"task": {"duration": 0.3, "eval_window": 0.15}, "sim": {"dt": 5e-4}})
+    cfg = from_dict({"task": {"duration": 0.3, "eval_window": 0.15}, "sim": {"dt": 5e-4, "policy": "uniform"}})
     plant, task = as_arrays(cfg.plant, jnp.float64), as_arrays(cfg.task, jnp.float64)
 
     def loss(k1, b):
@@ -74,7 +80,7 @@ def test_surrogate_gradient_matches_finite_differences():
 
 
 def test_surrogate_tends_to_the_fitness_as_p_grows():
-    cfg = from_dict({"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4}})
+    cfg = from_dict({"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}})
     plant, task = as_arrays(cfg.plant, jnp.float64), as_arrays(cfg.task, jnp.float64)
     g = as_arrays(jaxuw.PAPER_GA, jnp.float64)
     with jax.enable_x64(True):
@@ -85,7 +91,7 @@ def test_surrogate_tends_to_the_fitness_as_p_grows():
 
 
 def test_cli_method_runs_stops_resumes_and_refuses_scenarios_for_gradient(tmp_path):
-    args = ["--duration", "0.5", "--set", "task.eval_window=0.25", "--dt", "5e-4", "--population", "4",
+    args = ["--duration", "0.5", "--set", "task.eval_window=0.25", "--dt", "5e-4", "--set", "sim.policy=uniform", "--population", "4",
             "--generations", "2", "--no-progress"]
     r = run_cli(["tune", *args, "--method", "cmaes", "--out", str(tmp_path / "c")])
     assert r.returncode == 0, r.stderr

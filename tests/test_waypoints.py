@@ -48,7 +48,7 @@ def test_waypoint_rollouts_kernel_generic_and_a_batch_of_waypoint_sets(rng):
     t = (0.0, 0.5, 1.2, 2.0)
     tasks = [waypoint_task(t, rng.uniform(-1, 1, (4, 2)) + [0, 1.5], duration=2.0, eval_window=1.0) for _ in range(2)]
     g, plant = as_arrays(PAPER_GA, jnp.float64), as_arrays(Plant(), jnp.float64)
-    ctrl, sim = Controller(), SimSettings(dt=5e-4)
+    ctrl, sim = Controller(), SimSettings(policy="uniform", dt=5e-4)
     run = jax.jit(lambda tk, sim: rollout_metrics(g, plant, tk, ctrl, sim), static_argnums=1)
     one = [run(as_arrays(tk, jnp.float64), sim) for tk in tasks]
     generic = run(as_arrays(tasks[0], jnp.float64), dataclasses.replace(sim, kernel="generic"))
@@ -96,7 +96,7 @@ def test_wrong_column_count_for_the_arm_and_missing_waypoints(tmp_path):
 
 
 def test_tune_and_compare_on_the_example_waypoints(tmp_path):
-    short = ["--config", EXAMPLE, "--dt", "0.0005", "--duration", "2", "--set", "task.eval_window=1.0"]
+    short = ["--config", EXAMPLE, "--dt", "0.0005", "--set", "sim.policy=uniform", "--duration", "2", "--set", "task.eval_window=1.0"]
     out = tmp_path / "run"
     r = run_cli(["tune", *short, "--population", "2", "--generations", "2", "--set", "ga.tournament=2", "--no-progress",
                  "--out", str(out)])

@@ -40,7 +40,8 @@ def _add_config_args(p: argparse.ArgumentParser, do_error=True):
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
                    help="override one config field, e.g. --set plant.cd=1.0 (repeatable)")
     p.add_argument("--duration", type=float, metavar="S", help="simulated seconds (task.duration, default 60)")
-    p.add_argument("--dt", type=float, metavar="S", help="integration step (sim.dt, default 0.0001)")
+    p.add_argument("--dt", type=float, metavar="S", help="reference step (sim.dt, default 0.0001): the uniform policy's step; the default "
+                   "multirate grid is sim.coarse_dt and sim.window_dt")
     if do_error:
         p.add_argument("--do-error", choices=("paper", "drag"),
                        help="DO-error reference (controller.do_error, default paper: eq. 15; drag: f̂_T − f_dis)")

@@ -101,18 +101,12 @@ def _cells(row: str) -> List[str]:
     return [c.replace("\x00", "\\|") for c in inner.replace("\\|", "\x00").split("|")]
 
 
-def _policy_text(sim) -> str:
-    if sim.policy == "uniform":
-        return "uniform"
-    return f"multirate: {sim.coarse_dt:g} s until {sim.switch_margin:g} s before the window"
-
-
 def format_summary(res, wall: Optional[float] = None) -> str:
     m, cfg = res.metrics, res.config
     g = res.to_json()["gains"]
     lines = [
         f"controller  {cfg.controller.kind}   gains  " + ", ".join(f"{k}={v:g}" for k, v in g.items()),
-        f"scenario    {cfg.task.duration:g} s, dt = {cfg.sim.dt:g} s ({_policy_text(cfg.sim)}), {cfg.sim.integrator}, "
+        f"scenario    {cfg.task.duration:g} s, {cfg.sim.describe()}, "
         f"{cfg.sim.precision}, "
         f"DO error: {cfg.controller.do_error}",
         f"{'':28s}" + "".join(f"{'link %d' % (j + 1):>12s}" for j in range(len(m["max_abs_e1_last10"]))),

@@ -91,7 +91,7 @@ def comparison_markdown(rows: List[Dict[str, Any]], cfg: Config) -> str:
     w = cfg.task.eval_window
     head = ("| controller | max\\|e1\\| link 1 (rad) | max\\|e1\\| link 2 (rad) | max\\|f̃_T\\| 1 (N·m) | "
             "max\\|f̃_T\\| 2 (N·m) | fitness | peak \\|τ1\\| | peak \\|τ2\\| | RMS τ1 | RMS τ2 |")
-    lines = [f"Scenario: {cfg.task.duration:g} s, dt = {cfg.sim.dt:g} s ({cfg.sim.policy}), DO error `{cfg.controller.do_error}`; "
+    lines = [f"Scenario: {cfg.task.duration:g} s, {cfg.sim.describe()}, DO error `{cfg.controller.do_error}`; "
              f"maxima over the last {w:g} s, torques (N·m) over the whole run.", "", head,
              "|" + "---|" * 10]
     for r in rows:
@@ -146,7 +146,7 @@ def scenario_stats(fitness: np.ndarray, diverged: np.ndarray) -> Dict[str, Any]:
 
 def scenarios_markdown(rows: List[Dict[str, Any]], cfg: Config, n: int, name: str = "") -> str:
     lines = [f"Held-out scenario set{f' `{name}`' if name else ''}: {n} scenarios, {cfg.task.duration:g}-s "
-             f"simulations, dt = {cfg.sim.dt:g} s ({cfg.sim.policy}), fitness eq. 40 over the last {cfg.task.eval_window:g} s.", "",
+             f"simulations, {cfg.sim.describe()}, fitness eq. 40 over the last {cfg.task.eval_window:g} s.", "",
              "| controller | median | mean | q90 | worst | diverged |", "|---|---|---|---|---|---|"]
     for r in rows:
         st = r["stats"]

@@ -120,6 +120,10 @@ def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
         # written before the step-size policy existed: that run integrated on the uniform grid, so a
         # resume must say --set sim.policy=uniform rather than silently switch the integration
         saved["sim"]["policy"] = "uniform"
+    if isinstance(saved.get("sim"), dict) and "window_dt" not in saved["sim"] and saved["sim"]["policy"] == "multirate":
+        # written before sim.window_dt existed: its multirate fine part was sim.integrator at sim.dt
+        saved["sim"]["window_dt"] = saved["sim"].get("dt", 1e-4)
+        saved["sim"]["window_integrator"] = saved["sim"].get("integrator", "rk4")
     try:  # fields added since the run was written take their defaults
         saved = to_dict(from_dict(saved))
     except ConfigError:

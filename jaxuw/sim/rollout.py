@@ -127,32 +127,40 @@ class Segment(NamedTuple):
     n: int  # steps
     k_window: int  # first step whose sample is in the window (n: none)
     record_every: int
-    integrator: str = "rk4"  # sim.integrator (fine and uniform segments) or sim.coarse_integrator
+    integrator: str = "rk4"  # sim.integrator (uniform), sim.coarse_integrator or sim.window_integrator
+
+
+def _record_stride(sim: SimSettings, h: float) -> int:
+    """Trace-mode stride on a grid of step h: one sample every ``record_every·dt`` seconds."""
+    return max(1, int(round(sim.record_every * sim.dt / h)))
 
 
 def time_grid(task: Task, sim: SimSettings):
     """The rollout's segments for ``sim.policy`` (README "Step size and precision").
 
-    ``"uniform"``: one segment of ``sim.dt`` steps (0 → duration). ``"multirate"`` (default): coarse
-    steps h from 0 up to the last coarse grid time t_s <= duration − eval_window − ``sim.switch_margin``,
-    then steps of ``sim.dt`` to the end; h is the largest whole multiple of ``dt`` not above
-    ``sim.coarse_dt``, so the fine grid is the uniform one and every sample in the window is taken at
-    the same times as under ``"uniform"``. With no room for a coarse step (or h = dt) the grid is uniform.
+    ``"uniform"``: one segment of ``sim.integrator`` steps of ``sim.dt`` (0 → duration), the reference.
+    ``"multirate"`` (default): ``sim.coarse_integrator`` steps of h from 0 up to the last coarse grid
+    time t_s <= duration − eval_window − ``sim.switch_margin``, then ``sim.window_integrator`` steps of
+    ``sim.window_dt`` to the end; h is the largest whole multiple of ``window_dt`` not above
+    ``sim.coarse_dt``, so the second segment continues the coarse grid's times. With no room for a
+    coarse step (or h = window_dt) it is one segment of window steps.
     """
-    n_total = sim.n_steps(task.duration)
     t_window = task.duration - task.eval_window
-    k0 = 0
-    segments = []
-    if sim.policy == "multirate":
-        ratio = int(math.floor(sim.coarse_dt / sim.dt + 1e-9))
-        h = ratio * sim.dt
-        n_coarse = int(math.floor((t_window - sim.switch_margin) / h + 1e-9)) if ratio > 1 else 0
-        if n_coarse >= 1:
-            segments.append(Segment(0, h, n_coarse, n_coarse, max(1, int(sim.record_every / ratio + 0.5)),
-                                    sim.coarse_integrator))
-            k0 = n_coarse * ratio
-    k_start = max(int(math.ceil(t_window / sim.dt - 1e-9)), 0)
-    segments.append(Segment(k0, sim.dt, n_total - k0, max(k_start - k0, 0), sim.record_every, sim.integrator))
+    if sim.policy != "multirate":
+        n, k_start = uniform_grid(task, sim)
+        return (Segment(0, sim.dt, n, k_start, sim.record_every, sim.integrator),)
+    hw = sim.window_dt
+    n_total = int(round(task.duration / hw))
+    ratio = int(math.floor(sim.coarse_dt / hw + 1e-9))
+    n_coarse = int(math.floor((t_window - sim.switch_margin) / (ratio * hw) + 1e-9)) if ratio > 1 else 0
+    segments, k0 = [], 0
+    if n_coarse >= 1:
+        h = ratio * hw
+        segments.append(Segment(0, h, n_coarse, n_coarse, _record_stride(sim, h), sim.coarse_integrator))
+        k0 = n_coarse * ratio
+    k_start = max(int(math.ceil(t_window / hw - 1e-9)), 0)
+    segments.append(Segment(k0, hw, n_total - k0, max(k_start - k0, 0), _record_stride(sim, hw),
+                            sim.window_integrator))
     return tuple(segments)
 
 
@@ -249,8 +257,10 @@ def _start(gains, plant, task, ctrl, sim, record):
     return [(seg, steps[seg.integrator]) for seg in segments], dtype, carry
 
 
-def _t_end(task, sim, dtype):
-    return jnp.asarray(sim.n_steps(task.duration) * sim.dt, dtype)
+def _t_end(segments, dtype):
+    """t = duration, the end of the last segment (on its own grid), and that segment's step."""
+    last = segments[-1][0]
+    return jnp.asarray((last.k0 + last.n) * last.h, dtype), last.h
 
 
 def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings) -> Metrics:
@@ -264,13 +274,13 @@ def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller,
     for seg, step in segments:
         body = make_body(step, seg, sim, dtype, record=False)
         carry, _ = jax.lax.scan(body, carry, jnp.arange(seg.n, dtype=jnp.int32))
-    return finish_metrics(step, carry, _t_end(task, sim, dtype), sim.dt)[0]
+    return finish_metrics(step, carry, *_t_end(segments, dtype))[0]
 
 
 def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings):
     """Integrate and record (t, φ, φ̇, Signals) at the grid times whose index on their segment's grid is
-    a multiple of its ``record_every`` (fine part: every ``sim.record_every`` steps of ``dt``, on the
-    uniform run's sample times; coarse part: about every ``record_every·dt`` seconds), and at the end.
+    a multiple of its ``record_every`` (about every ``sim.record_every·dt`` seconds, on the uniform
+    run's sample times where the segment's step divides that interval), and at the end.
 
     Returns ``(Trace, Metrics)``; the metrics are computed from every step, exactly as in
     :func:`rollout_metrics`, not from the recorded samples. ``tau_rms`` is the time-weighted RMS over
@@ -296,9 +306,10 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
         parts.append(recs)
         if rem:
             carry, _ = jax.lax.scan(body, carry, head + n_chunks * every + jnp.arange(rem, dtype=jnp.int32))
-    metrics, last, (peak, sumsq) = finish_metrics(step, carry, _t_end(task, sim, dtype), sim.dt, torque_statistics)
+    t_end, h_last = _t_end(segments, dtype)
+    metrics, last, (peak, sumsq) = finish_metrics(step, carry, t_end, h_last, torque_statistics)
     t, phi, dphi, sigs = jax.tree_util.tree_map(lambda l, *r: jnp.concatenate([*r, l[None]]), last, *parts)
-    total = sum(seg.n * seg.h for seg, _ in segments) + sim.dt
+    total = sum(seg.n * seg.h for seg, _ in segments) + h_last
     return Trace(t, phi, dphi, sigs, peak, jnp.sqrt(sumsq / total)), metrics
 
 
