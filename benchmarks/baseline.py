@@ -53,7 +53,8 @@ def main():
     out["solve_ivp_nfev"] = int(sol.nfev)
     print(f"(a) solve_ivp RK45, 1 chromosome: {a_per_sim_s:.3f} s per simulated second ({sol.nfev} RHS calls)")
 
-    cfg = from_dict({"task": {"duration": H, "eval_window": H}})
+    # the uniform reference grid: RK4 at dt, the same steps as the NumPy RK4 twin (b)
+    cfg = from_dict({"task": {"duration": H, "eval_window": H}, "sim": {"policy": "uniform"}})
     steps = cfg.sim.n_steps(H)
     rng = np.random.default_rng(0)
     for P in (int(p) for p in args.populations.split(",")):

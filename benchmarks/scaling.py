@@ -2,8 +2,8 @@
 
     python benchmarks/scaling.py [--populations 1,4,16,64,256,1024,4096] [--kernel generic] [--plot scaling.png] [--json FILE]
 
-Each size runs a fixed budget of about --budget chromosome-steps (at least 200 steps), after its
-compilation (reported apart).
+On the uniform RK4 grid of sim.dt (the reference). Each size runs a fixed budget of about --budget
+chromosome-steps (at least 200 steps), after its compilation (reported apart).
 """
 
 import argparse
@@ -29,7 +29,8 @@ def main():
         dt = from_dict({}).sim.dt
         steps = max(200, int(args.budget / P))
         H = steps * dt
-        cfg = from_dict({"task": {"duration": H, "eval_window": H}, "sim": {"kernel": args.kernel}})
+        # uniform RK4 at dt: µs per RK4 chromosome-step (the default multirate grid mixes RK4 and DP5 steps)
+        cfg = from_dict({"task": {"duration": H, "eval_window": H}, "sim": {"kernel": args.kernel, "policy": "uniform"}})
         ev, run = _common.timed_evaluation(cfg, P)
         rows.append({"population": P, "steps": steps, "compile_s": ev.compile_s, "run_s": run,
                      "us_per_step": 1e6 * run / steps, "us_per_chromosome_step": 1e6 * run / (steps * P)})

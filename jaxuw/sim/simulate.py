@@ -161,7 +161,7 @@ def simulate(gains=None, *, config: Optional[Config] = None, plant: Optional[Pla
     ``gains``: a :class:`Gains`, a preset name (``"paper-ga"``, ``"paper-manual"``), a dict by name,
     or a :class:`PDGains` (which selects the PD baseline). Unset arguments come from ``config``
     (default: the paper's scenario, :class:`jaxuw.Config`). ``trace=True`` also records the
-    trajectory every ``sim.record_every`` steps.
+    trajectory every ``sim.record_every·sim.dt`` seconds (10 ms).
     """
     cfg = make_config(gains, config=config, plant=plant, task=task, controller=controller, sim=sim,
                       pd_gains=pd_gains)
