@@ -38,7 +38,7 @@ def main():
     steps = steps_per_rollout(cfg.task, cfg.sim)  # integrator steps under sim.policy
     fig = {
         "population": cfg.ga.population, "generations": cfg.ga.generations, "duration_s": cfg.task.duration,
-        "dt_s": cfg.sim.dt, "dtype": cfg.sim.precision, "compile_s": res.compile_s, "run_s": res.run_s,
+        "dt_s": cfg.sim.dt, "grid": cfg.sim.describe(), "dtype": cfg.sim.precision, "compile_s": res.compile_s, "run_s": res.run_s,
         "total_s": total, "simulations": res.n_evaluations, "simulations_per_s": res.n_evaluations / res.run_s,
         "chromosome_steps_per_s": res.n_evaluations * steps / res.run_s,
         "us_per_chromosome_step": 1e6 * res.run_s / (res.n_evaluations * steps),

@@ -30,7 +30,7 @@ def main():
     args = ap.parse_args()
     _common.use_devices(args.devices)
     cfg = from_dict({"task": {"duration": args.duration}})
-    out = {"duration_s": args.duration, "dt_s": cfg.sim.dt, "policy": cfg.sim.policy,
+    out = {"duration_s": args.duration, "dt_s": cfg.sim.dt, "grid": cfg.sim.describe(), "policy": cfg.sim.policy,
            "steps": steps_per_rollout(cfg.task, cfg.sim)}
     with jax.enable_x64(True):
         args64 = (as_arrays(jaxuw.PAPER_GA, np.float64), as_arrays(cfg.plant, np.float64),

@@ -2,9 +2,11 @@
 
     python benchmarks/window_methods.py [--scenario 20|60] [--batches 1,2,4,8] [--json FILE]
 
-The multirate policy integrates the evaluation window (and the 2-s margin before it) with RK4 at
-0.1 ms, because f̃_T needs it (docs/MODEL.md §4.2). This script asks whether a 5th-order step at a
-larger step does the same work for less: RK4 at 0.5 ms up to the margin, then the window method.
+Until issue 12's fourth session the multirate policy integrated the evaluation window (and the 2-s
+margin before it) with RK4 at 0.1 ms, because f̃_T needs a fine step (docs/MODEL.md §4.2). This script
+asks whether a 5th-order step at a larger step does the same work for less: RK4 at 0.5 ms up to the
+margin, then the window method. Its answer (DP5 at 0.25 ms) is the default now; the JSON files made
+before that label RK4 0.1 ms as the default.
 
 1. Accuracy: |F / F_ref − 1| for the accuracy guard's sample (``guard_sample``), F_ref = uniform RK4
    at 25 µs; scenario ``20`` is the guard's (20 s, current step at 12 s), ``60`` the paper's.
@@ -35,9 +37,9 @@ from jaxuw.sim import rollout as R
 from jaxuw.sim.closed_loop import initial_state
 from jaxuw.sim.conditioning import guard_sample
 
-#: (label, window integrator, window step): the current default first
-WINDOWS = [("rk4 0.1 ms (default)", "rk4", 1e-4), ("rk4 0.2 ms", "rk4", 2e-4), ("dp5 0.2 ms", "dp5", 2e-4),
-           ("dp5 0.25 ms", "dp5", 2.5e-4), ("dp5 0.4 ms", "dp5", 4e-4)]
+#: (label, window integrator, window step): the previous default first
+WINDOWS = [("rk4 0.1 ms (previous default)", "rk4", 1e-4), ("rk4 0.2 ms", "rk4", 2e-4), ("dp5 0.2 ms", "dp5", 2e-4),
+           ("dp5 0.25 ms (default)", "dp5", 2.5e-4), ("dp5 0.4 ms", "dp5", 4e-4)]
 
 
 def plan(task, coarse, margin, h):

@@ -63,11 +63,11 @@ GRAVITY = {"dry": 0.0, "net": 1.0}
 DPHI0 = {"rest": "rest", "desired": "desired"}
 #: solver hypotheses: name -> ("fixed", SimSettings changes) or ("dopri5", (rtol, atol))
 SOLVERS = {
-    "RK4 converged": ("fixed", {}),
+    "RK4 converged": ("fixed", {"window_integrator": "rk4", "window_dt": 1e-4}),  # the grid docs/calibration.csv used
     "RK4 1 ms": ("fixed", {"policy": "uniform", "dt": 1e-3}),
     "RK4 2 ms": ("fixed", {"policy": "uniform", "dt": 2e-3}),
     "Euler 0.5 ms": ("fixed", {"policy": "uniform", "dt": 5e-4, "integrator": "euler"}),
-    "RK4 float32": ("fixed", {"precision": "float32"}),
+    "RK4 float32": ("fixed", {"precision": "float32", "window_integrator": "rk4", "window_dt": 1e-4}),
     "Dopri5 ode45 default (1e-3, 1e-6)": ("dopri5", (1e-3, 1e-6)),
     "Dopri5 (1e-4, 1e-7)": ("dopri5", (1e-4, 1e-7)),
     "Dopri5 (1e-5, 1e-8)": ("dopri5", (1e-5, 1e-8)),

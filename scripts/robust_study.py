@@ -87,7 +87,7 @@ def main():
     a, b = rows
     lines += ["", "Lumped vs strip-theory drag, paper-GA gains, "
               f"{'the paper' if not args.quick else 'a short'}'s scenario "
-              "(f_dis from the trace, sampled every 100 steps; errors over the fitness window):", "",
+              "(f_dis from the trace, sampled every 10 ms; errors over the fitness window):", "",
               "| drag model | peak \\|f_dis\\| 1 / 2 (N·m) | peak in window 1 / 2 | max\\|e1\\| 1 / 2 (rad) | fitness |",
               "|---|---|---|---|---|"]
     for r in rows:

@@ -23,7 +23,7 @@ def test_default_policy_matches_quarter_step_reference():
     names, genes = guard_sample()
     assert len(names) >= 15 and sum(n.startswith("random") for n in names) >= 8
     # excluded above a tenth of the tolerance: the spread comes from round-off and moves with the CPU and
-    # XLA version (the ill-conditioned member measures 1.1e-3 here, its policy error 4.8e-2)
+    # XLA version (the ill-conditioned member measures 1.1e-3 here, its policy error 2.0e-2)
     # (per_joint=False: φ(0) ± 1e-12 on both joints together, 3 runs per member instead of 5, for time;
     # scripts/accuracy_guard.py perturbs each joint)
     rows = accuracy_guard(GA.genes_to_gains(genes, jaxuw.GASettings()), from_dict(SCENARIO), exclude_above=1e-4,

@@ -114,7 +114,8 @@ def test_multirate_grid_of_the_paper_scenario():
 
 
 def test_coarse_integrator_is_the_step_before_the_margin():
-    """``sim.coarse_integrator`` sets the coarse segment's method, ``sim.window_integrator`` the window's;
+    """``sim.coarse_integrator`` sets the coarse segment's method, ``sim.window_integrator`` the window's
+    (each changes the fitness when changed);
     under ``uniform`` only ``sim.integrator`` exists. The default (RK4 0.5 ms, then DP5 0.25 ms) is within
     the guard's 1e-3 of uniform DP5 at 0.25 ms on a 4-s scenario with a 1-s margin (observed 5.1e-5,
     paper GA: the coarse error decays with its slow K1 = 1 mode)."""
@@ -124,10 +125,12 @@ def test_coarse_integrator_is_the_step_before_the_margin():
     task = as_arrays(Task(duration=4.0, eval_window=1.0), F64)
     g = as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F64)
     sims = {"mixed": mixed, "euler": dataclasses.replace(mixed, coarse_integrator="euler"),
+            "heun": dataclasses.replace(mixed, window_integrator="heun"),
             "uniform": dataclasses.replace(mixed, policy="uniform", integrator="dp5", dt=2.5e-4)}
     fit = {k: np.asarray(rollout_metrics_batch(g, PLANT, task, ctrl=Controller(), sim=s).fitness) for k, s in sims.items()}
     np.testing.assert_allclose(fit["mixed"], fit["uniform"], rtol=1e-3)
     assert np.all(np.abs(fit["euler"] / fit["uniform"] - 1) > 1e-5), fit  # the coarse method is used
+    assert np.all(np.abs(fit["heun"] / fit["mixed"] - 1) > 1e-5), fit  # and the window method
 
 
 def test_multirate_settings_are_validated():
@@ -197,6 +200,9 @@ def test_a_multirate_blow_up_is_never_scored_as_a_bad_controller():
     corner = jaxuw.Gains(K1=1.0, K2=511.0, psi=470.0, gamma=(288 / 512, 29 / 512), mu=47.0, B=511.0)
     sim = jaxuw.simulate(corner, config=cfg)
     assert sim.metrics["stability_fallback"] and not sim.diverged
+    from jaxuw.cli.simulate_cmd import format_summary
+
+    assert "(diverged there: stability fallback to uniform rk4 at 0.0001 s)" in format_summary(sim)
 
 
 

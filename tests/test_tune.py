@@ -286,6 +286,15 @@ def test_resume_of_a_run_written_before_the_step_size_policy(tmp_path):
     with pytest.raises(ConfigError, match=r"sim\.policy \('uniform' vs 'multirate'\)"):
         check_run_dir(str(tmp_path), True, cfg)
     assert check_run_dir(str(tmp_path), True, cfg.replace(sim=dataclasses.replace(cfg.sim, policy="uniform"))) is None
+    # a multirate run written before sim.window_dt existed: its window part was sim.integrator at sim.dt
+    older = to_dict(cfg)
+    for key in ("coarse_integrator", "window_dt", "window_integrator"):
+        del older["sim"][key]
+    (tmp_path / "config.toml").write_text(dumps_toml(older))
+    with pytest.raises(ConfigError, match=r"sim\.window_dt"):
+        check_run_dir(str(tmp_path), True, cfg)
+    same = dataclasses.replace(cfg.sim, window_dt=cfg.sim.dt, window_integrator=cfg.sim.integrator)
+    assert check_run_dir(str(tmp_path), True, cfg.replace(sim=same)) is None
 
 
 def test_multirate_tune_resumes_like_an_uninterrupted_run(tmp_path):

@@ -104,11 +104,12 @@ def _cells(row: str) -> List[str]:
 def format_summary(res, wall: Optional[float] = None) -> str:
     m, cfg = res.metrics, res.config
     g = res.to_json()["gains"]
+    grid = cfg.sim.describe()
+    if m.get("stability_fallback"):
+        grid += f" (diverged there: stability fallback to uniform {cfg.sim.integrator} at {cfg.sim.dt:g} s)"
     lines = [
         f"controller  {cfg.controller.kind}   gains  " + ", ".join(f"{k}={v:g}" for k, v in g.items()),
-        f"scenario    {cfg.task.duration:g} s, {cfg.sim.describe()}, "
-        f"{cfg.sim.precision}, "
-        f"DO error: {cfg.controller.do_error}",
+        f"scenario    {cfg.task.duration:g} s, {grid}, {cfg.sim.precision}, DO error: {cfg.controller.do_error}",
         f"{'':28s}" + "".join(f"{'link %d' % (j + 1):>12s}" for j in range(len(m["max_abs_e1_last10"]))),
         f"{'max|e1|, last %g s (rad)' % cfg.task.eval_window:28s}" + "".join(f"{v:12.4e}" for v in m["max_abs_e1_last10"]),
         f"{'max|f~_T|, last %g s (N m)' % cfg.task.eval_window:28s}" + "".join(f"{v:12.4e}" for v in m["max_abs_do_error_last10"]),

@@ -4,9 +4,9 @@ Two single-instance modes, both pure and jit-able (``ctrl`` and ``sim`` static):
 
 * :func:`rollout_metrics` carries running maxima over the evaluation window and stores no trajectory:
   memory is O(1) in the duration. This is what the GA evaluates, ``vmap``-ed over a population.
-* :func:`rollout_trace` records every ``sim.record_every``-th step for plots.
+* :func:`rollout_trace` records a sample every ``sim.record_every·sim.dt`` seconds for plots.
 
-Samples are taken at the grid times t_k = k·dt, k = 0..n (the final state included); a sample is in
+Samples are taken at the grid times t_k of :func:`time_grid`'s segments (the final state included); a sample is in
 the evaluation window when t_k ≥ duration − eval_window. The signals at t_k come from the first
 integrator stage, so they cost nothing extra.
 """
