@@ -68,7 +68,9 @@ def test_quick_study_writes_a_consistent_report(tmp_path):
     import jaxuw
     from jaxuw.config import from_dict
 
-    sim = jaxuw.simulate(jaxuw.PAPER_GA, config=from_dict({"task": {"duration": 2.0, "eval_window": 1.0}}))
+    # "RK4 converged" is jaxuw's multirate grid with the RK4 0.1-ms window step (the grid docs/calibration.csv used)
+    sim = jaxuw.simulate(jaxuw.PAPER_GA, config=from_dict({"task": {"duration": 2.0, "eval_window": 1.0},
+                                                           "sim": {"window_integrator": "rk4", "window_dt": 1e-4}}))
     np.testing.assert_allclose([float(ref[0]["e1_1"]), float(ref[0]["e1_2"])], sim.metrics["max_abs_e1_last10"], rtol=1e-9)
     # the solver hypothesis is live: at ode45's tolerances the DO-error metric (so the fitness) is far
     # from the converged one, while the tracking error agrees to ~1e-6
