@@ -145,20 +145,19 @@ def time_grid(task: Task, sim: SimSettings):
     ``sim.coarse_dt``, so the second segment continues the coarse grid's times. With no room for a
     coarse step (or h = window_dt) it is one segment of window steps.
     """
-    t_window = task.duration - task.eval_window
     if sim.policy != "multirate":
         n, k_start = uniform_grid(task, sim)
-        return (Segment(0, sim.dt, n, k_start, sim.record_every, sim.integrator),)
+        return (Segment(0, sim.dt, n, k_start, _record_stride(sim, sim.dt), sim.integrator),)
     hw = sim.window_dt
-    n_total = int(round(task.duration / hw))
+    n_total, k_start = _grid(task, hw)
     ratio = int(math.floor(sim.coarse_dt / hw + 1e-9))
-    n_coarse = int(math.floor((t_window - sim.switch_margin) / (ratio * hw) + 1e-9)) if ratio > 1 else 0
+    t_switch = task.duration - task.eval_window - sim.switch_margin
+    n_coarse = int(math.floor(t_switch / (ratio * hw) + 1e-9)) if ratio > 1 else 0
     segments, k0 = [], 0
     if n_coarse >= 1:
         h = ratio * hw
         segments.append(Segment(0, h, n_coarse, n_coarse, _record_stride(sim, h), sim.coarse_integrator))
         k0 = n_coarse * ratio
-    k_start = max(int(math.ceil(t_window / hw - 1e-9)), 0)
     segments.append(Segment(k0, hw, n_total - k0, max(k_start - k0, 0), _record_stride(sim, hw),
                             sim.window_integrator))
     return tuple(segments)
@@ -188,11 +187,16 @@ def step_and_initial_state(gains, plant, task, ctrl: Controller, sim: SimSetting
     return (lambda t, x, h: integrate(f, t, x, h)), x0
 
 
-def uniform_grid(task: Task, sim: SimSettings):
-    """(steps, first in-window step) of the uniform grid (the gradient surrogate's)."""
-    n = sim.n_steps(task.duration)
-    k_start = int(math.ceil((task.duration - task.eval_window) / sim.dt - 1e-9))
+def _grid(task: Task, h: float):
+    """(steps, first in-window step) of a grid of step h from 0 to ``task.duration``."""
+    n = int(round(task.duration / h))
+    k_start = int(math.ceil((task.duration - task.eval_window) / h - 1e-9))
     return n, max(k_start, 0)
+
+
+def uniform_grid(task: Task, sim: SimSettings):
+    """(steps, first in-window step) of the uniform grid of ``sim.dt`` (the gradient surrogate's)."""
+    return _grid(task, sim.dt)
 
 
 def is_bad(x: ClosedLoopState, max_speed):
