@@ -217,3 +217,58 @@ def test_sincos_matches_numpy():
     assert np.abs(np.asarray(c) - np.cos(x)).max() <= 2.3e-16
     s, c = jax.jit(kernel.sincos)(np.array([np.nan, np.inf, -np.inf]))
     assert np.isnan(np.asarray(s)).all() and np.isnan(np.asarray(c)).all()
+
+
+@pytest.mark.parametrize("trajectory", ["sine", "waypoints"])
+def test_time_table_is_the_model_functions_at_the_stage_times(trajectory):
+    """``step.time_table(t, h)`` holds φ_d, φ̇_d, φ̈_d, M_c, C_c and v_w of the model's own functions
+    at t + c_i h for the tableau's distinct nodes (to the rounding of an argument ωt + p of up to 60 rad:
+    4 ulp of (1 + t) times the value's scale), for a current with a
+    direction and a wave, a nominal model and a task off the paper's values, and a waypoint spline."""
+    from jaxuw.control.controller import nominal_model
+    from jaxuw.model.plant import water_current
+    from jaxuw.model.task import desired_trajectory, prepare
+    from jaxuw.sim.tableau import TABLEAUX
+
+    ctrl = Controller(mc_offset=2.5, mc_amplitude=0.7, cc_offset=1.2, cc_amplitude=0.3)
+    plant = as_arrays(Plant(current=jaxuw.Current(direction=0.4, oscillation_amplitude=0.2,
+                                                  oscillation_frequency=1.3)), F64)
+    if trajectory == "sine":
+        task = Task(amplitude=(2.0, 1.0), frequency=(0.7, 0.3), phase=(0.2, 1.1), offset=(0.3, -0.4))
+    else:
+        task = Task(trajectory="waypoints", waypoint_t=(0.0, 10.0, 30.0, 60.0),
+                    waypoint_phi=((0.0, 0.5), (1.0, -0.5), (-1.0, 1.0), (0.0, 0.0)))
+    task = prepare(as_arrays(task, F64))
+    centres = jnp.asarray(rbf_centres(ctrl, 2))
+    for name, tab in TABLEAUX.items():
+        step = kernel.make_step(as_arrays(PAPER_GA, F64), plant, task, ctrl, centres, name)
+        for t, h in ((0.0, 5e-4), (33.99975, 2.5e-4), (57.3, 1e-4)):
+            table = np.asarray(jax.jit(step.time_table)(t, h))
+            nodes = sorted(set(tab.c))
+            assert table.shape == (10, len(nodes))
+            for i, c in enumerate(nodes):
+                ti = jnp.asarray(t, F64) + c * h
+                ref = desired_trajectory(task, ti)
+                mc, cc = nominal_model(ctrl, ti)
+                want = np.concatenate([np.ravel(np.stack([ref.phi, ref.dphi, ref.ddphi])), [mc, cc],
+                                       np.asarray(water_current(plant.current, ti))])
+                tol = 4 * np.finfo(float).eps * (1.0 + t) * max(1.0, np.abs(want).max())
+                np.testing.assert_allclose(table[:, i], want, rtol=0, atol=tol)
+
+
+def test_carried_time_table_equals_the_table_computed_in_the_step(monkeypatch):
+    """The rollout carries each step's time table from the step before; a rollout whose step has no
+    ``time_table`` (so computes it inside the step) gives the same metrics, on the default multirate
+    grid (RK4 and DP5 segments) and in trace mode."""
+    task = as_arrays(Task(duration=3.0, eval_window=1.0), F64)
+    sim = SimSettings(switch_margin=0.5)
+    g = as_arrays(PAPER_MANUAL, F64)
+    carried = rollout_metrics_jit(g, PLANT, task, ctrl=Controller(), sim=sim)
+    tr_carried, _ = rollout_trace_jit(g, PLANT, task, ctrl=Controller(), sim=sim)
+    make = kernel.make_step
+    monkeypatch.setattr(kernel, "make_step", lambda *a, **k: (lambda t, x, h, _s=make(*a, **k): _s(t, x, h)))
+    in_step = jax.jit(rollout_metrics_jit.__wrapped__)(g, PLANT, task, ctrl=Controller(), sim=sim)
+    tr_in_step, _ = jax.jit(rollout_trace_jit.__wrapped__)(g, PLANT, task, ctrl=Controller(), sim=sim)
+    for a, b in zip(carried, in_step):
+        np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(np.asarray(tr_carried.phi), np.asarray(tr_in_step.phi), rtol=0, atol=1e-13)

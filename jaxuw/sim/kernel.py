@@ -22,6 +22,12 @@ runs it in about half the time (``benchmarks/NOTES.md``, "Lean step"):
   so a stage needs one small matrix-vector product [W; Θ_1..Θ_{s−1}] Θ_s and the weights are
   written once per step, W⁺ = c_0 ⊙ W + Σ_r c_r Θ_r, instead of three stage copies and four
   slopes of shape (2, N). The coefficients are the tableau's recursion applied to the coefficient vectors.
+* **Time functions in one table.** φ_d, φ̇_d, φ̈_d (eq. 7's reference), M_c, C_c and v_w depend on t
+  alone. ``step.time_table(t, h)`` evaluates them at the step's distinct stage times in one kernel,
+  and the rollout carries the next step's table in the scan carry
+  (:func:`jaxuw.sim.rollout.make_body`): computed inside the step, XLA would recompute each
+  sin/cos/exp per chromosome in every fusion that reads it (48 → 40 kernels in the loop body,
+  ≈ −20 % per step of a small batch, benchmarks/NOTES.md).
 
 Equal to the reference step up to rounding (tested in ``tests/test_kernel.py``: one step to 1e-12,
 rollouts to 1e-9 relative for well-conditioned gains). Used by :func:`jaxuw.sim.rollout.rollout_metrics`
@@ -31,6 +37,7 @@ change of its numbers); ``sim.kernel = "generic"`` turns it off.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from jaxuw.control import controller as C
@@ -76,10 +83,39 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
     tab = TABLEAUX[integrator]
     n_stages = tab.stages
 
-    def stage(t, p1, p2, d1, d2, e31, e32, network):
-        """ẋ at (t, x) without Ŵ: ``network(Θ) -> (Ŵ_1·Θ, Ŵ_2·Θ)`` supplies the NN output."""
-        ref = _desired(task, t)
-        mc, cc = C.nominal_model(ctrl, t)
+    nodes = sorted(set(tab.c))  # distinct stage times t + c h of one step
+    node_of = [nodes.index(c) for c in tab.c]
+
+    def time_table(t, h):
+        """The closed loop's functions of time alone at the step's distinct stage times t + c_i h,
+        (10, len(nodes)): φ_d, φ̇_d, φ̈_d per joint, M_c, C_c and v_w (x, y), as one XLA kernel."""
+        tt = t + jnp.asarray(nodes, jnp.result_type(t)) * h
+        cur = plant.current
+        speed = (cur.base + cur.step / (1.0 + jnp.exp(cur.steepness * (cur.step_time - tt)))
+                 + cur.oscillation_amplitude * jnp.sin(cur.oscillation_frequency * tt))  # Fig. 5
+        vw = speed[None, :] * jnp.stack([jnp.cos(cur.direction), jnp.sin(cur.direction)])[:, None]
+        if task.trajectory == "waypoints":
+            ref = jax.vmap(lambda ti: jnp.stack(_desired(task, ti)), out_axes=1)(tt)
+            mc, cc = C.nominal_model(ctrl, tt)
+            return jnp.concatenate([ref, mc[None], cc[None], vw])
+        # rows of off + amp·sin(freq t + phase) or amp·cos(…): φ_d (7), φ̇_d, φ̈_d per joint; M_c, C_c (§5)
+        a, w, ph, off = task.amplitude, task.frequency, task.phase, task.offset
+        zero, one = jnp.zeros_like(w[0]), jnp.ones_like(w[0])
+        freq = jnp.stack([w[0], w[1], w[0], w[1], w[0], w[1], one, one])
+        phase = jnp.stack([ph[0], ph[1], ph[0], ph[1], ph[0], ph[1], zero, zero])
+        offset = jnp.stack([off[0], off[1], zero, zero, zero, zero, one * ctrl.mc_offset, one * ctrl.cc_offset])
+        amp = jnp.stack([a[0], a[1], a[0] * w[0], a[1] * w[1], -a[0] * w[0] * w[0], -a[1] * w[1] * w[1],
+                         one * ctrl.mc_amplitude, one * ctrl.cc_amplitude])
+        use_cos = jnp.array([False, False, True, True, False, False, False, True])
+        arg = freq[:, None] * tt[None, :] + phase[:, None]
+        sn, cs = jnp.sin(arg), jnp.cos(arg)
+        return jnp.concatenate([offset[:, None] + amp[:, None] * jnp.where(use_cos[:, None], cs, sn), vw])
+
+    def stage(tf, p1, p2, d1, d2, e31, e32, network):
+        """ẋ at (t, x) without Ŵ, given ``tf``, the column of ``time_table`` for t:
+        ``network(Θ) -> (Ŵ_1·Θ, Ŵ_2·Θ)`` supplies the NN output."""
+        ref = [tf[i] for i in range(6)]
+        mc, cc = tf[6], tf[7]
         e11, e12 = p1 - ref[0], p2 - ref[1]  # eq. 7
         al1, al2 = -K1 * e11 + ref[2], -K1 * e12 + ref[3]  # eq. 8
         e21, e22 = d1 - al1, d2 - al2  # eq. 9
@@ -90,7 +126,7 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
         theta = jnp.exp(-(hsq - 2.0 * c * hsum + n_in * c * c) * inv_mu2)
         nn1, nn2 = network(theta)
         # water current (Fig. 5) and lumped Morison drag at the link centres (eqs. 2, 3)
-        vw = P.water_current(plant.current, t)
+        vw = jnp.stack([tf[8], tf[9]])
         s1, c1 = sincos(p1)
         s2, c2 = sincos(p2)
         s12, c12 = sincos(p1 + p2)
@@ -127,7 +163,11 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
                       jnp.stack([fh1, fh2]), jnp.stack([ft1, ft2]), jnp.stack([e11, e12]), vw)
         return slope, theta, law, sig
 
-    def step(t, x: ClosedLoopState, h):
+    def step(t, x: ClosedLoopState, h, table=None):
+        """One step from (t, x); ``table`` = ``time_table(t, h)`` when the caller has it (the rollout
+        carries it from the step before, so that XLA does not recompute the time functions in every
+        fusion that reads them)."""
+        table = time_table(t, h) if table is None else table
         W, e3 = x.ctrl
         x0 = (x.phi[0], x.phi[1], x.dphi[0], x.dphi[1], e3[0], e3[1])
         thetas, slopes, wslopes = [], [], []  # wslopes: per joint (coefficient of W, coefficients of Θ_r)
@@ -147,7 +187,7 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
                 dots = rows @ theta  # [W_1·Θ, W_2·Θ, Θ_1·Θ, …, Θ_{s-1}·Θ]
                 return tuple(cw[j] * dots[j] + sum(cth[j][r] * dots[2 + r] for r in range(s)) for j in range(2))
 
-            slope, theta, law, sig = stage(t + tab.c[s] * h, *xs, network)
+            slope, theta, law, sig = stage(table[:, node_of[s]], *xs, network)
             if s == 0:
                 sig0 = sig
             thetas.append(theta)
@@ -166,6 +206,7 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
                                 C.NNDOState(jnp.stack(rows), jnp.stack(new[4:6])))
         return x_new, sig0
 
+    step.time_table = time_table
     return step
 
 

@@ -210,12 +210,25 @@ def make_body(step, seg: Segment, sim: SimSettings, dtype, record: bool, reduce:
 
     The one scan body of every rollout: metrics (``reduce=None``), trace (:func:`torque_statistics`,
     and the samples as the scan's output) and the gradient surrogate's p-sums (:mod:`jaxuw.sim.gradient`).
-    The scanned index is the step's number within the segment."""
+    The scanned index is the step's number within the segment; run it with :func:`scan_segment`.
+
+    A step with a ``time_table`` (the fused kernel) gets its time functions from the carry, computed
+    at the end of the step before: a value that crosses the loop boundary is stored once, where one
+    computed inside the step would be recomputed by XLA in every fusion that reads it (about a fifth
+    of a small batch's step, benchmarks/NOTES.md). The values are the same."""
+    table = getattr(step, "time_table", None)
+
+    def time_of(k):
+        return (k + seg.k0).astype(dtype) * seg.h
 
     def body(carry, k):
-        x, bad, me1, mft, acc = carry
-        t = (k + seg.k0).astype(dtype) * seg.h
-        x_new, sig = step(t, x, seg.h)
+        x, bad, me1, mft, acc, *tf = carry
+        t = time_of(k)
+        if table is None:
+            x_new, sig = step(t, x, seg.h)
+        else:
+            x_new, sig = step(t, x, seg.h, tf[0])
+            tf = [table(time_of(k + 1), seg.h)]
         inwin = False
         if seg.k_window < seg.n:
             inwin = k >= seg.k_window
@@ -224,9 +237,19 @@ def make_body(step, seg: Segment, sim: SimSettings, dtype, record: bool, reduce:
         if reduce is not None:
             acc = reduce(acc, sig, inwin, seg.h)
         out = (t, x.phi, x.dphi, sig) if record else None
-        return (x_new, bad | is_bad(x_new, sim.max_speed), me1, mft, acc), out
+        return (x_new, bad | is_bad(x_new, sim.max_speed), me1, mft, acc, *tf), out
 
+    body.initial_table = None if table is None else (lambda k: table(time_of(k), seg.h))
     return body
+
+
+def scan_segment(body, carry, ks):
+    """``lax.scan(body, carry, ks)`` for a :func:`make_body` body over the step numbers ``ks`` (a
+    non-empty int32 range), with the time table of the first step added to and removed from the carry."""
+    if body.initial_table is None:
+        return jax.lax.scan(body, carry, ks)
+    carry, out = jax.lax.scan(body, (*carry, body.initial_table(ks[0])), ks)
+    return carry[:5], out
 
 
 def torque_statistics(acc, sig, in_window, h):
@@ -277,7 +300,7 @@ def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller,
     segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=False)
     for seg, step in segments:
         body = make_body(step, seg, sim, dtype, record=False)
-        carry, _ = jax.lax.scan(body, carry, jnp.arange(seg.n, dtype=jnp.int32))
+        carry, _ = scan_segment(body, carry, jnp.arange(seg.n, dtype=jnp.int32))
     return finish_metrics(step, carry, *_t_end(segments, dtype))[0]
 
 
@@ -297,19 +320,19 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
         every = seg.record_every
 
         def chunk(carry, k0, body=body, every=every):
-            carry, rec = jax.lax.scan(body, carry, k0 + jnp.arange(every, dtype=jnp.int32))
+            carry, rec = scan_segment(body, carry, k0 + jnp.arange(every, dtype=jnp.int32))
             return carry, jax.tree_util.tree_map(lambda r: r[0], rec)
 
         # record at the segment's own multiples of `every` (global grid indices), so that the fine
         # samples fall on the uniform grid's sample times whatever the switch time
         head = min((-seg.k0) % every, seg.n)
         if head:
-            carry, _ = jax.lax.scan(body, carry, jnp.arange(head, dtype=jnp.int32))
+            carry, _ = scan_segment(body, carry, jnp.arange(head, dtype=jnp.int32))
         n_chunks, rem = divmod(seg.n - head, every)
         carry, recs = jax.lax.scan(chunk, carry, head + jnp.arange(n_chunks, dtype=jnp.int32) * every)
         parts.append(recs)
         if rem:
-            carry, _ = jax.lax.scan(body, carry, head + n_chunks * every + jnp.arange(rem, dtype=jnp.int32))
+            carry, _ = scan_segment(body, carry, head + n_chunks * every + jnp.arange(rem, dtype=jnp.int32))
     t_end, h_last = _t_end(segments, dtype)
     metrics, last, (peak, sumsq) = finish_metrics(step, carry, t_end, h_last, torque_statistics)
     t, phi, dphi, sigs = jax.tree_util.tree_map(lambda l, *r: jnp.concatenate([*r, l[None]]), last, *parts)
