@@ -44,14 +44,13 @@ def test_fixed_batch_is_one_compilation_and_agrees_with_adaptive(run_a):
 
 def test_one_compilation_per_batch_size_elite_not_resimulated_best_never_worse(run_a):
     h = run_a.history
-    # one compilation per distinct batch size used: the smallest devices·2^k, k >= 1 (capped at the
-    # full batch: P − 1 = 5 rounded up to devices × a power of two >= 2) that holds each generation's
-    # new chromosomes
+    # one compilation per batch size, all up front (the GA's evaluator precompiles them side by side):
+    # devices·2^k, k >= 1, capped at the full batch (P − 1 = 5 rounded up to devices × a power of
+    # two >= 2); each generation runs on the smallest that holds its new chromosomes
     n_dev = len(jax.local_devices())
-    full = n_dev * (1 << (max(2, -(-5 // n_dev)) - 1).bit_length())  # compiled up front
+    full = n_dev * (1 << (max(2, -(-5 // n_dev)) - 1).bit_length())
     allowed = sorted({n_dev * 2 ** k for k in range(1, 8) if n_dev * 2 ** k < full} | {full})
-    used = {full} | {next(s for s in allowed if s >= r["n_evaluated"]) for r in h if r["n_evaluated"]}
-    assert run_a.n_traces == len(used), (run_a.n_traces, used)
+    assert run_a.n_traces == len(allowed), (run_a.n_traces, allowed)
     assert len(h) == 5 and h[0]["n_evaluated"] == 6
     assert all(r["n_evaluated"] <= 5 for r in h[1:])  # the elite comes from the cache
     best = [r["best"] for r in h]

@@ -9,6 +9,7 @@ under the multirate policy are simulated again on the uniform grid (stability fa
 
 from __future__ import annotations
 
+import os
 import time
 from typing import Any, Dict, Optional
 
@@ -47,7 +48,8 @@ class PopulationEvaluator:
     ``NamedSharding``, and padding slots repeat a real chromosome (their results are dropped).
 
     With ``sim.adaptive_batch`` (default) a call with fewer chromosomes runs on the smallest of the
-    sizes ``2nd, 4nd, 8nd, …, batch`` that holds them, each compiled on first use: late GA
+    sizes ``2nd, 4nd, 8nd, …, batch`` that holds them, each compiled on first use (or all at once,
+    in parallel, with ``precompile=True``, as the GA does): late GA
     generations have only a few new chromosomes, and a batch of 8 costs 0.6× a batch of 16 per step
     on this 2-core CPU (NOTES.md). On the fused kernel's path these programs give a chromosome the
     same fitness bits whatever the size (tested); on the generic step they may differ in the 10th
@@ -62,7 +64,7 @@ class PopulationEvaluator:
     ``compile_s`` is the total tracing + XLA compilation time.
     """
 
-    def __init__(self, cfg: Config, batch: int, scenarios: Optional[ScenarioSet] = None):
+    def __init__(self, cfg: Config, batch: int, scenarios: Optional[ScenarioSet] = None, precompile: bool = False):
         from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
         self.cfg, self.n_traces, self.n_calls, self.compile_s = cfg, 0, 0, 0.0
@@ -105,17 +107,49 @@ class PopulationEvaluator:
             self._fn = jax.jit(population_metrics, in_shardings=(self._sharded, replicated, replicated),
                                out_shardings=self._sharded)
         self._compiled: Dict[int, Any] = {}
-        self._program(self.batch)  # the full size now: a problem shows before the run starts
+        if precompile:  # every size now, XLA's compilations side by side (see :meth:`precompile`)
+            self.precompile()
+        else:
+            self._program(self.batch)  # the full size now: a problem shows before the run starts
+
+    def _lowered(self, size: int):
+        with precision_context(self.cfg.sim):
+            genes = np.ones((size, GA.n_genes(len(self.cfg.plant.m_dry))))
+            example = self._gains(GA.genes_to_gains(genes, self.cfg.ga))
+            return self._fn.lower(example, self._plant, self._task)
 
     def _program(self, size: int):
         if size not in self._compiled:
             t0 = time.perf_counter()
+            lowered = self._lowered(size)
             with precision_context(self.cfg.sim):
-                genes = np.ones((size, GA.n_genes(len(self.cfg.plant.m_dry))))
-                example = self._gains(GA.genes_to_gains(genes, self.cfg.ga))
-                self._compiled[size] = self._fn.lower(example, self._plant, self._task).compile()
+                self._compiled[size] = lowered.compile()
             self.compile_s += time.perf_counter() - t0
         return self._compiled[size]
+
+    def precompile(self, threads: Optional[int] = None) -> None:
+        """Compile every program size of ``sim.adaptive_batch`` now instead of on first need: traced
+        and lowered one after the other (Python), then compiled by XLA in ``threads`` threads at once
+        (default: the CPUs this process may use), which releases the GIL. A GA uses every size (its
+        late generations are small), and two compilations on two cores take about the time of one
+        (benchmarks/NOTES.md); sizes already compiled are skipped."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        todo = [s for s in self.sizes if s not in self._compiled]
+        if not todo:
+            return
+        t0 = time.perf_counter()
+        lowered = [self._lowered(s) for s in todo]
+
+        def compile_one(low):
+            with precision_context(self.cfg.sim):
+                return low.compile()
+
+        n = threads or max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+        with ThreadPoolExecutor(max(1, min(n, len(todo)))) as pool:
+            for s, prog in zip(todo, pool.map(compile_one, lowered)):
+                self._compiled[s] = prog
+        self.compile_s += time.perf_counter() - t0
 
     def _gains(self, gains):
         cast = jax.tree_util.tree_map(lambda a: np.asarray(a, dtype_of(self.cfg.sim)), gains)

@@ -76,7 +76,9 @@ class GeneticAlgorithm:
         from jaxuw.opt.evaluator import PopulationEvaluator
 
         ga = self.cfg.ga
-        return PopulationEvaluator(self.cfg, batch=ga.population - 1 if ga.elitism else ga.population, scenarios=scenarios)
+        # a GA's late generations are small: every adaptive size gets used, so compile them all at once
+        return PopulationEvaluator(self.cfg, batch=ga.population - 1 if ga.elitism else ga.population,
+                                   scenarios=scenarios, precompile=True)
 
     def state_of_old_checkpoint(self, z, log) -> GAState:
         """The state of a checkpoint written before strategies had one (its generator as JSON)."""
