@@ -27,7 +27,7 @@ runs it in about half the time (``benchmarks/NOTES.md``, "Lean step"):
   and the rollout carries the next step's table in the scan carry
   (:func:`jaxuw.sim.rollout.make_body`): computed inside the step, XLA would recompute each
   sin/cos/exp per chromosome in every fusion that reads it (48 → 40 kernels in the loop body,
-  ≈ −20 % per step of a small batch, benchmarks/NOTES.md).
+  −25 % per step of the default grid side by side, benchmarks/NOTES.md "fifth session").
 
 Equal to the reference step up to rounding (tested in ``tests/test_kernel.py``: one step to 1e-12,
 rollouts to 1e-9 relative for well-conditioned gains). Used by :func:`jaxuw.sim.rollout.rollout_metrics`

@@ -215,7 +215,7 @@ def make_body(step, seg: Segment, sim: SimSettings, dtype, record: bool, reduce:
     A step with a ``time_table`` (the fused kernel) gets its time functions from the carry, computed
     at the end of the step before: a value that crosses the loop boundary is stored once, where one
     computed inside the step would be recomputed by XLA in every fusion that reads it (about a fifth
-    of a small batch's step, benchmarks/NOTES.md). The values are the same."""
+    of a small batch's step, benchmarks/NOTES.md "fifth session"). The values are the same."""
     table = getattr(step, "time_table", None)
 
     def time_of(k):
