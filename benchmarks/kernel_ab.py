@@ -62,7 +62,8 @@ def main():
     from jaxuw.sim.rollout import steps_per_rollout
 
     baseline = load_kernel(args.baseline)
-    cfg = from_dict({"task": {"duration": args.duration}, "sim": {**SIMS[args.policy], "adaptive_batch": False}})
+    task = {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)}  # the paper window, or half
+    cfg = from_dict({"task": task, "sim": {**SIMS[args.policy], "adaptive_batch": False}})
     n = steps_per_rollout(cfg.task, cfg.sim)
     print(f"{cfg.sim.describe()}; {args.duration:g} s, {n} steps; this checkout vs {args.baseline}", flush=True)
     current, rows = kernel.make_step, []
