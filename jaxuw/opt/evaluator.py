@@ -145,8 +145,8 @@ class PopulationEvaluator:
             with precision_context(self.cfg.sim):
                 return low.compile()
 
-        n = threads or max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
-        with ThreadPoolExecutor(max(1, min(n, len(todo)))) as pool:
+        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        with ThreadPoolExecutor(max(1, min(threads or cpus, len(todo)))) as pool:
             for s, prog in zip(todo, pool.map(compile_one, lowered)):
                 self._compiled[s] = prog
         self.compile_s += time.perf_counter() - t0

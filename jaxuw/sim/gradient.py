@@ -15,13 +15,11 @@ N = 128), not every RK4 stage.
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 
 from jaxuw.params import Controller, Plant, SimSettings, Task
 from jaxuw.sim.rollout import (Metrics, Segment, finish_metrics, fitness, is_bad, make_body, scan_segment,
-                               step_and_initial_state,
-                               tracking_weights, uniform_grid)
+                               step_and_initial_state, tracking_weights, uniform_grid)
 
 
 def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings, p: float = 8.0):
@@ -40,10 +38,8 @@ def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: Si
                 sft + jnp.where(in_window, (sig.ftilde * sig.ftilde) ** (p / 2), 0.0))
 
     body = make_body(step, Segment(0, sim.dt, n, k_start, 1), sim, x0.phi.dtype, False, p_sums)
-    checkpointed = jax.checkpoint(body)
-    checkpointed.initial_table = body.initial_table
     carry = (x0, is_bad(x0, sim.max_speed), zeros, zeros, (zeros, zeros))
-    carry, _ = scan_segment(checkpointed, carry, jnp.arange(n, dtype=jnp.int32))
+    carry, _ = scan_segment(body, carry, jnp.arange(n, dtype=jnp.int32), checkpoint=True)
     metrics, _, (se1, sft) = finish_metrics(step, carry, jnp.asarray(n * sim.dt, x0.phi.dtype), sim.dt)
     count = n - k_start
     soft = jnp.sum(tracking_weights(metrics.max_abs_e1) * (se1 / count) ** (1 / p)) + jnp.sum((sft / count) ** (1 / p))

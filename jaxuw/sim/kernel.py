@@ -42,6 +42,7 @@ import jax.numpy as jnp
 
 from jaxuw.control import controller as C
 from jaxuw.model import plant as P
+from jaxuw.model.task import desired_trajectory
 from jaxuw.sim.closed_loop import ClosedLoopState, Signals
 from jaxuw.params import Controller, Plant, SimSettings
 from jaxuw.sim.tableau import TABLEAUX
@@ -94,8 +95,9 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
         speed = (cur.base + cur.step / (1.0 + jnp.exp(cur.steepness * (cur.step_time - tt)))
                  + cur.oscillation_amplitude * jnp.sin(cur.oscillation_frequency * tt))  # Fig. 5
         vw = speed[None, :] * jnp.stack([jnp.cos(cur.direction), jnp.sin(cur.direction)])[:, None]
-        if task.trajectory == "waypoints":
-            ref = jax.vmap(lambda ti: jnp.stack(_desired(task, ti)), out_axes=1)(tt)
+        if task.trajectory == "waypoints":  # the spline: φ_d, φ̇_d, φ̈_d of its own evaluation
+            r = jax.vmap(lambda ti: desired_trajectory(task, ti), out_axes=1)(tt)
+            ref = jnp.concatenate([r.phi, r.dphi, r.ddphi])
             mc, cc = C.nominal_model(ctrl, tt)
             return jnp.concatenate([ref, mc[None], cc[None], vw])
         # rows of off + amp·sin(freq t + phase) or amp·cos(…): φ_d (7), φ̇_d, φ̈_d per joint; M_c, C_c (§5)
@@ -248,17 +250,3 @@ def _norm(ux, uy):
     sq = ux * ux + uy * uy
     pos = sq > 0
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
-
-
-def _desired(task, t):
-    """(φ_d,1, φ_d,2, φ̇_d,1, φ̇_d,2, φ̈_d,1, φ̈_d,2) of :func:`jaxuw.model.task.desired_trajectory`, per joint."""
-    if task.trajectory == "waypoints":
-        from jaxuw.model.task import desired_trajectory
-
-        r = desired_trajectory(task, t)
-        return (r.phi[0], r.phi[1], r.dphi[0], r.dphi[1], r.ddphi[0], r.ddphi[1])
-    a, w, ph, off = task.amplitude, task.frequency, task.phase, task.offset
-    s1, c1 = jnp.sin(w[0] * t + ph[0]), jnp.cos(w[0] * t + ph[0])
-    s2, c2 = jnp.sin(w[1] * t + ph[1]), jnp.cos(w[1] * t + ph[1])
-    return (off[0] + a[0] * s1, off[1] + a[1] * s2, a[0] * w[0] * c1, a[1] * w[1] * c2,
-            -a[0] * w[0] * w[0] * s1, -a[1] * w[1] * w[1] * s2)

@@ -243,12 +243,14 @@ def make_body(step, seg: Segment, sim: SimSettings, dtype, record: bool, reduce:
     return body
 
 
-def scan_segment(body, carry, ks):
+def scan_segment(body, carry, ks, checkpoint: bool = False):
     """``lax.scan(body, carry, ks)`` for a :func:`make_body` body over the step numbers ``ks`` (a
-    non-empty int32 range), with the time table of the first step added to and removed from the carry."""
+    non-empty int32 range), with the time table of the first step added to and removed from the carry;
+    ``checkpoint=True`` scans ``jax.checkpoint(body)`` (reverse mode stores only the carry per step)."""
+    fn = jax.checkpoint(body) if checkpoint else body
     if body.initial_table is None:
-        return jax.lax.scan(body, carry, ks)
-    carry, out = jax.lax.scan(body, (*carry, body.initial_table(ks[0])), ks)
+        return jax.lax.scan(fn, carry, ks)
+    carry, out = jax.lax.scan(fn, (*carry, body.initial_table(ks[0])), ks)
     return carry[:5], out
 
 
