@@ -181,12 +181,13 @@ class SimSettings:
                   *stably*, but the DO error f̃_T (which contains the closed-loop acceleration,
                   amplified by K1 and K2) is off by up to 40× at the all-511 corner there.
     integrator    the method at ``dt``: ``"rk4"`` (classical, default), ``"dp5"`` (Dormand–Prince,
-                  5th order, 6 stages, fixed step), ``"heun"`` or ``"euler"``.
+                  5th order, 6 stages, fixed step), ``"srk4"`` (order 4, 7 stages, stable to hλ = −14.5
+                  on the real axis: :data:`jaxuw.sim.tableau.SRK4`), ``"heun"`` or ``"euler"``.
     policy        ``"multirate"`` (default) or ``"uniform"``. The state itself is accurate at 0.5 ms;
                   only f̃_T, which the fitness samples inside the evaluation window, needs a fine step.
                   ``multirate`` integrates with ``coarse_integrator`` at ``coarse_dt`` up to
                   ``switch_margin`` seconds before the window and with ``window_integrator`` at
-                  ``window_dt`` from there to the end (60-s paper run: 96 000 RK4 steps at 0.5 ms and
+                  ``window_dt`` from there to the end (60-s paper run: 24 000 SRK4 steps at 2 ms and
                   48 000 DP5 steps at 0.25 ms, instead of 600 000 RK4 steps; a fixed sample agrees with
                   uniform RK4 at dt/4 within 1e-3, tested on a 20-s scenario and over 60 s by
                   ``scripts/accuracy_guard.py``). A member that diverges under ``multirate`` is
@@ -201,14 +202,18 @@ class SimSettings:
     window_integrator  the method at ``window_dt`` (``"dp5"``; same choices as ``integrator``).
     coarse_dt     the multirate step before the margin (s); the step used is the largest whole multiple
                   of ``window_dt`` not above it (with ``window_dt`` > ``coarse_dt/2``: ``window_dt``
-                  throughout). 0.5 ms is inside RK4's stability bound at the nominal plant for the GA
-                  box, barely (0.508 ms at K2 = B = 511); hence the stability fallback.
-    coarse_integrator  the method at ``coarse_dt`` (``"rk4"``).
+                  throughout). Default 2 ms with ``coarse_integrator = "srk4"`` [decision]: before the
+                  window the step is limited by stability, and SRK4's bound at the GA box's stiffest
+                  corner (|λ| ≈ 5500 s⁻¹ at K2 = B = 511) is 2.65 ms, RK4's 0.508 ms. 4× fewer steps,
+                  each ≈ 2.4 RK4 steps (benchmarks/NOTES.md, "sixth session"); a stability fallback
+                  covers members that are stiffer still.
+    coarse_integrator  the method at ``coarse_dt`` (``"srk4"``; ``"rk4"`` with ``coarse_dt = 5e-4`` is
+                  the previous default).
     switch_margin seconds of window steps before the window (2 s): the errors of the coarse steps must
                   decay before the window; with 0.1–1 s the default GA's best gains are 2e-2 to 1800×
                   off on a 20-s scenario (README "Step size and precision"), with 2 s 7e-8.
     kernel        ``"auto"`` (default): the fused step of :mod:`jaxuw.sim.kernel` where it applies (two
-                  links, closed-form model, lumped drag, diagonal centres, NN-DO, RK4 or DP5), else the
+                  links, closed-form model, lumped drag, diagonal centres, NN-DO, a method with a tableau), else the
                   generic step; ``"generic"``: always the integrator of :mod:`jaxuw.sim.rollout` on
                   :func:`~jaxuw.sim.closed_loop.closed_loop_derivative`. Equal up to rounding (tested).
     precision     ``"float64"`` (default; float32 is off by several % in the last-10-s error).
@@ -231,8 +236,8 @@ class SimSettings:
     policy: str = "multirate"
     window_dt: float = 2.5e-4
     window_integrator: str = "dp5"
-    coarse_dt: float = 5e-4
-    coarse_integrator: str = "rk4"
+    coarse_dt: float = 2e-3
+    coarse_integrator: str = "srk4"
     switch_margin: float = 2.0
     kernel: str = "auto"
     precision: str = "float64"
@@ -246,7 +251,7 @@ class SimSettings:
         return int(round(duration / self.dt))
 
     def describe(self) -> str:
-        """One line naming the grid, e.g. ``multirate: rk4 at 0.0005 s, dp5 at 0.00025 s from 2 s
+        """One line naming the grid, e.g. ``multirate: srk4 at 0.002 s, dp5 at 0.00025 s from 2 s
         before the window``."""
         if self.policy == "uniform":
             return f"uniform: {self.integrator} at {self.dt:g} s"

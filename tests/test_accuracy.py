@@ -31,7 +31,7 @@ def test_default_policy_matches_quarter_step_reference():
     table = "\n".join(f"{n}: {r}" for n, r in zip(names, rows))
     excluded = [n for n, r in zip(names, rows) if r["excluded"]]
     assert len(excluded) <= len(names) // 4, table
-    assert all(r["passes"] for r in rows), table  # observed max 1.7e-4 (random-5; 2.8e-4 with the RK4 0.1-ms window)
+    assert all(r["passes"] for r in rows), table  # observed max 8.0e-4 (random-0; 1.7e-4 with the RK4 0.5-ms coarse step)
     assert all(r["rel_diff"] < 1e-3 for r in rows if not r["excluded"]), table
     assert all(r["spread"] < 1e-6 for n, r in zip(names, rows) if n.startswith("paper")), table
 

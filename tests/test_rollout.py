@@ -49,6 +49,14 @@ def test_dp5_observed_order_is_five():
     assert np.all((orders > 4.5) & (orders < 5.5)), (errs, orders)
 
 
+def test_srk4_observed_order_is_four():
+    """The extended-stability tableau (``"srk4"``, the multirate coarse step) on the fused kernel: order 4."""
+    ref = final_state(SMOOTH, 1.25e-4, integrator="srk4")
+    errs = [np.abs(final_state(SMOOTH, dt, integrator="srk4") - ref).max() for dt in (4e-3, 2e-3, 1e-3)]
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all((orders > 3.6) & (orders < 4.6)), (errs, orders)
+
+
 def test_vmap_equals_single_and_jit_equals_eager(rng):
     sim = FAST
     batch = random_gains(rng, 4)

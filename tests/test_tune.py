@@ -297,7 +297,7 @@ def test_resume_of_a_run_written_before_the_step_size_policy(tmp_path):
 
 
 def test_multirate_tune_resumes_like_an_uninterrupted_run(tmp_path):
-    """On a grid where the multirate policy is active (RK4 at 0.5 ms to 1 s, then DP5 at 0.25 ms): a run
+    """On a grid where the multirate policy is active (SRK4 at 2 ms to 1 s, then DP5 at 0.25 ms): a run
     stopped after one generation and resumed equals the uninterrupted run, and its best fitness is the
     uniform-grid (RK4 0.1 ms) fitness of its best gains within the guard's 1e-3."""
     from jaxuw.sim.rollout import time_grid
@@ -306,7 +306,7 @@ def test_multirate_tune_resumes_like_an_uninterrupted_run(tmp_path):
     cfg = from_dict({"task": {"duration": 2.0, "eval_window": 0.5}, "sim": {"switch_margin": 0.5},
                      "ga": {"population": 4, "generations": 3, "seed": 2}})
     coarse, fine = time_grid(cfg.task, cfg.sim)
-    assert (coarse.h, coarse.n, fine.h, fine.n) == (5e-4, 2000, 2.5e-4, 4000)
+    assert (coarse.h, coarse.n, fine.h, fine.n) == (2e-3, 500, 2.5e-4, 4000)
     whole = tune(cfg)
     out = str(tmp_path / "run")
     first = tune(cfg, out=out, stop_after=1)

@@ -56,8 +56,8 @@ class PopulationEvaluator:
     digit (tested within 1e-6).
 
     Under ``sim.policy = "multirate"`` a member that diverges is simulated again on the uniform grid
-    (a second program, compiled on first need) and that result counts: the 0.5-ms coarse steps sit
-    near RK4's stability bound at the GA box's stiffest corners and past it for lighter plants, and a
+    (a second program, compiled on first need) and that result counts: the 2-ms coarse steps stay
+    inside SRK4's stability bound for the nominal plant's GA box but not for every plant, and a
     numerical blow-up must never be scored as a bad controller (``n_fallback`` counts them).
 
     ``n_traces`` counts how many times the rollout was traced (once per batch size used);
@@ -129,17 +129,17 @@ class PopulationEvaluator:
 
     def precompile(self, threads: Optional[int] = None) -> None:
         """Compile every program size of ``sim.adaptive_batch`` now instead of on first need: traced
-        and lowered one after the other (Python), then compiled by XLA in ``threads`` threads at once
-        (default: the CPUs this process may use), which releases the GIL. A GA uses every size (its
-        late generations are small), and two compilations on two cores take about the time of one
-        (benchmarks/NOTES.md); sizes already compiled are skipped."""
+        and lowered one after the other (Python), each handed to XLA to compile in one of ``threads``
+        threads (default: the CPUs this process may use) as soon as it is lowered, so that XLA's
+        compilations (which release the GIL) overlap each other and the next size's tracing. A GA
+        uses every size (its late generations are small), and two compilations on two cores take
+        about the time of one (benchmarks/NOTES.md); sizes already compiled are skipped."""
         from concurrent.futures import ThreadPoolExecutor
 
         todo = [s for s in self.sizes if s not in self._compiled]
         if not todo:
             return
         t0 = time.perf_counter()
-        lowered = [self._lowered(s) for s in todo]
 
         def compile_one(low):
             with precision_context(self.cfg.sim):
@@ -147,8 +147,9 @@ class PopulationEvaluator:
 
         cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
         with ThreadPoolExecutor(max(1, min(threads or cpus, len(todo)))) as pool:
-            for s, prog in zip(todo, pool.map(compile_one, lowered)):
-                self._compiled[s] = prog
+            futures = [(s, pool.submit(compile_one, self._lowered(s))) for s in todo]
+            for s, fut in futures:
+                self._compiled[s] = fut.result()
         self.compile_s += time.perf_counter() - t0
 
     def _gains(self, gains):

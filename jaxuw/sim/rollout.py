@@ -14,6 +14,7 @@ integrator stage, so they cost nothing extra.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Callable, NamedTuple, Optional
 
@@ -21,7 +22,7 @@ import jax
 import jax.numpy as jnp
 from jaxuw.sim.closed_loop import AnyGains, ClosedLoopState, Signals, closed_loop_derivative, initial_state
 from jaxuw.sim import kernel
-from jaxuw.sim.tableau import DP5, Tableau
+from jaxuw.sim.tableau import DP5, SRK4, Tableau
 from jaxuw.control.controller import rbf_centres
 from jaxuw.params import Controller, Plant, SimSettings, Task
 from jaxuw.model.task import prepare
@@ -94,7 +95,8 @@ def euler_step(f: Callable, t, x, dt):
     return _axpy(dt, k1, x), aux
 
 
-INTEGRATORS = {"rk4": rk4_step, "dp5": explicit_rk_step, "heun": heun_step, "euler": euler_step}
+INTEGRATORS = {"rk4": rk4_step, "dp5": explicit_rk_step, "srk4": functools.partial(explicit_rk_step, tableau=SRK4),
+               "heun": heun_step, "euler": euler_step}
 
 
 # --------------------------------------------------------------------------------------- fitness

@@ -7,7 +7,9 @@ An s-stage explicit method advances x' = f(t, x) by
 
 ``"rk4"`` is the classical method (order 4, 4 stages); ``"dp5"`` the 5th-order solution of the
 Dormand–Prince 5(4) pair (6 stages; its 7th, FSAL stage only serves the embedded error estimate,
-which a fixed step does not use). Both are used by the generic step
+which a fixed step does not use). ``"srk4"`` (the multirate policy's coarse step) is a 7-stage method of
+order 4 whose stability interval on the negative real axis is [−14.5, 0] instead of RK4's [−2.79, 0]
+(designed by ``scripts/design_srk4.py``; docs/MODEL.md §4.2). All three are used by the generic step
 (:func:`jaxuw.sim.rollout.explicit_rk_step`) and by the fused 2-link kernel (:mod:`jaxuw.sim.kernel`).
 """
 
@@ -44,4 +46,24 @@ DP5 = Tableau(
     b=(35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84),
     c=(0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0), order=5)
 
-TABLEAUX = {"rk4": RK4, "dp5": DP5}
+#: Extended-stability RK4 (``scripts/design_srk4.py``): order 4 with 7 stages; stability function
+#: R(z) = Σ_{k≤4} z^k/k! + α5 z⁵ + α6 z⁶ + α7 z⁷, α = (5.85721795e-3, 3.90448291e-4, 9.65111798e-6), chosen so
+#: that |R(x)| ≤ 1 on [−14.566, 0] and ≤ 0.99 on [−14.566, −0.5]; among the tableaux with that R, one with
+#: small 5th-order error coefficients (‖τ₅‖ = 3.6e-3 against RK4's 2.2e-2) and stage polynomials
+#: |Q_i(x)| ≤ 1.04 on [−14.5, 0]. Its nodes c are not ordered and c₂ is slightly negative (−0.0025 h).
+SRK4 = Tableau(
+    a=((0.0,) * 7,
+       (-0.0024952316034513424, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+       (0.6476816007889299, -0.6005758063862461, 0.0, 0.0, 0.0, 0.0, 0.0),
+       (0.10715414045270658, -0.4591763951236774, 0.7287794735298823, 0.0, 0.0, 0.0, 0.0),
+       (0.09052192374626596, -0.006425658733713512, 0.061257077122259335, 0.20899795145300268, 0.0, 0.0, 0.0),
+       (-0.13670308070064044, 0.24949469879797775, -0.034529384346388886, 0.27579235342961633,
+        0.33932503522556623, 0.0, 0.0),
+       (-0.30520344400763366, 0.08442763070389737, 0.3975406768200131, -0.04931401983020356, 0.4266944288127602,
+        0.27790855427869254, 0.0)),
+    b=(0.11539727878444109, 0.039080241504793875, -0.05592332319457543, 0.20974959895001058, 0.34828703211818535,
+       -0.10496743340738769, 0.4483766052445323),
+    c=(0.0, -0.0024952316034513424, 0.04710579440268381, 0.3767572188589114, 0.3543512935878145,
+       0.693379622406131, 0.8320538267775259), order=4)
+
+TABLEAUX = {"rk4": RK4, "dp5": DP5, "srk4": SRK4}

@@ -1,0 +1,80 @@
+"""Step-size settings side by side: the default multirate grid against ``--set`` variants, in one process.
+
+    python benchmarks/policy_ab.py [--variant "sim.coarse_integrator=rk4 sim.coarse_dt=5e-4"] ...
+                                   [--duration 60] [--batches 4,8,16] [--repeat 3] [--devices 2] [--json FILE]
+
+Each batch size gets a ``PopulationEvaluator`` (what ``jaxuw tune`` calls) for the default settings
+and one per ``--variant`` (space-separated ``KEY=VALUE`` pairs, as ``--set`` takes them); the
+evaluators are called alternately ``--repeat`` times on the same chromosomes, so the shared VM's
+drift hits all alike. Reported per setting: seconds per call (one GA generation's simulations: the
+minimum and the median), the steps per rollout, and compile time apart. Without ``--variant`` the
+default is compared with the previous default coarse step (RK4 at 0.5 ms).
+"""
+
+import argparse
+import time
+
+import _common
+
+PREVIOUS = "sim.coarse_integrator=rk4 sim.coarse_dt=5e-4"
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--variant", action="append", default=[])
+    ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--batches", default="4,8,16")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--devices", type=int, default=2)
+    ap.add_argument("--json")
+    args = ap.parse_args()
+    _common.use_devices(args.devices)
+    import numpy as np
+
+    from jaxuw.config import ConfigError, apply_set, from_dict
+    from jaxuw.opt import ga as GA
+    from jaxuw.opt.evaluator import PopulationEvaluator
+    from jaxuw.sim.rollout import steps_per_rollout
+
+    settings = {"default": []}
+    for v in args.variant or [PREVIOUS]:
+        settings[v] = v.split()
+    cfgs = {}
+    for name, sets in settings.items():
+        data = {"task": {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)},
+                "sim": {"adaptive_batch": False}}
+        try:
+            for item in sets:
+                apply_set(data, item)
+            cfgs[name] = from_dict(data)
+        except ConfigError as exc:
+            raise SystemExit(f"policy_ab: error: {exc}")
+        print(f"{name}: {cfgs[name].sim.describe()}, {steps_per_rollout(cfgs[name].task, cfgs[name].sim)} steps",
+              flush=True)
+    rows = []
+    for b in (int(x) for x in args.batches.split(",")):
+        evs = {name: PopulationEvaluator(cfg, b) for name, cfg in cfgs.items()}
+        chrom = GA.random_valid(np.random.default_rng(0), evs["default"].batch, 9)
+        ts = {name: [] for name in evs}
+        for ev in evs.values():
+            ev(chrom)
+        for _ in range(args.repeat):
+            for name, ev in evs.items():
+                t0 = time.perf_counter()
+                ev(chrom)
+                ts[name].append(time.perf_counter() - t0)
+        row = {"batch": evs["default"].batch}
+        for name, ev in evs.items():
+            row[name] = {"s_per_call_min": min(ts[name]), "s_per_call_median": float(np.median(ts[name])),
+                         "steps": steps_per_rollout(cfgs[name].task, cfgs[name].sim), "compile_s": ev.compile_s}
+        rows.append(row)
+        base = row["default"]["s_per_call_min"]
+        print(f"batch {row['batch']:3d}: " + " | ".join(
+            f"{name}: {r['s_per_call_min']:.3f} s (median {r['s_per_call_median']:.3f}, compile {r['compile_s']:.1f} s, "
+            f"x{r['s_per_call_min'] / base:.2f})" for name, r in row.items() if name != "batch"), flush=True)
+    _common.write_json(args.json, {"rows": rows, "settings": settings, "duration": args.duration,
+                                   "devices": args.devices})
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,78 @@
+"""The Butcher tableaux of jaxuw/sim/tableau.py: order conditions, and SRK4's stability design (docs/MODEL.md §4.2).
+
+Independent of scripts/design_srk4.py (which made SRK4): the order conditions are written out here
+as the rooted-tree sums b·Φ(t) = 1/γ(t), and the stability function is evaluated from the tableau as
+R(z) = 1 + z bᵀ(I − zA)⁻¹ 1, not from the design's polynomial.
+"""
+
+import numpy as np
+import pytest
+
+from jaxuw.sim.tableau import DP5, RK4, SRK4, TABLEAUX
+
+
+def arrays(tab):
+    return np.array(tab.a, float), np.array(tab.b, float), np.array(tab.c, float)
+
+
+def order_residuals(tab, order):
+    """Residuals b·Φ(t) − 1/γ(t) of every rooted tree with up to ``order`` (≤ 5) nodes."""
+    A, b, c = arrays(tab)
+    Ac, Ac2 = A @ c, A @ c**2
+    trees = [(b.sum(), 1.0), (b @ c, 1 / 2), (b @ c**2, 1 / 3), (b @ Ac, 1 / 6), (b @ c**3, 1 / 4),
+             (b @ (c * Ac), 1 / 8), (b @ Ac2, 1 / 12), (b @ A @ Ac, 1 / 24), (b @ c**4, 1 / 5),
+             (b @ (c**2 * Ac), 1 / 10), (b @ (c * Ac2), 1 / 15), (b @ (c * (A @ Ac)), 1 / 30), (b @ (Ac * Ac), 1 / 20),
+             (b @ A @ c**3, 1 / 20), (b @ A @ (c * Ac), 1 / 40), (b @ A @ Ac2, 1 / 60), (b @ A @ A @ Ac, 1 / 120)]
+    n_trees = {1: 1, 2: 2, 3: 4, 4: 8, 5: 17}[order]
+    return np.array([phi - g for phi, g in trees[:n_trees]])
+
+
+def R(tab, z):
+    A, b, _ = arrays(tab)
+    one = np.ones(len(b))
+    return np.array([1 + zi * b @ np.linalg.solve(np.eye(len(b)) - zi * A, one) for zi in np.atleast_1d(z)])
+
+
+@pytest.mark.parametrize("name", sorted(TABLEAUX))
+def test_tableaux_satisfy_their_order_conditions_and_c_is_the_row_sum(name):
+    tab = TABLEAUX[name]
+    A, b, c = arrays(tab)
+    assert np.allclose(A, np.tril(A, -1)), "explicit: A strictly lower triangular"
+    np.testing.assert_allclose(A.sum(axis=1), c, atol=1e-15)
+    assert np.abs(order_residuals(tab, tab.order)).max() < 1e-14
+    if tab.order < 5:  # and not of the next order
+        assert np.abs(order_residuals(tab, tab.order + 1)).max() > 1e-4
+
+
+def test_srk4_stability_function_and_real_interval():
+    """R(z) = Σ_{k≤4} z^k/k! + α5 z⁵ + α6 z⁶ + α7 z⁷ with the documented α; |R| ≤ 1 on [−14.56, 0] and
+    ≤ 0.99 on [−14.56, −0.5]; unstable just past −14.6. RK4's real bound is 2.785."""
+    z = np.linspace(-1.0, 1.0, 7)
+    alpha = (5.85721795e-3, 3.90448291e-4, 9.65111798e-6)
+    poly = 1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24 + alpha[0] * z**5 + alpha[1] * z**6 + alpha[2] * z**7
+    np.testing.assert_allclose(R(SRK4, z), poly, rtol=1e-9)
+    x = np.linspace(-14.56, 0.0, 3001)
+    r = np.abs(R(SRK4, x))
+    assert r.max() <= 1.0 + 1e-12 and r[x < -0.5].max() <= 0.99
+    assert np.abs(R(SRK4, -14.7)) > 1.0
+    assert np.abs(R(RK4, -2.78)) <= 1.0 < np.abs(R(RK4, -2.8))
+    # the closed loop's oscillatory modes at 2 ms (|Im λ| ≤ 610 s⁻¹, eigenvalue scan of docs/MODEL.md §4.2)
+    modes = 2e-3 * np.array([-118 + 548j, -880 + 608j, -518 + 588j, -58 + 342j, -51 + 293j]) * 1.2
+    assert np.abs(R(SRK4, modes)).max() < 1.0
+
+
+def test_srk4_stages_do_not_amplify_a_stiff_component():
+    """Internal stability: the stage values Y_i = Q_i(hλ) y0 of y' = λy stay within 1.04 |y0| on [−14.5, 0]."""
+    A, _, _ = arrays(SRK4)
+    x = np.linspace(-14.5, 0.0, 2001)
+    Q = np.ones((len(A), len(x)))
+    for i in range(1, len(A)):
+        Q[i] = 1 + x * (A[i, :i] @ Q[:i])
+    assert np.abs(Q).max() < 1.04
+
+
+def test_srk4_error_coefficients_are_smaller_than_rk4s():
+    """‖τ₅‖ (the order-5 residuals): 3.6e-3 for SRK4 against 2.2e-2 for RK4 (per step, same h)."""
+    t_srk4, t_rk4 = (np.linalg.norm(order_residuals(t, 5)[8:]) for t in (SRK4, RK4))
+    assert t_srk4 == pytest.approx(3.57e-3, rel=0.01) and t_rk4 == pytest.approx(2.24e-2, rel=0.01)
+    assert np.abs(order_residuals(DP5, 5)).max() < 1e-14
