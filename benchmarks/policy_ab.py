@@ -7,7 +7,8 @@ Each batch size gets a ``PopulationEvaluator`` (what ``jaxuw tune`` calls) for t
 and one per ``--variant`` (space-separated ``KEY=VALUE`` pairs, as ``--set`` takes them); the
 evaluators are called alternately ``--repeat`` times on the same chromosomes, so the shared VM's
 drift hits all alike. Reported per setting: seconds per call (one GA generation's simulations: the
-minimum and the median), the steps per rollout, and compile time apart. Without ``--variant`` the
+minimum and the median), the steps per rollout, compile time apart, and the members re-run on the
+uniform grid by the stability fallback (their time is inside the timed calls). Without ``--variant`` the
 default is compared with the previous default coarse step (RK4 at 0.5 ms).
 """
 
@@ -66,12 +67,14 @@ def main():
         row = {"batch": evs["default"].batch}
         for name, ev in evs.items():
             row[name] = {"s_per_call_min": min(ts[name]), "s_per_call_median": float(np.median(ts[name])),
-                         "steps": steps_per_rollout(cfgs[name].task, cfgs[name].sim), "compile_s": ev.compile_s}
+                         "steps": steps_per_rollout(cfgs[name].task, cfgs[name].sim), "compile_s": ev.compile_s,
+                         "n_fallback": ev.n_fallback}
         rows.append(row)
         base = row["default"]["s_per_call_min"]
         print(f"batch {row['batch']:3d}: " + " | ".join(
             f"{name}: {r['s_per_call_min']:.3f} s (median {r['s_per_call_median']:.3f}, compile {r['compile_s']:.1f} s, "
-            f"x{r['s_per_call_min'] / base:.2f})" for name, r in row.items() if name != "batch"), flush=True)
+            f"x{r['s_per_call_min'] / base:.2f}" + (f", {r['n_fallback']} uniform re-runs timed in" if r["n_fallback"] else "")
+            + ")" for name, r in row.items() if name != "batch"), flush=True)
     _common.write_json(args.json, {"rows": rows, "settings": settings, "duration": args.duration,
                                    "devices": args.devices})
 

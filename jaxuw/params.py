@@ -183,7 +183,7 @@ class SimSettings:
     integrator    the method at ``dt``: ``"rk4"`` (classical, default), ``"dp5"`` (Dormand–Prince,
                   5th order, 6 stages, fixed step), ``"srk4"`` (order 4, 7 stages, stable to hλ = −14.5
                   on the real axis: :data:`jaxuw.sim.tableau.SRK4`), ``"heun"`` or ``"euler"``.
-    policy        ``"multirate"`` (default) or ``"uniform"``. The state itself is accurate at 0.5 ms;
+    policy        ``"multirate"`` (default) or ``"uniform"``. The state itself is accurate at 0.5 ms (RK4);
                   only f̃_T, which the fitness samples inside the evaluation window, needs a fine step.
                   ``multirate`` integrates with ``coarse_integrator`` at ``coarse_dt`` up to
                   ``switch_margin`` seconds before the window and with ``window_integrator`` at

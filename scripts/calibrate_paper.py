@@ -16,7 +16,7 @@ combination of these hypotheses is simulated (paper-GA gains, paper-manual gains
   inertia       link inertia ¼ m l² (eq. 30 as printed) or 1/12 m l² (``plant.inertia_factor``);
   gravity       dry weight m_r g (today) or net weight (m_r − ρV) g (``plant.net_weight``);
   φ̇(0)         at rest (today) or on the trajectory's velocity φ̇_d(0) (``task.dphi0``);
-* solver: RK4 at the converged default step (multirate 0.5/0.1 ms), RK4 and Euler at coarse fixed
+* solver: the converged default step-size policy (multirate, docs/MODEL.md §4.2), RK4 and Euler at coarse fixed
   steps, float32, and Dormand–Prince 5(4) with an ode45-like error control (max norm, I controller,
   safety 0.8) at ode45's default RelTol 1e-3 / AbsTol 1e-6 and tighter (diffrax, ``pip install
   diffrax``; skipped with a note when it is missing).

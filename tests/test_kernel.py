@@ -116,9 +116,9 @@ def test_multirate_grid_of_the_paper_scenario():
 def test_coarse_integrator_is_the_step_before_the_margin():
     """``sim.coarse_integrator`` sets the coarse segment's method, ``sim.window_integrator`` the window's
     (each changes the fitness when changed);
-    under ``uniform`` only ``sim.integrator`` exists. The default (RK4 0.5 ms, then DP5 0.25 ms) is within
-    the guard's 1e-3 of uniform DP5 at 0.25 ms on a 4-s scenario with a 1-s margin (observed 5.1e-5,
-    paper GA: the coarse error decays with its slow K1 = 1 mode)."""
+    under ``uniform`` only ``sim.integrator`` exists. The default (SRK4 2 ms, then DP5 0.25 ms) is within
+    the guard's 1e-3 of uniform DP5 at 0.25 ms on a 4-s scenario with a 1-s margin (observed 5.1e-5
+    with the previous RK4 0.5-ms coarse step, paper GA: the coarse error decays with its slow K1 = 1 mode)."""
     mixed = SimSettings(switch_margin=1.0)
     assert [s.integrator for s in time_grid(Task(), SimSettings(policy="uniform", coarse_integrator="euler",
                                                                  window_integrator="heun"))] == ["rk4"]

@@ -38,7 +38,7 @@ def test_tableaux_satisfy_their_order_conditions_and_c_is_the_row_sum(name):
     tab = TABLEAUX[name]
     A, b, c = arrays(tab)
     assert np.allclose(A, np.tril(A, -1)), "explicit: A strictly lower triangular"
-    np.testing.assert_allclose(A.sum(axis=1), c, atol=1e-15)
+    np.testing.assert_allclose(A.sum(axis=1), c, rtol=0, atol=1e-15)
     assert np.abs(order_residuals(tab, tab.order)).max() < 1e-14
     if tab.order < 5:  # and not of the next order
         assert np.abs(order_residuals(tab, tab.order + 1)).max() > 1e-4
@@ -46,7 +46,7 @@ def test_tableaux_satisfy_their_order_conditions_and_c_is_the_row_sum(name):
 
 def test_srk4_stability_function_and_real_interval():
     """R(z) = Σ_{k≤4} z^k/k! + α5 z⁵ + α6 z⁶ + α7 z⁷ with the documented α; |R| ≤ 1 on [−14.56, 0] and
-    ≤ 0.99 on [−14.56, −0.5]; unstable just past −14.6. RK4's real bound is 2.785."""
+    ≤ 0.99 on [−14.56, −0.5]; unstable from −14.6 on. RK4's real bound is 2.785."""
     z = np.linspace(-1.0, 1.0, 7)
     alpha = (5.85721795e-3, 3.90448291e-4, 9.65111798e-6)
     poly = 1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24 + alpha[0] * z**5 + alpha[1] * z**6 + alpha[2] * z**7
@@ -54,7 +54,7 @@ def test_srk4_stability_function_and_real_interval():
     x = np.linspace(-14.56, 0.0, 3001)
     r = np.abs(R(SRK4, x))
     assert r.max() <= 1.0 + 1e-12 and r[x < -0.5].max() <= 0.99
-    assert np.abs(R(SRK4, -14.7)) > 1.0
+    assert np.abs(R(SRK4, -14.6)) > 1.0
     assert np.abs(R(RK4, -2.78)) <= 1.0 < np.abs(R(RK4, -2.8))
     # the closed loop's oscillatory modes at 2 ms (|Im λ| ≤ 610 s⁻¹, eigenvalue scan of docs/MODEL.md §4.2)
     modes = 2e-3 * np.array([-118 + 548j, -880 + 608j, -518 + 588j, -58 + 342j, -51 + 293j]) * 1.2
@@ -72,7 +72,8 @@ def test_srk4_stages_do_not_amplify_a_stiff_component():
 
 
 def test_srk4_error_coefficients_are_smaller_than_rk4s():
-    """‖τ₅‖ (the order-5 residuals): 3.6e-3 for SRK4 against 2.2e-2 for RK4 (per step, same h)."""
+    """‖τ₅‖, the Euclidean norm of the nine order-5 residuals b·Φ(t) − 1/γ(t) (unweighted by 1/σ(t)):
+    3.6e-3 for SRK4 against 2.2e-2 for RK4."""
     t_srk4, t_rk4 = (np.linalg.norm(order_residuals(t, 5)[8:]) for t in (SRK4, RK4))
     assert t_srk4 == pytest.approx(3.57e-3, rel=0.01) and t_rk4 == pytest.approx(2.24e-2, rel=0.01)
     assert np.abs(order_residuals(DP5, 5)).max() < 1e-14

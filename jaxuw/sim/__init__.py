@@ -1,4 +1,4 @@
-"""Simulation: the closed loop (:mod:`~jaxuw.sim.closed_loop`), RK4/DP5 rollouts on the step-size policy's
+"""Simulation: the closed loop (:mod:`~jaxuw.sim.closed_loop`), Runge–Kutta rollouts (RK4, DP5, SRK4) on the step-size policy's
 grid with the fitness (:mod:`~jaxuw.sim.rollout`, the fused 2-link step :mod:`~jaxuw.sim.kernel`), the
 differentiable surrogate (:mod:`~jaxuw.sim.gradient`), ``simulate``/``evaluate`` with validation and
 precision (:mod:`~jaxuw.sim.simulate`), scenario sets (:mod:`~jaxuw.sim.scenarios`) and the
