@@ -33,6 +33,32 @@ def machine():
             "xla_flags": os.environ.get("XLA_FLAGS", "")}
 
 
+def add_side_by_side_args(ap, repeat):
+    """The options of the side-by-side benchmarks (kernel_ab.py, policy_ab.py): horizon, batch sizes,
+    alternating repeats, devices, JSON output."""
+    ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--batches", default="4,8,16")
+    ap.add_argument("--repeat", type=int, default=repeat)
+    ap.add_argument("--devices", type=int, default=2)
+    ap.add_argument("--json")
+
+
+def alternate(evaluators, chromosomes, repeat):
+    """Call each evaluator of the dict once (warm-up), then all of them in turn ``repeat`` times on the
+    same chromosomes, so that the machine's drift hits all alike. Returns {name: [seconds per call]}."""
+    import time
+
+    for ev in evaluators.values():
+        ev(chromosomes)
+    times = {name: [] for name in evaluators}
+    for _ in range(repeat):
+        for name, ev in evaluators.items():
+            t0 = time.perf_counter()
+            ev(chromosomes)
+            times[name].append(time.perf_counter() - t0)
+    return times
+
+
 def write_json(path, data):
     if path:
         with open(path, "w") as fh:

@@ -20,7 +20,6 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
 
 import _common
 
@@ -46,11 +45,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--baseline", default="HEAD")
     ap.add_argument("--policy", default="default", choices=tuple(SIMS))
-    ap.add_argument("--duration", type=float, default=60.0)
-    ap.add_argument("--batches", default="4,8,16")
-    ap.add_argument("--repeat", type=int, default=4)
-    ap.add_argument("--devices", type=int, default=2)
-    ap.add_argument("--json")
+    _common.add_side_by_side_args(ap, repeat=4)
     args = ap.parse_args()
     _common.use_devices(args.devices)
     import numpy as np
@@ -76,14 +71,7 @@ def main():
         finally:
             kernel.make_step = current
         chrom = GA.random_valid(np.random.default_rng(0), evs["this"].batch, 9)
-        ts = {name: [] for name in evs}
-        for name, ev in evs.items():
-            ev(chrom)
-        for _ in range(args.repeat):
-            for name, ev in evs.items():
-                t0 = time.perf_counter()
-                ev(chrom)
-                ts[name].append(time.perf_counter() - t0)
+        ts = _common.alternate(evs, chrom, args.repeat)
         row = {"batch": evs["this"].batch, "steps": n}
         for name, ev in evs.items():
             row[name] = {"us_per_step_min": 1e6 * min(ts[name]) / n, "us_per_step_median": 1e6 * float(np.median(ts[name])) / n,

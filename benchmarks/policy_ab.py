@@ -13,7 +13,6 @@ default is compared with the previous default coarse step (RK4 at 0.5 ms).
 """
 
 import argparse
-import time
 
 import _common
 
@@ -23,11 +22,7 @@ PREVIOUS = "sim.coarse_integrator=rk4 sim.coarse_dt=5e-4"
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--variant", action="append", default=[])
-    ap.add_argument("--duration", type=float, default=60.0)
-    ap.add_argument("--batches", default="4,8,16")
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--devices", type=int, default=2)
-    ap.add_argument("--json")
+    _common.add_side_by_side_args(ap, repeat=3)
     args = ap.parse_args()
     _common.use_devices(args.devices)
     import numpy as np
@@ -56,14 +51,7 @@ def main():
     for b in (int(x) for x in args.batches.split(",")):
         evs = {name: PopulationEvaluator(cfg, b) for name, cfg in cfgs.items()}
         chrom = GA.random_valid(np.random.default_rng(0), evs["default"].batch, 9)
-        ts = {name: [] for name in evs}
-        for ev in evs.values():
-            ev(chrom)
-        for _ in range(args.repeat):
-            for name, ev in evs.items():
-                t0 = time.perf_counter()
-                ev(chrom)
-                ts[name].append(time.perf_counter() - t0)
+        ts = _common.alternate(evs, chrom, args.repeat)
         row = {"batch": evs["default"].batch}
         for name, ev in evs.items():
             row[name] = {"s_per_call_min": min(ts[name]), "s_per_call_median": float(np.median(ts[name])),
