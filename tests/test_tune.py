@@ -37,7 +37,7 @@ def run_a():
 def test_fixed_batch_is_one_compilation_and_agrees_with_adaptive(run_a):
     cfg = small(seed=3)
     fixed = tune(cfg.replace(sim=dataclasses.replace(cfg.sim, adaptive_batch=False)))
-    assert fixed.n_traces == 1
+    assert fixed.n_traces + fixed.n_loaded == 1  # built here, or taken from the program cache
     assert np.array_equal(fixed.populations, run_a.populations)
     np.testing.assert_allclose(fixed.fitnesses, run_a.fitnesses, rtol=1e-6)
 
@@ -50,7 +50,7 @@ def test_one_compilation_per_batch_size_elite_not_resimulated_best_never_worse(r
     n_dev = len(jax.local_devices())
     full = n_dev * (1 << (max(2, -(-5 // n_dev)) - 1).bit_length())
     allowed = sorted({n_dev * 2 ** k for k in range(1, 8) if n_dev * 2 ** k < full} | {full})
-    assert run_a.n_traces == len(allowed), (run_a.n_traces, allowed)
+    assert run_a.n_traces + run_a.n_loaded == len(allowed), (run_a.n_traces, run_a.n_loaded, allowed)
     assert len(h) == 5 and h[0]["n_evaluated"] == 6
     assert all(r["n_evaluated"] <= 5 for r in h[1:])  # the elite comes from the cache
     best = [r["best"] for r in h]

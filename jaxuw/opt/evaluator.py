@@ -18,6 +18,7 @@ import numpy as np
 
 from jaxuw.opt import ga as GA
 from jaxuw.config import Config, ConfigError
+from jaxuw.run import compile_cache
 from jaxuw.params import Gains
 from jaxuw.sim.rollout import rollout_metrics
 from jaxuw.sim.scenarios import ScenarioSet, aggregate
@@ -60,14 +61,18 @@ class PopulationEvaluator:
     inside SRK4's stability bound for the nominal plant's GA box but not for every plant, and a
     numerical blow-up must never be scored as a bad controller (``n_fallback`` counts them).
 
-    ``n_traces`` counts how many times the rollout was traced (once per batch size used);
-    ``compile_s`` is the total tracing + XLA compilation time.
+    With the program cache on (:func:`jaxuw.run.compile_cache.enable`, as the CLI does) each size is
+    first looked up there, and a program built here is stored there for the next run.
+
+    ``n_traces`` counts how many times the rollout was traced (once per batch size built here);
+    ``n_loaded`` how many programs came from the program cache; ``compile_s`` is the total tracing +
+    XLA compilation + loading time.
     """
 
     def __init__(self, cfg: Config, batch: int, scenarios: Optional[ScenarioSet] = None, precompile: bool = False):
         from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-        self.cfg, self.n_traces, self.n_calls, self.compile_s = cfg, 0, 0, 0.0
+        self.cfg, self.n_traces, self.n_loaded, self.n_calls, self.compile_s = cfg, 0, 0, 0, 0.0
         self.scenarios = scenarios
         self._fallback: Optional["PopulationEvaluator"] = None
         self.n_fallback = 0  # rollouts re-simulated on the uniform grid after diverging under multirate
@@ -96,12 +101,19 @@ class PopulationEvaluator:
                 return jax.vmap(per_scenario, in_axes=(0, None, None))(gains, plant, task)
             return jax.vmap(one, in_axes=(0, None, None))(gains, plant, task)
 
+        if compile_cache.programs_dir() is not None:
+            # a name of its own per jaxuw source, so that JAX's persistent cache never serves these
+            # programs from an earlier jaxuw: only a fresh compilation goes into the program cache
+            population_metrics.__name__ = population_metrics.__qualname__ = (
+                "population_metrics_" + compile_cache.source_digest()[:12])
         with precision_context(sim):
             dt = dtype_of(sim)
             if scenarios is None:
                 plant, task = as_arrays(cfg.plant, dt), as_arrays(cfg.task, dt)
             else:
                 plant, task = scenarios.stacked(dt)
+            self._key_parts = ("PopulationEvaluator", cfg.plant, cfg.task, ctrl, sim, _digest((plant, task)),
+                               [(d.platform, d.device_kind, d.id) for d in self.devices])
             self._plant = global_array(plant, replicated)
             self._task = global_array(task, replicated)
             self._fn = jax.jit(population_metrics, in_shardings=(self._sharded, replicated, replicated),
@@ -118,12 +130,35 @@ class PopulationEvaluator:
             example = self._gains(GA.genes_to_gains(genes, self.cfg.ga))
             return self._fn.lower(example, self._plant, self._task)
 
+    def _key(self, size: int) -> Optional[str]:
+        """The program cache's key of the ``size`` program (``None``: cache off, or several processes)."""
+        if compile_cache.programs_dir() is None or jax.process_count() > 1:
+            return None
+        return compile_cache.program_key(*self._key_parts, size)
+
+    def _load(self, size: int) -> bool:
+        """Take the ``size`` program from the program cache if it is there."""
+        key = self._key(size)
+        program = compile_cache.load_program(key, self.devices) if key else None
+        if program is not None:
+            self._compiled[size] = program
+            self.n_loaded += 1
+        return program is not None
+
+    def _store(self, size: int) -> None:
+        key = self._key(size)
+        if key:
+            compile_cache.store_program(key, self._compiled[size])
+
     def _program(self, size: int):
         if size not in self._compiled:
             t0 = time.perf_counter()
-            lowered = self._lowered(size)
-            with precision_context(self.cfg.sim):
-                self._compiled[size] = lowered.compile()
+            if not self._load(size):
+                lowered = self._lowered(size)
+                with precision_context(self.cfg.sim):
+                    self._compiled[size], fresh = compile_cache.compile_fresh(lowered)
+                if fresh:
+                    self._store(size)
             self.compile_s += time.perf_counter() - t0
         return self._compiled[size]
 
@@ -136,20 +171,24 @@ class PopulationEvaluator:
         about the time of one (benchmarks/NOTES.md); sizes already compiled are skipped."""
         from concurrent.futures import ThreadPoolExecutor
 
-        todo = [s for s in self.sizes if s not in self._compiled]
-        if not todo:
-            return
         t0 = time.perf_counter()
+        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        # from the program cache first, one after the other (loading two side by side breaks them)
+        todo = [s for s in self.sizes if s not in self._compiled and not self._load(s)]
+        if not todo:
+            self.compile_s += time.perf_counter() - t0
+            return
 
         def compile_one(low):
             with precision_context(self.cfg.sim):
-                return low.compile()
+                return compile_cache.compile_fresh(low)
 
-        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
         with ThreadPoolExecutor(max(1, min(threads or cpus, len(todo)))) as pool:
             futures = [(s, pool.submit(compile_one, self._lowered(s))) for s in todo]
             for s, fut in futures:
-                self._compiled[s] = fut.result()
+                self._compiled[s], fresh = fut.result()
+                if fresh:
+                    self._store(s)
         self.compile_s += time.perf_counter() - t0
 
     def _gains(self, gains):
@@ -185,10 +224,11 @@ class PopulationEvaluator:
         first need; its compile time and traces count as this evaluator's)."""
         if self._fallback is None:
             self._fallback = PopulationEvaluator(uniform_cfg, self.batch, self.scenarios)
-        compile0, traces0 = self._fallback.compile_s, self._fallback.n_traces
+        compile0, traces0, loaded0 = self._fallback.compile_s, self._fallback.n_traces, self._fallback.n_loaded
         out = self._fallback._raw(gains)
         self.compile_s += self._fallback.compile_s - compile0
         self.n_traces += self._fallback.n_traces - traces0
+        self.n_loaded += self._fallback.n_loaded - loaded0
         self.n_fallback += len(gains.K1)
         return out
 
@@ -209,6 +249,18 @@ class PopulationEvaluator:
                 parts.append({k: gather(v)[:n] for k, v in out._asdict().items()})
             self.n_calls += 1
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def _digest(tree) -> str:
+    """SHA-256 of a pytree of host arrays: its structure, and every leaf's dtype, shape and bytes."""
+    import hashlib
+
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    h = hashlib.sha256(repr(treedef).encode())
+    for leaf in leaves:
+        a = np.ascontiguousarray(leaf)
+        h.update(f"{a.dtype}{a.shape}".encode() + a.tobytes())
+    return h.hexdigest()
 
 
 def global_array(tree, sharding):

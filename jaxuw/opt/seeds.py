@@ -214,7 +214,8 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
             bar.close()
     compile_s = evaluator.compile_s
     run_s = time.perf_counter() - t_run - (compile_s - compile0)
-    results = [result_of(r, c, seed_dir(out, c.ga.seed) if out else None, compile_s, run_s, k, evaluator.n_traces)
+    results = [result_of(r, c, seed_dir(out, c.ga.seed) if out else None, compile_s, run_s, k, evaluator.n_traces,
+                         evaluator.n_loaded)
                for r, c, k in zip(runs, cfgs, n_evals)]
     res = SeedsResult([c.ga.seed for c in cfgs], results, out, compile_s, run_s, sum(n_evals),
                       evaluator.n_calls - calls0, lockstep, _summary(runs, cfgs))

@@ -60,7 +60,9 @@ class TuneResult:
     """Outcome of :func:`tune`.
 
     ``history`` rows are dicts with the columns of ``history.csv``; ``populations`` (G, P, L) and
-    ``fitnesses`` (G, P) hold every generation; ``compile_s``/``run_s`` are wall times (s).
+    ``fitnesses`` (G, P) hold every generation; ``compile_s``/``run_s`` are wall times (s); ``n_traces``
+    counts the evaluator programs traced and compiled here, ``n_loaded`` those taken from the program
+    cache (:mod:`jaxuw.run.compile_cache`).
     """
 
     best_gains: Gains
@@ -77,6 +79,7 @@ class TuneResult:
     run_s: float = 0.0
     n_evaluations: int = 0
     n_traces: int = 0
+    n_loaded: int = 0
     complete: bool = True
 
 
@@ -122,16 +125,16 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
 
     d = drive(GeneticAlgorithm(cfg), cfg, out=out, resume=resume, callback=on_iteration, progress=progress,
               stop_after=stop_after, scenarios=scenarios)
-    return result_of(d.run, cfg, out, d.compile_s, d.run_s, d.n_evaluations, d.n_traces)
+    return result_of(d.run, cfg, out, d.compile_s, d.run_s, d.n_evaluations, d.n_traces, d.n_loaded)
 
 
 def result_of(run: Run, cfg: Config, out: Optional[str], compile_s: float, run_s: float, n_evals: int,
-              n_traces: int) -> TuneResult:
+              n_traces: int, n_loaded: int = 0) -> TuneResult:
     """The :class:`TuneResult` of a run's state."""
     best = run.best_record()
     return TuneResult(
         best_gains=Gains.from_dict(best["gains"]), best_fitness=best["fitness"], best_chromosome=best["chromosome"],
         best_generation=best["generation"], best_metrics=best["metrics"], history=run.history(),
         populations=np.stack(run.candidates), fitnesses=np.stack([m["fitness"] for m in run.metrics]), config=cfg,
-        out=out, compile_s=compile_s, run_s=run_s, n_evaluations=n_evals, n_traces=n_traces,
+        out=out, compile_s=compile_s, run_s=run_s, n_evaluations=n_evals, n_traces=n_traces, n_loaded=n_loaded,
         complete=len(run) >= cfg.ga.generations)

@@ -1,19 +1,45 @@
-"""JAX's persistent compilation cache for jaxuw's programs (README "Compile cache").
+"""Compile caches for jaxuw's programs (README "Compile cache"): JAX's persistent compilation cache,
+and jaxuw's own cache of the GA evaluator's finished programs.
 
-A paper GA compiles one XLA program per batch size (≈ 2 s each on a 2-core CPU); with the cache a
-second identical run loads them from disk instead. ``jaxuw`` on the command line calls
-:func:`enable` at start-up; the library does not (it never changes a caller's global JAX settings),
-so in your own process call ``jaxuw.run.compile_cache.enable()`` once, before the first compilation.
+A paper GA compiles one XLA program per batch size (≈ 7 s of XLA and ≈ 3 s of tracing and lowering
+each on a 2-core CPU). ``jaxuw`` on the command line calls :func:`enable` at start-up; the library
+does not (it never changes a caller's global JAX settings), so in your own process call
+``jaxuw.run.compile_cache.enable()`` once, before the first compilation. Two layers then apply:
+
+* **JAX's persistent compilation cache** (``jax_compilation_cache_dir``): keyed by JAX on the
+  lowered program, the JAX/XLA version and the device. It skips XLA's compilation, not the tracing
+  and lowering that produce the key.
+* **The program cache** (``<folder>/programs``, :func:`load_program` / :func:`store_program`): the
+  population evaluator's (:class:`jaxuw.opt.evaluator.PopulationEvaluator`) compiled programs,
+  serialized (``jax.experimental.serialize_executable``) under a key of everything the program is
+  built from — the SHA-256 of every source file of the installed ``jaxuw`` package, the
+  configuration's plant, task, controller and sim sections, the batch size, the devices, the JAX,
+  jaxlib and Python versions, JAX's configuration flags, ``XLA_FLAGS`` and the CPU's model and
+  feature flags — so a second identical run skips tracing too (a warm paper GA: ≈ 1 s instead of
+  ≈ 10 s, benchmarks/NOTES.md "seventh session"). Any change of jaxuw's code or of a setting gives a
+  new key, so a stale program is never loaded; an entry that cannot be read is ignored and
+  rebuilt; a failed write (a full disk) only costs the next run the compilation. Single-process
+  runs only (a ``jax.distributed`` run traces as before).
 
 Location: ``$JAXUW_CACHE_DIR``, else ``$XDG_CACHE_HOME/jaxuw``, else ``~/.cache/jaxuw``.
-``JAXUW_COMPILE_CACHE=0`` turns it off. Entries are keyed by JAX on the program, the JAX/XLA version
-and the device, so a stale entry is never used; deleting the folder is always safe.
+``JAXUW_COMPILE_CACHE=0`` turns both off; deleting the folder is always safe. Load only caches you
+wrote yourself: like any pickle, a program file can run code when it is loaded.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
-from typing import Optional
+import pickle
+import platform
+import sys
+import threading
+import zlib
+from typing import Any, Optional, Sequence
+
+#: the program cache's folder, set by :func:`enable` (``None``: off)
+_PROGRAMS: Optional[str] = None
+_SOURCE_DIGEST: Optional[str] = None
 
 
 def cache_dir() -> str:
@@ -45,4 +71,124 @@ def enable(path: Optional[str] = None) -> Optional[str]:
     jax.config.update("jax_compilation_cache_dir", path)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    global _PROGRAMS
+    _PROGRAMS = os.path.join(path, "programs")
     return path
+
+
+def disable_programs() -> None:
+    """Turn the program cache off in this process (JAX's persistent cache stays as it is)."""
+    global _PROGRAMS
+    _PROGRAMS = None
+
+
+def programs_dir() -> Optional[str]:
+    """The program cache's folder, or ``None`` when :func:`enable` has not turned it on."""
+    return _PROGRAMS
+
+
+def source_digest() -> str:
+    """SHA-256 of every ``.py`` file of the installed ``jaxuw`` package (paths and contents)."""
+    global _SOURCE_DIGEST
+    if _SOURCE_DIGEST is None:
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        h = hashlib.sha256()
+        for folder, dirs, files in os.walk(root):
+            dirs.sort()
+            for name in sorted(files):
+                if name.endswith(".py"):
+                    path = os.path.join(folder, name)
+                    h.update(os.path.relpath(path, root).encode() + b"\0")
+                    with open(path, "rb") as fh:
+                        h.update(fh.read() + b"\0")
+        _SOURCE_DIGEST = h.hexdigest()
+    return _SOURCE_DIGEST
+
+
+def _cpu() -> str:
+    """The CPU's model name and feature flags (XLA compiles for the host's features)."""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            lines = [ln for ln in fh if ln.startswith(("model name", "flags", "Features", "CPU part"))]
+        return "".join(sorted(set(lines)))
+    except OSError:
+        return platform.processor()
+
+
+def program_key(*parts: Any) -> str:
+    """The program cache's key of a program built from ``parts`` (their ``repr``) in this
+    environment: jaxuw's sources, the JAX, jaxlib and Python versions, JAX's flags, ``XLA_FLAGS``,
+    the machine and its CPU."""
+    import jax
+    import jaxlib
+
+    flags = sorted((k, v) for k, v in jax.config.values.items()
+                   if isinstance(v, (bool, int, float, str, type(None))) and "cache" not in k
+                   and not k.startswith(("jax_log", "jax_debug_log", "jax_explain")))
+    env = (source_digest(), jax.__version__, jaxlib.__version__, sys.version, platform.machine(), _cpu(),
+           os.environ.get("XLA_FLAGS", ""), flags)
+    h = hashlib.sha256()
+    for p in (*env, *parts):
+        h.update(repr(p).encode() + b"\0")
+    return h.hexdigest()
+
+
+_HITS = threading.local()  # JAX persistent-cache hits in this thread (see compile_fresh)
+_LISTENING = False
+
+
+def _on_event(event: str, **kwargs) -> None:
+    if event == "/jax/compilation_cache/cache_hits":
+        _HITS.n = getattr(_HITS, "n", 0) + 1
+
+
+def compile_fresh(lowered):
+    """``(lowered.compile(), fresh)``: ``fresh`` is False when JAX's persistent cache supplied the
+    executable. Only fresh executables go into the program cache: one that JAX loaded from its own
+    cache serializes without all of its code (loading it again fails at its first call with
+    "NOT_FOUND: Function … not found", jaxlib 0.10.2)."""
+    global _LISTENING
+    if not _LISTENING:
+        import jax
+
+        jax.monitoring.register_event_listener(_on_event)
+        _LISTENING = True
+    before = getattr(_HITS, "n", 0)
+    compiled = lowered.compile()
+    return compiled, getattr(_HITS, "n", 0) == before
+
+
+def load_program(key: str, devices: Sequence[Any]):
+    """The compiled program stored under ``key`` for ``devices``, or ``None`` (off, absent, or not
+    loadable: then the caller builds it)."""
+    if _PROGRAMS is None:
+        return None
+    path = os.path.join(_PROGRAMS, key + ".pkl")
+    try:
+        with open(path, "rb") as fh:
+            payload, in_tree, out_tree = pickle.loads(zlib.decompress(fh.read()))
+        from jax.experimental import serialize_executable
+
+        return serialize_executable.deserialize_and_load(payload, in_tree, out_tree,
+                                                         execution_devices=list(devices))
+    except FileNotFoundError:
+        return None
+    except Exception:  # written by another jaxlib, truncated by hand, …: rebuild it
+        return None
+
+
+def store_program(key: str, compiled) -> bool:
+    """Write ``compiled`` under ``key`` (atomically); ``False`` when off or it could not be written."""
+    if _PROGRAMS is None:
+        return False
+    from jaxuw.run.io import atomic_write_bytes
+
+    try:
+        from jax.experimental import serialize_executable
+
+        data = zlib.compress(pickle.dumps(serialize_executable.serialize(compiled), protocol=pickle.HIGHEST_PROTOCOL), 1)
+        os.makedirs(_PROGRAMS, exist_ok=True)
+        atomic_write_bytes(os.path.join(_PROGRAMS, key + ".pkl"), data)
+        return True
+    except Exception:  # a full disk, a read-only folder, a program that cannot be serialized
+        return False

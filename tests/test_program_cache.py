@@ -1,0 +1,88 @@
+"""jaxuw's program cache (jaxuw.run.compile_cache): the GA evaluator's compiled programs are stored
+under a key of everything they are built from and loaded instead of traced by the next identical run,
+with the same fitness bits; anything else in the key, a broken entry or a full disk only costs a
+compilation."""
+
+import os
+
+import jax
+import numpy as np
+import pytest
+
+from jaxuw.config import from_dict
+from jaxuw.opt import ga as GA
+from jaxuw.opt.evaluator import PopulationEvaluator
+from jaxuw.run import compile_cache
+
+GENES = np.array([[1, 19, 470, 288, 29, 47, 27], [221, 230, 508, 197, 478, 378, 463], [511] * 7])
+SHORT = {"task": {"duration": 0.3, "eval_window": 0.1}, "sim": {"adaptive_batch": False}}
+
+
+@pytest.fixture
+def programs(tmp_path, monkeypatch):
+    """The program cache in a folder of its own, and a jaxuw "source" no run has seen before: the
+    evaluator's programs get a name of their own per source digest, so JAX's persistent cache cannot
+    serve them and the first evaluator compiles afresh (only fresh programs are stored)."""
+    digest = os.urandom(32).hex()
+    monkeypatch.setattr(compile_cache, "_PROGRAMS", str(tmp_path / "programs"))
+    monkeypatch.setattr(compile_cache, "source_digest", lambda: digest)
+    return tmp_path / "programs"
+
+
+def test_second_evaluator_loads_the_program_with_the_same_bits(programs):
+    cfg = from_dict(SHORT)
+    first = PopulationEvaluator(cfg, 4)
+    assert (first.n_traces, first.n_loaded) == (1, 0)
+    assert len(list(programs.iterdir())) == 1
+    second = PopulationEvaluator(cfg, 4)
+    assert (second.n_traces, second.n_loaded) == (0, 1)
+    chroms = GA.encode(GENES, 9)
+    a, b = first(chroms), second(chroms)
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k  # the same program: the same bits
+    # anything the program is built from is in the key: another controller setting misses
+    other = from_dict({**SHORT, "controller": {"mc_offset": 2.5}})
+    third = PopulationEvaluator(other, 4)
+    assert (third.n_traces, third.n_loaded) == (1, 0)
+
+
+def test_a_broken_entry_is_rebuilt_and_a_failed_write_is_not_an_error(programs, monkeypatch):
+    cfg = from_dict(SHORT)
+    PopulationEvaluator(cfg, 4)
+    (entry,) = list(programs.iterdir())
+    entry.write_bytes(b"not a program")
+    again = PopulationEvaluator(cfg, 4)
+    assert (again.n_traces, again.n_loaded) == (1, 0)  # ignored, built again
+    assert again(GA.encode(GENES[:1], 9))["fitness"].shape == (1,)
+    monkeypatch.setattr(compile_cache, "_PROGRAMS", "/proc/no-such-folder/programs")  # cannot be written
+    digest = os.urandom(32).hex()
+    monkeypatch.setattr(compile_cache, "source_digest", lambda: digest)  # a fresh compilation: it tries
+    ev = PopulationEvaluator(cfg, 4)
+    assert ev.n_traces == 1 and np.isfinite(ev(GA.encode(GENES[:1], 9))["fitness"]).all()
+
+
+def test_only_fresh_compilations_are_stored():
+    """An executable that JAX's persistent cache supplied does not serialize whole (jaxlib 0.10.2),
+    so :func:`compile_fresh` reports it and the evaluator does not store it."""
+    tag = os.urandom(8).hex()  # a module name no earlier run has compiled
+
+    def f(x):
+        return x * 2.0 + 1.0
+
+    f.__name__ = f.__qualname__ = f"program_cache_probe_{tag}"
+    x = np.arange(3.0)
+    _, fresh = compile_cache.compile_fresh(jax.jit(f).lower(x))
+    assert fresh
+    _, fresh = compile_cache.compile_fresh(jax.jit(f).lower(x))
+    assert fresh  # JAX's in-memory cache: the same fresh executable
+    jax.clear_caches()
+    assert jax.config.jax_compilation_cache_dir  # the suite's persistent cache (conftest) serves it now
+    _, fresh = compile_cache.compile_fresh(jax.jit(f).lower(x))
+    assert not fresh
+
+
+def test_key_covers_sources_and_parts():
+    k = compile_cache.program_key("a", 1)
+    assert k == compile_cache.program_key("a", 1) and k != compile_cache.program_key("a", 2)
+    assert len(compile_cache.source_digest()) == 64
+    assert compile_cache.programs_dir() is not None  # conftest enables both caches, as the CLI does
