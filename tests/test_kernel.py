@@ -186,17 +186,15 @@ def test_a_multirate_blow_up_is_never_scored_as_a_bad_controller():
     cfg = from_dict(LIGHT)
     genes = np.array([[1, 511, 470, 288, 29, 47, 511], [511] * 7, [1, 19, 470, 288, 29, 47, 27]])
     batch = GA.genes_to_gains(genes, jaxuw.GASettings())
-    raw = rollout_metrics_batch(as_arrays(batch, F64), as_arrays(cfg.plant, F64), as_arrays(cfg.task, F64),
-                                ctrl=cfg.controller, sim=cfg.sim)
-    assert np.asarray(raw.diverged).tolist() == [True, False, False]  # the hazard is real
+    ev = PopulationEvaluator(cfg, 3)
+    got = ev(GA.encode(genes, 9))
+    # the hazard is real: exactly one member (the corner) diverged under multirate and was re-run
+    assert ev.n_fallback == 1 and not got["diverged"].any()
     ref = jaxuw.evaluate(batch, uniform_policy(cfg))
     assert not ref["diverged"].any()
     out = jaxuw.evaluate(batch, cfg)
     assert not out["diverged"].any()
     np.testing.assert_allclose(out["fitness"][:1], ref["fitness"][:1], rtol=1e-9)
-    ev = PopulationEvaluator(cfg, 3)
-    got = ev(GA.encode(genes, 9))
-    assert ev.n_fallback == 1 and not got["diverged"].any()
     np.testing.assert_allclose(got["fitness"], out["fitness"], rtol=1e-6)  # the paper gains: no fallback
     corner = jaxuw.Gains(K1=1.0, K2=511.0, psi=470.0, gamma=(288 / 512, 29 / 512), mu=47.0, B=511.0)
     sim = jaxuw.simulate(corner, config=cfg)

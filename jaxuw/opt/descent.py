@@ -20,6 +20,7 @@ import numpy as np
 from jaxuw.opt import ga as GA
 from jaxuw.config import Config
 from jaxuw.extras import require
+from jaxuw.run import compile_cache
 from jaxuw.opt.search import RandomSearch, GeneStrategy
 
 GRADIENT_LR = 0.2
@@ -96,7 +97,7 @@ class GradientEvaluator:
         from jaxuw.sim.gradient import rollout_surrogate
         from jaxuw.sim.simulate import as_arrays, dtype_of, precision_context
 
-        self.cfg, self.n_traces, self.n_fallback = cfg, 0, 0
+        self.cfg, self.n_traces, self.n_loaded, self.n_fallback = cfg, 0, 0, 0
         self.devices = local_devices(cfg.sim)
         nd = len(self.devices)
         self.batch = -(-batch // nd) * nd
@@ -116,10 +117,19 @@ class GradientEvaluator:
                 (val, metrics), grad = jax.vmap(jax.value_and_grad(loss, has_aux=True))(genes)
                 return val, metrics, grad
 
+            batch_fn.__name__ = batch_fn.__qualname__ = compile_cache.program_name("gradient_batch")
             t0 = time.perf_counter()
-            example = global_array(np.ones((self.batch, GA.n_genes(len(cfg.plant.m_dry))), dt), self._sharded)
-            self._compiled = jax.jit(batch_fn, in_shardings=(self._sharded,), out_shardings=self._sharded) \
-                .lower(example).compile()
+            # the whole configuration is in the key: plant, task and the gene box are constants here
+            key = compile_cache.key_for("GradientEvaluator", cfg, self.batch, SURROGATE_P,
+                                        [(d.platform, d.device_kind, d.id) for d in self.devices])
+            self._compiled = compile_cache.load_program(key, self.devices)
+            self.n_loaded = int(self._compiled is not None)
+            if self._compiled is None:
+                example = global_array(np.ones((self.batch, GA.n_genes(len(cfg.plant.m_dry))), dt), self._sharded)
+                self._compiled, fresh = compile_cache.compile_fresh(
+                    jax.jit(batch_fn, in_shardings=(self._sharded,), out_shardings=self._sharded).lower(example))
+                if fresh:
+                    compile_cache.store_program(key, self._compiled)
             self.compile_s = time.perf_counter() - t0
         self._global = lambda a: global_array(np.asarray(a, dt), self._sharded)
 

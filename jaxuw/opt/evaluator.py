@@ -101,11 +101,7 @@ class PopulationEvaluator:
                 return jax.vmap(per_scenario, in_axes=(0, None, None))(gains, plant, task)
             return jax.vmap(one, in_axes=(0, None, None))(gains, plant, task)
 
-        if compile_cache.programs_dir() is not None:
-            # a name of its own per jaxuw source, so that JAX's persistent cache never serves these
-            # programs from an earlier jaxuw: only a fresh compilation goes into the program cache
-            population_metrics.__name__ = population_metrics.__qualname__ = (
-                "population_metrics_" + compile_cache.source_digest()[:12])
+        population_metrics.__name__ = population_metrics.__qualname__ = compile_cache.program_name("population_metrics")
         with precision_context(sim):
             dt = dtype_of(sim)
             if scenarios is None:
@@ -132,23 +128,19 @@ class PopulationEvaluator:
 
     def _key(self, size: int) -> Optional[str]:
         """The program cache's key of the ``size`` program (``None``: cache off, or several processes)."""
-        if compile_cache.programs_dir() is None or jax.process_count() > 1:
-            return None
-        return compile_cache.program_key(*self._key_parts, size)
+        return compile_cache.key_for(*self._key_parts, size)
 
     def _load(self, size: int) -> bool:
         """Take the ``size`` program from the program cache if it is there."""
         key = self._key(size)
-        program = compile_cache.load_program(key, self.devices) if key else None
+        program = compile_cache.load_program(key, self.devices)
         if program is not None:
             self._compiled[size] = program
             self.n_loaded += 1
         return program is not None
 
     def _store(self, size: int) -> None:
-        key = self._key(size)
-        if key:
-            compile_cache.store_program(key, self._compiled[size])
+        compile_cache.store_program(self._key(size), self._compiled[size])
 
     def _program(self, size: int):
         if size not in self._compiled:

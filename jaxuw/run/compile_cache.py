@@ -158,10 +158,27 @@ def compile_fresh(lowered):
     return compiled, getattr(_HITS, "n", 0) == before
 
 
+def key_for(*parts: Any) -> Optional[str]:
+    """:func:`program_key` of ``parts`` when the program cache is on in a single-process run, else
+    ``None`` (a ``jax.distributed`` run traces as before)."""
+    import jax
+
+    if _PROGRAMS is None or jax.process_count() > 1:
+        return None
+    return program_key(*parts)
+
+
+def program_name(base: str) -> str:
+    """``base`` with jaxuw's source digest appended while the program cache is on: a program's own
+    name per jaxuw source, so that JAX's persistent cache never serves it from another jaxuw (only
+    a fresh compilation is stored, :func:`compile_fresh`)."""
+    return base if _PROGRAMS is None else f"{base}_{source_digest()[:12]}"
+
+
 def load_program(key: str, devices: Sequence[Any]):
     """The compiled program stored under ``key`` for ``devices``, or ``None`` (off, absent, or not
     loadable: then the caller builds it)."""
-    if _PROGRAMS is None:
+    if _PROGRAMS is None or key is None:
         return None
     path = os.path.join(_PROGRAMS, key + ".pkl")
     try:
@@ -179,7 +196,7 @@ def load_program(key: str, devices: Sequence[Any]):
 
 def store_program(key: str, compiled) -> bool:
     """Write ``compiled`` under ``key`` (atomically); ``False`` when off or it could not be written."""
-    if _PROGRAMS is None:
+    if _PROGRAMS is None or key is None:
         return False
     from jaxuw.run.io import atomic_write_bytes
 
