@@ -52,7 +52,8 @@ def test_a_broken_entry_is_rebuilt_and_a_failed_write_is_not_an_error(programs, 
     (entry,) = list(programs.iterdir())
     entry.write_bytes(b"not a program")
     again = PopulationEvaluator(cfg, 4)
-    assert (again.n_traces, again.n_loaded) == (1, 0)  # ignored, built again
+    assert (again.n_traces, again.n_loaded) == (1, 0)  # dropped, built again
+    assert not entry.exists()  # (JAX's cache served the rebuild, so it is not stored again)
     assert again(GA.encode(GENES[:1], 9))["fitness"].shape == (1,)
     monkeypatch.setattr(compile_cache, "_PROGRAMS", "/proc/no-such-folder/programs")  # cannot be written
     digest = os.urandom(32).hex()

@@ -10,16 +10,19 @@ does not (it never changes a caller's global JAX settings), so in your own proce
   lowered program, the JAX/XLA version and the device. It skips XLA's compilation, not the tracing
   and lowering that produce the key.
 * **The program cache** (``<folder>/programs``, :func:`load_program` / :func:`store_program`): the
-  population evaluator's (:class:`jaxuw.opt.evaluator.PopulationEvaluator`) compiled programs,
+  GA evaluator's (:class:`jaxuw.opt.evaluator.PopulationEvaluator`) and the gradient tuner's
+  (:class:`jaxuw.opt.descent.GradientEvaluator`) compiled programs,
   serialized (``jax.experimental.serialize_executable``) under a key of everything the program is
   built from — the SHA-256 of every source file of the installed ``jaxuw`` package, the
-  configuration's plant, task, controller and sim sections, the batch size, the devices, the JAX,
-  jaxlib and Python versions, JAX's configuration flags, ``XLA_FLAGS`` and the CPU's model and
-  feature flags — so a second identical run skips tracing too (a warm paper GA: ≈ 1 s instead of
-  ≈ 10 s, benchmarks/NOTES.md "seventh session"). Any change of jaxuw's code or of a setting gives a
-  new key, so a stale program is never loaded; an entry that cannot be read is ignored and
-  rebuilt; a failed write (a full disk) only costs the next run the compilation. Single-process
-  runs only (a ``jax.distributed`` run traces as before).
+  configuration's sections and the exact bytes of the plant and task arrays, the batch size, the
+  devices, the JAX, jaxlib, NumPy and Python versions, the backend's version, JAX's configuration
+  flags, ``XLA_FLAGS`` and the CPU's model and feature flags — so a second identical run skips
+  tracing too (a warm paper GA: 2.3 s instead of ≈ 10 s, benchmarks/NOTES.md "seventh session").
+  Any change of jaxuw's code or of a setting gives a new key; an entry that cannot be read is
+  deleted and the program built again (it is stored again only when XLA compiled it afresh, see
+  :func:`compile_fresh`); a failed write (a full disk) only costs the next run the compilation.
+  Single-process runs only (a ``jax.distributed`` run traces as before). There is no size limit or
+  eviction: ≈ 1 MB per program, a new set per jaxuw source version.
 
 Location: ``$JAXUW_CACHE_DIR``, else ``$XDG_CACHE_HOME/jaxuw``, else ``~/.cache/jaxuw``.
 ``JAXUW_COMPILE_CACHE=0`` turns both off; deleting the folder is always safe. Load only caches you
@@ -121,12 +124,18 @@ def program_key(*parts: Any) -> str:
     the machine and its CPU."""
     import jax
     import jaxlib
+    import numpy
 
     flags = sorted((k, v) for k, v in jax.config.values.items()
                    if isinstance(v, (bool, int, float, str, type(None))) and "cache" not in k
                    and not k.startswith(("jax_log", "jax_debug_log", "jax_explain")))
-    env = (source_digest(), jax.__version__, jaxlib.__version__, sys.version, platform.machine(), _cpu(),
-           os.environ.get("XLA_FLAGS", ""), flags)
+    try:
+        backend = jax.devices()[0].client.platform_version
+    except Exception:
+        backend = ""
+    # numpy: the "random" RBF centres are drawn with numpy and become constants of the program
+    env = (source_digest(), jax.__version__, jaxlib.__version__, numpy.__version__, backend, sys.version,
+           platform.machine(), _cpu(), os.environ.get("XLA_FLAGS", ""), flags)
     h = hashlib.sha256()
     for p in (*env, *parts):
         h.update(repr(p).encode() + b"\0")
@@ -190,7 +199,11 @@ def load_program(key: str, devices: Sequence[Any]):
                                                          execution_devices=list(devices))
     except FileNotFoundError:
         return None
-    except Exception:  # written by another jaxlib, truncated by hand, …: rebuild it
+    except Exception:  # written by another jaxlib, truncated by hand, …: drop it, the caller rebuilds it
+        try:
+            os.unlink(path)
+        except OSError:
+            pass
         return None
 
 
