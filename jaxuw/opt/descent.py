@@ -121,9 +121,7 @@ class GradientEvaluator:
             t0 = time.perf_counter()
             # the whole configuration and the exact plant/task arrays are in the key: plant, task and
             # the gene box are constants of this program
-            from jaxuw.opt.evaluator import _digest
-
-            key = compile_cache.key_for("GradientEvaluator", cfg, _digest((plant, task)), self.batch, SURROGATE_P,
+            key = compile_cache.key_for("GradientEvaluator", cfg, compile_cache.tree_digest((plant, task)), self.batch, SURROGATE_P,
                                         [(d.platform, d.device_kind, d.id) for d in self.devices])
             self._compiled = compile_cache.load_program(key, self.devices)
             self.n_loaded = int(self._compiled is not None)

@@ -108,7 +108,7 @@ class PopulationEvaluator:
                 plant, task = as_arrays(cfg.plant, dt), as_arrays(cfg.task, dt)
             else:
                 plant, task = scenarios.stacked(dt)
-            self._key_parts = ("PopulationEvaluator", cfg.plant, cfg.task, ctrl, sim, _digest((plant, task)),
+            self._key_parts = ("PopulationEvaluator", cfg.plant, cfg.task, ctrl, sim, compile_cache.tree_digest((plant, task)),
                                [(d.platform, d.device_kind, d.id) for d in self.devices])
             self._plant = global_array(plant, replicated)
             self._task = global_array(task, replicated)
@@ -241,18 +241,6 @@ class PopulationEvaluator:
                 parts.append({k: gather(v)[:n] for k, v in out._asdict().items()})
             self.n_calls += 1
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-
-
-def _digest(tree) -> str:
-    """SHA-256 of a pytree of host arrays: its structure, and every leaf's dtype, shape and bytes."""
-    import hashlib
-
-    leaves, treedef = jax.tree_util.tree_flatten(tree)
-    h = hashlib.sha256(repr(treedef).encode())
-    for leaf in leaves:
-        a = np.ascontiguousarray(leaf)
-        h.update(f"{a.dtype}{a.shape}".encode() + a.tobytes())
-    return h.hexdigest()
 
 
 def global_array(tree, sharding):

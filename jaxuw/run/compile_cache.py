@@ -118,6 +118,20 @@ def _cpu() -> str:
         return platform.processor()
 
 
+def tree_digest(tree) -> str:
+    """SHA-256 of a pytree of arrays: its structure, and every leaf's dtype, shape and exact bytes
+    (a ``repr`` of an array rounds and abbreviates it)."""
+    import jax
+    import numpy as np
+
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    h = hashlib.sha256(repr(treedef).encode())
+    for leaf in leaves:
+        a = np.ascontiguousarray(leaf)
+        h.update(f"{a.dtype}{a.shape}".encode() + a.tobytes())
+    return h.hexdigest()
+
+
 def program_key(*parts: Any) -> str:
     """The program cache's key of a program built from ``parts`` (their ``repr``) in this
     environment: jaxuw's sources, the JAX, jaxlib and Python versions, JAX's flags, ``XLA_FLAGS``,
