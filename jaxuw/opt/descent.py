@@ -121,16 +121,15 @@ class GradientEvaluator:
             t0 = time.perf_counter()
             # the whole configuration and the exact plant/task arrays are in the key: plant, task and
             # the gene box are constants of this program
-            key = compile_cache.key_for("GradientEvaluator", cfg, compile_cache.tree_digest((plant, task)), self.batch, SURROGATE_P,
-                                        [(d.platform, d.device_kind, d.id) for d in self.devices])
-            self._compiled = compile_cache.load_program(key, self.devices)
-            self.n_loaded = int(self._compiled is not None)
-            if self._compiled is None:
+            key = compile_cache.key_for(self.devices, "GradientEvaluator", cfg,
+                                        compile_cache.tree_digest((plant, task)), self.batch, SURROGATE_P)
+
+            def lower():
                 example = global_array(np.ones((self.batch, GA.n_genes(len(cfg.plant.m_dry))), dt), self._sharded)
-                self._compiled, fresh = compile_cache.compile_fresh(
-                    jax.jit(batch_fn, in_shardings=(self._sharded,), out_shardings=self._sharded).lower(example))
-                if fresh:
-                    compile_cache.store_program(key, self._compiled)
+                return jax.jit(batch_fn, in_shardings=(self._sharded,), out_shardings=self._sharded).lower(example)
+
+            self._compiled, loaded = compile_cache.build(key, self.devices, lower)
+            self.n_loaded = int(loaded)
             self.compile_s = time.perf_counter() - t0
         self._global = lambda a: global_array(np.asarray(a, dt), self._sharded)
 

@@ -126,4 +126,4 @@ def _loop(run: Run, strategy, cfg, out, writes, progress, callback, stop_after, 
             "processes": process_count(), "scenarios": scenarios.size if scenarios else 1,
             "device_kind": str(evaluator.devices[0].platform), "jax_version": jax.__version__,
             "jaxuw_version": __version__, "precision": cfg.sim.precision})
-    return Drive(run, evaluator.compile_s, run_s, n_evals, evaluator.n_traces, getattr(evaluator, "n_loaded", 0))
+    return Drive(run, evaluator.compile_s, run_s, n_evals, evaluator.n_traces, evaluator.n_loaded)

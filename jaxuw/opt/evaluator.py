@@ -108,8 +108,7 @@ class PopulationEvaluator:
                 plant, task = as_arrays(cfg.plant, dt), as_arrays(cfg.task, dt)
             else:
                 plant, task = scenarios.stacked(dt)
-            self._key_parts = ("PopulationEvaluator", cfg.plant, cfg.task, ctrl, sim, compile_cache.tree_digest((plant, task)),
-                               [(d.platform, d.device_kind, d.id) for d in self.devices])
+            self._key_parts = ("PopulationEvaluator", cfg.plant, cfg.task, ctrl, sim, compile_cache.tree_digest((plant, task)))
             self._plant = global_array(plant, replicated)
             self._task = global_array(task, replicated)
             self._fn = jax.jit(population_metrics, in_shardings=(self._sharded, replicated, replicated),
@@ -128,7 +127,7 @@ class PopulationEvaluator:
 
     def _key(self, size: int) -> Optional[str]:
         """The program cache's key of the ``size`` program (``None``: cache off, or several processes)."""
-        return compile_cache.key_for(*self._key_parts, size)
+        return compile_cache.key_for(self.devices, *self._key_parts, size)
 
     def _load(self, size: int) -> bool:
         """Take the ``size`` program from the program cache if it is there."""
@@ -145,12 +144,10 @@ class PopulationEvaluator:
     def _program(self, size: int):
         if size not in self._compiled:
             t0 = time.perf_counter()
-            if not self._load(size):
-                lowered = self._lowered(size)
-                with precision_context(self.cfg.sim):
-                    self._compiled[size], fresh = compile_cache.compile_fresh(lowered)
-                if fresh:
-                    self._store(size)
+            key = self._key(size)
+            with precision_context(self.cfg.sim):
+                self._compiled[size], loaded = compile_cache.build(key, self.devices, lambda: self._lowered(size))
+            self.n_loaded += loaded
             self.compile_s += time.perf_counter() - t0
         return self._compiled[size]
 

@@ -38,7 +38,7 @@ import platform
 import sys
 import threading
 import zlib
-from typing import Any, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 #: the program cache's folder, set by :func:`enable` (``None``: off)
 _PROGRAMS: Optional[str] = None
@@ -77,12 +77,6 @@ def enable(path: Optional[str] = None) -> Optional[str]:
     global _PROGRAMS
     _PROGRAMS = os.path.join(path, "programs")
     return path
-
-
-def disable_programs() -> None:
-    """Turn the program cache off in this process (JAX's persistent cache stays as it is)."""
-    global _PROGRAMS
-    _PROGRAMS = None
 
 
 def programs_dir() -> Optional[str]:
@@ -181,14 +175,26 @@ def compile_fresh(lowered):
     return compiled, getattr(_HITS, "n", 0) == before
 
 
-def key_for(*parts: Any) -> Optional[str]:
-    """:func:`program_key` of ``parts`` when the program cache is on in a single-process run, else
-    ``None`` (a ``jax.distributed`` run traces as before)."""
+def key_for(devices: Sequence[Any], *parts: Any) -> Optional[str]:
+    """:func:`program_key` of ``parts`` and ``devices`` when the program cache is on in a
+    single-process run, else ``None`` (a ``jax.distributed`` run traces as before)."""
     import jax
 
     if _PROGRAMS is None or jax.process_count() > 1:
         return None
-    return program_key(*parts)
+    return program_key(*parts, [(d.platform, d.device_kind, d.id) for d in devices])
+
+
+def build(key: Optional[str], devices: Sequence[Any], lower: Callable[[], Any]):
+    """``(program, loaded)``: the program stored under ``key``, else ``lower().compile()``, stored
+    under ``key`` when XLA compiled it afresh (:func:`compile_fresh`)."""
+    program = load_program(key, devices)
+    if program is not None:
+        return program, True
+    program, fresh = compile_fresh(lower())
+    if fresh:
+        store_program(key, program)
+    return program, False
 
 
 def program_name(base: str) -> str:
@@ -198,7 +204,7 @@ def program_name(base: str) -> str:
     return base if _PROGRAMS is None else f"{base}_{source_digest()[:12]}"
 
 
-def load_program(key: str, devices: Sequence[Any]):
+def load_program(key: Optional[str], devices: Sequence[Any]):
     """The compiled program stored under ``key`` for ``devices``, or ``None`` (off, absent, or not
     loadable: then the caller builds it)."""
     if _PROGRAMS is None or key is None:
@@ -221,7 +227,7 @@ def load_program(key: str, devices: Sequence[Any]):
         return None
 
 
-def store_program(key: str, compiled) -> bool:
+def store_program(key: Optional[str], compiled) -> bool:
     """Write ``compiled`` under ``key`` (atomically); ``False`` when off or it could not be written."""
     if _PROGRAMS is None or key is None:
         return False
