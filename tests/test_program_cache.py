@@ -3,6 +3,7 @@ under a key of everything they are built from and loaded instead of traced by th
 with the same fitness bits; anything else in the key, a broken entry or a full disk only costs a
 compilation."""
 
+import json
 import os
 
 import jax
@@ -13,6 +14,7 @@ from jaxuw.config import from_dict
 from jaxuw.opt import ga as GA
 from jaxuw.opt.evaluator import PopulationEvaluator
 from jaxuw.run import compile_cache
+from tests.conftest import ROOT, run_cli
 
 GENES = np.array([[1, 19, 470, 288, 29, 47, 27], [221, 230, 508, 197, 478, 378, 463], [511] * 7])
 SHORT = {"task": {"duration": 0.3, "eval_window": 0.1}, "sim": {"adaptive_batch": False}}
@@ -87,3 +89,37 @@ def test_key_covers_sources_and_parts():
     assert k == compile_cache.program_key("a", 1) and k != compile_cache.program_key("a", 2)
     assert len(compile_cache.source_digest()) == 64
     assert compile_cache.programs_dir() is not None  # conftest enables both caches, as the CLI does
+
+
+def test_a_program_with_a_custom_call_is_never_stored(programs):
+    """A LAPACK solve lowers to a custom call whose handler a loading process never sets up: such a
+    program, loaded and called in a fresh process, crashed it (segmentation fault, jaxlib 0.10.2)."""
+    tag = os.urandom(8).hex()
+
+    def solve(a, b):
+        return jax.numpy.linalg.solve(a, b)
+
+    solve.__name__ = solve.__qualname__ = f"program_cache_solve_{tag}"
+    a, b = np.eye(3) * 2.0, np.ones(3)
+    compiled, fresh = compile_cache.compile_fresh(jax.jit(solve).lower(a, b))
+    assert fresh and compile_cache.has_custom_calls(compiled)
+    assert not compile_cache.store_program("k" * 64, compiled) and not programs.exists()
+    plain, _ = compile_cache.compile_fresh(jax.jit(lambda x: x * 2.0).lower(b))
+    assert not compile_cache.has_custom_calls(plain)
+
+
+def test_a_fresh_process_runs_the_waypoint_program_it_loads(tmp_path):
+    """The regression of the crash above: `jaxuw tune` on the waypoint example twice with one new
+    cache folder; the second process loads the first one's program and runs it."""
+    args = ["tune", "--config", os.path.join(ROOT, "scripts", "configs", "waypoints.toml"), "--duration", "0.4",
+            "--set", "task.eval_window=0.2", "--population", "2", "--generations", "1", "--set", "ga.tournament=2",
+            "--set", "sim.adaptive_batch=false", "--no-progress"]
+    env = {"JAXUW_CACHE_DIR": str(tmp_path / "cache")}
+    timings = []
+    for i in range(2):
+        r = run_cli([*args, "--out", str(tmp_path / f"run{i}")], env=env)
+        assert r.returncode == 0, (r.returncode, r.stderr)
+        timings.append(json.loads((tmp_path / f"run{i}" / "timing.json").read_text()))
+    assert [(t["programs_compiled"], t["programs_loaded"]) for t in timings] == [(1, 0), (0, 1)]
+    best = [json.loads((tmp_path / f"run{i}" / "best.json").read_text()) for i in range(2)]
+    assert best[0] == best[1]

@@ -6,6 +6,7 @@ import dataclasses
 from typing import NamedTuple
 
 import jax.numpy as jnp
+from jax import lax
 
 from jaxuw.params import Task
 
@@ -23,18 +24,38 @@ def spline_moments(t, y):
 
     Interior rows: h_{k−1} M_{k−1} + 2(h_{k−1} + h_k) M_k + h_k M_{k+1} = 6(Δ_k − Δ_{k−1}), Δ_k = (y_{k+1} − y_k)/h_k;
     ends: 2h_0 M_0 + h_0 M_1 = 6Δ_0 and h_{K−2} M_{K−2} + 2h_{K−2} M_{K−1} = −6Δ_{K−2} (y′ = 0 there).
-    One dense K × K solve, done once per rollout (:func:`prepare`).
+    The system is tridiagonal, symmetric and strictly diagonally dominant (each diagonal entry is
+    twice its row's off-diagonal sum), so the Thomas algorithm solves it without pivoting: two
+    `lax.scan` sweeps of K − 1 steps, done once per rollout (:func:`prepare`). It uses no LAPACK
+    call, which keeps a compiled waypoint rollout free of custom calls (the program cache refuses
+    those, :func:`jaxuw.run.compile_cache.store_program`).
     """
     t, y = jnp.asarray(t), jnp.asarray(y)
-    K = t.shape[0]
     h = jnp.diff(t)
     slope = jnp.diff(y, axis=0) / h[:, None]
-    A = jnp.zeros((K, K), t.dtype)
-    i = jnp.arange(1, K - 1)
-    A = A.at[i, i - 1].set(h[:-1]).at[i, i].set(2.0 * (h[:-1] + h[1:])).at[i, i + 1].set(h[1:])
-    A = A.at[0, 0].set(2.0 * h[0]).at[0, 1].set(h[0]).at[K - 1, K - 2].set(h[-1]).at[K - 1, K - 1].set(2.0 * h[-1])
+    zero = jnp.zeros((1,), h.dtype)
+    diag = 2.0 * (jnp.concatenate([zero, h]) + jnp.concatenate([h, zero]))  # (K,)
+    upper = jnp.concatenate([h, zero])  # row k's entry in column k + 1 (none in the last row)
     r = jnp.concatenate([6.0 * slope[:1], 6.0 * (slope[1:] - slope[:-1]), -6.0 * slope[-1:]], axis=0)
-    return jnp.linalg.solve(A, r)
+
+    def forward(carry, row):  # eliminate row k's sub-diagonal entry h_{k−1} with row k − 1
+        c_prev, d_prev = carry
+        sub, b, c, d = row
+        w = b - sub * c_prev
+        out = (c / w, (d - sub * d_prev) / w)
+        return out, out
+
+    first = (upper[0] / diag[0], r[0] / diag[0])
+    _, (cs, ds) = lax.scan(forward, first, (h, diag[1:], upper[1:], r[1:]))
+    cs, ds = jnp.concatenate([first[0][None], cs]), jnp.concatenate([first[1][None], ds], axis=0)
+
+    def backward(x_next, row):  # x_k = d′_k − c′_k x_{k+1}
+        c, d = row
+        x = d - c * x_next
+        return x, x
+
+    _, xs = lax.scan(backward, ds[-1], (cs[:-1], ds[:-1]), reverse=True)
+    return jnp.concatenate([xs, ds[-1:]], axis=0)
 
 
 def prepare(task: Task) -> Task:

@@ -125,5 +125,6 @@ def _loop(run: Run, strategy, cfg, out, writes, progress, callback, stop_after, 
             "evaluations_per_s": n_evals / run_s if run_s > 0 else None, "devices": len(evaluator.devices),
             "processes": process_count(), "scenarios": scenarios.size if scenarios else 1,
             "device_kind": str(evaluator.devices[0].platform), "jax_version": jax.__version__,
-            "jaxuw_version": __version__, "precision": cfg.sim.precision})
+            "jaxuw_version": __version__, "precision": cfg.sim.precision,
+            "programs_compiled": evaluator.n_traces, "programs_loaded": evaluator.n_loaded})
     return Drive(run, evaluator.compile_s, run_s, n_evals, evaluator.n_traces, evaluator.n_loaded)

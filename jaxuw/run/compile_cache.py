@@ -227,9 +227,25 @@ def load_program(key: Optional[str], devices: Sequence[Any]):
         return None
 
 
+def has_custom_calls(compiled) -> bool:
+    """Whether the optimized HLO of ``compiled`` calls a custom-call target (``True`` when it
+    cannot be told)."""
+    try:
+        text = compiled.as_text()
+    except Exception:
+        return True
+    return text is None or "custom_call_target=" in text
+
+
 def store_program(key: Optional[str], compiled) -> bool:
-    """Write ``compiled`` under ``key`` (atomically); ``False`` when off or it could not be written."""
-    if _PROGRAMS is None or key is None:
+    """Write ``compiled`` under ``key`` (atomically); ``False`` when off, when it could not be
+    written, or when the program holds a custom call (a LAPACK solve, a host callback).
+
+    A custom call's handler is set up while its operation is lowered; a process that loads the
+    program without lowering anything never sets it up, and the first call crashes the process (a
+    segmentation fault from LAPACK's ``lapack_dgetrf_ffi``, seen with JAX 0.10.2). Such a program
+    is compiled afresh by every process instead."""
+    if _PROGRAMS is None or key is None or has_custom_calls(compiled):
         return False
     from jaxuw.run.io import atomic_write_bytes
 
