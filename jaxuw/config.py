@@ -62,7 +62,7 @@ CHOICES = {
     ("controller", "kind"): ("nn-do", "pd"),
     ("controller", "centres"): ("diagonal", "grid", "halton", "random"),
     ("controller", "do_error"): ("paper", "drag"),
-    **{("sim", f): ("rk4", "dp5", "srk4", "heun", "euler") for f in ("integrator", "coarse_integrator", "window_integrator")},
+    **{("sim", f): ("rk4", "dp5", "srk4", "qsrk5", "heun", "euler") for f in ("integrator", "coarse_integrator", "window_integrator")},
     ("sim", "policy"): ("multirate", "uniform"),
     ("sim", "kernel"): ("auto", "generic"),
     ("plant", "drag_model"): ("lumped", "strip"),

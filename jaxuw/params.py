@@ -182,24 +182,28 @@ class SimSettings:
                   amplified by K1 and K2) is off by up to 40× at the all-511 corner there.
     integrator    the method at ``dt``: ``"rk4"`` (classical, default), ``"dp5"`` (Dormand–Prince,
                   5th order, 6 stages, fixed step), ``"srk4"`` (order 4, 7 stages, stable to hλ = −14.5
-                  on the real axis: :data:`jaxuw.sim.tableau.SRK4`), ``"heun"`` or ``"euler"``.
+                  on the real axis: :data:`jaxuw.sim.tableau.SRK4`), ``"qsrk5"`` (order 5, 7 stages,
+                  follows a stiff mode's moving equilibrium like an exact step for hλ ∈ [−2.15, 0]:
+                  :data:`jaxuw.sim.tableau.QSRK5`), ``"heun"`` or ``"euler"``.
     policy        ``"multirate"`` (default) or ``"uniform"``. The state itself is accurate at 0.5 ms (RK4);
                   only f̃_T, which the fitness samples inside the evaluation window, needs a fine step.
                   ``multirate`` integrates with ``coarse_integrator`` at ``coarse_dt`` up to
                   ``switch_margin`` seconds before the window and with ``window_integrator`` at
                   ``window_dt`` from there to the end (60-s paper run: 24 000 SRK4 steps at 2 ms and
-                  48 000 DP5 steps at 0.25 ms, instead of 600 000 RK4 steps; a fixed sample agrees with
+                  24 000 QSRK5 steps at 0.5 ms, instead of 600 000 RK4 steps; a fixed sample agrees with
                   uniform RK4 at dt/4 within 1e-3, tested on a 20-s scenario and over 60 s by
                   ``scripts/accuracy_guard.py``). A member that diverges under ``multirate`` is
                   re-simulated under ``uniform`` (stability fallback). ``uniform`` integrates with
                   ``integrator`` at ``dt`` everywhere: the reference the accuracy guard uses.
     window_dt     the multirate step from ``switch_margin`` before the window to the end (s). Default
-                  0.25 ms with ``window_integrator = "dp5"`` [decision]: over the guard's sample it is
-                  closer to the dt/4 reference than RK4 at 0.1 ms (max 1.7e-4 against 2.8e-4 on the
-                  20-s scenario, 1.6e-4 against 7.4e-4 over 60 s) in 2.5× fewer steps, each costing
-                  ≈ 1.7 RK4 steps (benchmarks/NOTES.md, "Issue 12, third session"). RK4 at 0.2 ms is
-                  4.6e-3 off, DP5 at 0.4 ms 0.23.
-    window_integrator  the method at ``window_dt`` (``"dp5"``; same choices as ``integrator``).
+                  0.5 ms with ``window_integrator = "qsrk5"`` [decision, issue 12's eighth session]:
+                  inside the window f̃_T reads the observer's stiff mode, and what limits the step is
+                  how well the method follows that mode's moving equilibrium (docs/MODEL.md §4.2), not
+                  its order. Over the guard's sample QSRK5 at 0.5 ms stays within 6.0e-4 of the dt/4
+                  reference apart from random-0's coarse-step error (DP5 at 0.25 ms: 1.6e-4; DP5 or RK6
+                  at 0.4 ms: 0.23 and 0.77) in half the steps of DP5 at 0.25 ms, each ≈ 1.1–1.3 DP5
+                  steps. ``window_integrator = "dp5"`` with ``window_dt = 2.5e-4`` is the previous default.
+    window_integrator  the method at ``window_dt`` (``"qsrk5"``; same choices as ``integrator``).
     coarse_dt     the multirate step before the margin (s); the step used is the largest whole multiple
                   of ``window_dt`` not above it (with ``window_dt`` > ``coarse_dt/2``: ``window_dt``
                   throughout). Default 2 ms with ``coarse_integrator = "srk4"`` [decision]: before the
@@ -234,8 +238,8 @@ class SimSettings:
     dt: float = 1e-4
     integrator: str = "rk4"
     policy: str = "multirate"
-    window_dt: float = 2.5e-4
-    window_integrator: str = "dp5"
+    window_dt: float = 5e-4
+    window_integrator: str = "qsrk5"
     coarse_dt: float = 2e-3
     coarse_integrator: str = "srk4"
     switch_margin: float = 2.0
@@ -251,7 +255,7 @@ class SimSettings:
         return int(round(duration / self.dt))
 
     def describe(self) -> str:
-        """One line naming the grid, e.g. ``multirate: srk4 at 0.002 s, dp5 at 0.00025 s from 2 s
+        """One line naming the grid, e.g. ``multirate: srk4 at 0.002 s, qsrk5 at 0.0005 s from 2 s
         before the window``."""
         if self.policy == "uniform":
             return f"uniform: {self.integrator} at {self.dt:g} s"

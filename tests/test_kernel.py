@@ -28,7 +28,8 @@ def _random_state(rng, n_nodes=128):
                            NNDOState(jnp.asarray(rng.normal(0, 0.5, (2, n_nodes))), jnp.asarray(rng.normal(0, 3, 2))))
 
 
-@pytest.mark.parametrize("do_error,integrator", [("paper", "rk4"), ("drag", "rk4"), ("paper", "dp5"), ("paper", "srk4")])
+@pytest.mark.parametrize("do_error,integrator", [("paper", "rk4"), ("drag", "rk4"), ("paper", "dp5"), ("paper", "srk4"),
+                                                      ("paper", "qsrk5")])
 def test_one_step_equals_generic_rk4(rng, do_error, integrator):
     """At random states and times, for random gains, a plant with a current direction and a wave
     component and every calibration option changed (C_a, link inertia, weight, drag area), a task and
@@ -100,23 +101,23 @@ def test_kernel_applies_only_where_it_is_exact():
 
 
 def test_multirate_grid_of_the_paper_scenario():
-    """60 s, window 10 s, margin 2 s: SRK4 at 2 ms to 48 s, then DP5 at 0.25 ms; uniform: RK4 at 0.1 ms."""
+    """60 s, window 10 s, margin 2 s: SRK4 at 2 ms to 48 s, then QSRK5 at 0.5 ms; uniform: RK4 at 0.1 ms."""
     coarse, fine = time_grid(Task(), SimSettings())
     assert (coarse.integrator, coarse.h, coarse.n, coarse.k_window) == ("srk4", 2e-3, 24000, 24000)  # no coarse sample in the window
-    assert (fine.integrator, fine.h, fine.k0, fine.n) == ("dp5", 2.5e-4, 192000, 48000)
-    assert fine.k0 + fine.k_window == 200000  # first window sample at t = 50 s, as on the uniform grid
-    assert steps_per_rollout(Task(), SimSettings()) == 72000
+    assert (fine.integrator, fine.h, fine.k0, fine.n) == ("qsrk5", 5e-4, 96000, 24000)
+    assert fine.k0 + fine.k_window == 100000  # first window sample at t = 50 s, as on the uniform grid
+    assert steps_per_rollout(Task(), SimSettings()) == 48000
     (uniform,) = time_grid(Task(), SimSettings(policy="uniform"))
     assert (uniform.integrator, uniform.h, uniform.n, uniform.k_window) == ("rk4", 1e-4, 600000, 500000)
     # no room for a coarse step before the window: one segment of window steps
     (only,) = time_grid(Task(duration=2.0, eval_window=1.0), SimSettings())
-    assert (only.integrator, only.h, only.n, only.k_window) == ("dp5", 2.5e-4, 8000, 4000)
+    assert (only.integrator, only.h, only.n, only.k_window) == ("qsrk5", 5e-4, 4000, 2000)
 
 
 def test_coarse_integrator_is_the_step_before_the_margin():
     """``sim.coarse_integrator`` sets the coarse segment's method, ``sim.window_integrator`` the window's
     (each changes the fitness when changed);
-    under ``uniform`` only ``sim.integrator`` exists. The default (SRK4 2 ms, then DP5 0.25 ms) is within
+    under ``uniform`` only ``sim.integrator`` exists. The default (SRK4 2 ms, then QSRK5 0.5 ms) is within
     the guard's 1e-3 of uniform DP5 at 0.25 ms on a 4-s scenario with a 1-s margin (observed 5.1e-5
     with the previous RK4 0.5-ms coarse step, paper GA: the coarse error decays with its slow K1 = 1 mode)."""
     mixed = SimSettings(switch_margin=1.0)

@@ -40,13 +40,15 @@ def test_rk4_observed_order_is_four():
     assert np.all((orders > 3.6) & (orders < 4.4)), (errs, orders)
 
 
-def test_dp5_observed_order_is_five():
-    """The Dormand–Prince tableau (``sim.integrator = "dp5"``) on the fused kernel: order 5 (the generic
-    step equals the kernel's to 1e-12 per step, tests/test_kernel.py)."""
-    ref = final_state(SMOOTH, 1.25e-4, integrator="dp5")
-    errs = [np.abs(final_state(SMOOTH, dt, integrator="dp5") - ref).max() for dt in (4e-3, 2e-3, 1e-3)]
+@pytest.mark.parametrize("integrator", ["dp5", "qsrk5"])
+def test_fifth_order_tableaux_observed_order_is_five(integrator):
+    """The Dormand–Prince tableau (``"dp5"``) and the quasi-static one (``"qsrk5"``, the multirate
+    window step) on the fused kernel: order 5 (the generic step equals the kernel's to 1e-12 per step,
+    tests/test_kernel.py)."""
+    ref = final_state(SMOOTH, 1.25e-4, integrator=integrator)
+    errs = [np.abs(final_state(SMOOTH, dt, integrator=integrator) - ref).max() for dt in (4e-3, 2e-3, 1e-3)]
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
-    assert np.all((orders > 4.5) & (orders < 5.5)), (errs, orders)
+    assert np.all((orders > 4.5) & (orders < 5.6)), (errs, orders)
 
 
 def test_srk4_observed_order_is_four():

@@ -1,6 +1,6 @@
 """The Butcher tableaux of jaxuw/sim/tableau.py: order conditions, and SRK4's stability design (docs/MODEL.md §4.2).
 
-Independent of scripts/design_srk4.py (which made SRK4): the order conditions are written out here
+Independent of scripts/design_srk4.py and scripts/design_qsrk5.py (which made SRK4 and QSRK5): the order conditions are written out here
 as the rooted-tree sums b·Φ(t) = 1/γ(t), and the stability function is evaluated from the tableau as
 R(z) = 1 + z bᵀ(I − zA)⁻¹ 1, not from the design's polynomial.
 """
@@ -8,7 +8,9 @@ R(z) = 1 + z bᵀ(I − zA)⁻¹ 1, not from the design's polynomial.
 import numpy as np
 import pytest
 
-from jaxuw.sim.tableau import DP5, RK4, SRK4, TABLEAUX
+from math import factorial
+
+from jaxuw.sim.tableau import DP5, QSRK5, RK4, SRK4, TABLEAUX
 
 
 def arrays(tab):
@@ -77,3 +79,52 @@ def test_srk4_error_coefficients_are_smaller_than_rk4s():
     t_srk4, t_rk4 = (np.linalg.norm(order_residuals(t, 5)[8:]) for t in (SRK4, RK4))
     assert t_srk4 == pytest.approx(3.57e-3, rel=0.01) and t_rk4 == pytest.approx(2.24e-2, rel=0.01)
     assert np.abs(order_residuals(DP5, 5)).max() < 1e-14
+
+
+def phi(k, z):
+    """The exponential-integrator function φ_k(z) = Σ_j z^j/(j + k)! (a long series: |z| ≤ 3 here)."""
+    return sum(z**j / factorial(j + k) for j in range(60))
+
+
+def transfer(tab, z, power):
+    """bᵀ(I − zA)⁻¹cᵖ by a linear solve at each z (not the design's power series)."""
+    A, b, c = arrays(tab)
+    return np.array([b @ np.linalg.solve(np.eye(len(b)) - zi * A, c**power) for zi in z])
+
+
+def test_qsrk5_transfer_functions_match_the_exponential_ones():
+    """On z = hλ ∈ [−2.15, 0]: R(z) = e^z, bᵀ(I − zA)⁻¹c = φ2(z), bᵀ(I − zA)⁻¹c² = 2φ3(z) within
+    2.1e-4 relative (the exact values for x′ = λx + q(t)); DP5 misses R by 0.41 there. Stable on
+    [−4.78, 0]."""
+    z = np.linspace(-2.15, 0.0, 216)
+    fits = [(R(QSRK5, z) - np.exp(z)) / np.exp(z), transfer(QSRK5, z, 1) / phi(2, z) - 1,
+            transfer(QSRK5, z, 2) / (2 * phi(3, z)) - 1]
+    assert max(np.abs(f).max() for f in fits) < 2.1e-4
+    assert np.abs((R(DP5, z) - np.exp(z)) / np.exp(z)).max() > 0.4
+    x = np.linspace(-4.78, 0.0, 2001)
+    assert np.abs(R(QSRK5, x)).max() <= 1.0 and np.abs(R(QSRK5, -4.8)) > 1.0
+
+
+def quasi_static_error(tab, lam, h, T=2.0):
+    """max |y_n − y(t_n)| over [1, T] s for y′ = λ(y − sin t), started on its exact periodic solution."""
+    A, b, c = arrays(tab)
+    amp = lam * lam / (lam * lam + 1.0)
+    exact = lambda t: amp * (np.sin(t) + np.cos(t) / lam)  # noqa: E731
+    y, t, worst = exact(0.0), 0.0, 0.0
+    for _ in range(int(round(T / h))):
+        k = np.zeros(len(b))
+        for i in range(len(b)):
+            k[i] = lam * (y + h * (A[i, :i] @ k[:i]) - np.sin(t + c[i] * h))
+        y, t = y + h * (b @ k), t + h
+        if t > 1.0:
+            worst = max(worst, abs(y - exact(t)))
+    return worst
+
+
+def test_qsrk5_follows_a_stiff_equilibrium_at_twice_dp5s_step():
+    """What the multirate window needs (docs/MODEL.md §4.2): a stiff mode (λ = −4772 s⁻¹, the all-511
+    corner's observer mode) tracking a slowly moving equilibrium. QSRK5 at 0.5 ms errs less than DP5 at
+    0.25 ms (the previous window step), and DP5 at 0.5 ms 80× more."""
+    lam = -4772.0
+    q5, d25, d5 = quasi_static_error(QSRK5, lam, 5e-4), quasi_static_error(DP5, lam, 2.5e-4), quasi_static_error(DP5, lam, 5e-4)
+    assert q5 < 0.5 * d25 and d5 > 50 * q5, (q5, d25, d5)

@@ -290,14 +290,14 @@ def test_resume_of_a_run_written_before_the_step_size_policy(tmp_path):
     for key in ("coarse_integrator", "window_dt", "window_integrator"):
         del older["sim"][key]
     (tmp_path / "config.toml").write_text(dumps_toml(older))
-    with pytest.raises(ConfigError, match=r"sim\.window_dt"):
+    with pytest.raises(ConfigError, match=r"sim\.window_(dt|integrator) "):  # the first field that differs
         check_run_dir(str(tmp_path), True, cfg)
     same = dataclasses.replace(cfg.sim, window_dt=cfg.sim.dt, window_integrator=cfg.sim.integrator)
     assert check_run_dir(str(tmp_path), True, cfg.replace(sim=same)) is None
 
 
 def test_multirate_tune_resumes_like_an_uninterrupted_run(tmp_path):
-    """On a grid where the multirate policy is active (SRK4 at 2 ms to 1 s, then DP5 at 0.25 ms): a run
+    """On a grid where the multirate policy is active (SRK4 at 2 ms to 1 s, then QSRK5 at 0.5 ms): a run
     stopped after one generation and resumed equals the uninterrupted run, and its best fitness is the
     uniform-grid (RK4 0.1 ms) fitness of its best gains within the guard's 1e-3."""
     from jaxuw.sim.rollout import time_grid
@@ -306,7 +306,7 @@ def test_multirate_tune_resumes_like_an_uninterrupted_run(tmp_path):
     cfg = from_dict({"task": {"duration": 2.0, "eval_window": 0.5}, "sim": {"switch_margin": 0.5},
                      "ga": {"population": 4, "generations": 3, "seed": 2}})
     coarse, fine = time_grid(cfg.task, cfg.sim)
-    assert (coarse.h, coarse.n, fine.h, fine.n) == (2e-3, 500, 2.5e-4, 4000)
+    assert (coarse.h, coarse.n, fine.h, fine.n) == (2e-3, 500, 5e-4, 2000)
     whole = tune(cfg)
     out = str(tmp_path / "run")
     first = tune(cfg, out=out, stop_after=1)

@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 from jaxuw.sim.closed_loop import AnyGains, ClosedLoopState, Signals, closed_loop_derivative, initial_state
 from jaxuw.sim import kernel
-from jaxuw.sim.tableau import DP5, SRK4, Tableau
+from jaxuw.sim.tableau import DP5, QSRK5, SRK4, Tableau
 from jaxuw.control.controller import rbf_centres
 from jaxuw.params import Controller, Plant, SimSettings, Task
 from jaxuw.model.task import prepare
@@ -96,6 +96,7 @@ def euler_step(f: Callable, t, x, dt):
 
 
 INTEGRATORS = {"rk4": rk4_step, "dp5": explicit_rk_step, "srk4": functools.partial(explicit_rk_step, tableau=SRK4),
+               "qsrk5": functools.partial(explicit_rk_step, tableau=QSRK5),
                "heun": heun_step, "euler": euler_step}
 
 

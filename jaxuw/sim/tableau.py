@@ -66,4 +66,27 @@ SRK4 = Tableau(
     c=(0.0, -0.0024952316034513424, 0.04710579440268381, 0.3767572188589114, 0.3543512935878145,
        0.693379622406131, 0.8320538267775259), order=4)
 
-TABLEAUX = {"rk4": RK4, "dp5": DP5, "srk4": SRK4}
+#: Quasi-static RK5 (``scripts/design_qsrk5.py``; the multirate policy's window step): order 5 with 7 stages,
+#: whose linear transfer functions match the exact ones on z = hλ ∈ [−2.15, 0]: R(z) = e^z and
+#: bᵀ(I − zA)⁻¹cᵏ = k! φ_{k+1}(z) for k = 1, 2 (φ_j the exponential-integrator functions), within
+#: 2.1e-4 relative (DP5: 0.41 on the same interval, 8e-3 on [−1.34, 0]). These functions fix how a stiff
+#: mode x′ = λ(x − g(t)) follows its slowly moving equilibrium g: the observer mode ê3 of the closed loop
+#: (|λ| ≤ 5400 s⁻¹ over the GA box) does, and the DO-error metric f̃_T reads it (docs/MODEL.md §4.2).
+#: Stable on [−4.79, 0]. Found by least squares over the 17 order conditions (held exactly) and the
+#: three fits, from random starts.
+QSRK5 = Tableau(
+    a=((0.0,) * 7,
+       (0.0737843607632984, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+       (-0.33154784135340615, 0.6552355816279618, 0.0, 0.0, 0.0, 0.0, 0.0),
+       (-0.5862975945916773, 0.7799499362640637, -0.19250456837112462, 0.0, 0.0, 0.0, 0.0),
+       (0.18172954757469545, 0.40273131783866467, 0.3875886632741513, -0.41893469973366654, 0.0, 0.0, 0.0),
+       (0.45378898046103877, 0.4128917409615316, 0.14932937199295207, -0.6414764472000047, 0.3760863585850884,
+        0.0, 0.0),
+       (0.13010545981632812, 0.2881748494921088, 0.0709142971534773, -0.12799381847653712, 0.22443763984937434,
+        0.3096618301606531, 0.0)),
+    b=(0.0825063315744042, 0.343921138368592, 0.08012130200720997, -0.1711347035337049, 0.45658667979087114,
+       -0.06994383815465607, 0.2779430899472837),
+    c=(0.0, 0.0737843607632984, 0.32368774027455566, 0.0011477733012618119, 0.5531148289538448,
+       0.7506200048006062, 0.8953002579954046), order=5)
+
+TABLEAUX = {"rk4": RK4, "dp5": DP5, "srk4": SRK4, "qsrk5": QSRK5}
