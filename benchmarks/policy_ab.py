@@ -9,14 +9,14 @@ evaluators are called alternately ``--repeat`` times on the same chromosomes, so
 drift hits all alike. Reported per setting: seconds per call (one GA generation's simulations: the
 minimum and the median), the steps per rollout, compile time apart, and the members re-run on the
 uniform grid by the stability fallback (their time is inside the timed calls). Without ``--variant`` the
-default is compared with the previous default coarse step (RK4 at 0.5 ms).
+default is compared with the previous default window step (DP5 at 0.25 ms).
 """
 
 import argparse
 
 import _common
 
-PREVIOUS = "sim.coarse_integrator=rk4 sim.coarse_dt=5e-4"
+PREVIOUS = "sim.window_integrator=dp5 sim.window_dt=2.5e-4"
 
 
 def main():

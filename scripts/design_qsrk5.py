@@ -1,7 +1,7 @@
 """Design of ``"qsrk5"``, the window step of the multirate policy: 7 stages, order 5, exact-like response
 of a stiff mode to slow forcing for z = hλ ∈ [−2.15, 0].
 
-    python scripts/design_qsrk5.py [--stages 7] [--span 2.15] [--starts 12] [--seed 3]   (about 3 minutes)
+    python scripts/design_qsrk5.py [--stages 7] [--span 2.15] [--starts 12] [--seed 3]   (about 5 minutes)
 
 Why (docs/MODEL.md §4.2): inside the evaluation window the DO-error metric f̃_T reads the observer state
 ê3, the closed loop's stiff mode (|λ| up to ≈ 5400 s⁻¹ over the GA box), which follows an equilibrium
@@ -20,8 +20,10 @@ and bᵀ(I − zA)⁻¹c² on 40 points of [−span, 0) are minimised by least s
 in four rounds, then a projection back onto the order conditions), from ``--starts`` random starts;
 the smallest misfit wins. Prints the coefficients in the form of :data:`jaxuw.sim.tableau.QSRK5` and the
 checks that ``tests/test_tableau.py`` repeats: order residuals, misfits, real stability interval.
-The tableau in jaxuw came from the defaults (misfit 2.0e-4; a Newton projection polished its order
-residuals to 2e-16).
+The tableau in jaxuw came from this script's prototype (the same method, seed and starts, with the
+order conditions listed in another order): misfit 2.02e-4, order residuals 1e-16 after the same Newton
+projection. The script as committed finds a neighbouring tableau from its defaults (misfit 2.06e-4,
+real stability to −4.788, coefficients within 1e-2 of QSRK5's; about 5 minutes on one core).
 """
 
 import argparse
