@@ -29,7 +29,7 @@ def main():
         dt = from_dict({}).sim.dt
         steps = max(200, int(args.budget / P))
         H = steps * dt
-        # uniform RK4 at dt: µs per RK4 chromosome-step (the default multirate grid mixes RK4 and DP5 steps)
+        # uniform RK4 at dt: µs per RK4 chromosome-step (the default multirate grid mixes SRK4 and QSRK5 steps)
         cfg = from_dict({"task": {"duration": H, "eval_window": H}, "sim": {"kernel": args.kernel, "policy": "uniform"}})
         ev, run = _common.timed_evaluation(cfg, P)
         rows.append({"population": P, "steps": steps, "compile_s": ev.compile_s, "run_s": run,

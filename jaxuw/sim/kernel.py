@@ -1,8 +1,9 @@
 r"""The fused Runge–Kutta step of the 2-link NN-DO closed loop: the fast path of :mod:`jaxuw.sim.rollout`.
 
-Mathematically this is :func:`jaxuw.sim.rollout.rk4_step` (or, for a ``"dp5"`` or ``"srk4"`` segment —
-the default multirate window and coarse steps, ``sim.window_integrator`` and ``sim.coarse_integrator``
-— :func:`~jaxuw.sim.rollout.explicit_rk_step` with that tableau of :mod:`jaxuw.sim.tableau`) applied to
+Mathematically this is :func:`jaxuw.sim.rollout.rk4_step` (or, for a ``"dp5"``, ``"srk4"`` or ``"qsrk5"``
+segment — ``"qsrk5"`` and ``"srk4"`` are the default multirate window and coarse steps,
+``sim.window_integrator`` and ``sim.coarse_integrator`` — :func:`~jaxuw.sim.rollout.explicit_rk_step`
+with that tableau of :mod:`jaxuw.sim.tableau`) applied to
 :func:`jaxuw.sim.closed_loop.closed_loop_derivative`; it is written differently so that XLA on a CPU
 runs it in about half the time (``benchmarks/NOTES.md``, "Lean step"):
 
@@ -50,7 +51,7 @@ from jaxuw.sim.tableau import TABLEAUX
 
 def applies(plant: Plant, ctrl: Controller, sim: SimSettings) -> bool:
     """Whether the fused step covers this configuration: NN-DO, two links with the closed-form model,
-    lumped drag, diagonal RBF centres, an integrator with a tableau (``rk4``, ``dp5``, ``srk4``; the rollout passes
+    lumped drag, diagonal RBF centres, an integrator with a tableau (``rk4``, ``dp5``, ``srk4``, ``qsrk5``; the rollout passes
     each segment's method as ``sim.integrator``), and ``sim.kernel == "auto"``."""
     return (sim.kernel == "auto" and sim.integrator in TABLEAUX and ctrl.kind == "nn-do"
             and ctrl.centres == "diagonal" and plant.drag_model == "lumped" and plant.n_links == 2

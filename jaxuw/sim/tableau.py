@@ -9,7 +9,9 @@ An s-stage explicit method advances x' = f(t, x) by
 Dormand–Prince 5(4) pair (6 stages; its 7th, FSAL stage only serves the embedded error estimate,
 which a fixed step does not use). ``"srk4"`` (the multirate policy's coarse step) is a 7-stage method of
 order 4 whose stability interval on the negative real axis is [−14.5, 0] instead of RK4's [−2.79, 0]
-(designed by ``scripts/design_srk4.py``; docs/MODEL.md §4.2). All three are used by the generic step
+(designed by ``scripts/design_srk4.py``); ``"qsrk5"`` (the window step) a 7-stage method of order 5
+whose linear transfer functions match the exact step's for hλ ∈ [−2.15, 0] (designed by
+``scripts/design_qsrk5.py``; both in docs/MODEL.md §4.2). All four are used by the generic step
 (:func:`jaxuw.sim.rollout.explicit_rk_step`) and by the fused 2-link kernel (:mod:`jaxuw.sim.kernel`).
 """
 
