@@ -5,8 +5,8 @@
 Until issue 12's fourth session the multirate policy integrated the evaluation window (and the 2-s
 margin before it) with RK4 at 0.1 ms, because f̃_T needs a fine step (docs/MODEL.md §4.2). This script
 asks whether a 5th-order step at a larger step does the same work for less: RK4 at 0.5 ms up to the
-margin, then the window method. Its answer (DP5 at 0.25 ms) is the default now; the JSON files made
-before that label RK4 0.1 ms as the default.
+margin, then the window method. Its answer (DP5 at 0.25 ms) was the default from the fourth to the seventh session (QSRK5 at 0.5 ms since,
+docs/MODEL.md §4.2); the JSON files made before that label RK4 0.1 ms as the default.
 
 1. Accuracy: |F / F_ref − 1| for the accuracy guard's sample (``guard_sample``), F_ref = uniform RK4
    at 25 µs; scenario ``20`` is the guard's (20 s, current step at 12 s), ``60`` the paper's.
@@ -39,7 +39,7 @@ from jaxuw.sim.conditioning import guard_sample
 
 #: (label, window integrator, window step): the previous default first
 WINDOWS = [("rk4 0.1 ms (previous default)", "rk4", 1e-4), ("rk4 0.2 ms", "rk4", 2e-4), ("dp5 0.2 ms", "dp5", 2e-4),
-           ("dp5 0.25 ms (default)", "dp5", 2.5e-4), ("dp5 0.4 ms", "dp5", 4e-4)]
+           ("dp5 0.25 ms (previous default)", "dp5", 2.5e-4), ("dp5 0.4 ms", "dp5", 4e-4)]
 
 
 def plan(task, coarse, margin, h):

@@ -199,9 +199,9 @@ class SimSettings:
                   0.5 ms with ``window_integrator = "qsrk5"`` [decision, issue 12's eighth session]:
                   inside the window f̃_T reads the observer's stiff mode, and what limits the step is
                   how well the method follows that mode's moving equilibrium (docs/MODEL.md §4.2), not
-                  its order. Over the guard's sample QSRK5 at 0.5 ms stays within 6.0e-4 of the dt/4
-                  reference apart from random-0's coarse-step error (DP5 at 0.25 ms: 1.6e-4; DP5 or RK6
-                  at 0.4 ms: 0.23 and 0.77) in half the steps of DP5 at 0.25 ms, each ≈ 1.1–1.3 DP5
+                  its order. Over the guard's sample (60-s scenario) QSRK5 at 0.5 ms stays within 6.0e-4
+                  of the dt/4 reference apart from random-0's coarse-step error (DP5 at 0.25 ms: 1.6e-4;
+                  on the 20-s scenario DP5 or RK6 at 0.4 ms: 0.23 and 0.77) in half the steps of DP5 at 0.25 ms, each ≈ 1.1–1.3 DP5
                   steps. ``window_integrator = "dp5"`` with ``window_dt = 2.5e-4`` is the previous default.
     window_integrator  the method at ``window_dt`` (``"qsrk5"``; same choices as ``integrator``).
     coarse_dt     the multirate step before the margin (s); the step used is the largest whole multiple

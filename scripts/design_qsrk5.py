@@ -11,8 +11,8 @@ that the slow motion moves. For x′ = λ(x − g(t)) an explicit Runge–Kutta 
 
 and the step's error in following g is set by how well R(z) matches e^z and bᵀ(I − zA)⁻¹cᵏ matches
 k! φ_{k+1}(z) (φ_j the exponential-integrator functions; they are what an exact step would use). Order p
-fixes these only as z → 0. Dormand–Prince misses R by 0.8 % at z = −1.34 (0.25 ms at |λ| = 5373 s⁻¹) and by
-41 % at −2.15 (0.4 ms); a larger DP5 or RK6 window step fails the accuracy guard for that reason (RK6 at
+fixes these only as z → 0. Dormand–Prince misses R by 1.1 % at z = −1.34 (0.25 ms at |λ| = 5373 s⁻¹) and by
+52 % at −2.15 (0.4 ms); a larger DP5 or RK6 window step fails the accuracy guard for that reason (RK6 at
 0.4 ms does worse than DP5: its R misses more), not for lack of order.
 
 Here the 17 order conditions of order 5 are held exactly and the relative misfits of R, bᵀ(I − zA)⁻¹c

@@ -259,7 +259,7 @@ def test_time_table_is_the_model_functions_at_the_stage_times(trajectory):
 def test_carried_time_table_equals_the_table_computed_in_the_step(monkeypatch):
     """The rollout carries each step's time table from the step before; a rollout whose step has no
     ``time_table`` (so computes it inside the step) gives the same metrics, on the default multirate
-    grid (RK4 and DP5 segments) and in trace mode."""
+    grid (SRK4 and QSRK5 segments) and in trace mode."""
     task = as_arrays(Task(duration=3.0, eval_window=1.0), F64)
     sim = SimSettings(switch_margin=0.5)
     g = as_arrays(PAPER_MANUAL, F64)

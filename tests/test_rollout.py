@@ -40,15 +40,15 @@ def test_rk4_observed_order_is_four():
     assert np.all((orders > 3.6) & (orders < 4.4)), (errs, orders)
 
 
-@pytest.mark.parametrize("integrator", ["dp5", "qsrk5"])
-def test_fifth_order_tableaux_observed_order_is_five(integrator):
+@pytest.mark.parametrize("integrator,top", [("dp5", 5.5), ("qsrk5", 5.6)])
+def test_fifth_order_tableaux_observed_order_is_five(integrator, top):
     """The Dormand–Prince tableau (``"dp5"``) and the quasi-static one (``"qsrk5"``, the multirate
     window step) on the fused kernel: order 5 (the generic step equals the kernel's to 1e-12 per step,
     tests/test_kernel.py)."""
     ref = final_state(SMOOTH, 1.25e-4, integrator=integrator)
     errs = [np.abs(final_state(SMOOTH, dt, integrator=integrator) - ref).max() for dt in (4e-3, 2e-3, 1e-3)]
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
-    assert np.all((orders > 4.5) & (orders < 5.6)), (errs, orders)
+    assert np.all((orders > 4.5) & (orders < top)), (errs, orders)
 
 
 def test_srk4_observed_order_is_four():

@@ -94,7 +94,7 @@ def transfer(tab, z, power):
 
 def test_qsrk5_transfer_functions_match_the_exponential_ones():
     """On z = hλ ∈ [−2.15, 0]: R(z) = e^z, bᵀ(I − zA)⁻¹c = φ2(z), bᵀ(I − zA)⁻¹c² = 2φ3(z) within
-    2.1e-4 relative (the exact values for x′ = λx + q(t)); DP5 misses R by 0.41 there. Stable on
+    2.1e-4 relative (the exact values for x′ = λx + q(t)); DP5 misses R by 0.52 there. Stable on
     [−4.78, 0]."""
     z = np.linspace(-2.15, 0.0, 216)
     fits = [(R(QSRK5, z) - np.exp(z)) / np.exp(z), transfer(QSRK5, z, 1) / phi(2, z) - 1,
@@ -124,7 +124,7 @@ def quasi_static_error(tab, lam, h, T=2.0):
 def test_qsrk5_follows_a_stiff_equilibrium_at_twice_dp5s_step():
     """What the multirate window needs (docs/MODEL.md §4.2): a stiff mode (λ = −4772 s⁻¹, the all-511
     corner's observer mode) tracking a slowly moving equilibrium. QSRK5 at 0.5 ms errs less than DP5 at
-    0.25 ms (the previous window step), and DP5 at 0.5 ms 80× more."""
+    0.25 ms (the previous window step), and DP5 at 0.5 ms more than 50× more (observed ≈ 200×)."""
     lam = -4772.0
     q5, d25, d5 = quasi_static_error(QSRK5, lam, 5e-4), quasi_static_error(DP5, lam, 2.5e-4), quasi_static_error(DP5, lam, 5e-4)
     assert q5 < 0.5 * d25 and d5 > 50 * q5, (q5, d25, d5)

@@ -290,7 +290,7 @@ def test_resume_of_a_run_written_before_the_step_size_policy(tmp_path):
     for key in ("coarse_integrator", "window_dt", "window_integrator"):
         del older["sim"][key]
     (tmp_path / "config.toml").write_text(dumps_toml(older))
-    with pytest.raises(ConfigError, match=r"sim\.window_(dt|integrator) "):  # the first field that differs
+    with pytest.raises(ConfigError, match=r"sim\.window_integrator \('rk4' vs 'qsrk5'\)"):  # dt = window_dt here
         check_run_dir(str(tmp_path), True, cfg)
     same = dataclasses.replace(cfg.sim, window_dt=cfg.sim.dt, window_integrator=cfg.sim.integrator)
     assert check_run_dir(str(tmp_path), True, cfg.replace(sim=same)) is None

@@ -133,7 +133,8 @@ def guard_sample(n_random: int = 8, seed: int = 0):
     """The accuracy guard's fixed sample as (names, genes (M, 7)): the paper's GA and manual gains, four
     high-gain corners of the GA box, ``n_random`` valid chromosomes of a seeded draw, and the default
     GA run's best (seed 0: K1 = 293, K2 = 230, ψ = 508, γ = (178, 478)/512, μ = 378, B = 463, with the RK4
-    0.1-ms window step; with today's DP5 window step K1 = 221, γ1 = 197/512, the rest the same)."""
+    0.1-ms window step; with the DP5 window step of the fourth to seventh sessions K1 = 221, γ1 = 197/512,
+    the rest the same; the QSRK5 window step's best, K1 = 477 with γ1 = 178/512, is not in the sample)."""
     from jaxuw.opt import ga as GA
 
     named = [("paper-ga", [1, 19, 470, 288, 29, 47, 27]), ("paper-manual", [5, 20, 400, 256, 26, 40, 20]),

@@ -71,10 +71,10 @@ SRK4 = Tableau(
 #: Quasi-static RK5 (``scripts/design_qsrk5.py``; the multirate policy's window step): order 5 with 7 stages,
 #: whose linear transfer functions match the exact ones on z = hλ ∈ [−2.15, 0]: R(z) = e^z and
 #: bᵀ(I − zA)⁻¹cᵏ = k! φ_{k+1}(z) for k = 1, 2 (φ_j the exponential-integrator functions), within
-#: 2.1e-4 relative (DP5: 0.41 on the same interval, 8e-3 on [−1.34, 0]). These functions fix how a stiff
+#: 2.1e-4 relative (DP5's R: 0.52 off at z = −2.15, 1.1e-2 at −1.34). These functions fix how a stiff
 #: mode x′ = λ(x − g(t)) follows its slowly moving equilibrium g: the observer mode ê3 of the closed loop
 #: (|λ| ≤ 5400 s⁻¹ over the GA box) does, and the DO-error metric f̃_T reads it (docs/MODEL.md §4.2).
-#: Stable on [−4.79, 0]. Found by least squares over the 17 order conditions (held exactly) and the
+#: Stable on [−4.78, 0]. Found by least squares over the 17 order conditions (held exactly) and the
 #: three fits, from random starts.
 QSRK5 = Tableau(
     a=((0.0,) * 7,
