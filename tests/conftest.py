@@ -8,9 +8,13 @@ import jax
 import numpy as np
 import pytest
 
+from jaxuw.run import xla_setup  # noqa: E402
+
+# the CLI's XLA options: two host devices, as the CLI gives itself on this 2-core machine, so sharded
+# code paths are tested, and one kernel per loop (so the fused step stores its stage values);
+# tests/test_kernel.py checks the library's default process (neither) in a subprocess
+xla_setup.configure(2)
 jax.config.update("jax_enable_x64", True)
-# two host devices, as the CLI gives itself on this 2-core machine, so sharded code paths are tested
-jax.config.update("jax_num_cpu_devices", 2)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: one persistent compile cache for the suite: the in-process tests here and the CLI subprocesses

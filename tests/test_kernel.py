@@ -1,6 +1,7 @@
 """The fast path: the fused RK4 kernel equals the generic step, and the multirate grid is what it says."""
 
 import dataclasses
+import os
 
 import jax
 import jax.numpy as jnp
@@ -28,14 +29,15 @@ def _random_state(rng, n_nodes=128):
                            NNDOState(jnp.asarray(rng.normal(0, 0.5, (2, n_nodes))), jnp.asarray(rng.normal(0, 3, 2))))
 
 
-@pytest.mark.parametrize("do_error,integrator", [("paper", "rk4"), ("drag", "rk4"), ("paper", "dp5"), ("paper", "srk4"),
-                                                      ("paper", "qsrk5")])
-def test_one_step_equals_generic_rk4(rng, do_error, integrator):
+@pytest.mark.parametrize("do_error,integrator,store", [("paper", "rk4", False), ("drag", "rk4", True), ("paper", "dp5", False),
+                                                            ("paper", "srk4", True), ("paper", "qsrk5", False),
+                                                            ("paper", "qsrk5", True)])
+def test_one_step_equals_generic_rk4(rng, do_error, integrator, store):
     """At random states and times, for random gains, a plant with a current direction and a wave
     component and every calibration option changed (C_a, link inertia, weight, drag area), a task and
     nominal model off the paper's values: x⁺ and the stage-1 signals agree with
-    rk4_step(closed_loop_derivative) to 1e-12; the same for the Dormand–Prince tableau against
-    explicit_rk_step."""
+    rk4_step(closed_loop_derivative) to 1e-12; the same for the other tableaux against
+    explicit_rk_step, with and without stored stage values."""
     ctrl = Controller(do_error=do_error, mc_offset=2.5, mc_amplitude=0.7, cc_offset=1.2, cc_amplitude=0.3)
     plant = as_arrays(Plant(current=jaxuw.Current(direction=0.4, oscillation_amplitude=0.2,
                                                   oscillation_frequency=1.3),
@@ -47,7 +49,7 @@ def test_one_step_equals_generic_rk4(rng, do_error, integrator):
     @jax.jit
     def both(g, t, x):
         h = 5e-4
-        fast = kernel.make_step(g, plant, task, ctrl, centres, integrator)(t, x, h)
+        fast = kernel.make_step(g, plant, task, ctrl, centres, integrator, store_stage_values=store)(t, x, h)
         ref = INTEGRATORS[integrator](lambda s, y: closed_loop_derivative(s, y, g, plant, task, ctrl, centres), t, x, h)
         return fast, ref
 
@@ -58,6 +60,65 @@ def test_one_step_equals_generic_rk4(rng, do_error, integrator):
         for a, b in zip(jax.tree_util.tree_leaves((xa, sa)), jax.tree_util.tree_leaves((xb, sb))):
             scale = max(1.0, float(jnp.max(jnp.abs(b))))
             np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-12 * scale)
+
+
+def _fused_instructions(compiled_text: str) -> int:
+    """HLO instructions inside the fusions that the (first) while loop's body calls."""
+    import re
+
+    comps = dict(re.findall(r"\n(%[\w.\-]+) [^\n]*\{\n(.*?)\n\}", compiled_text, re.S))
+    body = comps[re.search(r"while\(%[\w.]+\), condition=%[\w.\-]+, body=(%[\w.\-]+)", compiled_text).group(1)]
+    return sum(len(comps[c].split("\n")) for c in re.findall(r"fusion\(.*?calls=(%[\w.\-]+)", body))
+
+
+def test_stored_stage_values_cut_the_fused_arithmetic(rng):
+    """What ``store_stage_values`` is for: XLA copies each stage's cheap scalar chain into every fusion
+    that reads it; stored, a QSRK5 step's loop body holds at most 0.75× the fused instructions
+    (19 400 → 12 000 at the time of writing, two chromosomes). Fails if XLA stops copying (then the
+    option is useless) or stops honouring the stored values."""
+    ctrl = Controller()
+    centres = jnp.asarray(rbf_centres(ctrl, 2))
+    gains = as_arrays(random_gains(rng, 2), F64)
+    x0 = jax.vmap(lambda _: _random_state(np.random.default_rng(0)))(jnp.arange(2))
+    counts = {}
+    for store in (False, True):
+        def run(g, x, store=store):
+            def one(gi, xi):
+                step = kernel.make_step(gi, PLANT, TASK, ctrl, centres, "qsrk5", store_stage_values=store)
+                return jax.lax.fori_loop(0, 3, lambda k, y: step(k * 5e-4, y, 5e-4)[0], xi)
+            return jax.vmap(one)(g, x)
+        counts[store] = _fused_instructions(jax.jit(run).lower(gains, x0).compile().as_text())
+    assert counts[True] <= 0.75 * counts[False], counts
+
+
+def test_library_process_without_loop_kernels_gives_the_same_fitness():
+    """The library's default process (no XLA options: each fusion dispatched, stage values not stored)
+    and this suite's CLI-like process (one kernel per loop, stored values) agree to 1e-9 relative on
+    the default multirate rollout of two well-conditioned gain sets (the 2-s scenario)."""
+    import json
+    import subprocess
+    import sys
+
+    code = ("import json, jax; jax.config.update('jax_enable_x64', True)\n"
+            "import jaxuw, numpy as np\n"
+            "from jaxuw.sim import kernel\n"
+            "from jaxuw.params import Controller, Plant, SimSettings, Task, PAPER_GA, PAPER_MANUAL\n"
+            "from jaxuw.sim.rollout import rollout_metrics_batch\n"
+            "from jaxuw.sim.simulate import as_arrays\n"
+            "assert not kernel.loops_are_one_kernel()\n"
+            "F = jax.numpy.float64\n"
+            "m = rollout_metrics_batch(as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F), as_arrays(Plant(), F),\n"
+            "    as_arrays(Task(duration=2.0, eval_window=1.0), F), ctrl=Controller(), sim=SimSettings())\n"
+            "print(json.dumps([np.asarray(a, float).tolist() for a in m]))\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXUW_LOOP_KERNEL")}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert kernel.loops_are_one_kernel()  # this process: the CLI's options (tests/conftest.py)
+    theirs = json.loads(r.stdout.strip().splitlines()[-1])
+    ours = rollout_metrics_batch(as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F64), PLANT, TASK,
+                                 ctrl=Controller(), sim=SimSettings())
+    for a, b in zip(ours, theirs):
+        np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9, atol=1e-12)
 
 
 def test_rollout_equals_generic_kernel():

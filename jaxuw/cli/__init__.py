@@ -7,11 +7,11 @@ anything is computed or written.
 
 from __future__ import annotations
 
-import os
 import sys
 from typing import List, Optional
 
 from jaxuw.config import ConfigError
+from jaxuw.run import xla_setup
 
 from jaxuw.cli.parser import (  # noqa: F401  (the public names of the former jaxuw/cli.py)
     EXIT_USAGE, FLAG_FIELDS, Parser, UsageError, build_parser, config_data, flagged, prepare_out,
@@ -24,30 +24,9 @@ from jaxuw.cli.compare_cmd import cmd_compare, cmd_plot  # noqa: F401
 COMMANDS = {"simulate": cmd_simulate, "tune": cmd_tune, "compare": cmd_compare, "plot": cmd_plot}
 
 
-def _usable_cores() -> int:
-    """The cores this process may run on (its CPU affinity: what Slurm's --cpus-per-task grants)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):  # pragma: no cover  (not Linux)
-        return os.cpu_count() or 1
-
-
-def _expose_cpu_cores() -> None:
-    """Give this process one JAX host device per CPU core (before JAX starts), so that a
-    population can be sharded over the cores. The CLI owns its process; the library never does this."""
-    if "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
-        return
-    import jax
-
-    try:
-        jax.config.update("jax_num_cpu_devices", max(1, _usable_cores()))
-    except Exception:  # pragma: no cover  (backend already initialised, or an older JAX)
-        pass
-
-
 def main(argv: Optional[List[str]] = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    _expose_cpu_cores()
+    xla_setup.configure()  # one device per core, one kernel per loop (before JAX starts)
     parser = build_parser()
     cmd = next((a for a in argv if not a.startswith("-")), None)
     try:

@@ -30,6 +30,17 @@ runs it in about half the time (``benchmarks/NOTES.md``, "Lean step"):
   sin/cos/exp per chromosome in every fusion that reads it (48 → 40 kernels in the loop body,
   −25 % per step of the default grid side by side, benchmarks/NOTES.md "fifth session").
 
+* **Stored stage values** (when XLA compiles each loop as one kernel, :func:`loops_are_one_kernel`).
+  XLA copies cheap element-wise work into every fusion that reads it, so a stage's scalar chain
+  (its state, sin/cos, torque, slopes) is recomputed in each of its consumers, and later stages
+  recompute earlier ones: 19 400 fused instructions per QSRK5 step. Dividing such a value by a
+  run-time 1 (exact) marks it expensive, and XLA then computes it once and stores it: 12 000
+  instructions, but 219 instead of 65 fusions. Under XLA's per-kernel dispatch that costs more than
+  it saves; in a one-kernel loop a fusion costs little, and a QSRK5 step of 2 chromosomes per device
+  takes 0.5× the time (benchmarks/NOTES.md, "ninth session"). The RBF exponent is split the same way,
+  −‖h − c_i 1‖²/μ² = c_i u − v − 8c_i²/μ² with u = 2Σh/μ² and v = ‖h‖²/μ² stored, so that the
+  (N,)-shaped fusion holds only the exponential.
+
 Equal to the reference step up to rounding (tested in ``tests/test_kernel.py``: one step to 1e-12,
 rollouts to 1e-9 relative for well-conditioned gains). Used by :func:`jaxuw.sim.rollout.rollout_metrics`
 and :func:`~jaxuw.sim.rollout.rollout_trace` when :func:`applies` (the paper's configuration and any
@@ -37,6 +48,9 @@ change of its numbers); ``sim.kernel = "generic"`` turns it off.
 """
 
 from __future__ import annotations
+
+import os
+from typing import Optional
 
 import jax
 import jax.numpy as jnp
@@ -58,14 +72,29 @@ def applies(plant: Plant, ctrl: Controller, sim: SimSettings) -> bool:
             and not P.uses_generic_model(plant))
 
 
-def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: str = "rk4"):
+LOOP_KERNEL_OPTION = "xla_cpu_small_while_loop_byte_threshold"
+
+
+def loops_are_one_kernel() -> bool:
+    """Whether this process's ``XLA_FLAGS`` asks XLA:CPU to compile a while loop as one kernel
+    (``--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=N``; the ``jaxuw`` CLI sets
+    it, :func:`jaxuw.run.xla_setup.configure`). XLA reads the flag when its CPU backend starts."""
+    return LOOP_KERNEL_OPTION in os.environ.get("XLA_FLAGS", "")
+
+
+def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: str = "rk4",
+              store_stage_values: Optional[bool] = None):
     """Build ``step(t, x, h) -> (x⁺, Signals at t)`` for one instance (``vmap`` it at the edge), one
     step of the tableau ``TABLEAUX[integrator]`` (:mod:`jaxuw.sim.tableau`).
 
     ``x`` is a :class:`~jaxuw.sim.closed_loop.ClosedLoopState`; ``centres`` the (N, 8) diagonal centres.
     Everything that does not change along the rollout (mass properties, RBF centre values) is computed
-    here, once.
+    here, once. ``store_stage_values`` (default: :func:`loops_are_one_kernel`) has XLA compute each
+    stage's scalar values once and store them (module docstring); it changes no value, only the
+    rounding of XLA's fused arithmetic.
     """
+    if store_stage_values is None:
+        store_stage_values = loops_are_one_kernel()
     c = centres[:, 0]  # diagonal layout: o_i = c_i (1, …, 1)
     mp = P.mass_properties(plant)
     m2 = mp.m[1]
@@ -81,6 +110,16 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
     gam1, gam2 = gains.gamma[0], gains.gamma[1]
     inv_mu2 = 1.0 / gains.mu**2
     n_in = 8.0  # 4n inputs of the network
+    cc2 = n_in * c * c * inv_mu2  # 8 c_i² / μ², once per rollout
+    one = 1.0 + 0.0 * K1  # a run-time 1: x / one == x exactly, and XLA cannot fold it away
+    if store_stage_values:
+        def stored(*vals):
+            """The values, computed once and stored (a division by a run-time 1 is exact, and XLA does
+            not copy a division into its consumers)."""
+            return tuple(v / one for v in vals)
+    else:
+        def stored(*vals):
+            return vals
     do_paper = ctrl.do_error == "paper"
     tab = TABLEAUX[integrator]
     n_stages = tab.stages
@@ -117,6 +156,7 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
     def stage(tf, p1, p2, d1, d2, e31, e32, network):
         """ẋ at (t, x) without Ŵ, given ``tf``, the column of ``time_table`` for t:
         ``network(Θ) -> (Ŵ_1·Θ, Ŵ_2·Θ)`` supplies the NN output."""
+        p1, p2, d1, d2, e31, e32 = stored(p1, p2, d1, d2, e31, e32)
         ref = [tf[i] for i in range(6)]
         mc, cc = tf[6], tf[7]
         e11, e12 = p1 - ref[0], p2 - ref[1]  # eq. 7
@@ -126,13 +166,18 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
         # eq. 13, diagonal centres: ‖h − c_i 1‖² = ‖h‖² − 2 c_i Σh + 8 c_i²
         hsum = p1 + p2 + d1 + d2 + al1 + al2 + da1 + da2
         hsq = p1 * p1 + p2 * p2 + d1 * d1 + d2 * d2 + al1 * al1 + al2 * al2 + da1 * da1 + da2 * da2
-        theta = jnp.exp(-(hsq - 2.0 * c * hsum + n_in * c * c) * inv_mu2)
+        if store_stage_values:  # −‖h − c_i 1‖²/μ² = c_i u − v − 8 c_i²/μ², u and v stored
+            u, v = stored(2.0 * hsum * inv_mu2, hsq * inv_mu2)
+            theta = jnp.exp(c * u - v - cc2)
+        else:
+            theta = jnp.exp(-(hsq - 2.0 * c * hsum + n_in * c * c) * inv_mu2)
         nn1, nn2 = network(theta)
         # water current (Fig. 5) and lumped Morison drag at the link centres (eqs. 2, 3)
         vw = jnp.stack([tf[8], tf[9]])
         s1, c1 = sincos(p1)
         s2, c2 = sincos(p2)
         s12, c12 = sincos(p1 + p2)
+        s1, c1, s2, c2, s12, c12 = stored(s1, c1, s2, c2, s12, c12)
         j1x, j1y = -lc1 * s1, lc1 * c1  # J1 = [[j1x, 0], [j1y, 0]]
         j2x1, j2x2 = -l1 * s1 - lc2 * s12, -lc2 * s12  # J2 rows
         j2y1, j2y2 = l1 * c1 + lc2 * c12, lc2 * c12
@@ -147,6 +192,7 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
         fh1, fh2 = e31 - B * e21, e32 - B * e22
         tau1 = -e11 - K2 * e21 + cc * al1 + nn1 + fh1
         tau2 = -e12 - K2 * e22 + cc * al2 + nn2 + fh2
+        tau1, tau2, fd1, fd2 = stored(tau1, tau2, fd1, fd2)
         # eq. 4 with the closed-form M (30), C φ̇ (31), G; explicit 2×2 solve
         h = hc * s2
         b1 = tau1 - fd1 + h * d2 * d1 + h * (d1 + d2) * d2 - (w1 * lc1 + w2 * l1) * c1 - w2 * lc2 * c12
@@ -160,8 +206,10 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
             ft2 = fh2 - (tau2 - cc * d2 - mc * (dd2 - da2) - nn2)
         else:
             ft1, ft2 = fh1 - fd1, fh2 - fd2
+        de31, de32 = stored(de31, de32)  # (d1, d2 are stored stage inputs; dd1, dd2 divisions already)
         slope = (d1, d2, dd1, dd2, de31, de32)
-        law = ((-psi * e21, -psi * gam1 * jnp.abs(e21)), (-psi * e22, -psi * gam2 * jnp.abs(e22)))  # eq. 14
+        la1, lb1, la2, lb2 = stored(-psi * e21, -psi * gam1 * jnp.abs(e21), -psi * e22, -psi * gam2 * jnp.abs(e22))
+        law = ((la1, lb1), (la2, lb2))  # eq. 14
         sig = Signals(jnp.stack([ref[0], ref[1]]), jnp.stack([tau1, tau2]), jnp.stack([fd1, fd2]),
                       jnp.stack([fh1, fh2]), jnp.stack([ft1, ft2]), jnp.stack([e11, e12]), vw)
         return slope, theta, law, sig

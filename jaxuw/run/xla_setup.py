@@ -1,0 +1,64 @@
+"""XLA options a jaxuw process sets for itself before JAX's CPU backend starts.
+
+The ``jaxuw`` CLI and the benchmark scripts call :func:`configure` first thing; the library never
+does (a user's own process keeps its own flags). Two options:
+
+* **one host device per usable core** (``jax_num_cpu_devices``), so that a population can be sharded
+  over the cores;
+* **one kernel per while loop**: ``XLA_FLAGS=--xla_backend_extra_options=``
+  ``xla_cpu_small_while_loop_byte_threshold=N`` has XLA:CPU compile a while loop whose buffers hold
+  fewer than N bytes as one kernel, instead of dispatching each of its ~60–220 fusions per iteration
+  through its thread pool. With the fused step's stored stage values
+  (:func:`jaxuw.sim.kernel.loops_are_one_kernel`) a step of a small batch then takes about half
+  the time (benchmarks/NOTES.md, "ninth session"). ``JAXUW_LOOP_KERNEL=0`` leaves it off; a user's
+  own ``--xla_backend_extra_options`` in ``XLA_FLAGS`` is left as it is.
+
+XLA reads ``XLA_FLAGS`` once, when its CPU backend starts, so :func:`configure` must run before the
+first JAX computation; afterwards it changes nothing.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Optional
+
+from jaxuw.sim.kernel import LOOP_KERNEL_OPTION
+
+LOOP_KERNEL_ENV = "JAXUW_LOOP_KERNEL"
+LOOP_KERNEL_BYTES = 1 << 30  # every loop of a GA-sized program (and of a 1024-chromosome one)
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity: what Slurm's --cpus-per-task grants)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover  (not Linux)
+        return os.cpu_count() or 1
+
+
+def _backend_started() -> bool:
+    try:
+        from jax._src import xla_bridge
+
+        return bool(xla_bridge.backends_are_initialized())
+    except Exception:  # pragma: no cover  (another JAX version: assume not started)
+        return False
+
+
+def configure(devices: Optional[int] = None) -> None:
+    """Set this process's XLA options (module docstring): ``devices`` host devices (default: one per
+    usable core; kept when ``XLA_FLAGS`` already forces a count) and, unless ``JAXUW_LOOP_KERNEL=0``,
+    one kernel per while loop. Does nothing once JAX's backend has started."""
+    if _backend_started():
+        return
+    flags = os.environ.get("XLA_FLAGS", "")
+    if os.environ.get(LOOP_KERNEL_ENV, "1") != "0" and "xla_backend_extra_options" not in flags:
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_backend_extra_options={LOOP_KERNEL_OPTION}={LOOP_KERNEL_BYTES}".strip()
+    if "xla_force_host_platform_device_count" in flags:
+        return
+    import jax
+
+    try:
+        jax.config.update("jax_num_cpu_devices", max(1, devices or usable_cores()))
+    except Exception:  # pragma: no cover  (an older JAX)
+        pass
