@@ -11,11 +11,12 @@ if ROOT not in sys.path:  # so that `tests.numpy_twin` (the one NumPy twin) is i
 
 
 def use_devices(n):
-    """Expose ``n`` JAX host devices (CPU cores) to this process; call before any JAX computation."""
-    import jax
+    """Give this process the ``jaxuw`` CLI's XLA options (:func:`jaxuw.run.xla_setup.configure`):
+    ``n`` host devices (default: one per core) and one kernel per loop (``JAXUW_LOOP_KERNEL=0``: not).
+    Call before any JAX computation."""
+    from jaxuw.run import xla_setup
 
-    if n:
-        jax.config.update("jax_num_cpu_devices", n)
+    xla_setup.configure(n or None)
 
 
 def machine():

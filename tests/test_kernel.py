@@ -268,10 +268,10 @@ def test_a_multirate_blow_up_is_never_scored_as_a_bad_controller():
 
 
 def test_sincos_matches_numpy():
-    """The kernel's polynomial (sin, cos) is within 2 ulp (of 1) of libm's over |x| <= 1e5, and NaN
-    for non-finite input."""
+    """The kernel's polynomial (sin, cos) is within 2 ulp (of 1) of libm's over |x| <= 1e6 (the time
+    table's arguments ω t + phase too: 1e6 rad is 1e5 s at 10 rad/s), and NaN for non-finite input."""
     rng = np.random.default_rng(0)
-    x = np.concatenate([rng.uniform(-r, r, 50_000) for r in (1.0, 10.0, 1e3, 1e5)]
+    x = np.concatenate([rng.uniform(-r, r, 50_000) for r in (1.0, 10.0, 1e3, 1e5, 1e6)]
                        + [np.arange(-64, 65) * np.pi / 4, [0.0, 1e-300, np.pi / 4, -np.pi / 4]])
     s, c = jax.jit(kernel.sincos)(x)
     assert np.abs(np.asarray(s) - np.sin(x)).max() <= 2.3e-16

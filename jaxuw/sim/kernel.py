@@ -133,7 +133,7 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
         tt = t + jnp.asarray(nodes, jnp.result_type(t)) * h
         cur = plant.current
         speed = (cur.base + cur.step / (1.0 + jnp.exp(cur.steepness * (cur.step_time - tt)))
-                 + cur.oscillation_amplitude * jnp.sin(cur.oscillation_frequency * tt))  # Fig. 5
+                 + cur.oscillation_amplitude * sincos(cur.oscillation_frequency * tt)[0])  # Fig. 5
         vw = speed[None, :] * jnp.stack([jnp.cos(cur.direction), jnp.sin(cur.direction)])[:, None]
         if task.trajectory == "waypoints":  # the spline: φ_d, φ̇_d, φ̈_d of its own evaluation
             r = jax.vmap(lambda ti: desired_trajectory(task, ti), out_axes=1)(tt)
@@ -150,7 +150,7 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
                          one * ctrl.mc_amplitude, one * ctrl.cc_amplitude])
         use_cos = jnp.array([False, False, True, True, False, False, False, True])
         arg = freq[:, None] * tt[None, :] + phase[:, None]
-        sn, cs = jnp.sin(arg), jnp.cos(arg)
+        sn, cs = sincos(arg)  # not libm's scalar calls: ~8 % of a one-kernel step (NOTES, ninth session)
         return jnp.concatenate([offset[:, None] + amp[:, None] * jnp.where(use_cos[:, None], cs, sn), vw])
 
     def stage(tf, p1, p2, d1, d2, e31, e32, network):
@@ -272,7 +272,8 @@ _PIO2_HI, _PIO2_LO = 1.57079632673412561417e+00, 6.07710050650619224932e-11  # �
 
 def sincos(x):
     r"""(sin x, cos x) in plain arithmetic that XLA vectorises and fuses, within 2 ulp of libm for
-    |x| ≤ 1e5 (``tests/test_kernel.py::test_sincos_matches_numpy``); NaN for non-finite x.
+    |x| ≤ 1e6 (``tests/test_kernel.py::test_sincos_matches_numpy``); NaN for non-finite x. Used for
+    the state angles and for the time table (ω t + phase: 1e6 rad is 1e5 s at 10 rad/s).
 
     XLA on a CPU calls libm's scalar ``sincos`` for float64, once per element of every fusion that
     uses the value (it duplicates cheap element-wise ops into each consumer): about a tenth of a

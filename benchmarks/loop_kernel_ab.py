@@ -1,0 +1,103 @@
+"""One kernel per loop (the CLI's default) against XLA's per-fusion dispatch, side by side.
+
+    python benchmarks/loop_kernel_ab.py [--duration 60] [--batches 4,8,16] [--repeat 4] [--devices 2] [--json FILE]
+
+XLA reads ``XLA_FLAGS`` once per process, so the two settings cannot share one: this script starts
+two worker processes, one with the CLI's options (:mod:`jaxuw.run.xla_setup`: one kernel per loop,
+the fused step storing its stage values) and one with ``JAXUW_LOOP_KERNEL=0`` (the previous
+default), each holding a compiled ``PopulationEvaluator`` per batch size on the default multirate
+grid, and calls them alternately on the same chromosomes, so that the machine's drift hits both
+alike. Reported per batch: seconds per call (minimum and median), compile time apart, and the largest
+relative fitness difference between the two.
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+
+import _common
+
+MODES = {"one-kernel": {}, "per-fusion": {"JAXUW_LOOP_KERNEL": "0"}}
+
+
+def worker(args):
+    _common.use_devices(args.devices)
+    import time
+
+    import numpy as np
+
+    from jaxuw.config import from_dict
+    from jaxuw.opt import ga as GA
+    from jaxuw.opt.evaluator import PopulationEvaluator
+    from jaxuw.sim import kernel
+
+    cfg = from_dict({"task": {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)},
+                     "sim": {"adaptive_batch": False}})
+    evs, chroms = {}, {}
+    for b in (int(x) for x in args.batches.split(",")):
+        evs[b] = PopulationEvaluator(cfg, b)
+        chroms[b] = GA.random_valid(np.random.default_rng(0), evs[b].batch, 9)
+        fit = evs[b](chroms[b])["fitness"]
+        print(json.dumps({"batch": b, "compile_s": evs[b].compile_s, "fitness": np.asarray(fit).tolist(),
+                          "one_kernel": kernel.loops_are_one_kernel()}), flush=True)
+    for line in sys.stdin:
+        b = int(line)
+        t0 = time.perf_counter()
+        evs[b](chroms[b])
+        print(time.perf_counter() - t0, flush=True)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    _common.add_side_by_side_args(ap, repeat=4)
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.worker:
+        return worker(args)
+    import numpy as np
+
+    batches = [int(x) for x in args.batches.split(",")]
+    cmd = [sys.executable, os.path.abspath(__file__), "--worker", "--duration", str(args.duration),
+           "--batches", args.batches, "--devices", str(args.devices)]
+    procs, info = {}, {}
+    for name, extra in MODES.items():  # one after the other: compilation is timed without the other running
+        env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXUW_LOOP_KERNEL")}
+        env.update(extra)
+        procs[name] = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
+        info[name] = {}
+        for _ in batches:
+            row = json.loads(procs[name].stdout.readline())
+            info[name][row["batch"]] = row
+            print(f"{name}: batch {row['batch']} compiled in {row['compile_s']:.1f} s "
+                  f"(one kernel per loop: {row['one_kernel']})", flush=True)
+    times = {name: {b: [] for b in batches} for name in MODES}
+    for _ in range(args.repeat):
+        for b in batches:
+            for name, p in procs.items():
+                p.stdin.write(f"{b}\n")
+                p.stdin.flush()
+                times[name][b].append(float(p.stdout.readline()))
+    for p in procs.values():
+        p.stdin.close()
+        p.wait()
+    rows = []
+    for b in batches:
+        fa, fb = (np.asarray(info[n][b]["fitness"]) for n in MODES)
+        row = {"batch": b, "max_rel_fitness_diff": float(np.max(np.abs(fa - fb) / np.abs(fb)))}
+        for name in MODES:
+            row[name] = {"s_per_call_min": min(times[name][b]), "s_per_call_median": float(np.median(times[name][b])),
+                         "compile_s": info[name][b]["compile_s"]}
+        rows.append(row)
+        a, o = row["one-kernel"], row["per-fusion"]
+        print(f"batch {b:3d}: one-kernel {a['s_per_call_min']:.3f} s (median {a['s_per_call_median']:.3f}) | "
+              f"per-fusion {o['s_per_call_min']:.3f} s (median {o['s_per_call_median']:.3f}) | "
+              f"x{a['s_per_call_min'] / o['s_per_call_min']:.2f} | fitness max rel. diff "
+              f"{row['max_rel_fitness_diff']:.1e}", flush=True)
+    _common.write_json(args.json, {"rows": rows, "duration": args.duration, "devices": args.devices,
+                                   "repeat": args.repeat})
+
+
+if __name__ == "__main__":
+    main()
