@@ -10,13 +10,12 @@ excluded. Prints a Markdown table (the one in benchmarks/NOTES.md). Usage::
 
 import argparse
 import json
-import os
 import sys
 import time
 
-import jax
+from jaxuw.run import xla_setup
 
-jax.config.update("jax_num_cpu_devices", max(1, len(os.sched_getaffinity(0))))
+xla_setup.configure()  # the CLI's XLA options: one device per core, one kernel per loop
 
 import jaxuw  # noqa: E402
 from jaxuw.opt import ga as GA  # noqa: E402

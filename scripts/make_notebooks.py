@@ -8,7 +8,11 @@ HERE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "notebooks
 
 SWITCH = '''import os
 # JAXUW_SMALL=1 (set by the test suite) runs everything on tiny settings, in seconds.
-SMALL = os.environ.get("JAXUW_SMALL") == "1"'''
+SMALL = os.environ.get("JAXUW_SMALL") == "1"
+# the jaxuw CLI's XLA options (one device per core, one kernel per loop: README "Devices");
+# XLA reads them once, so this runs before any JAX computation
+from jaxuw.run import xla_setup
+xla_setup.configure()'''
 
 
 def nb(cells):

@@ -29,9 +29,10 @@ def main():
     ap.add_argument("--out", required=True)
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
-    import jax
+    from jaxuw.run import xla_setup
 
-    jax.config.update("jax_num_cpu_devices", max(1, len(os.sched_getaffinity(0))))
+    xla_setup.configure()  # the CLI's XLA options: one device per core, one kernel per loop
+    import jax
     import jaxuw
     from jaxuw.sim import scenarios as S
     from jaxuw.report.compare import compare_scenarios, scenarios_markdown

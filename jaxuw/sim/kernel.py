@@ -37,9 +37,11 @@ runs it in about half the time (``benchmarks/NOTES.md``, "Lean step"):
   run-time 1 (exact) marks it expensive, and XLA then computes it once and stores it: 12 000
   instructions, but 219 instead of 65 fusions. Under XLA's per-kernel dispatch that costs more than
   it saves; in a one-kernel loop a fusion costs little, and a QSRK5 step of 2 chromosomes per device
-  takes 0.5× the time (benchmarks/NOTES.md, "ninth session"). The RBF exponent is split the same way,
-  −‖h − c_i 1‖²/μ² = c_i u − v − 8c_i²/μ² with u = 2Σh/μ² and v = ‖h‖²/μ² stored, so that the
-  (N,)-shaped fusion holds only the exponential.
+  takes 0.5× the time (benchmarks/NOTES.md, "ninth session"). The sums Σh and ‖h‖² of eq. 13 are stored too, so that
+  the (N,)-shaped fusion holds only −(‖h‖² − 2c_i Σh + 8c_i²)/μ² and its exponential. (Splitting
+  that exponent as c_i u − v − 8c_i²/μ², u = 2Σh/μ², v = ‖h‖²/μ², is cheaper still but rounds
+  differently, and for the GA's best gains it made the uniform reference's fitness jump by 1 %
+  on one device: NOTES, "ninth session".)
 
 Equal to the reference step up to rounding (tested in ``tests/test_kernel.py``: one step to 1e-12,
 rollouts to 1e-9 relative for well-conditioned gains). Used by :func:`jaxuw.sim.rollout.rollout_metrics`
@@ -110,7 +112,6 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
     gam1, gam2 = gains.gamma[0], gains.gamma[1]
     inv_mu2 = 1.0 / gains.mu**2
     n_in = 8.0  # 4n inputs of the network
-    cc2 = n_in * c * c * inv_mu2  # 8 c_i² / μ², once per rollout
     one = 1.0 + 0.0 * K1  # a run-time 1: x / one == x exactly, and XLA cannot fold it away
     if store_stage_values:
         def stored(*vals):
@@ -166,11 +167,8 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
         # eq. 13, diagonal centres: ‖h − c_i 1‖² = ‖h‖² − 2 c_i Σh + 8 c_i²
         hsum = p1 + p2 + d1 + d2 + al1 + al2 + da1 + da2
         hsq = p1 * p1 + p2 * p2 + d1 * d1 + d2 * d2 + al1 * al1 + al2 * al2 + da1 * da1 + da2 * da2
-        if store_stage_values:  # −‖h − c_i 1‖²/μ² = c_i u − v − 8 c_i²/μ², u and v stored
-            u, v = stored(2.0 * hsum * inv_mu2, hsq * inv_mu2)
-            theta = jnp.exp(c * u - v - cc2)
-        else:
-            theta = jnp.exp(-(hsq - 2.0 * c * hsum + n_in * c * c) * inv_mu2)
+        hsum, hsq = stored(hsum, hsq)  # so that the (N,)-shaped fusion holds only eq. 13's arithmetic
+        theta = jnp.exp(-(hsq - 2.0 * c * hsum + n_in * c * c) * inv_mu2)
         nn1, nn2 = network(theta)
         # water current (Fig. 5) and lumped Morison drag at the link centres (eqs. 2, 3)
         vw = jnp.stack([tf[8], tf[9]])
