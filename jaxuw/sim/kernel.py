@@ -36,8 +36,9 @@ runs it in about half the time (``benchmarks/NOTES.md``, "Lean step"):
   recompute earlier ones: 19 400 fused instructions per QSRK5 step. Dividing such a value by a
   run-time 1 (exact) marks it expensive, and XLA then computes it once and stores it: 12 000
   instructions, but 219 instead of 65 fusions. Under XLA's per-kernel dispatch that costs more than
-  it saves; in a one-kernel loop a fusion costs little, and a QSRK5 step of 2 chromosomes per device
-  takes 0.5× the time (benchmarks/NOTES.md, "ninth session"). The sums Σh and ‖h‖² of eq. 13 are stored too, so that
+  it saves; in a one-kernel loop a fusion costs little: a QSRK5 step of 2 chromosomes per device takes
+  ≈ 0.5× the time, one GA call of 4 / 8 / 16 chromosomes 0.34 / 0.68 / 0.61×
+  (``benchmarks/loop_kernel_ab.py``; benchmarks/NOTES.md, "ninth session"). The sums Σh and ‖h‖² of eq. 13 are stored too, so that
   the (N,)-shaped fusion holds only −(‖h‖² − 2c_i Σh + 8c_i²)/μ² and its exponential. (Splitting
   that exponent as c_i u − v − 8c_i²/μ², u = 2Σh/μ², v = ‖h‖²/μ², is cheaper still but rounds
   differently, and for the GA's best gains it made the uniform reference's fitness jump by 1 %
