@@ -16,8 +16,8 @@ import jaxuw
 from jaxuw.opt import ga as GA
 from jaxuw.config import from_dict
 
-# default-GA-best: the GA's best with the RK4 0.1-ms window step (before issue 12's fourth session)
-GENES = {"default-GA-best": [293, 230, 508, 178, 478, 378, 463], "all-511": [511] * 7,
+# rk4-window-GA-best: the GA's best with the RK4 0.1-ms window step (before issue 12's fourth session)
+GENES = {"rk4-window-GA-best": [293, 230, 508, 178, 478, 378, 463], "all-511": [511] * 7,
          "random-7": [315, 391, 196, 235, 510, 412, 502]}
 SCENARIOS = {"60 s": {}}
 SCENARIOS.update({f"20 s, step at {st:g} s": {"task": {"duration": 20.0, "eval_window": 10.0},

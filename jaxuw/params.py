@@ -228,8 +228,8 @@ class SimSettings:
                   every round(record_every·dt/h) steps).
     devices       how many local devices share a population's evaluation (the population axis is
                   sharded over them); 0 = all. ``jaxuw`` on the CLI exposes every CPU core as a host
-                  device; in your own process, call ``jax.config.update("jax_num_cpu_devices", 2)``
-                  before JAX starts to get two.
+                  device; in your own process, call ``jaxuw.run.xla_setup.configure(2)`` (two devices and
+                  the CLI's one kernel per loop) before JAX starts to get two.
     adaptive_batch  evaluate a GA generation's few new chromosomes on a smaller compiled batch
                   (sizes devices·2^k, each compiled on first use) instead of padding the full one
                   [decision: on by default, it saves ~40 % of a paper GA; results agree within 1e-6].

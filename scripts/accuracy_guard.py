@@ -2,7 +2,8 @@
 
 Same sample and rules as ``tests/test_accuracy.py`` (:func:`jaxuw.sim.conditioning.accuracy_guard`): the
 paper's GA and manual gains, four high-gain corners, eight seeded random chromosomes and the default GA
-run's best (with the RK4 and with the DP5 window step); a member whose fitness spread under ±1e-12 rad changes of φ(0) exceeds the tolerance is
+run's best with each window step it has had (QSRK5, RK4, DP5: 17 members; the test leaves out the
+QSRK5 one, see :func:`~jaxuw.sim.conditioning.guard_sample`); a member whose fitness spread under ±1e-12 rad changes of φ(0) exceeds the tolerance is
 excluded. Prints a Markdown table (the one in benchmarks/NOTES.md). Usage::
 
     python scripts/accuracy_guard.py [--duration 60] [--set sim.switch_margin=0.1 ...] [--json FILE]
@@ -38,7 +39,7 @@ def main():
     except ConfigError as exc:
         print(f"accuracy_guard: error: {exc}", file=sys.stderr)
         return 2
-    names, genes = guard_sample()
+    names, genes = guard_sample(with_qsrk5_best=True)
     t0 = time.perf_counter()
     rows = accuracy_guard(GA.genes_to_gains(genes, jaxuw.GASettings()), cfg, tolerance=args.tolerance)
     wall = time.perf_counter() - t0

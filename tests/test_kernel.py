@@ -14,7 +14,7 @@ from jaxuw.sim.closed_loop import ClosedLoopState, closed_loop_derivative
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.control.controller import NNDOState, rbf_centres
 from jaxuw.params import PAPER_GA, PAPER_MANUAL, Controller, Plant, SimSettings, Task
-from jaxuw.sim.rollout import (INTEGRATORS, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit,
+from jaxuw.sim.rollout import (INTEGRATORS, rollout_metrics, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit,
                                steps_per_rollout, time_grid)
 from jaxuw.sim.simulate import as_arrays
 from tests.conftest import random_gains
@@ -71,30 +71,26 @@ def _fused_instructions(compiled_text: str) -> int:
     return sum(len(comps[c].split("\n")) for c in re.findall(r"fusion\(.*?calls=(%[\w.\-]+)", body))
 
 
-def test_stored_stage_values_cut_the_fused_arithmetic(rng):
+def test_stored_stage_values_cut_the_fused_arithmetic(rng, monkeypatch):
     """What ``store_stage_values`` is for: XLA copies each stage's cheap scalar chain into every fusion
-    that reads it; stored, a QSRK5 step's loop body holds at most 0.75× the fused instructions
-    (19 400 → 12 000 at the time of writing, two chromosomes). Fails if XLA stops copying (then the
-    option is useless) or stops honouring the stored values."""
-    ctrl = Controller()
-    centres = jnp.asarray(rbf_centres(ctrl, 2))
+    that reads it; stored, the loop body of a QSRK5 rollout of two chromosomes holds at most 0.75×
+    the fused instructions (19 400 → 11 900 at the time of writing). Fails if XLA stops copying (then
+    the option is useless) or stops honouring the stored values."""
     gains = as_arrays(random_gains(rng, 2), F64)
-    x0 = jax.vmap(lambda _: _random_state(np.random.default_rng(0)))(jnp.arange(2))
+    sim = SimSettings(policy="uniform", integrator="qsrk5", dt=2.5e-4)
     counts = {}
     for store in (False, True):
-        def run(g, x, store=store):
-            def one(gi, xi):
-                step = kernel.make_step(gi, PLANT, TASK, ctrl, centres, "qsrk5", store_stage_values=store)
-                return jax.lax.fori_loop(0, 3, lambda k, y: step(k * 5e-4, y, 5e-4)[0], xi)
-            return jax.vmap(one)(g, x)
-        counts[store] = _fused_instructions(jax.jit(run).lower(gains, x0).compile().as_text())
+        monkeypatch.setattr(kernel, "loops_are_one_kernel", lambda store=store: store)  # make_step's default
+        fn = jax.jit(jax.vmap(lambda g: rollout_metrics(g, PLANT, TASK, Controller(), sim)))  # traced anew
+        counts[store] = _fused_instructions(fn.lower(gains).compile().as_text())
     assert counts[True] <= 0.75 * counts[False], counts
 
 
 def test_library_process_without_loop_kernels_gives_the_same_fitness():
     """The library's default process (no XLA options: each fusion dispatched, stage values not stored)
     and this suite's CLI-like process (one kernel per loop, stored values) agree to 1e-9 relative on
-    the default multirate rollout of two well-conditioned gain sets (the 2-s scenario)."""
+    the default multirate rollout (4 s: SRK4 steps to 1 s, then QSRK5) of two well-conditioned gain
+    sets, or 1e-10 absolute (f̃_T is a difference of torque-sized terms, known to ≈ 1e-12·|τ|)."""
     import json
     import subprocess
     import sys
@@ -108,17 +104,18 @@ def test_library_process_without_loop_kernels_gives_the_same_fitness():
             "assert not kernel.loops_are_one_kernel()\n"
             "F = jax.numpy.float64\n"
             "m = rollout_metrics_batch(as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F), as_arrays(Plant(), F),\n"
-            "    as_arrays(Task(duration=2.0, eval_window=1.0), F), ctrl=Controller(), sim=SimSettings())\n"
+            "    as_arrays(Task(duration=4.0, eval_window=1.0), F), ctrl=Controller(), sim=SimSettings())\n"
             "print(json.dumps([np.asarray(a, float).tolist() for a in m]))\n")
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXUW_LOOP_KERNEL")}
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
     assert r.returncode == 0, r.stderr
-    assert kernel.loops_are_one_kernel()  # this process: the CLI's options (tests/conftest.py)
+    if not kernel.loops_are_one_kernel():  # this process has the CLI's options (tests/conftest.py) …
+        pytest.skip("JAXUW_LOOP_KERNEL=0 or an XLA_FLAGS of your own: this process has no one-kernel loops")
     theirs = json.loads(r.stdout.strip().splitlines()[-1])
-    ours = rollout_metrics_batch(as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F64), PLANT, TASK,
-                                 ctrl=Controller(), sim=SimSettings())
+    ours = rollout_metrics_batch(as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F64), PLANT,
+                                 as_arrays(Task(duration=4.0, eval_window=1.0), F64), ctrl=Controller(), sim=SimSettings())
     for a, b in zip(ours, theirs):
-        np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9, atol=1e-10)
 
 
 def test_rollout_equals_generic_kernel():

@@ -118,7 +118,11 @@ def test_metrics_mode_stores_no_trajectory():
 
 
 def test_rollout_matches_numpy_twin(rng):
-    """The whole closed-loop rollout (RK4, windowed maxima, fitness) agrees with the NumPy twin."""
+    """The whole closed-loop rollout (RK4, windowed maxima, fitness) agrees with the NumPy twin: to 1e-9
+    relative, or absolutely 1e-14 rad for max|e1| (e1 = φ − φ_d of an O(1) φ is known to ≈ 4e-16 rad,
+    so a 7e-9-rad maximum can differ in its 7th digit between two roundings) and 1e-9 for max|f̃_T| and
+    the fitness (f̃_T is a difference of torque-sized terms, |τ| up to 1e3 N·m here: known to ≈ 1e-12·|τ|;
+    observed 4e-10 between the CLI's XLA compilation and the twin)."""
     batch = random_gains(rng, 3)
     task = Task(duration=0.4, eval_window=0.2)
     sim = SimSettings(policy="uniform", dt=1e-3)
@@ -127,9 +131,9 @@ def test_rollout_matches_numpy_twin(rng):
     me1, mft, fit, bad = twin.rollout_rk4(gd, task.duration, sim.dt, task.eval_window)
     np.testing.assert_array_equal(np.asarray(out.diverged), bad)
     ok = ~bad
-    np.testing.assert_allclose(np.asarray(out.max_abs_e1)[ok], me1[ok], rtol=1e-9)
-    np.testing.assert_allclose(np.asarray(out.max_abs_ftilde)[ok], mft[ok], rtol=1e-9)
-    np.testing.assert_allclose(np.asarray(out.fitness)[ok], fit[ok], rtol=1e-9)
+    np.testing.assert_allclose(np.asarray(out.max_abs_e1)[ok], me1[ok], rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(np.asarray(out.max_abs_ftilde)[ok], mft[ok], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(out.fitness)[ok], fit[ok], rtol=1e-9, atol=1e-9)
 
 
 def test_simulate_api_does_not_flip_global_x64():

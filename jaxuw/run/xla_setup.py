@@ -9,9 +9,9 @@ does (a user's own process keeps its own flags). Two options:
   ``xla_cpu_small_while_loop_byte_threshold=N`` has XLA:CPU compile a while loop whose buffers hold
   fewer than N bytes as one kernel, instead of dispatching each of its ~60–220 fusions per iteration
   through its thread pool. With the fused step's stored stage values
-  (:func:`jaxuw.sim.kernel.loops_are_one_kernel`) a step of a small batch then takes about half
-  the time (benchmarks/NOTES.md, "ninth session"). ``JAXUW_LOOP_KERNEL=0`` leaves it off; a user's
-  own ``--xla_backend_extra_options`` in ``XLA_FLAGS`` is left as it is.
+  (:func:`loops_are_one_kernel`) a step of a small batch then takes about half the time
+  (benchmarks/NOTES.md, "ninth session"). ``JAXUW_LOOP_KERNEL=0`` (or ``false``, ``off``, ``no``)
+  leaves it off; a user's own ``--xla_backend_extra_options`` in ``XLA_FLAGS`` is left as it is.
 
 XLA reads ``XLA_FLAGS`` once, when its CPU backend starts, so :func:`configure` must run before the
 first JAX computation; afterwards it changes nothing.
@@ -20,12 +20,29 @@ first JAX computation; afterwards it changes nothing.
 from __future__ import annotations
 
 import os
+import re
 from typing import Optional
 
-from jaxuw.sim.kernel import LOOP_KERNEL_OPTION
-
+LOOP_KERNEL_OPTION = "xla_cpu_small_while_loop_byte_threshold"
 LOOP_KERNEL_ENV = "JAXUW_LOOP_KERNEL"
 LOOP_KERNEL_BYTES = 1 << 30  # every loop of a GA-sized program (and of a 1024-chromosome one)
+#: the smallest threshold for which :func:`loops_are_one_kernel` counts the option as set (the GA's
+#: 16-chromosome program needs ≈ 1.4e6, benchmarks/NOTES.md row 32)
+MIN_LOOP_KERNEL_BYTES = 1 << 21
+_OFF = ("0", "false", "off", "no")
+
+
+def loops_are_one_kernel() -> bool:
+    """Whether this process's ``XLA_FLAGS`` asks XLA:CPU to compile while loops of up to at least
+    ``MIN_LOOP_KERNEL_BYTES`` as one kernel (``--xla_backend_extra_options=…
+    xla_cpu_small_while_loop_byte_threshold=N``, as :func:`configure` sets it). XLA reads the flag
+    when its CPU backend starts; the fused step (:func:`jaxuw.sim.kernel.make_step`) stores its
+    stage values exactly when this holds."""
+    m = re.search(LOOP_KERNEL_OPTION + r"=([0-9.eE+]+)", os.environ.get("XLA_FLAGS", ""))
+    try:
+        return m is not None and float(m.group(1)) >= MIN_LOOP_KERNEL_BYTES
+    except ValueError:
+        return False
 
 
 def usable_cores() -> int:
@@ -52,7 +69,8 @@ def configure(devices: Optional[int] = None) -> None:
     if _backend_started():
         return
     flags = os.environ.get("XLA_FLAGS", "")
-    if os.environ.get(LOOP_KERNEL_ENV, "1") != "0" and "xla_backend_extra_options" not in flags:
+    off = os.environ.get(LOOP_KERNEL_ENV, "1").strip().lower() in _OFF
+    if not off and "xla_backend_extra_options" not in flags:
         os.environ["XLA_FLAGS"] = f"{flags} --xla_backend_extra_options={LOOP_KERNEL_OPTION}={LOOP_KERNEL_BYTES}".strip()
     if "xla_force_host_platform_device_count" in flags:
         return

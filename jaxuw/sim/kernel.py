@@ -33,9 +33,10 @@ runs it in about half the time (``benchmarks/NOTES.md``, "Lean step"):
 * **Stored stage values** (when XLA compiles each loop as one kernel, :func:`loops_are_one_kernel`).
   XLA copies cheap element-wise work into every fusion that reads it, so a stage's scalar chain
   (its state, sin/cos, torque, slopes) is recomputed in each of its consumers, and later stages
-  recompute earlier ones: 19 400 fused instructions per QSRK5 step. Dividing such a value by a
-  run-time 1 (exact) marks it expensive, and XLA then computes it once and stores it: 12 000
-  instructions, but 219 instead of 65 fusions. Under XLA's per-kernel dispatch that costs more than
+  recompute earlier ones: 19 400 fused instructions per QSRK5 step of two chromosomes (the
+  code before the stored values). Dividing such a value by a run-time 1 (exact) marks it expensive,
+  and XLA then computes it once and stores it: 11 900 instructions (this code), but 219 instead of
+  65 fusions. Under XLA's per-kernel dispatch that costs more than
   it saves; in a one-kernel loop a fusion costs little: a QSRK5 step of 2 chromosomes per device takes
   ≈ 0.5× the time, one GA call of 4 / 8 / 16 chromosomes 0.34 / 0.68 / 0.61×
   (``benchmarks/loop_kernel_ab.py``; benchmarks/NOTES.md, "ninth session"). The sums Σh and ‖h‖² of eq. 13 are stored too, so that
@@ -52,7 +53,6 @@ change of its numbers); ``sim.kernel = "generic"`` turns it off.
 
 from __future__ import annotations
 
-import os
 from typing import Optional
 
 import jax
@@ -64,6 +64,7 @@ from jaxuw.model.task import desired_trajectory
 from jaxuw.sim.closed_loop import ClosedLoopState, Signals
 from jaxuw.params import Controller, Plant, SimSettings
 from jaxuw.sim.tableau import TABLEAUX
+from jaxuw.run.xla_setup import loops_are_one_kernel  # noqa: F401  (re-exported: kernel.loops_are_one_kernel)
 
 
 def applies(plant: Plant, ctrl: Controller, sim: SimSettings) -> bool:
@@ -75,16 +76,6 @@ def applies(plant: Plant, ctrl: Controller, sim: SimSettings) -> bool:
             and not P.uses_generic_model(plant))
 
 
-LOOP_KERNEL_OPTION = "xla_cpu_small_while_loop_byte_threshold"
-
-
-def loops_are_one_kernel() -> bool:
-    """Whether this process's ``XLA_FLAGS`` asks XLA:CPU to compile a while loop as one kernel
-    (``--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=N``; the ``jaxuw`` CLI sets
-    it, :func:`jaxuw.run.xla_setup.configure`). XLA reads the flag when its CPU backend starts."""
-    return LOOP_KERNEL_OPTION in os.environ.get("XLA_FLAGS", "")
-
-
 def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: str = "rk4",
               store_stage_values: Optional[bool] = None):
     """Build ``step(t, x, h) -> (x⁺, Signals at t)`` for one instance (``vmap`` it at the edge), one
@@ -93,8 +84,9 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
     ``x`` is a :class:`~jaxuw.sim.closed_loop.ClosedLoopState`; ``centres`` the (N, 8) diagonal centres.
     Everything that does not change along the rollout (mass properties, RBF centre values) is computed
     here, once. ``store_stage_values`` (default: :func:`loops_are_one_kernel`) has XLA compute each
-    stage's scalar values once and store them (module docstring); it changes no value, only the
-    rounding of XLA's fused arithmetic.
+    stage's scalar values once and store them (module docstring); it changes no formula, only how
+    XLA fuses (and so rounds) the arithmetic. It takes effect where the gains are traced (under
+    ``jit``, as in every rollout); with concrete gains XLA folds the division away.
     """
     if store_stage_values is None:
         store_stage_values = loops_are_one_kernel()
@@ -113,12 +105,12 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
     gam1, gam2 = gains.gamma[0], gains.gamma[1]
     inv_mu2 = 1.0 / gains.mu**2
     n_in = 8.0  # 4n inputs of the network
-    one = 1.0 + 0.0 * K1  # a run-time 1: x / one == x exactly, and XLA cannot fold it away
+    unit = 1.0 + 0.0 * K1  # a run-time 1 (gains are traced): x / unit == x exactly, and XLA cannot fold it
     if store_stage_values:
         def stored(*vals):
             """The values, computed once and stored (a division by a run-time 1 is exact, and XLA does
             not copy a division into its consumers)."""
-            return tuple(v / one for v in vals)
+            return tuple(v / unit for v in vals)
     else:
         def stored(*vals):
             return vals
