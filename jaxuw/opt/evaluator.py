@@ -9,7 +9,6 @@ under the multirate policy are simulated again on the uniform grid (stability fa
 
 from __future__ import annotations
 
-import os
 import time
 from typing import Any, Dict, Optional
 
@@ -18,7 +17,7 @@ import numpy as np
 
 from jaxuw.opt import ga as GA
 from jaxuw.config import Config, ConfigError
-from jaxuw.run import compile_cache
+from jaxuw.run import compile_cache, xla_setup
 from jaxuw.params import Gains
 from jaxuw.sim.rollout import rollout_metrics
 from jaxuw.sim.scenarios import ScenarioSet, aggregate
@@ -161,7 +160,7 @@ class PopulationEvaluator:
         from concurrent.futures import ThreadPoolExecutor
 
         t0 = time.perf_counter()
-        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        cpus = xla_setup.usable_cores()
         # from the program cache first, one after the other (loading two side by side breaks them)
         todo = [s for s in self.sizes if s not in self._compiled and not self._load(s)]
         if not todo:
