@@ -65,6 +65,7 @@ CHOICES = {
     **{("sim", f): ("rk4", "dp5", "srk4", "qsrk5", "heun", "euler") for f in ("integrator", "coarse_integrator", "window_integrator")},
     ("sim", "policy"): ("multirate", "uniform"),
     ("sim", "kernel"): ("auto", "generic"),
+    ("sim", "call_sizes"): ("auto", "split", "powers"),
     ("plant", "drag_model"): ("lumped", "strip"),
     ("plant", "drag_area"): ("projected", "disc"),
     ("task", "trajectory"): ("sine", "waypoints"),

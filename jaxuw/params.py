@@ -172,7 +172,8 @@ class Controller:
 class SimSettings:
     """Settings of the numerical simulation (README "Step size and precision"); a pytree whose one
     leaf is ``max_speed`` (traced), every other field static (it fixes shapes or code paths; the
-    ones that fix neither, devices and adaptive_batch, are dropped from the jit key by program_key).
+    ones that fix neither, devices, adaptive_batch and call_sizes, are dropped from the jit key by
+    program_key).
 
     dt            the reference step (s): the step of the ``uniform`` policy, of the stability fallback,
                   of ``--conditioning`` and of the gradient surrogate, with ``integrator``. Default 0.1 ms
@@ -216,6 +217,13 @@ class SimSettings:
     switch_margin seconds of window steps before the window (2 s): the errors of the coarse steps must
                   decay before the window; with 0.1–1 s the default GA's best gains are 2e-2 to 1800×
                   off on a 20-s scenario (README "Step size and precision"), with 2 s 7e-8.
+    one_loop      under ``multirate``, integrate every segment in one ``lax.scan`` whose fused step
+                  switches tableau per step (:func:`jaxuw.sim.rollout.make_switched_body`), so that XLA
+                  compiles the 7-stage step once instead of once per segment [decision: on by default,
+                  it takes a GA program's compilation from ≈ 9–12 s to ≈ 6 s at the same run time and
+                  fitness within rounding, benchmarks/NOTES.md "tenth session"]; ``false``: one loop per
+                  segment (the ninth session's code). Metrics mode only; trace mode always has one loop
+                  per segment.
     kernel        ``"auto"`` (default): the fused step of :mod:`jaxuw.sim.kernel` where it applies (two
                   links, closed-form model, lumped drag, diagonal centres, NN-DO, a method with a tableau), else the
                   generic step; ``"generic"``: always the integrator of :mod:`jaxuw.sim.rollout` on
@@ -231,8 +239,18 @@ class SimSettings:
                   device; in your own process, call ``jaxuw.run.xla_setup.configure(2)`` (two devices and
                   the CLI's one kernel per loop) before JAX starts to get two.
     adaptive_batch  evaluate a GA generation's few new chromosomes on a smaller compiled batch
-                  (sizes devices·2^k, each compiled on first use) instead of padding the full one
-                  [decision: on by default, it saves ~40 % of a paper GA; results agree within 1e-6].
+                  instead of padding the full one [decision: on by default, it saves ~40 % of a paper
+                  GA]; ``call_sizes`` says which sizes. ``false``: one program of the whole population.
+    call_sizes    the compiled batch sizes under ``adaptive_batch``. ``"split"``: 2, 3 and 4 chromosomes
+                  per device, a larger batch split into several calls (the fewest padded slots, plus one
+                  slot's cost per call): on a CPU a call costs in proportion to its batch from 2 per
+                  device on (one kernel per loop), so larger programs buy nothing and padding a
+                  generation of 5 to 8 wastes 3 of 8 slots (benchmarks/NOTES.md, "tenth session").
+                  ``"powers"``: one call of the smallest devices·2^k that holds the batch (the ninth
+                  session's default; right where a call's cost hardly grows with its batch, as on an
+                  accelerator). ``"auto"`` (default): ``"split"`` on CPU devices, else ``"powers"``.
+                  Every size gives a chromosome the same fitness bits (tested), so the choice changes
+                  the time only.
     """
 
     dt: float = 1e-4
@@ -243,12 +261,14 @@ class SimSettings:
     coarse_dt: float = 2e-3
     coarse_integrator: str = "srk4"
     switch_margin: float = 2.0
+    one_loop: bool = True
     kernel: str = "auto"
     precision: str = "float64"
     max_speed: float = 50.0
     record_every: int = 100
     devices: int = 0
     adaptive_batch: bool = True
+    call_sizes: str = "auto"
 
     def n_steps(self, duration: float) -> int:
         """Steps of the uniform (reference) grid over ``duration``."""
@@ -264,9 +284,9 @@ class SimSettings:
 
     def program_key(self, trace: bool = False) -> "SimSettings":
         """These settings with the fields that do not change a rollout's traced program set to their
-        defaults (``devices``, ``adaptive_batch``; ``record_every`` unless ``trace``): what to pass
-        as a static ``jit`` argument, so that changing them reuses the compiled rollout."""
-        return dataclasses.replace(self, devices=0, adaptive_batch=True,
+        defaults (``devices``, ``adaptive_batch``, ``call_sizes``; ``record_every`` unless ``trace``):
+        what to pass as a static ``jit`` argument, so that changing them reuses the compiled rollout."""
+        return dataclasses.replace(self, devices=0, adaptive_batch=True, call_sizes="auto",
                                    record_every=self.record_every if trace else 100)
 
 

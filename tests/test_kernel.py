@@ -62,6 +62,56 @@ def test_one_step_equals_generic_rk4(rng, do_error, integrator, store):
             np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-12 * scale)
 
 
+@pytest.mark.parametrize("store", [False, True])
+def test_switched_step_equals_the_fixed_step(rng, store):
+    """The switched step (``make_step`` with a tuple of methods: the multirate grid's one loop body),
+    with its tableau chosen at run time, equals the fixed step of that method and its time table
+    holds the fixed table's columns, stage by stage, to 1e-13 (the same products a·h, summed in the
+    same order; XLA may fuse the two programs differently)."""
+    ctrl = Controller()
+    centres = jnp.asarray(rbf_centres(ctrl, 2))
+    names = ("srk4", "qsrk5")
+
+    @jax.jit
+    def both(g, t, x, h, method):
+        one = kernel.make_step(g, PLANT, TASK, ctrl, centres, names, store_stage_values=store)
+        fixed = [kernel.make_step(g, PLANT, TASK, ctrl, centres, n, store_stage_values=store) for n in names]
+        return (one(t, x, h, None, method), [f(t, x, h) for f in fixed],
+                one.time_table(t, h, method), [f.time_table(t, h) for f in fixed])
+
+    batch = random_gains(rng, 3)
+    for i in range(3):
+        g = as_arrays(jax.tree_util.tree_map(lambda a: a[i], batch), F64)
+        t, x = float(rng.uniform(0, 60)), _random_state(rng)
+        for m, (name, h) in enumerate(zip(names, (2e-3, 5e-4))):
+            got, fixed, table, tables = both(g, t, x, h, m)
+            for a, b in zip(jax.tree_util.tree_leaves(got), jax.tree_util.tree_leaves(fixed[m])):
+                scale = max(1.0, float(jnp.max(jnp.abs(b))))
+                np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-13 * scale)
+            tab = kernel.TABLEAUX[name]
+            nodes = sorted(set(tab.c))
+            want = np.asarray(tables[m])[:, [nodes.index(c) for c in tab.c]]
+            np.testing.assert_allclose(np.asarray(table), want, rtol=1e-15, atol=1e-15)
+
+
+def test_one_loop_equals_one_loop_per_segment(rng):
+    """The multirate grid as one loop with a switched step (``sim.one_loop``, default) gives the
+    metrics of one loop per segment: within 1e-9 relative (1e-12 absolute) for well-conditioned gains,
+    over 4 s (SRK4 at 2 ms to 2.5 s, then QSRK5 at 0.5 ms), for a vmapped batch and one instance (which
+    XLA compiles without the batch axis, so rounds differently: 6e-11 seen)."""
+    task = as_arrays(Task(duration=4.0, eval_window=1.0), F64)
+    batch = as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F64)
+    out = {}
+    for one in (True, False):
+        sim = SimSettings(switch_margin=0.5, one_loop=one)
+        assert [seg.integrator for seg in time_grid(task, sim)] == ["srk4", "qsrk5"]
+        out[one] = rollout_metrics_batch(batch, PLANT, task, ctrl=Controller(), sim=sim)
+        single = rollout_metrics_jit(as_arrays(PAPER_MANUAL, F64), PLANT, task, ctrl=Controller(), sim=sim)
+        np.testing.assert_allclose(np.asarray(single.fitness), np.asarray(out[one].fitness[1]), rtol=1e-9)
+    for a, b in zip(out[True], out[False]):
+        np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9, atol=1e-12)
+
+
 def _fused_instructions(compiled_text: str) -> int:
     """HLO instructions inside the fusions that the (first) while loop's body calls."""
     import re
@@ -319,7 +369,7 @@ def test_carried_time_table_equals_the_table_computed_in_the_step(monkeypatch):
     ``time_table`` (so computes it inside the step) gives the same metrics, on the default multirate
     grid (SRK4 and QSRK5 segments) and in trace mode."""
     task = as_arrays(Task(duration=3.0, eval_window=1.0), F64)
-    sim = SimSettings(switch_margin=0.5)
+    sim = SimSettings(switch_margin=0.5, one_loop=False)  # make_body's carried table (the one loop's: above)
     g = as_arrays(PAPER_MANUAL, F64)
     carried = rollout_metrics_jit(g, PLANT, task, ctrl=Controller(), sim=sim)
     tr_carried, _ = rollout_trace_jit(g, PLANT, task, ctrl=Controller(), sim=sim)

@@ -318,16 +318,24 @@ def test_multirate_tune_resumes_like_an_uninterrupted_run(tmp_path):
     np.testing.assert_allclose(whole.best_fitness, ref, rtol=1e-3)  # the guard's tolerance; observed 1.1e-4
 
 
-def test_fitness_bits_do_not_depend_on_the_batch():
-    """The evaluator's programs (a power of two, >= 2, chromosomes per device) give each row the same
-    bits at every batch size and position (what `tune --seeds` relies on to equal single-seed runs)."""
+@pytest.mark.parametrize("call_sizes", ["split", "powers"])
+def test_fitness_bits_do_not_depend_on_the_batch(call_sizes):
+    """The evaluator's programs (2, 3, 4 chromosomes per device under "split", the CPU's default; a
+    power of two, >= 2, under "powers") give each row the same bits at every batch size, position and
+    split into calls (what `tune --seeds` relies on to equal single-seed runs)."""
     from jaxuw.opt import ga as GA
     from jaxuw.opt.evaluator import PopulationEvaluator
 
-    cfg = from_dict({"task": {"duration": 0.3, "eval_window": 0.2}})
+    cfg = from_dict({"task": {"duration": 0.3, "eval_window": 0.2}, "sim": {"call_sizes": call_sizes}})
     ev = PopulationEvaluator(cfg, 11)  # rounded up to 16 on 1 or 2 devices
     nd = len(ev.devices)
-    assert ev.sizes == [nd * 2 ** k for k in range(1, 5) if nd * 2 ** k <= 16]
+    if call_sizes == "split":
+        assert ev.sizes == [nd * p for p in (2, 3, 4)]
+        assert sum(n for n, _ in ev.plan(9)) == 9
+        if nd == 2:
+            assert ev.plan(9) == [(6, 6), (3, 4)]
+    else:
+        assert ev.sizes == [nd * 2 ** k for k in range(1, 5) if nd * 2 ** k <= 16]
     chrom = GA.random_valid(np.random.default_rng(0), 16, 9)
     ref = ev(chrom)["fitness"]
     for n in (1, 3, 5, 6, 9):
@@ -336,3 +344,21 @@ def test_fitness_bits_do_not_depend_on_the_batch():
         perm = np.random.default_rng(seed).permutation(16)
         assert np.array_equal(ev(chrom[perm])["fitness"], ref[perm])
         assert np.array_equal(ev(chrom[perm[:7]])["fitness"], ref[perm[:7]])
+
+
+def test_call_plan_covers_the_batch_with_the_least_padding():
+    """``call_plan`` covers n with sizes from the set, each plan no costlier (Σ size + overhead per call)
+    than any other plan (brute force over small n)."""
+    import itertools
+
+    from jaxuw.opt.evaluator import CALL_OVERHEAD, call_plan
+
+    sizes = (4, 6, 8)
+    cost = lambda plan: sum(plan) + CALL_OVERHEAD * len(plan)  # noqa: E731
+    for n in range(1, 30):
+        plan = call_plan(n, sizes)
+        assert sum(plan) >= n and all(s in sizes for s in plan) and plan == sorted(plan, reverse=True)
+        assert sum(plan) - min(plan) < n  # no call holds only padding
+        others = [p for k in range(1, n // 4 + 2) for p in itertools.combinations_with_replacement(sizes, k) if sum(p) >= n]
+        assert cost(plan) <= min(cost(p) for p in others) + 1e-12, (n, plan)
+    assert call_plan(9, sizes) == [6, 4] and call_plan(16, sizes) == [8, 8] and call_plan(2, sizes) == [4]

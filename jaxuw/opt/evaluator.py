@@ -1,10 +1,11 @@
-"""The compiled population evaluator: one ``jit(vmap(rollout_metrics))`` call per GA generation.
+"""The compiled population evaluator: one ``jit(vmap(rollout_metrics))`` call per batch of chromosomes.
 
 The population axis is sharded over ``sim.devices`` local devices (over every process's in a
-multi-process run); the program is compiled ahead of time for the full batch and, with
-``sim.adaptive_batch``, for smaller batch sizes 2·devices·2^k on first use. Members that diverge
-under the multirate policy are simulated again on the uniform grid (stability fallback). Used by
-:func:`jaxuw.opt.tune.tune`, the other tuners and the benchmarks.
+multi-process run); the programs are compiled ahead of time. With ``sim.adaptive_batch`` a GA
+generation's new chromosomes run on programs of a few sizes (``sim.call_sizes``): on a CPU 2, 3 and 4
+per device, a larger generation split into several calls; elsewhere the smallest devices·2^k that holds
+them. Members that diverge under the multirate policy are simulated again on the uniform grid (stability
+fallback). Used by :func:`jaxuw.opt.tune.tune`, the other tuners and the benchmarks.
 """
 
 from __future__ import annotations
@@ -22,6 +23,32 @@ from jaxuw.params import Gains
 from jaxuw.sim.rollout import rollout_metrics
 from jaxuw.sim.scenarios import ScenarioSet, aggregate
 from jaxuw.sim.simulate import as_arrays, dtype_of, precision_context, uniform_fallback
+
+#: ``sim.call_sizes = "split"``: the chromosomes per device of the compiled programs
+SPLIT_PER_DEVICE = (2, 3, 4)
+#: the cost of one call beyond its chromosomes, in chromosomes, with which :func:`call_plan` weighs
+#: fewer calls against fewer padded slots (a 60-s GA call on the 2-core CPU VMs of benchmarks/NOTES.md:
+#: ≈ 0 on one, ≈ 1.3 on another)
+CALL_OVERHEAD = 1.0
+
+
+def call_plan(n: int, sizes) -> list:
+    """The program sizes, largest first, of the calls that evaluate ``n`` chromosomes when several calls
+    may share them: the plan with the least Σ (size + :data:`CALL_OVERHEAD`), on ties the fewest calls.
+
+    >>> call_plan(9, (4, 6, 8)), call_plan(16, (4, 6, 8)), call_plan(3, (4, 6, 8))
+    ([6, 4], [8, 8], [4])
+    """
+    cost, last = [(0.0, 0)], [0]  # for m chromosomes: (Σ (size + overhead), calls), the last call's size
+    for m in range(1, n + 1):
+        c, s = min(((cost[max(0, m - s)][0] + s + CALL_OVERHEAD, cost[max(0, m - s)][1] + 1), s) for s in sizes)
+        cost.append(c)
+        last.append(s)
+    plan = []
+    while n > 0:
+        plan.append(last[n])
+        n -= last[n]
+    return sorted(plan, reverse=True)
 
 
 def local_devices(sim) -> list:
@@ -43,17 +70,24 @@ def local_devices(sim) -> list:
 class PopulationEvaluator:
     """Fitness of a batch of chromosomes in one compiled ``jit(vmap(rollout_metrics))`` call.
 
-    Compiled ahead of time for ``batch`` chromosomes rounded up to ``nd`` (the number of devices)
-    times a power of two, at least 2; the population axis is sharded over the devices with a
+    ``batch`` chromosomes per call, rounded up to ``nd`` (the number of devices) times a power of two,
+    at least 2, is the full size; the population axis is sharded over the devices with a
     ``NamedSharding``, and padding slots repeat a real chromosome (their results are dropped).
 
-    With ``sim.adaptive_batch`` (default) a call with fewer chromosomes runs on the smallest of the
-    sizes ``2nd, 4nd, 8nd, …, batch`` that holds them, each compiled on first use (or all at once,
-    in parallel, with ``precompile=True``, as the GA does): late GA
-    generations have only a few new chromosomes, and a batch of 8 costs 0.6× a batch of 16 per step
-    on this 2-core CPU (NOTES.md). On the fused kernel's path these programs give a chromosome the
-    same fitness bits whatever the size (tested); on the generic step they may differ in the 10th
-    digit (tested within 1e-6).
+    With ``sim.adaptive_batch`` (default) the programs have the sizes ``sizes`` of ``sim.call_sizes``:
+
+    * ``"split"`` (``"auto"`` on CPU devices): ``nd × (2, 3, 4)`` chromosomes (those up to the full
+      size), and a call of n chromosomes is the calls of :func:`call_plan` (a generation of 9 is a
+      call of 6 and one of 4). On a CPU a call costs in proportion to its batch from 2 per device on,
+      so padding is what costs, not the number of calls (benchmarks/NOTES.md, "tenth session").
+    * ``"powers"`` (``"auto"`` elsewhere): ``2nd, 4nd, 8nd, …, batch``, a call of n running on the
+      smallest that holds n (chunks of ``batch`` first).
+
+    Each size is compiled on first use, or all at once, in parallel, with ``precompile=True``, as the
+    GA does. On the fused kernel's path these programs give a chromosome the same fitness bits whatever
+    the size and position (tested for 2, 3, 4, 8 per device; 1 per device, where XLA drops the batch
+    axis, rounds differently and is not used); on the generic step they may differ in the 10th digit
+    (tested within 1e-6). ``sim.adaptive_batch = false``: the full size only.
 
     Under ``sim.policy = "multirate"`` a member that diverges is simulated again on the uniform grid
     (a second program, compiled on first need) and that result counts: the 2-ms coarse steps stay
@@ -86,7 +120,11 @@ class PopulationEvaluator:
         per_device = max(2, -(-batch // nd))
         self.batch = nd * (1 << (per_device - 1).bit_length())
         self.sizes = [self.batch]
-        if sim.adaptive_batch:
+        self.split = sim.adaptive_batch and (
+            sim.call_sizes == "split" or (sim.call_sizes == "auto" and all(d.platform == "cpu" for d in self.devices)))
+        if self.split:
+            self.sizes = [nd * p for p in SPLIT_PER_DEVICE if nd * p <= max(self.batch, nd * SPLIT_PER_DEVICE[0])]
+        elif sim.adaptive_batch:
             self.sizes = sorted({nd * 2 ** k for k in range(1, 64) if nd * 2 ** k < self.batch} | {self.batch})
         mesh = Mesh(np.array(self.devices), ("population",))
         self._sharded = NamedSharding(mesh, PartitionSpec("population"))
@@ -116,7 +154,7 @@ class PopulationEvaluator:
         if precompile:  # every size now, XLA's compilations side by side (see :meth:`precompile`)
             self.precompile()
         else:
-            self._program(self.batch)  # the full size now: a problem shows before the run starts
+            self._program(self.sizes[-1])  # the largest size now: a problem shows before the run starts
 
     def _lowered(self, size: int):
         with precision_context(self.cfg.sim):
@@ -220,14 +258,23 @@ class PopulationEvaluator:
         self.n_fallback += len(gains.K1)
         return out
 
-    def _raw(self, gains: Gains) -> Dict[str, np.ndarray]:
-        """The compiled calls on ``gains`` in chunks of at most ``batch``: per-rollout metrics."""
-        m = len(gains.K1)
-        parts = []
+    def plan(self, m: int) -> list:
+        """The (chromosomes, program size) of the calls that evaluate ``m`` chromosomes, in order."""
+        if self.split:
+            sizes = call_plan(m, self.sizes)
+            return [(min(s, m - sum(sizes[:i])), s) for i, s in enumerate(sizes)]
+        calls = []
         for lo in range(0, m, self.batch):
-            chunk = jax.tree_util.tree_map(lambda a: a[lo:lo + self.batch], gains)
-            n = len(chunk.K1)
-            size = next(s for s in self.sizes if s >= n)
+            n = min(self.batch, m - lo)
+            calls.append((n, next(s for s in self.sizes if s >= n)))
+        return calls
+
+    def _raw(self, gains: Gains) -> Dict[str, np.ndarray]:
+        """The compiled calls of :meth:`plan` on ``gains``: per-rollout metrics."""
+        parts, lo = [], 0
+        for n, size in self.plan(len(gains.K1)):
+            chunk = jax.tree_util.tree_map(lambda a: a[lo:lo + n], gains)
+            lo += n
             program = self._program(size)
             pad = size - n
             if pad:

@@ -76,10 +76,18 @@ def applies(plant: Plant, ctrl: Controller, sim: SimSettings) -> bool:
             and not P.uses_generic_model(plant))
 
 
-def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: str = "rk4",
+def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator="rk4",
               store_stage_values: Optional[bool] = None):
     """Build ``step(t, x, h) -> (x⁺, Signals at t)`` for one instance (``vmap`` it at the edge), one
     step of the tableau ``TABLEAUX[integrator]`` (:mod:`jaxuw.sim.tableau`).
+
+    ``integrator`` may also be a tuple of names of methods with the same number of stages: a
+    *switched* step, ``step(t, x, h, table, method)``, whose tableau is ``integrator[method]`` for a
+    traced int ``method`` (default: the last), so that one loop body serves every segment of the
+    multirate grid (:func:`jaxuw.sim.rollout.rollout_metrics`) and XLA compiles the step once, not once
+    per method; ``step.time_table(t, h, method)`` then has one column per stage. The coefficients
+    enter as run-time values (a 7 × 7 select per step), with the same products a·h, so a switched
+    step gives the fixed one's values (tested).
 
     ``x`` is a :class:`~jaxuw.sim.closed_loop.ClosedLoopState`; ``centres`` the (N, 8) diagonal centres.
     Everything that does not change along the rollout (mass properties, RBF centre values) is computed
@@ -115,16 +123,42 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
         def stored(*vals):
             return vals
     do_paper = ctrl.do_error == "paper"
-    tab = TABLEAUX[integrator]
-    n_stages = tab.stages
+    switched = not isinstance(integrator, str)
+    tabs = [TABLEAUX[name] for name in (integrator if switched else (integrator,))]
+    n_stages = tabs[0].stages
+    if any(t.stages != n_stages for t in tabs):
+        raise ValueError(f"a switched step needs methods with one number of stages (got {integrator})")
+    tab = tabs[0]
+    if switched:  # the union of the tableaux' nonzero patterns; the values are chosen per step
+        nonzero_a = [[any(t.a[i][j] != 0.0 for t in tabs) for j in range(n_stages)] for i in range(n_stages)]
+        nonzero_b = [any(t.b[i] != 0.0 for t in tabs) for i in range(n_stages)]
+        nodes, node_of = None, list(range(n_stages))  # one time-table column per stage
+    else:
+        nonzero_a = [[v != 0.0 for v in row] for row in tab.a]
+        nonzero_b = [v != 0.0 for v in tab.b]
+        nodes = sorted(set(tab.c))  # distinct stage times t + c h of one step
+        node_of = [nodes.index(c) for c in tab.c]
 
-    nodes = sorted(set(tab.c))  # distinct stage times t + c h of one step
-    node_of = [nodes.index(c) for c in tab.c]
+    def coefficients(method):
+        """(a, b, c) of the step: Python floats for a fixed step, traced scalars chosen by ``method``
+        for a switched one."""
+        if not switched:
+            return tab.a, tab.b, tab.c
+        m = jnp.asarray(len(tabs) - 1 if method is None else method)
+        pick = lambda rows: jnp.select([m == i for i in range(len(tabs) - 1)],  # noqa: E731
+                                       [jnp.asarray(r, unit.dtype) for r in rows[:-1]], jnp.asarray(rows[-1], unit.dtype))
+        a, b, c = pick([t.a for t in tabs]), pick([t.b for t in tabs]), pick([t.c for t in tabs])
+        return ([[a[i, j] for j in range(n_stages)] for i in range(n_stages)], [b[i] for i in range(n_stages)],
+                [c[i] for i in range(n_stages)])
 
-    def time_table(t, h):
+    def time_table(t, h, method=None):
         """The closed loop's functions of time alone at the step's distinct stage times t + c_i h,
-        (10, len(nodes)): φ_d, φ̇_d, φ̈_d per joint, M_c, C_c and v_w (x, y), as one XLA kernel."""
-        tt = t + jnp.asarray(nodes, jnp.result_type(t)) * h
+        (10, len(nodes)) (a switched step: (10, stages), column i at t + c_i h): φ_d, φ̇_d, φ̈_d per
+        joint, M_c, C_c and v_w (x, y), as one XLA kernel."""
+        if switched:
+            tt = t + jnp.stack(coefficients(method)[2]).astype(jnp.result_type(t)) * h
+        else:
+            tt = t + jnp.asarray(nodes, jnp.result_type(t)) * h
         cur = plant.current
         speed = (cur.base + cur.step / (1.0 + jnp.exp(cur.steepness * (cur.step_time - tt)))
                  + cur.oscillation_amplitude * sincos(cur.oscillation_frequency * tt)[0])  # Fig. 5
@@ -205,11 +239,12 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
                       jnp.stack([fh1, fh2]), jnp.stack([ft1, ft2]), jnp.stack([e11, e12]), vw)
         return slope, theta, law, sig
 
-    def step(t, x: ClosedLoopState, h, table=None):
-        """One step from (t, x); ``table`` = ``time_table(t, h)`` when the caller has it (the rollout
-        carries it from the step before, so that XLA does not recompute the time functions in every
-        fusion that reads them)."""
-        table = time_table(t, h) if table is None else table
+    def step(t, x: ClosedLoopState, h, table=None, method=None):
+        """One step from (t, x); ``table`` = ``time_table(t, h, method)`` when the caller has it (the
+        rollout carries it from the step before, so that XLA does not recompute the time functions in
+        every fusion that reads them); ``method``: a switched step's tableau index."""
+        table = time_table(t, h, method) if table is None else table
+        ta, tb, _ = coefficients(method)
         W, e3 = x.ctrl
         x0 = (x.phi[0], x.phi[1], x.dphi[0], x.dphi[1], e3[0], e3[1])
         thetas, slopes, wslopes = [], [], []  # wslopes: per joint (coefficient of W, coefficients of Θ_r)
@@ -218,7 +253,7 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
             if s == 0:
                 xs, cw, cth = x0, (1.0, 1.0), ((), ())
             else:  # x + h Σ_r a_sr k_r, and the same combination of the weights' coefficient vectors
-                nz = [(r, a * h) for r, a in enumerate(tab.a[s][:s]) if a != 0.0]
+                nz = [(r, ta[s][r] * h) for r in range(s) if nonzero_a[s][r]]
                 xs = tuple(xi + sum(a * slopes[r][i] for r, a in nz) for i, xi in enumerate(x0))
                 cw = tuple(1.0 + sum(a * wslopes[r][0][j] for r, a in nz) for j in range(2))
                 cth = tuple(tuple(sum(a * wslopes[r][1][j][q] for r, a in nz if q <= r) for q in range(s))
@@ -237,7 +272,7 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator: 
             # slope of W_j at this stage: a_j Θ_s + b_j W_j^(s), in the basis (W_j, Θ_1..Θ_s)
             wslopes.append((tuple(law[j][1] * cw[j] for j in range(2)),
                             tuple(tuple(law[j][1] * v for v in cth[j]) + (law[j][0],) for j in range(2))))
-        wb = [(s, w) for s, w in enumerate(tab.b) if w != 0.0]
+        wb = [(s, tb[s]) for s in range(n_stages) if nonzero_b[s]]
         new = [xi + h * sum(w * slopes[s][i] for s, w in wb) for i, xi in enumerate(x0)]
         rows = []
         for j in range(2):

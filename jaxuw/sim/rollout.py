@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 from jaxuw.sim.closed_loop import AnyGains, ClosedLoopState, Signals, closed_loop_derivative, initial_state
 from jaxuw.sim import kernel
-from jaxuw.sim.tableau import DP5, QSRK5, SRK4, Tableau
+from jaxuw.sim.tableau import DP5, QSRK5, SRK4, TABLEAUX, Tableau
 from jaxuw.control.controller import rbf_centres
 from jaxuw.params import Controller, Plant, SimSettings, Task
 from jaxuw.model.task import prepare
@@ -246,6 +246,57 @@ def make_body(step, seg: Segment, sim: SimSettings, dtype, record: bool, reduce:
     return body
 
 
+def switched_step(gains, plant, task, ctrl, sim: SimSettings, segments):
+    """The fused kernel's switched step over ``segments`` (:func:`jaxuw.sim.kernel.make_step` with a
+    tuple of methods), or ``None`` where one loop does not apply: ``sim.one_loop`` off, a single
+    segment, a segment the kernel does not cover, or methods of different stage counts."""
+    names = tuple(seg.integrator for seg in segments)
+    if (not sim.one_loop or len(segments) < 2
+            or not all(kernel.applies(plant, ctrl, dataclasses.replace(sim, integrator=n)) for n in names)
+            or len({TABLEAUX[n].stages for n in names}) > 1):
+        return None
+    task = prepare(task)
+    x0 = initial_state(gains, plant, task, ctrl)
+    centres = jnp.asarray(rbf_centres(ctrl, x0.phi.shape[0]), x0.phi.dtype)
+    return kernel.make_step(gains, plant, task, ctrl, centres, names)
+
+
+def make_switched_body(step, segments, sim: SimSettings, dtype):
+    """One scan step of the whole multirate grid as one loop (metrics mode): step k belongs to the
+    segment whose range of steps holds it, and takes that segment's step h, time t_k = (k0 + k')·h (k'
+    its number within the segment: the times of :func:`make_body`) and method (``step``'s tableau
+    index). The carried time table is the next step's, as in :func:`make_body`; the window maxima are
+    those of the last segment's in-window steps. Same values as one loop per segment (tested)."""
+    starts = [0]
+    for seg in segments:
+        starts.append(starts[-1] + seg.n)
+    last = segments[-1]
+    k_window = starts[-2] + last.k_window
+
+    def locate(k):
+        """(t, h, method) of global step k."""
+        i = sum((k >= starts[j]).astype(jnp.int32) for j in range(1, len(segments)))
+        pick = lambda vals: jnp.select([i == j for j in range(len(vals) - 1)], vals[:-1], vals[-1])  # noqa: E731
+        local = k - jnp.asarray(starts[:-1], jnp.int32)[i] + jnp.asarray([seg.k0 for seg in segments], jnp.int32)[i]
+        h = pick([jnp.asarray(seg.h, dtype) for seg in segments])
+        return local.astype(dtype) * h, h, i
+
+    def body(carry, k):
+        x, bad, me1, mft, acc, tf = carry
+        t, h, method = locate(k)
+        x_new, sig = step(t, x, h, tf, method)
+        tf = step.time_table(*locate(k + 1))
+        if last.k_window < last.n:
+            inwin = k >= k_window
+            me1 = jnp.where(inwin, jnp.maximum(me1, jnp.abs(sig.e1)), me1)
+            mft = jnp.where(inwin, jnp.maximum(mft, jnp.abs(sig.ftilde)), mft)
+        return (x_new, bad | is_bad(x_new, sim.max_speed), me1, mft, acc, tf), None
+
+    body.initial_table = lambda k: step.time_table(*locate(k))
+    body.n = starts[-1]
+    return body
+
+
 def scan_segment(body, carry, ks, checkpoint: bool = False):
     """``lax.scan(body, carry, ks)`` for a :func:`make_body` body over the step numbers ``ks`` (a
     non-empty int32 range), with the time table of the first step added to and removed from the carry;
@@ -285,6 +336,11 @@ def _start(gains, plant, task, ctrl, sim, record):
             steps[seg.integrator], x0 = step_and_initial_state(gains, plant, task, ctrl, sim, seg.integrator)
     dtype = x0.phi.dtype
     zeros = jnp.zeros_like(x0.phi)
+    # every carried leaf depends on the gains, so that vmap's scan rule batches the loop body once
+    # (a leaf that starts unbatched and becomes batched makes it batch the body a second time)
+    mark = 0.0 * gains.K1  # zeros_like would not depend on the value, so not be batched
+    x0 = jax.tree_util.tree_map(lambda a: a + mark, x0)
+    zeros = zeros + mark
     carry = (x0, is_bad(x0, sim.max_speed), zeros, zeros, (zeros, zeros) if record else ())
     return [(seg, steps[seg.integrator]) for seg in segments], dtype, carry
 
@@ -303,6 +359,11 @@ def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller,
     (it is sticky), or when a metric is non-finite.
     """
     segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=False)
+    one = switched_step(gains, plant, task, ctrl, sim, [seg for seg, _ in segments])
+    if one is not None:  # one loop over every segment: XLA compiles the step once
+        body = make_switched_body(one, [seg for seg, _ in segments], sim, dtype)
+        carry, _ = scan_segment(body, carry, jnp.arange(body.n, dtype=jnp.int32))
+        return finish_metrics(one, carry, *_t_end(segments, dtype))[0]  # the last method at t_end
     for seg, step in segments:
         body = make_body(step, seg, sim, dtype, record=False)
         carry, _ = scan_segment(body, carry, jnp.arange(seg.n, dtype=jnp.int32))
