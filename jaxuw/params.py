@@ -190,7 +190,7 @@ class SimSettings:
                   only f̃_T, which the fitness samples inside the evaluation window, needs a fine step.
                   ``multirate`` integrates with ``coarse_integrator`` at ``coarse_dt`` up to
                   ``switch_margin`` seconds before the window and with ``window_integrator`` at
-                  ``window_dt`` from there to the end (60-s paper run: 24 000 SRK4 steps at 2 ms and
+                  ``window_dt`` from there to the end (60-s paper run: 19 200 SRK4 steps at 2.5 ms and
                   24 000 QSRK5 steps at 0.5 ms, instead of 600 000 RK4 steps; a fixed sample agrees with
                   uniform RK4 at dt/4 within 1e-3, tested on a 20-s scenario and over 60 s by
                   ``scripts/accuracy_guard.py``). A member that diverges under ``multirate`` is
@@ -207,11 +207,12 @@ class SimSettings:
     window_integrator  the method at ``window_dt`` (``"qsrk5"``; same choices as ``integrator``).
     coarse_dt     the multirate step before the margin (s); the step used is the largest whole multiple
                   of ``window_dt`` not above it (with ``window_dt`` > ``coarse_dt/2``: ``window_dt``
-                  throughout). Default 2 ms with ``coarse_integrator = "srk4"`` [decision]: before the
+                  throughout). Default 2.5 ms with ``coarse_integrator = "srk4"`` [decision]: before the
                   window the step is limited by stability, and SRK4's bound at the GA box's stiffest
-                  corner (|λ| ≈ 5500 s⁻¹ at K2 = B = 511) is 2.65 ms, RK4's 0.508 ms. 4× fewer steps,
-                  each ≈ 2.4 RK4 steps (benchmarks/NOTES.md, "sixth session"); a stability fallback
-                  covers members that are stiffer still.
+                  corner (|λ| ≈ 5500 s⁻¹ at K2 = B = 511) is 2.65 ms, RK4's 0.508 ms. 5× fewer steps
+                  than RK4 at 0.5 ms, each ≈ 2.4 RK4 steps (benchmarks/NOTES.md, "sixth session"; 2 ms
+                  until the tenth session, whose guard runs found 2.5 ms as accurate); a stability
+                  fallback covers members that are stiffer still.
     coarse_integrator  the method at ``coarse_dt`` (``"srk4"``; ``"rk4"`` with ``coarse_dt = 5e-4`` is
                   the previous default).
     switch_margin seconds of window steps before the window (2 s): the errors of the coarse steps must
@@ -258,7 +259,7 @@ class SimSettings:
     policy: str = "multirate"
     window_dt: float = 5e-4
     window_integrator: str = "qsrk5"
-    coarse_dt: float = 2e-3
+    coarse_dt: float = 2.5e-3
     coarse_integrator: str = "srk4"
     switch_margin: float = 2.0
     one_loop: bool = True
@@ -275,7 +276,7 @@ class SimSettings:
         return int(round(duration / self.dt))
 
     def describe(self) -> str:
-        """One line naming the grid, e.g. ``multirate: srk4 at 0.002 s, qsrk5 at 0.0005 s from 2 s
+        """One line naming the grid, e.g. ``multirate: srk4 at 0.0025 s, qsrk5 at 0.0005 s from 2 s
         before the window``."""
         if self.policy == "uniform":
             return f"uniform: {self.integrator} at {self.dt:g} s"

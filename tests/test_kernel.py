@@ -83,7 +83,7 @@ def test_switched_step_equals_the_fixed_step(rng, store):
     for i in range(3):
         g = as_arrays(jax.tree_util.tree_map(lambda a: a[i], batch), F64)
         t, x = float(rng.uniform(0, 60)), _random_state(rng)
-        for m, (name, h) in enumerate(zip(names, (2e-3, 5e-4))):
+        for m, (name, h) in enumerate(zip(names, (2.5e-3, 5e-4))):
             got, fixed, table, tables = both(g, t, x, h, m)
             for a, b in zip(jax.tree_util.tree_leaves(got), jax.tree_util.tree_leaves(fixed[m])):
                 scale = max(1.0, float(jnp.max(jnp.abs(b))))
@@ -97,7 +97,7 @@ def test_switched_step_equals_the_fixed_step(rng, store):
 def test_one_loop_equals_one_loop_per_segment(rng):
     """The multirate grid as one loop with a switched step (``sim.one_loop``, default) gives the
     metrics of one loop per segment: within 1e-9 relative (1e-12 absolute) for well-conditioned gains,
-    over 4 s (SRK4 at 2 ms to 2.5 s, then QSRK5 at 0.5 ms), for a vmapped batch and one instance (which
+    over 4 s (SRK4 at 2.5 ms to 2.5 s, then QSRK5 at 0.5 ms), for a vmapped batch and one instance (which
     XLA compiles without the batch axis, so rounds differently: 6e-11 seen)."""
     task = as_arrays(Task(duration=4.0, eval_window=1.0), F64)
     batch = as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F64)
@@ -209,12 +209,12 @@ def test_kernel_applies_only_where_it_is_exact():
 
 
 def test_multirate_grid_of_the_paper_scenario():
-    """60 s, window 10 s, margin 2 s: SRK4 at 2 ms to 48 s, then QSRK5 at 0.5 ms; uniform: RK4 at 0.1 ms."""
+    """60 s, window 10 s, margin 2 s: SRK4 at 2.5 ms to 48 s, then QSRK5 at 0.5 ms; uniform: RK4 at 0.1 ms."""
     coarse, fine = time_grid(Task(), SimSettings())
-    assert (coarse.integrator, coarse.h, coarse.n, coarse.k_window) == ("srk4", 2e-3, 24000, 24000)  # no coarse sample in the window
+    assert (coarse.integrator, coarse.h, coarse.n, coarse.k_window) == ("srk4", 2.5e-3, 19200, 19200)  # no coarse sample in the window
     assert (fine.integrator, fine.h, fine.k0, fine.n) == ("qsrk5", 5e-4, 96000, 24000)
     assert fine.k0 + fine.k_window == 100000  # first window sample at t = 50 s, as on the uniform grid
-    assert steps_per_rollout(Task(), SimSettings()) == 48000
+    assert steps_per_rollout(Task(), SimSettings()) == 43200
     (uniform,) = time_grid(Task(), SimSettings(policy="uniform"))
     assert (uniform.integrator, uniform.h, uniform.n, uniform.k_window) == ("rk4", 1e-4, 600000, 500000)
     # no room for a coarse step before the window: one segment of window steps
@@ -246,9 +246,9 @@ def test_multirate_settings_are_validated():
     with pytest.raises(ConfigError, match="sim.coarse_dt"):
         from_dict({"sim": {"coarse_dt": 0.0}})
     # the coarse step is the largest whole multiple of window_dt not above coarse_dt
-    coarse, _ = time_grid(Task(), SimSettings(window_dt=3e-4))
+    coarse, _ = time_grid(Task(), SimSettings(window_dt=3e-4, coarse_dt=2e-3))
     assert coarse.h == pytest.approx(1.8e-3) and coarse.n == 26666
-    assert len(time_grid(Task(), SimSettings(window_dt=1.5e-3))) == 1  # 2 ms holds no 2 steps of 1.5 ms
+    assert len(time_grid(Task(), SimSettings(window_dt=1.5e-3, coarse_dt=2e-3))) == 1  # 2 ms holds no 2 steps of 1.5 ms
     for bad, field in (({"policy": "adaptive"}, "sim.policy"), ({"coarse_integrator": "rk5"}, "sim.coarse_integrator"),
                        ({"window_integrator": "rk5"}, "sim.window_integrator"), ({"switch_margin": -1.0}, "sim.switch_margin"),
                        ({"window_dt": 0.0}, "sim.window_dt"), ({"window_dt": 7e-4}, "sim.window_dt: must be in")):
@@ -260,7 +260,7 @@ def test_multirate_settings_are_validated():
 def test_multirate_trace_samples_and_torque_statistics():
     """A multirate trace with a switch time off a record multiple (margin 0.123 s) samples the fine
     part at the uniform trace's times; its metrics equal the metrics rollout; its time-weighted torque
-    RMS and peak are those of the uniform trace within 1e-3 (the coarse part samples τ every 2 ms)."""
+    RMS and peak are those of the uniform trace within 5e-3 (the coarse part samples τ every 2.5 ms)."""
     task = Task(duration=2.5, eval_window=0.5)
     sims = {p: SimSettings(policy=p, switch_margin=0.123, record_every=50) for p in ("multirate", "uniform")}
     g = as_arrays(PAPER_GA, F64)
@@ -268,14 +268,15 @@ def test_multirate_trace_samples_and_torque_statistics():
     tu, _ = rollout_trace_jit(g, PLANT, as_arrays(task, F64), ctrl=Controller(), sim=sims["uniform"])
     window = time_grid(task, sims["multirate"])[1]
     t_switch = window.k0 * window.h
-    assert t_switch == pytest.approx(1.876)  # the last 2-ms grid time before 2.5 − 0.5 − 0.123 s
+    assert t_switch == pytest.approx(1.875)  # the last 2.5-ms grid time before 2.5 − 0.5 − 0.123 s
     tm_, tu_ = np.asarray(tr.t), np.asarray(tu.t)
     np.testing.assert_allclose(tm_[tm_ >= t_switch], tu_[tu_ >= t_switch], atol=1e-12)  # same sample times
     assert np.all(np.diff(tm_) > 0)
     mm = rollout_metrics_jit(g, PLANT, as_arrays(task, F64), ctrl=Controller(), sim=sims["multirate"])
     np.testing.assert_allclose(float(m.fitness), float(mm.fitness), rtol=1e-9)
-    np.testing.assert_allclose(np.asarray(tr.tau_rms), np.asarray(tu.tau_rms), rtol=1e-3)
-    np.testing.assert_allclose(np.asarray(tr.tau_peak), np.asarray(tu.tau_peak), rtol=1e-3)
+    # 1e-3 at 2 ms; the 2.5-ms coarse grid samples the start-up transient's peak more coarsely (2.7e-3)
+    np.testing.assert_allclose(np.asarray(tr.tau_rms), np.asarray(tu.tau_rms), rtol=5e-3)
+    np.testing.assert_allclose(np.asarray(tr.tau_peak), np.asarray(tu.tau_peak), rtol=5e-3)
 
 
 LIGHT = {"plant": {"m_dry": [1.6, 0.68], "ca": 0.7}, "task": {"duration": 4.0, "eval_window": 0.5},
@@ -284,10 +285,10 @@ LIGHT = {"plant": {"m_dry": [1.6, 0.68], "ca": 0.7}, "task": {"duration": 4.0, "
 
 def test_a_multirate_blow_up_is_never_scored_as_a_bad_controller():
     """A lighter arm (m_dry × 0.8, C_a = 0.7, inside the robust study's ranges) at the stiffest corner
-    of the GA box (K2 = B = 511): SRK4 at 2 ms is past its stability bound there and the raw multirate
-    rollout blows up, while the uniform 0.1-ms rollout is fine (all-511 stays stable: its blow-up was
-    RK4's at 0.5 ms). evaluate, simulate and the GA's evaluator rerun such a member on the uniform
-    grid, so the verdict is the uniform one."""
+    of the GA box (K2 = B = 511) and at all-511: SRK4 at 2.5 ms is past its stability bound there (at
+    2 ms only the first was) and the raw multirate rollouts blow up, while the uniform 0.1-ms rollouts
+    are fine. evaluate, simulate and the GA's evaluator rerun such a member on the uniform grid, so
+    the verdict is the uniform one."""
     from jaxuw.opt import ga as GA
     from jaxuw.sim.simulate import uniform_policy
     from jaxuw.opt.evaluator import PopulationEvaluator
@@ -297,13 +298,13 @@ def test_a_multirate_blow_up_is_never_scored_as_a_bad_controller():
     batch = GA.genes_to_gains(genes, jaxuw.GASettings())
     ev = PopulationEvaluator(cfg, 3)
     got = ev(GA.encode(genes, 9))
-    # the hazard is real: exactly one member (the corner) diverged under multirate and was re-run
-    assert ev.n_fallback == 1 and not got["diverged"].any()
+    # the hazard is real: the two high-gain members diverged under multirate and were re-run
+    assert ev.n_fallback == 2 and not got["diverged"].any()
     ref = jaxuw.evaluate(batch, uniform_policy(cfg))
     assert not ref["diverged"].any()
     out = jaxuw.evaluate(batch, cfg)
     assert not out["diverged"].any()
-    np.testing.assert_allclose(out["fitness"][:1], ref["fitness"][:1], rtol=1e-9)
+    np.testing.assert_allclose(out["fitness"][:2], ref["fitness"][:2], rtol=1e-9)
     np.testing.assert_allclose(got["fitness"], out["fitness"], rtol=1e-6)  # the paper gains: no fallback
     corner = jaxuw.Gains(K1=1.0, K2=511.0, psi=470.0, gamma=(288 / 512, 29 / 512), mu=47.0, B=511.0)
     sim = jaxuw.simulate(corner, config=cfg)

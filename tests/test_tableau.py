@@ -58,9 +58,12 @@ def test_srk4_stability_function_and_real_interval():
     assert r.max() <= 1.0 + 1e-12 and r[x < -0.5].max() <= 0.99
     assert np.abs(R(SRK4, -14.6)) > 1.0
     assert np.abs(R(RK4, -2.78)) <= 1.0 < np.abs(R(RK4, -2.8))
-    # the closed loop's oscillatory modes at 2 ms (|Im λ| ≤ 610 s⁻¹, eigenvalue scan of docs/MODEL.md §4.2)
-    modes = 2e-3 * np.array([-118 + 548j, -880 + 608j, -518 + 588j, -58 + 342j, -51 + 293j]) * 1.2
-    assert np.abs(R(SRK4, modes)).max() < 1.0
+    # the closed loop's oscillatory modes at 2 and 2.5 ms (the default; |Im λ| ≤ 610 s⁻¹, eigenvalue scan of
+    # docs/MODEL.md §4.2), with 20 % to spare, and the stiffest real mode of the GA box (5482 s⁻¹) at 2.5 ms
+    for h in (2e-3, 2.5e-3):
+        modes = h * np.array([-118 + 548j, -880 + 608j, -518 + 588j, -58 + 342j, -51 + 293j]) * 1.2
+        assert np.abs(R(SRK4, modes)).max() < 0.9
+    assert np.abs(R(SRK4, -5482 * 2.5e-3)) <= 0.99
 
 
 def test_srk4_stages_do_not_amplify_a_stiff_component():

@@ -45,11 +45,11 @@ def test_fixed_batch_is_one_compilation_and_agrees_with_adaptive(run_a):
 def test_one_compilation_per_batch_size_elite_not_resimulated_best_never_worse(run_a):
     h = run_a.history
     # one compilation per batch size, all up front (the GA's evaluator precompiles them side by side):
-    # devices·2^k, k >= 1, capped at the full batch (P − 1 = 5 rounded up to devices × a power of
-    # two >= 2); each generation runs on the smallest that holds its new chromosomes
+    # on CPU devices ("split") devices × 2, 3, 4 up to the P − 1 = 5 new chromosomes a generation
+    # can have (per device, at least 2); each generation runs on the calls of call_plan
     n_dev = len(jax.local_devices())
-    full = n_dev * (1 << (max(2, -(-5 // n_dev)) - 1).bit_length())
-    allowed = sorted({n_dev * 2 ** k for k in range(1, 8) if n_dev * 2 ** k < full} | {full})
+    per_device = max(2, -(-5 // n_dev))
+    allowed = [n_dev * p for p in (2, 3, 4) if p <= per_device]
     assert run_a.n_traces + run_a.n_loaded == len(allowed), (run_a.n_traces, run_a.n_loaded, allowed)
     assert len(h) == 5 and h[0]["n_evaluated"] == 6
     assert all(r["n_evaluated"] <= 5 for r in h[1:])  # the elite comes from the cache
@@ -297,7 +297,7 @@ def test_resume_of_a_run_written_before_the_step_size_policy(tmp_path):
 
 
 def test_multirate_tune_resumes_like_an_uninterrupted_run(tmp_path):
-    """On a grid where the multirate policy is active (SRK4 at 2 ms to 1 s, then QSRK5 at 0.5 ms): a run
+    """On a grid where the multirate policy is active (SRK4 at 2.5 ms to 1 s, then QSRK5 at 0.5 ms): a run
     stopped after one generation and resumed equals the uninterrupted run, and its best fitness is the
     uniform-grid (RK4 0.1 ms) fitness of its best gains within the guard's 1e-3."""
     from jaxuw.sim.rollout import time_grid
@@ -306,7 +306,7 @@ def test_multirate_tune_resumes_like_an_uninterrupted_run(tmp_path):
     cfg = from_dict({"task": {"duration": 2.0, "eval_window": 0.5}, "sim": {"switch_margin": 0.5},
                      "ga": {"population": 4, "generations": 3, "seed": 2}})
     coarse, fine = time_grid(cfg.task, cfg.sim)
-    assert (coarse.h, coarse.n, fine.h, fine.n) == (2e-3, 500, 5e-4, 2000)
+    assert (coarse.h, coarse.n, fine.h, fine.n) == (2.5e-3, 400, 5e-4, 2000)
     whole = tune(cfg)
     out = str(tmp_path / "run")
     first = tune(cfg, out=out, stop_after=1)

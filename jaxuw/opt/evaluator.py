@@ -76,8 +76,8 @@ class PopulationEvaluator:
 
     With ``sim.adaptive_batch`` (default) the programs have the sizes ``sizes`` of ``sim.call_sizes``:
 
-    * ``"split"`` (``"auto"`` on CPU devices): ``nd × (2, 3, 4)`` chromosomes (those up to the full
-      size), and a call of n chromosomes is the calls of :func:`call_plan` (a generation of 9 is a
+    * ``"split"`` (``"auto"`` on CPU devices): ``nd × (2, 3, 4)`` chromosomes (those up to ``batch``
+      per device, at least the first), and a call of n chromosomes is the calls of :func:`call_plan` (a generation of 9 is a
       call of 6 and one of 4). On a CPU a call costs in proportion to its batch from 2 per device on,
       so padding is what costs, not the number of calls (benchmarks/NOTES.md, "tenth session").
     * ``"powers"`` (``"auto"`` elsewhere): ``2nd, 4nd, 8nd, …, batch``, a call of n running on the
@@ -97,7 +97,8 @@ class PopulationEvaluator:
     With the program cache on (:func:`jaxuw.run.compile_cache.enable`, as the CLI does) each size is
     first looked up there, and a program built here is stored there for the next run.
 
-    ``n_traces`` counts how many times the rollout was traced (once per batch size built here);
+    ``n_calls`` counts evaluator calls (one per GA generation), ``n_programs_run`` the compiled calls
+    they made; ``n_traces`` counts how many times the rollout was traced (once per batch size built here);
     ``n_loaded`` how many programs came from the program cache; ``compile_s`` is the total tracing +
     XLA compilation + loading time.
     """
@@ -106,6 +107,7 @@ class PopulationEvaluator:
         from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
         self.cfg, self.n_traces, self.n_loaded, self.n_calls, self.compile_s = cfg, 0, 0, 0, 0.0
+        self.n_programs_run = 0  # compiled calls: several per evaluator call where the plan splits it
         self.scenarios = scenarios
         self._fallback: Optional["PopulationEvaluator"] = None
         self.n_fallback = 0  # rollouts re-simulated on the uniform grid after diverging under multirate
@@ -123,7 +125,7 @@ class PopulationEvaluator:
         self.split = sim.adaptive_batch and (
             sim.call_sizes == "split" or (sim.call_sizes == "auto" and all(d.platform == "cpu" for d in self.devices)))
         if self.split:
-            self.sizes = [nd * p for p in SPLIT_PER_DEVICE if nd * p <= max(self.batch, nd * SPLIT_PER_DEVICE[0])]
+            self.sizes = [nd * p for p in SPLIT_PER_DEVICE if p <= max(SPLIT_PER_DEVICE[0], per_device)]
         elif sim.adaptive_batch:
             self.sizes = sorted({nd * 2 ** k for k in range(1, 64) if nd * 2 ** k < self.batch} | {self.batch})
         mesh = Mesh(np.array(self.devices), ("population",))
@@ -282,7 +284,8 @@ class PopulationEvaluator:
             with precision_context(self.cfg.sim):
                 out = program(self._gains(chunk), self._plant, self._task)
                 parts.append({k: gather(v)[:n] for k, v in out._asdict().items()})
-            self.n_calls += 1
+            self.n_programs_run += 1
+        self.n_calls += 1
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
