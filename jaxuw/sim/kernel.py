@@ -1,8 +1,8 @@
 r"""The fused Runge–Kutta step of the 2-link NN-DO closed loop: the fast path of :mod:`jaxuw.sim.rollout`.
 
-Mathematically this is :func:`jaxuw.sim.rollout.rk4_step` (or, for a ``"dp5"``, ``"srk4"`` or ``"qsrk5"``
+Mathematically this is :func:`jaxuw.sim.integrators.rk4_step` (or, for a ``"dp5"``, ``"srk4"`` or ``"qsrk5"``
 segment — ``"qsrk5"`` and ``"srk4"`` are the default multirate window and coarse steps,
-``sim.window_integrator`` and ``sim.coarse_integrator`` — :func:`~jaxuw.sim.rollout.explicit_rk_step`
+``sim.window_integrator`` and ``sim.coarse_integrator`` — :func:`~jaxuw.sim.integrators.explicit_rk_step`
 with that tableau of :mod:`jaxuw.sim.tableau`) applied to
 :func:`jaxuw.sim.closed_loop.closed_loop_derivative`; it is written differently so that XLA on a CPU
 runs it in about half the time (``benchmarks/NOTES.md``, "Lean step"):

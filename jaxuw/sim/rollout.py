@@ -14,7 +14,6 @@ integrator stage, so they cost nothing extra.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from typing import Callable, NamedTuple, Optional
 
@@ -22,7 +21,7 @@ import jax
 import jax.numpy as jnp
 from jaxuw.sim.closed_loop import AnyGains, ClosedLoopState, Signals, closed_loop_derivative, initial_state
 from jaxuw.sim import kernel
-from jaxuw.sim.tableau import DP5, QSRK5, SRK4, TABLEAUX, Tableau
+from jaxuw.sim.tableau import TABLEAUX
 from jaxuw.control.controller import rbf_centres
 from jaxuw.params import Controller, Plant, SimSettings, Task
 from jaxuw.model.task import prepare
@@ -48,56 +47,8 @@ class Trace(NamedTuple):
     tau_rms: jnp.ndarray  # (n,) RMS of τ_j over every grid time of the run, N·m
 
 
-# --------------------------------------------------------------------------------------- integrators
-def _axpy(a, x, y):
-    return jax.tree_util.tree_map(lambda xi, yi: yi + a * xi, x, y)
-
-
-def _combine(x, dt, ks, weights):
-    return jax.tree_util.tree_map(lambda xi, *k: xi + dt * sum(w * kk for w, kk in zip(weights, k)), x, *ks)
-
-
-def rk4_step(f: Callable, t, x, dt):
-    """Classical RK4: x⁺ = x + dt/6 (k1 + 2k2 + 2k3 + k4). Returns (x⁺, aux of the stage at t)."""
-    k1, aux = f(t, x)
-    k2, _ = f(t + 0.5 * dt, _axpy(0.5 * dt, k1, x))
-    k3, _ = f(t + 0.5 * dt, _axpy(0.5 * dt, k2, x))
-    k4, _ = f(t + dt, _axpy(dt, k3, x))
-    return _combine(x, dt, (k1, k2, k3, k4), (1 / 6, 1 / 3, 1 / 3, 1 / 6)), aux
-
-
-def explicit_rk_step(f: Callable, t, x, dt, tableau: Tableau = DP5):
-    """One step of an explicit Runge–Kutta method given by its Butcher ``tableau``
-    (:mod:`jaxuw.sim.tableau`): k_i = f(t + c_i dt, x + dt Σ_j a_ij k_j), x⁺ = x + dt Σ_i b_i k_i.
-    Returns (x⁺, aux of the stage at t)."""
-
-    def nonzero(coeffs, ks):
-        kept = [(c, k) for c, k in zip(coeffs, ks) if c != 0.0]
-        return [k for _, k in kept], [c for c, _ in kept]
-
-    k1, aux = f(t, x)
-    ks = [k1]
-    for i in range(1, tableau.stages):
-        ks.append(f(t + tableau.c[i] * dt, _combine(x, dt, *nonzero(tableau.a[i][:i], ks)))[0])
-    return _combine(x, dt, *nonzero(tableau.b, ks)), aux
-
-
-def heun_step(f: Callable, t, x, dt):
-    """Heun's method (explicit trapezoid, order 2)."""
-    k1, aux = f(t, x)
-    k2, _ = f(t + dt, _axpy(dt, k1, x))
-    return _combine(x, dt, (k1, k2), (0.5, 0.5)), aux
-
-
-def euler_step(f: Callable, t, x, dt):
-    """Explicit Euler (order 1)."""
-    k1, aux = f(t, x)
-    return _axpy(dt, k1, x), aux
-
-
-INTEGRATORS = {"rk4": rk4_step, "dp5": explicit_rk_step, "srk4": functools.partial(explicit_rk_step, tableau=SRK4),
-               "qsrk5": functools.partial(explicit_rk_step, tableau=QSRK5),
-               "heun": heun_step, "euler": euler_step}
+# generic integrators (the reference path): jaxuw.sim.integrators, re-exported here
+from jaxuw.sim.integrators import INTEGRATORS, explicit_rk_step, rk4_step  # noqa: E402,F401  (public names)
 
 
 # --------------------------------------------------------------------------------------- fitness
@@ -338,7 +289,7 @@ def _start(gains, plant, task, ctrl, sim, record):
     zeros = jnp.zeros_like(x0.phi)
     # every carried leaf depends on the gains, so that vmap's scan rule batches the loop body once
     # (a leaf that starts unbatched and becomes batched makes it batch the body a second time)
-    mark = 0.0 * gains.K1  # zeros_like would not depend on the value, so not be batched
+    mark = 0.0 * jnp.ravel(jax.tree_util.tree_leaves(gains)[0])[0]  # (zeros_like: not value-dependent, so unbatched)
     x0 = jax.tree_util.tree_map(lambda a: a + mark, x0)
     zeros = zeros + mark
     carry = (x0, is_bad(x0, sim.max_speed), zeros, zeros, (zeros, zeros) if record else ())

@@ -12,7 +12,7 @@ order 4 whose stability interval on the negative real axis is [−14.5, 0] inste
 (designed by ``scripts/design_srk4.py``); ``"qsrk5"`` (the window step) a 7-stage method of order 5
 whose linear transfer functions match the exact step's for hλ ∈ [−2.15, 0] (designed by
 ``scripts/design_qsrk5.py``; both in docs/MODEL.md §4.2). All four are used by the generic step
-(:func:`jaxuw.sim.rollout.explicit_rk_step`) and by the fused 2-link kernel (:mod:`jaxuw.sim.kernel`).
+(:func:`jaxuw.sim.integrators.explicit_rk_step`) and by the fused 2-link kernel (:mod:`jaxuw.sim.kernel`).
 """
 
 from __future__ import annotations
