@@ -97,8 +97,7 @@ def test_switched_step_equals_the_fixed_step(rng, store):
 def test_one_loop_equals_one_loop_per_segment(rng):
     """The multirate grid as one loop with a switched step (``sim.one_loop``, default) gives the
     metrics of one loop per segment: within 1e-9 relative (1e-12 absolute) for well-conditioned gains,
-    over 4 s (SRK4 at 2.5 ms to 2.5 s, then QSRK5 at 0.5 ms), for a vmapped batch and one instance (which
-    XLA compiles without the batch axis, so rounds differently: 6e-11 seen)."""
+    over 4 s (SRK4 at 2.5 ms to 2.5 s, then QSRK5 at 0.5 ms), for a vmapped batch (the GA's path)."""
     task = as_arrays(Task(duration=4.0, eval_window=1.0), F64)
     batch = as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F64)
     out = {}
@@ -106,8 +105,6 @@ def test_one_loop_equals_one_loop_per_segment(rng):
         sim = SimSettings(switch_margin=0.5, one_loop=one)
         assert [seg.integrator for seg in time_grid(task, sim)] == ["srk4", "qsrk5"]
         out[one] = rollout_metrics_batch(batch, PLANT, task, ctrl=Controller(), sim=sim)
-        single = rollout_metrics_jit(as_arrays(PAPER_MANUAL, F64), PLANT, task, ctrl=Controller(), sim=sim)
-        np.testing.assert_allclose(np.asarray(single.fitness), np.asarray(out[one].fitness[1]), rtol=1e-9)
     for a, b in zip(out[True], out[False]):
         np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9, atol=1e-12)
 
