@@ -5,8 +5,8 @@
 Each batch size gets its own ``PopulationEvaluator`` (compiled once, compile time reported apart)
 and is timed ``--repeat`` times on the uniform grid; the minimum is reported (the machine is a
 shared VM whose timings scatter by ±20 %), with the maximum beside it. These are RK4 steps; the default
-GA run's wall time is ≈ Σ_generations (24 000 SRK4 steps, each ≈ 2.4 RK4 steps, + 24 000 QSRK5 steps, each
-about an SRK4 step, at a batch of 2 per device) × (this latency at that generation's batch size).
+GA run's wall time is ≈ Σ_calls (19 200 SRK4 steps, each ≈ 2.4 RK4 steps, + 24 000 QSRK5 steps, each
+about an SRK4 step, at a batch of 2–4 per device) × (this latency at that generation's batch size).
 """
 
 import argparse

@@ -250,8 +250,8 @@ class SimSettings:
                   ``"powers"``: one call of the smallest devices·2^k that holds the batch (the ninth
                   session's default; right where a call's cost hardly grows with its batch, as on an
                   accelerator). ``"auto"`` (default): ``"split"`` on CPU devices, else ``"powers"``.
-                  Every size gives a chromosome the same fitness bits (tested), so the choice changes
-                  the time only.
+                  On the fused kernel's path every size gives a chromosome the same fitness bits
+                  (tested), so the choice changes the time only (the generic step: within ≈ 1e-10).
     """
 
     dt: float = 1e-4

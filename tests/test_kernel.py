@@ -15,7 +15,7 @@ from jaxuw.config import ConfigError, from_dict
 from jaxuw.control.controller import NNDOState, rbf_centres
 from jaxuw.params import PAPER_GA, PAPER_MANUAL, Controller, Plant, SimSettings, Task
 from jaxuw.sim.rollout import (INTEGRATORS, rollout_metrics, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit,
-                               steps_per_rollout, time_grid)
+                               steps_per_rollout, switched_step, time_grid)
 from jaxuw.sim.simulate import as_arrays
 from tests.conftest import random_gains
 
@@ -105,6 +105,8 @@ def test_one_loop_equals_one_loop_per_segment(rng):
         sim = SimSettings(switch_margin=0.5, one_loop=one)
         assert [seg.integrator for seg in time_grid(task, sim)] == ["srk4", "qsrk5"]
         out[one] = rollout_metrics_batch(batch, PLANT, task, ctrl=Controller(), sim=sim)
+        took = switched_step(as_arrays(PAPER_GA, F64), PLANT, task, Controller(), sim, time_grid(task, sim))
+        assert (took is not None) == one  # the one-loop path is the one taken
     for a, b in zip(out[True], out[False]):
         np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9, atol=1e-12)
 
@@ -222,7 +224,7 @@ def test_multirate_grid_of_the_paper_scenario():
 def test_coarse_integrator_is_the_step_before_the_margin():
     """``sim.coarse_integrator`` sets the coarse segment's method, ``sim.window_integrator`` the window's
     (each changes the fitness when changed);
-    under ``uniform`` only ``sim.integrator`` exists. The default (SRK4 2 ms, then QSRK5 0.5 ms) is within
+    under ``uniform`` only ``sim.integrator`` exists. The default (SRK4 2.5 ms, then QSRK5 0.5 ms) is within
     the guard's 1e-3 of uniform DP5 at 0.25 ms on a 4-s scenario with a 1-s margin (observed 5.1e-5
     with the previous RK4 0.5-ms coarse step, paper GA: the coarse error decays with its slow K1 = 1 mode)."""
     mixed = SimSettings(switch_margin=1.0)

@@ -332,8 +332,8 @@ def test_fitness_bits_do_not_depend_on_the_batch(call_sizes):
     if call_sizes == "split":
         assert ev.sizes == [nd * p for p in (2, 3, 4)]
         assert sum(n for n, _ in ev.plan(9)) == 9
-        if nd == 2:
-            assert ev.plan(9) == [(6, 6), (3, 4)]
+        if nd in (1, 2):
+            assert ev.plan(9) == ([(6, 6), (3, 4)] if nd == 2 else [(4, 4), (3, 3), (2, 2)])
     else:
         assert ev.sizes == [nd * 2 ** k for k in range(1, 5) if nd * 2 ** k <= 16]
     chrom = GA.random_valid(np.random.default_rng(0), 16, 9)
@@ -353,12 +353,14 @@ def test_call_plan_covers_the_batch_with_the_least_padding():
 
     from jaxuw.opt.evaluator import CALL_OVERHEAD, call_plan
 
-    sizes = (4, 6, 8)
     cost = lambda plan: sum(plan) + CALL_OVERHEAD * len(plan)  # noqa: E731
-    for n in range(1, 30):
+    assert call_plan(0, (4, 6, 8)) == []
+    for sizes, n in [((4, 6, 8), n) for n in range(1, 30)] + [((2, 3, 4), n) for n in range(1, 20)]:
         plan = call_plan(n, sizes)
         assert sum(plan) >= n and all(s in sizes for s in plan) and plan == sorted(plan, reverse=True)
         assert sum(plan) - min(plan) < n  # no call holds only padding
-        others = [p for k in range(1, n // 4 + 2) for p in itertools.combinations_with_replacement(sizes, k) if sum(p) >= n]
+        others = [p for k in range(1, n // min(sizes) + 2) for p in itertools.combinations_with_replacement(sizes, k)
+                  if sum(p) >= n]
         assert cost(plan) <= min(cost(p) for p in others) + 1e-12, (n, plan)
+    sizes = (4, 6, 8)
     assert call_plan(9, sizes) == [6, 4] and call_plan(16, sizes) == [8, 8] and call_plan(2, sizes) == [4]

@@ -90,7 +90,7 @@ class PopulationEvaluator:
     (tested within 1e-6). ``sim.adaptive_batch = false``: the full size only.
 
     Under ``sim.policy = "multirate"`` a member that diverges is simulated again on the uniform grid
-    (a second program, compiled on first need) and that result counts: the 2-ms coarse steps stay
+    (a second program, compiled on first need) and that result counts: the 2.5-ms coarse steps stay
     inside SRK4's stability bound for the nominal plant's GA box but not for every plant, and a
     numerical blow-up must never be scored as a bad controller (``n_fallback`` counts them).
 
@@ -114,11 +114,11 @@ class PopulationEvaluator:
         ctrl, sim = cfg.controller, cfg.sim
         self.devices = local_devices(sim)
         nd = len(self.devices)
-        # a power of two, at least 2, chromosomes per device: those programs give every row the same
-        # bits whatever the batch size and the row's position (tests/test_tune.py::
-        # test_fitness_bits_do_not_depend_on_the_batch), which lets `jaxuw tune --seeds N` evaluate N
-        # runs in one call and still equal N single runs; one per device (XLA drops the batch axis) or
-        # 3 per device (a vector remainder) round some rows differently, in the 9th–12th digit
+        # at least 2 chromosomes per device: 2, 3, 4 ("split") or a power of two ("powers") per device
+        # give every row the same bits whatever the batch size, the row's position and the split into
+        # calls (tests/test_tune.py::test_fitness_bits_do_not_depend_on_the_batch), which lets `jaxuw
+        # tune --seeds N` evaluate N runs together and still equal N single runs; one per device (XLA
+        # drops the batch axis) rounds some rows differently, in the 9th–12th digit
         per_device = max(2, -(-batch // nd))
         self.batch = nd * (1 << (per_device - 1).bit_length())
         self.sizes = [self.batch]

@@ -1,4 +1,4 @@
-"""``jaxuw tune --seeds N``: N independent GA runs in lock-step, one compiled call per generation.
+"""``jaxuw tune --seeds N``: N independent GA runs in lock-step, one evaluator call per generation.
 
 A late GA generation has only 3–9 new chromosomes, so one run leaves most of a compiled batch idle
 (and pays the per-step fixed cost for a handful of lanes). N seeds side by side fill it: every

@@ -217,7 +217,10 @@ def make_switched_body(step, segments, sim: SimSettings, dtype):
     segment whose range of steps holds it, and takes that segment's step h, time t_k = (k0 + k')·h (k'
     its number within the segment: the times of :func:`make_body`) and method (``step``'s tableau
     index). The carried time table is the next step's, as in :func:`make_body`; the window maxima are
-    those of the last segment's in-window steps. Same values as one loop per segment (tested)."""
+    those of the last segment's in-window steps (the others have none: checked). The values of one loop
+    per segment within rounding (tested to 1e-9)."""
+    if any(seg.k_window < seg.n for seg in segments[:-1]):
+        raise ValueError("make_switched_body: only the last segment may hold window samples")
     starts = [0]
     for seg in segments:
         starts.append(starts[-1] + seg.n)
@@ -289,7 +292,8 @@ def _start(gains, plant, task, ctrl, sim, record):
     zeros = jnp.zeros_like(x0.phi)
     # every carried leaf depends on the gains, so that vmap's scan rule batches the loop body once
     # (a leaf that starts unbatched and becomes batched makes it batch the body a second time)
-    mark = 0.0 * jnp.ravel(jax.tree_util.tree_leaves(gains)[0])[0]  # (zeros_like: not value-dependent, so unbatched)
+    # (vmap over the gains; zeros_like would not depend on the value, 0·gain would be NaN for an infinite one)
+    mark = jnp.where(True, 0.0, jnp.ravel(jax.tree_util.tree_leaves(gains)[0])[0])
     x0 = jax.tree_util.tree_map(lambda a: a + mark, x0)
     zeros = zeros + mark
     carry = (x0, is_bad(x0, sim.max_speed), zeros, zeros, (zeros, zeros) if record else ())
