@@ -128,9 +128,7 @@ def step_and_initial_state(gains, plant, task, ctrl: Controller, sim: SimSetting
     :func:`closed_loop_derivative`."""
     if integrator is not None and integrator != sim.integrator:
         sim = dataclasses.replace(sim, integrator=integrator)
-    task = prepare(task)  # a waypoint spline is solved once here, not at every step
-    x0 = initial_state(gains, plant, task, ctrl)
-    centres = None if ctrl.kind == "pd" else jnp.asarray(rbf_centres(ctrl, x0.phi.shape[0]), x0.phi.dtype)
+    task, x0, centres = _prepared(gains, plant, task, ctrl)
     if kernel.applies(plant, ctrl, sim):
         return kernel.make_step(gains, plant, task, ctrl, centres, sim.integrator), x0
     integrate = INTEGRATORS[sim.integrator]
@@ -139,6 +137,14 @@ def step_and_initial_state(gains, plant, task, ctrl: Controller, sim: SimSetting
         return closed_loop_derivative(t, x, gains, plant, task, ctrl, centres)
 
     return (lambda t, x, h: integrate(f, t, x, h)), x0
+
+
+def _prepared(gains, plant, task, ctrl: Controller):
+    """(the task with a waypoint spline solved once, not at every step; x(0); the RBF centres or None)."""
+    task = prepare(task)
+    x0 = initial_state(gains, plant, task, ctrl)
+    centres = None if ctrl.kind == "pd" else jnp.asarray(rbf_centres(ctrl, x0.phi.shape[0]), x0.phi.dtype)
+    return task, x0, centres
 
 
 def _grid(task: Task, h: float):
@@ -206,9 +212,7 @@ def switched_step(gains, plant, task, ctrl, sim: SimSettings, segments):
             or not all(kernel.applies(plant, ctrl, dataclasses.replace(sim, integrator=n)) for n in names)
             or len({TABLEAUX[n].stages for n in names}) > 1):
         return None
-    task = prepare(task)
-    x0 = initial_state(gains, plant, task, ctrl)
-    centres = jnp.asarray(rbf_centres(ctrl, x0.phi.shape[0]), x0.phi.dtype)
+    task, _, centres = _prepared(gains, plant, task, ctrl)
     return kernel.make_step(gains, plant, task, ctrl, centres, names)
 
 
