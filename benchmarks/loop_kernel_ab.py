@@ -1,11 +1,15 @@
-"""One kernel per loop (the CLI's default) against XLA's per-fusion dispatch, side by side.
+"""Two of the CLI's XLA options against their absence, side by side: one kernel per loop (against
+XLA's per-fusion dispatch) or 512-bit vectors (against XLA's default 256).
 
-    python benchmarks/loop_kernel_ab.py [--duration 60] [--batches 4,8,16] [--repeat 4] [--devices 2] [--json FILE]
+    python benchmarks/loop_kernel_ab.py [--compare loop-kernel|vector-width] [--duration 60] [--batches 4,8,16]
+                                        [--repeat 4] [--devices 2] [--json FILE]
 
 XLA reads ``XLA_FLAGS`` once per process, so the two settings cannot share one: this script starts
 two worker processes, one with the CLI's options (:mod:`jaxuw.run.xla_setup`: one kernel per loop,
 the fused step storing its stage values) and one with ``JAXUW_LOOP_KERNEL=0`` (the previous
-default), each holding a compiled ``PopulationEvaluator`` per batch size on the default multirate
+default); with ``--compare vector-width`` both have the CLI's options and the second
+``XLA_FLAGS=--xla_cpu_prefer_vector_width=256`` (on a CPU without AVX-512 the two are the same
+program). Each worker holds a compiled ``PopulationEvaluator`` per batch size on the default multirate
 grid, and calls them alternately on the same chromosomes, so that the machine's drift hits both
 alike. Reported per batch: seconds per call (minimum and median), compile time apart, and the largest
 relative fitness difference between the two.
@@ -19,7 +23,8 @@ import sys
 
 import _common
 
-MODES = {"one-kernel": {}, "per-fusion": {"JAXUW_LOOP_KERNEL": "0"}}
+COMPARISONS = {"loop-kernel": {"one-kernel": {}, "per-fusion": {"JAXUW_LOOP_KERNEL": "0"}},
+               "vector-width": {"cli": {}, "width-256": {"XLA_FLAGS": "--xla_cpu_prefer_vector_width=256"}}}
 
 
 def worker(args):
@@ -41,7 +46,8 @@ def worker(args):
         chroms[b] = GA.random_valid(np.random.default_rng(0), evs[b].batch, 9)
         fit = evs[b](chroms[b])["fitness"]
         print(json.dumps({"batch": b, "compile_s": evs[b].compile_s, "fitness": np.asarray(fit).tolist(),
-                          "one_kernel": kernel.loops_are_one_kernel()}), flush=True)
+                          "one_kernel": kernel.loops_are_one_kernel(),
+                          "xla_flags": os.environ.get("XLA_FLAGS", "")}), flush=True)
     for line in sys.stdin:
         b = int(line)
         t0 = time.perf_counter()
@@ -52,12 +58,14 @@ def worker(args):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     _common.add_side_by_side_args(ap, repeat=4)
+    ap.add_argument("--compare", choices=tuple(COMPARISONS), default="loop-kernel")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
         return worker(args)
     import numpy as np
 
+    MODES = COMPARISONS[args.compare]
     batches = [int(x) for x in args.batches.split(",")]
     cmd = [sys.executable, os.path.abspath(__file__), "--worker", "--duration", str(args.duration),
            "--batches", args.batches, "--devices", str(args.devices)]
@@ -71,7 +79,7 @@ def main():
             row = json.loads(procs[name].stdout.readline())
             info[name][row["batch"]] = row
             print(f"{name}: batch {row['batch']} compiled in {row['compile_s']:.1f} s "
-                  f"(one kernel per loop: {row['one_kernel']})", flush=True)
+                  f"(XLA_FLAGS {row['xla_flags']!r})", flush=True)
     times = {name: {b: [] for b in batches} for name in MODES}
     for _ in range(args.repeat):
         for b in batches:
@@ -90,12 +98,12 @@ def main():
             row[name] = {"s_per_call_min": min(times[name][b]), "s_per_call_median": float(np.median(times[name][b])),
                          "compile_s": info[name][b]["compile_s"]}
         rows.append(row)
-        a, o = row["one-kernel"], row["per-fusion"]
-        print(f"batch {b:3d}: one-kernel {a['s_per_call_min']:.3f} s (median {a['s_per_call_median']:.3f}) | "
-              f"per-fusion {o['s_per_call_min']:.3f} s (median {o['s_per_call_median']:.3f}) | "
+        (na, a), (no, o) = ((n, row[n]) for n in MODES)
+        print(f"batch {b:3d}: {na} {a['s_per_call_min']:.3f} s (median {a['s_per_call_median']:.3f}) | "
+              f"{no} {o['s_per_call_min']:.3f} s (median {o['s_per_call_median']:.3f}) | "
               f"x{a['s_per_call_min'] / o['s_per_call_min']:.2f} | fitness max rel. diff "
               f"{row['max_rel_fitness_diff']:.1e}", flush=True)
-    _common.write_json(args.json, {"rows": rows, "duration": args.duration, "devices": args.devices,
+    _common.write_json(args.json, {"rows": rows, "compare": args.compare, "duration": args.duration, "devices": args.devices,
                                    "repeat": args.repeat})
 
 

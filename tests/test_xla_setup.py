@@ -21,21 +21,36 @@ def _fresh(env_update):
     return r.stdout.strip().splitlines()[-1]
 
 
+LOOP = f"--xla_backend_extra_options={xla_setup.LOOP_KERNEL_OPTION}={xla_setup.LOOP_KERNEL_BYTES}"
+WIDE = " --xla_cpu_prefer_vector_width=512" if xla_setup.cpu_has_avx512() else ""  # this machine's CPU
+
+
 @pytest.mark.parametrize("env,flags,devices,one_kernel", [
-    ({}, f"'--xla_backend_extra_options={xla_setup.LOOP_KERNEL_OPTION}={xla_setup.LOOP_KERNEL_BYTES}'", 3, True),
-    ({"JAXUW_LOOP_KERNEL": "0"}, "''", 3, False),
-    ({"XLA_FLAGS": "--xla_backend_extra_options=foo=1"}, "'--xla_backend_extra_options=foo=1'", 3, False),
-    ({"JAXUW_LOOP_KERNEL": "off"}, "''", 3, False),
+    ({}, f"'{LOOP}{WIDE}'", 3, True),
+    ({"JAXUW_LOOP_KERNEL": "0"}, f"'{WIDE.strip()}'", 3, False),
+    ({"XLA_FLAGS": "--xla_backend_extra_options=foo=1"}, f"'--xla_backend_extra_options=foo=1{WIDE}'", 3, False),
+    ({"JAXUW_LOOP_KERNEL": "off"}, f"'{WIDE.strip()}'", 3, False),
     ({"XLA_FLAGS": f"--xla_backend_extra_options={xla_setup.LOOP_KERNEL_OPTION}=1000"},  # too small to count
-     f"'--xla_backend_extra_options={xla_setup.LOOP_KERNEL_OPTION}=1000'", 3, False),
+     f"'--xla_backend_extra_options={xla_setup.LOOP_KERNEL_OPTION}=1000{WIDE}'", 3, False),
     ({"XLA_FLAGS": "--xla_force_host_platform_device_count=1"},
-     f"'--xla_force_host_platform_device_count=1 --xla_backend_extra_options={xla_setup.LOOP_KERNEL_OPTION}="
-     f"{xla_setup.LOOP_KERNEL_BYTES}'", 1, True),
+     f"'--xla_force_host_platform_device_count=1 {LOOP}{WIDE}'", 1, True),
+    ({"XLA_FLAGS": "--xla_cpu_prefer_vector_width=256"}, f"'--xla_cpu_prefer_vector_width=256 {LOOP}'", 3, True),
 ])
 def test_configure(env, flags, devices, one_kernel):
-    """Default: one device per requested core and one kernel per loop; ``JAXUW_LOOP_KERNEL=0`` turns
-    the second off; a user's own ``--xla_backend_extra_options`` and device count are kept."""
+    """Default: one device per requested core, one kernel per loop and, on an AVX-512 CPU, 512-bit
+    vectors; ``JAXUW_LOOP_KERNEL=0`` turns the second off; a user's own ``--xla_backend_extra_options``,
+    vector width and device count are kept."""
     assert _fresh(env) == f"{flags} {devices} {one_kernel}"
+
+
+def test_cpu_has_avx512_reads_the_flags_line(tmp_path):
+    """True only for an ``avx512f`` word on a ``flags`` line; False for a missing file."""
+    info = tmp_path / "cpuinfo"
+    info.write_text("processor\t: 0\nflags\t\t: fpu sse2 avx2 avx512f avx512dq\n")
+    assert xla_setup.cpu_has_avx512(str(info))
+    info.write_text("processor\t: 0\nflags\t\t: fpu sse2 avx2 avx512_bf16x\nbugs\t: avx512f\n")
+    assert not xla_setup.cpu_has_avx512(str(info))
+    assert not xla_setup.cpu_has_avx512(str(tmp_path / "missing"))
 
 
 def test_configure_after_jax_started_changes_nothing():

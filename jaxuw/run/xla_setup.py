@@ -11,7 +11,12 @@ does (a user's own process keeps its own flags). Two options:
   through its thread pool. With the fused step's stored stage values
   (:func:`loops_are_one_kernel`) a step of a small batch then takes about half the time
   (benchmarks/NOTES.md, "ninth session"). ``JAXUW_LOOP_KERNEL=0`` (or ``false``, ``off``, ``no``)
-  leaves it off; a user's own ``--xla_backend_extra_options`` in ``XLA_FLAGS`` is left as it is.
+  leaves it off; a user's own ``--xla_backend_extra_options`` in ``XLA_FLAGS`` is left as it is;
+* **512-bit vectors on a CPU with AVX-512** (:func:`cpu_has_avx512`): ``--xla_cpu_prefer_vector_width=512``.
+  XLA:CPU vectorises for 256-bit registers by default; with 512 the (N,)-shaped RBF work of the fused
+  step runs in fewer instructions, and the default tune took 0.83× the time on a Sapphire Rapids VM with
+  the same fitness bits (benchmarks/NOTES.md, "eleventh session"). A ``--xla_cpu_prefer_vector_width``
+  of your own in ``XLA_FLAGS`` (e.g. ``=256``, XLA's default) is left as it is.
 
 XLA reads ``XLA_FLAGS`` once, when its CPU backend starts, so :func:`configure` must run before the
 first JAX computation; afterwards it changes nothing.
@@ -30,6 +35,7 @@ LOOP_KERNEL_BYTES = 1 << 30  # every loop of a GA-sized program (and of a 1024-c
 #: 16-chromosome program needs ≈ 1.4e6, benchmarks/NOTES.md row 32)
 MIN_LOOP_KERNEL_BYTES = 1 << 21
 _OFF = ("0", "false", "off", "no")
+VECTOR_WIDTH_FLAG = "xla_cpu_prefer_vector_width"
 
 
 def loops_are_one_kernel() -> bool:
@@ -42,6 +48,16 @@ def loops_are_one_kernel() -> bool:
     try:
         return m is not None and float(m.group(1)) >= MIN_LOOP_KERNEL_BYTES
     except ValueError:
+        return False
+
+
+def cpu_has_avx512(cpuinfo: str = "/proc/cpuinfo") -> bool:
+    """Whether the CPU advertises AVX-512 (the ``avx512f`` flag of Linux's ``/proc/cpuinfo``;
+    False where that file cannot be read)."""
+    try:
+        with open(cpuinfo) as fh:
+            return any(line.startswith("flags") and "avx512f" in line.split() for line in fh)
+    except OSError:
         return False
 
 
@@ -64,14 +80,20 @@ def _backend_started() -> bool:
 
 def configure(devices: Optional[int] = None) -> None:
     """Set this process's XLA options (module docstring): ``devices`` host devices (default: one per
-    usable core; kept when ``XLA_FLAGS`` already forces a count) and, unless ``JAXUW_LOOP_KERNEL=0``,
-    one kernel per while loop. Does nothing once JAX's backend has started."""
+    usable core; kept when ``XLA_FLAGS`` already forces a count), unless ``JAXUW_LOOP_KERNEL=0``
+    one kernel per while loop, and on an AVX-512 CPU 512-bit vectors. Does nothing once JAX's backend
+    has started."""
     if _backend_started():
         return
     flags = os.environ.get("XLA_FLAGS", "")
+    add = []
     off = os.environ.get(LOOP_KERNEL_ENV, "1").strip().lower() in _OFF
     if not off and "xla_backend_extra_options" not in flags:
-        os.environ["XLA_FLAGS"] = f"{flags} --xla_backend_extra_options={LOOP_KERNEL_OPTION}={LOOP_KERNEL_BYTES}".strip()
+        add.append(f"--xla_backend_extra_options={LOOP_KERNEL_OPTION}={LOOP_KERNEL_BYTES}")
+    if VECTOR_WIDTH_FLAG not in flags and cpu_has_avx512():
+        add.append(f"--{VECTOR_WIDTH_FLAG}=512")
+    if add:
+        os.environ["XLA_FLAGS"] = " ".join([flags, *add]).strip()
     if "xla_force_host_platform_device_count" in flags:
         return
     import jax
