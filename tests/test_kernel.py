@@ -94,6 +94,25 @@ def test_switched_step_equals_the_fixed_step(rng, store):
             np.testing.assert_allclose(np.asarray(table), want, rtol=1e-15, atol=1e-15)
 
 
+def test_signals_alone_are_the_full_steps_signals(rng):
+    """``step.signals(t, x)`` (the final sample of a rollout: the first stage alone, so that tracing
+    skips the other six) gives bit for bit the signals of ``step(t, x, 0)``, fixed and switched."""
+    ctrl = Controller()
+    centres = jnp.asarray(rbf_centres(ctrl, 2))
+
+    @jax.jit
+    def both(g, t, x):
+        steps = [kernel.make_step(g, PLANT, TASK, ctrl, centres, m) for m in ("rk4", ("srk4", "qsrk5"))]
+        return [(st.signals(t, x), st(t, x, 0.0)[1]) for st in steps]
+
+    batch = random_gains(rng, 2)
+    for i in range(2):
+        g = as_arrays(jax.tree_util.tree_map(lambda a: a[i], batch), F64)
+        for alone, full in both(g, float(rng.uniform(0, 60)), _random_state(rng)):
+            for a, b in zip(jax.tree_util.tree_leaves(alone), jax.tree_util.tree_leaves(full)):
+                np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
 def test_one_loop_equals_one_loop_per_segment(rng):
     """The multirate grid as one loop with a switched step (``sim.one_loop``, default) gives the
     metrics of one loop per segment: within 1e-9 relative (1e-12 absolute) for well-conditioned gains,

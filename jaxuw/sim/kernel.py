@@ -89,6 +89,10 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator="
     enter as run-time values (a 7 × 7 select per step), with the same products a·h, so a switched
     step gives the fixed one's values (tested).
 
+    ``step.signals(t, x)`` returns the Signals at (t, x) alone (the first stage only: a rollout's final
+    sample, whose other stages would only be traced and then dropped by XLA; 1.04 → 0.68 s of tracing
+    per GA program, the same bits).
+
     ``x`` is a :class:`~jaxuw.sim.closed_loop.ClosedLoopState`; ``centres`` the (N, 8) diagonal centres.
     Everything that does not change along the rollout (mass properties, RBF centre values) is computed
     here, once. ``store_stage_values`` (default: :func:`loops_are_one_kernel`) has XLA compute each
@@ -239,10 +243,11 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator="
                       jnp.stack([fh1, fh2]), jnp.stack([ft1, ft2]), jnp.stack([e11, e12]), vw)
         return slope, theta, law, sig
 
-    def step(t, x: ClosedLoopState, h, table=None, method=None):
+    def step(t, x: ClosedLoopState, h, table=None, method=None, signals_only=False):
         """One step from (t, x); ``table`` = ``time_table(t, h, method)`` when the caller has it (the
         rollout carries it from the step before, so that XLA does not recompute the time functions in
-        every fusion that reads them); ``method``: a switched step's tableau index."""
+        every fusion that reads them); ``method``: a switched step's tableau index.
+        ``signals_only``: stop after the first stage and return ``(None, Signals at t)``."""
         table = time_table(t, h, method) if table is None else table
         ta, tb, _ = coefficients(method)
         W, e3 = x.ctrl
@@ -267,6 +272,8 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator="
             slope, theta, law, sig = stage(table[:, node_of[s]], *xs, network)
             if s == 0:
                 sig0 = sig
+                if signals_only:
+                    return None, sig0
             thetas.append(theta)
             slopes.append(slope)
             # slope of W_j at this stage: a_j Θ_s + b_j W_j^(s), in the basis (W_j, Θ_1..Θ_s)
@@ -284,6 +291,7 @@ def make_step(gains, plant: Plant, task, ctrl: Controller, centres, integrator="
         return x_new, sig0
 
     step.time_table = time_table
+    step.signals = lambda t, x: step(t, x, 0.0, signals_only=True)[1]
     return step
 
 

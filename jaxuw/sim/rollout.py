@@ -276,7 +276,8 @@ def finish_metrics(step, carry, t_end, h_last, reduce: Optional[Callable] = None
     """Add the final sample (t = duration, weight ``h_last``) to the maxima (and to ``reduce``'s
     accumulator, if given) and compute the fitness."""
     x, bad, me1, mft, acc = carry
-    _, sig = step(t_end, x, 0.0)
+    # the signals at t_end are the first stage's: the fused kernel's step.signals traces that stage alone
+    sig = step.signals(t_end, x) if hasattr(step, "signals") else step(t_end, x, 0.0)[1]
     me1 = jnp.maximum(me1, jnp.abs(sig.e1))
     mft = jnp.maximum(mft, jnp.abs(sig.ftilde))
     if reduce is not None:
