@@ -42,9 +42,13 @@ def worker(args):
                      "sim": {"adaptive_batch": False}})
     evs, chroms = {}, {}
     for b in (int(x) for x in args.batches.split(",")):
-        evs[b] = PopulationEvaluator(cfg, b)
-        chroms[b] = GA.random_valid(np.random.default_rng(0), evs[b].batch, 9)
-        fit = evs[b](chroms[b])["fitness"]
+        evs[b] = PopulationEvaluator(cfg, b)  # compiles b rounded up to the devices × a power of two
+        built = evs[b].compile_s if evs[b].batch == b else 0.0
+        c0 = evs[b].compile_s
+        evs[b].batch, evs[b].sizes = b, [b]  # a program of b itself (3 per device too), as call_cost.py
+        chroms[b] = GA.random_valid(np.random.default_rng(0), b, 9)
+        fit = evs[b](chroms[b])["fitness"]  # compiles b if it was not the rounded size
+        evs[b].compile_s = built + evs[b].compile_s - c0
         print(json.dumps({"batch": b, "compile_s": evs[b].compile_s, "fitness": np.asarray(fit).tolist(),
                           "one_kernel": kernel.loops_are_one_kernel(),
                           "xla_flags": os.environ.get("XLA_FLAGS", "")}), flush=True)
