@@ -15,8 +15,9 @@ does (a user's own process keeps its own flags). Two options:
 * **512-bit vectors on a CPU with AVX-512** (:func:`cpu_has_avx512`): ``--xla_cpu_prefer_vector_width=512``.
   XLA:CPU vectorises for 256-bit registers by default; with 512 the (N,)-shaped RBF work of the fused
   step runs on 8 float64 lanes per instruction instead of 4: a GA call took 0.80–0.82× the time and the
-  default tune's run part 0.78–0.87× on a Sapphire Rapids VM, with the same fitness bits (benchmarks/NOTES.md, "eleventh session"). A ``--xla_cpu_prefer_vector_width``
-  of your own in ``XLA_FLAGS`` (e.g. ``=256``, XLA's default) is left as it is.
+  default tune's run part 0.78–0.87× on a Sapphire Rapids VM, with the same fitness bits
+  (benchmarks/NOTES.md, "eleventh session"). A ``--xla_cpu_prefer_vector_width`` of your own in
+  ``XLA_FLAGS`` (e.g. ``=256``, XLA's default) is left as it is.
 
 XLA reads ``XLA_FLAGS`` once, when its CPU backend starts, so :func:`configure` must run before the
 first JAX computation; afterwards it changes nothing.
