@@ -7,7 +7,9 @@ XLA's per-fusion dispatch) or 512-bit vectors (against XLA's default 256).
 XLA reads ``XLA_FLAGS`` once per process, so the two settings cannot share one: this script starts
 two worker processes, one with the CLI's options (:mod:`jaxuw.run.xla_setup`: one kernel per loop,
 the fused step storing its stage values) and one with ``JAXUW_LOOP_KERNEL=0`` (the previous
-default); with ``--compare vector-width`` both have the CLI's options and the second
+default; on an AVX-512 CPU both get the CLI's 512-bit vectors, so the ninth session's numbers, measured
+on a CPU without AVX-512, are 256-bit ones); with ``--compare vector-width`` both have the CLI's
+options and the second
 ``XLA_FLAGS=--xla_cpu_prefer_vector_width=256`` (on a CPU without AVX-512 the two are the same
 program). Each worker holds a compiled ``PopulationEvaluator`` per batch size on the default multirate
 grid, and calls them alternately on the same chromosomes, so that the machine's drift hits both
@@ -31,6 +33,7 @@ def worker(args):
     _common.use_devices(args.devices)
     import time
 
+    import jax
     import numpy as np
 
     from jaxuw.config import from_dict
@@ -41,7 +44,10 @@ def worker(args):
     cfg = from_dict({"task": {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)},
                      "sim": {"adaptive_batch": False}})
     evs, chroms = {}, {}
+    nd = args.devices or len(jax.devices())
     for b in (int(x) for x in args.batches.split(",")):
+        if b % nd or b // nd < 2:  # the evaluator's sizes: a multiple of the devices, ≥ 2 per device
+            raise SystemExit(f"--batches: {b} is not a multiple of {nd} devices with at least 2 per device")
         evs[b] = PopulationEvaluator(cfg, b)  # compiles b rounded up to the devices × a power of two
         built = evs[b].compile_s if evs[b].batch == b else 0.0
         c0 = evs[b].compile_s

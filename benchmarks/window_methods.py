@@ -67,7 +67,7 @@ def segments_rollout(cfg, segs):
         for name, hs, n, kwin in segs:
             step = kernel.make_step(g, plant, task, ctrl, centres, name)
             body = R.make_body(step, R.Segment(int(round(t0 / hs)), hs, n, kwin, 1), sim, x0.phi.dtype, record=False)
-            carry, _ = jax.lax.scan(body, carry, jnp.arange(n, dtype=jnp.int32))
+            carry, _ = R.scan_segment(body, carry, jnp.arange(n, dtype=jnp.int32))  # adds the carried time table
             t0 += n * hs
         metrics = R.finish_metrics(step, carry, jnp.asarray(t0), hs)[0]
         return metrics.fitness, metrics.max_abs_ftilde

@@ -96,21 +96,21 @@ def test_switched_step_equals_the_fixed_step(rng, store):
 
 def test_signals_alone_are_the_full_steps_signals(rng):
     """``step.signals(t, x)`` (the final sample of a rollout: the first stage alone, so that tracing
-    skips the other six) gives bit for bit the signals of ``step(t, x, 0)``, fixed and switched."""
+    skips the other six) gives bit for bit the signals at (t, x) of a full step ``step(t, x, h)``
+    (h > 0, so that a later stage's signals, at another state, would differ), fixed and switched,
+    each compiled on its own."""
     ctrl = Controller()
     centres = jnp.asarray(rbf_centres(ctrl, 2))
-
-    @jax.jit
-    def both(g, t, x):
-        steps = [kernel.make_step(g, PLANT, TASK, ctrl, centres, m) for m in ("rk4", ("srk4", "qsrk5"))]
-        return [(st.signals(t, x), st(t, x, 0.0)[1]) for st in steps]
-
+    methods = ("rk4", ("srk4", "qsrk5"))
+    make = lambda g, m: kernel.make_step(g, PLANT, TASK, ctrl, centres, m)  # noqa: E731
+    alone = jax.jit(lambda g, t, x: [make(g, m).signals(t, x) for m in methods])
+    full = jax.jit(lambda g, t, x: [make(g, m)(t, x, 2.5e-3)[1] for m in methods])
     batch = random_gains(rng, 2)
     for i in range(2):
         g = as_arrays(jax.tree_util.tree_map(lambda a: a[i], batch), F64)
-        for alone, full in both(g, float(rng.uniform(0, 60)), _random_state(rng)):
-            for a, b in zip(jax.tree_util.tree_leaves(alone), jax.tree_util.tree_leaves(full)):
-                np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+        t, x = float(rng.uniform(0, 60)), _random_state(rng)
+        for a, b in zip(jax.tree_util.tree_leaves(alone(g, t, x)), jax.tree_util.tree_leaves(full(g, t, x))):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_one_loop_equals_one_loop_per_segment(rng):

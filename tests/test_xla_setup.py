@@ -8,15 +8,18 @@ import pytest
 
 from jaxuw.run import xla_setup
 
-CODE = ("import os; from jaxuw.run import xla_setup; xla_setup.configure(3)\n"
+CODE = ("import os, sys; from jaxuw.run import xla_setup\n"
+        "if len(sys.argv) > 1: xla_setup.cpu_has_avx512 = lambda: sys.argv[1] == 'avx512'  # another CPU\n"
+        "xla_setup.configure(3)\n"
         "import jax; from jaxuw.sim import kernel\n"
         "print(repr(os.environ.get('XLA_FLAGS', '')), len(jax.devices()), kernel.loops_are_one_kernel())\n")
 
 
-def _fresh(env_update):
+def _fresh(env_update, cpu=None):
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXUW_LOOP_KERNEL")}
     env.update(env_update)
-    r = subprocess.run([sys.executable, "-c", CODE], capture_output=True, text=True, env=env, timeout=120)
+    r = subprocess.run([sys.executable, "-c", CODE, *([cpu] if cpu else [])], capture_output=True, text=True,
+                       env=env, timeout=120)
     assert r.returncode == 0, r.stderr
     return r.stdout.strip().splitlines()[-1]
 
@@ -41,6 +44,13 @@ def test_configure(env, flags, devices, one_kernel):
     vectors; ``JAXUW_LOOP_KERNEL=0`` turns the second off; a user's own ``--xla_backend_extra_options``,
     vector width and device count are kept."""
     assert _fresh(env) == f"{flags} {devices} {one_kernel}"
+
+
+@pytest.mark.parametrize("cpu,wide", [("avx512", True), ("avx2", False)])
+def test_vector_width_follows_the_cpu(cpu, wide):
+    """Whatever this machine's CPU: 512-bit vectors are added on an AVX-512 CPU and only there."""
+    want = f"'{LOOP}{' --xla_cpu_prefer_vector_width=512' if wide else ''}' 3 True"
+    assert _fresh({}, cpu) == want
 
 
 def test_cpu_has_avx512_reads_the_flags_line(tmp_path):

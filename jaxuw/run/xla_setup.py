@@ -1,7 +1,7 @@
 """XLA options a jaxuw process sets for itself before JAX's CPU backend starts.
 
 The ``jaxuw`` CLI and the benchmark scripts call :func:`configure` first thing; the library never
-does (a user's own process keeps its own flags). Two options:
+does (a user's own process keeps its own flags). Three options:
 
 * **one host device per usable core** (``jax_num_cpu_devices``), so that a population can be sharded
   over the cores;
