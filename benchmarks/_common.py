@@ -67,6 +67,21 @@ def write_json(path, data):
         print(f"wrote {path}")
 
 
+def evaluator_of_size(cfg, size, chromosomes):
+    """A ``PopulationEvaluator`` whose one program holds exactly ``size`` chromosomes (3 per device
+    too, which the evaluator's own rounding to the devices × a power of two would not build), compiled
+    and warmed up on ``chromosomes``; its ``compile_s`` counts only the programs of that size."""
+    from jaxuw.opt.evaluator import PopulationEvaluator
+
+    ev = PopulationEvaluator(cfg, size)  # compiles size rounded up to the devices × a power of two
+    built = ev.compile_s if ev.batch == size else 0.0
+    c0 = ev.compile_s
+    ev.batch, ev.sizes = size, [size]
+    fit = ev(chromosomes)["fitness"]  # compiles this size if it was not the rounded one, and warms it up
+    ev.compile_s = built + ev.compile_s - c0
+    return ev, fit
+
+
 def timed_evaluation(cfg, population, chromosomes=None):
     """A compiled ``PopulationEvaluator`` for ``population`` chromosomes (random valid ones, seed 0, unless
     given), run once to warm up and once timed. Returns ``(evaluator, run_s)``; compile time is

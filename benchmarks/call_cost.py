@@ -31,7 +31,6 @@ def main():
 
     from jaxuw.config import from_dict
     from jaxuw.opt import ga as GA
-    from jaxuw.opt.evaluator import PopulationEvaluator
 
     modes = {"one_loop": True, "per_segment": False} if args.one_loop_ab else {"one_loop": True}
     evs, chroms = {}, {}
@@ -40,12 +39,7 @@ def main():
         for name, one in modes.items():
             cfg = from_dict({"task": {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)},
                              "sim": {"adaptive_batch": False, "one_loop": one}})
-            ev = PopulationEvaluator(cfg, size)  # compiles size rounded up to the devices × a power of two
-            built = ev.compile_s if ev.batch == size else 0.0
-            c0 = ev.compile_s
-            ev.batch, ev.sizes = size, [size]
-            ev(chroms[size])  # compiles this size if it was not the rounded one, and warms it up
-            ev.compile_s = built + ev.compile_s - c0
+            ev, _ = _common.evaluator_of_size(cfg, size, chroms[size])
             evs[(size, name)] = ev
             print(f"size {size:3d} {name}: compiled in {ev.compile_s:.1f} s", flush=True)
     times = {k: [] for k in evs}

@@ -38,7 +38,6 @@ def worker(args):
 
     from jaxuw.config import from_dict
     from jaxuw.opt import ga as GA
-    from jaxuw.opt.evaluator import PopulationEvaluator
     from jaxuw.sim import kernel
 
     cfg = from_dict({"task": {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)},
@@ -48,13 +47,8 @@ def worker(args):
     for b in (int(x) for x in args.batches.split(",")):
         if b % nd or b // nd < 2:  # the evaluator's sizes: a multiple of the devices, ≥ 2 per device
             raise SystemExit(f"--batches: {b} is not a multiple of {nd} devices with at least 2 per device")
-        evs[b] = PopulationEvaluator(cfg, b)  # compiles b rounded up to the devices × a power of two
-        built = evs[b].compile_s if evs[b].batch == b else 0.0
-        c0 = evs[b].compile_s
-        evs[b].batch, evs[b].sizes = b, [b]  # a program of b itself (3 per device too), as call_cost.py
         chroms[b] = GA.random_valid(np.random.default_rng(0), b, 9)
-        fit = evs[b](chroms[b])["fitness"]  # compiles b if it was not the rounded size
-        evs[b].compile_s = built + evs[b].compile_s - c0
+        evs[b], fit = _common.evaluator_of_size(cfg, b, chroms[b])
         print(json.dumps({"batch": b, "compile_s": evs[b].compile_s, "fitness": np.asarray(fit).tolist(),
                           "one_kernel": kernel.loops_are_one_kernel(),
                           "xla_flags": os.environ.get("XLA_FLAGS", "")}), flush=True)
