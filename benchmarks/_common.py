@@ -99,3 +99,20 @@ def timed_evaluation(cfg, population, chromosomes=None):
     t0 = time.perf_counter()
     ev(chrom)
     return ev, time.perf_counter() - t0
+
+
+def alternate_workers(procs, batches, repeat):
+    """Ask each worker process of the dict (``name: Popen`` reading a batch size per line on stdin and
+    answering with the seconds of one call) for every batch size in turn, ``repeat`` times, so that
+    the machine's drift hits all alike; then close them. Returns {name: {batch: [seconds per call]}}."""
+    times = {name: {b: [] for b in batches} for name in procs}
+    for _ in range(repeat):
+        for b in batches:
+            for name, p in procs.items():
+                p.stdin.write(f"{b}\n")
+                p.stdin.flush()
+                times[name][b].append(float(p.stdout.readline()))
+    for p in procs.values():
+        p.stdin.close()
+        p.wait()
+    return times

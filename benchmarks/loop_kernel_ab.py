@@ -1,20 +1,20 @@
 """Two of the CLI's XLA options against their absence, side by side: one kernel per loop (against
 XLA's per-fusion dispatch) or 512-bit vectors (against XLA's default 256).
 
-    python benchmarks/loop_kernel_ab.py [--compare loop-kernel|vector-width] [--duration 60] [--batches 4,8,16]
+    python benchmarks/loop_kernel_ab.py [--compare loop-kernel|vector-width|library] [--duration 60] [--batches 4,8,16]
                                         [--repeat 4] [--devices 2] [--json FILE]
 
 XLA reads ``XLA_FLAGS`` once per process, so the two settings cannot share one: this script starts
-two worker processes, one with the CLI's options (:mod:`jaxuw.run.xla_setup`: one kernel per loop,
-the fused step storing its stage values) and one with ``JAXUW_LOOP_KERNEL=0`` (the previous
-default; on an AVX-512 CPU both get the CLI's 512-bit vectors, so the ninth session's numbers, measured
-on a CPU without AVX-512, are 256-bit ones); with ``--compare vector-width`` both have the CLI's
-options and the second
-``XLA_FLAGS=--xla_cpu_prefer_vector_width=256`` (on a CPU without AVX-512 the two are the same
-program). Each worker holds a compiled ``PopulationEvaluator`` per batch size on the default multirate
-grid, and calls them alternately on the same chromosomes, so that the machine's drift hits both
-alike. Reported per batch: seconds per call (minimum and median), compile time apart, and the largest
-relative fitness difference between the two.
+two worker processes and calls them in turn. ``--compare loop-kernel``: the CLI's options
+(:mod:`jaxuw.run.xla_setup`: one kernel per loop) against ``JAXUW_LOOP_KERNEL=0`` (XLA's per-fusion
+dispatch); ``vector-width``: the CLI's options against ``XLA_FLAGS=--xla_cpu_prefer_vector_width=256``
+(on a CPU without AVX-512 the two are the same program); ``library``: both without the one-kernel
+loops (a library process that does not call :func:`jaxuw.run.xla_setup.configure`), with
+``sim.stage_values`` ``"stored"`` (the default) and ``"recomputed"``. Each worker holds a compiled
+``PopulationEvaluator`` per batch size on the default multirate grid, and calls them alternately on
+the same chromosomes, so that the machine's drift hits both alike. Reported per batch: seconds per
+call (minimum and median), compile time apart, and the largest relative fitness difference between
+the two.
 """
 
 import argparse
@@ -25,7 +25,10 @@ import sys
 
 import _common
 
+STAGE_VALUES_ENV = "JAXUW_AB_STAGE_VALUES"  # the worker's sim.stage_values (default: the default)
 COMPARISONS = {"loop-kernel": {"one-kernel": {}, "per-fusion": {"JAXUW_LOOP_KERNEL": "0"}},
+               "library": {"per-fusion-stored": {"JAXUW_LOOP_KERNEL": "0"},
+                           "per-fusion-recomputed": {"JAXUW_LOOP_KERNEL": "0", STAGE_VALUES_ENV: "recomputed"}},
                "vector-width": {"cli": {}, "width-256": {"XLA_FLAGS": "--xla_cpu_prefer_vector_width=256"}}}
 
 
@@ -38,10 +41,11 @@ def worker(args):
 
     from jaxuw.config import from_dict
     from jaxuw.opt import ga as GA
-    from jaxuw.sim import kernel
+    from jaxuw.run.xla_setup import loops_are_one_kernel
 
     cfg = from_dict({"task": {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)},
-                     "sim": {"adaptive_batch": False}})
+                     "sim": {"adaptive_batch": False,
+                             "stage_values": os.environ.get(STAGE_VALUES_ENV, "stored")}})
     evs, chroms = {}, {}
     nd = args.devices or len(jax.devices())
     for b in (int(x) for x in args.batches.split(",")):
@@ -50,7 +54,7 @@ def worker(args):
         chroms[b] = GA.random_valid(np.random.default_rng(0), b, 9)
         evs[b], fit = _common.evaluator_of_size(cfg, b, chroms[b])
         print(json.dumps({"batch": b, "compile_s": evs[b].compile_s, "fitness": np.asarray(fit).tolist(),
-                          "one_kernel": kernel.loops_are_one_kernel(),
+                          "one_kernel": loops_are_one_kernel(),
                           "xla_flags": os.environ.get("XLA_FLAGS", "")}), flush=True)
     for line in sys.stdin:
         b = int(line)
@@ -84,16 +88,7 @@ def main():
             info[name][row["batch"]] = row
             print(f"{name}: batch {row['batch']} compiled in {row['compile_s']:.1f} s "
                   f"(XLA_FLAGS {row['xla_flags']!r})", flush=True)
-    times = {name: {b: [] for b in batches} for name in MODES}
-    for _ in range(args.repeat):
-        for b in batches:
-            for name, p in procs.items():
-                p.stdin.write(f"{b}\n")
-                p.stdin.flush()
-                times[name][b].append(float(p.stdout.readline()))
-    for p in procs.values():
-        p.stdin.close()
-        p.wait()
+    times = _common.alternate_workers(procs, batches, args.repeat)
     rows = []
     for b in batches:
         fa, fb = (np.asarray(info[n][b]["fitness"]) for n in MODES)

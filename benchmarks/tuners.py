@@ -20,7 +20,7 @@ import _common
 
 import numpy as np
 
-from jaxuw.opt import tuners
+from jaxuw.opt import METHODS, tuners
 from jaxuw.config import from_dict
 
 
@@ -37,7 +37,7 @@ def main():
     ap.add_argument("--population", type=int, default=16)
     ap.add_argument("--duration", type=float)
     ap.add_argument("--budgets", type=int, nargs=2, metavar=("B1", "B2"), help="simulations (default 160 480)")
-    ap.add_argument("--methods", nargs="+", default=list(tuners.METHODS[:]))
+    ap.add_argument("--methods", nargs="+", default=list(METHODS[:]))
     ap.add_argument("--json")
     ap.add_argument("--plot")
     ap.add_argument("--markdown")

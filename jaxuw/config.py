@@ -39,7 +39,7 @@ from jaxuw.params import (
     SimSettings,
     Task,
 )
-from jaxuw.config_text import (  # noqa: F401  (the text formats live there; importable from here as before)
+from jaxuw.config_text import (
     ConfigError, apply_set, config_diff, dumps_toml, load_toml, parse_assignments, read_waypoints,
 )
 
@@ -65,6 +65,7 @@ CHOICES = {
     **{("sim", f): ("rk4", "dp5", "srk4", "qsrk5", "heun", "euler") for f in ("integrator", "coarse_integrator", "window_integrator")},
     ("sim", "policy"): ("multirate", "uniform"),
     ("sim", "kernel"): ("auto", "generic"),
+    ("sim", "stage_values"): ("stored", "recomputed"),
     ("sim", "call_sizes"): ("auto", "split", "powers"),
     ("plant", "drag_model"): ("lumped", "strip"),
     ("plant", "drag_area"): ("projected", "disc"),

@@ -229,6 +229,13 @@ class SimSettings:
                   links, closed-form model, lumped drag, diagonal centres, NN-DO, a method with a tableau), else the
                   generic step; ``"generic"``: always the integrator of :mod:`jaxuw.sim.rollout` on
                   :func:`~jaxuw.sim.closed_loop.closed_loop_derivative`. Equal up to rounding (tested).
+    stage_values  how the fused step has XLA evaluate each stage's scalar values: ``"stored"`` (default)
+                  computes each once and stores it, ``"recomputed"`` lets XLA copy it into every fusion
+                  that reads it (:class:`jaxuw.sim.kernel.FusedStepper`). The formulas are the same;
+                  the rounding differs in the last bits, so this is a setting of the numbers, not of the
+                  machine: a process with or without the CLI's XLA options computes the same bits for
+                  the same value. ``"stored"`` is the fast form under the CLI's one kernel per loop
+                  (:mod:`jaxuw.run.xla_setup`); under XLA's per-fusion dispatch ``"recomputed"`` is.
     precision     ``"float64"`` (default; float32 is off by several % in the last-10-s error).
     max_speed     divergence bound on |φ̇| (rad/s). The desired speeds are ≤ 1.5 rad/s; a stable
                   closed loop stays far below 50 rad/s, so a larger speed means the run has blown
@@ -264,6 +271,7 @@ class SimSettings:
     switch_margin: float = 2.0
     one_loop: bool = True
     kernel: str = "auto"
+    stage_values: str = "stored"
     precision: str = "float64"
     max_speed: float = 50.0
     record_every: int = 100

@@ -3,7 +3,7 @@
 Same sample and rules as ``tests/test_accuracy.py`` (:func:`jaxuw.sim.conditioning.accuracy_guard`): the
 paper's GA and manual gains, four high-gain corners, eight seeded random chromosomes and the default GA
 run's best with each window step it has had (QSRK5, RK4, DP5: 17 members; the test leaves out the
-QSRK5 one, see :func:`~jaxuw.sim.conditioning.guard_sample`); a member whose fitness spread under ±1e-12 rad changes of φ(0) exceeds the tolerance is
+QSRK5 one, see :func:`~jaxuw.opt.guard.guard_sample`); a member whose fitness spread under ±1e-12 rad changes of φ(0) exceeds the tolerance is
 excluded. Prints a Markdown table (the one in benchmarks/NOTES.md). Usage::
 
     python scripts/accuracy_guard.py [--duration 60] [--set sim.switch_margin=0.1 ...] [--json FILE]
@@ -20,7 +20,8 @@ xla_setup.configure()  # the CLI's XLA options: one device per core, one kernel 
 
 import jaxuw  # noqa: E402
 from jaxuw.opt import ga as GA  # noqa: E402
-from jaxuw.sim.conditioning import accuracy_guard, guard_sample  # noqa: E402
+from jaxuw.opt.guard import guard_sample  # noqa: E402
+from jaxuw.sim.conditioning import accuracy_guard  # noqa: E402
 from jaxuw.config import ConfigError, apply_set, from_dict  # noqa: E402
 
 

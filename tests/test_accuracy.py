@@ -13,7 +13,8 @@ import numpy as np
 
 import jaxuw
 from jaxuw.opt import ga as GA
-from jaxuw.sim.conditioning import accuracy_guard, fitness_spread, guard_sample
+from jaxuw.opt.guard import guard_sample
+from jaxuw.sim.conditioning import accuracy_guard, fitness_spread
 from jaxuw.config import from_dict
 
 SCENARIO = {"task": {"duration": 20.0, "eval_window": 10.0}, "plant": {"current": {"step_time": 12.0}}}

@@ -124,7 +124,8 @@ def test_diagonal_fast_path_matches_general_basis(rng):
     for _ in range(50):
         h = jnp.asarray(rng.normal(0, 3, 8))
         mu = float(rng.uniform(1, 511))
-        np.testing.assert_allclose(C.rbf_basis_diagonal(h, cen[:, 0], mu), C.rbf_basis(h, cen, mu), rtol=1e-13)
+        fast = C.rbf_basis_diagonal(*C.rbf_input_sums(list(h)), cen[:, 0], 1.0 / mu**2, 8)
+        np.testing.assert_allclose(fast, C.rbf_basis(h, cen, mu), rtol=1e-13)
 
 
 def test_closed_loop_same_with_general_centre_code_path(rng):

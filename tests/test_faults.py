@@ -140,7 +140,7 @@ def test_first_contact_messages():
     r = run_cli(["--version"])
     assert r.returncode == 0 and r.stdout.startswith("jaxuw ")
     assert len(run_cli(["plot", "--help"]).stdout.split("\n\n")[1]) > 40  # a description per subcommand
-    from jaxuw.cli import build_parser
+    from jaxuw.cli.parser import build_parser
 
     for name, sub in build_parser()._subparsers._group_actions[0].choices.items():
         assert sub.description and len(sub.description) > 40, name

@@ -14,8 +14,11 @@ from jaxuw.sim.closed_loop import ClosedLoopState, closed_loop_derivative
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.control.controller import NNDOState, rbf_centres
 from jaxuw.params import PAPER_GA, PAPER_MANUAL, Controller, Plant, SimSettings, Task
-from jaxuw.sim.rollout import (INTEGRATORS, rollout_metrics, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit,
-                               steps_per_rollout, switched_step, time_grid)
+from jaxuw.sim.integrators import INTEGRATORS
+from jaxuw.model.numerics import sincos
+from jaxuw.run.xla_setup import loops_are_one_kernel
+from jaxuw.sim.rollout import (rollout_metrics, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit,
+                               steps_per_rollout, switched_stepper, time_grid)
 from jaxuw.sim.simulate import as_arrays
 from tests.conftest import random_gains
 
@@ -49,7 +52,7 @@ def test_one_step_equals_generic_rk4(rng, do_error, integrator, store):
     @jax.jit
     def both(g, t, x):
         h = 5e-4
-        fast = kernel.make_step(g, plant, task, ctrl, centres, integrator, store_stage_values=store)(t, x, h)
+        fast = kernel.FusedStepper(g, plant, task, ctrl, centres, integrator, store_stage_values=store)(t, x, h)
         ref = INTEGRATORS[integrator](lambda s, y: closed_loop_derivative(s, y, g, plant, task, ctrl, centres), t, x, h)
         return fast, ref
 
@@ -62,9 +65,53 @@ def test_one_step_equals_generic_rk4(rng, do_error, integrator, store):
             np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-12 * scale)
 
 
+OPTIONS = {  # every SUPPORTED field of kernel.FUSED_FIELDS not already changed in the test above
+    "plant-numbers": (dict(m_dry=(9.0, 4.0), length=(0.9, 0.7), radius=(0.12, 0.08), rho=1025.0, g=9.78, cd=1.1), {}, {}),
+    "current-step": (dict(current=jaxuw.Current(base=0.2, step=0.8, step_time=20.0, steepness=2.0)), {}, {}),
+    "centres": ({}, {}, dict(n_nodes=64, centre_low=-2.0, centre_high=3.0)),
+    "waypoints": ({}, dict(trajectory="waypoints", waypoint_t=(0.0, 10.0, 30.0, 60.0),
+                           waypoint_phi=((0.0, 0.5), (1.0, -0.5), (-1.0, 1.0), (0.0, 0.0))), {}),
+    "float32": ({}, {}, {}),
+}
+
+
+@pytest.mark.parametrize("option", sorted(OPTIONS))
+def test_one_step_equals_generic_for_each_supported_option(rng, option):
+    """The fused step equals the generic step (one QSRK5 step, stored stage values) for each option of
+    :data:`jaxuw.sim.kernel.FUSED_FIELDS` marked supported that the test above leaves at its default:
+    the plant's numbers, the current's step, the network's size and centre range, a waypoint
+    trajectory, and float32 (to 1e-4 of the scale: float32's rounding over one step)."""
+    from jaxuw.model.task import prepare
+
+    plant_kw, task_kw, ctrl_kw = OPTIONS[option]
+    dt = jnp.float32 if option == "float32" else F64
+    ctrl = Controller(**ctrl_kw)
+    plant = as_arrays(Plant(**plant_kw), dt)
+    task = prepare(as_arrays(Task(duration=2.0, eval_window=1.0, **task_kw), dt))
+    centres = jnp.asarray(rbf_centres(ctrl, 2), dt)
+    assert kernel.applies(Plant(**plant_kw), ctrl, SimSettings(integrator="qsrk5"))
+
+    @jax.jit
+    def both(g, t, x):
+        h = 5e-4
+        fast = kernel.FusedStepper(g, plant, task, ctrl, centres, "qsrk5")(t, x, h)
+        ref = INTEGRATORS["qsrk5"](lambda s, y: closed_loop_derivative(s, y, g, plant, task, ctrl, centres), t, x, h)
+        return fast, ref
+
+    batch = random_gains(rng, 3)
+    tol = 1e-4 if option == "float32" else 1e-12
+    for i in range(3):
+        g = as_arrays(jax.tree_util.tree_map(lambda a: a[i], batch), dt)
+        x = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dt), _random_state(rng, ctrl.n_nodes))
+        (xa, sa), (xb, sb) = both(g, jnp.asarray(rng.uniform(0, 60), dt), x)
+        for a, b in zip(jax.tree_util.tree_leaves((xa, sa)), jax.tree_util.tree_leaves((xb, sb))):
+            scale = max(1.0, float(jnp.max(jnp.abs(b))))
+            np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=0, atol=tol * scale)
+
+
 @pytest.mark.parametrize("store", [False, True])
 def test_switched_step_equals_the_fixed_step(rng, store):
-    """The switched step (``make_step`` with a tuple of methods: the multirate grid's one loop body),
+    """The switched step (``FusedStepper`` with a tuple of methods: the multirate grid's one loop body),
     with its tableau chosen at run time, equals the fixed step of that method and its time table
     holds the fixed table's columns, stage by stage, to 1e-13 (the same products a·h, summed in the
     same order; XLA may fuse the two programs differently)."""
@@ -74,8 +121,8 @@ def test_switched_step_equals_the_fixed_step(rng, store):
 
     @jax.jit
     def both(g, t, x, h, method):
-        one = kernel.make_step(g, PLANT, TASK, ctrl, centres, names, store_stage_values=store)
-        fixed = [kernel.make_step(g, PLANT, TASK, ctrl, centres, n, store_stage_values=store) for n in names]
+        one = kernel.FusedStepper(g, PLANT, TASK, ctrl, centres, names, store_stage_values=store)
+        fixed = [kernel.FusedStepper(g, PLANT, TASK, ctrl, centres, n, store_stage_values=store) for n in names]
         return (one(t, x, h, None, method), [f(t, x, h) for f in fixed],
                 one.time_table(t, h, method), [f.time_table(t, h) for f in fixed])
 
@@ -102,7 +149,7 @@ def test_signals_alone_are_the_full_steps_signals(rng):
     ctrl = Controller()
     centres = jnp.asarray(rbf_centres(ctrl, 2))
     methods = ("rk4", ("srk4", "qsrk5"))
-    make = lambda g, m: kernel.make_step(g, PLANT, TASK, ctrl, centres, m)  # noqa: E731
+    make = lambda g, m: kernel.FusedStepper(g, PLANT, TASK, ctrl, centres, m)  # noqa: E731
     alone = jax.jit(lambda g, t, x: [make(g, m).signals(t, x) for m in methods])
     full = jax.jit(lambda g, t, x: [make(g, m)(t, x, 2.5e-3)[1] for m in methods])
     batch = random_gains(rng, 2)
@@ -124,7 +171,7 @@ def test_one_loop_equals_one_loop_per_segment(rng):
         sim = SimSettings(switch_margin=0.5, one_loop=one)
         assert [seg.integrator for seg in time_grid(task, sim)] == ["srk4", "qsrk5"]
         out[one] = rollout_metrics_batch(batch, PLANT, task, ctrl=Controller(), sim=sim)
-        took = switched_step(as_arrays(PAPER_GA, F64), PLANT, task, Controller(), sim, time_grid(task, sim))
+        took = switched_stepper(as_arrays(PAPER_GA, F64), PLANT, task, Controller(), sim, time_grid(task, sim))
         assert (took is not None) == one  # the one-loop path is the one taken
     for a, b in zip(out[True], out[False]):
         np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9, atol=1e-12)
@@ -148,8 +195,8 @@ def test_stored_stage_values_cut_the_fused_arithmetic(rng, monkeypatch):
     sim = SimSettings(policy="uniform", integrator="qsrk5", dt=2.5e-4)
     counts = {}
     for store in (False, True):
-        monkeypatch.setattr(kernel, "loops_are_one_kernel", lambda store=store: store)  # make_step's default
-        fn = jax.jit(jax.vmap(lambda g: rollout_metrics(g, PLANT, TASK, Controller(), sim)))  # traced anew
+        s = dataclasses.replace(sim, stage_values="stored" if store else "recomputed")
+        fn = jax.jit(jax.vmap(lambda g: rollout_metrics(g, PLANT, TASK, Controller(), s)))
         counts[store] = _fused_instructions(fn.lower(gains).compile().as_text())
     assert counts[True] <= 0.75 * counts[False], counts
 
@@ -165,11 +212,11 @@ def test_library_process_without_loop_kernels_gives_the_same_fitness():
 
     code = ("import json, jax; jax.config.update('jax_enable_x64', True)\n"
             "import jaxuw, numpy as np\n"
-            "from jaxuw.sim import kernel\n"
+            "from jaxuw.run.xla_setup import loops_are_one_kernel\n"
             "from jaxuw.params import Controller, Plant, SimSettings, Task, PAPER_GA, PAPER_MANUAL\n"
             "from jaxuw.sim.rollout import rollout_metrics_batch\n"
             "from jaxuw.sim.simulate import as_arrays\n"
-            "assert not kernel.loops_are_one_kernel()\n"
+            "assert not loops_are_one_kernel()\n"
             "F = jax.numpy.float64\n"
             "m = rollout_metrics_batch(as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F), as_arrays(Plant(), F),\n"
             "    as_arrays(Task(duration=4.0, eval_window=1.0), F), ctrl=Controller(), sim=SimSettings())\n"
@@ -177,7 +224,7 @@ def test_library_process_without_loop_kernels_gives_the_same_fitness():
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXUW_LOOP_KERNEL")}
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
     assert r.returncode == 0, r.stderr
-    if not kernel.loops_are_one_kernel():  # this process has the CLI's options (tests/conftest.py) …
+    if not loops_are_one_kernel():  # this process has the CLI's options (tests/conftest.py) …
         pytest.skip("JAXUW_LOOP_KERNEL=0 or an XLA_FLAGS of your own: this process has no one-kernel loops")
     theirs = json.loads(r.stdout.strip().splitlines()[-1])
     ours = rollout_metrics_batch(as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F64), PLANT,
@@ -339,10 +386,10 @@ def test_sincos_matches_numpy():
     rng = np.random.default_rng(0)
     x = np.concatenate([rng.uniform(-r, r, 50_000) for r in (1.0, 10.0, 1e3, 1e5, 1e6)]
                        + [np.arange(-64, 65) * np.pi / 4, [0.0, 1e-300, np.pi / 4, -np.pi / 4]])
-    s, c = jax.jit(kernel.sincos)(x)
+    s, c = jax.jit(sincos)(x)
     assert np.abs(np.asarray(s) - np.sin(x)).max() <= 2.3e-16
     assert np.abs(np.asarray(c) - np.cos(x)).max() <= 2.3e-16
-    s, c = jax.jit(kernel.sincos)(np.array([np.nan, np.inf, -np.inf]))
+    s, c = jax.jit(sincos)(np.array([np.nan, np.inf, -np.inf]))
     assert np.isnan(np.asarray(s)).all() and np.isnan(np.asarray(c)).all()
 
 
@@ -368,7 +415,7 @@ def test_time_table_is_the_model_functions_at_the_stage_times(trajectory):
     task = prepare(as_arrays(task, F64))
     centres = jnp.asarray(rbf_centres(ctrl, 2))
     for name, tab in TABLEAUX.items():
-        step = kernel.make_step(as_arrays(PAPER_GA, F64), plant, task, ctrl, centres, name)
+        step = kernel.FusedStepper(as_arrays(PAPER_GA, F64), plant, task, ctrl, centres, name)
         for t, h in ((0.0, 5e-4), (33.99975, 2.5e-4), (57.3, 1e-4)):
             table = np.asarray(jax.jit(step.time_table)(t, h))
             nodes = sorted(set(tab.c))
@@ -385,15 +432,14 @@ def test_time_table_is_the_model_functions_at_the_stage_times(trajectory):
 
 def test_carried_time_table_equals_the_table_computed_in_the_step(monkeypatch):
     """The rollout carries each step's time table from the step before; a rollout whose step has no
-    ``time_table`` (so computes it inside the step) gives the same metrics, on the default multirate
+    carried table (``has_time_table`` off: the step computes it inside) gives the same metrics, on the default multirate
     grid (SRK4 and QSRK5 segments) and in trace mode."""
     task = as_arrays(Task(duration=3.0, eval_window=1.0), F64)
     sim = SimSettings(switch_margin=0.5, one_loop=False)  # make_body's carried table (the one loop's: above)
     g = as_arrays(PAPER_MANUAL, F64)
     carried = rollout_metrics_jit(g, PLANT, task, ctrl=Controller(), sim=sim)
     tr_carried, _ = rollout_trace_jit(g, PLANT, task, ctrl=Controller(), sim=sim)
-    make = kernel.make_step
-    monkeypatch.setattr(kernel, "make_step", lambda *a, **k: (lambda t, x, h, _s=make(*a, **k): _s(t, x, h)))
+    monkeypatch.setattr(kernel.FusedStepper, "has_time_table", False)  # the step computes its own table
     in_step = jax.jit(rollout_metrics_jit.__wrapped__)(g, PLANT, task, ctrl=Controller(), sim=sim)
     tr_in_step, _ = jax.jit(rollout_trace_jit.__wrapped__)(g, PLANT, task, ctrl=Controller(), sim=sim)
     for a, b in zip(carried, in_step):

@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from jaxuw.model.links import mass_properties
 from jaxuw.model import nlink
 from jaxuw.model import plant as P
 from jaxuw.params import Plant
@@ -29,7 +30,7 @@ ARMS = {
 
 def pinocchio_models(plant: Plant):
     """(inertial model, gravity model, centre-frame ids): same kinematics, masses m resp. w."""
-    mp = P.mass_properties(as_arrays(plant, jnp.float64))
+    mp = mass_properties(as_arrays(plant, jnp.float64))
     m, w, l, inertia = (np.asarray(a) for a in (mp.m, mp.weight, mp.l, mp.inertia))
     models = []
     for masses in (m, w):

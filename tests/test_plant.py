@@ -9,7 +9,7 @@ import pytest
 
 from jaxuw.model import plant as P
 from jaxuw.params import Current, Plant
-from jaxuw.sim.rollout import rk4_step
+from jaxuw.sim.integrators import rk4_step
 from jaxuw.sim.simulate import as_arrays
 
 PLANT = as_arrays(Plant(), jnp.float64)
@@ -105,7 +105,11 @@ def test_water_current_profile():
 
 
 def test_explicit_solve_matches_linalg(rng):
-    for phi, _ in zip(*states(rng, 20)):
-        M = P.inertia_matrix(PLANT, jnp.asarray(phi))
-        b = jnp.asarray(rng.normal(size=2))
-        np.testing.assert_allclose(P.solve2(M, b), jnp.linalg.solve(M, b), rtol=1e-12)
+    """Eq. 4's explicit 2×2 solve (:func:`jaxuw.model.two_link.acceleration_entries`) equals
+    M⁻¹ (τ − f_dis − C φ̇ − G) by LAPACK."""
+    for phi, dphi in zip(*states(rng, 20)):
+        phi, dphi = jnp.asarray(phi), jnp.asarray(dphi)
+        tau, f = jnp.asarray(rng.normal(size=2)), jnp.asarray(rng.normal(size=2))
+        rhs = tau - f - P.coriolis_matrix(PLANT, phi, dphi) @ dphi - P.gravity_vector(PLANT, phi)
+        np.testing.assert_allclose(P.forward_dynamics(PLANT, phi, dphi, tau, f),
+                                   jnp.linalg.solve(P.inertia_matrix(PLANT, phi), rhs), rtol=1e-11, atol=1e-12)

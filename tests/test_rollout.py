@@ -95,8 +95,11 @@ def test_trace_metrics_equal_metrics_mode():
     g = as_arrays(PAPER_GA, F64)
     tr, m_tr = rollout_trace_jit(g, PLANT, SHORT, ctrl=CTRL, sim=sim)
     m = rollout_metrics_jit(g, PLANT, SHORT, ctrl=CTRL, sim=sim)
-    for a, b in zip(m, m_tr):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # two programs: XLA may fuse (and so round) them differently; f̃_T, a difference of torque-sized
+    # terms, then moves in its last bits relative to |τ| (5e-14 N·m here)
+    assert bool(m.diverged) == bool(m_tr.diverged)
+    for a, b in zip(m[:3], m_tr[:3]):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-12)
     assert tr.t.shape == (2000 // 7 + 1,) and float(tr.t[-1]) == pytest.approx(1.0)
     np.testing.assert_allclose(np.diff(np.asarray(tr.t[:-1])), 7 * 5e-4, rtol=1e-9)
     # every recorded max is a lower bound of the full-resolution max

@@ -11,6 +11,7 @@ import pytest
 from jaxuw.opt import seeds as S
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.opt.tune import tune
+from jaxuw.report.seeds_figure import write_seeds_figure
 
 from tests.conftest import run_cli
 
@@ -29,7 +30,9 @@ def tiny(**sim):
 @pytest.fixture(scope="module")
 def lockstep(tmp_path_factory):
     out = str(tmp_path_factory.mktemp("seeds") / "run")
-    return S.tune_seeds(tiny(), 3, out=out)
+    res = S.tune_seeds(tiny(), 3, out=out)
+    write_seeds_figure(res)  # what `jaxuw tune --seeds` does after the run
+    return res
 
 
 def test_each_seed_equals_its_single_seed_run_in_one_call_per_generation(lockstep):

@@ -9,6 +9,7 @@ import pytest
 from scipy.integrate import quad
 
 import jaxuw
+from jaxuw.model.links import mass_properties
 from jaxuw.model import plant as P
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.params import Current, Plant
@@ -122,7 +123,7 @@ def test_strip_settings_are_validated():
 def test_added_mass_coefficient_scales_only_the_added_mass():
     base = as_arrays(Plant(), jnp.float64)
     double = dataclasses.replace(base, ca=jnp.asarray(2.0))
-    mp0, mp2 = P.mass_properties(base), P.mass_properties(double)
+    mp0, mp2 = mass_properties(base), mass_properties(double)
     np.testing.assert_allclose(mp2.m - mp0.m, mp0.b)  # one more ρV of added mass
     np.testing.assert_allclose(mp2.b, mp0.b)  # buoyancy unchanged
     jax.block_until_ready(mp2.m)

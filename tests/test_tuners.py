@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import jaxuw
-from jaxuw.opt import tuners
+from jaxuw.opt import METHODS, tuners
+from jaxuw.opt.search import gene_box
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.sim.gradient import rollout_surrogate
 from jaxuw.sim.simulate import as_arrays
@@ -23,17 +24,17 @@ def cfg_small(**ga):
 
 @pytest.fixture(scope="module")
 def results():
-    return {m: tuners.run(cfg_small(seed=2), m) for m in tuners.METHODS}
+    return {m: tuners.run(cfg_small(seed=2), m) for m in METHODS}
 
 
-@pytest.mark.parametrize("method", tuners.METHODS)
+@pytest.mark.parametrize("method", METHODS)
 def test_every_method_tunes_in_the_box_with_a_monotone_history(results, method):
     res = results[method]
     assert np.isfinite(res.best_fitness) and len(res.history) == 3
     best = [r["best"] for r in res.history]
     assert all(b1 <= b0 for b0, b1 in zip(best, best[1:])) and best[-1] == res.best_fitness
     assert res.best_fitness == min(r["iteration_best"] for r in res.history)
-    lo, hi = tuners.gene_box(cfg_small())
+    lo, hi = gene_box(cfg_small())
     assert np.all(res.best_genes >= lo - 1e-9) and np.all(res.best_genes <= hi + 1e-9)
     if method != "ga":
         assert res.simulations == 12  # P x G

@@ -11,8 +11,8 @@ from jaxuw.run import xla_setup
 CODE = ("import os, sys; from jaxuw.run import xla_setup\n"
         "if len(sys.argv) > 1: xla_setup.cpu_has_avx512 = lambda: sys.argv[1] == 'avx512'  # another CPU\n"
         "xla_setup.configure(3)\n"
-        "import jax; from jaxuw.sim import kernel\n"
-        "print(repr(os.environ.get('XLA_FLAGS', '')), len(jax.devices()), kernel.loops_are_one_kernel())\n")
+        "import jax; from jaxuw.run.xla_setup import loops_are_one_kernel\n"
+        "print(repr(os.environ.get('XLA_FLAGS', '')), len(jax.devices()), loops_are_one_kernel())\n")
 
 
 def _fresh(env_update, cpu=None):

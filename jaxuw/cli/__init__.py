@@ -13,12 +13,10 @@ from typing import List, Optional
 from jaxuw.config import ConfigError
 from jaxuw.run import xla_setup
 
-from jaxuw.cli.parser import (  # noqa: F401  (the public names of the former jaxuw/cli.py)
-    EXIT_USAGE, FLAG_FIELDS, Parser, UsageError, build_parser, config_data, flagged, prepare_out,
-)
-from jaxuw.cli.simulate_cmd import cmd_simulate, format_summary, plain_table  # noqa: F401
-from jaxuw.cli.tune_cmd import cmd_tune, run_tune_cli  # noqa: F401
-from jaxuw.cli.compare_cmd import cmd_compare, cmd_plot  # noqa: F401
+from jaxuw.cli.compare_cmd import cmd_compare, cmd_plot
+from jaxuw.cli.parser import EXIT_USAGE, UsageError, build_parser, flagged
+from jaxuw.cli.simulate_cmd import cmd_simulate
+from jaxuw.cli.tune_cmd import cmd_tune
 
 
 COMMANDS = {"simulate": cmd_simulate, "tune": cmd_tune, "compare": cmd_compare, "plot": cmd_plot}

@@ -93,6 +93,7 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
     if args.stop_after is not None and args.stop_after < 1:
         raise ConfigError(f"--stop-after: must be an integer >= 1 (got {args.stop_after})")
     from jaxuw.opt import seeds as SEEDS
+    from jaxuw.report.seeds_figure import write_seeds_figure
 
     given_method = args.method
     args.method = args.method or "ga"  # until a resumed run's checkpoint says otherwise (below)
@@ -171,6 +172,8 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
                                          stop_after=args.stop_after, scenarios=scenarios,
                                          callback=lambda generation, rows: bool(terminated))
             res = seeds_res.results[0]
+            if leader and not terminated:
+                write_seeds_figure(seeds_res)
         else:
             res = tune(cfg, out=out, resume=resume, progress=not args.no_progress and leader,
                        stop_after=args.stop_after, scenarios=scenarios, callback=lambda report: bool(terminated))

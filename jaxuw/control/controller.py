@@ -1,7 +1,9 @@
 """The controller: adaptive RBF neural network with a disturbance observer (paper §3, docs/MODEL.md §3).
 
 Single-instance pure functions, one per equation; shapes for n joints and N RBF nodes:
-e1, e2, α, α̇, τ, f̂_T, ê3 ∈ Rⁿ; h ∈ R^{4n}; Θ ∈ R^N; centres ∈ R^{N×4n}.
+e1, e2, α, α̇, τ, f̂_T, ê3 ∈ Rⁿ; h ∈ R^{4n}; Θ ∈ R^N; centres ∈ R^{N×4n}. The per-joint equations
+(7–9, 17–22 and the coefficients of 14) are element-wise: the generic path calls them on (n,) arrays,
+the fused step of :mod:`jaxuw.sim.kernel` on one joint's scalars.
 
 The weights are stored joint-major, ``W`` of shape (n, N) = Ŵᵀ: row j is the paper's column Ŵ_j.
 (With the long axis N minor, XLA vectorises the adaptive law over the nodes; with Ŵ's (N, n) layout
@@ -15,8 +17,9 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from jaxuw.params import Controller, Gains, PDGains
+from jaxuw.model.numerics import sincos
 from jaxuw.model.task import Reference
+from jaxuw.params import Controller, Gains, PDGains
 
 
 class NNDOState(NamedTuple):
@@ -75,7 +78,8 @@ def rbf_centres(ctrl: Controller, n_links: int) -> np.ndarray:
 
 def nominal_model(ctrl: Controller, t):
     """Known nominal model (paper §5): M_c = (2 + sin t) I, C_c = (1 + 0.5 cos t) I; returns scalars."""
-    return ctrl.mc_offset + ctrl.mc_amplitude * jnp.sin(t), ctrl.cc_offset + ctrl.cc_amplitude * jnp.cos(t)
+    s, c = sincos(t)
+    return ctrl.mc_offset + ctrl.mc_amplitude * s, ctrl.cc_offset + ctrl.cc_amplitude * c
 
 
 def tracking_errors(gains: Gains, ref: Reference, phi, dphi) -> TrackingErrors:
@@ -91,20 +95,35 @@ def rbf_basis(h, centres, mu):
     return jnp.exp(-d2 / mu**2)
 
 
-def rbf_basis_diagonal(h, c, mu):
-    """Eq. 13 for the ``diagonal`` layout o_i = c_i (1, …, 1), without the (N, 4n) distance array.
+def rbf_input_sums(h):
+    """(Σ_k h_k, Σ_k h_k²) of the network input, summed in the order of ``h`` (a sequence of 4n
+    values or arrays): what :func:`rbf_basis_diagonal` needs of h."""
+    total, squares = h[0], h[0] * h[0]
+    for v in h[1:]:
+        total, squares = total + v, squares + v * v
+    return total, squares
 
-    ‖h − c_i 1‖² = ‖h‖² − 2 c_i Σ_k h_k + 4n c_i². Equals :func:`rbf_basis` up to rounding
-    (tested to 1e-13 relative); it halves the cost of a closed-loop step. c: (N,) → (N,).
+
+def rbf_basis_diagonal(h_sum, h_sq, c, inv_mu2, n_inputs: int):
+    """Eq. 13 for the ``diagonal`` layout o_i = c_i (1, …, 1), without the (N, 4n) distance array:
+    ‖h − c_i 1‖² = ‖h‖² − 2 c_i Σh + 4n c_i², so Θ_i = exp(−(‖h‖² − 2 c_i Σh + 4n c_i²)/μ²).
+
+    ``h_sum``, ``h_sq``: :func:`rbf_input_sums`; c: (N,); ``inv_mu2`` = 1/μ² (computed once per rollout);
+    ``n_inputs`` = 4n. Equals :func:`rbf_basis` up to rounding (tested to 1e-13 relative). → (N,).
     """
-    s, q = jnp.sum(h), jnp.sum(h * h)
-    return jnp.exp(-(q - 2.0 * c * s + h.shape[0] * c * c) / mu**2)
+    return jnp.exp(-(h_sq - 2.0 * c * h_sum + n_inputs * c * c) * inv_mu2)
+
+
+def adaptive_law_coefficients(psi, gamma, e2):
+    """(a_j, b_j) of eq. 14 written as dŴ_j/dt = a_j Θ + b_j Ŵ_j: a_j = −ψ e2,j, b_j = −ψ γ_j |e2,j|
+    (element-wise over joints)."""
+    return -psi * e2, -psi * gamma * jnp.abs(e2)
 
 
 def adaptive_law(gains: Gains, theta, e2, W):
     """dŴ_j/dt = −ψ [Θ(h) e2,j + γ_j |e2,j| Ŵ_j], one row of W = Ŵᵀ per joint (eq. 14). Returns (n, N)."""
-    gamma = jnp.asarray(gains.gamma)
-    return -gains.psi * (e2[:, None] * theta[None, :] + (gamma * jnp.abs(e2))[:, None] * W)
+    a, b = adaptive_law_coefficients(gains.psi, jnp.asarray(gains.gamma), e2)
+    return a[:, None] * theta[None, :] + b[:, None] * W
 
 
 def disturbance_observer(gains: Gains, e3hat, e2):
@@ -120,6 +139,16 @@ def disturbance_observer_dynamics(gains: Gains, mc, cc, tau, dphi, fhat):
 def control_law(gains: Gains, cc, err: TrackingErrors, nn_output, fhat):
     """τ = −e1 − K2 e2 + C_c α + Ŵᵀ Θ(h) + f̂_T (eq. 22)."""
     return -err.e1 - gains.K2 * err.e2 + cc * err.alpha + nn_output + fhat
+
+
+def observer_error(do_error: str, fhat, tau, cc, mc, dphi, ddphi, dalpha, nn_output, f_dis):
+    """The DO estimation error f̃_T (docs/MODEL.md §3), element-wise over joints.
+
+    ``do_error = "paper"``: f̃_T = f̂_T − f_T with f_T = τ − C_c φ̇ − M_c ė2 − ŴᵀΘ (eq. 15, Ŵ standing
+    for W) and ė2 = φ̈ − α̇ from the plant's true acceleration; ``"drag"``: f̃_T = f̂_T − f_dis."""
+    if do_error == "paper":
+        return fhat - (tau - cc * dphi - mc * (ddphi - dalpha) - nn_output)
+    return fhat - f_dis
 
 
 def pd_control(pd: PDGains, e1, de1):

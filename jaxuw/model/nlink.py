@@ -11,10 +11,11 @@ of mass at l_i/2, added mass C_a ρ V_i, buoyancy ρ V_i, lumped Morison drag at
   c_ijk = ½ (∂M_ij/∂φ_k + ∂M_ik/∂φ_j − ∂M_jk/∂φ_i)  (``jax.jacfwd`` of M), so Ṁ − 2C is skew;
 * G = ∂U/∂φ (``jax.grad``) with U = g Σ_i (m_i − b_i) y_i = g Σ_i m_r,i y_i (docs/MODEL.md §1: buoyancy
   cancels the added mass; as in :func:`jaxuw.model.plant.gravity_vector`);
-* f_dis = Σ_i J_iᵀ f_i with the lumped Morison force of :func:`jaxuw.model.plant.drag_forces`.
+* f_dis = Σ_i J_iᵀ f_i with the lumped Morison force of :func:`jaxuw.model.links.morison_force`.
 
-For n = 2 this equals the closed form of :mod:`jaxuw.model.plant` (tested), which stays the fast default;
-``plant.model = "generic"`` forces this path for two links too.
+The functions have the names and signatures of :mod:`jaxuw.model.two_link`'s matrix forms, so that
+:func:`jaxuw.model.plant.arm` can pick either. For n = 2 this equals the closed form (tested), which
+stays the fast default; ``plant.model = "generic"`` forces this path for two links too.
 """
 
 from __future__ import annotations
@@ -22,18 +23,13 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from jaxuw.model.links import drag_forces, mass_properties
 from jaxuw.params import Plant
-
-
-def _props(plant: Plant):
-    from jaxuw.model.plant import mass_properties  # the one definition of the derived link quantities
-
-    return mass_properties(plant)
 
 
 def centre_positions(plant: Plant, phi):
     """p_i, shape (n, 2): joint 1 at the origin, link i's centre at Σ_{k<i} l_k e_k + (l_i/2) e_i."""
-    l = _props(plant).l
+    l = mass_properties(plant).l
     a = jnp.cumsum(phi)
     e = jnp.stack([jnp.cos(a), jnp.sin(a)], axis=-1)  # (n, 2)
     joints = jnp.cumsum(l[:, None] * e, axis=0) - l[:, None] * e  # Σ_{k<i} l_k e_k
@@ -47,7 +43,7 @@ def centre_jacobians(plant: Plant, phi):
 
 def kinetic_energy(plant: Plant, phi, dphi):
     """T = ½ Σ_i (m_i ‖v_i‖² + I_c,i ω_i²), ω_i = φ̇_1 + … + φ̇_i, I_c,i = inertia_factor · m_i l_i²."""
-    mp = _props(plant)
+    mp = mass_properties(plant)
     v = centre_jacobians(plant, phi) @ dphi  # (n, 2)
     omega = jnp.cumsum(dphi)
     return 0.5 * jnp.sum(mp.m * jnp.sum(v * v, axis=-1)) + 0.5 * jnp.sum(mp.inertia * omega**2)
@@ -67,20 +63,17 @@ def coriolis_matrix(plant: Plant, phi, dphi):
 
 def potential_energy(plant: Plant, phi):
     """U = g Σ_i w_i y_i, w_i = m_r,i − net_weight · ρV_i (gravity minus buoyancy at each centre)."""
-    return plant.g * jnp.sum(_props(plant).weight * centre_positions(plant, phi)[:, 1])
+    return plant.g * jnp.sum(mass_properties(plant).weight * centre_positions(plant, phi)[:, 1])
 
 
 def gravity_vector(plant: Plant, phi):
     return jax.grad(potential_energy, argnums=1)(plant, phi)
 
 
-def hydrodynamic_disturbance(plant: Plant, phi, dphi, v_w):
-    """f_dis = Σ_i J_iᵀ f_i, f_i = ½ ρ C_d A_i |u_i| u_i, u_i = J_i φ̇ − v_w (lumped drag)."""
-    from jaxuw.model.plant import safe_norm
-
+def lumped_drag(plant: Plant, phi, dphi, v_w):
+    """f_dis = Σ_i J_iᵀ f_i, f_i = ½ ρ C_d A_i |u_i| u_i, u_i = J_i φ̇ − v_w (lumped drag, eqs. 2, 3)."""
     jac = centre_jacobians(plant, phi)
-    u = jac @ dphi - v_w
-    f = (0.5 * plant.rho * plant.cd * _props(plant).area * safe_norm(u))[:, None] * u
+    f, _ = drag_forces(mass_properties(plant).drag, jac, dphi, v_w)
     return jnp.einsum("lxj,lx->j", jac, f)
 
 

@@ -8,6 +8,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jax import lax
 
+from jaxuw.model.numerics import sincos
 from jaxuw.params import Task
 
 
@@ -94,7 +95,7 @@ def desired_trajectory(task: Task, t) -> Reference:
         return _spline_reference(task, t)
     a, w = jnp.asarray(task.amplitude), jnp.asarray(task.frequency)
     arg = w * t + jnp.asarray(task.phase)
-    s, c = jnp.sin(arg), jnp.cos(arg)
+    s, c = sincos(arg)
     return Reference(jnp.asarray(task.offset) + a * s, a * w * c, -a * w * w * s)
 
 

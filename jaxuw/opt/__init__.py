@@ -15,6 +15,7 @@ points :func:`jaxuw.opt.tune.tune` (the GA), :func:`jaxuw.opt.tuners.run` (any m
 :func:`jaxuw.opt.seeds.tune_seeds` (many GA seeds in lock-step, on the same ask/tell).
 """
 
+from jaxuw.config import ConfigError
 from jaxuw.opt.descent import GradientDescent, GradientEvaluator, GradientState
 from jaxuw.opt.driver import Drive, drive, evaluate_iteration
 from jaxuw.opt.genetic import GAState, GeneticAlgorithm
@@ -28,7 +29,6 @@ _CLASSES = {"ga": GeneticAlgorithm, "random": RandomSearch, "cmaes": CMAES, "gra
 
 def strategy_for(method: str, cfg):
     """The strategy object of ``method`` for ``cfg`` (one ConfigError line for an unknown method)."""
-    from jaxuw.config import ConfigError
 
     if method not in _CLASSES:
         raise ConfigError(f"--method: must be one of {', '.join(METHODS)} (got {method!r})")

@@ -15,13 +15,19 @@ from __future__ import annotations
 import time
 from typing import Any, Dict, NamedTuple
 
+import jax
+import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from jaxuw.opt import ga as GA
-from jaxuw.config import Config
+from jaxuw.config import Config, ConfigError
 from jaxuw.extras import require
+from jaxuw.opt import ga as GA
+from jaxuw.opt.evaluator import gather, global_array, local_devices
+from jaxuw.opt.search import GeneStrategy, RandomSearch
 from jaxuw.run import compile_cache
-from jaxuw.opt.search import RandomSearch, GeneStrategy
+from jaxuw.sim.gradient import rollout_surrogate
+from jaxuw.sim.simulate import as_arrays, dtype_of, precision_context
 
 GRADIENT_LR = 0.2
 SURROGATE_P = 8.0
@@ -46,7 +52,6 @@ class GradientDescent(GeneStrategy):
         self.opt = self.optax.adam(learning_rate)
 
     def init(self, seed: int) -> GradientState:
-        import jax
 
         rs = RandomSearch(self.cfg)
         genes0, _ = rs.ask(rs.init(seed))
@@ -60,8 +65,6 @@ class GradientDescent(GeneStrategy):
         return self.lo + (self.hi - self.lo) * _sigmoid(state.z), state
 
     def tell(self, state: GradientState, candidates, fitness, results) -> GradientState:
-        import jax
-        import jax.numpy as jnp
 
         grad, loss = np.asarray(results["grad"], np.float64), np.asarray(results["loss"], np.float64)
         ok = np.all(np.isfinite(grad), axis=1) & np.isfinite(loss)
@@ -78,7 +81,6 @@ class GradientDescent(GeneStrategy):
 
     def evaluator(self, scenarios=None):
         if scenarios is not None:
-            from jaxuw.config import ConfigError
 
             raise ConfigError("--scenarios: the gradient method tunes on the nominal scenario only")
         return GradientEvaluator(self.cfg, self.popsize)
@@ -89,13 +91,7 @@ class GradientEvaluator:
     compiled ``jit(vmap(value_and_grad))`` call, sharded over ``sim.devices`` like the GA's evaluator."""
 
     def __init__(self, cfg: Config, batch: int):
-        import jax
-        import jax.numpy as jnp
-        from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-        from jaxuw.opt.evaluator import global_array, local_devices
-        from jaxuw.sim.gradient import rollout_surrogate
-        from jaxuw.sim.simulate import as_arrays, dtype_of, precision_context
 
         self.cfg, self.n_traces, self.n_loaded, self.n_fallback = cfg, 0, 0, 0
         self.devices = local_devices(cfg.sim)
@@ -134,7 +130,6 @@ class GradientEvaluator:
         self._global = lambda a: global_array(np.asarray(a, dt), self._sharded)
 
     def __call__(self, genes) -> Dict[str, np.ndarray]:
-        from jaxuw.opt.evaluator import gather
 
         genes = np.asarray(genes, np.float64)
         m = len(genes)

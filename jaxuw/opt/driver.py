@@ -16,11 +16,12 @@ import time
 from typing import Any, Callable, Dict, Optional
 
 import jax
+import numpy as np
 
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, validate
+from jaxuw.opt.record import Run, load_checkpoint, save_iteration, write_outputs
 from jaxuw.run.distributed import broadcast_bytes, is_leader, on_leader, process_count
-from jaxuw.opt.record import Run, load_checkpoint, save_iteration, write_outputs  # noqa: F401
 from jaxuw.run.rundir import check_run_dir, check_scenarios, open_run_dir, write_timing
 
 
@@ -38,7 +39,6 @@ class Drive:
 
 def evaluate_iteration(run: Run, evaluator, candidates):
     """Metrics of ``candidates``, simulating only those not in the run's cache (each unique one once)."""
-    import numpy as np
 
     pending = run.pending(candidates)
     fresh = evaluator(np.stack(pending)) if pending else {}

@@ -11,15 +11,18 @@ fallback). Used by :func:`jaxuw.opt.tune.tune`, the other tuners and the benchma
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Dict, Optional
 
 import jax
 import numpy as np
+from jax.experimental import multihost_utils
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from jaxuw.opt import ga as GA
 from jaxuw.config import Config, ConfigError
-from jaxuw.run import compile_cache, xla_setup
+from jaxuw.opt import ga as GA
 from jaxuw.params import Gains
+from jaxuw.run import compile_cache, xla_setup
 from jaxuw.sim.rollout import rollout_metrics
 from jaxuw.sim.scenarios import ScenarioSet, aggregate
 from jaxuw.sim.simulate import as_arrays, dtype_of, precision_context, uniform_fallback
@@ -104,7 +107,6 @@ class PopulationEvaluator:
     """
 
     def __init__(self, cfg: Config, batch: int, scenarios: Optional[ScenarioSet] = None, precompile: bool = False):
-        from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
         self.cfg, self.n_traces, self.n_loaded, self.n_calls, self.compile_s = cfg, 0, 0, 0, 0.0
         self.n_programs_run = 0  # compiled calls: several per evaluator call where the plan splits it
@@ -197,7 +199,6 @@ class PopulationEvaluator:
         compilations (which release the GIL) overlap each other and the next size's tracing. A GA
         uses every size (its late generations are small), and two compilations on two cores take
         about the time of one (benchmarks/NOTES.md); sizes already compiled are skipped."""
-        from concurrent.futures import ThreadPoolExecutor
 
         t0 = time.perf_counter()
         cpus = xla_setup.usable_cores()
@@ -300,6 +301,5 @@ def gather(x) -> np.ndarray:
     """A (possibly multi-process) global array as one host array, on every process."""
     if jax.process_count() == 1:
         return np.asarray(x)
-    from jax.experimental import multihost_utils
 
     return np.asarray(multihost_utils.process_allgather(x, tiled=True))

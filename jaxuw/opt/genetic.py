@@ -9,12 +9,14 @@ gives the same populations bit for bit (``tests/test_tune.py`` checks a stored r
 
 from __future__ import annotations
 
+import json
 from typing import Any, Dict, NamedTuple
 
 import numpy as np
 
-from jaxuw.opt import ga as GA
 from jaxuw.config import Config
+from jaxuw.opt import ga as GA
+from jaxuw.opt.evaluator import PopulationEvaluator
 from jaxuw.opt.state import rng_array, rng_from, seeded
 
 
@@ -73,7 +75,6 @@ class GeneticAlgorithm:
         return {"chromosome": GA.to_bitstring(chrom), "genes": [int(v) for v in self.genes(chrom)]}
 
     def evaluator(self, scenarios=None):
-        from jaxuw.opt.evaluator import PopulationEvaluator
 
         ga = self.cfg.ga
         # a GA's late generations are small: every adaptive size gets used, so compile them all at once
@@ -82,7 +83,6 @@ class GeneticAlgorithm:
 
     def state_of_old_checkpoint(self, z, log) -> GAState:
         """The state of a checkpoint written before strategies had one (its generator as JSON)."""
-        import json
 
         rng = np.random.default_rng()
         rng.bit_generator.state = json.loads(str(z["rng_state"]))

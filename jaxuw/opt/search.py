@@ -39,8 +39,9 @@ from typing import Any, Dict, NamedTuple
 
 import numpy as np
 
-from jaxuw.opt import ga as GA
 from jaxuw.config import Config, ConfigError
+from jaxuw.opt import ga as GA
+from jaxuw.opt.evaluator import PopulationEvaluator
 from jaxuw.opt.state import rng_array, rng_from, seeded
 
 CMAES_SIGMA0 = 0.3
@@ -100,7 +101,6 @@ class GeneStrategy:
         return {"genes": [float(v) for v in candidate]}
 
     def evaluator(self, scenarios=None):
-        from jaxuw.opt.evaluator import PopulationEvaluator
 
         return GainsEvaluator(PopulationEvaluator(self.cfg, self.popsize, scenarios=scenarios), self.gains)
 

@@ -15,7 +15,8 @@ Layout of a multi-seed run directory::
     DIR/seeds.json        {"seeds": [...]}: marks the run; ``jaxuw tune --resume DIR`` continues all
     DIR/seed-K/           config.toml, checkpoint.npz, best.json, history.csv, population.npz, timing.json
     DIR/seeds.csv         seed, best fitness, generation found, gains, chromosome (every generation)
-    DIR/seeds.png, .pdf   best-fitness curves and the gains' spread across seeds (needs matplotlib)
+    DIR/seeds.png, .pdf   best-fitness curves and the gains' spread across seeds, written by
+                          :func:`jaxuw.report.seeds_figure.write_seeds_figure` (the CLI does; needs matplotlib)
     DIR/timing.json       the whole run's compile and run time
 
 Each ``seed-K/`` is also an ordinary run directory: ``jaxuw tune --resume DIR/seed-K`` continues
@@ -227,7 +228,6 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
         write_timing(out, timing)
         for c, k in zip(cfgs, n_evals):  # each seed's share; the times are the lock-step run's
             write_timing(seed_dir(out, c.ga.seed), {**timing, "evaluations": k, "lockstep_run": os.path.abspath(out)})
-        write_figure(out, res)
     return res
 
 
@@ -262,23 +262,6 @@ def _write_summary(out: str, rows, n_links: int) -> None:
     except OSError as exc:
         raise RunWriteError(f"cannot write {path} ({exc.strerror or exc}); every seed's checkpoint is complete: "
                             f"free space, then continue with: jaxuw tune --resume {out}") from None
-
-
-def write_figure(out: str, res: SeedsResult) -> List[str]:
-    """``seeds.png``/``.pdf`` (left: best fitness so far per seed; right: each gain's position in its
-    search range, one dot per seed). Skipped, with an empty list, when matplotlib is not installed."""
-    try:
-        from jaxuw.report import plotting
-    except ImportError:
-        return []
-    cfg = res.results[0].config
-    n = len(cfg.plant.m_dry)
-    code = GA.coding(cfg.ga, n)
-    names = GA.gene_names(n)
-    top = 2.0 ** np.asarray(GA.gene_widths(code, n)) - 1
-    pos = np.array([GA.decode(GA.from_bitstring(r.best_chromosome), code) / top for r in res.results])
-    curves = {s: [h["best"] for h in r.history] for s, r in zip(res.seeds, res.results)}
-    return plotting.seeds_spread(curves, names, pos, out)
 
 
 def report(res: SeedsResult) -> str:

@@ -29,8 +29,9 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 from jaxuw.config import Config, ConfigError, validate
-from jaxuw.opt import METHODS, drive, gene_box, strategy_for  # noqa: F401  (gene_box: importable from here)
+from jaxuw.opt import drive, strategy_for
 from jaxuw.opt.search import HISTORY_COLUMNS
+from jaxuw.opt.tune import check_tunable
 from jaxuw.params import Gains
 
 
@@ -66,7 +67,6 @@ def run(config: Optional[Config] = None, method: str = "ga", *, out: Optional[st
     cfg = config or Config()
     validate(cfg)
     strategy = strategy_for(method, cfg)
-    from jaxuw.opt.tune import check_tunable
 
     check_tunable(cfg)
     if scenarios is not None and method == "gradient":

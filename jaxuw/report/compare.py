@@ -16,9 +16,12 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 from jaxuw._version import __version__
-from jaxuw.config import Config, ConfigError, from_dict, to_dict
-from jaxuw.run.io import atomic_write_json, atomic_write_text
+from jaxuw.config import Config, ConfigError, from_dict, load_toml, parse_gains, to_dict
+from jaxuw.extras import require
+from jaxuw.opt.evaluator import PopulationEvaluator
 from jaxuw.params import PAPER_GA, PAPER_MANUAL, Gains
+from jaxuw.run.io import atomic_write_json, atomic_write_text
+from jaxuw.sim.simulate import simulate
 
 PAPER_REPORTED = {
     "max_abs_e1_last10": [8.14e-4, 8.24e-4],
@@ -35,7 +38,6 @@ def _waypoints(cfg):
 
 def _plotting():
     """jaxuw.report.plotting, or one line naming the ``plots`` extra when matplotlib is missing."""
-    from jaxuw.extras import require
 
     require("matplotlib", "figures")
     from jaxuw.report import plotting
@@ -45,7 +47,6 @@ def _plotting():
 
 def load_best_gains(path: str, what: str = "--gains-file") -> Gains:
     """Gains from a tune run's ``best.json`` (or any JSON with a ``gains`` table by name)."""
-    from jaxuw.config import parse_gains
 
     try:
         with open(path, encoding="utf-8") as fh:
@@ -72,7 +73,6 @@ def read_history(run_dir: str) -> Optional[List[Dict[str, Any]]]:
 
 
 def load_run_config(run_dir: str) -> Config:
-    from jaxuw.config import load_toml
 
     path = os.path.join(run_dir, "config.toml")
     if not os.path.exists(path):
@@ -109,7 +109,6 @@ def compare(config: Optional[Config] = None, *, ga_gains: Optional[Gains] = None
     Returns ``{"rows": [...], "traces": {name: trace}, "files": [...]}``. Each row: controller, gains,
     max_abs_e1_last10, max_abs_do_error_last10, fitness, diverged, tau_peak, tau_rms.
     """
-    from jaxuw.sim.simulate import simulate
 
     cfg = config or Config()
     runs = {"GA-tuned": simulate(ga_gains or PAPER_GA, config=cfg, trace=True),
@@ -162,7 +161,6 @@ def compare_scenarios(config: Optional[Config], scenarios, controllers: Dict[str
 
     Returns ``{"rows": [{controller, gains, stats, fitness (S,), diverged (S,)}], "files": [...]}``.
     """
-    from jaxuw.opt.evaluator import PopulationEvaluator
 
     cfg = config or Config()
     names = list(controllers)
@@ -193,7 +191,6 @@ def compare_scenarios(config: Optional[Config], scenarios, controllers: Dict[str
 def plot_run(run_dir: str, out: Optional[str] = None) -> List[str]:
     """Redraw a tune run's figures (convergence; trajectories of its best gains) into ``out``."""
     plotting = _plotting()
-    from jaxuw.sim.simulate import simulate
 
     cfg = load_run_config(run_dir)
     history = read_history(run_dir)

@@ -40,6 +40,8 @@ import threading
 import zlib
 from typing import Any, Callable, Optional, Sequence
 
+from jaxuw.run.io import atomic_write_bytes
+
 #: the program cache's folder, set by :func:`enable` (``None``: off)
 _PROGRAMS: Optional[str] = None
 _SOURCE_DIGEST: Optional[str] = None
@@ -247,7 +249,6 @@ def store_program(key: Optional[str], compiled) -> bool:
     is compiled afresh by every process instead."""
     if _PROGRAMS is None or key is None or has_custom_calls(compiled):
         return False
-    from jaxuw.run.io import atomic_write_bytes
 
     try:
         from jax.experimental import serialize_executable

@@ -23,6 +23,8 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
+from jaxuw.config import ConfigError
+
 ENV_COORDINATOR = "JAXUW_COORDINATOR"
 ENV_NUM_PROCESSES = "JAXUW_NUM_PROCESSES"
 ENV_PROCESS_ID = "JAXUW_PROCESS_ID"
@@ -85,7 +87,6 @@ def on_leader(fn: Callable[[], Any]) -> Any:
     This keeps host-side checks that touch files (run directory, resume) on the one process that owns
     the files, without leaving the other processes waiting forever when the check fails.
     """
-    from jaxuw.config import ConfigError
 
     if process_count() == 1:
         return fn()

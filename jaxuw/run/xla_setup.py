@@ -43,8 +43,8 @@ def loops_are_one_kernel() -> bool:
     """Whether this process's ``XLA_FLAGS`` asks XLA:CPU to compile while loops of up to at least
     ``MIN_LOOP_KERNEL_BYTES`` as one kernel (``--xla_backend_extra_options=…
     xla_cpu_small_while_loop_byte_threshold=N``, as :func:`configure` sets it). XLA reads the flag
-    when its CPU backend starts; the fused step (:func:`jaxuw.sim.kernel.make_step`) stores its
-    stage values exactly when this holds."""
+    when its CPU backend starts. Under it the fused step's stored stage values
+    (``sim.stage_values = "stored"``, :class:`jaxuw.sim.kernel.FusedStepper`) are the fast form."""
     m = re.search(LOOP_KERNEL_OPTION + r"=([0-9.eE+]+)", os.environ.get("XLA_FLAGS", ""))
     try:
         return m is not None and float(m.group(1)) >= MIN_LOOP_KERNEL_BYTES

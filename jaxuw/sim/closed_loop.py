@@ -13,8 +13,8 @@ import jax.numpy as jnp
 
 from jaxuw.control import controller as C
 from jaxuw.model import plant as P
-from jaxuw.params import Controller, Gains, PDGains, Plant, Task
 from jaxuw.model.task import desired_trajectory, initial_condition
+from jaxuw.params import Controller, Gains, PDGains, Plant, Task
 
 
 class ClosedLoopState(NamedTuple):
@@ -57,9 +57,7 @@ def closed_loop_derivative(t, x: ClosedLoopState, gains: AnyGains, plant: Plant,
                            ctrl: Controller, centres):
     """ẋ = f(t, x) of plant (eq. 4) + controller (eqs. 13, 14, 17–20, 22); returns (ẋ, Signals).
 
-    DO error f̃_T (docs/MODEL.md §3): with ``do_error="paper"``, f̃_T = f̂_T − f_T where
-    f_T = τ − C_c φ̇ − M_c ė2 − ŴᵀΘ (eq. 15 with Ŵ standing for W) and ė2 = φ̈ − α̇ from the plant's
-    true acceleration; with ``"drag"``, f̃_T = f̂_T − f_dis. The PD baseline has no observer and no
+    DO error f̃_T: :func:`jaxuw.control.controller.observer_error`. The PD baseline has no observer and no
     network (δ = 0, so f_T = f_dis): its f̃_T = −f_dis under either reference.
     """
     ref = desired_trajectory(task, t)
@@ -74,21 +72,17 @@ def closed_loop_derivative(t, x: ClosedLoopState, gains: AnyGains, plant: Plant,
     W, e3hat = x.ctrl
     mc, cc = C.nominal_model(ctrl, t)
     err = C.tracking_errors(gains, ref, x.phi, x.dphi)
-    h = jnp.concatenate([x.phi, x.dphi, err.alpha, err.dalpha])
-    if ctrl.centres == "diagonal":  # fast path: centres[:, 0] holds the c_i
-        theta = C.rbf_basis_diagonal(h, centres[:, 0], gains.mu)
+    h = [*x.phi, *x.dphi, *err.alpha, *err.dalpha]
+    if ctrl.centres == "diagonal":  # centres[:, 0] holds the c_i
+        theta = C.rbf_basis_diagonal(*C.rbf_input_sums(h), centres[:, 0], 1.0 / gains.mu**2, len(h))
     else:
-        theta = C.rbf_basis(h, centres, gains.mu)
+        theta = C.rbf_basis(jnp.stack(h), centres, gains.mu)
     nn_out = W @ theta  # Ŵᵀ Θ
     fhat = C.disturbance_observer(gains, e3hat, err.e2)
     tau = C.control_law(gains, cc, err, nn_out, fhat)
     ddphi = P.forward_dynamics(plant, x.phi, x.dphi, tau, f_dis)
     dW = C.adaptive_law(gains, theta, err.e2, W)
     de3 = C.disturbance_observer_dynamics(gains, mc, cc, tau, x.dphi, fhat)
-    if ctrl.do_error == "paper":
-        f_T = tau - cc * x.dphi - mc * (ddphi - err.dalpha) - nn_out
-        ftilde = fhat - f_T
-    else:
-        ftilde = fhat - f_dis
+    ftilde = C.observer_error(ctrl.do_error, fhat, tau, cc, mc, x.dphi, ddphi, err.dalpha, nn_out, f_dis)
     sig = Signals(ref.phi, tau, f_dis, fhat, ftilde, err.e1, v_w)
     return ClosedLoopState(x.dphi, ddphi, C.NNDOState(dW, de3)), sig

@@ -18,7 +18,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from jaxuw.params import Controller, Plant, SimSettings, Task
-from jaxuw.sim.rollout import (Metrics, Segment, finish_metrics, fitness, is_bad, make_body, scan_segment,
+from jaxuw.sim.rollout import (Metrics, Segment, finish_metrics, fitness, initial_carry, make_body, scan_segment,
                                step_and_initial_state, tracking_weights, uniform_grid)
 
 
@@ -28,19 +28,17 @@ def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: Si
     Integrated on the uniform grid of ``sim.dt`` whatever ``sim.policy`` says (the surrogate sums
     over every window step), with the rollouts' one scan body (:func:`~jaxuw.sim.rollout.make_body`)
     and the p-sums as its reducer."""
-    step, x0 = step_and_initial_state(gains, plant, task, ctrl, sim)
+    stepper, x0 = step_and_initial_state(gains, plant, task, ctrl, sim)
     n, k_start = uniform_grid(task, sim)
-    zeros = jnp.zeros_like(x0.phi)
 
     def p_sums(acc, sig, in_window, h):
         se1, sft = acc
         return (se1 + jnp.where(in_window, (sig.e1 * sig.e1) ** (p / 2), 0.0),
                 sft + jnp.where(in_window, (sig.ftilde * sig.ftilde) ** (p / 2), 0.0))
 
-    body = make_body(step, Segment(0, sim.dt, n, k_start, 1), sim, x0.phi.dtype, False, p_sums)
-    carry = (x0, is_bad(x0, sim.max_speed), zeros, zeros, (zeros, zeros))
-    carry, _ = scan_segment(body, carry, jnp.arange(n, dtype=jnp.int32), checkpoint=True)
-    metrics, _, (se1, sft) = finish_metrics(step, carry, jnp.asarray(n * sim.dt, x0.phi.dtype), sim.dt)
+    body = make_body(stepper, Segment(0, sim.dt, n, k_start, 1), sim, x0.phi.dtype, False, p_sums)
+    carry, _ = scan_segment(body, initial_carry(gains, x0, sim, 2), jnp.arange(n, dtype=jnp.int32), checkpoint=True)
+    metrics, _, (se1, sft) = finish_metrics(stepper, carry, jnp.asarray(n * sim.dt, x0.phi.dtype), sim.dt)
     count = n - k_start
     soft = jnp.sum(tracking_weights(metrics.max_abs_e1) * (se1 / count) ** (1 / p)) + jnp.sum((sft / count) ** (1 / p))
     return jnp.log(soft), metrics

@@ -62,3 +62,28 @@ def euler_step(f: Callable, t, x, dt):
 INTEGRATORS = {"rk4": rk4_step, "dp5": explicit_rk_step, "srk4": functools.partial(explicit_rk_step, tableau=SRK4),
                "qsrk5": functools.partial(explicit_rk_step, tableau=QSRK5),
                "heun": heun_step, "euler": euler_step}
+
+
+class GenericStepper:
+    """One step of ``INTEGRATORS[method]`` on ``f(t, x) -> (ẋ, Signals)`` (the reference path): the
+    interface of :class:`jaxuw.sim.kernel.FusedStepper` without a time table (``table`` and
+    ``method`` are ignored)."""
+
+    has_time_table = False
+    store_stage_values = False
+
+    def __init__(self, f: Callable, method: str = "rk4"):
+        self.f, self.method, self.integrate = f, method, INTEGRATORS[method]
+
+    def time_table(self, t, h, method=None):
+        return None
+
+    def step(self, t, x, h, table=None, method=None):
+        """``(x⁺, Signals at t)``."""
+        return self.integrate(self.f, t, x, h)
+
+    __call__ = step
+
+    def signals(self, t, x):
+        """The Signals at (t, x)."""
+        return self.f(t, x)[1]

@@ -15,16 +15,24 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Callable, NamedTuple, Optional
+from typing import Any, Callable, NamedTuple, Optional
 
 import jax
 import jax.numpy as jnp
-from jaxuw.sim.closed_loop import AnyGains, ClosedLoopState, Signals, closed_loop_derivative, initial_state
-from jaxuw.sim import kernel
-from jaxuw.sim.tableau import TABLEAUX
+
 from jaxuw.control.controller import rbf_centres
-from jaxuw.params import Controller, Plant, SimSettings, Task
 from jaxuw.model.task import prepare
+from jaxuw.params import Controller, Plant, SimSettings, Task
+from jaxuw.sim import kernel
+from jaxuw.sim.closed_loop import (
+    AnyGains,
+    ClosedLoopState,
+    Signals,
+    closed_loop_derivative,
+    initial_state,
+)
+from jaxuw.sim.integrators import GenericStepper
+from jaxuw.sim.tableau import TABLEAUX
 
 
 class Metrics(NamedTuple):
@@ -45,10 +53,6 @@ class Trace(NamedTuple):
     signals: Signals
     tau_peak: jnp.ndarray  # (n,) max |τ_j| over every grid time of the run, N·m
     tau_rms: jnp.ndarray  # (n,) RMS of τ_j over every grid time of the run, N·m
-
-
-# generic integrators (the reference path): jaxuw.sim.integrators, re-exported here
-from jaxuw.sim.integrators import INTEGRATORS, explicit_rk_step, rk4_step  # noqa: E402,F401  (public names)
 
 
 # --------------------------------------------------------------------------------------- fitness
@@ -122,29 +126,47 @@ def steps_per_rollout(task: Task, sim: SimSettings) -> int:
     return sum(seg.n for seg in time_grid(task, sim))
 
 
-def step_and_initial_state(gains, plant, task, ctrl: Controller, sim: SimSettings, integrator: Optional[str] = None):
-    """x(0) and ``step(t, x, h) -> (x⁺, Signals at t)`` of ``integrator`` (default ``sim.integrator``):
-    the fused kernel where it applies (:mod:`jaxuw.sim.kernel`), else that integrator on
-    :func:`closed_loop_derivative`."""
-    if integrator is not None and integrator != sim.integrator:
-        sim = dataclasses.replace(sim, integrator=integrator)
-    task, x0, centres = _prepared(gains, plant, task, ctrl)
-    if kernel.applies(plant, ctrl, sim):
-        return kernel.make_step(gains, plant, task, ctrl, centres, sim.integrator), x0
-    integrate = INTEGRATORS[sim.integrator]
+class RolloutCarry(NamedTuple):
+    """The scan's carry: the closed loop's state, the sticky divergence flag, the window maxima, a
+    reducer's accumulator (``()`` without one) and the next step's time table (``None`` for a
+    stepper without one)."""
+
+    x: ClosedLoopState
+    diverged: jnp.ndarray
+    max_abs_e1: jnp.ndarray
+    max_abs_ftilde: jnp.ndarray
+    acc: Any = ()
+    table: Any = None
+
+
+def make_stepper(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings, methods, centres):
+    """The stepper of ``methods`` (a method name, or a tuple of them for a switched step): a
+    :class:`~jaxuw.sim.kernel.FusedStepper` where :func:`jaxuw.sim.kernel.applies` to every method,
+    else a :class:`~jaxuw.sim.integrators.GenericStepper` on :func:`closed_loop_derivative` (one method only)."""
+    names = (methods,) if isinstance(methods, str) else tuple(methods)
+    if all(kernel.applies(plant, ctrl, dataclasses.replace(sim, integrator=n)) for n in names):
+        return kernel.FusedStepper(gains, plant, task, ctrl, centres, methods, sim.stage_values == "stored")
+    if len(names) != 1:
+        raise ValueError(f"a switched step needs the fused kernel for every method (got {names})")
 
     def f(t, x):
         return closed_loop_derivative(t, x, gains, plant, task, ctrl, centres)
 
-    return (lambda t, x, h: integrate(f, t, x, h)), x0
+    return GenericStepper(f, names[0])
 
 
-def _prepared(gains, plant, task, ctrl: Controller):
+def prepared(gains, plant, task, ctrl: Controller):
     """(the task with a waypoint spline solved once, not at every step; x(0); the RBF centres or None)."""
     task = prepare(task)
     x0 = initial_state(gains, plant, task, ctrl)
     centres = None if ctrl.kind == "pd" else jnp.asarray(rbf_centres(ctrl, x0.phi.shape[0]), x0.phi.dtype)
     return task, x0, centres
+
+
+def step_and_initial_state(gains, plant, task, ctrl: Controller, sim: SimSettings, integrator: Optional[str] = None):
+    """(the stepper of ``integrator`` (default ``sim.integrator``), x(0)) (:func:`make_stepper`)."""
+    task, x0, centres = prepared(gains, plant, task, ctrl)
+    return make_stepper(gains, plant, task, ctrl, sim, integrator or sim.integrator, centres), x0
 
 
 def _grid(task: Task, h: float):
@@ -164,106 +186,104 @@ def is_bad(x: ClosedLoopState, max_speed):
     return ~finite | jnp.any(jnp.abs(x.dphi) > max_speed)
 
 
-def make_body(step, seg: Segment, sim: SimSettings, dtype, record: bool, reduce: Optional[Callable] = None):
-    """One scan step of a segment: integrate, update the sticky divergence flag and the window maxima,
-    and fold the step's signals into the carry's last slot with ``reduce(acc, sig, in_window, h)``.
-
-    The one scan body of every rollout: metrics (``reduce=None``), trace (:func:`torque_statistics`,
-    and the samples as the scan's output) and the gradient surrogate's p-sums (:mod:`jaxuw.sim.gradient`).
-    The scanned index is the step's number within the segment; run it with :func:`scan_segment`.
-
-    A step with a ``time_table`` (the fused kernel) gets its time functions from the carry, computed
-    at the end of the step before: a value that crosses the loop boundary is stored once, where one
-    computed inside the step would be recomputed by XLA in every fusion that reads it (about a fifth
-    of a small batch's step, benchmarks/NOTES.md "fifth session"). The values are the same."""
-    table = getattr(step, "time_table", None)
-
-    def time_of(k):
-        return (k + seg.k0).astype(dtype) * seg.h
-
-    def body(carry, k):
-        x, bad, me1, mft, acc, *tf = carry
-        t = time_of(k)
-        if table is None:
-            x_new, sig = step(t, x, seg.h)
-        else:
-            x_new, sig = step(t, x, seg.h, tf[0])
-            tf = [table(time_of(k + 1), seg.h)]
-        inwin = False
-        if seg.k_window < seg.n:
-            inwin = k >= seg.k_window
-            me1 = jnp.where(inwin, jnp.maximum(me1, jnp.abs(sig.e1)), me1)
-            mft = jnp.where(inwin, jnp.maximum(mft, jnp.abs(sig.ftilde)), mft)
-        if reduce is not None:
-            acc = reduce(acc, sig, inwin, seg.h)
-        out = (t, x.phi, x.dphi, sig) if record else None
-        return (x_new, bad | is_bad(x_new, sim.max_speed), me1, mft, acc, *tf), out
-
-    body.initial_table = None if table is None else (lambda k: table(time_of(k), seg.h))
-    return body
+def segment_clock(seg: Segment, dtype):
+    """k ↦ (t_k, h, method) on one segment: t_k = (k0 + k)·h, its fixed step h and method ``None``."""
+    return lambda k: ((k + seg.k0).astype(dtype) * seg.h, seg.h, None)
 
 
-def switched_step(gains, plant, task, ctrl, sim: SimSettings, segments):
-    """The fused kernel's switched step over ``segments`` (:func:`jaxuw.sim.kernel.make_step` with a
-    tuple of methods), or ``None`` where one loop does not apply: ``sim.one_loop`` off, a single
-    segment, a segment the kernel does not cover, or methods of different stage counts."""
-    names = tuple(seg.integrator for seg in segments)
-    if (not sim.one_loop or len(segments) < 2
-            or not all(kernel.applies(plant, ctrl, dataclasses.replace(sim, integrator=n)) for n in names)
-            or len({TABLEAUX[n].stages for n in names}) > 1):
-        return None
-    task, _, centres = _prepared(gains, plant, task, ctrl)
-    return kernel.make_step(gains, plant, task, ctrl, centres, names)
-
-
-def make_switched_body(step, segments, sim: SimSettings, dtype):
-    """One scan step of the whole multirate grid as one loop (metrics mode): step k belongs to the
-    segment whose range of steps holds it, and takes that segment's step h, time t_k = (k0 + k')·h (k'
-    its number within the segment: the times of :func:`make_body`) and method (``step``'s tableau
-    index). The carried time table is the next step's, as in :func:`make_body`; the window maxima are
-    those of the last segment's in-window steps (the others have none: checked). The values of one loop
-    per segment within rounding (tested to 1e-9)."""
-    if any(seg.k_window < seg.n for seg in segments[:-1]):
-        raise ValueError("make_switched_body: only the last segment may hold window samples")
+def switched_clock(segments, dtype):
+    """k ↦ (t_k, h, method) of the whole multirate grid as one loop: step k belongs to the segment whose
+    range of steps holds it, and takes that segment's step h, time t_k = (k0 + k')·h (k' its number
+    within the segment: the times of :func:`segment_clock`) and method (the switched step's tableau
+    index). Returns (clock, total steps, the global index of each segment's first step)."""
     starts = [0]
     for seg in segments:
         starts.append(starts[-1] + seg.n)
-    last = segments[-1]
-    k_window = starts[-2] + last.k_window
 
-    def locate(k):
-        """(t, h, method) of global step k."""
+    def clock(k):
         i = sum((k >= starts[j]).astype(jnp.int32) for j in range(1, len(segments)))
         pick = lambda vals: jnp.select([i == j for j in range(len(vals) - 1)], vals[:-1], vals[-1])  # noqa: E731
         local = k - jnp.asarray(starts[:-1], jnp.int32)[i] + jnp.asarray([seg.k0 for seg in segments], jnp.int32)[i]
         h = pick([jnp.asarray(seg.h, dtype) for seg in segments])
         return local.astype(dtype) * h, h, i
 
-    def body(carry, k):
-        x, bad, me1, mft, acc, tf = carry
-        t, h, method = locate(k)
-        x_new, sig = step(t, x, h, tf, method)
-        tf = step.time_table(*locate(k + 1))
-        if last.k_window < last.n:
-            inwin = k >= k_window
+    return clock, starts[-1], starts
+
+
+class Body:
+    """One scan step of a rollout: integrate, update the sticky divergence flag and the window maxima,
+    and fold the step's signals into the carry's accumulator with ``reduce(acc, sig, in_window, h)``.
+
+    The one scan body of every rollout: metrics (``reduce=None``), trace (:func:`torque_statistics`,
+    and the samples as the scan's output), the gradient surrogate's p-sums (:mod:`jaxuw.sim.gradient`)
+    and the multirate grid as one loop (a :func:`switched_clock`). ``clock(k) -> (t, h, method)``;
+    samples of steps k ≥ ``k_window`` are in the evaluation window (``None``: none). Run it with
+    :func:`scan_segment`.
+
+    A stepper with a time table gets its time functions from the carry, computed at the end of the
+    step before: a value that crosses the loop boundary is stored once, where one computed inside the
+    step would be recomputed by XLA in every fusion that reads it. The values are the same."""
+
+    def __init__(self, stepper, clock: Callable, k_window: Optional[int], sim: SimSettings, record: bool = False,
+                 reduce: Optional[Callable] = None):
+        self.stepper, self.clock, self.k_window, self.max_speed = stepper, clock, k_window, sim.max_speed
+        self.record, self.reduce = record, reduce
+
+    def initial_table(self, k):
+        return self.stepper.time_table(*self.clock(k)) if self.stepper.has_time_table else None
+
+    def __call__(self, carry: RolloutCarry, k):
+        t, h, method = self.clock(k)
+        x_new, sig = self.stepper.step(t, carry.x, h, carry.table, method)
+        me1, mft, inwin = carry.max_abs_e1, carry.max_abs_ftilde, False
+        if self.k_window is not None:
+            inwin = k >= self.k_window
             me1 = jnp.where(inwin, jnp.maximum(me1, jnp.abs(sig.e1)), me1)
             mft = jnp.where(inwin, jnp.maximum(mft, jnp.abs(sig.ftilde)), mft)
-        return (x_new, bad | is_bad(x_new, sim.max_speed), me1, mft, acc, tf), None
+        acc = carry.acc if self.reduce is None else self.reduce(carry.acc, sig, inwin, h)
+        out = (t, carry.x.phi, carry.x.dphi, sig) if self.record else None
+        bad = carry.diverged | is_bad(x_new, self.max_speed)
+        return RolloutCarry(x_new, bad, me1, mft, acc, self.initial_table(k + 1)), out
 
-    body.initial_table = lambda k: step.time_table(*locate(k))
-    body.n = starts[-1]
-    return body
+
+def make_body(stepper, seg: Segment, sim: SimSettings, dtype, record: bool = False,
+              reduce: Optional[Callable] = None) -> Body:
+    """The :class:`Body` of one segment (its clock, its window)."""
+    return Body(stepper, segment_clock(seg, dtype), seg.k_window if seg.k_window < seg.n else None, sim,
+                record, reduce)
 
 
-def scan_segment(body, carry, ks, checkpoint: bool = False):
-    """``lax.scan(body, carry, ks)`` for a :func:`make_body` body over the step numbers ``ks`` (a
-    non-empty int32 range), with the time table of the first step added to and removed from the carry;
-    ``checkpoint=True`` scans ``jax.checkpoint(body)`` (reverse mode stores only the carry per step)."""
+def switched_stepper(gains, plant, task, ctrl, sim: SimSettings, segments):
+    """The fused kernel's switched stepper over ``segments`` (a :class:`~jaxuw.sim.kernel.FusedStepper`
+    with a tuple of methods), or ``None`` where one loop does not apply: ``sim.one_loop`` off, a single
+    segment, a segment the kernel does not cover, or methods of different stage counts."""
+    names = tuple(seg.integrator for seg in segments)
+    if (not sim.one_loop or len(segments) < 2
+            or not all(kernel.applies(plant, ctrl, dataclasses.replace(sim, integrator=n)) for n in names)
+            or len({TABLEAUX[n].stages for n in names}) > 1):
+        return None
+    task, _, centres = prepared(gains, plant, task, ctrl)
+    return make_stepper(gains, plant, task, ctrl, sim, names, centres)
+
+
+def make_switched_body(stepper, segments, sim: SimSettings, dtype):
+    """The :class:`Body` of the whole multirate grid as one loop (metrics mode, a switched ``stepper``):
+    the window maxima are those of the last segment's in-window steps (the others have none: checked).
+    The values of one loop per segment within rounding (tested to 1e-9). Returns (body, total steps)."""
+    if any(seg.k_window < seg.n for seg in segments[:-1]):
+        raise ValueError("make_switched_body: only the last segment may hold window samples")
+    clock, n, starts = switched_clock(segments, dtype)
+    last = segments[-1]
+    k_window = starts[-2] + last.k_window if last.k_window < last.n else None
+    return Body(stepper, clock, k_window, sim), n
+
+
+def scan_segment(body: Body, carry: RolloutCarry, ks, checkpoint: bool = False):
+    """``lax.scan(body, carry, ks)`` over the step numbers ``ks`` (a non-empty int32 range), with the
+    carry's time table set to that of the first step; ``checkpoint=True`` scans ``jax.checkpoint(body)``
+    (reverse mode stores only the carry per step)."""
     fn = jax.checkpoint(body) if checkpoint else body
-    if body.initial_table is None:
-        return jax.lax.scan(fn, carry, ks)
-    carry, out = jax.lax.scan(fn, (*carry, body.initial_table(ks[0])), ks)
-    return carry[:5], out
+    return jax.lax.scan(fn, carry._replace(table=body.initial_table(ks[0])), ks)
 
 
 def torque_statistics(acc, sig, in_window, h):
@@ -272,37 +292,38 @@ def torque_statistics(acc, sig, in_window, h):
     return jnp.maximum(acc[0], jnp.abs(sig.tau)), acc[1] + h * sig.tau**2
 
 
-def finish_metrics(step, carry, t_end, h_last, reduce: Optional[Callable] = None):
+def finish_metrics(stepper, carry: RolloutCarry, t_end, h_last, reduce: Optional[Callable] = None):
     """Add the final sample (t = duration, weight ``h_last``) to the maxima (and to ``reduce``'s
-    accumulator, if given) and compute the fitness."""
-    x, bad, me1, mft, acc = carry
-    # the signals at t_end are the first stage's: the fused kernel's step.signals traces that stage alone
-    sig = step.signals(t_end, x) if hasattr(step, "signals") else step(t_end, x, 0.0)[1]
-    me1 = jnp.maximum(me1, jnp.abs(sig.e1))
-    mft = jnp.maximum(mft, jnp.abs(sig.ftilde))
-    if reduce is not None:
-        acc = reduce(acc, sig, True, h_last)
-    fit, bad = fitness(me1, mft, bad)
+    accumulator, if given) and compute the fitness. Returns (Metrics, the final sample, the accumulator)."""
+    x = carry.x
+    sig = stepper.signals(t_end, x)
+    me1 = jnp.maximum(carry.max_abs_e1, jnp.abs(sig.e1))
+    mft = jnp.maximum(carry.max_abs_ftilde, jnp.abs(sig.ftilde))
+    acc = carry.acc if reduce is None else reduce(carry.acc, sig, True, h_last)
+    fit, bad = fitness(me1, mft, carry.diverged)
     return Metrics(me1, mft, fit, bad), (t_end, x.phi, x.dphi, sig), acc
 
 
-def _start(gains, plant, task, ctrl, sim, record):
-    """The segments, each with its step, the dtype and the initial carry."""
-    segments = time_grid(task, sim)
-    steps = {}
-    for seg in segments:
-        if seg.integrator not in steps:
-            steps[seg.integrator], x0 = step_and_initial_state(gains, plant, task, ctrl, sim, seg.integrator)
-    dtype = x0.phi.dtype
-    zeros = jnp.zeros_like(x0.phi)
-    # every carried leaf depends on the gains, so that vmap's scan rule batches the loop body once
-    # (a leaf that starts unbatched and becomes batched makes it batch the body a second time)
-    # (vmap over the gains; zeros_like would not depend on the value, 0·gain would be NaN for an infinite one)
+def initial_carry(gains, x0: ClosedLoopState, sim: SimSettings, acc_like: int = 0) -> RolloutCarry:
+    """The carry at t = 0 with ``acc_like`` accumulators shaped like φ (zeros). Every carried leaf
+    depends on the gains, so that vmap's scan rule batches the loop body once (a leaf that starts
+    unbatched and becomes batched makes it batch the body a second time); the mark is
+    where(True, 0, gain), not 0·gain, which would be NaN for an infinite gain."""
     mark = jnp.where(True, 0.0, jnp.ravel(jax.tree_util.tree_leaves(gains)[0])[0])
     x0 = jax.tree_util.tree_map(lambda a: a + mark, x0)
-    zeros = zeros + mark
-    carry = (x0, is_bad(x0, sim.max_speed), zeros, zeros, (zeros, zeros) if record else ())
-    return [(seg, steps[seg.integrator]) for seg in segments], dtype, carry
+    zeros = jnp.zeros_like(x0.phi) + mark
+    return RolloutCarry(x0, is_bad(x0, sim.max_speed), zeros, zeros, tuple(zeros for _ in range(acc_like)))
+
+
+def _start(gains, plant, task, ctrl, sim, record):
+    """The segments, each with its stepper, the dtype and the initial carry."""
+    segments = time_grid(task, sim)
+    steppers = {}
+    for seg in segments:
+        if seg.integrator not in steppers:
+            steppers[seg.integrator], x0 = step_and_initial_state(gains, plant, task, ctrl, sim, seg.integrator)
+    carry = initial_carry(gains, x0, sim, 2 if record else 0)
+    return [(seg, steppers[seg.integrator]) for seg in segments], x0.phi.dtype, carry
 
 
 def _t_end(segments, dtype):
@@ -319,15 +340,15 @@ def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller,
     (it is sticky), or when a metric is non-finite.
     """
     segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=False)
-    one = switched_step(gains, plant, task, ctrl, sim, [seg for seg, _ in segments])
+    one = switched_stepper(gains, plant, task, ctrl, sim, [seg for seg, _ in segments])
     if one is not None:  # one loop over every segment: XLA compiles the step once
-        body = make_switched_body(one, [seg for seg, _ in segments], sim, dtype)
-        carry, _ = scan_segment(body, carry, jnp.arange(body.n, dtype=jnp.int32))
+        body, n = make_switched_body(one, [seg for seg, _ in segments], sim, dtype)
+        carry, _ = scan_segment(body, carry, jnp.arange(n, dtype=jnp.int32))
         return finish_metrics(one, carry, *_t_end(segments, dtype))[0]  # the last method at t_end
-    for seg, step in segments:
-        body = make_body(step, seg, sim, dtype, record=False)
+    for seg, stepper in segments:
+        body = make_body(stepper, seg, sim, dtype)
         carry, _ = scan_segment(body, carry, jnp.arange(seg.n, dtype=jnp.int32))
-    return finish_metrics(step, carry, *_t_end(segments, dtype))[0]
+    return finish_metrics(stepper, carry, *_t_end(segments, dtype))[0]
 
 
 def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings):
@@ -341,8 +362,8 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
     """
     segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=True)
     parts = []
-    for seg, step in segments:
-        body = make_body(step, seg, sim, dtype, record=True, reduce=torque_statistics)
+    for seg, stepper in segments:
+        body = make_body(stepper, seg, sim, dtype, record=True, reduce=torque_statistics)
         every = seg.record_every
 
         def chunk(carry, k0, body=body, every=every):
@@ -355,12 +376,13 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
         if head:
             carry, _ = scan_segment(body, carry, jnp.arange(head, dtype=jnp.int32))
         n_chunks, rem = divmod(seg.n - head, every)
+        carry = carry._replace(table=body.initial_table(jnp.asarray(head, jnp.int32)))  # this stepper's table
         carry, recs = jax.lax.scan(chunk, carry, head + jnp.arange(n_chunks, dtype=jnp.int32) * every)
         parts.append(recs)
         if rem:
             carry, _ = scan_segment(body, carry, head + n_chunks * every + jnp.arange(rem, dtype=jnp.int32))
     t_end, h_last = _t_end(segments, dtype)
-    metrics, last, (peak, sumsq) = finish_metrics(step, carry, t_end, h_last, torque_statistics)
+    metrics, last, (peak, sumsq) = finish_metrics(stepper, carry, t_end, h_last, torque_statistics)
     t, phi, dphi, sigs = jax.tree_util.tree_map(lambda l, *r: jnp.concatenate([*r, l[None]]), last, *parts)
     total = sum(seg.n * seg.h for seg, _ in segments) + h_last
     return Trace(t, phi, dphi, sigs, peak, jnp.sqrt(sumsq / total)), metrics

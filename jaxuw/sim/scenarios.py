@@ -48,9 +48,12 @@ import math
 import re
 from typing import Any, Dict, List, Optional, Tuple
 
+import jax
 import numpy as np
 
 from jaxuw.config import ConfigError, load_toml, validate
+from jaxuw.config_text import dumps_toml, toml_value
+from jaxuw.sim.simulate import as_arrays
 
 CURRENT_KEYS = ("base", "step", "step_time", "direction", "oscillation_amplitude", "oscillation_frequency")
 PLANT_KEYS = ("m_dry", "ca", "cd", "rho")
@@ -108,7 +111,6 @@ class ScenarioSet:
     def to_toml(self) -> str:
         """The set as a scenario file (the parsed spec with the effective aggregate): what a run
         directory keeps as ``scenarios.toml``, so that a resume rebuilds exactly this set."""
-        from jaxuw.config_text import dumps_toml, toml_value
 
         spec = {k: v for k, v in self.spec.items() if k != "scenario"}
         spec["aggregate"] = self.aggregate
@@ -130,9 +132,7 @@ class ScenarioSet:
 
     def stacked(self, dtype):
         """(plants, tasks) as single pytrees whose leaves have a leading scenario axis (host arrays)."""
-        import jax
 
-        from jaxuw.sim.simulate import as_arrays
 
         def stack(items):
             arrs = [as_arrays(x, dtype) for x in items]

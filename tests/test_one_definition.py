@@ -1,0 +1,95 @@
+"""Each equation is written once: the simulation core composes the model's and the controller's
+functions, and the fused step says which configurations it covers."""
+
+import ast
+import dataclasses
+import os
+
+import jaxuw
+from jaxuw import params
+from jaxuw.sim import kernel
+
+ROOT = os.path.dirname(jaxuw.__file__)
+
+#: the elementary functions of the physics: none of them is called in jaxuw/sim/ or jaxuw/opt/
+PHYSICS_FUNCTIONS = {"sin", "cos", "tan", "sincos", "exp", "expm1", "sqrt", "arctan", "arctan2", "hypot", "inv",
+                     "solve", "pinv", "cho_solve", "lu_solve"}
+#: (file, function, name, why) of the uses that are not physics
+NOT_PHYSICS = {
+    ("sim/rollout.py", "rollout_trace", "sqrt", "the RMS torque of a trace, a statistic"),
+    ("opt/descent.py", "_sigmoid", "exp", "the logistic map from R^d to the gene box, host-side"),
+    *(("opt/search.py", f, n, "CMA-ES's own step-size and covariance arithmetic, host-side")
+      for f, n in (("__init__", "sqrt"), ("_eig", "sqrt"), ("tell", "sqrt"), ("tell", "exp"))),
+}
+
+
+def _calls(path):
+    """[(enclosing function, called name)] of the attribute or plain-name calls in ``path``."""
+    tree = ast.parse(open(path, encoding="utf-8").read())
+    found = []
+
+    def visit(node, fn):
+        for ch in ast.iter_child_nodes(node):
+            name = ch.name if isinstance(ch, (ast.FunctionDef, ast.AsyncFunctionDef)) else fn
+            if isinstance(ch, ast.Call):
+                f = ch.func
+                called = f.attr if isinstance(f, ast.Attribute) else f.id if isinstance(f, ast.Name) else None
+                if called in PHYSICS_FUNCTIONS:
+                    found.append((fn, called))
+            visit(ch, name)
+
+    visit(tree, None)
+    return found
+
+
+def _uses(package):
+    out = []
+    for d, _, fs in os.walk(os.path.join(ROOT, package)):
+        for f in sorted(fs):
+            if f.endswith(".py"):
+                rel = os.path.relpath(os.path.join(d, f), ROOT)
+                out += [(rel, fn, name) for fn, name in _calls(os.path.join(d, f))]
+    return out
+
+
+def test_no_physics_functions_in_sim_or_opt():
+    """No sin, cos, exp, sqrt or linear solve of the physics in jaxuw/sim/ or jaxuw/opt/: the fused
+    step, the time table and the generic path call :mod:`jaxuw.model` and :mod:`jaxuw.control`."""
+    allowed = {(f, fn, n) for f, fn, n, _ in NOT_PHYSICS}
+    uses = _uses("sim") + _uses("opt")
+    assert [u for u in uses if u not in allowed] == []
+    assert allowed <= set(uses), "an allowed use is gone: drop it from NOT_PHYSICS"
+
+
+def test_the_rule_sees_a_physics_call(tmp_path):
+    src = tmp_path / "f.py"
+    src.write_text("import jax.numpy as jnp\ndef step(x):\n    return jnp.sin(x) + jnp.linalg.solve(x, x)\n")
+    assert _calls(str(src)) == [("step", "sin"), ("step", "solve")]
+
+
+def test_one_polynomial_sincos():
+    """The polynomial sin/cos is defined once, in :mod:`jaxuw.model.numerics`."""
+    defs = []
+    for d, _, fs in os.walk(ROOT):
+        for f in fs:
+            if f.endswith(".py"):
+                tree = ast.parse(open(os.path.join(d, f), encoding="utf-8").read())
+                defs += [os.path.relpath(os.path.join(d, f), ROOT) for n in ast.walk(tree)
+                         if isinstance(n, ast.FunctionDef) and n.name == "sincos"]
+    assert defs == [os.path.join("model", "numerics.py")]
+
+
+def test_every_field_is_classified_for_the_fused_step():
+    """Every field of the configuration is in :data:`jaxuw.sim.kernel.FUSED_FIELDS`: supported by the
+    fused step, not part of a step, or with the values the fused step needs (otherwise the generic
+    step runs). A new field fails here until it is classified, so that it cannot silently send a
+    run down the slow path."""
+    sections = {"plant": params.Plant, "current": params.Current, "controller": params.Controller,
+                "task": params.Task, "sim": params.SimSettings}
+    assert set(kernel.FUSED_FIELDS) == set(sections)
+    for name, cls in sections.items():
+        fields = {f.name for f in dataclasses.fields(cls)}
+        assert set(kernel.FUSED_FIELDS[name]) == fields, name
+    for name, table in kernel.FUSED_FIELDS.items():
+        for field, rule in table.items():
+            assert rule in (kernel.SUPPORTED, kernel.NOT_IN_THE_STEP) or (isinstance(rule, tuple) and rule), (name, field)
