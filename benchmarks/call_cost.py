@@ -2,11 +2,11 @@
 
     python benchmarks/call_cost.py [--sizes 4,6,8,12,16,32] [--duration 60] [--repeat 3] [--one-loop-ab] [--json FILE]
 
-Each size is one program of the default multirate grid (``sim.adaptive_batch = false`` with the
+Each size is one program of the default multirate grid (``evaluator.adaptive_batch = false`` with the
 evaluator's batch set to the size, so 3 and 6 per device are measured too), compiled first (reported
 apart) and then called ``--repeat`` times in turn with the others on random valid chromosomes (seed 0):
 the minimum per call and per chromosome. On a CPU with one kernel per loop the cost per chromosome is
-flat (benchmarks/NOTES.md, "tenth session"), which is why ``sim.call_sizes = "split"`` runs a large
+flat (benchmarks/NOTES.md, "tenth session"), which is why ``evaluator.call_sizes = "split"`` runs a large
 generation as several calls of 2–4 chromosomes per device. ``--one-loop-ab``: for each size also an
 evaluator with ``sim.one_loop = false`` in the same process, called alternately (compile and call times).
 """
@@ -38,7 +38,7 @@ def main():
         chroms[size] = GA.random_valid(np.random.default_rng(0), size, 9)
         for name, one in modes.items():
             cfg = from_dict({"task": {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)},
-                             "sim": {"adaptive_batch": False, "one_loop": one}})
+                             "sim": {"one_loop": one}, "evaluator": {"adaptive_batch": False}})
             ev, _ = _common.evaluator_of_size(cfg, size, chroms[size])
             evs[(size, name)] = ev
             print(f"size {size:3d} {name}: compiled in {ev.compile_s:.1f} s", flush=True)

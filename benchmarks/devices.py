@@ -4,8 +4,8 @@
     python benchmarks/devices.py --quick           # 16 × 3 generations of 2-s simulations, P = 64 of 1 s
     python benchmarks/devices.py --json out.json
 
-The process exposes two host devices (CPU cores); each case runs with ``sim.devices = 1`` and then
-``sim.devices = 2`` (the population axis sharded over both), through the same code as ``jaxuw tune``
+The process exposes two host devices (CPU cores); each case runs with ``evaluator.devices = 1`` and then
+``evaluator.devices = 2`` (the population axis sharded over both), through the same code as ``jaxuw tune``
 (``jaxuw.tune``) and its evaluator (``PopulationEvaluator``). Compile and run time are reported apart.
 """
 
@@ -24,7 +24,7 @@ from jaxuw.opt.evaluator import PopulationEvaluator
 
 
 def ga_case(devices, quick):
-    data = {"sim": {"devices": devices}}
+    data = {"evaluator": {"devices": devices}}
     if quick:
         data.update(task={"duration": 2.0, "eval_window": 1.0}, ga={"generations": 3})
     cfg = from_dict(data)
@@ -36,7 +36,7 @@ def ga_case(devices, quick):
 
 def population_case(devices, quick, population):
     duration = 1.0 if quick else 10.0
-    cfg = from_dict({"task": {"duration": duration, "eval_window": duration / 2}, "sim": {"devices": devices}})
+    cfg = from_dict({"task": {"duration": duration, "eval_window": duration / 2}, "evaluator": {"devices": devices}})
     chroms = GA.random_valid(np.random.default_rng(0), population, cfg.ga.bits)
     ev = PopulationEvaluator(cfg, population)
     t0 = time.perf_counter()

@@ -44,8 +44,8 @@ def worker(args):
     from jaxuw.run.xla_setup import loops_are_one_kernel
 
     cfg = from_dict({"task": {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)},
-                     "sim": {"adaptive_batch": False,
-                             "stage_values": os.environ.get(STAGE_VALUES_ENV, "stored")}})
+                     "sim": {"stage_values": os.environ.get(STAGE_VALUES_ENV, "stored")},
+                     "evaluator": {"adaptive_batch": False}})
     evs, chroms = {}, {}
     nd = args.devices or len(jax.devices())
     for b in (int(x) for x in args.batches.split(",")):

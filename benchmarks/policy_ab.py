@@ -27,7 +27,8 @@ def main():
     _common.use_devices(args.devices)
     import numpy as np
 
-    from jaxuw.config import ConfigError, apply_set, from_dict
+    from jaxuw.config import ConfigError, from_dict
+    from jaxuw.config_text import apply_set
     from jaxuw.opt import ga as GA
     from jaxuw.opt.evaluator import PopulationEvaluator
     from jaxuw.sim.rollout import steps_per_rollout
@@ -38,7 +39,7 @@ def main():
     cfgs = {}
     for name, sets in settings.items():
         data = {"task": {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)},
-                "sim": {"adaptive_batch": False}}
+                "evaluator": {"adaptive_batch": False}}
         try:
             for item in sets:
                 apply_set(data, item)

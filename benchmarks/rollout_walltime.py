@@ -45,7 +45,7 @@ def main():
     chrom = GA.random_valid(np.random.default_rng(0), 16, 9)
     chrom[0] = GA.encode(np.array([1, 19, 470, 288, 29, 47, 27]), 9)
     for nd in sorted({1, args.devices}):
-        ev = PopulationEvaluator(from_dict({"task": {"duration": args.duration}, "sim": {"devices": nd}}), 16)
+        ev = PopulationEvaluator(from_dict({"task": {"duration": args.duration}, "evaluator": {"devices": nd}}), 16)
         t0 = time.perf_counter()
         ev(chrom)
         run = time.perf_counter() - t0

@@ -33,7 +33,8 @@ def main():
     from jaxuw.sim.rollout import steps_per_rollout
 
     cfg = from_dict({"task": {"duration": args.horizon, "eval_window": args.horizon / 2},
-                     "sim": {"policy": "uniform", "kernel": args.kernel, "adaptive_batch": False}})
+                     "sim": {"policy": "uniform", "kernel": args.kernel},
+                     "evaluator": {"adaptive_batch": False}})
     n = steps_per_rollout(cfg.task, cfg.sim)
     rows = []
     for b in (int(x) for x in args.batches.split(",")):

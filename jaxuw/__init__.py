@@ -14,7 +14,8 @@ own calls (``jax.enable_x64`` as a context manager).
 """
 
 from jaxuw._version import __version__
-from jaxuw.config import Config, ConfigError, from_dict, load_toml, to_dict, validate
+from jaxuw.config import Config, ConfigError, from_dict, to_dict, validate
+from jaxuw.config_text import load_toml
 from jaxuw.params import (
     GAIN_NAMES,
     PAPER_GA,

@@ -29,6 +29,7 @@ from jaxuw.params import (
     GAIN_NAMES,
     Controller,
     Current,
+    EvaluatorSettings,
     Gains,
     GASettings,
     GeneRange,
@@ -39,9 +40,7 @@ from jaxuw.params import (
     SimSettings,
     Task,
 )
-from jaxuw.config_text import (
-    ConfigError, apply_set, config_diff, dumps_toml, load_toml, parse_assignments, read_waypoints,
-)
+from jaxuw.config_text import ConfigError, read_waypoints
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +52,7 @@ class Config:
     gains: Gains = PAPER_GA
     pd_gains: PDGains = PAPER_PD
     ga: GASettings = dataclasses.field(default_factory=GASettings)
+    evaluator: EvaluatorSettings = dataclasses.field(default_factory=EvaluatorSettings)
 
     def replace(self, **sections) -> "Config":
         return dataclasses.replace(self, **sections)
@@ -66,7 +66,7 @@ CHOICES = {
     ("sim", "policy"): ("multirate", "uniform"),
     ("sim", "kernel"): ("auto", "generic"),
     ("sim", "stage_values"): ("stored", "recomputed"),
-    ("sim", "call_sizes"): ("auto", "split", "powers"),
+    ("evaluator", "call_sizes"): ("auto", "split", "powers"),
     ("plant", "drag_model"): ("lumped", "strip"),
     ("plant", "drag_area"): ("projected", "disc"),
     ("task", "trajectory"): ("sine", "waypoints"),
@@ -97,7 +97,7 @@ RULES = {
     ("sim", "switch_margin"): (lambda v: v >= 0, ">= 0 s"),
     ("sim", "max_speed"): (lambda v: v > 0, "> 0 rad/s"),
     ("sim", "record_every"): (lambda v: v >= 1, "an integer >= 1"),
-    ("sim", "devices"): (lambda v: v >= 0, "an integer >= 0 (0: all local devices)"),
+    ("evaluator", "devices"): (lambda v: v >= 0, "an integer >= 0 (0: all local devices)"),
     ("gains", "mu"): (lambda v: v > 0, "> 0"),
     ("ga", "population"): (lambda v: 2 <= v <= 1_000_000, "an integer in [2, 1000000]"),
     ("ga", "generations"): (lambda v: v >= 1, "an integer >= 1"),
@@ -109,7 +109,7 @@ RULES = {
     ("ga", "seed"): (lambda v: v >= 0, "an integer >= 0"),
 }
 
-SECTIONS = ("plant", "task", "controller", "sim", "gains", "pd_gains", "ga")
+SECTIONS = ("plant", "task", "controller", "sim", "gains", "pd_gains", "ga", "evaluator")
 
 
 # ------------------------------------------------------------------------------------ to/from dicts
@@ -144,8 +144,9 @@ def to_dict(cfg: Config) -> Dict[str, Any]:
     d["pd_gains"] = {k: float(v) for k, v in cfg.pd_gains._asdict().items()}
     d["ga"] = _dc_dict(cfg.ga)
     genes = d["ga"].pop("genes")
-    if genes:  # [ga.genes.NAME] tables; absent when the paper's box is used (old run files stay equal)
+    if genes:  # [ga.genes.NAME] tables; absent when the paper's box is used
         d["ga"]["genes"] = {k: {f: v for f, v in dataclasses.asdict(r).items() if v is not None} for k, r in genes.items()}
+    d["evaluator"] = _dc_dict(cfg.evaluator)
     return d
 
 
@@ -325,7 +326,7 @@ def _check_dc(section, dc):
 
 def validate(cfg: Config) -> None:
     """Raise :class:`ConfigError` for the first invalid field of ``cfg`` (host side, before tracing)."""
-    for section in ("plant", "task", "controller", "sim", "ga"):
+    for section in ("plant", "task", "controller", "sim", "ga", "evaluator"):
         _check_dc(section, getattr(cfg, section))
     for name, value in cfg.gains.as_dict().items():
         _check("gains", name, value)
@@ -399,8 +400,4 @@ def validate(cfg: Config) -> None:
         raise ConfigError(f"ga.tournament: must be in [1, ga.population = {ga.population}] (got {ga.tournament})")
 
 
-# Keep names importable for type checkers.
-__all__ = [
-    "Config", "ConfigError", "Current", "from_dict", "to_dict", "validate", "load_toml", "apply_set",
-    "dumps_toml", "parse_gains", "parse_pd_gains", "parse_assignments", "config_diff",
-]
+__all__ = ["Config", "ConfigError", "Current", "from_dict", "to_dict", "validate", "parse_gains", "parse_pd_gains"]

@@ -171,9 +171,8 @@ class Controller:
 @dataclasses.dataclass(frozen=True)
 class SimSettings:
     """Settings of the numerical simulation (README "Step size and precision"); a pytree whose one
-    leaf is ``max_speed`` (traced), every other field static (it fixes shapes or code paths; the
-    ones that fix neither, devices, adaptive_batch and call_sizes, are dropped from the jit key by
-    program_key).
+    leaf is ``max_speed`` (traced), every other field static (it fixes shapes or code paths). How a
+    batch is spread over the machine is :class:`EvaluatorSettings`, apart.
 
     dt            the reference step (s): the step of the ``uniform`` policy, of the stability fallback,
                   of ``--conditioning`` and of the gradient surrogate, with ``integrator``. Default 0.1 ms
@@ -242,23 +241,6 @@ class SimSettings:
                   up (numerically or physically) and it is flagged ``diverged``.
     record_every  in trace mode, keep one sample every ``record_every·dt`` seconds (on a grid of step h:
                   every round(record_every·dt/h) steps).
-    devices       how many local devices share a population's evaluation (the population axis is
-                  sharded over them); 0 = all. ``jaxuw`` on the CLI exposes every CPU core as a host
-                  device; in your own process, call ``jaxuw.run.xla_setup.configure(2)`` (two devices and
-                  the CLI's one kernel per loop) before JAX starts to get two.
-    adaptive_batch  evaluate a GA generation's few new chromosomes on a smaller compiled batch
-                  instead of padding the full one [decision: on by default, it saves ~40 % of a paper
-                  GA]; ``call_sizes`` says which sizes. ``false``: one program of the whole population.
-    call_sizes    the compiled batch sizes under ``adaptive_batch``. ``"split"``: 2, 3 and 4 chromosomes
-                  per device, a larger batch split into several calls (the fewest padded slots, plus one
-                  slot's cost per call): on a CPU a call costs in proportion to its batch from 2 per
-                  device on (one kernel per loop), so larger programs buy nothing and padding a
-                  generation of 5 to 8 wastes 3 of 8 slots (benchmarks/NOTES.md, "tenth session").
-                  ``"powers"``: one call of the smallest devices·2^k that holds the batch (the ninth
-                  session's default; right where a call's cost hardly grows with its batch, as on an
-                  accelerator). ``"auto"`` (default): ``"split"`` on CPU devices, else ``"powers"``.
-                  On the fused kernel's path every size gives a chromosome the same fitness bits
-                  (tested), so the choice changes the time only (the generic step: within ≈ 1e-10).
     """
 
     dt: float = 1e-4
@@ -275,9 +257,6 @@ class SimSettings:
     precision: str = "float64"
     max_speed: float = 50.0
     record_every: int = 100
-    devices: int = 0
-    adaptive_batch: bool = True
-    call_sizes: str = "auto"
 
     def n_steps(self, duration: float) -> int:
         """Steps of the uniform (reference) grid over ``duration``."""
@@ -292,11 +271,9 @@ class SimSettings:
                 f"{self.window_dt:g} s from {self.switch_margin:g} s before the window")
 
     def program_key(self, trace: bool = False) -> "SimSettings":
-        """These settings with the fields that do not change a rollout's traced program set to their
-        defaults (``devices``, ``adaptive_batch``, ``call_sizes``; ``record_every`` unless ``trace``):
-        what to pass as a static ``jit`` argument, so that changing them reuses the compiled rollout."""
-        return dataclasses.replace(self, devices=0, adaptive_batch=True, call_sizes="auto",
-                                   record_every=self.record_every if trace else 100)
+        """These settings with ``record_every`` set to its default unless ``trace`` (it does not change a
+        metrics rollout's traced program): what to pass as a static ``jit`` argument."""
+        return dataclasses.replace(self, record_every=self.record_every if trace else 100)
 
 
 class Gains(NamedTuple):
@@ -369,6 +346,36 @@ class GeneRange:
     high: float
     scale: str = "linear"
     bits: Optional[int] = None
+
+
+@dataclasses.dataclass(frozen=True)
+class EvaluatorSettings:
+    """How the population evaluator (:class:`jaxuw.opt.evaluator.PopulationEvaluator`) spreads a batch
+    over the machine (config section ``[evaluator]``). None of these fields changes a number: only
+    the time a batch takes.
+
+    devices         how many local devices share a population's evaluation (the population axis is
+                    sharded over them); 0 = all. ``jaxuw`` on the CLI exposes every CPU core as a host
+                    device; in your own process, call ``jaxuw.run.xla_setup.configure(2)`` (two devices and
+                    the CLI's one kernel per loop) before JAX starts to get two.
+    adaptive_batch  evaluate a GA generation's few new chromosomes on a smaller compiled batch
+                    instead of padding the full one [decision: on by default, it saves ~40 % of a paper
+                    GA]; ``call_sizes`` says which sizes. ``false``: one program of the whole population.
+    call_sizes      the compiled batch sizes under ``adaptive_batch``. ``"split"``: 2, 3 and 4 chromosomes
+                    per device, a larger batch split into several calls (the fewest padded slots, plus one
+                    slot's cost per call): on a CPU a call costs in proportion to its batch from 2 per
+                    device on (one kernel per loop), so larger programs buy nothing and padding a
+                    generation of 5 to 8 wastes 3 of 8 slots (``benchmarks/call_cost.py``).
+                    ``"powers"``: one call of the smallest devices·2^k that holds the batch (right where
+                    a call's cost hardly grows with its batch, as on an accelerator). ``"auto"``
+                    (default): ``"split"`` on CPU devices, else ``"powers"``.
+                    On the fused kernel's path every size gives a chromosome the same fitness bits
+                    (tested), so the choice changes the time only (the generic step: within ≈ 1e-10).
+    """
+
+    devices: int = 0
+    adaptive_batch: bool = True
+    call_sizes: str = "auto"
 
 
 @dataclasses.dataclass(frozen=True)

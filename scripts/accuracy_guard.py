@@ -22,7 +22,8 @@ import jaxuw  # noqa: E402
 from jaxuw.opt import ga as GA  # noqa: E402
 from jaxuw.opt.guard import guard_sample  # noqa: E402
 from jaxuw.sim.conditioning import accuracy_guard  # noqa: E402
-from jaxuw.config import ConfigError, apply_set, from_dict  # noqa: E402
+from jaxuw.config import ConfigError, from_dict
+from jaxuw.config_text import apply_set  # noqa: E402
 
 
 def main():

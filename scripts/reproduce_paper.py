@@ -127,7 +127,7 @@ def calibrated_preset_rows(cfg):
     """Rows for scripts/configs/paper_calibrated.toml (the calibration's best), when it exists."""
     if not os.path.exists(PRESET):
         return []
-    from jaxuw.config import load_toml
+    from jaxuw.config_text import load_toml
 
     pcfg = from_dict(load_toml(PRESET))
     pcfg = pcfg.replace(task=dataclasses.replace(pcfg.task, duration=cfg.task.duration, eval_window=cfg.task.eval_window))

@@ -36,7 +36,8 @@ def main():
     import jaxuw
     from jaxuw.sim import scenarios as S
     from jaxuw.report.compare import compare_scenarios, scenarios_markdown
-    from jaxuw.config import ConfigError, from_dict, load_toml
+    from jaxuw.config import ConfigError, from_dict
+    from jaxuw.config_text import load_toml
 
     try:
         if os.path.exists(args.out) and os.listdir(args.out):

@@ -11,7 +11,8 @@ import pytest
 import jaxuw
 from jaxuw.model import nlink
 from jaxuw.model import plant as P
-from jaxuw.config import ConfigError, from_dict, load_toml
+from jaxuw.config import ConfigError, from_dict
+from jaxuw.config_text import load_toml
 from jaxuw.params import Plant
 from jaxuw.sim.simulate import as_arrays
 from tests.conftest import ROOT

@@ -17,7 +17,7 @@ from jaxuw.run import compile_cache
 from tests.conftest import ROOT, run_cli
 
 GENES = np.array([[1, 19, 470, 288, 29, 47, 27], [221, 230, 508, 197, 478, 378, 463], [511] * 7])
-SHORT = {"task": {"duration": 0.3, "eval_window": 0.1}, "sim": {"adaptive_batch": False}}
+SHORT = {"task": {"duration": 0.3, "eval_window": 0.1}, "evaluator": {"adaptive_batch": False}}
 
 
 @pytest.fixture
@@ -113,7 +113,7 @@ def test_a_fresh_process_runs_the_waypoint_program_it_loads(tmp_path):
     cache folder; the second process loads the first one's program and runs it."""
     args = ["tune", "--config", os.path.join(ROOT, "scripts", "configs", "waypoints.toml"), "--duration", "0.4",
             "--set", "task.eval_window=0.2", "--population", "2", "--generations", "1", "--set", "ga.tournament=2",
-            "--set", "sim.adaptive_batch=false", "--no-progress"]
+            "--set", "evaluator.adaptive_batch=false", "--no-progress"]
     env = {"JAXUW_CACHE_DIR": str(tmp_path / "cache")}
     timings = []
     for i in range(2):

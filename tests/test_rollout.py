@@ -160,8 +160,8 @@ def test_float32_option_runs_and_is_close():
 
 
 def test_orchestration_settings_do_not_recompile_the_rollout():
-    """sim.devices / adaptive_batch (and record_every outside trace mode) do not change the traced
-    rollout, so they are normalised out of the jit key, and sim.max_speed is a traced leaf: no second
+    """The evaluator's settings (devices, adaptive_batch) are not simulation settings, record_every
+    outside trace mode is normalised out of the jit key, and sim.max_speed is a traced leaf: no second
     compilation; a field that fixes shapes (dt) compiles."""
     import dataclasses
 
@@ -172,7 +172,8 @@ def test_orchestration_settings_do_not_recompile_the_rollout():
     batch = jaxuw.stack_gains([jaxuw.PAPER_GA])
     first = jaxuw.evaluate(batch, cfg)["fitness"]
     size = rollout_metrics_batch._cache_size()
-    other = cfg.replace(sim=dataclasses.replace(cfg.sim, devices=1, adaptive_batch=False, record_every=7))
+    other = cfg.replace(sim=dataclasses.replace(cfg.sim, record_every=7),
+                        evaluator=dataclasses.replace(cfg.evaluator, devices=1, adaptive_batch=False))
     assert jaxuw.evaluate(batch, other)["fitness"] == first
     assert rollout_metrics_batch._cache_size() == size
     traced = cfg.replace(sim=dataclasses.replace(cfg.sim, max_speed=40.0))  # a leaf: no compile either

@@ -13,8 +13,8 @@ SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "po
 
 def test_sharded_equals_single_device_with_odd_population(rng):
     chrom = GA.random_valid(rng, 7, 9)
-    one = PopulationEvaluator(from_dict({**SMALL, "sim": {"dt": 5e-4, "policy": "uniform", "devices": 1}}), 7)
-    two = PopulationEvaluator(from_dict({**SMALL, "sim": {"dt": 5e-4, "policy": "uniform", "devices": 2}}), 7)
+    one = PopulationEvaluator(from_dict({**SMALL, "sim": {"dt": 5e-4, "policy": "uniform"}, "evaluator": {"devices": 1}}), 7)
+    two = PopulationEvaluator(from_dict({**SMALL, "sim": {"dt": 5e-4, "policy": "uniform"}, "evaluator": {"devices": 2}}), 7)
     assert (one.batch, two.batch) == (8, 8)  # padded to the devices × a power of two (>= 2)
     a, b = one(chrom), two(chrom)
     assert a["fitness"].shape == b["fitness"].shape == (7,)
@@ -28,5 +28,5 @@ def test_sharded_equals_single_device_with_odd_population(rng):
 
 def test_too_many_devices_is_a_config_error(tmp_path):
     r = run_cli(["tune", "--devices", "64", "--out", str(tmp_path / "run")], cwd=tmp_path)
-    assert r.returncode == 2 and "sim.devices" in r.stderr
+    assert r.returncode == 2 and "evaluator.devices" in r.stderr
     assert list(tmp_path.iterdir()) == []

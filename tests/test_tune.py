@@ -36,7 +36,7 @@ def run_a():
 
 def test_fixed_batch_is_one_compilation_and_agrees_with_adaptive(run_a):
     cfg = small(seed=3)
-    fixed = tune(cfg.replace(sim=dataclasses.replace(cfg.sim, adaptive_batch=False)))
+    fixed = tune(cfg.replace(evaluator=dataclasses.replace(cfg.evaluator, adaptive_batch=False)))
     assert fixed.n_traces + fixed.n_loaded == 1  # built here, or taken from the program cache
     assert np.array_equal(fixed.populations, run_a.populations)
     np.testing.assert_allclose(fixed.fitnesses, run_a.fitnesses, rtol=1e-6)
@@ -273,7 +273,8 @@ def test_whole_steps_are_checked_absolutely():
 def test_resume_of_a_run_written_before_the_step_size_policy(tmp_path):
     """A run directory from before sim.policy existed integrated on the uniform grid: resuming it under
     the new multirate default is refused (naming sim.policy); with sim.policy=uniform it is accepted."""
-    from jaxuw.config import ConfigError, dumps_toml, to_dict
+    from jaxuw.config import ConfigError, to_dict
+    from jaxuw.config_text import dumps_toml
     from jaxuw.run.rundir import check_run_dir
 
     cfg = small()
@@ -326,7 +327,7 @@ def test_fitness_bits_do_not_depend_on_the_batch(call_sizes):
     from jaxuw.opt import ga as GA
     from jaxuw.opt.evaluator import PopulationEvaluator
 
-    cfg = from_dict({"task": {"duration": 0.3, "eval_window": 0.2}, "sim": {"call_sizes": call_sizes}})
+    cfg = from_dict({"task": {"duration": 0.3, "eval_window": 0.2}, "evaluator": {"call_sizes": call_sizes}})
     ev = PopulationEvaluator(cfg, 11)  # rounded up to 16 on 1 or 2 devices
     nd = len(ev.devices)
     if call_sizes == "split":

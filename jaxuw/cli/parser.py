@@ -6,7 +6,8 @@ import argparse
 import os
 from typing import Dict, List, Optional
 
-from jaxuw.config import ConfigError, apply_set, load_toml
+from jaxuw.config import ConfigError
+from jaxuw.config_text import apply_set, load_toml
 
 EXIT_USAGE = 2
 
@@ -20,7 +21,7 @@ FLAG_FIELDS = {
     "ga.generations": "--generations",
     "ga.mutation": "--mutation",
     "ga.seed": "--seed",
-    "sim.devices": "--devices",
+    "evaluator.devices": "--devices",
 }
 
 
@@ -82,7 +83,7 @@ def build_parser() -> Parser:
     t.add_argument("--generations", type=int, metavar="G", help="evaluated generations (ga.generations, 50)")
     t.add_argument("--mutation", type=float, metavar="p", help="mutation probability (ga.mutation, 0.25)")
     t.add_argument("--seed", type=int, metavar="S", help="random seed (ga.seed, 0)")
-    t.add_argument("--devices", type=int, metavar="N", help="devices to shard the population over (sim.devices; 0 = all)")
+    t.add_argument("--devices", type=int, metavar="N", help="devices to shard the population over (evaluator.devices; 0 = all)")
     t.add_argument("--out", metavar="DIR", help="run directory (default: a fresh runs/tune-YYYYmmdd-HHMMSS)")
     t.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
                    help="continue the interrupted run in DIR (or in --out)")

@@ -8,7 +8,8 @@ import sys
 import time
 from typing import List, Optional
 
-from jaxuw.config import ConfigError, from_dict, parse_assignments
+from jaxuw.config import ConfigError, from_dict
+from jaxuw.config_text import parse_assignments
 
 from jaxuw.cli.parser import config_data, prepare_out
 

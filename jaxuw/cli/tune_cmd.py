@@ -7,7 +7,8 @@ import os
 import sys
 from typing import Any, Dict, Optional
 
-from jaxuw.config import ConfigError, from_dict, load_toml
+from jaxuw.config import ConfigError, from_dict
+from jaxuw.config_text import load_toml
 
 from jaxuw.cli.parser import config_data, prepare_out
 
@@ -43,7 +44,7 @@ def cmd_tune(args) -> int:
         if val is not None:
             data.setdefault("ga", {})[key] = val
     if args.devices is not None:
-        data.setdefault("sim", {})["devices"] = args.devices
+        data.setdefault("evaluator", {})["devices"] = args.devices
     return run_tune_cli(args, data)
 
 

@@ -88,13 +88,13 @@ class GradientDescent(GeneStrategy):
 
 class GradientEvaluator:
     """Metrics, log F̃ (``loss``) and ∂ log F̃ / ∂genes (``grad``) of a batch of gene levels in one
-    compiled ``jit(vmap(value_and_grad))`` call, sharded over ``sim.devices`` like the GA's evaluator."""
+    compiled ``jit(vmap(value_and_grad))`` call, sharded over ``evaluator.devices`` like the GA's evaluator."""
 
     def __init__(self, cfg: Config, batch: int):
 
 
         self.cfg, self.n_traces, self.n_loaded, self.n_fallback = cfg, 0, 0, 0
-        self.devices = local_devices(cfg.sim)
+        self.devices = local_devices(cfg.evaluator)
         nd = len(self.devices)
         self.batch = -(-batch // nd) * nd
         ctrl, sim = cfg.controller, cfg.sim

@@ -1,8 +1,8 @@
 """The compiled population evaluator: one ``jit(vmap(rollout_metrics))`` call per batch of chromosomes.
 
-The population axis is sharded over ``sim.devices`` local devices (over every process's in a
-multi-process run); the programs are compiled ahead of time. With ``sim.adaptive_batch`` a GA
-generation's new chromosomes run on programs of a few sizes (``sim.call_sizes``): on a CPU 2, 3 and 4
+The population axis is sharded over ``evaluator.devices`` local devices (over every process's in a
+multi-process run); the programs are compiled ahead of time. With ``evaluator.adaptive_batch`` a GA
+generation's new chromosomes run on programs of a few sizes (``evaluator.call_sizes``): on a CPU 2, 3 and 4
 per device, a larger generation split into several calls; elsewhere the smallest devices·2^k that holds
 them. Members that diverge under the multirate policy are simulated again on the uniform grid (stability
 fallback). Used by :func:`jaxuw.opt.tune.tune`, the other tuners and the benchmarks.
@@ -21,13 +21,13 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from jaxuw.config import Config, ConfigError
 from jaxuw.opt import ga as GA
-from jaxuw.params import Gains
+from jaxuw.params import EvaluatorSettings, Gains
 from jaxuw.run import compile_cache, xla_setup
 from jaxuw.sim.rollout import rollout_metrics
 from jaxuw.sim.scenarios import ScenarioSet, aggregate
 from jaxuw.sim.simulate import as_arrays, dtype_of, precision_context, uniform_fallback
 
-#: ``sim.call_sizes = "split"``: the chromosomes per device of the compiled programs
+#: ``evaluator.call_sizes = "split"``: the chromosomes per device of the compiled programs
 SPLIT_PER_DEVICE = (2, 3, 4)
 #: the cost of one call beyond its chromosomes, in chromosomes, with which :func:`call_plan` weighs
 #: fewer calls against fewer padded slots (a 60-s GA call on the 2-core CPU VMs of benchmarks/NOTES.md:
@@ -54,20 +54,21 @@ def call_plan(n: int, sizes) -> list:
     return sorted(plan, reverse=True)
 
 
-def local_devices(sim) -> list:
-    """The devices a population is sharded over: the first ``sim.devices`` local ones (0: all).
+def local_devices(settings: EvaluatorSettings) -> list:
+    """The devices a population is sharded over: the first ``settings.devices`` local ones (0: all).
 
-    In a multi-process run (:mod:`jaxuw.run.distributed`) the first ``sim.devices`` of *every*
+    In a multi-process run (:mod:`jaxuw.run.distributed`) the first ``settings.devices`` of *every*
     process, ordered by process: the mesh spans all of them."""
     devs = jax.local_devices()
-    if sim.devices > len(devs):
-        raise ConfigError(f"sim.devices: must be in [0, {len(devs)}] on this machine (got {sim.devices})")
+    n = settings.devices
+    if n > len(devs):
+        raise ConfigError(f"evaluator.devices: must be in [0, {len(devs)}] on this machine (got {n})")
     if jax.process_count() == 1:
-        return devs[: sim.devices or len(devs)]
+        return devs[: n or len(devs)]
     per_process: Dict[int, list] = {}
     for d in jax.devices():
         per_process.setdefault(d.process_index, []).append(d)
-    return [d for p in sorted(per_process) for d in per_process[p][: sim.devices or len(per_process[p])]]
+    return [d for p in sorted(per_process) for d in per_process[p][: n or len(per_process[p])]]
 
 
 class PopulationEvaluator:
@@ -77,12 +78,12 @@ class PopulationEvaluator:
     at least 2, is the full size; the population axis is sharded over the devices with a
     ``NamedSharding``, and padding slots repeat a real chromosome (their results are dropped).
 
-    With ``sim.adaptive_batch`` (default) the programs have the sizes ``sizes`` of ``sim.call_sizes``:
+    With ``evaluator.adaptive_batch`` (default) the programs have the sizes ``sizes`` of ``evaluator.call_sizes``:
 
     * ``"split"`` (``"auto"`` on CPU devices): ``nd × (2, 3, 4)`` chromosomes (those up to ``batch``
       per device, at least the first), and a call of n chromosomes is the calls of :func:`call_plan` (a generation of 9 is a
       call of 6 and one of 4). On a CPU a call costs in proportion to its batch from 2 per device on,
-      so padding is what costs, not the number of calls (benchmarks/NOTES.md, "tenth session").
+      so padding is what costs, not the number of calls (``benchmarks/call_cost.py``).
     * ``"powers"`` (``"auto"`` elsewhere): ``2nd, 4nd, 8nd, …, batch``, a call of n running on the
       smallest that holds n (chunks of ``batch`` first).
 
@@ -90,7 +91,7 @@ class PopulationEvaluator:
     GA does. On the fused kernel's path these programs give a chromosome the same fitness bits whatever
     the size and position (tested for 2, 3, 4, 8 per device; 1 per device, where XLA drops the batch
     axis, rounds differently and is not used); on the generic step they may differ in the 10th digit
-    (tested within 1e-6). ``sim.adaptive_batch = false``: the full size only.
+    (tested within 1e-6). ``evaluator.adaptive_batch = false``: the full size only.
 
     Under ``sim.policy = "multirate"`` a member that diverges is simulated again on the uniform grid
     (a second program, compiled on first need) and that result counts: the 2.5-ms coarse steps stay
@@ -113,8 +114,8 @@ class PopulationEvaluator:
         self.scenarios = scenarios
         self._fallback: Optional["PopulationEvaluator"] = None
         self.n_fallback = 0  # rollouts re-simulated on the uniform grid after diverging under multirate
-        ctrl, sim = cfg.controller, cfg.sim
-        self.devices = local_devices(sim)
+        ctrl, sim, hw = cfg.controller, cfg.sim, cfg.evaluator
+        self.devices = local_devices(hw)
         nd = len(self.devices)
         # at least 2 chromosomes per device: 2, 3, 4 ("split") or a power of two ("powers") per device
         # give every row the same bits whatever the batch size, the row's position and the split into
@@ -124,11 +125,11 @@ class PopulationEvaluator:
         per_device = max(2, -(-batch // nd))
         self.batch = nd * (1 << (per_device - 1).bit_length())
         self.sizes = [self.batch]
-        self.split = sim.adaptive_batch and (
-            sim.call_sizes == "split" or (sim.call_sizes == "auto" and all(d.platform == "cpu" for d in self.devices)))
+        self.split = hw.adaptive_batch and (
+            hw.call_sizes == "split" or (hw.call_sizes == "auto" and all(d.platform == "cpu" for d in self.devices)))
         if self.split:
             self.sizes = [nd * p for p in SPLIT_PER_DEVICE if p <= max(SPLIT_PER_DEVICE[0], per_device)]
-        elif sim.adaptive_batch:
+        elif hw.adaptive_batch:
             self.sizes = sorted({nd * 2 ** k for k in range(1, 64) if nd * 2 ** k < self.batch} | {self.batch})
         mesh = Mesh(np.array(self.devices), ("population",))
         self._sharded = NamedSharding(mesh, PartitionSpec("population"))
@@ -193,7 +194,7 @@ class PopulationEvaluator:
         return self._compiled[size]
 
     def precompile(self, threads: Optional[int] = None) -> None:
-        """Compile every program size of ``sim.adaptive_batch`` now instead of on first need: traced
+        """Compile every program size of ``evaluator.adaptive_batch`` now instead of on first need: traced
         and lowered one after the other (Python), each handed to XLA to compile in one of ``threads``
         threads (default: the CPUs this process may use) as soon as it is lowered, so that XLA's
         compilations (which release the GIL) overlap each other and the next size's tracing. A GA

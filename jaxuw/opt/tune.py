@@ -14,7 +14,7 @@ strategy is :class:`jaxuw.opt.GeneticAlgorithm`, the loop :func:`jaxuw.opt.drive
 Only chromosomes never evaluated before are simulated (the elite and any repeated child come from
 the run's cache). The evaluator is compiled ahead of time for a batch of ``P − 1`` chromosomes with
 elitism (``P`` without), rounded up to the number of devices times a power of two (16 for the
-paper's P = 16 on 2 devices); with ``sim.adaptive_batch`` a generation with fewer new chromosomes
+paper's P = 16 on 2 devices); with ``evaluator.adaptive_batch`` a generation with fewer new chromosomes
 runs on a smaller compiled batch (sizes 2·devices·2^k, each compiled once, on first use). The
 checkpoint is the single source of truth: ``history.csv``, ``best.json`` and ``population.npz`` are
 rewritten from it, so a run killed at any moment (even between two files) and resumed ends with the
@@ -87,7 +87,7 @@ def check_tunable(cfg: Config) -> None:
     """Checks of a tune configuration beyond :func:`validate` (host side, before anything is written)."""
     if cfg.controller.kind != "nn-do":
         raise ConfigError(f"controller.kind: tune tunes the seven gains of nn-do (got {cfg.controller.kind!r})")
-    local_devices(cfg.sim)
+    local_devices(cfg.evaluator)
 
 
 def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: bool = False,

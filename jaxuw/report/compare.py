@@ -16,7 +16,8 @@ from typing import Any, Dict, List, Optional
 import numpy as np
 
 from jaxuw._version import __version__
-from jaxuw.config import Config, ConfigError, from_dict, load_toml, parse_gains, to_dict
+from jaxuw.config import Config, ConfigError, from_dict, parse_gains, to_dict
+from jaxuw.config_text import load_toml
 from jaxuw.extras import require
 from jaxuw.opt.evaluator import PopulationEvaluator
 from jaxuw.params import PAPER_GA, PAPER_MANUAL, Gains

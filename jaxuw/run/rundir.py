@@ -14,7 +14,8 @@ from typing import Any, Dict, Optional
 
 import numpy as np
 
-from jaxuw.config import Config, ConfigError, config_diff, dumps_toml, from_dict, load_toml, to_dict
+from jaxuw.config import Config, ConfigError, from_dict, to_dict
+from jaxuw.config_text import config_diff, dumps_toml, load_toml
 from jaxuw.run.io import LockedError, RunLock, atomic_write_json, atomic_write_text
 
 CHECKPOINT = "checkpoint.npz"

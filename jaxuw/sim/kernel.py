@@ -80,8 +80,7 @@ FUSED_FIELDS = {
             "window_dt": NOT_IN_THE_STEP, "window_integrator": NOT_IN_THE_STEP, "coarse_dt": NOT_IN_THE_STEP,
             "coarse_integrator": NOT_IN_THE_STEP, "switch_margin": NOT_IN_THE_STEP, "one_loop": NOT_IN_THE_STEP,
             "kernel": ("auto",), "stage_values": SUPPORTED, "precision": SUPPORTED, "max_speed": NOT_IN_THE_STEP,
-            "record_every": NOT_IN_THE_STEP, "devices": NOT_IN_THE_STEP, "adaptive_batch": NOT_IN_THE_STEP,
-            "call_sizes": NOT_IN_THE_STEP},
+            "record_every": NOT_IN_THE_STEP},
 }
 
 

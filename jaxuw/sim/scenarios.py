@@ -51,7 +51,8 @@ from typing import Any, Dict, List, Optional, Tuple
 import jax
 import numpy as np
 
-from jaxuw.config import ConfigError, load_toml, validate
+from jaxuw.config import ConfigError, validate
+from jaxuw.config_text import load_toml
 from jaxuw.config_text import dumps_toml, toml_value
 from jaxuw.sim.simulate import as_arrays
 
