@@ -5,7 +5,7 @@ Public API (see README.md)::
     jaxuw.simulate(gains, plant=..., task=..., controller=..., sim=..., trace=True) -> SimResult
     jaxuw.evaluate(gains_batch, config) -> metrics of a batch in one jit(vmap) call
     jaxuw.tune(config, out=..., scenarios=...) -> TuneResult
-    jaxuw.opt.tuners.run(config, "ga" | "random" | "cmaes" | "gradient") -> TunerResult
+    jaxuw.opt.tuners.run(config, "ga" | "random" | "cmaes" | "gradient") -> TuneResult
     jaxuw.sim.scenarios.load("set.toml", config) -> ScenarioSet     (robust tuning, compare_scenarios)
     jaxuw.run.distributed.initialize(...)                            (multi-process runs)
 

@@ -10,6 +10,7 @@ import pytest
 import jaxuw
 from jaxuw.opt import METHODS, tuners
 from jaxuw.opt.search import gene_box
+from jaxuw.opt.tune import TuneResult
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.sim.gradient import rollout_surrogate
 from jaxuw.sim.simulate import as_arrays
@@ -38,6 +39,10 @@ def test_every_method_tunes_in_the_box_with_a_monotone_history(results, method):
     assert np.all(res.best_genes >= lo - 1e-9) and np.all(res.best_genes <= hi + 1e-9)
     if method != "ga":
         assert res.simulations == 12  # P x G
+    # one result type for every method: the GA's also names its chromosome, the others have none
+    assert isinstance(res, TuneResult) and res.method == method
+    assert (res.best_chromosome is not None) == (method == "ga")
+    assert res.populations.shape[:2] == res.fitnesses.shape == (3, 4)
     # the reported best fitness is the fitness of the reported gains: in the batched program that scored
     # it, and in simulate's single-rollout program within 1e-5 (cmaes' best, K1 = 317, ψ = 511, B = 487,
     # differs by 1.8e-6 there: the batched fused kernel's max|f̃_T2| is 3.3e-6 off the unbatched and

@@ -57,17 +57,26 @@ class GenerationReport:
 
 @dataclasses.dataclass
 class TuneResult:
-    """Outcome of :func:`tune`.
+    """Outcome of a tuning run, of any method: :func:`tune` (the GA), :func:`jaxuw.opt.tuners.run` and
+    each seed of :func:`jaxuw.opt.seeds.tune_seeds`.
 
-    ``history`` rows are dicts with the columns of ``history.csv``; ``populations`` (G, P, L) and
-    ``fitnesses`` (G, P) hold every generation; ``compile_s``/``run_s`` are wall times (s); ``n_traces``
-    counts the evaluator programs traced and compiled here, ``n_loaded`` those taken from the program
-    cache (:mod:`jaxuw.run.compile_cache`).
+    ``best_genes`` are the best candidate's gene levels, ``best_chromosome`` its bit string (the GA;
+    ``None`` for the other methods), ``best_generation`` the iteration it was found in. ``history``
+    rows are dicts with every column of ``history.csv`` (of any method: ``generation``/``iteration``,
+    ``simulations``, ``best``, ``iteration_best``, ``mean``, ``worst``, ``n_diverged``,
+    ``n_evaluated``, ``wall_s``); ``populations`` (G, P, L) and ``fitnesses`` (G, P) hold every
+    iteration's candidates (chromosomes for the GA, gene levels otherwise) and fitness;
+    ``simulations`` counts the whole run's simulated candidates, ``n_evaluations`` those of this call
+    (a resume: the rest came from the checkpoint); ``compile_s``/``run_s`` are wall times (s);
+    ``n_traces`` counts the evaluator programs traced and compiled here, ``n_loaded`` those taken from
+    the program cache (:mod:`jaxuw.run.compile_cache`).
     """
 
+    method: str
     best_gains: Gains
     best_fitness: float
-    best_chromosome: str
+    best_genes: np.ndarray
+    best_chromosome: Optional[str]
     best_generation: int
     best_metrics: Dict[str, Any]
     history: List[Dict[str, Any]]
@@ -75,6 +84,7 @@ class TuneResult:
     fitnesses: np.ndarray
     config: Config
     out: Optional[str]
+    simulations: int = 0
     compile_s: float = 0.0
     run_s: float = 0.0
     n_evaluations: int = 0
@@ -130,11 +140,14 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
 
 def result_of(run: Run, cfg: Config, out: Optional[str], compile_s: float, run_s: float, n_evals: int,
               n_traces: int, n_loaded: int = 0) -> TuneResult:
-    """The :class:`TuneResult` of a run's state."""
+    """The :class:`TuneResult` of a run's state (any strategy)."""
     best = run.best_record()
+    g, i = run.best()
+    s = run.strategy
     return TuneResult(
-        best_gains=Gains.from_dict(best["gains"]), best_fitness=best["fitness"], best_chromosome=best["chromosome"],
-        best_generation=best["generation"], best_metrics=best["metrics"], history=run.history(),
+        method=s.name, best_gains=Gains.from_dict(best["gains"]), best_fitness=best["fitness"],
+        best_genes=np.asarray(s.genes(run.candidates[g][i]), np.float64), best_chromosome=best.get("chromosome"),
+        best_generation=best[s.iteration_column], best_metrics=best["metrics"], history=run.history(),
         populations=np.stack(run.candidates), fitnesses=np.stack([m["fitness"] for m in run.metrics]), config=cfg,
-        out=out, compile_s=compile_s, run_s=run_s, n_evaluations=n_evals, n_traces=n_traces, n_loaded=n_loaded,
-        complete=len(run) >= cfg.ga.generations)
+        out=out, simulations=int(sum(run.n_evaluated)), compile_s=compile_s, run_s=run_s, n_evaluations=n_evals,
+        n_traces=n_traces, n_loaded=n_loaded, complete=len(run) >= cfg.ga.generations)

@@ -7,10 +7,10 @@ budget is P × G simulations for every method (the driver's cache spares repeate
 GA's elite and repeated children). The strategies are in :mod:`jaxuw.opt`; each is an
 ``init/ask/tell`` around an explicit state (RNG included), and :func:`jaxuw.opt.drive` gives every
 method the run directory, checkpoint, bit-exact resume, ``stop_after``, the callback and
-multi-process runs.
+multi-process runs. Every method returns a :class:`jaxuw.opt.tune.TuneResult`.
 
 * ``ga``: the paper's GA (:class:`jaxuw.opt.GeneticAlgorithm`; :func:`jaxuw.opt.tune.tune` is this
-  method with the GA's own result type).
+  method with a per-generation report for its callback).
 * ``random``: uniform integer genes in the box (the GA's initial distribution), P per iteration.
 * ``cmaes``: CMA-ES on genes scaled to [0, 1]^d (box by reflection), λ = P, σ0 = ``CMAES_SIGMA0`` = 0.3,
   log fitness (:mod:`jaxuw.opt.search`).
@@ -23,39 +23,16 @@ multi-process runs.
 
 from __future__ import annotations
 
-import dataclasses
-from typing import Any, Dict, List, Optional
-
-import numpy as np
+from typing import Optional
 
 from jaxuw.config import Config, ConfigError, validate
 from jaxuw.opt import drive, strategy_for
-from jaxuw.opt.search import HISTORY_COLUMNS
-from jaxuw.opt.tune import check_tunable
-from jaxuw.params import Gains
-
-
-@dataclasses.dataclass
-class TunerResult:
-    """Outcome of :func:`run` for any method: the best gains found and the best-so-far history
-    (one row per iteration: cumulative simulations, best so far, best of the iteration)."""
-
-    method: str
-    best_gains: Gains
-    best_fitness: float
-    best_genes: np.ndarray
-    history: List[Dict[str, Any]]
-    simulations: int
-    compile_s: float
-    run_s: float
-    out: Optional[str] = None
-    complete: bool = True
-    n_evaluations: int = 0  # simulated in this call (a resume: the rest came from the checkpoint)
+from jaxuw.opt.tune import TuneResult, check_tunable, result_of
 
 
 def run(config: Optional[Config] = None, method: str = "ga", *, out: Optional[str] = None, resume: bool = False,
         progress: bool = False, scenarios=None, callback=None, max_simulations: Optional[int] = None,
-        stop_after: Optional[int] = None) -> TunerResult:
+        stop_after: Optional[int] = None) -> TuneResult:
     """Tune with ``method`` for ``ga.generations`` iterations of ``ga.population`` candidates.
 
     ``out`` (a fresh or empty directory, or the run to continue with ``resume=True``) receives
@@ -67,7 +44,6 @@ def run(config: Optional[Config] = None, method: str = "ga", *, out: Optional[st
     cfg = config or Config()
     validate(cfg)
     strategy = strategy_for(method, cfg)
-
     check_tunable(cfg)
     if scenarios is not None and method == "gradient":
         raise ConfigError("--scenarios: the gradient method tunes on the nominal scenario only")
@@ -78,9 +54,4 @@ def run(config: Optional[Config] = None, method: str = "ga", *, out: Optional[st
 
     d = drive(strategy, cfg, out=out, resume=resume, callback=on_iteration, progress=progress, stop_after=stop_after,
               scenarios=scenarios)
-    r = d.run
-    g, i = r.best()
-    rows = [{c: row[c] for c in HISTORY_COLUMNS} for row in r.history()]
-    return TunerResult(method, strategy.gains(r.candidates[g][i]), float(r.metrics[g]["fitness"][i]),
-                       np.asarray(strategy.genes(r.candidates[g][i]), np.float64), rows, int(sum(r.n_evaluated)),
-                       d.compile_s, d.run_s, out, complete=len(r) >= cfg.ga.generations, n_evaluations=d.n_evaluations)
+    return result_of(d.run, cfg, out, d.compile_s, d.run_s, d.n_evaluations, d.n_traces, d.n_loaded)
