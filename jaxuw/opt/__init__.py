@@ -17,7 +17,7 @@ points :func:`jaxuw.opt.tune.tune` (the GA), :func:`jaxuw.opt.tuners.run` (any m
 
 from jaxuw.config import ConfigError
 from jaxuw.opt.descent import GradientDescent, GradientEvaluator, GradientState
-from jaxuw.opt.driver import Drive, drive, evaluate_iteration
+from jaxuw.opt.driver import Drive, drive, iterate
 from jaxuw.opt.genetic import GAState, GeneticAlgorithm
 from jaxuw.opt.record import Run, load_checkpoint
 from jaxuw.opt.search import CMAES, CMAState, RandomSearch, RandomState, gene_box
@@ -36,5 +36,5 @@ def strategy_for(method: str, cfg):
 
 
 __all__ = ["CMAES", "CMAState", "Drive", "GAState", "GeneticAlgorithm", "GradientDescent", "GradientEvaluator",
-           "GradientState", "METHODS", "RandomSearch", "RandomState", "Run", "Strategy", "drive", "evaluate_iteration",
+           "GradientState", "METHODS", "RandomSearch", "RandomState", "Run", "Strategy", "drive", "iterate",
            "gene_box", "load_checkpoint", "rng_array", "rng_from", "strategy_for"]

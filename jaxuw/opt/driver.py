@@ -1,6 +1,8 @@
 """The one tuning loop: ask → evaluate (new candidates only) → tell → checkpoint → callback/progress.
 
-Every strategy (:mod:`jaxuw.opt`) runs through :func:`drive`, so every method gets the same run
+:func:`iterate` is that loop, for one run or for many in lock-step (:func:`jaxuw.opt.seeds.tune_seeds`:
+every seed's new candidates in one evaluator call). Every strategy (:mod:`jaxuw.opt`) runs through
+:func:`drive`, which gives it one run, so every method gets the same run
 directory, atomic checkpoint after each iteration, bit-exact resume (also after ``kill -9``),
 ``stop_after``, the per-iteration callback and multi-process runs (:mod:`jaxuw.run.distributed`: every
 process runs the same loop on the same state, the evaluator spans all their devices, process 0
@@ -13,7 +15,7 @@ import dataclasses
 import io
 import os
 import time
-from typing import Any, Callable, Dict, Optional
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import jax
 import numpy as np
@@ -37,12 +39,78 @@ class Drive:
     n_loaded: int = 0  # programs taken from the program cache (jaxuw.run.compile_cache)
 
 
-def evaluate_iteration(run: Run, evaluator, candidates):
-    """Metrics of ``candidates``, simulating only those not in the run's cache (each unique one once)."""
+def evaluate_pending(evaluator, pendings: List[List[np.ndarray]], together: bool) -> List[Dict[str, np.ndarray]]:
+    """Fresh metrics for each run's pending candidates: one evaluator call for all of them
+    (``together``) or one per run; ``{}`` for a run with none."""
+    if not together:
+        return [evaluator(np.stack(p)) if p else {} for p in pendings]
+    flat = [c for p in pendings for c in p]
+    if not flat:
+        return [{} for _ in pendings]
+    every = evaluator(np.stack(flat))
+    out, lo = [], 0
+    for p in pendings:
+        out.append({k: v[lo:lo + len(p)] for k, v in every.items()} if p else {})
+        lo += len(p)
+    return out
 
-    pending = run.pending(candidates)
-    fresh = evaluator(np.stack(pending)) if pending else {}
-    return run.assemble(candidates, pending, fresh), len(pending)
+
+@dataclasses.dataclass
+class Iterations:
+    """What :func:`iterate` did: iterations run in this call, candidates simulated per run, run time
+    (s, compilation apart)."""
+
+    session: int
+    n_evaluations: List[int]
+    run_s: float
+
+
+def iterate(runs: List[Run], evaluator, total: int, *, together: bool = False, stop_after: Optional[int] = None,
+            bar=None, save: Optional[Callable[[int], None]] = None,
+            after: Optional[Callable[[List[int], float], Tuple[bool, Dict[str, Any]]]] = None) -> Iterations:
+    """The one tuning loop, for one run or many in lock-step: every iteration, each unfinished run asks
+    its strategy for candidates, the candidates never evaluated before are simulated (all runs' in one
+    evaluator call with ``together``, else one call per run), each run tells its strategy and records
+    the iteration; then ``save(i)`` for each run that advanced (its checkpoint and files) and
+    ``after(advanced, elapsed) -> (stop, progress postfix)``. Stops when every run has ``total``
+    iterations, after ``stop_after`` iterations, or when ``after`` says so (resumably)."""
+    t_run, compile0 = time.perf_counter(), evaluator.compile_s
+    n_evals, session = [0] * len(runs), 0
+    while any(len(r) < total for r in runs) and (stop_after is None or session < stop_after):
+        session += 1
+        t0 = time.perf_counter()
+        active = [i for i, r in enumerate(runs) if len(r) < total]
+        asked = {i: runs[i].strategy.ask(runs[i].state) for i in active}
+        pendings = {i: runs[i].pending(asked[i][0]) for i in active}
+        fresh = evaluate_pending(evaluator, [pendings[i] for i in active], together)
+        told = {}
+        for i, f in zip(active, fresh):
+            (candidates, state), r = asked[i], runs[i]
+            metrics = r.assemble(candidates, pendings[i], f)
+            told[i] = (metrics, r.strategy.tell(state, candidates, metrics["fitness"], metrics))
+        wall = time.perf_counter() - t0
+        for i in active:
+            runs[i].add(asked[i][0], told[i][0], len(pendings[i]), wall, told[i][1])
+            n_evals[i] += len(pendings[i])
+            if save is not None:
+                save(i)
+        stop, postfix = after(active, time.perf_counter() - t_run) if after is not None else (False, {})
+        if bar is not None:
+            bar.set_postfix(**postfix)
+            bar.update(1)
+        if stop:
+            break  # the caller has enough: stop here, resumably
+    run_s = time.perf_counter() - t_run - (evaluator.compile_s - compile0)  # compile reported apart
+    return Iterations(session, n_evals, run_s)
+
+
+def progress_bar(progress: bool, total: int, initial: int, unit: str, desc: str):
+    """A tqdm bar on process 0 when ``progress`` (else ``None``)."""
+    if not (progress and is_leader()):
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, unit=unit, desc=desc, dynamic_ncols=True)
 
 
 def drive(strategy, cfg: Config, *, out: Optional[str] = None, resume: bool = False,
@@ -87,39 +155,27 @@ def _loop(run: Run, strategy, cfg, out, writes, progress, callback, stop_after, 
     if writes and len(run) and (len(run) < total or not os.path.exists(os.path.join(out, "best.json"))):
         write_outputs(run, out)  # derived files of a run killed between its checkpoint and them
     evaluator = strategy.evaluator(scenarios)
-    bar = None
-    if progress and is_leader():
-        from tqdm.auto import tqdm
+    desc = "jaxuw tune" + ("" if strategy.name == "ga" else f" --method {strategy.name}")
+    bar = progress_bar(progress, total, len(run), "gen" if strategy.name == "ga" else "it", desc)
 
-        desc = "jaxuw tune" + ("" if strategy.name == "ga" else f" --method {strategy.name}")
-        bar = tqdm(total=total, initial=len(run), unit="gen" if strategy.name == "ga" else "it", desc=desc,
-                   dynamic_ncols=True)
-    t_run, compile0 = time.perf_counter(), evaluator.compile_s
-    n_evals, session = 0, 0
+    def save(i):
+        if writes:
+            save_iteration(run, out, total)
+
+    def after(advanced, elapsed):
+        row = run.history()[-1]
+        done = sum(run.n_evaluated) - n_before
+        postfix = dict(best=f"{row['best']:.4g}", diverged=row["n_diverged"], evals_per_s=f"{done / max(elapsed, 1e-9):.2f}")
+        return callback is not None and callback(run, row) is True, postfix
+
+    n_before = sum(run.n_evaluated)
     try:
-        while len(run) < total and (stop_after is None or session < stop_after):
-            session += 1
-            t0 = time.perf_counter()
-            candidates, state = strategy.ask(run.state)
-            metrics, n_eval = evaluate_iteration(run, evaluator, candidates)
-            state = strategy.tell(state, candidates, metrics["fitness"], metrics)
-            run.add(candidates, metrics, n_eval, time.perf_counter() - t0, state)
-            n_evals += n_eval
-            if writes:
-                save_iteration(run, out, total)
-            row = run.history()[-1]
-            if bar is not None:
-                elapsed = time.perf_counter() - t_run
-                bar.set_postfix(best=f"{row['best']:.4g}", diverged=row["n_diverged"],
-                                evals_per_s=f"{n_evals / max(elapsed, 1e-9):.2f}")
-                bar.update(1)
-            if callback is not None and callback(run, row) is True:
-                break  # the caller has enough: stop here, resumably
+        it = iterate([run], evaluator, total, stop_after=stop_after, bar=bar, save=save, after=after)
     finally:
         if bar is not None:
             bar.close()
-    run_s = time.perf_counter() - t_run - (evaluator.compile_s - compile0)  # compile reported apart
-    if writes and session:  # a resume of a finished run leaves its files alone
+    n_evals, run_s = it.n_evaluations[0], it.run_s
+    if writes and it.session:  # a resume of a finished run leaves its files alone
         write_timing(out, {
             "method": strategy.name, "compile_s": evaluator.compile_s, "run_s": run_s, "evaluations": n_evals,
             "evaluations_per_s": n_evals / run_s if run_s > 0 else None, "devices": len(evaluator.devices),

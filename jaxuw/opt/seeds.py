@@ -20,7 +20,7 @@ Layout of a multi-seed run directory::
     DIR/timing.json       the whole run's compile and run time
 
 Each ``seed-K/`` is also an ordinary run directory: ``jaxuw tune --resume DIR/seed-K`` continues
-that seed alone.
+that seed alone. The loop is the driver's (:func:`jaxuw.opt.driver.iterate`) over all the runs.
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import time
 from typing import Any, Callable, Dict, List, Optional
 
 import jax
@@ -44,6 +43,7 @@ from jaxuw.run.io import atomic_write_json, atomic_write_text
 from jaxuw.run.rundir import RunWriteError, check_run_dir, check_scenarios, open_run_dir, write_timing
 from jaxuw.sim.scenarios import ScenarioSet
 from jaxuw.opt.genetic import GeneticAlgorithm
+from jaxuw.opt.driver import iterate, progress_bar
 from jaxuw.opt.record import Run, history_csv, load_checkpoint, save_iteration
 from jaxuw.opt.tune import TuneResult, check_tunable, result_of
 
@@ -174,47 +174,29 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
         for r, c in zip(runs, cfgs):
             if len(r):  # derived files of a run killed between its checkpoint and them
                 save_iteration(r, seed_dir(out, c.ga.seed), ga.generations, resume_dir=out)
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
+    bar = progress_bar(progress, ga.generations, min(len(r) for r in runs), "gen", f"jaxuw tune --seeds {len(runs)}")
+    calls0 = evaluator.n_calls
 
-        bar = tqdm(total=ga.generations, initial=min(len(r) for r in runs), unit="gen",
-                   desc=f"jaxuw tune --seeds {len(runs)}", dynamic_ncols=True)
-    t_run, compile0, calls0 = time.perf_counter(), evaluator.compile_s, evaluator.n_calls
-    n_evals = [0] * len(runs)
-    session = 0
+    def save(i):
+        if out is not None:
+            save_iteration(runs[i], seed_dir(out, cfgs[i].ga.seed), ga.generations, resume_dir=out)
+
+    def after(advanced, elapsed):
+        rows = _summary(runs, cfgs)
+        if out is not None:
+            _write_summary(out, rows, len(cfg.plant.m_dry))
+        new = sum(runs[i].n_evaluated[-1] for i in advanced)
+        stop = callback is not None and callback(max(len(r) for r in runs) - 1, rows) is True
+        return stop, dict(best=f"{min(r['best_fitness'] for r in rows):.4g}", new=new)
+
     try:
-        while any(len(r) < ga.generations for r in runs) and (stop_after is None or session < stop_after):
-            session += 1
-            t0 = time.perf_counter()
-            active = [i for i, r in enumerate(runs) if len(r) < ga.generations]
-            pops, states, pendings = {}, {}, {}
-            for i in active:
-                r = runs[i]
-                pops[i], states[i] = r.strategy.ask(r.state)
-                pendings[i] = r.pending(pops[i])
-            fresh = _evaluate(evaluator, [pendings[i] for i in active], lockstep)
-            wall = time.perf_counter() - t0
-            for i, f in zip(active, fresh):
-                r = runs[i]
-                m = r.assemble(pops[i], pendings[i], f)
-                r.add(pops[i], m, len(pendings[i]), wall, r.strategy.tell(states[i], pops[i], m["fitness"], m))
-                n_evals[i] += len(pendings[i])
-                if out is not None:
-                    save_iteration(runs[i], seed_dir(out, cfgs[i].ga.seed), ga.generations, resume_dir=out)
-            rows = _summary(runs, cfgs)
-            if out is not None:
-                _write_summary(out, rows, len(cfg.plant.m_dry))
-            if bar is not None:
-                bar.set_postfix(best=f"{min(r['best_fitness'] for r in rows):.4g}", new=sum(map(len, pendings.values())))
-                bar.update(1)
-            if callback is not None and callback(max(len(r) for r in runs) - 1, rows) is True:
-                break
+        it = iterate(runs, evaluator, ga.generations, together=lockstep, stop_after=stop_after, bar=bar, save=save,
+                     after=after)
     finally:
         if bar is not None:
             bar.close()
+    session, n_evals, run_s = it.session, it.n_evaluations, it.run_s
     compile_s = evaluator.compile_s
-    run_s = time.perf_counter() - t_run - (compile_s - compile0)
     results = [result_of(r, c, seed_dir(out, c.ga.seed) if out else None, compile_s, run_s, k, evaluator.n_traces,
                          evaluator.n_loaded)
                for r, c, k in zip(runs, cfgs, n_evals)]
@@ -229,21 +211,6 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
         for c, k in zip(cfgs, n_evals):  # each seed's share; the times are the lock-step run's
             write_timing(seed_dir(out, c.ga.seed), {**timing, "evaluations": k, "lockstep_run": os.path.abspath(out)})
     return res
-
-
-def _evaluate(evaluator: PopulationEvaluator, pendings: List[List[np.ndarray]], lockstep: bool):
-    """Fresh metrics for each run's pending chromosomes: one call for all (lock-step) or one per run."""
-    if not lockstep:
-        return [evaluator(np.stack(p)) if p else {} for p in pendings]
-    flat = [c for p in pendings for c in p]
-    if not flat:
-        return [{} for _ in pendings]
-    allm = evaluator(np.stack(flat))
-    out, lo = [], 0
-    for p in pendings:
-        out.append({k: v[lo:lo + len(p)] for k, v in allm.items()} if p else {})
-        lo += len(p)
-    return out
 
 
 def _summary(runs, cfgs) -> List[Dict[str, Any]]:
