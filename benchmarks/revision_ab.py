@@ -26,6 +26,7 @@ import _common
 
 
 def worker(args):
+    sys.path.insert(0, os.environ["JAXUW_AB_TREE"])  # this worker's tree first (_common put this checkout's)
     from jaxuw.run import xla_setup
 
     xla_setup.configure(1)
@@ -53,7 +54,7 @@ def worker(args):
         compile_s = time.perf_counter() - t0
         fit = np.asarray(progs[b](gains[b]).fitness)
         print(json.dumps({"batch": b, "steps": n, "compile_s": compile_s, "fitness": fit.tolist(),
-                          "xla_flags": os.environ.get("XLA_FLAGS", "")}), flush=True)
+                          "xla_flags": os.environ.get("XLA_FLAGS", ""), "package": jaxuw.__file__}), flush=True)
     for line in sys.stdin:
         b = int(line)
         t0 = time.perf_counter()
@@ -107,12 +108,14 @@ def main():
         procs, info = {}, {}
         for name, tree in trees.items():  # one after the other: compilation is timed alone
             env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXUW_LOOP_KERNEL")}
-            env["PYTHONPATH"] = tree
+            env["PYTHONPATH"] = env["JAXUW_AB_TREE"] = tree
             procs[name] = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env,
                                            cwd=tree)
             info[name] = {}
             for _ in batches:
                 row = json.loads(procs[name].stdout.readline())
+                if not row["package"].startswith(os.path.realpath(tree)):
+                    sys.exit(f"revision_ab: the {name} worker imported {row['package']}, not {tree}'s package")
                 info[name][row["batch"]] = row
         times = _common.alternate_workers(procs, batches, args.repeat)
         rows = []
