@@ -29,7 +29,7 @@ from jaxuw.run.rundir import check_run_dir, check_scenarios, open_run_dir, write
 
 @dataclasses.dataclass
 class Drive:
-    """What :func:`drive` returns: the run's record and this session's numbers."""
+    """What :func:`drive` returns: the run's record and this call's numbers."""
 
     run: Run
     compile_s: float
@@ -57,10 +57,10 @@ def evaluate_pending(evaluator, pendings: List[List[np.ndarray]], together: bool
 
 @dataclasses.dataclass
 class Iterations:
-    """What :func:`iterate` did: iterations run in this call, candidates simulated per run, run time
-    (s, compilation apart)."""
+    """What :func:`iterate` did: ``count`` iterations run in this call, the candidates simulated per
+    run, the run time (s, compilation apart)."""
 
-    session: int
+    count: int
     n_evaluations: List[int]
     run_s: float
 
@@ -75,9 +75,9 @@ def iterate(runs: List[Run], evaluator, total: int, *, together: bool = False, s
     ``after(advanced, elapsed) -> (stop, progress postfix)``. Stops when every run has ``total``
     iterations, after ``stop_after`` iterations, or when ``after`` says so (resumably)."""
     t_run, compile0 = time.perf_counter(), evaluator.compile_s
-    n_evals, session = [0] * len(runs), 0
-    while any(len(r) < total for r in runs) and (stop_after is None or session < stop_after):
-        session += 1
+    n_evals, count = [0] * len(runs), 0
+    while any(len(r) < total for r in runs) and (stop_after is None or count < stop_after):
+        count += 1
         t0 = time.perf_counter()
         active = [i for i, r in enumerate(runs) if len(r) < total]
         asked = {i: runs[i].strategy.ask(runs[i].state) for i in active}
@@ -101,7 +101,7 @@ def iterate(runs: List[Run], evaluator, total: int, *, together: bool = False, s
         if stop:
             break  # the caller has enough: stop here, resumably
     run_s = time.perf_counter() - t_run - (evaluator.compile_s - compile0)  # compile reported apart
-    return Iterations(session, n_evals, run_s)
+    return Iterations(count, n_evals, run_s)
 
 
 def progress_bar(progress: bool, total: int, initial: int, unit: str, desc: str):
@@ -175,7 +175,7 @@ def _loop(run: Run, strategy, cfg, out, writes, progress, callback, stop_after, 
         if bar is not None:
             bar.close()
     n_evals, run_s = it.n_evaluations[0], it.run_s
-    if writes and it.session:  # a resume of a finished run leaves its files alone
+    if writes and it.count:  # a resume of a finished run leaves its files alone
         write_timing(out, {
             "method": strategy.name, "compile_s": evaluator.compile_s, "run_s": run_s, "evaluations": n_evals,
             "evaluations_per_s": n_evals / run_s if run_s > 0 else None, "devices": len(evaluator.devices),

@@ -195,14 +195,14 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
     finally:
         if bar is not None:
             bar.close()
-    session, n_evals, run_s = it.session, it.n_evaluations, it.run_s
+    n_evals, run_s = it.n_evaluations, it.run_s
     compile_s = evaluator.compile_s
     results = [result_of(r, c, seed_dir(out, c.ga.seed) if out else None, compile_s, run_s, k, evaluator.n_traces,
                          evaluator.n_loaded)
                for r, c, k in zip(runs, cfgs, n_evals)]
     res = SeedsResult([c.ga.seed for c in cfgs], results, out, compile_s, run_s, sum(n_evals),
                       evaluator.n_calls - calls0, lockstep, _summary(runs, cfgs))
-    if out is not None and session:
+    if out is not None and it.count:
         timing = {"compile_s": compile_s, "run_s": run_s, "evaluations": sum(n_evals), "calls": res.n_calls,
                   "seeds": len(runs), "lockstep": lockstep, "devices": len(evaluator.devices), "processes": 1,
                   "scenarios": scenarios.size if scenarios else 1, "device_kind": str(evaluator.devices[0].platform),
