@@ -44,18 +44,18 @@ def add_side_by_side_args(ap, repeat):
     ap.add_argument("--json")
 
 
-def alternate(evaluators, chromosomes, repeat):
+def alternate(evaluators, gains, repeat):
     """Call each evaluator of the dict once (warm-up), then all of them in turn ``repeat`` times on the
-    same chromosomes, so that the machine's drift hits all alike. Returns {name: [seconds per call]}."""
+    same gains, so that the machine's drift hits all alike. Returns {name: [seconds per call]}."""
     import time
 
     for ev in evaluators.values():
-        ev(chromosomes)
+        ev(gains)
     times = {name: [] for name in evaluators}
     for _ in range(repeat):
         for name, ev in evaluators.items():
             t0 = time.perf_counter()
-            ev(chromosomes)
+            ev(gains)
             times[name].append(time.perf_counter() - t0)
     return times
 
@@ -67,17 +67,17 @@ def write_json(path, data):
         print(f"wrote {path}")
 
 
-def evaluator_of_size(cfg, size, chromosomes):
+def evaluator_of_size(cfg, size, gains):
     """A ``PopulationEvaluator`` whose one program holds exactly ``size`` chromosomes (3 per device
     too, which the evaluator's own rounding to the devices × a power of two would not build), compiled
-    and warmed up on ``chromosomes``; its ``compile_s`` counts only the programs of that size."""
-    from jaxuw.opt.evaluator import PopulationEvaluator
+    and warmed up on ``gains`` (a batch of ``size``); its ``compile_s`` counts only the programs of that size."""
+    from jaxuw.sim.evaluator import PopulationEvaluator
 
     ev = PopulationEvaluator(cfg, size)  # compiles size rounded up to the devices × a power of two
     built = ev.compile_s if ev.batch == size else 0.0
     c0 = ev.compile_s
     ev.batch, ev.sizes = size, [size]
-    fit = ev(chromosomes)["fitness"]  # compiles this size if it was not the rounded one, and warms it up
+    fit = ev(gains)["fitness"]  # compiles this size if it was not the rounded one, and warms it up
     ev.compile_s = built + ev.compile_s - c0
     return ev, fit
 
@@ -91,10 +91,11 @@ def timed_evaluation(cfg, population, chromosomes=None):
     import numpy as np
 
     from jaxuw.opt import ga as GA
-    from jaxuw.opt.evaluator import PopulationEvaluator
+    from jaxuw.sim.evaluator import PopulationEvaluator
 
     ev = PopulationEvaluator(cfg, population)
     chrom = GA.random_valid(np.random.default_rng(0), population, 9) if chromosomes is None else chromosomes
+    chrom = GA.chromosomes_to_gains(chrom, cfg.ga, len(cfg.plant.m_dry))
     ev(chrom)
     t0 = time.perf_counter()
     ev(chrom)

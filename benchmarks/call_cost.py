@@ -31,11 +31,12 @@ def main():
 
     from jaxuw.config import from_dict
     from jaxuw.opt import ga as GA
+    from jaxuw.params import GASettings
 
     modes = {"one_loop": True, "per_segment": False} if args.one_loop_ab else {"one_loop": True}
     evs, chroms = {}, {}
     for size in (int(s) for s in args.sizes.split(",")):
-        chroms[size] = GA.random_valid(np.random.default_rng(0), size, 9)
+        chroms[size] = GA.chromosomes_to_gains(GA.random_valid(np.random.default_rng(0), size, 9), GASettings(), 2)
         for name, one in modes.items():
             cfg = from_dict({"task": {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)},
                              "sim": {"one_loop": one}, "evaluator": {"adaptive_batch": False}})

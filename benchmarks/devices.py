@@ -20,7 +20,7 @@ import jaxuw
 from jaxuw.sim.rollout import steps_per_rollout
 from jaxuw.opt import ga as GA
 from jaxuw.config import from_dict
-from jaxuw.opt.evaluator import PopulationEvaluator
+from jaxuw.sim.evaluator import PopulationEvaluator
 
 
 def ga_case(devices, quick):
@@ -37,7 +37,7 @@ def ga_case(devices, quick):
 def population_case(devices, quick, population):
     duration = 1.0 if quick else 10.0
     cfg = from_dict({"task": {"duration": duration, "eval_window": duration / 2}, "evaluator": {"devices": devices}})
-    chroms = GA.random_valid(np.random.default_rng(0), population, cfg.ga.bits)
+    chroms = GA.chromosomes_to_gains(GA.random_valid(np.random.default_rng(0), population, cfg.ga.bits), cfg.ga, 2)
     ev = PopulationEvaluator(cfg, population)
     t0 = time.perf_counter()
     out = ev(chroms)

@@ -51,7 +51,7 @@ def worker(args):
     for b in (int(x) for x in args.batches.split(",")):
         if b % nd or b // nd < 2:  # the evaluator's sizes: a multiple of the devices, ≥ 2 per device
             raise SystemExit(f"--batches: {b} is not a multiple of {nd} devices with at least 2 per device")
-        chroms[b] = GA.random_valid(np.random.default_rng(0), b, 9)
+        chroms[b] = GA.chromosomes_to_gains(GA.random_valid(np.random.default_rng(0), b, 9), cfg.ga, 2)
         evs[b], fit = _common.evaluator_of_size(cfg, b, chroms[b])
         print(json.dumps({"batch": b, "compile_s": evs[b].compile_s, "fitness": np.asarray(fit).tolist(),
                           "one_kernel": loops_are_one_kernel(),

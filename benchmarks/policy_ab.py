@@ -30,7 +30,7 @@ def main():
     from jaxuw.config import ConfigError, from_dict
     from jaxuw.config_text import apply_set
     from jaxuw.opt import ga as GA
-    from jaxuw.opt.evaluator import PopulationEvaluator
+    from jaxuw.sim.evaluator import PopulationEvaluator
     from jaxuw.sim.rollout import steps_per_rollout
 
     settings = {"default": []}
@@ -51,7 +51,8 @@ def main():
     rows = []
     for b in (int(x) for x in args.batches.split(",")):
         evs = {name: PopulationEvaluator(cfg, b) for name, cfg in cfgs.items()}
-        chrom = GA.random_valid(np.random.default_rng(0), evs["default"].batch, 9)
+        chrom = GA.chromosomes_to_gains(GA.random_valid(np.random.default_rng(0), evs["default"].batch, 9),
+                                        evs["default"].cfg.ga, 2)
         ts = _common.alternate(evs, chrom, args.repeat)
         row = {"batch": evs["default"].batch}
         for name, ev in evs.items():

@@ -16,10 +16,11 @@ import numpy as np
 import jaxuw
 from jaxuw.sim.rollout import steps_per_rollout
 from jaxuw.opt import ga as GA
+from jaxuw.params import GASettings
 from jaxuw.config import from_dict
 from jaxuw.sim.rollout import rollout_metrics_jit
 from jaxuw.sim.simulate import as_arrays
-from jaxuw.opt.evaluator import PopulationEvaluator
+from jaxuw.sim.evaluator import PopulationEvaluator
 
 
 def main():
@@ -44,6 +45,7 @@ def main():
     print(f"one {args.duration:g}-s rollout: compile {out['single_compile_s']:.2f} s, run {out['single_run_s']:.2f} s")
     chrom = GA.random_valid(np.random.default_rng(0), 16, 9)
     chrom[0] = GA.encode(np.array([1, 19, 470, 288, 29, 47, 27]), 9)
+    chrom = GA.chromosomes_to_gains(chrom, GASettings(), 2)
     for nd in sorted({1, args.devices}):
         ev = PopulationEvaluator(from_dict({"task": {"duration": args.duration}, "evaluator": {"devices": nd}}), 16)
         t0 = time.perf_counter()

@@ -29,7 +29,7 @@ def main():
 
     from jaxuw.opt import ga as GA
     from jaxuw.config import from_dict
-    from jaxuw.opt.evaluator import PopulationEvaluator
+    from jaxuw.sim.evaluator import PopulationEvaluator
     from jaxuw.sim.rollout import steps_per_rollout
 
     cfg = from_dict({"task": {"duration": args.horizon, "eval_window": args.horizon / 2},
@@ -39,7 +39,7 @@ def main():
     rows = []
     for b in (int(x) for x in args.batches.split(",")):
         ev = PopulationEvaluator(cfg, b)
-        chrom = GA.random_valid(np.random.default_rng(0), ev.batch, 9)
+        chrom = GA.chromosomes_to_gains(GA.random_valid(np.random.default_rng(0), ev.batch, 9), cfg.ga, 2)
         ev(chrom)
         ts = []
         for _ in range(args.repeat):

@@ -3,7 +3,7 @@
 Public API (see README.md)::
 
     jaxuw.simulate(gains, plant=..., task=..., controller=..., sim=..., trace=True) -> SimResult
-    jaxuw.evaluate(gains_batch, config) -> metrics of a batch in one jit(vmap) call
+    jaxuw.evaluate(gains_batch, config) -> metrics of a batch (the tuners' compiled, sharded evaluator)
     jaxuw.tune(config, out=..., scenarios=...) -> TuneResult
     jaxuw.opt.tuners.run(config, "ga" | "random" | "cmaes" | "gradient") -> TuneResult
     jaxuw.sim.scenarios.load("set.toml", config) -> ScenarioSet     (robust tuning, compare_scenarios)
@@ -31,7 +31,8 @@ from jaxuw.params import (
     Task,
 )
 from jaxuw.sim.rollout import Metrics, Trace, fitness, rollout_metrics, rollout_trace
-from jaxuw.sim.simulate import SimResult, evaluate, simulate, stack_gains
+from jaxuw.sim.evaluator import evaluate
+from jaxuw.sim.simulate import SimResult, simulate, stack_gains
 from jaxuw.opt.tune import GenerationReport, TuneResult, tune
 from jaxuw.report.compare import compare, compare_scenarios, comparison_markdown, plot_run
 from jaxuw.run import compile_cache, distributed

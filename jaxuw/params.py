@@ -350,7 +350,7 @@ class GeneRange:
 
 @dataclasses.dataclass(frozen=True)
 class EvaluatorSettings:
-    """How the population evaluator (:class:`jaxuw.opt.evaluator.PopulationEvaluator`) spreads a batch
+    """How the population evaluator (:class:`jaxuw.sim.evaluator.PopulationEvaluator`) spreads a batch
     over the machine (config section ``[evaluator]``). None of these fields changes a number: only
     the time a batch takes.
 

@@ -356,13 +356,13 @@ def test_a_multirate_blow_up_is_never_scored_as_a_bad_controller():
     the verdict is the uniform one."""
     from jaxuw.opt import ga as GA
     from jaxuw.sim.simulate import uniform_policy
-    from jaxuw.opt.evaluator import PopulationEvaluator
+    from jaxuw.sim.evaluator import PopulationEvaluator
 
     cfg = from_dict(LIGHT)
     genes = np.array([[1, 511, 470, 288, 29, 47, 511], [511] * 7, [1, 19, 470, 288, 29, 47, 27]])
     batch = GA.genes_to_gains(genes, jaxuw.GASettings())
     ev = PopulationEvaluator(cfg, 3)
-    got = ev(GA.encode(genes, 9))
+    got = ev(batch)
     # the hazard is real: the two high-gain members diverged under multirate and were re-run
     assert ev.n_fallback == 2 and not got["diverged"].any()
     ref = jaxuw.evaluate(batch, uniform_policy(cfg))

@@ -12,7 +12,7 @@ import pytest
 
 from jaxuw.config import from_dict
 from jaxuw.opt import ga as GA
-from jaxuw.opt.evaluator import PopulationEvaluator
+from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.run import compile_cache
 from tests.conftest import ROOT, run_cli
 
@@ -38,8 +38,8 @@ def test_second_evaluator_loads_the_program_with_the_same_bits(programs):
     assert len(list(programs.iterdir())) == 1
     second = PopulationEvaluator(cfg, 4)
     assert (second.n_traces, second.n_loaded) == (0, 1)
-    chroms = GA.encode(GENES, 9)
-    a, b = first(chroms), second(chroms)
+    gains = GA.genes_to_gains(GENES, cfg.ga)
+    a, b = first(gains), second(gains)
     for k in a:
         assert np.array_equal(a[k], b[k]), k  # the same program: the same bits
     # anything the program is built from is in the key: another controller setting misses
@@ -56,12 +56,12 @@ def test_a_broken_entry_is_rebuilt_and_a_failed_write_is_not_an_error(programs, 
     again = PopulationEvaluator(cfg, 4)
     assert (again.n_traces, again.n_loaded) == (1, 0)  # dropped, built again
     assert not entry.exists()  # (JAX's cache served the rebuild, so it is not stored again)
-    assert again(GA.encode(GENES[:1], 9))["fitness"].shape == (1,)
+    assert again(GA.genes_to_gains(GENES[:1], cfg.ga))["fitness"].shape == (1,)
     monkeypatch.setattr(compile_cache, "_PROGRAMS", "/proc/no-such-folder/programs")  # cannot be written
     digest = os.urandom(32).hex()
     monkeypatch.setattr(compile_cache, "source_digest", lambda: digest)  # a fresh compilation: it tries
     ev = PopulationEvaluator(cfg, 4)
-    assert ev.n_traces == 1 and np.isfinite(ev(GA.encode(GENES[:1], 9))["fitness"]).all()
+    assert ev.n_traces == 1 and np.isfinite(ev(GA.genes_to_gains(GENES[:1], cfg.ga))["fitness"]).all()
 
 
 def test_only_fresh_compilations_are_stored():

@@ -162,26 +162,33 @@ def test_float32_option_runs_and_is_close():
 def test_orchestration_settings_do_not_recompile_the_rollout():
     """The evaluator's settings (devices, adaptive_batch) are not simulation settings, record_every
     outside trace mode is normalised out of the jit key, and sim.max_speed is a traced leaf: no second
-    compilation; a field that fixes shapes (dt) compiles."""
+    compilation of the jitted batch rollout; a field that fixes shapes (dt) compiles."""
     import dataclasses
 
     import jaxuw
     from jaxuw.sim.rollout import rollout_metrics_batch
 
     cfg = jaxuw.from_dict({"task": {"duration": 0.05, "eval_window": 0.02}, "sim": {"dt": 5e-4, "policy": "uniform"}})
-    batch = jaxuw.stack_gains([jaxuw.PAPER_GA])
-    first = jaxuw.evaluate(batch, cfg)["fitness"]
+    batch = as_arrays(jaxuw.stack_gains([jaxuw.PAPER_GA]), F64)
+    plant, task = as_arrays(cfg.plant, F64), as_arrays(cfg.task, F64)
+
+    def fitness(c):
+        return rollout_metrics_batch(batch, plant, task, ctrl=c.controller, sim=c.sim.program_key()).fitness
+
+    first = fitness(cfg)
     size = rollout_metrics_batch._cache_size()
     other = cfg.replace(sim=dataclasses.replace(cfg.sim, record_every=7),
                         evaluator=dataclasses.replace(cfg.evaluator, devices=1, adaptive_batch=False))
-    assert jaxuw.evaluate(batch, other)["fitness"] == first
+    assert fitness(other) == first
     assert rollout_metrics_batch._cache_size() == size
     traced = cfg.replace(sim=dataclasses.replace(cfg.sim, max_speed=40.0))  # a leaf: no compile either
-    assert jaxuw.evaluate(batch, traced)["fitness"] == first
+    assert fitness(traced) == first
     assert rollout_metrics_batch._cache_size() == size
     changed = cfg.replace(sim=dataclasses.replace(cfg.sim, dt=2.5e-4))  # fixes the step count: compiles
-    jaxuw.evaluate(batch, changed)
+    fitness(changed)
     assert rollout_metrics_batch._cache_size() == size + 1
+    # jaxuw.evaluate (the tuners' evaluator) gives the same fitness, and keeps its compiled evaluator
+    assert jaxuw.evaluate(jaxuw.stack_gains([jaxuw.PAPER_GA]), cfg)["fitness"] == first
 
 
 def test_nominal_model_numbers_are_traced_leaves():
@@ -198,10 +205,16 @@ def test_nominal_model_numbers_are_traced_leaves():
 
     cfg = jaxuw.from_dict({"task": {"duration": 0.05, "eval_window": 0.02}, "sim": {"dt": 5e-4, "policy": "uniform"}})
     batch = jaxuw.stack_gains([jaxuw.PAPER_GA])
-    base = jaxuw.evaluate(batch, cfg)["fitness"][0]
+    plant_a, task_a = as_arrays(cfg.plant, jnp.float64), as_arrays(cfg.task, jnp.float64)
+
+    def fitness(c):
+        return rollout_metrics_batch(as_arrays(batch, jnp.float64), plant_a, task_a, ctrl=c.controller,
+                                     sim=c.sim.program_key()).fitness[0]
+
+    base = fitness(cfg)
     size = rollout_metrics_batch._cache_size()
     other = cfg.replace(controller=dataclasses.replace(cfg.controller, mc_offset=2.5, cc_amplitude=0.25))
-    moved = jaxuw.evaluate(batch, other)["fitness"][0]
+    moved = fitness(other)
     assert rollout_metrics_batch._cache_size() == size and moved != base
     assert set(jax.tree_util.tree_leaves(cfg.controller)) == {2.0, 1.0, 0.5}
     g, plant, task = (as_arrays(x, jnp.float64) for x in (jaxuw.PAPER_GA, cfg.plant, cfg.task))

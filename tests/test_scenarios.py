@@ -12,7 +12,7 @@ import jaxuw
 from jaxuw.opt import ga as GA
 from jaxuw.sim import scenarios as S
 from jaxuw.config import ConfigError, from_dict
-from jaxuw.opt.evaluator import PopulationEvaluator
+from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.opt.tune import tune
 from tests.conftest import ROOT, run_cli
 
@@ -82,7 +82,7 @@ def test_population_times_scenarios_equals_one_simulation_each(rng):
     cfg = cfg_small()
     sc = S.from_spec(SPEC, cfg).with_aggregate("mean")
     chroms = GA.random_valid(rng, 3, 9)
-    res = PopulationEvaluator(cfg, 3, scenarios=sc)(chroms)
+    res = PopulationEvaluator(cfg, 3, scenarios=sc)(GA.chromosomes_to_gains(chroms, cfg.ga, 2))
     assert res["scenario_fitness"].shape == (3, sc.size)
     gains = GA.genes_to_gains(GA.decode(chroms, 9), cfg.ga)
     singles = [jaxuw.evaluate(gains, cfg.replace(plant=p, task=t)) for p, t in zip(sc.plants, sc.tasks)]
@@ -98,7 +98,7 @@ def test_divergence_in_one_scenario_is_divergence_of_the_chromosome(rng):
     cfg = cfg_small()
     # a 2000 m/s current blows any controller up: that scenario diverges, the nominal one does not
     sc = S.from_spec({"include_nominal": True, "scenario": [{"current": {"base": 2000.0}}]}, cfg)
-    res = PopulationEvaluator(cfg, 2, scenarios=sc)(GA.random_valid(rng, 2, 9))
+    res = PopulationEvaluator(cfg, 2, scenarios=sc)(GA.chromosomes_to_gains(GA.random_valid(rng, 2, 9), cfg.ga, 2))
     assert not res["scenario_diverged"][:, 0].any() and res["scenario_diverged"][:, 1].all()
     assert res["diverged"].all() and np.isinf(res["fitness"]).all()
 
@@ -163,7 +163,7 @@ def test_scenario_set_carries_strip_drag_and_dataclass_equality():
     sc = S.from_spec({"sample": {"count": 2, "plant": {"cd": [-0.1, 0.1]}}}, cfg)
     assert all(p.drag_model == "strip" and p.strip_points == 4 for p in sc.plants)
     chrom = GA.random_valid(np.random.default_rng(0), 2, 9)
-    res = PopulationEvaluator(cfg, 2, scenarios=sc)(chrom)
+    res = PopulationEvaluator(cfg, 2, scenarios=sc)(GA.chromosomes_to_gains(chrom, cfg.ga, 2))
     gains = GA.genes_to_gains(GA.decode(chrom, cfg.ga.bits), cfg.ga)
     for i in range(2):  # each (chromosome, scenario) is that plant's strip-drag simulation
         g = jax.tree_util.tree_map(lambda a: a[i], gains)

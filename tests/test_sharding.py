@@ -5,7 +5,7 @@ import numpy as np
 
 from jaxuw.opt import ga as GA
 from jaxuw.config import from_dict
-from jaxuw.opt.evaluator import PopulationEvaluator
+from jaxuw.sim.evaluator import PopulationEvaluator
 from tests.conftest import run_cli
 
 SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}}
@@ -16,7 +16,8 @@ def test_sharded_equals_single_device_with_odd_population(rng):
     one = PopulationEvaluator(from_dict({**SMALL, "sim": {"dt": 5e-4, "policy": "uniform"}, "evaluator": {"devices": 1}}), 7)
     two = PopulationEvaluator(from_dict({**SMALL, "sim": {"dt": 5e-4, "policy": "uniform"}, "evaluator": {"devices": 2}}), 7)
     assert (one.batch, two.batch) == (8, 8)  # padded to the devices × a power of two (>= 2)
-    a, b = one(chrom), two(chrom)
+    gains = GA.chromosomes_to_gains(chrom, one.cfg.ga, 2)
+    a, b = one(gains), two(gains)
     assert a["fitness"].shape == b["fitness"].shape == (7,)
     for k in a:
         # not bitwise: XLA compiles the per-device shape differently (observed ≤ 3e-8 relative)

@@ -325,7 +325,7 @@ def test_fitness_bits_do_not_depend_on_the_batch(call_sizes):
     power of two, >= 2, under "powers") give each row the same bits at every batch size, position and
     split into calls (what `tune --seeds` relies on to equal single-seed runs)."""
     from jaxuw.opt import ga as GA
-    from jaxuw.opt.evaluator import PopulationEvaluator
+    from jaxuw.sim.evaluator import PopulationEvaluator
 
     cfg = from_dict({"task": {"duration": 0.3, "eval_window": 0.2}, "evaluator": {"call_sizes": call_sizes}})
     ev = PopulationEvaluator(cfg, 11)  # rounded up to 16 on 1 or 2 devices
@@ -338,13 +338,17 @@ def test_fitness_bits_do_not_depend_on_the_batch(call_sizes):
     else:
         assert ev.sizes == [nd * 2 ** k for k in range(1, 5) if nd * 2 ** k <= 16]
     chrom = GA.random_valid(np.random.default_rng(0), 16, 9)
-    ref = ev(chrom)["fitness"]
+
+    def fit(c):
+        return ev(GA.chromosomes_to_gains(c, cfg.ga, 2))["fitness"]
+
+    ref = fit(chrom)
     for n in (1, 3, 5, 6, 9):
-        assert np.array_equal(ev(chrom[:n])["fitness"], ref[:n]), n
+        assert np.array_equal(fit(chrom[:n]), ref[:n]), n
     for seed in (1, 2):
         perm = np.random.default_rng(seed).permutation(16)
-        assert np.array_equal(ev(chrom[perm])["fitness"], ref[perm])
-        assert np.array_equal(ev(chrom[perm[:7]])["fitness"], ref[perm[:7]])
+        assert np.array_equal(fit(chrom[perm]), ref[perm])
+        assert np.array_equal(fit(chrom[perm[:7]]), ref[perm[:7]])
 
 
 def test_call_plan_covers_the_batch_with_the_least_padding():
@@ -352,7 +356,7 @@ def test_call_plan_covers_the_batch_with_the_least_padding():
     than any other plan (brute force over small n)."""
     import itertools
 
-    from jaxuw.opt.evaluator import CALL_OVERHEAD, call_plan
+    from jaxuw.sim.evaluator import CALL_OVERHEAD, call_plan
 
     cost = lambda plan: sum(plan) + CALL_OVERHEAD * len(plan)  # noqa: E731
     assert call_plan(0, (4, 6, 8)) == []

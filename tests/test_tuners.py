@@ -85,6 +85,29 @@ def test_surrogate_gradient_matches_finite_differences():
             np.testing.assert_allclose(grad[i], fd, rtol=1e-4)
 
 
+def test_the_evaluators_surrogate_gradient_through_the_gene_map_matches_finite_differences():
+    """The one evaluator's ``program="surrogate"`` returns ∂ log F̃ / ∂gains; the gradient tuner chains
+    it through ∂gains/∂genes (a log-scale ``ga.genes`` range on K1 included): the result matches
+    central differences of log F̃ in the genes."""
+    from jaxuw.opt.descent import GradientDescent
+    from jaxuw.opt import ga as GA
+    from jaxuw.sim.evaluator import PopulationEvaluator
+
+    cfg = from_dict({"task": {"duration": 0.3, "eval_window": 0.15}, "sim": {"dt": 5e-4, "policy": "uniform"},
+                     "ga": {"genes": {"K1": {"low": 0.5, "high": 50.0, "scale": "log"}}}})
+    strategy = GradientDescent(cfg)
+    ev = PopulationEvaluator(cfg, 2, program="surrogate")
+    genes = np.array([[200.0, 19.0, 470.0, 288.0, 29.0, 47.0, 27.0]] * 2)
+    out = ev(GA.genes_to_gains(genes, cfg.ga))
+    grad = np.einsum("mi,mij->mj", out["grad"], strategy.gains_jacobian(genes))[0]
+    for j, h in ((0, 1e-2), (6, 1e-2)):
+        up, dn = genes.copy(), genes.copy()
+        up[:, j] += h
+        dn[:, j] -= h
+        fd = (ev(GA.genes_to_gains(up, cfg.ga))["loss"][0] - ev(GA.genes_to_gains(dn, cfg.ga))["loss"][0]) / (2 * h)
+        np.testing.assert_allclose(grad[j], fd, rtol=1e-4)
+
+
 def test_surrogate_tends_to_the_fitness_as_p_grows():
     cfg = from_dict({"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}})
     plant, task = as_arrays(cfg.plant, jnp.float64), as_arrays(cfg.task, jnp.float64)

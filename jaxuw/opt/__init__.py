@@ -9,14 +9,14 @@
 * :class:`CMAES` — CMA-ES (active) on [0, 1]^d, the box by repair and penalty (:mod:`jaxuw.opt.search`).
 * :class:`GradientDescent` — Adam through the rollout on a smooth surrogate (:mod:`jaxuw.opt.descent`).
 
-Also here: the GA's coding and operators (:mod:`jaxuw.opt.ga`), the compiled population evaluator
-(:mod:`jaxuw.opt.evaluator`), a run's record and checkpoint (:mod:`jaxuw.opt.record`), and the entry
+Also here: the GA's coding and operators (:mod:`jaxuw.opt.ga`; the compiled evaluator they feed is
+:mod:`jaxuw.sim.evaluator`), a run's record and checkpoint (:mod:`jaxuw.opt.record`), and the entry
 points :func:`jaxuw.opt.tune.tune` (the GA), :func:`jaxuw.opt.tuners.run` (any method) and
 :func:`jaxuw.opt.seeds.tune_seeds` (many GA seeds in lock-step, on the same ask/tell).
 """
 
 from jaxuw.config import ConfigError
-from jaxuw.opt.descent import GradientDescent, GradientEvaluator, GradientState
+from jaxuw.opt.descent import GradientDescent, GradientState
 from jaxuw.opt.driver import Drive, drive, iterate
 from jaxuw.opt.genetic import GAState, GeneticAlgorithm
 from jaxuw.opt.record import Run, load_checkpoint
@@ -35,6 +35,6 @@ def strategy_for(method: str, cfg):
     return _CLASSES[method](cfg)
 
 
-__all__ = ["CMAES", "CMAState", "Drive", "GAState", "GeneticAlgorithm", "GradientDescent", "GradientEvaluator",
+__all__ = ["CMAES", "CMAState", "Drive", "GAState", "GeneticAlgorithm", "GradientDescent",
            "GradientState", "METHODS", "RandomSearch", "RandomState", "Run", "Strategy", "drive", "iterate",
            "gene_box", "load_checkpoint", "rng_array", "rng_from", "strategy_for"]

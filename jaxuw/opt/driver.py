@@ -39,15 +39,17 @@ class Drive:
     n_loaded: int = 0  # programs taken from the program cache (jaxuw.run.compile_cache)
 
 
-def evaluate_pending(evaluator, pendings: List[List[np.ndarray]], together: bool) -> List[Dict[str, np.ndarray]]:
-    """Fresh metrics for each run's pending candidates: one evaluator call for all of them
-    (``together``) or one per run; ``{}`` for a run with none."""
+def evaluate_pending(evaluator, pendings: List[List[np.ndarray]], together: bool,
+                     decoders: List[Callable]) -> List[Dict[str, np.ndarray]]:
+    """Fresh metrics for each run's pending candidates, decoded to gains by its run's decoder (the
+    strategy's ``gains``) before the evaluator: one evaluator call for all of them (``together``: runs
+    of one coding) or one per run; ``{}`` for a run with none."""
     if not together:
-        return [evaluator(np.stack(p)) if p else {} for p in pendings]
+        return [evaluator(dec(np.stack(p))) if p else {} for p, dec in zip(pendings, decoders)]
     flat = [c for p in pendings for c in p]
     if not flat:
         return [{} for _ in pendings]
-    every = evaluator(np.stack(flat))
+    every = evaluator(decoders[0](np.stack(flat)))
     out, lo = [], 0
     for p in pendings:
         out.append({k: v[lo:lo + len(p)] for k, v in every.items()} if p else {})
@@ -82,7 +84,8 @@ def iterate(runs: List[Run], evaluator, total: int, *, together: bool = False, s
         active = [i for i, r in enumerate(runs) if len(r) < total]
         asked = {i: runs[i].strategy.ask(runs[i].state) for i in active}
         pendings = {i: runs[i].pending(asked[i][0]) for i in active}
-        fresh = evaluate_pending(evaluator, [pendings[i] for i in active], together)
+        fresh = evaluate_pending(evaluator, [pendings[i] for i in active], together,
+                                 [runs[i].strategy.gains for i in active])
         told = {}
         for i, f in zip(active, fresh):
             (candidates, state), r = asked[i], runs[i]

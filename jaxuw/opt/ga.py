@@ -135,6 +135,11 @@ def decode(chrom, bits: Coding) -> np.ndarray:
     return gray_decode(g)
 
 
+def chromosomes_to_gains(chroms, ga: GASettings, n_links: int) -> Gains:
+    """Chromosomes (m, L) → the batch of gains they code (:func:`decode`, then :func:`genes_to_gains`)."""
+    return genes_to_gains(decode(chroms, coding(ga, n_links)), ga)
+
+
 def genes_to_gains(genes, ga: GASettings, xp=np) -> Gains:
     """K1, K2, ψ, μ, B = v; γ_j = v · gamma_scale (docs/MODEL.md §5); a gain with a ``ga.genes``
     range takes its level's value in that range. Leaves are float64 arrays (NumPy; with

@@ -16,7 +16,7 @@ import numpy as np
 
 from jaxuw.config import Config
 from jaxuw.opt import ga as GA
-from jaxuw.opt.evaluator import PopulationEvaluator
+from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.opt.state import rng_array, rng_from, seeded
 
 
@@ -75,7 +75,6 @@ class GeneticAlgorithm:
         return {"chromosome": GA.to_bitstring(chrom), "genes": [int(v) for v in self.genes(chrom)]}
 
     def evaluator(self, scenarios=None):
-
         ga = self.cfg.ga
         # a GA's late generations are small: every adaptive size gets used, so compile them all at once
         return PopulationEvaluator(self.cfg, batch=ga.population - 1 if ga.elitism else ga.population,

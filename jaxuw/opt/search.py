@@ -41,7 +41,7 @@ import numpy as np
 
 from jaxuw.config import Config, ConfigError
 from jaxuw.opt import ga as GA
-from jaxuw.opt.evaluator import PopulationEvaluator
+from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.opt.state import rng_array, rng_from, seeded
 
 CMAES_SIGMA0 = 0.3
@@ -101,21 +101,7 @@ class GeneStrategy:
         return {"genes": [float(v) for v in candidate]}
 
     def evaluator(self, scenarios=None):
-
-        return GainsEvaluator(PopulationEvaluator(self.cfg, self.popsize, scenarios=scenarios), self.gains)
-
-
-class GainsEvaluator:
-    """A :class:`~jaxuw.opt.evaluator.PopulationEvaluator` called on candidates through ``to_gains``."""
-
-    def __init__(self, evaluator, to_gains):
-        self.inner, self.to_gains = evaluator, to_gains
-
-    def __call__(self, candidates):
-        return self.inner.of_gains(self.to_gains(candidates))
-
-    def __getattr__(self, name):  # compile_s, n_traces, devices, n_fallback
-        return getattr(self.inner, name)
+        return PopulationEvaluator(self.cfg, self.popsize, scenarios=scenarios)
 
 
 class RandomState(NamedTuple):

@@ -38,7 +38,7 @@ from jaxuw.sim import kernel
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, validate
 from jaxuw.run.distributed import process_count
-from jaxuw.opt.evaluator import PopulationEvaluator
+from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.run.io import atomic_write_json, atomic_write_text
 from jaxuw.run.rundir import RunWriteError, check_run_dir, check_scenarios, open_run_dir, write_timing
 from jaxuw.sim.scenarios import ScenarioSet

@@ -29,7 +29,7 @@ from typing import Any, Callable, Dict, List, Optional
 import numpy as np
 
 from jaxuw.config import Config, ConfigError, validate
-from jaxuw.opt.evaluator import local_devices
+from jaxuw.sim.evaluator import local_devices
 from jaxuw.opt.driver import drive
 from jaxuw.opt.genetic import GeneticAlgorithm
 from jaxuw.opt.record import Run

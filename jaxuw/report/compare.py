@@ -19,7 +19,7 @@ from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, from_dict, parse_gains, to_dict
 from jaxuw.config_text import load_toml
 from jaxuw.extras import require
-from jaxuw.opt.evaluator import PopulationEvaluator
+from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.params import PAPER_GA, PAPER_MANUAL, Gains
 from jaxuw.run.io import atomic_write_json, atomic_write_text
 from jaxuw.sim.simulate import simulate
@@ -167,7 +167,7 @@ def compare_scenarios(config: Optional[Config], scenarios, controllers: Dict[str
     names = list(controllers)
     batch = Gains(*(np.stack([np.asarray(getattr(controllers[k], f), np.float64) for k in names])
                     for f in Gains._fields))
-    res = PopulationEvaluator(cfg, len(names), scenarios=scenarios).of_gains(batch)
+    res = PopulationEvaluator(cfg, len(names), scenarios=scenarios)(batch)
     rows = []
     for i, k in enumerate(names):
         fit, div = res["scenario_fitness"][i], res["scenario_diverged"][i]

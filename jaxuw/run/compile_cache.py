@@ -10,8 +10,8 @@ does not (it never changes a caller's global JAX settings), so in your own proce
   lowered program, the JAX/XLA version and the device. It skips XLA's compilation, not the tracing
   and lowering that produce the key.
 * **The program cache** (``<folder>/programs``, :func:`load_program` / :func:`store_program`): the
-  GA evaluator's (:class:`jaxuw.opt.evaluator.PopulationEvaluator`) and the gradient tuner's
-  (:class:`jaxuw.opt.descent.GradientEvaluator`) compiled programs,
+  evaluator's (:class:`jaxuw.sim.evaluator.PopulationEvaluator`: every tuner's, the gradient tuner's
+  surrogate included) compiled programs,
   serialized (``jax.experimental.serialize_executable``) under a key of everything the program is
   built from — the SHA-256 of every source file of the installed ``jaxuw`` package, the
   configuration's sections and the exact bytes of the plant and task arrays, the batch size, the

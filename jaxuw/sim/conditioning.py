@@ -18,21 +18,14 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Dict, List, Optional
 
-import jax
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from jaxuw.config import Config, validate
 from jaxuw.model.task import initial_condition
 from jaxuw.params import Gains
-from jaxuw.sim.rollout import rollout_metrics
-from jaxuw.sim.simulate import (
-    as_arrays,
-    dtype_of,
-    precision_context,
-    uniform_fallback,
-    uniform_policy,
-)
+from jaxuw.sim.evaluator import PopulationEvaluator
+from jaxuw.sim.scenarios import ScenarioSet
+from jaxuw.sim.simulate import uniform_policy
 
 #: default perturbation of φ(0), rad
 DELTA = 1e-12
@@ -64,51 +57,27 @@ def fitness_spread(gains: Gains, config: Optional[Config] = None, delta: float =
 
     Returns ``fitness`` (B, 2n+1: nominal first; (B, 3) with ``per_joint=False``, which moves all
     joints together and costs fewer runs), ``spread`` (B,) as defined in the module docstring
-    (``inf`` when any run diverged), and ``delta``.
+    (``inf`` when any run diverged), and ``delta``. The perturbed initial states are a scenario set
+    of the evaluator (population × scenarios in one call).
     """
     cfg = config or Config()
     validate(cfg)
     ucfg = _uniform(cfg)
     tasks = _perturbed_tasks(ucfg, delta, per_joint)
-    with precision_context(ucfg.sim):
-        dt = dtype_of(ucfg.sim)
-        stacked = jax.tree_util.tree_map(lambda *v: np.stack(v), *[as_arrays(t, dt) for t in tasks])
-        g = as_arrays(gains, dt)
-
-        def one(gi, task):
-            return rollout_metrics(gi, as_arrays(ucfg.plant, dt), task, ucfg.controller, ucfg.sim).fitness
-
-        fit = _sharded(jax.vmap(jax.vmap(one, in_axes=(None, 0)), in_axes=(0, None)), g, stacked)
+    states = ScenarioSet(plants=tuple(ucfg.plant for _ in tasks), tasks=tuple(tasks),
+                         names=tuple(f"phi0-{i}" for i in range(len(tasks))), values=tuple({} for _ in tasks),
+                         spec={"phi0_perturbation": delta}, aggregate="worst")
+    m = len(np.atleast_1d(np.asarray(gains.K1)))
+    fit = PopulationEvaluator(ucfg, m, scenarios=states)(gains)["scenario_fitness"]
     lo, hi = fit.min(axis=1), fit.max(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         spread = np.where(np.isfinite(hi), (hi - lo) / lo, np.inf)
     return {"fitness": fit, "spread": spread, "delta": delta}
 
 
-def _sharded(fn, batched, replicated):
-    """``fn(batched, replicated)`` with the leading axis of ``batched`` sharded over the local devices
-    (padded with copies of its first member to a multiple of their number); returns host arrays."""
-
-    devices = jax.local_devices()
-    m = len(jax.tree_util.tree_leaves(batched)[0])
-    pad = -m % len(devices)
-    batched = jax.tree_util.tree_map(lambda a: np.concatenate([a, np.repeat(a[:1], pad, axis=0)]), batched)
-    mesh = Mesh(np.array(devices), ("batch",))
-    split, whole = NamedSharding(mesh, PartitionSpec("batch")), NamedSharding(mesh, PartitionSpec())
-    out = jax.jit(fn, in_shardings=(split, whole), out_shardings=split)(batched, replicated)
-    return jax.tree_util.tree_map(lambda a: np.asarray(a)[:m], out)
-
-
 def _fitness_of(gains: Gains, cfg: Config) -> np.ndarray:
-    """Fitness of a batch of gain sets under ``cfg``, sharded over the local devices."""
-    with precision_context(cfg.sim):
-        dt = dtype_of(cfg.sim)
-
-        def many(g, pt):
-            plant, task = pt
-            return jax.vmap(lambda gi: rollout_metrics(gi, plant, task, cfg.controller, cfg.sim).fitness)(g)
-
-        return _sharded(many, as_arrays(gains, dt), (as_arrays(cfg.plant, dt), as_arrays(cfg.task, dt)))
+    """Fitness of a batch of gain sets under ``cfg`` (with the evaluator's stability fallback)."""
+    return PopulationEvaluator(cfg, len(np.atleast_1d(np.asarray(gains.K1))))(gains)["fitness"]
 
 
 def accuracy_guard(gains: Gains, config: Optional[Config] = None, *, tolerance: float = 1e-3,
@@ -121,8 +90,6 @@ def accuracy_guard(gains: Gains, config: Optional[Config] = None, *, tolerance: 
     cfg = config or Config()
     validate(cfg)
     fast = _fitness_of(gains, cfg)
-    fast = uniform_fallback(cfg, gains, {"fitness": fast}, ~np.isfinite(fast),
-                            lambda g, u: {"fitness": _fitness_of(g, u)})["fitness"]
     ref = _fitness_of(gains, _uniform(cfg, cfg.sim.dt / reference_divisor))
     spread = fitness_spread(gains, cfg, delta, per_joint)["spread"]
     rows = []

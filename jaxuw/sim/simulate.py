@@ -19,7 +19,7 @@ import numpy as np
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, to_dict, validate
 from jaxuw.params import GAIN_PRESETS, Controller, Gains, PDGains, Plant, SimSettings, Task
-from jaxuw.sim.rollout import Metrics, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit
+from jaxuw.sim.rollout import Metrics, rollout_metrics_jit, rollout_trace_jit
 
 
 def precision_context(sim: SimSettings):
@@ -37,7 +37,7 @@ def uniform_fallback(cfg: Config, gains, result: Dict[str, np.ndarray], bad, rer
     """The stability fallback of a batch: under the multirate policy, the rows ``bad`` of ``result``
     (host arrays with a leading batch axis) are replaced by ``rerun(gains[bad], uniform_policy(cfg))``,
     so that only the uniform grid may call a run diverged. Returns ``result`` (updated in place)."""
-    bad = np.asarray(bad)
+    bad = np.array(bad, dtype=bool)  # a copy: ``bad`` may be result["diverged"] itself, which is overwritten
     if cfg.sim.policy != "multirate" or not bad.any():
         return result
     redo = rerun(jax.tree_util.tree_map(lambda a: np.asarray(a)[bad], gains), uniform_policy(cfg))
@@ -189,23 +189,3 @@ def stack_gains(gains_list) -> Gains:
     """A batch of :class:`Gains` (leading axis) from a list of single gain sets."""
     return Gains(*(np.stack([np.asarray(getattr(g, f), float) for g in gains_list]) for f in Gains._fields))
 
-
-def evaluate(gains_batch: Gains, config: Optional[Config] = None) -> Dict[str, np.ndarray]:
-    """Metrics of a batch of NN-DO gain sets (leading axis on every leaf) in one compiled call.
-
-    Returns NumPy arrays: ``max_abs_e1`` (B, n), ``max_abs_ftilde`` (B, n), ``fitness`` (B,),
-    ``diverged`` (B,). Diverged members get ``inf`` and never disturb the others. Under the multirate
-    policy a diverged member is simulated again on the uniform grid, and that result counts.
-    """
-    cfg = config or Config()
-    validate(cfg)
-    out = _evaluate(gains_batch, cfg)
-    return uniform_fallback(cfg, gains_batch, out, out["diverged"], _evaluate)
-
-
-def _evaluate(gains_batch: Gains, cfg: Config) -> Dict[str, np.ndarray]:
-    with precision_context(cfg.sim):
-        dt = dtype_of(cfg.sim)
-        m = rollout_metrics_batch(as_arrays(gains_batch, dt), as_arrays(cfg.plant, dt),
-                                  as_arrays(cfg.task, dt), ctrl=cfg.controller, sim=cfg.sim.program_key())
-        return {k: np.array(v) for k, v in m._asdict().items()}

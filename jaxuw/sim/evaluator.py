@@ -1,16 +1,22 @@
-"""The compiled population evaluator: one ``jit(vmap(rollout_metrics))`` call per batch of chromosomes.
+"""The one batch evaluator: metrics of a batch of gain sets in compiled, sharded ``jit(vmap(…))`` calls.
 
 The population axis is sharded over ``evaluator.devices`` local devices (over every process's in a
 multi-process run); the programs are compiled ahead of time. With ``evaluator.adaptive_batch`` a GA
 generation's new chromosomes run on programs of a few sizes (``evaluator.call_sizes``): on a CPU 2, 3 and 4
 per device, a larger generation split into several calls; elsewhere the smallest devices·2^k that holds
 them. Members that diverge under the multirate policy are simulated again on the uniform grid (stability
-fallback). Used by :func:`jaxuw.opt.tune.tune`, the other tuners and the benchmarks.
+fallback). It takes gains (a :class:`~jaxuw.params.Gains` batch); a tuner decodes its candidates
+before. ``program="surrogate"`` evaluates the gradient tuner's smooth surrogate instead
+(:mod:`jaxuw.sim.gradient`): its value, the metrics and its gradient with respect to the gains.
+Used by every tuner, :func:`evaluate` (``jaxuw.evaluate``), the conditioning measure and the
+benchmarks.
 """
 
 from __future__ import annotations
 
+import json
 import time
+from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Dict, Optional
 
@@ -19,10 +25,10 @@ import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from jaxuw.config import Config, ConfigError
-from jaxuw.opt import ga as GA
+from jaxuw.config import Config, ConfigError, to_dict, validate
 from jaxuw.params import EvaluatorSettings, Gains
 from jaxuw.run import compile_cache, xla_setup
+from jaxuw.sim.gradient import rollout_surrogate
 from jaxuw.sim.rollout import rollout_metrics
 from jaxuw.sim.scenarios import ScenarioSet, aggregate
 from jaxuw.sim.simulate import as_arrays, dtype_of, precision_context, uniform_fallback
@@ -71,10 +77,22 @@ def local_devices(settings: EvaluatorSettings) -> list:
     return [d for p in sorted(per_process) for d in per_process[p][: n or len(per_process[p])]]
 
 
-class PopulationEvaluator:
-    """Fitness of a batch of chromosomes in one compiled ``jit(vmap(rollout_metrics))`` call.
+#: the p of the gradient surrogate's p-means (``program="surrogate"``)
+SURROGATE_P = 8.0
+PROGRAMS = ("metrics", "surrogate")
 
-    ``batch`` chromosomes per call, rounded up to ``nd`` (the number of devices) times a power of two,
+
+def gains_vector(gains: Gains) -> np.ndarray:
+    """A batch of gains (leading axis m) as (m, 5 + n) in chromosome order: K1, K2, ψ, γ_1..γ_n, μ, B."""
+    g = jax.tree_util.tree_map(np.asarray, gains)
+    return np.concatenate([g.K1[:, None], g.K2[:, None], g.psi[:, None], np.asarray(g.gamma).reshape(len(g.K1), -1),
+                           g.mu[:, None], g.B[:, None]], axis=1)
+
+
+class PopulationEvaluator:
+    """Metrics of a batch of gain sets in one compiled ``jit(vmap(rollout_metrics))`` call per program size.
+
+    ``batch`` gain sets per call, rounded up to ``nd`` (the number of devices) times a power of two,
     at least 2, is the full size; the population axis is sharded over the devices with a
     ``NamedSharding``, and padding slots repeat a real chromosome (their results are dropped).
 
@@ -107,7 +125,13 @@ class PopulationEvaluator:
     XLA compilation + loading time.
     """
 
-    def __init__(self, cfg: Config, batch: int, scenarios: Optional[ScenarioSet] = None, precompile: bool = False):
+    def __init__(self, cfg: Config, batch: int, scenarios: Optional[ScenarioSet] = None, precompile: bool = False,
+                 program: str = "metrics"):
+        if program not in PROGRAMS:
+            raise ValueError(f"program: one of {PROGRAMS} (got {program!r})")
+        if program == "surrogate" and scenarios is not None:
+            raise ConfigError("--scenarios: the gradient method tunes on the nominal scenario only")
+        self.program = program
 
         self.cfg, self.n_traces, self.n_loaded, self.n_calls, self.compile_s = cfg, 0, 0, 0, 0.0
         self.n_programs_run = 0  # compiled calls: several per evaluator call where the plan splits it
@@ -125,11 +149,11 @@ class PopulationEvaluator:
         per_device = max(2, -(-batch // nd))
         self.batch = nd * (1 << (per_device - 1).bit_length())
         self.sizes = [self.batch]
-        self.split = hw.adaptive_batch and (
+        self.split = program == "metrics" and hw.adaptive_batch and (
             hw.call_sizes == "split" or (hw.call_sizes == "auto" and all(d.platform == "cpu" for d in self.devices)))
         if self.split:
             self.sizes = [nd * p for p in SPLIT_PER_DEVICE if p <= max(SPLIT_PER_DEVICE[0], per_device)]
-        elif hw.adaptive_batch:
+        elif hw.adaptive_batch and program == "metrics":
             self.sizes = sorted({nd * 2 ** k for k in range(1, 64) if nd * 2 ** k < self.batch} | {self.batch})
         mesh = Mesh(np.array(self.devices), ("population",))
         self._sharded = NamedSharding(mesh, PartitionSpec("population"))
@@ -137,20 +161,28 @@ class PopulationEvaluator:
 
         def population_metrics(gains, plant, task):
             self.n_traces += 1
+            if program == "surrogate":  # log F̃, the metrics and ∂ log F̃ / ∂gains, per gain set
+                def value(g):
+                    return rollout_surrogate(g, plant, task, ctrl, sim, SURROGATE_P)
+
+                (loss, metrics), grad = jax.vmap(jax.value_and_grad(value, has_aux=True))(gains)
+                return {**metrics._asdict(), "loss": loss, "grad": grad}
             one = lambda g, p, t: rollout_metrics(g, p, t, ctrl, sim)  # noqa: E731
             if scenarios is not None:  # population × scenarios: (B, S) rollouts in one call
                 per_scenario = jax.vmap(one, in_axes=(None, 0, 0))
-                return jax.vmap(per_scenario, in_axes=(0, None, None))(gains, plant, task)
-            return jax.vmap(one, in_axes=(0, None, None))(gains, plant, task)
+                return jax.vmap(per_scenario, in_axes=(0, None, None))(gains, plant, task)._asdict()
+            return jax.vmap(one, in_axes=(0, None, None))(gains, plant, task)._asdict()
 
-        population_metrics.__name__ = population_metrics.__qualname__ = compile_cache.program_name("population_metrics")
+        name = "population_metrics" if program == "metrics" else "population_surrogate"
+        population_metrics.__name__ = population_metrics.__qualname__ = compile_cache.program_name(name)
         with precision_context(sim):
             dt = dtype_of(sim)
             if scenarios is None:
                 plant, task = as_arrays(cfg.plant, dt), as_arrays(cfg.task, dt)
             else:
                 plant, task = scenarios.stacked(dt)
-            self._key_parts = ("PopulationEvaluator", cfg.plant, cfg.task, ctrl, sim, compile_cache.tree_digest((plant, task)))
+            self._key_parts = ("PopulationEvaluator", program, cfg.plant, cfg.task, ctrl, sim,
+                               compile_cache.tree_digest((plant, task)), SURROGATE_P if program == "surrogate" else None)
             self._plant = global_array(plant, replicated)
             self._task = global_array(task, replicated)
             self._fn = jax.jit(population_metrics, in_shardings=(self._sharded, replicated, replicated),
@@ -163,8 +195,8 @@ class PopulationEvaluator:
 
     def _lowered(self, size: int):
         with precision_context(self.cfg.sim):
-            genes = np.ones((size, GA.n_genes(len(self.cfg.plant.m_dry))))
-            example = self._gains(GA.genes_to_gains(genes, self.cfg.ga))
+            one, n = np.ones(size), len(self.cfg.plant.m_dry)
+            example = self._gains(Gains(K1=one, K2=one, psi=one, gamma=np.ones((size, n)), mu=one, B=one))
             return self._fn.lower(example, self._plant, self._task)
 
     def _key(self, size: int) -> Optional[str]:
@@ -225,21 +257,19 @@ class PopulationEvaluator:
         cast = jax.tree_util.tree_map(lambda a: np.asarray(a, dtype_of(self.cfg.sim)), gains)
         return global_array(cast, self._sharded)
 
-    def __call__(self, chroms: np.ndarray) -> Dict[str, np.ndarray]:
-        """Metrics of ``chroms`` (m, L): fitness (m,), diverged (m,), max_abs_e1/ftilde (m, n);
-        with scenarios also ``scenario_fitness`` (m, S) (see :meth:`of_gains`)."""
-        code = GA.coding(self.cfg.ga, len(self.cfg.plant.m_dry))
-        return self.of_gains(GA.genes_to_gains(GA.decode(chroms, code), self.cfg.ga))
+    def __call__(self, gains: Gains) -> Dict[str, np.ndarray]:
+        """Metrics of a batch of gain sets (host arrays with a leading axis m, any values): fitness (m,),
+        diverged (m,), max_abs_e1/ftilde (m, n).
 
-    def of_gains(self, gains: Gains) -> Dict[str, np.ndarray]:
-        """Metrics of a batch of gain sets (host arrays with a leading axis m, any values).
-
-        With a scenario set: ``fitness`` is the set's aggregate (``+inf`` if any scenario
+        ``program="surrogate"``: also ``loss`` (m,), log F̃, and ``grad`` (m, 5 + n), ∂ log F̃ / ∂gains in
+        chromosome order (:func:`gains_vector`); no stability fallback. With a scenario set: ``fitness`` is the set's aggregate (``+inf`` if any scenario
         diverged), ``diverged`` any, ``max_abs_e1``/``max_abs_ftilde`` the worst over scenarios,
         and ``scenario_fitness``/``scenario_diverged`` (m, S) the per-scenario values.
         """
         gains = jax.tree_util.tree_map(np.asarray, gains)
         res = self._raw(gains)
+        if self.program == "surrogate":
+            return {**res, "grad": gains_vector(res["grad"])}
         bad = res["diverged"] if res["diverged"].ndim == 1 else res["diverged"].any(axis=1)
         res = uniform_fallback(self.cfg, gains, res, bad, self._uniform_raw)
         if self.scenarios is None:
@@ -285,10 +315,10 @@ class PopulationEvaluator:
                 chunk = jax.tree_util.tree_map(lambda a: np.concatenate([a, np.repeat(a[:1], pad, axis=0)]), chunk)
             with precision_context(self.cfg.sim):
                 out = program(self._gains(chunk), self._plant, self._task)
-                parts.append({k: gather(v)[:n] for k, v in out._asdict().items()})
+                parts.append({k: jax.tree_util.tree_map(lambda v: gather(v)[:n], v) for k, v in out.items()})
             self.n_programs_run += 1
         self.n_calls += 1
-        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        return {k: jax.tree_util.tree_map(lambda *v: np.concatenate(v), *[p[k] for p in parts]) for k in parts[0]}
 
 
 def global_array(tree, sharding):
@@ -304,3 +334,29 @@ def gather(x) -> np.ndarray:
         return np.asarray(x)
 
     return np.asarray(multihost_utils.process_allgather(x, tiled=True))
+
+
+#: the evaluators :func:`evaluate` keeps, least recently used last out
+_EVALUATORS: "OrderedDict[str, PopulationEvaluator]" = OrderedDict()
+EVALUATE_KEEPS = 8
+
+
+def evaluate(gains_batch: Gains, config: Optional[Config] = None) -> Dict[str, np.ndarray]:
+    """Metrics of a batch of NN-DO gain sets (leading axis on every leaf): ``jaxuw.evaluate``.
+
+    Returns NumPy arrays: ``max_abs_e1`` (B, n), ``max_abs_ftilde`` (B, n), ``fitness`` (B,),
+    ``diverged`` (B,). Diverged members get ``inf`` and never disturb the others. Under the multirate
+    policy a diverged member is simulated again on the uniform grid, and that result counts. It is
+    the tuners' evaluator (:class:`PopulationEvaluator`), so a gain set gets the fitness bits a GA
+    gives it; the last ``EVALUATE_KEEPS`` evaluators (per configuration and batch size) are kept, so
+    a repeated call does not compile again.
+    """
+    cfg = config or Config()
+    validate(cfg)
+    m = len(np.atleast_1d(np.asarray(gains_batch.K1)))
+    key = json.dumps([to_dict(cfg), m], sort_keys=True, default=str)
+    ev = _EVALUATORS.pop(key, None) or PopulationEvaluator(cfg, m)
+    _EVALUATORS[key] = ev
+    while len(_EVALUATORS) > EVALUATE_KEEPS:
+        _EVALUATORS.popitem(last=False)
+    return ev(gains_batch)
