@@ -35,7 +35,7 @@ def machine():
 
 
 def add_side_by_side_args(ap, repeat):
-    """The options of the side-by-side benchmarks (kernel_ab.py, policy_ab.py): horizon, batch sizes,
+    """The options of the side-by-side benchmarks (policy_ab.py, loop_kernel_ab.py): horizon, batch sizes,
     alternating repeats, devices, JSON output."""
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--batches", default="4,8,16")

@@ -6,7 +6,7 @@ Each size is one program of the default multirate grid (``evaluator.adaptive_bat
 evaluator's batch set to the size, so 3 and 6 per device are measured too), compiled first (reported
 apart) and then called ``--repeat`` times in turn with the others on random valid chromosomes (seed 0):
 the minimum per call and per chromosome. On a CPU with one kernel per loop the cost per chromosome is
-flat (benchmarks/NOTES.md, "tenth session"), which is why ``evaluator.call_sizes = "split"`` runs a large
+flat, which is why ``evaluator.call_sizes = "split"`` runs a large
 generation as several calls of 2–4 chromosomes per device. ``--one-loop-ab``: for each size also an
 evaluator with ``sim.one_loop = false`` in the same process, called alternately (compile and call times).
 """

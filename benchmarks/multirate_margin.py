@@ -16,7 +16,7 @@ import jaxuw
 from jaxuw.opt import ga as GA
 from jaxuw.config import from_dict
 
-# rk4-window-GA-best: the GA's best with the RK4 0.1-ms window step (before issue 12's fourth session)
+# rk4-window-GA-best: the GA's best with the RK4 0.1-ms window step (a sample member)
 GENES = {"rk4-window-GA-best": [293, 230, 508, 178, 478, 378, 463], "all-511": [511] * 7,
          "random-7": [315, 391, 196, 235, 510, 412, 502]}
 SCENARIOS = {"60 s": {}}

@@ -9,7 +9,7 @@ evaluators are called alternately ``--repeat`` times on the same chromosomes, so
 drift hits all alike. Reported per setting: seconds per call (one GA generation's simulations: the
 minimum and the median), the steps per rollout, compile time apart, and the members re-run on the
 uniform grid by the stability fallback (their time is inside the timed calls). Without ``--variant`` the
-default is compared with the previous default window step (DP5 at 0.25 ms).
+default is compared with the DP5 window step at 0.25 ms.
 """
 
 import argparse

@@ -196,24 +196,23 @@ class SimSettings:
                   re-simulated under ``uniform`` (stability fallback). ``uniform`` integrates with
                   ``integrator`` at ``dt`` everywhere: the reference the accuracy guard uses.
     window_dt     the multirate step from ``switch_margin`` before the window to the end (s). Default
-                  0.5 ms with ``window_integrator = "qsrk5"`` [decision, issue 12's eighth session]:
+                  0.5 ms with ``window_integrator = "qsrk5"`` [decision]:
                   inside the window f̃_T reads the observer's stiff mode, and what limits the step is
                   how well the method follows that mode's moving equilibrium (docs/MODEL.md §4.2), not
                   its order. Over the guard's sample (60-s scenario) QSRK5 at 0.5 ms stays within 6.0e-4
                   of the dt/4 reference apart from random-0's coarse-step error (DP5 at 0.25 ms: 1.6e-4;
                   on the 20-s scenario DP5 or RK6 at 0.4 ms: 0.23 and 0.77) in half the steps of DP5 at 0.25 ms, each ≈ 1.1–1.3 DP5
-                  steps. ``window_integrator = "dp5"`` with ``window_dt = 2.5e-4`` is the previous default.
+                  steps; ``window_integrator = "dp5"`` with ``window_dt = 2.5e-4`` is the accurate alternative.
     window_integrator  the method at ``window_dt`` (``"qsrk5"``; same choices as ``integrator``).
     coarse_dt     the multirate step before the margin (s); the step used is the largest whole multiple
                   of ``window_dt`` not above it (with ``window_dt`` > ``coarse_dt/2``: ``window_dt``
                   throughout). Default 2.5 ms with ``coarse_integrator = "srk4"`` [decision]: before the
                   window the step is limited by stability, and SRK4's bound at the GA box's stiffest
                   corner (|λ| ≈ 5500 s⁻¹ at K2 = B = 511) is 2.65 ms, RK4's 0.508 ms. 5× fewer steps
-                  than RK4 at 0.5 ms, each ≈ 2.4 RK4 steps (benchmarks/NOTES.md, "sixth session"; 2 ms
-                  until the tenth session, whose guard runs found 2.5 ms as accurate); a stability
-                  fallback covers members that are stiffer still.
-    coarse_integrator  the method at ``coarse_dt`` (``"srk4"``; ``"rk4"`` with ``coarse_dt = 5e-4`` is
-                  the previous default).
+                  than RK4 at 0.5 ms, each ≈ 2.4 RK4 steps (the accuracy guard finds 2.5 ms as accurate as
+                  2 ms); a stability fallback covers members that are stiffer still.
+    coarse_integrator  the method at ``coarse_dt`` (``"srk4"``; ``"rk4"`` needs ``coarse_dt = 5e-4`` for
+                  stability).
     switch_margin seconds of window steps before the window (2 s): the errors of the coarse steps must
                   decay before the window; with 0.1–1 s the default GA's best gains are 2e-2 to 1800×
                   off on a 20-s scenario (README "Step size and precision"), with 2 s 7e-8.
@@ -221,8 +220,8 @@ class SimSettings:
                   switches tableau per step (:func:`jaxuw.sim.rollout.make_switched_body`), so that XLA
                   compiles the 7-stage step once instead of once per segment [decision: on by default,
                   it takes a GA program's compilation from ≈ 9–12 s to ≈ 6 s at the same run time and
-                  fitness within rounding, benchmarks/NOTES.md "tenth session"]; ``false``: one loop per
-                  segment (the ninth session's code). Metrics mode only; trace mode always has one loop
+                  fitness within rounding, ``benchmarks/call_cost.py --one-loop-ab``]; ``false``: one
+                  loop per segment. Metrics mode only; trace mode always has one loop
                   per segment.
     kernel        ``"auto"`` (default): the fused step of :mod:`jaxuw.sim.kernel` where it applies (two
                   links, closed-form model, lumped drag, diagonal centres, NN-DO, a method with a tableau), else the

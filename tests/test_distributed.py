@@ -84,7 +84,7 @@ def test_two_processes_equal_one_process_on_two_devices(runs):
     with open(runs / "p2" / "timing.json") as fh:
         timing = json.load(fh)
     assert timing["processes"] == 2 and timing["devices"] == 2
-    assert len(timing["previous_sessions"]) == 1  # the resumed session kept the first one's timing
+    assert len(timing["earlier_calls"]) == 1  # the resumed call kept the first one's timing
 
 
 def test_two_processes_match_one_device_within_tolerance(runs):

@@ -186,7 +186,7 @@ def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, interrupt_refere
     a, b = np.load(out / "population.npz"), np.load(ref / "population.npz")
     assert np.array_equal(a["chromosomes"], b["chromosomes"]) and np.array_equal(a["fitness"], b["fitness"])
     timing = json.loads((out / "timing.json").read_text())
-    assert timing["evaluations"] > 0 and len(timing["previous_sessions"]) == (sig == signal.SIGTERM)
+    assert timing["evaluations"] > 0 and len(timing["earlier_calls"]) == (sig == signal.SIGTERM)
     # resuming a finished run by directory alone says so and leaves every file alone
     before = {n: (out / n).read_bytes() for n in os.listdir(out)}
     r = run_cli(["tune", "--resume", str(out), "--no-progress"])

@@ -1,5 +1,5 @@
 r"""Elementary functions of the model in the form XLA fuses best: the one polynomial sin/cos and the
-square root with a zero gradient at 0.
+planar norm with a zero gradient at 0.
 
 Every angle of the physics (the joint angles in :mod:`jaxuw.model.two_link`, the reference
 trajectory, the nominal model and the current's oscillation) goes through :func:`sincos`, so the
@@ -42,17 +42,9 @@ def sincos(x):
     return sin, cos
 
 
-def safe_sqrt(sq):
-    """√sq for sq ≥ 0, with a zero (not NaN) gradient at sq = 0."""
+def norm2(ux, uy):
+    """‖(ux, uy)‖ of a planar vector given by its components (element-wise), with a zero (not NaN)
+    gradient at 0."""
+    sq = ux * ux + uy * uy
     pos = sq > 0
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
-
-
-def norm2(ux, uy):
-    """‖(ux, uy)‖ of a planar vector given by its components (element-wise), zero gradient at 0."""
-    return safe_sqrt(ux * ux + uy * uy)
-
-
-def safe_norm(u):
-    """‖u‖ along the last axis with a zero (not NaN) gradient at u = 0."""
-    return safe_sqrt(jnp.sum(u * u, axis=-1))

@@ -46,6 +46,7 @@ class GradientDescent(GeneStrategy):
         super().__init__(cfg)
         self.optax = require("optax", "--method gradient")
         self.opt = self.optax.adam(learning_rate)
+        self._jacobian = None
 
     def init(self, seed: int) -> GradientState:
 
@@ -85,11 +86,13 @@ class GradientDescent(GeneStrategy):
     def gains_jacobian(self, genes) -> np.ndarray:
         """∂gains/∂genes (m, 5 + n, d) at continuous gene levels ``genes`` (m, d), gains in chromosome
         order (each gain's ``ga.genes`` range and scale included)."""
-        ga = self.cfg.ga
-
-        def vector(v):
-            g = GA.genes_to_gains(v[None, :], ga, jnp)
-            return jnp.concatenate([g.K1, g.K2, g.psi, jnp.ravel(g.gamma), g.mu, g.B])
-
         with jax.enable_x64(True):
-            return np.asarray(jax.vmap(jax.jacfwd(vector))(jnp.asarray(genes, jnp.float64)))
+            if self._jacobian is None:  # compiled once per strategy, not once per iteration
+                ga = self.cfg.ga
+
+                def vector(v):
+                    g = GA.genes_to_gains(v[None, :], ga, jnp)
+                    return jnp.concatenate([g.K1, g.K2, g.psi, jnp.ravel(g.gamma), g.mu, g.B])
+
+                self._jacobian = jax.jit(jax.vmap(jax.jacfwd(vector)))
+            return np.asarray(self._jacobian(jnp.asarray(genes, jnp.float64)))

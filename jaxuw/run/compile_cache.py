@@ -17,7 +17,7 @@ does not (it never changes a caller's global JAX settings), so in your own proce
   configuration's sections and the exact bytes of the plant and task arrays, the batch size, the
   devices, the JAX, jaxlib, NumPy and Python versions, the backend's version, JAX's configuration
   flags, ``XLA_FLAGS`` and the CPU's model and feature flags — so a second identical run skips
-  tracing too (a warm paper GA: 2.3 s instead of ≈ 10 s, benchmarks/NOTES.md "seventh session").
+  tracing too (a warm paper GA: 2.3 s instead of ≈ 10 s).
   Any change of jaxuw's code or of a setting gives a new key; an entry that cannot be read is
   deleted and the program built again (it is stored again only when XLA compiled it afresh, see
   :func:`compile_fresh`); a failed write (a full disk) only costs the next run the compilation.

@@ -135,22 +135,23 @@ def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
     return ck if os.path.exists(ck) else None
 
 
-def write_timing(out: str, session: Dict[str, Any]) -> None:
-    """``timing.json``: this session's timings at the top level, earlier sessions (resumes) kept."""
+def write_timing(out: str, timing: Dict[str, Any]) -> None:
+    """``timing.json``: this call's timings at the top level, those of the earlier calls of a resumed
+    run kept under ``earlier_calls``."""
     path = os.path.join(out, "timing.json")
     previous = []
     if os.path.exists(path):
         try:
             with open(path) as fh:
                 old = json.load(fh)
-            previous = old.pop("previous_sessions", []) + [old]
+            previous = old.pop("earlier_calls", []) + [old]
         except (OSError, ValueError):
             previous = []
     try:
-        atomic_write_json(path, {**session, "previous_sessions": previous})
+        atomic_write_json(path, {**timing, "earlier_calls": previous})
     except OSError as exc:
         raise RunWriteError(f"cannot write {path} ({exc.strerror or exc}); the checkpoint and results in {out} are "
-                            "complete, only this session's timings are lost") from None
+                            "complete, only this call's timings are lost") from None
 
 
 def default_run_dir(root: str = "runs", prefix: str = "tune") -> str:

@@ -23,7 +23,7 @@ import numpy as np
 from jaxuw.config import Config, validate
 from jaxuw.model.task import initial_condition
 from jaxuw.params import Gains
-from jaxuw.sim.evaluator import PopulationEvaluator
+from jaxuw.sim.evaluator import PopulationEvaluator, batch_size
 from jaxuw.sim.scenarios import ScenarioSet
 from jaxuw.sim.simulate import uniform_policy
 
@@ -67,8 +67,7 @@ def fitness_spread(gains: Gains, config: Optional[Config] = None, delta: float =
     states = ScenarioSet(plants=tuple(ucfg.plant for _ in tasks), tasks=tuple(tasks),
                          names=tuple(f"phi0-{i}" for i in range(len(tasks))), values=tuple({} for _ in tasks),
                          spec={"phi0_perturbation": delta}, aggregate="worst")
-    m = len(np.atleast_1d(np.asarray(gains.K1)))
-    fit = PopulationEvaluator(ucfg, m, scenarios=states)(gains)["scenario_fitness"]
+    fit = PopulationEvaluator(ucfg, batch_size(gains), scenarios=states)(gains)["scenario_fitness"]
     lo, hi = fit.min(axis=1), fit.max(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         spread = np.where(np.isfinite(hi), (hi - lo) / lo, np.inf)
@@ -77,7 +76,7 @@ def fitness_spread(gains: Gains, config: Optional[Config] = None, delta: float =
 
 def _fitness_of(gains: Gains, cfg: Config) -> np.ndarray:
     """Fitness of a batch of gain sets under ``cfg`` (with the evaluator's stability fallback)."""
-    return PopulationEvaluator(cfg, len(np.atleast_1d(np.asarray(gains.K1))))(gains)["fitness"]
+    return PopulationEvaluator(cfg, batch_size(gains))(gains)["fitness"]
 
 
 def accuracy_guard(gains: Gains, config: Optional[Config] = None, *, tolerance: float = 1e-3,

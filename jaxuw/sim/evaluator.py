@@ -82,6 +82,11 @@ SURROGATE_P = 8.0
 PROGRAMS = ("metrics", "surrogate")
 
 
+def batch_size(gains: Gains) -> int:
+    """The number of gain sets in a batch (the leading axis of its leaves)."""
+    return len(np.atleast_1d(np.asarray(gains.K1)))
+
+
 def gains_vector(gains: Gains) -> np.ndarray:
     """A batch of gains (leading axis m) as (m, 5 + n) in chromosome order: K1, K2, ψ, γ_1..γ_n, μ, B."""
     g = jax.tree_util.tree_map(np.asarray, gains)
@@ -353,7 +358,7 @@ def evaluate(gains_batch: Gains, config: Optional[Config] = None) -> Dict[str, n
     """
     cfg = config or Config()
     validate(cfg)
-    m = len(np.atleast_1d(np.asarray(gains_batch.K1)))
+    m = batch_size(gains_batch)
     key = json.dumps([to_dict(cfg), m], sort_keys=True, default=str)
     ev = _EVALUATORS.pop(key, None) or PopulationEvaluator(cfg, m)
     _EVALUATORS[key] = ev

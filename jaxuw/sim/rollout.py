@@ -139,12 +139,17 @@ class RolloutCarry(NamedTuple):
     table: Any = None
 
 
+def fused_applies(plant: Plant, ctrl: Controller, sim: SimSettings, methods) -> bool:
+    """Whether the fused step covers this configuration for every method of ``methods``."""
+    return all(kernel.applies(plant, ctrl, dataclasses.replace(sim, integrator=n)) for n in methods)
+
+
 def make_stepper(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings, methods, centres):
     """The stepper of ``methods`` (a method name, or a tuple of them for a switched step): a
     :class:`~jaxuw.sim.kernel.FusedStepper` where :func:`jaxuw.sim.kernel.applies` to every method,
     else a :class:`~jaxuw.sim.integrators.GenericStepper` on :func:`closed_loop_derivative` (one method only)."""
     names = (methods,) if isinstance(methods, str) else tuple(methods)
-    if all(kernel.applies(plant, ctrl, dataclasses.replace(sim, integrator=n)) for n in names):
+    if fused_applies(plant, ctrl, sim, names):
         return kernel.FusedStepper(gains, plant, task, ctrl, centres, methods, sim.stage_values == "stored")
     if len(names) != 1:
         raise ValueError(f"a switched step needs the fused kernel for every method (got {names})")
@@ -258,8 +263,7 @@ def switched_stepper(gains, plant, task, ctrl, sim: SimSettings, segments):
     with a tuple of methods), or ``None`` where one loop does not apply: ``sim.one_loop`` off, a single
     segment, a segment the kernel does not cover, or methods of different stage counts."""
     names = tuple(seg.integrator for seg in segments)
-    if (not sim.one_loop or len(segments) < 2
-            or not all(kernel.applies(plant, ctrl, dataclasses.replace(sim, integrator=n)) for n in names)
+    if (not sim.one_loop or len(segments) < 2 or not fused_applies(plant, ctrl, sim, names)
             or len({TABLEAUX[n].stages for n in names}) > 1):
         return None
     task, _, centres = prepared(gains, plant, task, ctrl)
