@@ -31,7 +31,7 @@ def main():
 
     from jaxuw.config import from_dict
     from jaxuw.opt import ga as GA
-    from jaxuw.params import GASettings
+    from jaxuw.settings import GASettings
 
     modes = {"one_loop": True, "per_segment": False} if args.one_loop_ab else {"one_loop": True}
     evs, chroms = {}, {}

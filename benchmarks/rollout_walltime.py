@@ -16,7 +16,7 @@ import numpy as np
 import jaxuw
 from jaxuw.sim.rollout import steps_per_rollout
 from jaxuw.opt import ga as GA
-from jaxuw.params import GASettings
+from jaxuw.settings import GASettings
 from jaxuw.config import from_dict
 from jaxuw.sim.rollout import rollout_metrics_jit
 from jaxuw.sim.simulate import as_arrays

@@ -21,16 +21,19 @@ from jaxuw.params import (
     PAPER_GA,
     PAPER_MANUAL,
     PAPER_PD,
+    Actuators,
     Controller,
     Current,
     Gains,
-    GASettings,
     PDGains,
     Plant,
+    Sensors,
     SimSettings,
     Task,
 )
-from jaxuw.sim.rollout import Metrics, Trace, fitness, rollout_metrics, rollout_trace
+from jaxuw.settings import GASettings
+from jaxuw.sim.metrics import Metrics, Trace, fitness
+from jaxuw.sim.rollout import rollout_metrics, rollout_trace
 from jaxuw.sim.evaluator import evaluate
 from jaxuw.sim.simulate import SimResult, simulate, stack_gains
 from jaxuw.opt.tune import GenerationReport, TuneResult, tune
@@ -45,7 +48,7 @@ from jaxuw.sim.scenarios import ScenarioSet
 __all__ = [
     "__version__", "Config", "ConfigError", "from_dict", "load_toml", "to_dict", "validate",
     "GAIN_NAMES", "PAPER_GA", "PAPER_MANUAL", "PAPER_PD", "Controller", "Current", "Gains",
-    "GASettings", "PDGains", "Plant", "SimSettings", "Task", "Metrics", "Trace", "fitness",
+    "GASettings", "PDGains", "Actuators", "Sensors", "Plant", "SimSettings", "Task", "Metrics", "Trace", "fitness",
     "rollout_metrics", "rollout_trace", "SimResult", "evaluate", "simulate", "stack_gains",
     "GenerationReport", "TuneResult", "tune", "compare", "compare_scenarios", "comparison_markdown", "plot_run",
     "compile_cache", "conditioning", "distributed", "nlink", "scenarios", "seeds", "tuners", "ScenarioSet",

@@ -7,7 +7,11 @@ A :class:`Config` gathers every parameter object. It maps one-to-one onto a TOML
     [plant.current]    base, step, step_time, steepness, direction, oscillation_amplitude, …
     [task]             amplitude, frequency, phase, offset, phi0, dphi0, duration, eval_window,
                        trajectory, waypoints (a CSV file) or waypoint_t, waypoint_phi
-    [controller]       kind, n_nodes, centres, centre_low, centre_high, centre_seed, do_error, mc_*, cc_*
+    [controller]       kind, n_nodes, centres, centre_low, centre_high, centre_seed, do_error, mc_*, cc_*,
+                       rate_hz, delay_samples
+    [actuators]        tau_max                                  (controller.actuators)
+    [sensors]          position_noise, velocity_noise, encoder_counts, seed   (controller.sensors)
+    [fitness]          effort_weight                            (task.effort_weight)
     [sim]              dt, integrator, policy, window_dt, window_integrator, coarse_dt, coarse_integrator, …
     [gains]            K1, K2, psi, gamma1, gamma2, mu, B      (what ``simulate`` runs)
     [pd_gains]         Kp, Kv
@@ -29,10 +33,7 @@ from jaxuw.params import (
     GAIN_NAMES,
     Controller,
     Current,
-    EvaluatorSettings,
     Gains,
-    GASettings,
-    GeneRange,
     PAPER_GA,
     PAPER_PD,
     PDGains,
@@ -40,6 +41,8 @@ from jaxuw.params import (
     SimSettings,
     Task,
 )
+from jaxuw.settings import EvaluatorSettings, GASettings, GeneRange
+from jaxuw.config_rules import CHOICES, RULES, validate_sampled
 from jaxuw.config_text import ConfigError, read_waypoints
 
 
@@ -58,58 +61,15 @@ class Config:
         return dataclasses.replace(self, **sections)
 
 
-CHOICES = {
-    ("controller", "kind"): ("nn-do", "pd"),
-    ("controller", "centres"): ("diagonal", "grid", "halton", "random"),
-    ("controller", "do_error"): ("paper", "drag"),
-    **{("sim", f): ("rk4", "dp5", "srk4", "qsrk5", "heun", "euler") for f in ("integrator", "coarse_integrator", "window_integrator")},
-    ("sim", "policy"): ("multirate", "uniform"),
-    ("sim", "kernel"): ("auto", "generic"),
-    ("sim", "stage_values"): ("stored", "recomputed"),
-    ("evaluator", "call_sizes"): ("auto", "split", "powers"),
-    ("plant", "drag_model"): ("lumped", "strip"),
-    ("plant", "drag_area"): ("projected", "disc"),
-    ("task", "trajectory"): ("sine", "waypoints"),
-    ("plant", "model"): ("auto", "closed-form", "generic"),
-    ("sim", "precision"): ("float64", "float32"),
-}
+SECTIONS = ("plant", "task", "controller", "actuators", "sensors", "fitness", "sim", "gains", "pd_gains", "ga",
+            "evaluator")
 
-# (section, field) -> (test, allowed-text); fields absent here need only be finite numbers.
-RULES = {
-    ("plant", "m_dry"): (lambda v: v > 0, "> 0 kg"),
-    ("plant", "length"): (lambda v: v > 0, "> 0 m"),
-    ("plant", "radius"): (lambda v: v > 0, "> 0 m"),
-    ("plant", "rho"): (lambda v: v >= 0, ">= 0 kg/m^3"),
-    ("plant", "g"): (lambda v: v >= 0, ">= 0 m/s^2"),
-    ("plant", "cd"): (lambda v: v >= 0, ">= 0"),
-    ("plant", "ca"): (lambda v: v >= 0, ">= 0"),
-    ("plant", "inertia_factor"): (lambda v: v >= 0, ">= 0 (0.25: eq. 30; 1/12: slender rod)"),
-    ("plant", "net_weight"): (lambda v: 0 <= v <= 1, "in [0, 1] (0: dry weight, 1: net weight)"),
-    ("plant", "strip_points"): (lambda v: 1 <= v <= 64, "an integer in [1, 64]"),
-    ("task", "frequency"): (lambda v: v >= 0, ">= 0 rad/s"),
-    ("task", "duration"): (lambda v: v > 0, "> 0 s"),
-    ("task", "eval_window"): (lambda v: v > 0, "> 0 s"),
-    ("controller", "n_nodes"): (lambda v: v >= 1, "an integer >= 1"),
-    ("controller", "centre_seed"): (lambda v: v >= 0, "an integer >= 0"),
-    ("sim", "dt"): (lambda v: v > 0, "> 0 s"),
-    ("sim", "coarse_dt"): (lambda v: v > 0, "> 0 s"),
-    ("sim", "window_dt"): (lambda v: v > 0, "> 0 s"),
-    ("sim", "switch_margin"): (lambda v: v >= 0, ">= 0 s"),
-    ("sim", "max_speed"): (lambda v: v > 0, "> 0 rad/s"),
-    ("sim", "record_every"): (lambda v: v >= 1, "an integer >= 1"),
-    ("evaluator", "devices"): (lambda v: v >= 0, "an integer >= 0 (0: all local devices)"),
-    ("gains", "mu"): (lambda v: v > 0, "> 0"),
-    ("ga", "population"): (lambda v: 2 <= v <= 1_000_000, "an integer in [2, 1000000]"),
-    ("ga", "generations"): (lambda v: v >= 1, "an integer >= 1"),
-    ("ga", "mutation"): (lambda v: 0 <= v <= 1, "a probability in [0, 1]"),
-    ("ga", "crossover"): (lambda v: 0 <= v <= 1, "a probability in [0, 1]"),
-    ("ga", "tournament"): (lambda v: v >= 1, "an integer >= 1"),
-    ("ga", "bits"): (lambda v: 2 <= v <= 30, "an integer in [2, 30]"),
-    ("ga", "gamma_scale"): (lambda v: v > 0, "> 0"),
-    ("ga", "seed"): (lambda v: v >= 0, "an integer >= 0"),
-}
-
-SECTIONS = ("plant", "task", "controller", "sim", "gains", "pd_gains", "ga", "evaluator")
+#: Sections of the TOML file kept inside another parameter object: section -> (object, its field). The
+#: [fitness] table's keys are fields of the task itself (``None``).
+HOMES = {"actuators": ("controller", "actuators"), "sensors": ("controller", "sensors"), "fitness": ("task", None)}
+FITNESS_FIELDS = ("effort_weight",)
+#: The name a nested object's fields have in messages: where the TOML file writes them.
+_NESTED_NAMES = {"controller.actuators": "actuators", "controller.sensors": "sensors"}
 
 
 # ------------------------------------------------------------------------------------ to/from dicts
@@ -134,6 +94,9 @@ def _dc_dict(dc) -> Dict[str, Any]:
 def to_dict(cfg: Config) -> Dict[str, Any]:
     """The full resolved configuration as nested plain Python values (``phi0 = None`` omitted)."""
     d = {name: _dc_dict(getattr(cfg, name)) for name in ("plant", "task", "controller", "sim")}
+    d["actuators"] = {k: v for k, v in d["controller"].pop("actuators").items() if v is not None}
+    d["sensors"] = d["controller"].pop("sensors")
+    d["fitness"] = {k: d["task"].pop(k) for k in FITNESS_FIELDS}
     if d["task"]["phi0"] is None:
         del d["task"]["phi0"]
     del d["task"]["spline"]  # derived from the waypoints
@@ -212,7 +175,7 @@ def _coerce(section: str, name: str, value, default):
         if not isinstance(value, (list, tuple)) or not all(isinstance(r, (list, tuple)) for r in value):
             raise ConfigError(f"{field}: must be a list of rows, one per waypoint, each one angle per link")
         return tuple(tuple(_number(field, v) for v in r) for r in value)
-    if isinstance(default, (tuple, list)) or (name in ("phi0", "waypoint_t") and value is not None):
+    if isinstance(default, (tuple, list)) or (name in ("phi0", "waypoint_t", "tau_max") and value is not None):
         if not isinstance(value, (list, tuple)) or len(value) < 1:
             raise ConfigError(f"{field}: must be a list of numbers, one per link (got {value!r})")
         return tuple(_number(field, v) for v in value)
@@ -260,18 +223,31 @@ def from_dict(data: Dict[str, Any], base: Config | None = None) -> Config:
     cfg = base or Config()
     if not isinstance(data, dict):
         raise ConfigError("configuration must be a table of sections")
-    kw = {}
+    kw, nested = {}, []
     for section, values in data.items():
         if section not in SECTIONS:
             _unknown("", section, SECTIONS)
         if not isinstance(values, dict):
             raise ConfigError(f"{section}: must be a table, e.g. [{section}]")
-        if section == "gains":
+        if section in HOMES:
+            nested.append((section, values))
+        elif section == "gains":
             kw["gains"] = parse_gains(values, cfg.gains)
         elif section == "pd_gains":
             kw["pd_gains"] = parse_pd_gains(values, cfg.pd_gains)
         else:
             kw[section] = _build(type(getattr(cfg, section)), section, values, getattr(cfg, section))
+    for section, values in nested:  # on top of their object's own section
+        home, attr = HOMES[section]
+        obj = kw.get(home, getattr(cfg, home))
+        if attr is None:
+            for key in values:
+                if key not in FITNESS_FIELDS:
+                    _unknown(f"{section}.", key, FITNESS_FIELDS)
+            kw[home] = dataclasses.replace(obj, **{k: _coerce(section, k, v, getattr(obj, k)) for k, v in values.items()})
+        else:
+            part = getattr(obj, attr)
+            kw[home] = dataclasses.replace(obj, **{attr: _build(type(part), section, values, part)})
     cfg = cfg.replace(**kw)
     validate(cfg)
     return cfg
@@ -319,9 +295,10 @@ def _check_dc(section, dc):
     for f in dataclasses.fields(dc):
         v = getattr(dc, f.name)
         if dataclasses.is_dataclass(v):
-            _check_dc(f"{section}.{f.name}", v)
+            inner = f"{section}.{f.name}"
+            _check_dc(_NESTED_NAMES.get(inner, inner), v)
         else:
-            _check(section, f.name, v)
+            _check("fitness" if section == "task" and f.name in FITNESS_FIELDS else section, f.name, v)
 
 
 def validate(cfg: Config) -> None:
@@ -396,6 +373,7 @@ def validate(cfg: Config) -> None:
         floor = 1.0 if name == "K2" else 0.0
         if r.high <= floor:
             raise ConfigError(f"{where}.high: must be > {floor:g}, the design condition {name} > {floor:g} (got {r.high})")
+    validate_sampled(task, ctrl, n)
     if ga.tournament > ga.population:
         raise ConfigError(f"ga.tournament: must be in [1, ga.population = {ga.population}] (got {ga.tournament})")
 

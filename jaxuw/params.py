@@ -11,6 +11,7 @@ Following brax / gymnax, the *model* (what does not change during a rollout) is 
   code paths (number of RBF nodes, centre layout, integrator, dt, number of steps) and are passed to
   ``jit`` as static arguments.
 
+The tuners' own settings (the GA, per-gain ranges, the population evaluator) are :mod:`jaxuw.settings`.
 Every default is the one of docs/MODEL.md (section numbers below are that document's).
 Values are validated once, on the host, by :func:`jaxuw.config.validate` before anything is traced.
 """
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Dict, NamedTuple, Optional, Tuple
+from typing import NamedTuple, Optional, Tuple
 
 import jax
 
@@ -114,7 +115,9 @@ class Task:
     trajectory, φ(0) = φ_d(0) [decision]; ``dphi0`` is φ̇(0) (0 by default, [decision]).
 
     ``duration`` and ``eval_window`` (seconds) are static: they fix the number of steps. The fitness
-    and the reported maxima are taken over t ∈ [duration − eval_window, duration].
+    and the reported maxima are taken over t ∈ [duration − eval_window, duration]. ``effort_weight``
+    (config section ``[fitness]``, N·m⁻¹, static, 0 by default) adds the control effort to eq. 40:
+    F = eq. 40 + effort_weight · Σ_j RMS(τ_j over the window) (docs/MODEL.md §6).
 
     ``trajectory = "waypoints"``: φ_d is the C² cubic spline through (``waypoint_t``, ``waypoint_phi``),
     clamped (zero velocity at the first and last waypoint), with exact φ̇_d, φ̈_d from the spline; it
@@ -135,6 +138,45 @@ class Task:
     waypoint_t: Optional[Vec] = None  # s, strictly increasing (trajectory = "waypoints")
     waypoint_phi: Optional[Tuple[Vec, ...]] = None  # rad, one row per waypoint time, one column per joint
     spline: Optional[object] = None  # derived: the spline's second derivatives (jaxuw.model.task.prepare)
+    effort_weight: float = 0.0  # config [fitness]: adds effort_weight · Σ_j RMS_window(τ_j) to eq. 40 (static)
+
+
+@dataclasses.dataclass(frozen=True)
+class Actuators:
+    """The joint actuators' limits (config section ``[actuators]``, docs/MODEL.md §6).
+
+    tau_max   per-joint torque limit (N·m), one entry per joint; the controller's torque is clipped to
+              ±tau_max before the plant and the disturbance observer see it. ``None`` (default):
+              unlimited. Needs the sampled loop (``controller.rate_hz > 0``).
+    """
+
+    tau_max: Optional[Vec] = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Sensors:
+    """The joint sensors of the sampled loop (config section ``[sensors]``, docs/MODEL.md §6).
+
+    position_noise  standard deviation (rad) of the white Gaussian noise added to each sampled joint
+                    angle (after the encoder's quantisation).
+    velocity_noise  standard deviation (rad/s) of the white Gaussian noise added to each sampled joint
+                    velocity.
+    encoder_counts  counts per revolution; > 0 rounds each sampled angle to a multiple of
+                    2π/encoder_counts; 0 (default): no quantisation.
+    seed            the noise's seed: the same seed gives the same noise sequence, bit for bit.
+
+    The noise levels and the counts are static (zero noise compiles no random numbers); the seed is a
+    traced leaf, so a batch of seeds can be ``vmap``-ed over.
+    """
+
+    position_noise: float = 0.0
+    velocity_noise: float = 0.0
+    encoder_counts: int = 0
+    seed: int = 0
+
+    @property
+    def noisy(self) -> bool:
+        return self.position_noise > 0 or self.velocity_noise > 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -153,6 +195,14 @@ class Controller:
                 (f̃_T = f̂_T − f_T with f_T from eq. 15, the default) or ``"drag"`` (f̂_T − f_dis).
     mc_*, cc_*  the known nominal model M_c = (mc_offset + mc_amplitude sin t) I,
                 C_c = (cc_offset + cc_amplitude cos t) I (paper §5).
+    rate_hz     the control rate (Hz): > 0 runs the controller as a computer would (docs/MODEL.md §6),
+                every T_s = 1/rate_hz seconds, with a zero-order hold on the torque and one forward-Euler
+                step of the weights (eq. 14) and of the observer (eq. 20) per sample; 0 (default): the
+                paper's continuous-time controller.
+    delay_samples  the torque computed at sample k is applied from sample k + delay_samples (0 by
+                default; zero torque before the first one arrives). Sampled loop only.
+    actuators   :class:`Actuators` (config section ``[actuators]``): the torque limits.
+    sensors     :class:`Sensors` (config section ``[sensors]``): quantisation and noise of the samples.
     """
 
     kind: str = "nn-do"
@@ -166,13 +216,22 @@ class Controller:
     mc_amplitude: float = 1.0
     cc_offset: float = 1.0
     cc_amplitude: float = 0.5
+    rate_hz: float = 0.0
+    delay_samples: int = 0
+    actuators: Actuators = dataclasses.field(default_factory=Actuators)
+    sensors: Sensors = dataclasses.field(default_factory=Sensors)
+
+    @property
+    def sampled(self) -> bool:
+        """Whether the controller runs at a sample rate (``rate_hz > 0``) rather than continuously."""
+        return self.rate_hz > 0
 
 
 @dataclasses.dataclass(frozen=True)
 class SimSettings:
     """Settings of the numerical simulation (README "Step size and precision"); a pytree whose one
     leaf is ``max_speed`` (traced), every other field static (it fixes shapes or code paths). How a
-    batch is spread over the machine is :class:`EvaluatorSettings`, apart.
+    batch is spread over the machine is :class:`jaxuw.settings.EvaluatorSettings`, apart.
 
     dt            the reference step (s): the step of the ``uniform`` policy, of the stability fallback,
                   of ``--conditioning`` and of the gradient surrogate, with ``integrator``. Default 0.1 ms
@@ -239,7 +298,12 @@ class SimSettings:
                   closed loop stays far below 50 rad/s, so a larger speed means the run has blown
                   up (numerically or physically) and it is flagged ``diverged``.
     record_every  in trace mode, keep one sample every ``record_every·dt`` seconds (on a grid of step h:
-                  every round(record_every·dt/h) steps).
+                  every round(record_every·dt/h) steps; in the sampled loop every round(record_every·dt/T_s)
+                  samples).
+    plant_dt      the sampled loop's largest step of the plant between two samples (s): each control
+                  period T_s is integrated by ``integrator`` in ceil(T_s/plant_dt) equal steps with the held
+                  torque. Default 1 ms [decision: with the observer discrete, the plant alone is not stiff;
+                  docs/MODEL.md §6 gives the measured convergence]. Ignored by the continuous loop.
     """
 
     dt: float = 1e-4
@@ -256,6 +320,7 @@ class SimSettings:
     precision: str = "float64"
     max_speed: float = 50.0
     record_every: int = 100
+    plant_dt: float = 1e-3
 
     def n_steps(self, duration: float) -> int:
         """Steps of the uniform (reference) grid over ``duration``."""
@@ -327,81 +392,11 @@ GAIN_PRESETS = {"paper-ga": PAPER_GA, "paper-manual": PAPER_MANUAL}
 
 _register(Current)
 _register(Plant, meta=("drag_area", "drag_model", "strip_points", "model"))
-_register(Task, meta=("duration", "eval_window", "trajectory"))
+_register(Task, meta=("duration", "eval_window", "trajectory", "effort_weight"))
+_register(Actuators)
+_register(Sensors, meta=("position_noise", "velocity_noise", "encoder_counts"))
 # the nominal model's four numbers are leaves (traced: a new value reuses the compiled rollout, and a
 # batch of controllers can be vmapped); everything that chooses code paths or shapes is static
 _register(SimSettings, meta=tuple(f.name for f in dataclasses.fields(SimSettings) if f.name != "max_speed"))
-_register(Controller, meta=("kind", "n_nodes", "centres", "centre_low", "centre_high", "centre_seed", "do_error"))
-
-
-@dataclasses.dataclass(frozen=True)
-class GeneRange:
-    """The search range of one gain (``[ga.genes.NAME]``): 2^bits levels from ``low`` to ``high``
-    inclusive, spaced evenly (``scale = "linear"``) or geometrically (``"log"``, needs low > 0);
-    ``bits = None`` takes ``ga.bits``. Level v ↦ low + v (high − low)/(2^bits − 1), or
-    low (high/low)^{v/(2^bits − 1)}."""
-
-    low: float
-    high: float
-    scale: str = "linear"
-    bits: Optional[int] = None
-
-
-@dataclasses.dataclass(frozen=True)
-class EvaluatorSettings:
-    """How the population evaluator (:class:`jaxuw.sim.evaluator.PopulationEvaluator`) spreads a batch
-    over the machine (config section ``[evaluator]``). None of these fields changes a number: only
-    the time a batch takes.
-
-    devices         how many local devices share a population's evaluation (the population axis is
-                    sharded over them); 0 = all. ``jaxuw`` on the CLI exposes every CPU core as a host
-                    device; in your own process, call ``jaxuw.run.xla_setup.configure(2)`` (two devices and
-                    the CLI's one kernel per loop) before JAX starts to get two.
-    adaptive_batch  evaluate a GA generation's few new chromosomes on a smaller compiled batch
-                    instead of padding the full one [decision: on by default, it saves ~40 % of a paper
-                    GA]; ``call_sizes`` says which sizes. ``false``: one program of the whole population.
-    call_sizes      the compiled batch sizes under ``adaptive_batch``. ``"split"``: 2, 3 and 4 chromosomes
-                    per device, a larger batch split into several calls (the fewest padded slots, plus one
-                    slot's cost per call): on a CPU a call costs in proportion to its batch from 2 per
-                    device on (one kernel per loop), so larger programs buy nothing and padding a
-                    generation of 5 to 8 wastes 3 of 8 slots (``benchmarks/call_cost.py``).
-                    ``"powers"``: one call of the smallest devices·2^k that holds the batch (right where
-                    a call's cost hardly grows with its batch, as on an accelerator). ``"auto"``
-                    (default): ``"split"`` on CPU devices, else ``"powers"``.
-                    On the fused kernel's path every size gives a chromosome the same fitness bits
-                    (tested), so the choice changes the time only (the generic step: within ≈ 1e-10).
-    """
-
-    devices: int = 0
-    adaptive_batch: bool = True
-    call_sizes: str = "auto"
-
-
-@dataclasses.dataclass(frozen=True)
-class GASettings:
-    """The Gray-coded genetic algorithm (docs/MODEL.md §5, paper §4–5).
-
-    population   chromosomes per generation (16)
-    generations  evaluated populations, the first being the random one (50)
-    mutation     per-chromosome probability of flipping one random bit (0.25)
-    crossover    probability that a selected pair is crossed (1.0: the paper always crosses)
-    tournament   members drawn (without replacement) for each of the two tournaments (3)
-    bits         bits per gene (9): integer genes v ∈ [0, 2^bits − 1]
-    gamma_scale  γ_j = v · gamma_scale (1/512 [decision: the printed 1/513 misses γ1 = 0.5625])
-    elitism      carry the best chromosome so far unchanged into every new population
-    seed         seeds the host ``numpy.random.Generator``: one seed fixes the whole run
-    genes        per-gain search ranges, ``{name: GeneRange}`` (``[ga.genes.K1]`` tables); gains not
-                 listed keep the paper's box (integer v, γ = v · gamma_scale). Empty (default): the
-                 paper's chromosome, bit for bit.
-    """
-
-    population: int = 16
-    generations: int = 50
-    mutation: float = 0.25
-    crossover: float = 1.0
-    tournament: int = 3
-    bits: int = 9
-    gamma_scale: float = 1.0 / 512.0
-    elitism: bool = True
-    seed: int = 0
-    genes: Dict[str, GeneRange] = dataclasses.field(default_factory=dict)
+_register(Controller, meta=("kind", "n_nodes", "centres", "centre_low", "centre_high", "centre_seed", "do_error",
+                           "rate_hz", "delay_samples"))

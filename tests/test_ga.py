@@ -3,7 +3,7 @@
 import numpy as np
 
 from jaxuw.opt import ga as GA
-from jaxuw.params import GASettings
+from jaxuw.settings import GASettings
 
 BITS = 9
 

@@ -154,7 +154,7 @@ def test_no_module_imports_another_modules_private_names():
 
 #: the layers, lowest first: a module may import (at module level) only from its own layer or below
 LAYERS = {"base": 0, "run": 1, "model": 1, "control": 2, "sim": 3, "opt": 4, "report": 5, "cli": 6, "top": 7}
-BASE = {"jaxuw.params", "jaxuw.config", "jaxuw.config_text", "jaxuw.extras", "jaxuw._version"}
+BASE = {"jaxuw.params", "jaxuw.settings", "jaxuw.config", "jaxuw.config_rules", "jaxuw.config_text", "jaxuw.extras", "jaxuw._version"}
 
 
 def _layer(module: str) -> str:

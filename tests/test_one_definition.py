@@ -16,7 +16,7 @@ PHYSICS_FUNCTIONS = {"sin", "cos", "tan", "sincos", "exp", "expm1", "sqrt", "arc
                      "solve", "pinv", "cho_solve", "lu_solve"}
 #: (file, function, name, why) of the uses that are not physics
 NOT_PHYSICS = {
-    ("sim/rollout.py", "rollout_trace", "sqrt", "the RMS torque of a trace, a statistic"),
+    ("sim/metrics.py", "rms", "sqrt", "the RMS of a sampled signal, a statistic"),
     ("opt/descent.py", "_sigmoid", "exp", "the logistic map from R^d to the gene box, host-side"),
     *(("opt/search.py", f, n, "CMA-ES's own step-size and covariance arithmetic, host-side")
       for f, n in (("__init__", "sqrt"), ("_eig", "sqrt"), ("tell", "sqrt"), ("tell", "exp"))),
@@ -85,7 +85,8 @@ def test_every_field_is_classified_for_the_fused_step():
     step runs). A new field fails here until it is classified, so that it cannot silently send a
     run down the slow path."""
     sections = {"plant": params.Plant, "current": params.Current, "controller": params.Controller,
-                "task": params.Task, "sim": params.SimSettings}
+                "actuators": params.Actuators, "sensors": params.Sensors, "task": params.Task,
+                "sim": params.SimSettings}
     assert set(kernel.FUSED_FIELDS) == set(sections)
     for name, cls in sections.items():
         fields = {f.name for f in dataclasses.fields(cls)}

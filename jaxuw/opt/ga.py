@@ -25,7 +25,8 @@ from typing import NamedTuple, Optional, Tuple, Union
 
 import numpy as np
 
-from jaxuw.params import GASettings, Gains, GeneRange
+from jaxuw.params import Gains
+from jaxuw.settings import GASettings, GeneRange
 
 N_GENES = 7  # the paper's 2-link arm
 MAX_RETRIES = 10_000

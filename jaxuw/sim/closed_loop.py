@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import NamedTuple, Optional, Union
 
+import jax
 import jax.numpy as jnp
 
 from jaxuw.control import controller as C
@@ -43,6 +44,15 @@ class Signals(NamedTuple):
 AnyGains = Union[Gains, PDGains]
 
 
+def depend_on_gains(gains, tree):
+    """``tree`` with every leaf made to depend on the gains (+ where(True, 0, gain), not 0·gain, which would
+    be NaN for an infinite gain): a scan carry whose leaves all start batched under ``vmap`` has its
+    body batched once (a leaf that starts unbatched and becomes batched makes vmap's scan rule batch
+    the body a second time)."""
+    mark = jnp.where(True, 0.0, jnp.ravel(jax.tree_util.tree_leaves(gains)[0])[0])
+    return jax.tree_util.tree_map(lambda a: a + mark.astype(a.dtype), tree)
+
+
 def initial_state(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller) -> ClosedLoopState:
     """x(0): φ(0), φ̇(0) from the task; Ŵ(0) = 0; ê3(0) = B e2(0) so that f̂_T(0) = 0 [decision]."""
     phi, dphi = initial_condition(task)
@@ -51,6 +61,45 @@ def initial_state(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller) -
     err = C.tracking_errors(gains, desired_trajectory(task, 0.0), phi, dphi)
     W = jnp.zeros((phi.shape[0], ctrl.n_nodes), dtype=phi.dtype)
     return ClosedLoopState(phi, dphi, C.NNDOState(W, gains.B * err.e2))
+
+
+class ControllerTerms(NamedTuple):
+    """What the NN-DO controller computes from one reading (t, φ, φ̇) and its state (Ŵᵀ, ê3)."""
+
+    tau: jnp.ndarray  # the torque command, eq. 22, N·m
+    ref: object  # the reference φ_d, φ̇_d, φ̈_d at t (:class:`~jaxuw.model.task.Reference`)
+    err: C.TrackingErrors  # e1, α, e2, α̇ of the reading (eqs. 7–9)
+    theta: jnp.ndarray  # (N,) the RBF basis Θ(h), eq. 13
+    nn_out: jnp.ndarray  # Ŵᵀ Θ(h), N·m
+    fhat: jnp.ndarray  # the DO estimate f̂_T, eq. 19, N·m
+    mc: jnp.ndarray  # the nominal M_c(t) (scalar)
+    cc: jnp.ndarray  # the nominal C_c(t) (scalar)
+
+
+def nn_do_controller(t, phi, dphi, state: C.NNDOState, gains: Gains, task: Task, ctrl: Controller, centres,
+                     ref=None) -> ControllerTerms:
+    """The NN-DO controller's output at time t for the reading (φ, φ̇): eqs. 7–9, 13, 19 and 22.
+    ``ref``: the reference at t if the caller has it. Continuous loop: the true state; sampled loop
+    (:mod:`jaxuw.sim.sampled`): the sensors' reading."""
+    if ref is None:
+        ref = desired_trajectory(task, t)
+    mc, cc = C.nominal_model(ctrl, t)
+    err = C.tracking_errors(gains, ref, phi, dphi)
+    h = [*phi, *dphi, *err.alpha, *err.dalpha]
+    if ctrl.centres == "diagonal":  # centres[:, 0] holds the c_i
+        theta = C.rbf_basis_diagonal(*C.rbf_input_sums(h), centres[:, 0], 1.0 / gains.mu**2, len(h))
+    else:
+        theta = C.rbf_basis(jnp.stack(h), centres, gains.mu)
+    nn_out = state.W @ theta  # Ŵᵀ Θ
+    fhat = C.disturbance_observer(gains, state.e3hat, err.e2)
+    return ControllerTerms(C.control_law(gains, cc, err, nn_out, fhat), ref, err, theta, nn_out, fhat, mc, cc)
+
+
+def controller_rates(gains: Gains, terms: ControllerTerms, state: C.NNDOState, tau, dphi) -> C.NNDOState:
+    """(dŴᵀ/dt, dê3/dt) of the controller's state (eqs. 14, 20) given the torque τ the observer sees and
+    the velocity reading φ̇."""
+    return C.NNDOState(C.adaptive_law(gains, terms.theta, terms.err.e2, state.W),
+                       C.disturbance_observer_dynamics(gains, terms.mc, terms.cc, tau, dphi, terms.fhat))
 
 
 def closed_loop_derivative(t, x: ClosedLoopState, gains: AnyGains, plant: Plant, task: Task,
@@ -69,20 +118,9 @@ def closed_loop_derivative(t, x: ClosedLoopState, gains: AnyGains, plant: Plant,
         sig = Signals(ref.phi, tau, f_dis, jnp.zeros_like(tau), -f_dis, x.phi - ref.phi, v_w)
         return ClosedLoopState(x.dphi, ddphi, None), sig
 
-    W, e3hat = x.ctrl
-    mc, cc = C.nominal_model(ctrl, t)
-    err = C.tracking_errors(gains, ref, x.phi, x.dphi)
-    h = [*x.phi, *x.dphi, *err.alpha, *err.dalpha]
-    if ctrl.centres == "diagonal":  # centres[:, 0] holds the c_i
-        theta = C.rbf_basis_diagonal(*C.rbf_input_sums(h), centres[:, 0], 1.0 / gains.mu**2, len(h))
-    else:
-        theta = C.rbf_basis(jnp.stack(h), centres, gains.mu)
-    nn_out = W @ theta  # Ŵᵀ Θ
-    fhat = C.disturbance_observer(gains, e3hat, err.e2)
-    tau = C.control_law(gains, cc, err, nn_out, fhat)
-    ddphi = P.forward_dynamics(plant, x.phi, x.dphi, tau, f_dis)
-    dW = C.adaptive_law(gains, theta, err.e2, W)
-    de3 = C.disturbance_observer_dynamics(gains, mc, cc, tau, x.dphi, fhat)
-    ftilde = C.observer_error(ctrl.do_error, fhat, tau, cc, mc, x.dphi, ddphi, err.dalpha, nn_out, f_dis)
-    sig = Signals(ref.phi, tau, f_dis, fhat, ftilde, err.e1, v_w)
-    return ClosedLoopState(x.dphi, ddphi, C.NNDOState(dW, de3)), sig
+    c = nn_do_controller(t, x.phi, x.dphi, x.ctrl, gains, task, ctrl, centres, ref)
+    ddphi = P.forward_dynamics(plant, x.phi, x.dphi, c.tau, f_dis)
+    rates = controller_rates(gains, c, x.ctrl, c.tau, x.dphi)
+    ftilde = C.observer_error(ctrl.do_error, c.fhat, c.tau, c.cc, c.mc, x.dphi, ddphi, c.err.dalpha, c.nn_out, f_dis)
+    sig = Signals(ref.phi, c.tau, f_dis, c.fhat, ftilde, c.err.e1, v_w)
+    return ClosedLoopState(x.dphi, ddphi, rates), sig

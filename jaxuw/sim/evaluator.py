@@ -26,7 +26,8 @@ from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from jaxuw.config import Config, ConfigError, to_dict, validate
-from jaxuw.params import EvaluatorSettings, Gains
+from jaxuw.params import Gains
+from jaxuw.settings import EvaluatorSettings
 from jaxuw.run import compile_cache, xla_setup
 from jaxuw.sim.gradient import rollout_surrogate
 from jaxuw.sim.rollout import rollout_metrics

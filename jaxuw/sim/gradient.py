@@ -7,7 +7,7 @@ surrogate replaces each maximum by a p-mean (a soft maximum that tends to the ma
                    + \sum_j \Big(\tfrac1K \sum_{k} |\tilde f_{T,j}(t_k)|^p\Big)^{1/p}
 
 (w = (1, …, 1, 2) as in eq. 40) and is minimised as log F̃ (scale-free: the errors span 1e-9 to
-1e-1). The same scan also returns the exact :class:`~jaxuw.sim.rollout.Metrics`, so each gradient
+1e-1). The same scan also returns the exact :class:`~jaxuw.sim.metrics.Metrics`, so each gradient
 iteration reports the true fitness of its iterates. The scan body is wrapped in
 ``jax.checkpoint``, so reverse mode stores only the carried state per step (≈ 2 KB for the paper's
 N = 128), not every RK4 stage.
@@ -18,8 +18,10 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from jaxuw.params import Controller, Plant, SimSettings, Task
-from jaxuw.sim.rollout import (Metrics, Segment, finish_metrics, fitness, initial_carry, make_body, scan_segment,
-                               step_and_initial_state, tracking_weights, uniform_grid)
+from jaxuw.sim.metrics import rms, tracking_weights
+from jaxuw.sim.rollout import (Segment, finish_metrics, initial_carry, make_body, scan_segment, step_and_initial_state,
+                               uniform_grid, window_weight)
+from jaxuw.sim.sampled import SampledLoop
 
 
 def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings, p: float = 8.0):
@@ -27,21 +29,36 @@ def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: Si
 
     Integrated on the uniform grid of ``sim.dt`` whatever ``sim.policy`` says (the surrogate sums
     over every window step), with the rollouts' one scan body (:func:`~jaxuw.sim.rollout.make_body`)
-    and the p-sums as its reducer."""
-    stepper, x0 = step_and_initial_state(gains, plant, task, ctrl, sim)
-    n, k_start = uniform_grid(task, sim)
+    and the p-sums as its reducer; a sampled controller on its sample grid
+    (:class:`~jaxuw.sim.sampled.SampledLoop`: the quantisation passes no gradient, the torque limit
+    none where it clips). With ``task.effort_weight > 0`` F̃ adds the effort term of the fitness."""
 
-    def p_sums(acc, sig, in_window, h):
+    def p_sums(acc, sig, in_window, h=None):
         se1, sft = acc
         return (se1 + jnp.where(in_window, (sig.e1 * sig.e1) ** (p / 2), 0.0),
                 sft + jnp.where(in_window, (sig.ftilde * sig.ftilde) ** (p / 2), 0.0))
 
-    body = make_body(stepper, Segment(0, sim.dt, n, k_start, 1), sim, x0.phi.dtype, False, p_sums)
-    carry, _ = scan_segment(body, initial_carry(gains, x0, sim, 2), jnp.arange(n, dtype=jnp.int32), checkpoint=True)
-    metrics, _, (se1, sft) = finish_metrics(stepper, carry, jnp.asarray(n * sim.dt, x0.phi.dtype), sim.dt)
-    count = n - k_start
+    if ctrl.sampled:
+        loop = SampledLoop(gains, plant, task, ctrl, sim)
+        metrics, carry, (se1, sft) = loop.run(p_sums, acc_like=2, checkpoint=True)
+        count = loop.grid.n - loop.grid.k_window + 1
+        effort = rms(carry.effort, max(loop.grid.n - loop.grid.k_window, 1))
+    else:
+        stepper, x0 = step_and_initial_state(gains, plant, task, ctrl, sim)
+        n, k_start = uniform_grid(task, sim)
+        seg = Segment(0, sim.dt, n, k_start, 1)
+        body = make_body(stepper, seg, sim, x0.phi.dtype, False, p_sums)
+        carry0 = initial_carry(gains, x0, sim, 2, effort=task.effort_weight > 0)
+        carry, _ = scan_segment(body, carry0, jnp.arange(n, dtype=jnp.int32), checkpoint=True)
+        weight = window_weight([seg])
+        metrics, last, (se1, sft) = finish_metrics(stepper, carry, jnp.asarray(n * sim.dt, x0.phi.dtype), sim.dt,
+                                                   p_sums, task.effort_weight, weight)
+        count = n - k_start
+        effort = None if carry.effort is None else rms(carry.effort + sim.dt * last[3].tau ** 2, weight)
     soft = jnp.sum(tracking_weights(metrics.max_abs_e1) * (se1 / count) ** (1 / p)) + jnp.sum((sft / count) ** (1 / p))
+    if task.effort_weight > 0:
+        soft = soft + task.effort_weight * jnp.sum(effort)
     return jnp.log(soft), metrics
 
 
-__all__ = ["rollout_surrogate", "Metrics", "fitness"]
+__all__ = ["rollout_surrogate"]

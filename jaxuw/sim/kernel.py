@@ -72,15 +72,20 @@ FUSED_FIELDS = {
                                        "oscillation_frequency")},
     "controller": {"kind": ("nn-do",), "n_nodes": SUPPORTED, "centres": ("diagonal",), "centre_low": SUPPORTED,
                    "centre_high": SUPPORTED, "centre_seed": NOT_IN_THE_STEP, "do_error": SUPPORTED,
-                   "mc_offset": SUPPORTED, "mc_amplitude": SUPPORTED, "cc_offset": SUPPORTED, "cc_amplitude": SUPPORTED},
+                   "mc_offset": SUPPORTED, "mc_amplitude": SUPPORTED, "cc_offset": SUPPORTED, "cc_amplitude": SUPPORTED,
+                   # a sampled controller (rate_hz > 0) runs the sampled loop (jaxuw.sim.sampled), not a step
+                   "rate_hz": NOT_IN_THE_STEP, "delay_samples": NOT_IN_THE_STEP, "actuators": NOT_IN_THE_STEP,
+                   "sensors": NOT_IN_THE_STEP},
+    "actuators": {"tau_max": NOT_IN_THE_STEP},
+    "sensors": {f: NOT_IN_THE_STEP for f in ("position_noise", "velocity_noise", "encoder_counts", "seed")},
     "task": {"amplitude": SUPPORTED, "frequency": SUPPORTED, "phase": SUPPORTED, "offset": SUPPORTED, "phi0": SUPPORTED,
              "dphi0": SUPPORTED, "duration": NOT_IN_THE_STEP, "eval_window": NOT_IN_THE_STEP, "trajectory": SUPPORTED,
-             "waypoint_t": SUPPORTED, "waypoint_phi": SUPPORTED, "spline": SUPPORTED},
+             "waypoint_t": SUPPORTED, "waypoint_phi": SUPPORTED, "spline": SUPPORTED, "effort_weight": NOT_IN_THE_STEP},
     "sim": {"dt": NOT_IN_THE_STEP, "integrator": tuple(TABLEAUX), "policy": NOT_IN_THE_STEP,
             "window_dt": NOT_IN_THE_STEP, "window_integrator": NOT_IN_THE_STEP, "coarse_dt": NOT_IN_THE_STEP,
             "coarse_integrator": NOT_IN_THE_STEP, "switch_margin": NOT_IN_THE_STEP, "one_loop": NOT_IN_THE_STEP,
             "kernel": ("auto",), "stage_values": SUPPORTED, "precision": SUPPORTED, "max_speed": NOT_IN_THE_STEP,
-            "record_every": NOT_IN_THE_STEP},
+            "record_every": NOT_IN_THE_STEP, "plant_dt": NOT_IN_THE_STEP},
 }
 
 

@@ -23,53 +23,11 @@ import jax.numpy as jnp
 from jaxuw.control.controller import rbf_centres
 from jaxuw.model.task import prepare
 from jaxuw.params import Controller, Plant, SimSettings, Task
-from jaxuw.sim import kernel
-from jaxuw.sim.closed_loop import (
-    AnyGains,
-    ClosedLoopState,
-    Signals,
-    closed_loop_derivative,
-    initial_state,
-)
+from jaxuw.sim import kernel, sampled
+from jaxuw.sim.closed_loop import AnyGains, ClosedLoopState, closed_loop_derivative, depend_on_gains, initial_state
 from jaxuw.sim.integrators import GenericStepper
+from jaxuw.sim.metrics import Metrics, Trace, fitness, is_bad, rms
 from jaxuw.sim.tableau import TABLEAUX
-
-
-class Metrics(NamedTuple):
-    """Result of a metrics rollout (per instance; leading batch axis under ``vmap``)."""
-
-    max_abs_e1: jnp.ndarray  # (n,) max |e1_j| over the window, rad
-    max_abs_ftilde: jnp.ndarray  # (n,) max |f̃_T,j| over the window, N·m
-    fitness: jnp.ndarray  # () eq. 40; +inf when diverged
-    diverged: jnp.ndarray  # () bool
-
-
-class Trace(NamedTuple):
-    """Recorded samples, each with leading axis of length n_records, and whole-run torque statistics."""
-
-    t: jnp.ndarray
-    phi: jnp.ndarray
-    dphi: jnp.ndarray
-    signals: Signals
-    tau_peak: jnp.ndarray  # (n,) max |τ_j| over every grid time of the run, N·m
-    tau_rms: jnp.ndarray  # (n,) RMS of τ_j over every grid time of the run, N·m
-
-
-# --------------------------------------------------------------------------------------- fitness
-def tracking_weights(e1):
-    """w = (1, …, 1, 2), shaped like ``e1``: eq. 28's weights of the joints' tracking errors (the last
-    joint's counts twice; eq. 40 for two links)."""
-    return jnp.ones_like(e1).at[-1].set(2.0)
-
-
-def fitness(max_abs_e1, max_abs_ftilde, diverged):
-    """Eq. 40, minimised: Σ_j w_j max|e1_j| + Σ_j max|f̃_T,j| with w = (1, …, 1, 2) (eq. 28).
-
-    A diverged or non-finite result is +inf, so it can never be selected as the best.
-    """
-    fit = jnp.sum(tracking_weights(max_abs_e1) * max_abs_e1) + jnp.sum(max_abs_ftilde)
-    bad = diverged | ~jnp.isfinite(fit)
-    return jnp.where(bad, jnp.inf, fit), bad
 
 
 # --------------------------------------------------------------------------------------- rollouts
@@ -128,8 +86,8 @@ def steps_per_rollout(task: Task, sim: SimSettings) -> int:
 
 class RolloutCarry(NamedTuple):
     """The scan's carry: the closed loop's state, the sticky divergence flag, the window maxima, a
-    reducer's accumulator (``()`` without one) and the next step's time table (``None`` for a
-    stepper without one)."""
+    reducer's accumulator (``()`` without one), the next step's time table (``None`` for a
+    stepper without one) and the window's Σ h τ² of the fitness's effort term (``None`` without one)."""
 
     x: ClosedLoopState
     diverged: jnp.ndarray
@@ -137,6 +95,7 @@ class RolloutCarry(NamedTuple):
     max_abs_ftilde: jnp.ndarray
     acc: Any = ()
     table: Any = None
+    effort: Any = None
 
 
 def fused_applies(plant: Plant, ctrl: Controller, sim: SimSettings, methods) -> bool:
@@ -186,11 +145,6 @@ def uniform_grid(task: Task, sim: SimSettings):
     return _grid(task, sim.dt)
 
 
-def is_bad(x: ClosedLoopState, max_speed):
-    finite = jnp.all(jnp.isfinite(x.phi)) & jnp.all(jnp.isfinite(x.dphi))
-    return ~finite | jnp.any(jnp.abs(x.dphi) > max_speed)
-
-
 def segment_clock(seg: Segment, dtype):
     """k ↦ (t_k, h, method) on one segment: t_k = (k0 + k)·h, its fixed step h and method ``None``."""
     return lambda k: ((k + seg.k0).astype(dtype) * seg.h, seg.h, None)
@@ -227,7 +181,9 @@ class Body:
 
     A stepper with a time table gets its time functions from the carry, computed at the end of the
     step before: a value that crosses the loop boundary is stored once, where one computed inside the
-    step would be recomputed by XLA in every fusion that reads it. The values are the same."""
+    step would be recomputed by XLA in every fusion that reads it. The values are the same.
+
+    A carry with an ``effort`` sum (``task.effort_weight > 0``) adds h τ² of each window sample to it."""
 
     def __init__(self, stepper, clock: Callable, k_window: Optional[int], sim: SimSettings, record: bool = False,
                  reduce: Optional[Callable] = None):
@@ -240,15 +196,17 @@ class Body:
     def __call__(self, carry: RolloutCarry, k):
         t, h, method = self.clock(k)
         x_new, sig = self.stepper.step(t, carry.x, h, carry.table, method)
-        me1, mft, inwin = carry.max_abs_e1, carry.max_abs_ftilde, False
+        me1, mft, effort, inwin = carry.max_abs_e1, carry.max_abs_ftilde, carry.effort, False
         if self.k_window is not None:
             inwin = k >= self.k_window
             me1 = jnp.where(inwin, jnp.maximum(me1, jnp.abs(sig.e1)), me1)
             mft = jnp.where(inwin, jnp.maximum(mft, jnp.abs(sig.ftilde)), mft)
+            if effort is not None:
+                effort = jnp.where(inwin, effort + h * sig.tau**2, effort)
         acc = carry.acc if self.reduce is None else self.reduce(carry.acc, sig, inwin, h)
         out = (t, carry.x.phi, carry.x.dphi, sig) if self.record else None
         bad = carry.diverged | is_bad(x_new, self.max_speed)
-        return RolloutCarry(x_new, bad, me1, mft, acc, self.initial_table(k + 1)), out
+        return RolloutCarry(x_new, bad, me1, mft, acc, self.initial_table(k + 1), effort), out
 
 
 def make_body(stepper, seg: Segment, sim: SimSettings, dtype, record: bool = False,
@@ -296,27 +254,35 @@ def torque_statistics(acc, sig, in_window, h):
     return jnp.maximum(acc[0], jnp.abs(sig.tau)), acc[1] + h * sig.tau**2
 
 
-def finish_metrics(stepper, carry: RolloutCarry, t_end, h_last, reduce: Optional[Callable] = None):
+def window_weight(segments) -> float:
+    """Σ h over the evaluation window's samples (the last segment's window steps and the final sample):
+    the denominator of the effort term's time-weighted RMS."""
+    last = segments[-1]
+    return (max(last.n - last.k_window, 0) + 1) * last.h
+
+
+def finish_metrics(stepper, carry: RolloutCarry, t_end, h_last, reduce: Optional[Callable] = None,
+                   effort_weight: float = 0.0, weight: float = 1.0):
     """Add the final sample (t = duration, weight ``h_last``) to the maxima (and to ``reduce``'s
-    accumulator, if given) and compute the fitness. Returns (Metrics, the final sample, the accumulator)."""
+    accumulator, if given) and compute the fitness, with ``effort_weight`` times the window's RMS torque
+    (Σ h τ² / ``weight``)^½ where the carry has an effort sum. Returns (Metrics, the final sample, the
+    accumulator)."""
     x = carry.x
     sig = stepper.signals(t_end, x)
     me1 = jnp.maximum(carry.max_abs_e1, jnp.abs(sig.e1))
     mft = jnp.maximum(carry.max_abs_ftilde, jnp.abs(sig.ftilde))
     acc = carry.acc if reduce is None else reduce(carry.acc, sig, True, h_last)
-    fit, bad = fitness(me1, mft, carry.diverged)
+    effort = None if carry.effort is None else rms(carry.effort + h_last * sig.tau**2, weight)
+    fit, bad = fitness(me1, mft, carry.diverged, effort, effort_weight)
     return Metrics(me1, mft, fit, bad), (t_end, x.phi, x.dphi, sig), acc
 
 
-def initial_carry(gains, x0: ClosedLoopState, sim: SimSettings, acc_like: int = 0) -> RolloutCarry:
-    """The carry at t = 0 with ``acc_like`` accumulators shaped like φ (zeros). Every carried leaf
-    depends on the gains, so that vmap's scan rule batches the loop body once (a leaf that starts
-    unbatched and becomes batched makes it batch the body a second time); the mark is
-    where(True, 0, gain), not 0·gain, which would be NaN for an infinite gain."""
-    mark = jnp.where(True, 0.0, jnp.ravel(jax.tree_util.tree_leaves(gains)[0])[0])
-    x0 = jax.tree_util.tree_map(lambda a: a + mark, x0)
-    zeros = jnp.zeros_like(x0.phi) + mark
-    return RolloutCarry(x0, is_bad(x0, sim.max_speed), zeros, zeros, tuple(zeros for _ in range(acc_like)))
+def initial_carry(gains, x0: ClosedLoopState, sim: SimSettings, acc_like: int = 0, effort: bool = False) -> RolloutCarry:
+    """The carry at t = 0 with ``acc_like`` accumulators shaped like φ (zeros), and an effort sum (zeros)
+    if ``effort``; every carried leaf depends on the gains (:func:`~jaxuw.sim.closed_loop.depend_on_gains`)."""
+    x0, zeros = depend_on_gains(gains, (x0, jnp.zeros_like(x0.phi)))
+    return RolloutCarry(x0, is_bad(x0, sim.max_speed), zeros, zeros, tuple(zeros for _ in range(acc_like)),
+                        None, zeros if effort else None)
 
 
 def _start(gains, plant, task, ctrl, sim, record):
@@ -326,7 +292,7 @@ def _start(gains, plant, task, ctrl, sim, record):
     for seg in segments:
         if seg.integrator not in steppers:
             steppers[seg.integrator], x0 = step_and_initial_state(gains, plant, task, ctrl, sim, seg.integrator)
-    carry = initial_carry(gains, x0, sim, 2 if record else 0)
+    carry = initial_carry(gains, x0, sim, 2 if record else 0, effort=task.effort_weight > 0)
     return [(seg, steppers[seg.integrator]) for seg in segments], x0.phi.dtype, carry
 
 
@@ -341,18 +307,22 @@ def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller,
     ``diverged``.
 
     ``diverged`` is set when any state is non-finite or |φ̇| exceeds ``sim.max_speed`` at any step
-    (it is sticky), or when a metric is non-finite.
+    (it is sticky), or when a metric is non-finite. A sampled controller (``ctrl.rate_hz > 0``) runs
+    the sampled loop instead: :func:`jaxuw.sim.sampled.rollout_metrics`.
     """
+    if ctrl.sampled:
+        return sampled.rollout_metrics(gains, plant, task, ctrl, sim)
     segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=False)
+    effort = (task.effort_weight, window_weight([seg for seg, _ in segments]))
     one = switched_stepper(gains, plant, task, ctrl, sim, [seg for seg, _ in segments])
     if one is not None:  # one loop over every segment: XLA compiles the step once
         body, n = make_switched_body(one, [seg for seg, _ in segments], sim, dtype)
         carry, _ = scan_segment(body, carry, jnp.arange(n, dtype=jnp.int32))
-        return finish_metrics(one, carry, *_t_end(segments, dtype))[0]  # the last method at t_end
+        return finish_metrics(one, carry, *_t_end(segments, dtype), None, *effort)[0]  # the last method at t_end
     for seg, stepper in segments:
         body = make_body(stepper, seg, sim, dtype)
         carry, _ = scan_segment(body, carry, jnp.arange(seg.n, dtype=jnp.int32))
-    return finish_metrics(stepper, carry, *_t_end(segments, dtype))[0]
+    return finish_metrics(stepper, carry, *_t_end(segments, dtype), None, *effort)[0]
 
 
 def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings):
@@ -362,8 +332,10 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
 
     Returns ``(Trace, Metrics)``; the metrics are computed from every step, exactly as in
     :func:`rollout_metrics`, not from the recorded samples. ``tau_rms`` is the time-weighted RMS over
-    every grid time.
+    every grid time. A sampled controller runs :func:`jaxuw.sim.sampled.rollout_trace`.
     """
+    if ctrl.sampled:
+        return sampled.rollout_trace(gains, plant, task, ctrl, sim)
     segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=True)
     parts = []
     for seg, stepper in segments:
@@ -386,10 +358,11 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
         if rem:
             carry, _ = scan_segment(body, carry, head + n_chunks * every + jnp.arange(rem, dtype=jnp.int32))
     t_end, h_last = _t_end(segments, dtype)
-    metrics, last, (peak, sumsq) = finish_metrics(stepper, carry, t_end, h_last, torque_statistics)
+    metrics, last, (peak, sumsq) = finish_metrics(stepper, carry, t_end, h_last, torque_statistics,
+                                                  task.effort_weight, window_weight([seg for seg, _ in segments]))
     t, phi, dphi, sigs = jax.tree_util.tree_map(lambda l, *r: jnp.concatenate([*r, l[None]]), last, *parts)
     total = sum(seg.n * seg.h for seg, _ in segments) + h_last
-    return Trace(t, phi, dphi, sigs, peak, jnp.sqrt(sumsq / total)), metrics
+    return Trace(t, phi, dphi, sigs, peak, rms(sumsq, total)), metrics
 
 
 # ctrl and sim are pytrees: their numbers that fix no shape or code path (the nominal model's

@@ -19,7 +19,8 @@ import numpy as np
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, to_dict, validate
 from jaxuw.params import GAIN_PRESETS, Controller, Gains, PDGains, Plant, SimSettings, Task
-from jaxuw.sim.rollout import Metrics, rollout_metrics_jit, rollout_trace_jit
+from jaxuw.sim.metrics import Metrics
+from jaxuw.sim.rollout import rollout_metrics_jit, rollout_trace_jit
 
 
 def precision_context(sim: SimSettings):
@@ -33,12 +34,18 @@ def uniform_policy(cfg: Config) -> Config:
     return cfg.replace(sim=dataclasses.replace(cfg.sim, policy="uniform"))
 
 
+def has_fallback(cfg: Config) -> bool:
+    """Whether a diverged run is simulated again on the uniform grid: under the multirate policy of the
+    continuous loop (the sampled loop has one grid, the control period's)."""
+    return cfg.sim.policy == "multirate" and not cfg.controller.sampled
+
+
 def uniform_fallback(cfg: Config, gains, result: Dict[str, np.ndarray], bad, rerun) -> Dict[str, np.ndarray]:
     """The stability fallback of a batch: under the multirate policy, the rows ``bad`` of ``result``
     (host arrays with a leading batch axis) are replaced by ``rerun(gains[bad], uniform_policy(cfg))``,
     so that only the uniform grid may call a run diverged. Returns ``result`` (updated in place)."""
     bad = np.array(bad, dtype=bool)  # a copy: ``bad`` may be result["diverged"] itself, which is overwritten
-    if cfg.sim.policy != "multirate" or not bad.any():
+    if not has_fallback(cfg) or not bad.any():
         return result
     redo = rerun(jax.tree_util.tree_map(lambda a: np.asarray(a)[bad], gains), uniform_policy(cfg))
     for k in result:
@@ -50,7 +57,8 @@ def dtype_of(sim: SimSettings):
     return jnp.float64 if sim.precision == "float64" else jnp.float32
 
 
-STATIC_FIELDS = ("duration", "eval_window", "trajectory", "drag_area", "drag_model", "strip_points", "model")
+STATIC_FIELDS = ("duration", "eval_window", "trajectory", "effort_weight", "drag_area", "drag_model", "strip_points",
+                 "model")
 
 
 def as_arrays(tree, dtype):
@@ -74,7 +82,9 @@ class SimResult:
     metrics  ``max_abs_e1_last10`` (rad, per link), ``max_abs_do_error_last10`` (N·m, per link),
              ``fitness`` (eq. 40, ``inf`` when diverged), ``diverged``; the maxima are over the
              evaluation window (the last ``task.eval_window`` = 10 s by default); with ``trace=True``
-             also ``tau_peak`` and ``tau_rms`` (N·m per joint, over every step of the whole run).
+             (and always for a sampled controller) also ``tau_peak`` and ``tau_rms`` (N·m per joint, over
+             every step of the whole run) and, for a sampled controller, ``samples_at_limit`` (per joint,
+             the samples whose command reached ±tau_max).
     trace    ``None``, or a dict of NumPy arrays with leading time axis: t, phi, phi_d, dphi, tau,
              f_dis, fhat, ftilde, e1, v_w.
     """
@@ -148,8 +158,11 @@ def _trace_dict(tr) -> Dict[str, np.ndarray]:
 
 
 def _torque_dict(tr) -> Dict[str, Any]:
-    return {"tau_peak": [float(v) for v in np.asarray(tr.tau_peak)],
-            "tau_rms": [float(v) for v in np.asarray(tr.tau_rms)]}
+    out = {"tau_peak": [float(v) for v in np.asarray(tr.tau_peak)],
+           "tau_rms": [float(v) for v in np.asarray(tr.tau_rms)]}
+    if tr.tau_at_limit is not None:
+        out["samples_at_limit"] = [int(v) for v in np.asarray(tr.tau_at_limit)]
+    return out
 
 
 def simulate(gains=None, *, config: Optional[Config] = None, plant: Optional[Plant] = None,
@@ -166,7 +179,7 @@ def simulate(gains=None, *, config: Optional[Config] = None, plant: Optional[Pla
     cfg = make_config(gains, config=config, plant=plant, task=task, controller=controller, sim=sim,
                       pd_gains=pd_gains)
     res = _simulate(cfg, trace)
-    if cfg.sim.policy == "multirate" and res.diverged:  # only the uniform grid may call a run diverged
+    if has_fallback(cfg) and res.diverged:  # only the uniform grid may call a run diverged
         res = _simulate(uniform_policy(cfg), trace)
         res.config = cfg
         res.metrics["stability_fallback"] = True
@@ -179,8 +192,10 @@ def _simulate(cfg: Config, trace: bool) -> SimResult:
         dt = dtype_of(s)
         g = as_arrays(cfg.pd_gains if ctrl.kind == "pd" else cfg.gains, dt)
         args = (g, as_arrays(cfg.plant, dt), as_arrays(cfg.task, dt))
-        if trace:
+        if trace or ctrl.sampled:  # the sampled loop's torque statistics come with its trace, at no real cost
             tr, m = rollout_trace_jit(*args, ctrl=ctrl, sim=s.program_key(trace=True))
+            if not trace:
+                return SimResult({**metrics_dict(m), **_torque_dict(tr)}, cfg)
             return SimResult({**metrics_dict(m), **_torque_dict(tr)}, cfg, _trace_dict(tr))
         return SimResult(metrics_dict(rollout_metrics_jit(*args, ctrl=ctrl, sim=s.program_key())), cfg)
 

@@ -1,0 +1,264 @@
+r"""The sampled-data closed loop: the controller as it runs on the robot's computer (docs/MODEL.md §6).
+
+With ``controller.rate_hz > 0`` the controller runs every T_s = 1/rate_hz seconds. At each sample
+t_k = k T_s, k = 0, 1, …, K − 1 (K = duration/T_s):
+
+1. the sensors read the true joint angles and velocities: the angles rounded to the encoder's step
+   2π/encoder_counts (when > 0), then white Gaussian noise added to both (:meth:`SampledLoop.measure`);
+2. the controller evaluates eqs. 7–9, 13, 19 and 22 on that reading (the continuous loop's functions,
+   :func:`jaxuw.sim.closed_loop.nn_do_controller`; or the PD law);
+3. the torque is clipped to ±tau_max, delayed by ``delay_samples`` samples and held constant until
+   t_{k+1} (zero-order hold);
+4. the weights and the observer advance by one forward-Euler step of their laws (eqs. 14, 20) over T_s,
+   the observer seeing the applied torque:
+
+   .. math:: \hat W_{k+1} = \hat W_k + T_s \dot{\hat W}(\Theta_k, e_{2,k}, \hat W_k), \qquad
+             \hat e_{3,k+1} = \hat e_{3,k} + T_s B M_c^{-1}(τ_k − C_c \dot φ_k − \hat f_{T,k});
+
+5. the plant (arm, water, current) is integrated from t_k to t_{k+1} under the held torque by
+   ``sim.integrator`` in ceil(T_s / ``sim.plant_dt``) equal steps.
+
+The metrics use the true state at the sample instants t_0 … t_K (the window's maxima over the t_k in
+the window; f̃_T with the plant's acceleration at t_k under the torque applied from t_k), and the
+torque statistics the applied, held torque over [0, duration]. One :class:`SampledLoop` serves the
+metrics, the trace and the gradient surrogate; ``vmap`` it at the edge like the continuous loop.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable, NamedTuple, Optional
+
+import jax
+import jax.numpy as jnp
+
+from jaxuw.control import controller as C
+from jaxuw.control.controller import rbf_centres
+from jaxuw.model import plant as P
+from jaxuw.model.task import desired_trajectory, prepare
+from jaxuw.params import Controller, Plant, SimSettings, Task
+from jaxuw.sim.closed_loop import (ClosedLoopState, Signals, controller_rates, depend_on_gains, initial_state,
+                                   nn_do_controller)
+from jaxuw.sim.integrators import INTEGRATORS
+from jaxuw.sim.metrics import Metrics, Trace, fitness, is_bad, rms
+
+
+class SampleGrid(NamedTuple):
+    """The sampled loop's grid (host-side, static): K samples of period ``ts``, the first in-window sample
+    ``k_window`` (t_k ≥ duration − eval_window), ``substeps`` plant steps per period and the trace's
+    stride ``record_every`` (in samples)."""
+
+    ts: float
+    n: int
+    k_window: int
+    substeps: int
+    record_every: int
+
+
+def sample_grid(task: Task, ctrl: Controller, sim: SimSettings) -> SampleGrid:
+    """The :class:`SampleGrid` of ``ctrl.rate_hz`` over ``task.duration`` (a whole number of samples:
+    :func:`jaxuw.config.validate`)."""
+    ts = 1.0 / ctrl.rate_hz
+    n = int(round(task.duration * ctrl.rate_hz))
+    k_window = max(int(math.ceil((task.duration - task.eval_window) * ctrl.rate_hz - 1e-9)), 0)
+    substeps = max(1, int(math.ceil(ts / sim.plant_dt - 1e-9)))
+    return SampleGrid(ts, n, k_window, substeps, max(1, int(round(sim.record_every * sim.dt / ts))))
+
+
+class SampledCarry(NamedTuple):
+    """The scan's carry: the true plant state and the controller's state at t_k, the torques waiting
+    in the delay line (``None`` without delay), the sticky divergence flag, the window maxima, the
+    window's Σ τ² (the effort term), the run's torque peak and Σ τ², the count of samples at the limit,
+    and a reducer's accumulator."""
+
+    x: ClosedLoopState
+    queue: Any
+    diverged: jnp.ndarray
+    max_abs_e1: jnp.ndarray
+    max_abs_ftilde: jnp.ndarray
+    effort: jnp.ndarray
+    tau_peak: jnp.ndarray
+    tau_sumsq: jnp.ndarray
+    at_limit: jnp.ndarray
+    acc: Any = ()
+
+
+class Sample(NamedTuple):
+    """One sample's outcome: the applied torque (held to the next sample), whether each joint's command
+    reached its limit, the controller's next state, the delay line, and the Signals at t_k on the
+    true state."""
+
+    tau: jnp.ndarray
+    at_limit: jnp.ndarray
+    ctrl_next: Any
+    queue: Any
+    signals: Signals
+
+
+class SampledLoop:
+    """The sampled-data closed loop of one instance (module docstring). Everything that does not change
+    along the rollout (the task's spline, x(0), the RBF centres, the limits, the noise's key) is set
+    up here, once."""
+
+    def __init__(self, gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings):
+        self.gains, self.plant, self.ctrl, self.sim = gains, plant, ctrl, sim
+        self.task = task = prepare(task)
+        self.x0 = initial_state(gains, plant, task, ctrl)
+        self.dtype = dtype = self.x0.phi.dtype
+        n = self.x0.phi.shape[0]
+        self.centres = None if ctrl.kind == "pd" else jnp.asarray(rbf_centres(ctrl, n), dtype)
+        self.grid = sample_grid(task, ctrl, sim)
+        tau_max = ctrl.actuators.tau_max
+        self.tau_max = None if tau_max is None else jnp.asarray(tau_max, dtype)
+        self.key = jax.random.key(ctrl.sensors.seed) if ctrl.sensors.noisy else None
+        self.integrate = INTEGRATORS[sim.integrator]
+
+    # ------------------------------------------------------------------ the controller's computer
+    def measure(self, k, phi, dphi):
+        """The sensors' reading at sample k: angles quantised to 2π/encoder_counts (when > 0), then
+        N(0, position_noise²) and N(0, velocity_noise²) noise added, drawn from the key of
+        ``sensors.seed`` folded with k (the same seed gives the same sequence whatever the batch)."""
+        s = self.ctrl.sensors
+        if s.encoder_counts > 0:
+            q = 2.0 * math.pi / s.encoder_counts
+            phi = q * jnp.round(phi / q)
+        if self.key is not None:
+            z = jax.random.normal(jax.random.fold_in(self.key, k), (2,) + phi.shape, self.dtype)
+            phi, dphi = phi + s.position_noise * z[0], dphi + s.velocity_noise * z[1]
+        return phi, dphi
+
+    def sample(self, k, x: ClosedLoopState, queue) -> Sample:
+        """Sample k: read, compute the command, limit and delay it, advance the controller's state one
+        Euler step, and the Signals at t_k on the true state under the applied torque."""
+        gains, ctrl, ts = self.gains, self.ctrl, self.grid.ts
+        t = k.astype(self.dtype) * ts
+        y_phi, y_dphi = self.measure(k, x.phi, x.dphi)
+        if ctrl.kind == "pd":
+            ref = desired_trajectory(self.task, t)
+            command = C.pd_control(gains, y_phi - ref.phi, y_dphi - ref.dphi)
+        else:
+            c = nn_do_controller(t, y_phi, y_dphi, x.ctrl, gains, self.task, ctrl, self.centres)
+            ref, command = c.ref, c.tau
+        if self.tau_max is None:
+            limited, at_limit = command, jnp.zeros_like(command)
+        else:
+            limited = jnp.clip(command, -self.tau_max, self.tau_max)
+            at_limit = (jnp.abs(command) >= self.tau_max).astype(self.dtype)
+        if queue is None:
+            tau = limited
+        else:  # the oldest command goes out, the new one joins the line
+            tau, queue = queue[0], jnp.concatenate([queue[1:], limited[None]])
+        v_w = P.water_current(self.plant.current, t)
+        f_dis = P.hydrodynamic_disturbance(self.plant, x.phi, x.dphi, t, v_w)
+        e1 = x.phi - ref.phi
+        if ctrl.kind == "pd":
+            return Sample(tau, at_limit, None, queue, Signals(ref.phi, tau, f_dis, jnp.zeros_like(tau), -f_dis, e1, v_w))
+        rates = controller_rates(gains, c, x.ctrl, tau, y_dphi)
+        ctrl_next = jax.tree_util.tree_map(lambda s, r: s + ts * r, x.ctrl, rates)
+        ddphi = P.forward_dynamics(self.plant, x.phi, x.dphi, tau, f_dis)
+        dalpha = C.tracking_errors(gains, ref, x.phi, x.dphi).dalpha  # of the true state
+        ftilde = C.observer_error(ctrl.do_error, c.fhat, tau, c.cc, c.mc, x.dphi, ddphi, dalpha, c.nn_out, f_dis)
+        return Sample(tau, at_limit, ctrl_next, queue, Signals(ref.phi, tau, f_dis, c.fhat, ftilde, e1, v_w))
+
+    # ------------------------------------------------------------------ the plant between samples
+    def plant_rate(self, tau):
+        """(φ, φ̇) ↦ (φ̇, φ̈) of the arm in the water under the held torque τ (eq. 4)."""
+        plant = self.plant
+
+        def f(t, s):
+            phi, dphi = s
+            f_dis = P.hydrodynamic_disturbance(plant, phi, dphi, t, P.water_current(plant.current, t))
+            return (dphi, P.forward_dynamics(plant, phi, dphi, tau, f_dis)), None
+
+        return f
+
+    def hold(self, k, phi, dphi, tau):
+        """The plant from t_k to t_{k+1} under τ: ``substeps`` steps of ``sim.integrator``."""
+        f, g = self.plant_rate(tau), self.grid
+        h = g.ts / g.substeps
+        t0 = k.astype(self.dtype) * g.ts
+        s = (phi, dphi)
+        for i in range(g.substeps):
+            s, _ = self.integrate(f, t0 + i * h, s, h)
+        return s
+
+    # ------------------------------------------------------------------ the loop
+    def initial_carry(self, acc_like: int = 0) -> SampledCarry:
+        x0 = self.x0
+        n = x0.phi.shape[0]
+        zeros = jnp.zeros_like(x0.phi)
+        queue = jnp.zeros((self.ctrl.delay_samples, n), self.dtype) if self.ctrl.delay_samples > 0 else None
+        x0, zeros, queue = depend_on_gains(self.gains, (x0, zeros, queue))
+        return SampledCarry(x0, queue, is_bad(x0, self.sim.max_speed), zeros, zeros, zeros, zeros, zeros, zeros,
+                            tuple(zeros for _ in range(acc_like)))
+
+    def body(self, reduce: Optional[Callable] = None, record: bool = False):
+        """The scan body over sample numbers k: one sample, the metrics' updates, the plant to t_{k+1}.
+        ``reduce(acc, signals, in_window)`` folds each sample into the carry's accumulator; ``record``
+        outputs (t_k, φ, φ̇, Signals)."""
+        k_window, max_speed = self.grid.k_window, self.sim.max_speed
+
+        def step(carry: SampledCarry, k):
+            s = self.sample(k, carry.x, carry.queue)
+            sig, tau = s.signals, s.tau
+            inwin = k >= k_window
+            me1 = jnp.where(inwin, jnp.maximum(carry.max_abs_e1, jnp.abs(sig.e1)), carry.max_abs_e1)
+            mft = jnp.where(inwin, jnp.maximum(carry.max_abs_ftilde, jnp.abs(sig.ftilde)), carry.max_abs_ftilde)
+            effort = jnp.where(inwin, carry.effort + tau * tau, carry.effort)
+            acc = carry.acc if reduce is None else reduce(carry.acc, sig, inwin)
+            phi, dphi = self.hold(k, carry.x.phi, carry.x.dphi, tau)
+            x_new = ClosedLoopState(phi, dphi, s.ctrl_next)
+            out = (k.astype(self.dtype) * self.grid.ts, carry.x.phi, carry.x.dphi, sig) if record else None
+            return SampledCarry(x_new, s.queue, carry.diverged | is_bad(x_new, max_speed), me1, mft, effort,
+                                jnp.maximum(carry.tau_peak, jnp.abs(tau)), carry.tau_sumsq + tau * tau,
+                                carry.at_limit + s.at_limit, acc), out
+
+        return step
+
+    def finish(self, carry: SampledCarry, reduce: Optional[Callable] = None):
+        """The final sample t_K = duration (its maxima and reducer; its torque is never applied) and the
+        fitness. Returns (Metrics, the final record, the accumulator)."""
+        g = self.grid
+        k = jnp.asarray(g.n, jnp.int32)
+        sig = self.sample(k, carry.x, carry.queue).signals
+        me1 = jnp.maximum(carry.max_abs_e1, jnp.abs(sig.e1))
+        mft = jnp.maximum(carry.max_abs_ftilde, jnp.abs(sig.ftilde))
+        acc = carry.acc if reduce is None else reduce(carry.acc, sig, True)
+        effort = rms(carry.effort, max(g.n - g.k_window, 1))
+        fit, bad = fitness(me1, mft, carry.diverged, effort, self.task.effort_weight)
+        return Metrics(me1, mft, fit, bad), (k.astype(self.dtype) * g.ts, carry.x.phi, carry.x.dphi, sig), acc
+
+    def run(self, reduce: Optional[Callable] = None, acc_like: int = 0, checkpoint: bool = False):
+        """The whole loop in one ``lax.scan`` (``checkpoint``: reverse mode stores only the carry per
+        sample). Returns (Metrics, the final carry, the accumulator)."""
+        body = self.body(reduce)
+        body = jax.checkpoint(body) if checkpoint else body
+        carry, _ = jax.lax.scan(body, self.initial_carry(acc_like), jnp.arange(self.grid.n, dtype=jnp.int32))
+        metrics, _, acc = self.finish(carry, reduce)
+        return metrics, carry, acc
+
+
+def rollout_metrics(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings) -> Metrics:
+    """The sampled loop's window maxima, fitness (eq. 40 and the effort term) and ``diverged``."""
+    return SampledLoop(gains, plant, task, ctrl, sim).run()[0]
+
+
+def rollout_trace(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings):
+    """The sampled loop, recorded at every ``grid.record_every``-th sample and at t = duration. Returns
+    ``(Trace, Metrics)``; ``tau_peak``, ``tau_rms`` and ``tau_at_limit`` are over every sample (the
+    held torque's peak and RMS over [0, duration], and the samples whose command reached the limit)."""
+    loop = SampledLoop(gains, plant, task, ctrl, sim)
+    g = loop.grid
+    body, every = loop.body(record=True), g.record_every
+
+    def chunk(carry, k0):
+        carry, rec = jax.lax.scan(body, carry, k0 + jnp.arange(every, dtype=jnp.int32))
+        return carry, jax.tree_util.tree_map(lambda r: r[0], rec)
+
+    n_chunks, rem = divmod(g.n, every)
+    carry, recs = jax.lax.scan(chunk, loop.initial_carry(), jnp.arange(n_chunks, dtype=jnp.int32) * every)
+    if rem:
+        carry, _ = jax.lax.scan(body, carry, n_chunks * every + jnp.arange(rem, dtype=jnp.int32))
+    metrics, last, _ = loop.finish(carry)
+    t, phi, dphi, sigs = jax.tree_util.tree_map(lambda r, l: jnp.concatenate([r, l[None]]), recs, last)
+    return Trace(t, phi, dphi, sigs, carry.tau_peak, rms(carry.tau_sumsq, g.n), carry.at_limit), metrics
