@@ -18,7 +18,7 @@ from typing import Any, Dict, List, Optional
 
 import numpy as np
 
-from jaxuw.config import Config, ConfigError, to_dict
+from jaxuw.config import Config, ConfigError, loop_settings, to_dict
 from jaxuw.run.io import atomic_savez, atomic_write_json, atomic_write_text
 from jaxuw.opt.state import state_arrays, state_from_arrays
 from jaxuw.params import Gains
@@ -101,7 +101,8 @@ class Run:
         m = {k: v[i] for k, v in self.metrics[g].items()}
         rec = {"method": self.strategy.name, "gains": Gains.as_dict(self.strategy.gains(cand)),
                "fitness": float(m["fitness"]), **self.strategy.best_fields(cand),
-               self.strategy.iteration_column: g, "simulations": int(sum(self.n_evaluated)), "metrics": metrics_dict(m)}
+               self.strategy.iteration_column: g, "simulations": int(sum(self.n_evaluated)), "metrics": metrics_dict(m),
+               "loop": loop_settings(self.cfg)}
         if self.scenarios:
             sc = self.scenarios
             rec["scenarios"] = {"count": sc.size, "aggregate": sc.aggregate, "names": list(sc.names),

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxuw._version import __version__
-from jaxuw.config import Config, ConfigError, to_dict, validate
+from jaxuw.config import Config, ConfigError, loop_settings, to_dict, validate
 from jaxuw.params import GAIN_PRESETS, Controller, Gains, PDGains, Plant, SimSettings, Task
 from jaxuw.sim.metrics import Metrics
 from jaxuw.sim.rollout import rollout_metrics_jit, rollout_trace_jit
@@ -106,7 +106,7 @@ class SimResult:
         cfg = self.config
         gains = cfg.gains.as_dict() if cfg.controller.kind == "nn-do" else {
             k: float(v) for k, v in cfg.pd_gains._asdict().items()}
-        return {**self.metrics, "controller": cfg.controller.kind, "gains": gains,
+        return {**self.metrics, "controller": cfg.controller.kind, "gains": gains, "loop": loop_settings(cfg),
                 "config": to_dict(cfg), "jaxuw_version": __version__}
 
 
