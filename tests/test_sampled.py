@@ -39,15 +39,17 @@ def test_a_fast_sample_rate_approaches_the_continuous_loop():
     """No noise, no limits: the sampled loop converges to the continuous one as rate_hz grows (the held
     torque and the Euler updates are first order in T_s)."""
     ref = _run(Config().replace(task=SHORT, sim=SimSettings(policy="uniform", dt=2.5e-5)), trace=True)
-    errs = {}
+    errs, do_errs = {}, {}
+    want_do = np.array(ref.metrics["max_abs_do_error_last10"])
     for rate in (1e4, 1e5):  # recorded every 2.5 ms, as the reference
         res = _run(_cfg(rate_hz=rate).replace(sim=SimSettings(dt=2.5e-5)), trace=True)
         np.testing.assert_allclose(res.trace["t"], ref.trace["t"], rtol=0, atol=1e-12)
         errs[rate] = np.abs(res.trace["phi"] - ref.trace["phi"]).max()
+        do_errs[rate] = np.abs(np.array(res.metrics["max_abs_do_error_last10"]) - want_do).max()
         np.testing.assert_allclose(res.metrics["max_abs_e1_last10"], ref.metrics["max_abs_e1_last10"], rtol=0.05)
-    assert errs[1e5] < 2e-5 and errs[1e5] < 0.2 * errs[1e4], errs  # first order: 10x closer at 10x the rate
-    res = _run(_cfg(rate_hz=1e5))
-    np.testing.assert_allclose(res.metrics["max_abs_do_error_last10"], ref.metrics["max_abs_do_error_last10"], rtol=0.2)
+    # first order: 10x closer at 10x the rate
+    assert errs[1e5] < 2e-5 and errs[1e5] < 0.2 * errs[1e4], errs
+    assert do_errs[1e5] < 0.2 * do_errs[1e4] and do_errs[1e5] < 0.2 * want_do.max(), (do_errs, want_do)
 
 
 def _loop(gains=PAPER_GA, **ctrl):
