@@ -113,19 +113,6 @@ def to_dict(cfg: Config) -> Dict[str, Any]:
     return d
 
 
-def loop_settings(cfg: Config) -> Dict[str, Any]:
-    """The loop's realism as a result file records it (``metrics.json``, ``best.json``): the control rate
-    (0: the continuous-time controller), and for a sampled controller its delay, torque limits and
-    sensors; and the fitness's effort weight."""
-    ctrl = cfg.controller
-    out: Dict[str, Any] = {"rate_hz": ctrl.rate_hz}
-    if ctrl.sampled:
-        out.update(delay_samples=ctrl.delay_samples, tau_max=_plain(ctrl.actuators.tau_max),
-                   sensors=_dc_dict(ctrl.sensors))
-    out["effort_weight"] = cfg.task.effort_weight
-    return out
-
-
 def _gene_ranges(value, base) -> Dict[str, Any]:
     """``[ga.genes.NAME]`` tables → {name: GeneRange}; the names and ranges are checked in :func:`validate`."""
     if not isinstance(value, dict):

@@ -1,8 +1,11 @@
 """The schema's rules: the allowed values of each choice field, the allowed range of each number, and the
-sampled loop's checks. Used by :func:`jaxuw.config.validate`; every message names the field as the
-TOML file writes it and says what is allowed."""
+sampled loop's checks (used by :func:`jaxuw.config.validate`; every message names the field as the
+TOML file writes it and says what is allowed); and how a result records and names the loop."""
 
 from __future__ import annotations
+
+import dataclasses
+from typing import Any, Dict
 
 from jaxuw.config_text import ConfigError
 from jaxuw.params import Controller, Task
@@ -95,3 +98,38 @@ def validate_sampled(task: Task, ctrl: Controller, n: int) -> None:
     if ctrl.delay_samples >= round(samples):
         raise ConfigError(f"controller.delay_samples: must be < the run's {round(samples)} samples "
                           f"(got {ctrl.delay_samples})")
+
+
+def loop_settings(cfg) -> Dict[str, Any]:
+    """The loop's realism as a result file records it (``metrics.json``, ``best.json``): the control rate
+    (0: the continuous-time controller), and for a sampled controller its delay, torque limits and
+    sensors; and the fitness's effort weight."""
+    ctrl = cfg.controller
+    out: Dict[str, Any] = {"rate_hz": ctrl.rate_hz}
+    if ctrl.sampled:
+        tau_max = ctrl.actuators.tau_max
+        out.update(delay_samples=ctrl.delay_samples, tau_max=None if tau_max is None else [float(v) for v in tau_max],
+                   sensors=dataclasses.asdict(ctrl.sensors))
+    out["effort_weight"] = cfg.task.effort_weight
+    return out
+
+
+def describe_loop(cfg) -> str:
+    """One line naming how the loop is simulated: the continuous loop's grid (:meth:`SimSettings.describe`)
+    or the sampled controller's rate, delay, limits and sensors, e.g. ``controller at 1 kHz (zero-order
+    hold), τ within ±50/±20 N·m, 16384-count encoder, velocity noise 0.05 rad/s; plant rk4 at ≤ 0.001 s``."""
+    ctrl, sim = cfg.controller, cfg.sim
+    if not ctrl.sampled:
+        return sim.describe()
+    parts = [f"controller at {ctrl.rate_hz / 1000:g} kHz (zero-order hold)"]
+    if ctrl.delay_samples:
+        parts.append(f"{ctrl.delay_samples}-sample delay")
+    if ctrl.actuators.tau_max is not None:
+        parts.append("τ within " + "/".join(f"±{v:g}" for v in ctrl.actuators.tau_max) + " N·m")
+    s = ctrl.sensors
+    if s.encoder_counts:
+        parts.append(f"{s.encoder_counts}-count encoder")
+    for name, v, unit in (("position", s.position_noise, "rad"), ("velocity", s.velocity_noise, "rad/s")):
+        if v:
+            parts.append(f"{name} noise {v:g} {unit}")
+    return ", ".join(parts) + f"; plant {sim.integrator} at ≤ {sim.plant_dt:g} s"

@@ -117,7 +117,7 @@ class Task:
     ``duration`` and ``eval_window`` (seconds) are static: they fix the number of steps. The fitness
     and the reported maxima are taken over t ∈ [duration − eval_window, duration]. ``effort_weight``
     (config section ``[fitness]``, N·m⁻¹, static, 0 by default) adds the control effort to eq. 40:
-    F = eq. 40 + effort_weight · Σ_j RMS(τ_j over the window) (docs/MODEL.md §6).
+    F = eq. 40 + effort_weight · Σ_j RMS(τ_j over the window) (docs/MODEL.md §7).
 
     ``trajectory = "waypoints"``: φ_d is the C² cubic spline through (``waypoint_t``, ``waypoint_phi``),
     clamped (zero velocity at the first and last waypoint), with exact φ̇_d, φ̈_d from the spline; it
@@ -143,7 +143,7 @@ class Task:
 
 @dataclasses.dataclass(frozen=True)
 class Actuators:
-    """The joint actuators' limits (config section ``[actuators]``, docs/MODEL.md §6).
+    """The joint actuators' limits (config section ``[actuators]``, docs/MODEL.md §7).
 
     tau_max   per-joint torque limit (N·m), one entry per joint; the controller's torque is clipped to
               ±tau_max before the plant and the disturbance observer see it. ``None`` (default):
@@ -155,7 +155,7 @@ class Actuators:
 
 @dataclasses.dataclass(frozen=True)
 class Sensors:
-    """The joint sensors of the sampled loop (config section ``[sensors]``, docs/MODEL.md §6).
+    """The joint sensors of the sampled loop (config section ``[sensors]``, docs/MODEL.md §7).
 
     position_noise  standard deviation (rad) of the white Gaussian noise added to each sampled joint
                     angle (after the encoder's quantisation).
@@ -195,7 +195,7 @@ class Controller:
                 (f̃_T = f̂_T − f_T with f_T from eq. 15, the default) or ``"drag"`` (f̂_T − f_dis).
     mc_*, cc_*  the known nominal model M_c = (mc_offset + mc_amplitude sin t) I,
                 C_c = (cc_offset + cc_amplitude cos t) I (paper §5).
-    rate_hz     the control rate (Hz): > 0 runs the controller as a computer would (docs/MODEL.md §6),
+    rate_hz     the control rate (Hz): > 0 runs the controller as a computer would (docs/MODEL.md §7),
                 every T_s = 1/rate_hz seconds, with a zero-order hold on the torque and one forward-Euler
                 step of the weights (eq. 14) and of the observer (eq. 20) per sample; 0 (default): the
                 paper's continuous-time controller.
@@ -303,7 +303,7 @@ class SimSettings:
     plant_dt      the sampled loop's largest step of the plant between two samples (s): each control
                   period T_s is integrated by ``integrator`` in ceil(T_s/plant_dt) equal steps with the held
                   torque. Default 1 ms [decision: with the observer discrete, the plant alone is not stiff;
-                  docs/MODEL.md §6 gives the measured convergence]. Ignored by the continuous loop.
+                  docs/MODEL.md §7 gives the measured convergence]. Ignored by the continuous loop.
     """
 
     dt: float = 1e-4

@@ -216,7 +216,8 @@ def test_nominal_model_numbers_are_traced_leaves():
     other = cfg.replace(controller=dataclasses.replace(cfg.controller, mc_offset=2.5, cc_amplitude=0.25))
     moved = fitness(other)
     assert rollout_metrics_batch._cache_size() == size and moved != base
-    assert set(jax.tree_util.tree_leaves(cfg.controller)) == {2.0, 1.0, 0.5}
+    leaves = jax.tree_util.tree_leaves(cfg.controller)  # mc_*, cc_* and the sensors' seed (tests/test_sampled.py)
+    assert leaves == [2.0, 1.0, 1.0, 0.5, 0] and leaves[-1] is cfg.controller.sensors.seed
     g, plant, task = (as_arrays(x, jnp.float64) for x in (jaxuw.PAPER_GA, cfg.plant, cfg.task))
     ctrls = jax.tree_util.tree_map(lambda *v: jnp.asarray(v), cfg.controller, other.controller)
     fits = jax.vmap(lambda c: rollout_metrics(g, plant, task, c, cfg.sim).fitness)(ctrls)

@@ -5,6 +5,10 @@ the effort term, the PD baseline, batches, validation and the CLI."""
 import dataclasses
 import json
 import math
+import os
+import signal
+import subprocess
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -22,6 +26,7 @@ from jaxuw.sim.simulate import as_arrays, stack_gains
 
 from . import numpy_twin as twin
 from .conftest import random_gains, run_cli
+from .test_tune import _wait_for_generations, read_history
 
 SHORT = Task(duration=2.0, eval_window=1.0)
 NOISY = Sensors(position_noise=1e-4, velocity_noise=1e-3, encoder_counts=16384, seed=3)
@@ -304,3 +309,48 @@ def test_cli_simulate_and_tune_a_sampled_loop(tmp_path):
     assert best["loop"]["sensors"]["encoder_counts"] == 16384 and math.isfinite(best["fitness"])
     r = run_cli(["simulate", "--config", str(cfg), "--set", "controller.rate_hz=-5"])
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "controller.rate_hz" in r.stderr
+
+
+def test_every_tuner_tunes_a_sampled_loop(tmp_path):
+    cfg = tmp_path / "digital.toml"
+    cfg.write_text(DIGITAL_TOML.replace("duration = 1.0", "duration = 0.5").replace("eval_window = 0.5", "eval_window = 0.25"))
+    for method in ("random", "cmaes", "gradient"):
+        out = tmp_path / method
+        r = run_cli(["tune", "--config", str(cfg), "--method", method, "--population", "4", "--generations", "2",
+                     "--no-progress", "--out", str(out)])
+        assert r.returncode == 0, (method, r.stderr)
+        best = json.loads((out / "best.json").read_text())
+        assert best["method"] == method and best["loop"]["rate_hz"] == 1000.0 and math.isfinite(best["fitness"])
+
+
+def test_a_killed_sampled_tune_resumes_to_the_uninterrupted_result(tmp_path):
+    cfg = tmp_path / "digital.toml"
+    cfg.write_text(DIGITAL_TOML.replace("duration = 1.0", "duration = 2.0").replace("rate_hz = 1000", "rate_hz = 2000"))
+    args = ["tune", "--config", str(cfg), "--population", "6", "--generations", "20", "--seed", "5", "--no-progress"]
+    ref = tmp_path / "ref"
+    assert run_cli([*args, "--out", str(ref)]).returncode == 0
+    out = tmp_path / "cut"
+    env = dict(os.environ)
+    env.setdefault("JAXUW_CACHE_DIR", os.path.join(__import__("tempfile").gettempdir(), "jaxuw-test-compile-cache"))
+    proc = subprocess.Popen([sys.executable, "-m", "jaxuw", *args, "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    assert _wait_for_generations(str(out), 2, proc), "run ended before it could be killed"
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+    assert proc.returncode == -9
+    r = run_cli(["tune", "--resume", str(out), "--no-progress"])
+    assert r.returncode == 0, r.stderr
+    assert (out / "best.json").read_text() == (ref / "best.json").read_text()
+    assert read_history(out / "history.csv") == read_history(ref / "history.csv")
+
+
+def test_the_digital_study_writes_its_report(tmp_path):
+    r = subprocess.run([sys.executable, os.path.join(os.path.dirname(os.path.dirname(__file__)), "scripts",
+                                                     "digital_study.py"), "--quick", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    text = (tmp_path / "DIGITAL.md").read_text()
+    for needle in ("## Every gain set under both settings", "| ideal-tuned | realistic |", "## Control rate sweep",
+                   "## Conclusions", "paper's GA gains"):
+        assert needle in text
+    assert (tmp_path / "digital.png").stat().st_size > 10_000

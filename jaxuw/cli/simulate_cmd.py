@@ -9,6 +9,7 @@ import time
 from typing import List, Optional
 
 from jaxuw.config import ConfigError, from_dict
+from jaxuw.config_rules import describe_loop
 from jaxuw.config_text import parse_assignments
 
 from jaxuw.cli.parser import config_data, prepare_out
@@ -105,7 +106,7 @@ def _cells(row: str) -> List[str]:
 def format_summary(res, wall: Optional[float] = None) -> str:
     m, cfg = res.metrics, res.config
     g = res.to_json()["gains"]
-    grid = cfg.sim.describe()
+    grid = describe_loop(cfg)
     if m.get("stability_fallback"):
         grid += f" (diverged there: stability fallback to uniform {cfg.sim.integrator} at {cfg.sim.dt:g} s)"
     lines = [

@@ -18,7 +18,8 @@ from typing import Any, Dict, List, Optional
 
 import numpy as np
 
-from jaxuw.config import Config, ConfigError, loop_settings, to_dict
+from jaxuw.config import Config, ConfigError, to_dict
+from jaxuw.config_rules import loop_settings
 from jaxuw.run.io import atomic_savez, atomic_write_json, atomic_write_text
 from jaxuw.opt.state import state_arrays, state_from_arrays
 from jaxuw.params import Gains

@@ -17,6 +17,7 @@ import numpy as np
 
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, from_dict, parse_gains, to_dict
+from jaxuw.config_rules import describe_loop
 from jaxuw.config_text import load_toml
 from jaxuw.extras import require
 from jaxuw.sim.evaluator import PopulationEvaluator
@@ -92,7 +93,7 @@ def comparison_markdown(rows: List[Dict[str, Any]], cfg: Config) -> str:
     w = cfg.task.eval_window
     head = ("| controller | max\\|e1\\| link 1 (rad) | max\\|e1\\| link 2 (rad) | max\\|f̃_T\\| 1 (N·m) | "
             "max\\|f̃_T\\| 2 (N·m) | fitness | peak \\|τ1\\| | peak \\|τ2\\| | RMS τ1 | RMS τ2 |")
-    lines = [f"Scenario: {cfg.task.duration:g} s, {cfg.sim.describe()}, DO error `{cfg.controller.do_error}`; "
+    lines = [f"Scenario: {cfg.task.duration:g} s, {describe_loop(cfg)}, DO error `{cfg.controller.do_error}`; "
              f"maxima over the last {w:g} s, torques (N·m) over the whole run.", "", head,
              "|" + "---|" * 10]
     for r in rows:
@@ -146,7 +147,7 @@ def scenario_stats(fitness: np.ndarray, diverged: np.ndarray) -> Dict[str, Any]:
 
 def scenarios_markdown(rows: List[Dict[str, Any]], cfg: Config, n: int, name: str = "") -> str:
     lines = [f"Held-out scenario set{f' `{name}`' if name else ''}: {n} scenarios, {cfg.task.duration:g}-s "
-             f"simulations, {cfg.sim.describe()}, fitness eq. 40 over the last {cfg.task.eval_window:g} s.", "",
+             f"simulations, {describe_loop(cfg)}, fitness eq. 40 over the last {cfg.task.eval_window:g} s.", "",
              "| controller | median | mean | q90 | worst | diverged |", "|---|---|---|---|---|---|"]
     for r in rows:
         st = r["stats"]

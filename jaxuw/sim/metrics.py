@@ -45,7 +45,7 @@ def rms(sum_of_squares, weight):
 
 def fitness(max_abs_e1, max_abs_ftilde, diverged, effort_rms=None, effort_weight: float = 0.0):
     """Eq. 40, minimised: Σ_j w_j max|e1_j| + Σ_j max|f̃_T,j| with w = (1, …, 1, 2) (eq. 28), plus
-    ``effort_weight`` · Σ_j ``effort_rms``_j (the RMS torque over the window, docs/MODEL.md §6) when the
+    ``effort_weight`` · Σ_j ``effort_rms``_j (the RMS torque over the window, docs/MODEL.md §7) when the
     weight is > 0.
 
     A diverged or non-finite result is +inf, so it can never be selected as the best.

@@ -1,4 +1,4 @@
-r"""The sampled-data closed loop: the controller as it runs on the robot's computer (docs/MODEL.md §6).
+r"""The sampled-data closed loop: the controller as it runs on the robot's computer (docs/MODEL.md §7).
 
 With ``controller.rate_hz > 0`` the controller runs every T_s = 1/rate_hz seconds. At each sample
 t_k = k T_s, k = 0, 1, …, K − 1 (K = duration/T_s):

@@ -17,7 +17,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxuw._version import __version__
-from jaxuw.config import Config, ConfigError, loop_settings, to_dict, validate
+from jaxuw.config import Config, ConfigError, to_dict, validate
+from jaxuw.config_rules import loop_settings
 from jaxuw.params import GAIN_PRESETS, Controller, Gains, PDGains, Plant, SimSettings, Task
 from jaxuw.sim.metrics import Metrics
 from jaxuw.sim.rollout import rollout_metrics_jit, rollout_trace_jit
