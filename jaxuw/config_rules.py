@@ -52,6 +52,7 @@ RULES = {
     ("sensors", "seed"): (lambda v: 0 <= v < 2**31, "an integer in [0, 2^31 - 1]"),
     ("fitness", "effort_weight"): (lambda v: v >= 0, ">= 0 per N·m"),
     ("sim", "plant_dt"): (lambda v: v > 0, "> 0 s"),
+    ("evaluator", "cache_max_mb"): (lambda v: v >= 0, ">= 0 MB (0: $JAXUW_CACHE_MAX_MB, else 2048)"),
     ("sim", "dt"): (lambda v: v > 0, "> 0 s"),
     ("sim", "coarse_dt"): (lambda v: v > 0, "> 0 s"),
     ("sim", "window_dt"): (lambda v: v > 0, "> 0 s"),

@@ -44,11 +44,14 @@ class EvaluatorSettings:
                     (default): ``"split"`` on CPU devices, else ``"powers"``.
                     On the fused kernel's path every size gives a chromosome the same fitness bits
                     (tested), so the choice changes the time only (the generic step: within ≈ 1e-10).
+    cache_max_mb    the size limit of the compile cache's folder in MB, least recently used entries evicted
+                    first (:mod:`jaxuw.run.compile_cache`); 0 (default): ``$JAXUW_CACHE_MAX_MB``, else 2048.
     """
 
     devices: int = 0
     adaptive_batch: bool = True
     call_sizes: str = "auto"
+    cache_max_mb: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)

@@ -31,6 +31,7 @@ import jaxuw
 from jaxuw.config import Config
 from jaxuw.opt import tuners
 from jaxuw.params import PAPER_GA, PAPER_MANUAL, PAPER_PD, Actuators, Sensors
+from jaxuw.run import xla_setup
 from jaxuw.run.io import atomic_write_text
 
 #: N·m: about 40 % above the largest torque the ideal loop needs after its start-up transient (35.7 and
@@ -176,6 +177,7 @@ def main(argv=None):
     ap.add_argument("--out", required=True, help="folder for DIGITAL.md and digital.png")
     ap.add_argument("--quick", action="store_true", help="4-s scenario, a 4 × 3 GA (for the test suite)")
     args = ap.parse_args(argv)
+    xla_setup.configure()  # as the CLI: one device per core, one kernel per loop (before JAX starts)
     t0 = time.perf_counter()
     base = Config()
     if args.quick:

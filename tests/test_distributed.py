@@ -116,3 +116,39 @@ def test_bad_distributed_flags_are_one_line(tmp_path, flags, field):
     r = run_cli(["tune", *flags, "--out", str(tmp_path / "run")], cwd=tmp_path)
     assert r.returncode == 2 and field in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_signal_to_one_process_stops_every_process_at_one_generation(tmp_path):
+    """SIGTERM to process 1 alone: both processes stop at the same generation boundary (exit 143) with
+    one checkpoint, and two fresh processes resume it to the uninterrupted run's result."""
+    import signal
+    import time
+
+    from tests.test_tune import _wait_for_generations
+
+    args = ["--duration", "2", "--set", "task.eval_window=0.5", "--dt", "5e-4", "--set", "sim.policy=uniform",
+            "--population", "5", "--generations", "30", "--seed", "3", "--no-progress"]
+    ref = tmp_path / "ref"
+    r = run_cli(["tune", *args, "--devices", "2", "--out", str(ref)])
+    assert r.returncode == 0, r.stderr
+    cut, port = tmp_path / "cut", _free_port()
+    env = {**os.environ, "PYTHONPATH": ROOT}
+    procs = [subprocess.Popen([sys.executable, "-m", "jaxuw", "tune", *args, "--devices", "1", "--out", str(cut),
+                               "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", str(i)],
+                              cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for i in range(2)]
+    try:
+        assert _wait_for_generations(str(cut), 2, procs[0], timeout=240), "run ended before it could be signalled"
+        time.sleep(0.05)
+        procs[1].send_signal(signal.SIGTERM)
+        results = [p.communicate(timeout=120) for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    assert [p.returncode for p in procs] == [143, 143], results
+    with np.load(cut / "checkpoint.npz") as z:
+        assert 2 <= len(z["populations"]) < 30
+    second = _two_processes(["--devices", "1", "--resume", str(cut), "--no-progress"])
+    assert [r[0] for r in second] == [0, 0], second
+    assert _best(str(cut)) == _best(str(ref)) and _history(str(cut)) == _history(str(ref))

@@ -110,7 +110,8 @@ def test_damaged_checkpoint_is_reported_once(tmp_path):
     (out / "config.toml").write_text("[ga]\nseed = 0\n")
     (out / "checkpoint.npz").write_bytes(b"not a zip file")
     r = run_cli(["tune", "--resume", str(out)])
-    assert r.returncode == 2 and r.stderr.count("cannot read") == 1, r.stderr
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "checkpoint.npz: damaged (not a checkpoint: not a zip archive)" in r.stderr, r.stderr
 
 
 def test_simulate_warns_about_gains_outside_the_design_conditions(tmp_path):

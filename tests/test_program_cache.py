@@ -123,3 +123,94 @@ def test_a_fresh_process_runs_the_waypoint_program_it_loads(tmp_path):
     assert [(t["programs_compiled"], t["programs_loaded"]) for t in timings] == [(1, 0), (0, 1)]
     best = [json.loads((tmp_path / f"run{i}" / "best.json").read_text()) for i in range(2)]
     assert best[0] == best[1]
+
+
+def test_a_damaged_entry_fails_its_checksum_and_is_never_unpickled(programs, monkeypatch, capsys):
+    cfg = from_dict(SHORT)
+    PopulationEvaluator(cfg, 4)
+    (entry,) = list(programs.iterdir())
+    data = bytearray(entry.read_bytes())
+    data[len(data) // 2] ^= 0xFF  # one flipped byte in the middle
+    entry.write_bytes(bytes(data))
+    unpickled = []
+    real = compile_cache.pickle.loads
+    monkeypatch.setattr(compile_cache.pickle, "loads", lambda b: unpickled.append(1) or real(b))
+    again = PopulationEvaluator(cfg, 4)
+    assert (again.n_traces, again.n_loaded) == (1, 0) and not entry.exists() and not unpickled
+    assert "failed its checksum" in capsys.readouterr().err
+    assert again(GA.genes_to_gains(GENES[:1], cfg.ga))["fitness"].shape == (1,)
+
+
+def test_the_least_recently_used_entries_go_first(tmp_path):
+    root = tmp_path / "cache"
+    (root / "programs").mkdir(parents=True)
+    for i in range(5):
+        f = root / "programs" / f"{i}.pkl"
+        f.write_bytes(b"x" * 1000)
+        os.utime(f, (1000 + i, 1000 + i))
+    assert compile_cache.evict(str(root), limit=2500) == 3
+    assert sorted(p.name for p in (root / "programs").iterdir()) == ["3.pkl", "4.pkl"]
+    info = compile_cache.info(str(root))
+    assert (info["programs"], info["bytes"]) == (2, 2000)
+
+
+def test_the_size_limit_comes_from_the_config_the_environment_or_the_default(monkeypatch):
+    monkeypatch.delenv(compile_cache.MAX_MB_ENV, raising=False)
+    monkeypatch.setattr(compile_cache, "_LIMIT_MB", None)
+    assert compile_cache.limit_bytes() == 2048 * 2**20
+    monkeypatch.setenv(compile_cache.MAX_MB_ENV, "64")
+    assert compile_cache.limit_bytes() == 64 * 2**20
+    compile_cache.set_limit(8)
+    assert compile_cache.limit_bytes() == 8 * 2**20
+    PopulationEvaluator(from_dict({**SHORT, "evaluator": {"cache_max_mb": 16}}), 4)
+    assert compile_cache.limit_bytes() == 16 * 2**20
+
+
+@pytest.fixture
+def restore_cache():
+    """enable() points JAX's global cache setting at its folder: put the suite's back afterwards."""
+    before = (compile_cache._PROGRAMS, jax.config.jax_compilation_cache_dir)
+    yield
+    compile_cache._PROGRAMS = before[0]
+    jax.config.update("jax_compilation_cache_dir", before[1])
+
+
+def test_the_cache_is_private_and_a_folder_others_can_write_is_skipped(tmp_path, capsys, restore_cache):
+    mine = tmp_path / "mine"
+    assert compile_cache.enable(str(mine)) == str(mine)
+    assert os.stat(mine).st_mode & 0o777 == 0o700 and os.stat(mine / "programs").st_mode & 0o777 == 0o700
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    os.chmod(shared, 0o777)
+    assert compile_cache.enable(str(shared)) is None
+    err = capsys.readouterr().err
+    assert str(shared) in err and "writable by others" in err and len(err.strip().splitlines()) == 1
+
+
+def test_writers_racing_on_one_entry_leave_a_sound_one(programs):
+    import threading
+
+    import jax.numpy as jnp
+
+    scale = float(np.random.default_rng().uniform(1, 2))  # a program JAX's own cache has never seen
+    compiled = jax.jit(lambda x: x * scale + 1.0).lower(jnp.ones(3)).compile()
+    threads = [threading.Thread(target=compile_cache.store_program, args=("race", compiled)) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert [p.name for p in programs.iterdir()] == ["race.pkl"]
+    loaded = compile_cache.load_program("race", jax.devices()[:1])
+    assert np.allclose(np.asarray(loaded(jnp.ones(3))), scale + 1.0)
+
+
+def test_cli_cache_info_and_clear(tmp_path):
+    env = {"JAXUW_CACHE_DIR": str(tmp_path / "cache")}
+    assert run_cli(["simulate", "--duration", "0.3", "--set", "task.eval_window=0.1"], env=env).returncode == 0
+    r = run_cli(["cache", "info"], env=env)
+    assert r.returncode == 0 and str(tmp_path / "cache") in r.stdout and "jax entries" in r.stdout, r.stderr
+    assert "jax entries  0 " not in r.stdout
+    r = run_cli(["cache", "clear"], env=env)
+    assert r.returncode == 0 and "cleared" in r.stdout
+    r = run_cli(["cache", "info"], env=env)
+    assert "programs     0 " in r.stdout and "jax entries  0 " in r.stdout

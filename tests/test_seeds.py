@@ -56,8 +56,8 @@ def test_run_directory_files(lockstep):
     assert tuple(rows[0]) == S.SUMMARY_COLUMNS and [int(r["seed"]) for r in rows] == [3, 4, 5]
     for r in rows:
         d = S.seed_dir(out, int(r["seed"]))
-        assert sorted(os.listdir(d)) == ["best.json", "checkpoint.npz", "config.toml", "history.csv",
-                                         "population.npz", "timing.json"]
+        assert sorted(os.listdir(d)) == ["best.json", "checkpoint.npz", "checkpoint.prev.npz", "config.toml",
+                                         "history.csv", "manifest.json", "population.npz", "timing.json"]
         best = json.load(open(os.path.join(d, "best.json")))
         assert float(r["best_fitness"]) == best["fitness"] and r["chromosome"] == best["chromosome"]
         assert int(r["best_generation"]) == best["generation"] and int(r["generations_done"]) == 4

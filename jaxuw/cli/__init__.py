@@ -1,4 +1,4 @@
-"""Command line: ``jaxuw simulate | tune | compare | plot``.
+"""Command line: ``jaxuw simulate | tune | compare | plot | check | cache``.
 
 Every user error (bad flag, bad value, malformed config, unwritable output) ends with one line on
 stderr, ``jaxuw <command>: error: <field>: <what is allowed> (got …)``, and exit code 2, before
@@ -14,12 +14,14 @@ from jaxuw.config import ConfigError
 from jaxuw.run import xla_setup
 
 from jaxuw.cli.compare_cmd import cmd_compare, cmd_plot
+from jaxuw.cli.files_cmd import cmd_cache, cmd_check
 from jaxuw.cli.parser import EXIT_USAGE, UsageError, build_parser, flagged
 from jaxuw.cli.simulate_cmd import cmd_simulate
 from jaxuw.cli.tune_cmd import cmd_tune
 
 
-COMMANDS = {"simulate": cmd_simulate, "tune": cmd_tune, "compare": cmd_compare, "plot": cmd_plot}
+COMMANDS = {"simulate": cmd_simulate, "tune": cmd_tune, "compare": cmd_compare, "plot": cmd_plot, "check": cmd_check,
+            "cache": cmd_cache}
 
 
 def main(argv: Optional[List[str]] = None) -> int:
@@ -30,7 +32,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     try:
         if not argv:
             parser.print_usage(sys.stderr)
-            print("jaxuw: error: name a command (simulate, tune, compare, plot); jaxuw --help explains each",
+            print("jaxuw: error: name a command (simulate, tune, compare, plot, check, cache); jaxuw --help explains each",
                   file=sys.stderr)
             return EXIT_USAGE
         args = parser.parse_args(argv)

@@ -120,6 +120,17 @@ def build_parser() -> Parser:
     c.add_argument("--out", metavar="DIR", help="output folder, new or empty (default: a fresh runs/compare-YYYYmmdd-HHMMSS)")
     c.add_argument("--force", action="store_true", help="write into a non-empty --out (same-named files are replaced)")
 
+    ck = sub.add_parser("check", help="verify a run directory without running anything",
+                        description="Verify a tune run directory: each kept file against the manifest's "
+                                    "SHA-256, the checkpoints read in full, and what --resume would do. Exit "
+                                    "0 when every file verifies, 2 otherwise.")
+    ck.add_argument("run_dir", metavar="RUN_DIR")
+
+    ca = sub.add_parser("cache", help="the compile cache: where it is and what it holds, or empty it",
+                        description="jaxuw cache info: the compile cache's folder, its entries and size and the "
+                                    "size limit; jaxuw cache clear: delete every entry.")
+    ca.add_argument("action", choices=("info", "clear"))
+
     pl = sub.add_parser("plot", help="redraw a tune run's figures without re-running the GA",
                         description="Redraw a tune run's figures from its files: GA convergence (Fig. 6) and, "
                                     "simulating the run's best gains once, Figs. 7–8, 9–10 and 11 (PNG and PDF).")

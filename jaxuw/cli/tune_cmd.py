@@ -81,7 +81,8 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
     import numpy as np
 
     from jaxuw.config import to_dict
-    from jaxuw.run.distributed import is_leader, on_leader
+    from jaxuw.run.distributed import is_leader, on_leader, process_count
+    from jaxuw.run.manifest import inspect
     from jaxuw.run.rundir import CHECKPOINT, check_run_dir, default_run_dir, saved_method, saved_scenarios
     from jaxuw.opt.tune import check_tunable, tune
 
@@ -113,6 +114,8 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
 
     def prepare():  # on process 0 only (the one that owns the files); its errors reach every process
         base = {}
+        if resume and n_seeds is None and os.path.isdir(out):
+            inspect(out)  # a run directory that fails verification: one line, before any of it is read
         if resume and os.path.exists(os.path.join(out, "config.toml")):
             # resume on top of the run's own configuration: flags given now must agree with it
             base = to_dict(from_dict(load_toml(os.path.join(out, "config.toml"), "--resume")))
@@ -162,9 +165,13 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
 
     def on_sigterm(signum, frame):  # Slurm's time limit: finish and checkpoint the running generation
         terminated.append(signum)
-        print("\nSIGTERM: stopping after the running generation's checkpoint", file=sys.stderr)
+        print(f"\n{signal.Signals(signum).name}: stopping after the running generation's checkpoint", file=sys.stderr)
 
     previous = signal.signal(signal.SIGTERM, on_sigterm)
+    several = process_count() > 1
+    # several processes stop together at a generation boundary (the loop agrees on it), so Ctrl-C to
+    # any of them does what SIGTERM does instead of leaving the others waiting for it
+    previous_int = signal.signal(signal.SIGINT, on_sigterm) if several else None
     try:
         if args.method != "ga":
             res = _run_other_method(args, cfg, out, scenarios, resume, lambda: bool(terminated))
@@ -190,6 +197,10 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous)
+        if previous_int is not None:
+            signal.signal(signal.SIGINT, previous_int)
+    if several and not terminated and not res.complete and args.stop_after is None:
+        terminated.append("peer")  # another process of the run was signalled: all stopped at one boundary
     if terminated:
         done = len(res.populations) if args.method == "ga" else len(res.history)
         unit = "generation(s)" if args.method == "ga" else "iteration(s)"

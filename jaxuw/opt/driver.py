@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import os
+import sys
 import time
 from typing import Any, Callable, Dict, List, Optional, Tuple
 
@@ -23,8 +24,9 @@ import numpy as np
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, validate
 from jaxuw.opt.record import Run, load_checkpoint, save_iteration, write_outputs
-from jaxuw.run.distributed import broadcast_bytes, is_leader, on_leader, process_count
-from jaxuw.run.rundir import check_run_dir, check_scenarios, open_run_dir, write_timing
+from jaxuw.run.distributed import any_process, broadcast_bytes, is_leader, on_leader, process_count
+from jaxuw.run.manifest import DERIVED, verify_for_resume
+from jaxuw.run.rundir import check_run_dir, check_scenarios, lock_run_dir, open_run_dir, write_timing
 
 
 @dataclasses.dataclass
@@ -98,6 +100,7 @@ def iterate(runs: List[Run], evaluator, total: int, *, together: bool = False, s
             if save is not None:
                 save(i)
         stop, postfix = after(active, time.perf_counter() - t_run) if after is not None else (False, {})
+        stop = any_process(stop)  # a signal to any process of a jax.distributed run stops them all here
         if bar is not None:
             bar.set_postfix(**postfix)
             bar.update(1)
@@ -131,11 +134,14 @@ def drive(strategy, cfg: Config, *, out: Optional[str] = None, resume: bool = Fa
     def prepare_run_dir():  # process 0 only; a ConfigError reaches every process
         if out is None:
             return None
+        if resume and os.path.isdir(out):  # the lock first: nothing else may write while the files are verified
+            lock[0] = lock_run_dir(out)
+            verify_for_resume(out, log=lambda line: print(line, file=sys.stderr))
         ck = check_run_dir(out, resume, cfg)
         check_scenarios(ck, scenarios)
         if ck:
             loaded[0] = load_checkpoint(ck, strategy, cfg, scenarios)  # a damaged one is reported to all
-        lock[0] = open_run_dir(out, cfg, scenarios)  # held until this call returns
+        lock[0] = open_run_dir(out, cfg, scenarios, lock[0])  # held until this call returns
         return ck
 
     try:
@@ -155,7 +161,7 @@ def drive(strategy, cfg: Config, *, out: Optional[str] = None, resume: bool = Fa
 
 def _loop(run: Run, strategy, cfg, out, writes, progress, callback, stop_after, scenarios) -> Drive:
     total = cfg.ga.generations
-    if writes and len(run) and (len(run) < total or not os.path.exists(os.path.join(out, "best.json"))):
+    if writes and len(run) and (len(run) < total or not all(os.path.exists(os.path.join(out, n)) for n in DERIVED)):
         write_outputs(run, out)  # derived files of a run killed between its checkpoint and them
     evaluator = strategy.evaluator(scenarios)
     desc = "jaxuw tune" + ("" if strategy.name == "ga" else f" --method {strategy.name}")

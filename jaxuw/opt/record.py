@@ -23,6 +23,7 @@ from jaxuw.config_rules import loop_settings
 from jaxuw.run.io import atomic_savez, atomic_write_json, atomic_write_text
 from jaxuw.opt.state import state_arrays, state_from_arrays
 from jaxuw.params import Gains
+from jaxuw.run.manifest import MANIFEST, rotate_checkpoint, write_manifest
 from jaxuw.run.rundir import CHECKPOINT, RunWriteError
 from jaxuw.sim.simulate import metrics_dict
 
@@ -177,10 +178,13 @@ def write_outputs(run: Run, out: str) -> None:
 
 
 def save_iteration(run: Run, out: str, iterations: int, resume_dir: Optional[str] = None) -> None:
-    """Checkpoint first (atomic), then the derived files; an OSError becomes one RunWriteError line
+    """Checkpoint first (atomic, the current one kept as ``checkpoint.prev.npz``), then the derived files,
+    then the manifest of their digests (:mod:`jaxuw.run.manifest`); an OSError becomes one RunWriteError line
     (naming ``jaxuw tune --resume resume_dir``, default ``out``)."""
     ck = os.path.join(out, CHECKPOINT)
-    for path, write, kept in ((ck, lambda: run.save(ck), len(run) - 1), (out, lambda: write_outputs(run, out), len(run))):
+    rotate_checkpoint(out)  # the current one becomes checkpoint.prev.npz
+    for path, write, kept in ((ck, lambda: run.save(ck), len(run) - 1), (out, lambda: write_outputs(run, out), len(run)),
+                              (os.path.join(out, MANIFEST), lambda: write_manifest(out), len(run))):
         try:
             write()
         except OSError as exc:

@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import sys
 from typing import Any, Callable, Dict, List, Optional
 
 import jax
@@ -40,7 +41,8 @@ from jaxuw.config import Config, ConfigError, validate
 from jaxuw.run.distributed import process_count
 from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.run.io import atomic_write_json, atomic_write_text
-from jaxuw.run.rundir import RunWriteError, check_run_dir, check_scenarios, open_run_dir, write_timing
+from jaxuw.run.manifest import verify_for_resume
+from jaxuw.run.rundir import CHECKPOINT, RunWriteError, check_run_dir, check_scenarios, open_run_dir, write_timing
 from jaxuw.sim.scenarios import ScenarioSet
 from jaxuw.opt.genetic import GeneticAlgorithm
 from jaxuw.opt.driver import iterate, progress_bar
@@ -154,6 +156,10 @@ def tune_seeds(config: Optional[Config] = None, seeds: int = 8, *, out: Optional
                 atomic_write_json(os.path.join(out, SEEDS_FILE), {"seeds": [c.ga.seed for c in cfgs]})
             # each seed's own lock: a `jaxuw tune --resume DIR/seed-K` beside this run exits 2
             locks += [open_run_dir(seed_dir(out, c.ga.seed), c, scenarios) for c in cfgs]
+            if resume:  # under the locks: a seed whose newest checkpoint fails continues from its previous one
+                cks = [os.path.join(seed_dir(out, c.ga.seed), CHECKPOINT) if ck and verify_for_resume(
+                    seed_dir(out, c.ga.seed), log=lambda line: print(line, file=sys.stderr)).checkpoint else ck
+                    for ck, c in zip(cks, cfgs)]
         runs = [load_checkpoint(ck, GeneticAlgorithm(c), c, scenarios) if ck else Run(GeneticAlgorithm(c), c, scenarios)
                 for ck, c in zip(cks, cfgs)]
         return _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback)

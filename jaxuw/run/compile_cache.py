@@ -21,12 +21,24 @@ does not (it never changes a caller's global JAX settings), so in your own proce
   Any change of jaxuw's code or of a setting gives a new key; an entry that cannot be read is
   deleted and the program built again (it is stored again only when XLA compiled it afresh, see
   :func:`compile_fresh`); a failed write (a full disk) only costs the next run the compilation.
-  Single-process runs only (a ``jax.distributed`` run traces as before). There is no size limit or
-  eviction: ≈ 1 MB per program, a new set per jaxuw source version.
+  Single-process runs only (a ``jax.distributed`` run traces as before).
+
+**Integrity and safety.** Each program file starts with the SHA-256 of its contents, checked before
+anything of it is unpickled or loaded: a damaged or truncated entry is deleted with a one-line note
+and the program compiled again (loading a wrong executable can crash the process, so nothing
+unverified is loaded). Entries are written atomically (a temporary file renamed into place), so two
+processes writing the same entry never leave a broken one. A program file is a pickle and can run
+code when loaded: the folder is created private (0700), and the cache is used only when the folder is
+owned by you and not writable by others, and an entry only when its file is (else one note naming
+the folder, and the cache is skipped).
+
+**Size.** The folder (both layers) is kept under a limit, least recently used entries evicted first:
+``[evaluator] cache_max_mb``, else ``$JAXUW_CACHE_MAX_MB``, else 2048 MB (≈ 1 MB per program, a new
+set per jaxuw source version). ``jaxuw cache info`` shows the location, entries and size;
+``jaxuw cache clear`` empties it.
 
 Location: ``$JAXUW_CACHE_DIR``, else ``$XDG_CACHE_HOME/jaxuw``, else ``~/.cache/jaxuw``.
-``JAXUW_COMPILE_CACHE=0`` turns both off; deleting the folder is always safe. Load only caches you
-wrote yourself: like any pickle, a program file can run code when it is loaded.
+``JAXUW_COMPILE_CACHE=0`` turns both off; deleting the folder is always safe.
 """
 
 from __future__ import annotations
@@ -35,16 +47,62 @@ import hashlib
 import os
 import pickle
 import platform
+import shutil
+import stat
 import sys
 import threading
 import zlib
-from typing import Any, Callable, Optional, Sequence
+from typing import Any, Callable, Dict, Optional, Sequence
 
 from jaxuw.run.io import atomic_write_bytes
 
 #: the program cache's folder, set by :func:`enable` (``None``: off)
 _PROGRAMS: Optional[str] = None
 _SOURCE_DIGEST: Optional[str] = None
+DEFAULT_MAX_MB = 2048.0
+MAX_MB_ENV = "JAXUW_CACHE_MAX_MB"
+_LIMIT_MB: Optional[float] = None  # [evaluator] cache_max_mb, set by set_limit
+_MAGIC = b"jaxuw-program-1\n"
+_NOTED: set = set()
+
+
+def _note(message: str) -> None:
+    """One line on stderr, once per message per process."""
+    if message not in _NOTED:
+        _NOTED.add(message)
+        print(f"jaxuw: {message}", file=sys.stderr)
+
+
+def set_limit(max_mb: Optional[float]) -> None:
+    """The folder's size limit in MB (``[evaluator] cache_max_mb``); ``None`` or 0: the environment's."""
+    global _LIMIT_MB
+    _LIMIT_MB = max_mb or None
+
+
+def limit_bytes() -> int:
+    """The size limit: :func:`set_limit`'s, else ``$JAXUW_CACHE_MAX_MB``, else 2048 MB."""
+    mb = _LIMIT_MB
+    if mb is None and os.environ.get(MAX_MB_ENV):
+        try:
+            mb = float(os.environ[MAX_MB_ENV])
+            if not mb > 0:
+                raise ValueError
+        except ValueError:
+            _note(f"{MAX_MB_ENV}={os.environ[MAX_MB_ENV]!r} is not a size in MB > 0; using {DEFAULT_MAX_MB:g} MB")
+            mb = None
+    return int((mb or DEFAULT_MAX_MB) * 2**20)
+
+
+def not_private(path: str) -> Optional[str]:
+    """Why ``path`` may not be trusted (not yours, or writable by others), or ``None``."""
+    st = os.lstat(path)
+    if stat.S_ISLNK(st.st_mode):
+        st = os.stat(path)
+    if hasattr(os, "getuid") and st.st_uid != os.getuid():
+        return f"owned by another user (uid {st.st_uid})"
+    if st.st_mode & 0o022:
+        return "writable by others"
+    return None
 
 
 def cache_dir() -> str:
@@ -68,9 +126,16 @@ def enable(path: Optional[str] = None) -> Optional[str]:
         return None
     path = path or cache_dir()
     try:
-        os.makedirs(path, exist_ok=True)
+        os.makedirs(path, mode=0o700, exist_ok=True)  # (makedirs gives the mode to the last folder only)
+        os.makedirs(os.path.join(path, "programs"), mode=0o700, exist_ok=True)
     except OSError:
         return None
+    for folder in (path, os.path.join(path, "programs")):
+        why = not_private(folder)
+        if why:
+            _note(f"compile cache skipped: {folder} is {why}, and a program file can run code when it is loaded "
+                  f"(chmod 700 it, or set JAXUW_CACHE_DIR to a folder of your own)")
+            return None
     import jax
 
     jax.config.update("jax_compilation_cache_dir", path)
@@ -214,7 +279,18 @@ def load_program(key: Optional[str], devices: Sequence[Any]):
     path = os.path.join(_PROGRAMS, key + ".pkl")
     try:
         with open(path, "rb") as fh:
-            payload, in_tree, out_tree = pickle.loads(zlib.decompress(fh.read()))
+            why = not_private(path)
+            if why:
+                _note(f"compile cache: {path} is {why}; not loaded")
+                return None
+            data = fh.read()
+        head = len(_MAGIC) + 32
+        if data[:len(_MAGIC)] != _MAGIC or hashlib.sha256(data[head:]).digest() != data[len(_MAGIC):head]:
+            _note(f"compile cache: {path} failed its checksum (damaged or truncated); deleted, compiling again")
+            os.unlink(path)
+            return None
+        os.utime(path)  # recently used: the last to be evicted
+        payload, in_tree, out_tree = pickle.loads(zlib.decompress(data[head:]))
         from jax.experimental import serialize_executable
 
         return serialize_executable.deserialize_and_load(payload, in_tree, out_tree,
@@ -254,8 +330,66 @@ def store_program(key: Optional[str], compiled) -> bool:
         from jax.experimental import serialize_executable
 
         data = zlib.compress(pickle.dumps(serialize_executable.serialize(compiled), protocol=pickle.HIGHEST_PROTOCOL), 1)
-        os.makedirs(_PROGRAMS, exist_ok=True)
-        atomic_write_bytes(os.path.join(_PROGRAMS, key + ".pkl"), data)
-        return True
+        os.makedirs(_PROGRAMS, mode=0o700, exist_ok=True)
+        atomic_write_bytes(os.path.join(_PROGRAMS, key + ".pkl"), _MAGIC + hashlib.sha256(data).digest() + data, 0o600)
     except Exception:  # a full disk, a read-only folder, a program that cannot be serialized
         return False
+    evict(os.path.dirname(_PROGRAMS))
+    return True
+
+
+def _entries(root: str):
+    """(path, bytes, mtime) of every file under ``root``."""
+    out = []
+    for folder, _, files in os.walk(root):
+        for name in files:
+            path = os.path.join(folder, name)
+            try:
+                st = os.stat(path)
+            except OSError:
+                continue
+            out.append((path, st.st_size, st.st_mtime))
+    return out
+
+
+def evict(root: str, limit: Optional[int] = None) -> int:
+    """Delete the least recently used files under ``root`` until it holds at most ``limit`` bytes
+    (default :func:`limit_bytes`); returns how many were deleted."""
+    limit = limit_bytes() if limit is None else limit
+    entries = sorted(_entries(root), key=lambda e: e[2])
+    total, gone = sum(e[1] for e in entries), 0
+    for path, size, _ in entries:
+        if total <= limit:
+            break
+        try:
+            os.unlink(path)
+            total, gone = total - size, gone + 1
+        except OSError:
+            pass
+    return gone
+
+
+def info(root: Optional[str] = None) -> Dict[str, Any]:
+    """``jaxuw cache info``: the folder, its programs and JAX's entries (count, bytes) and the limit."""
+    root = root or cache_dir()
+    entries = _entries(root) if os.path.isdir(root) else []
+    programs = [e for e in entries if os.path.dirname(e[0]) == os.path.join(root, "programs")]
+    return {"location": root, "programs": len(programs), "programs_bytes": sum(e[1] for e in programs),
+            "jax_entries": len(entries) - len(programs), "jax_bytes": sum(e[1] for e in entries) - sum(e[1] for e in programs),
+            "bytes": sum(e[1] for e in entries), "limit_bytes": limit_bytes(), "on": enabled_by_environment()}
+
+
+def clear(root: Optional[str] = None) -> Dict[str, int]:
+    """``jaxuw cache clear``: delete everything in the folder (the folder stays). Returns what went."""
+    root = root or cache_dir()
+    entries = _entries(root) if os.path.isdir(root) else []
+    for name in os.listdir(root) if os.path.isdir(root) else []:
+        path = os.path.join(root, name)
+        if os.path.isdir(path) and not os.path.islink(path):
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            try:
+                os.unlink(path)
+            except OSError:
+                pass
+    return {"files": len(entries), "bytes": sum(e[1] for e in entries)}

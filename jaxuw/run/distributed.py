@@ -80,6 +80,16 @@ def broadcast_bytes(payload: Optional[bytes]) -> bytes:
     return bytes(np.asarray(multihost_utils.broadcast_one_to_all(buf), np.uint8))
 
 
+def any_process(flag: bool) -> bool:
+    """True on every process when ``flag`` is True on any of them (a no-op in a single-process run):
+    how the processes of one run agree to stop at the same iteration boundary."""
+    if process_count() == 1:
+        return bool(flag)
+    from jax.experimental import multihost_utils
+
+    return bool(np.any(multihost_utils.process_allgather(np.int32(bool(flag)))))
+
+
 def on_leader(fn: Callable[[], Any]) -> Any:
     """Run ``fn`` on process 0 only; every process gets its (JSON-able) result, or raises the same
     :class:`~jaxuw.config.ConfigError` when ``fn`` raised one. Single process: just ``fn()``.

@@ -1,7 +1,8 @@
 """The run directory of ``jaxuw tune``: its checks, its lock, its timing file and its default name.
 
-A run directory holds ``config.toml``, ``checkpoint.npz`` (the single source of truth), the files
-derived from it, ``timing.json`` and, while a run is on, the lock ``.jaxuw.lock``. Everything
+A run directory holds ``config.toml``, ``checkpoint.npz`` (the single source of truth) and the
+previous ``checkpoint.prev.npz``, the files derived from it, ``manifest.json`` (their digests:
+:mod:`jaxuw.run.manifest`), ``timing.json`` and, while a run is on, the lock ``.jaxuw.lock``. Everything
 here runs on process 0 only and reports problems as one :class:`~jaxuw.config.ConfigError` line.
 """
 
@@ -17,6 +18,7 @@ import numpy as np
 from jaxuw.config import Config, ConfigError, from_dict, to_dict
 from jaxuw.config_text import config_diff, dumps_toml, load_toml
 from jaxuw.run.io import LockedError, RunLock, atomic_write_json, atomic_write_text
+from jaxuw.run.manifest import inspect, write_manifest
 
 CHECKPOINT = "checkpoint.npz"
 LOCK = ".jaxuw.lock"
@@ -81,16 +83,22 @@ def check_scenarios(ck: Optional[str], scenarios) -> None:
                           f"({'none' if not saved else json.loads(saved)['aggregate'] + ' over its set'})")
 
 
-def open_run_dir(out: str, cfg: Config, scenarios=None) -> RunLock:
-    """Create ``out`` and take its lock (held until released; a second run on it exits 2), remove a
-    killed run's temporaries, and write ``config.toml`` (and ``scenarios.toml``) if absent."""
+def open_run_dir(out: str, cfg: Config, scenarios=None, lock: Optional[RunLock] = None) -> RunLock:
+    """Create ``out`` and take its lock (held until released; a second run on it exits 2; ``lock``: the
+    one already taken), remove a killed run's temporaries, and write ``config.toml`` (and
+    ``scenarios.toml``) if absent, with the manifest that vouches for them."""
     os.makedirs(out, exist_ok=True)
-    lock = lock_run_dir(out)
+    lock = lock or lock_run_dir(out)
     clean_stale_temporaries(out)
+    wrote = False
     if not os.path.exists(os.path.join(out, "config.toml")):
         atomic_write_text(os.path.join(out, "config.toml"), dumps_toml(to_dict(cfg)))
+        wrote = True
     if scenarios is not None and not os.path.exists(os.path.join(out, "scenarios.toml")):
         atomic_write_text(os.path.join(out, "scenarios.toml"), scenarios.to_toml())
+        wrote = True
+    if wrote:
+        write_manifest(out)
     return lock
 
 
@@ -105,6 +113,9 @@ def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
         return None
     if not os.path.isdir(out):
         raise ConfigError(f"--resume: no run directory {out!r}")
+    verdict = inspect(out)  # read-only; a run directory that fails verification is one line, here
+    if verdict.checkpoint:
+        ck = os.path.join(out, verdict.checkpoint)  # the previous one where the newest fails (kept, resumed)
     saved = None
     if not os.path.exists(ck):
         others = sorted(set(os.listdir(out)) - RESTARTABLE)

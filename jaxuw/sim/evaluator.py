@@ -145,6 +145,8 @@ class PopulationEvaluator:
         self._fallback: Optional["PopulationEvaluator"] = None
         self.n_fallback = 0  # rollouts re-simulated on the uniform grid after diverging under multirate
         ctrl, sim, hw = cfg.controller, cfg.sim, cfg.evaluator
+        if hw.cache_max_mb:
+            compile_cache.set_limit(hw.cache_max_mb)
         self.devices = local_devices(hw)
         nd = len(self.devices)
         # at least 2 chromosomes per device: 2, 3, 4 ("split") or a power of two ("powers") per device

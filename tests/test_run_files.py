@@ -1,0 +1,145 @@
+"""Run directories that cannot be silently wrong (jaxuw.run.manifest): the manifest, the previous
+checkpoint kept, the fallback resume, ``jaxuw check``, and a seeded fuzz of stopped run directories."""
+
+import json
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from jaxuw.config import ConfigError, from_dict
+from jaxuw.opt import tuners
+from jaxuw.run import manifest
+
+from .conftest import run_cli
+from .test_tune import read_history
+
+SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"policy": "uniform", "dt": 5e-4},
+         "ga": {"population": 4, "generations": 4, "seed": 3}}
+
+
+def _cfg(**ga):
+    return from_dict({**SMALL, "ga": {**SMALL["ga"], **ga}})
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """(the uninterrupted run's directory, a run stopped after 2 of 4 generations, another run's stopped
+    directory (another seed) to swap files from)."""
+    root = tmp_path_factory.mktemp("runs")
+    tuners.run(_cfg(), "ga", out=str(root / "whole"))
+    tuners.run(_cfg(), "ga", out=str(root / "stopped"), stop_after=2)
+    tuners.run(_cfg(seed=4), "ga", out=str(root / "other"), stop_after=2)
+    return root / "whole", root / "stopped", root / "other"
+
+
+def _snapshot(d):
+    return {n: (d / n).read_bytes() for n in sorted(os.listdir(d))}
+
+
+def _same_result(d, whole):
+    assert read_history(d / "history.csv") == read_history(whole / "history.csv")
+    assert json.loads((d / "best.json").read_text()) == json.loads((whole / "best.json").read_text())
+    pa, pb = np.load(d / "population.npz"), np.load(whole / "population.npz")
+    assert np.array_equal(pa["chromosomes"], pb["chromosomes"]) and np.array_equal(pa["fitness"], pb["fitness"])
+
+
+def test_a_run_directory_has_a_manifest_and_keeps_the_previous_checkpoint(runs):
+    whole, stopped, _ = runs
+    files = json.loads((stopped / "manifest.json").read_text())["files"]
+    assert {"config.toml", "checkpoint.npz", "checkpoint.prev.npz", "history.csv", "best.json",
+            "population.npz"} <= set(files)
+    for name, entry in files.items():
+        assert manifest.digest(str(stopped / name)) == entry["sha256"]
+    with np.load(stopped / "checkpoint.npz") as a, np.load(stopped / "checkpoint.prev.npz") as b:
+        assert len(a["populations"]) == 2 and len(b["populations"]) == 1
+    v = manifest.inspect(str(stopped))
+    assert v.checkpoint == "checkpoint.npz" and v.iterations == 2 and not v.warning
+
+
+def test_the_zeroed_checkpoint_resumes_from_the_previous_one(tmp_path, runs):
+    """64 bytes zeroed in the middle of checkpoint.npz: the CLI continues from the previous checkpoint
+    with one warning line, and the finished run equals the uninterrupted one."""
+    whole, stopped, _ = runs
+    d = tmp_path / "run"
+    shutil.copytree(stopped, d)
+    data = bytearray((d / "checkpoint.npz").read_bytes())
+    mid = len(data) // 2
+    data[mid:mid + 64] = bytes(64)
+    (d / "checkpoint.npz").write_bytes(bytes(data))
+    r = run_cli(["check", str(d)])
+    assert r.returncode == 2 and "checkpoint.npz" in r.stdout and "previous checkpoint" in r.stdout, r.stdout
+    r = run_cli(["tune", "--resume", str(d), "--no-progress"])
+    assert r.returncode == 0, r.stderr
+    warnings = [ln for ln in r.stderr.splitlines() if ln.startswith("warning:")]
+    assert len(warnings) == 1 and "continuing from the previous checkpoint" in warnings[0], r.stderr
+    assert "Traceback" not in r.stderr
+    _same_result(d, whole)
+    assert (d / "checkpoint.npz.damaged").exists()
+    r = run_cli(["check", str(d)])
+    assert r.returncode == 0 and "resumable: 4 iteration(s)" in r.stdout, r.stdout
+
+
+def test_check_reports_a_sound_directory_and_refuses_a_broken_one(tmp_path, runs):
+    _, stopped, _ = runs
+    r = run_cli(["check", str(stopped)])
+    assert r.returncode == 0 and "config.toml" in r.stdout and "verified" in r.stdout, (r.stdout, r.stderr)
+    d = tmp_path / "run"
+    shutil.copytree(stopped, d)
+    (d / "config.toml").write_text((d / "config.toml").read_text().replace("seed = 3", "seed = 5"))
+    before = _snapshot(d)
+    r = run_cli(["tune", "--resume", str(d), "--no-progress"])
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "config.toml" in r.stderr, r.stderr
+    assert _snapshot(d) == before
+    r = run_cli(["check", str(d)])
+    assert r.returncode == 2 and "not resumable" in r.stdout
+
+
+def _corrupt(d, other, rng):
+    names = [n for n in manifest.KEPT + (manifest.MANIFEST,) if (d / n).exists()]
+    name = names[rng.integers(len(names))]
+    how = ["flip", "truncate", "delete", "swap"][rng.integers(4)]
+    path = d / name
+    if how == "flip":
+        data = bytearray(path.read_bytes())
+        for _ in range(rng.integers(1, 4)):
+            i = rng.integers(len(data))
+            data[i] ^= 1 << rng.integers(8)
+        path.write_bytes(bytes(data))
+    elif how == "truncate":
+        data = path.read_bytes()
+        path.write_bytes(data[:rng.integers(len(data))])
+    elif how == "delete":
+        path.unlink()
+    elif (other / name).exists():
+        shutil.copyfile(other / name, path)
+    else:
+        path.unlink()
+        how = "delete"
+    return name, how
+
+
+def test_fuzzed_run_directories_fail_cleanly_or_resume_to_the_same_result(tmp_path, runs):
+    """60 seeded corruptions of a stopped run (a byte flip, a truncation, a deletion or another run's
+    file, for each kept file): each either stops with one line and leaves the directory as it was, or
+    resumes to the uninterrupted run's result. Never a traceback, never another result."""
+    whole, stopped, other = runs
+    rng = np.random.default_rng(2026)
+    outcomes = {"refused": 0, "resumed": 0}
+    for i in range(60):
+        d = tmp_path / f"case{i}"
+        shutil.copytree(stopped, d)
+        name, how = _corrupt(d, other, rng)
+        before = _snapshot(d)
+        try:
+            tuners.run(_cfg(), "ga", out=str(d), resume=True)
+        except ConfigError as exc:
+            assert "\n" not in str(exc), (name, how, str(exc))
+            assert _snapshot(d) == before, (name, how, str(exc))
+            outcomes["refused"] += 1
+        else:
+            _same_result(d, whole)
+            outcomes["resumed"] += 1
+        shutil.rmtree(d)
+    assert outcomes["refused"] > 0 and outcomes["resumed"] > 0, outcomes
