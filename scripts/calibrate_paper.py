@@ -19,7 +19,13 @@ combination of these hypotheses is simulated (paper-GA gains, paper-manual gains
 * solver: the converged default step-size policy (multirate, docs/MODEL.md §4.2), RK4 and Euler at coarse fixed
   steps, float32, and Dormand–Prince 5(4) with an ode45-like error control (max norm, I controller,
   safety 0.8) at ode45's default RelTol 1e-3 / AbsTol 1e-6 and tighter (diffrax, ``pip install
-  diffrax``; skipped with a note when it is missing).
+  diffrax``; skipped with a note when it is missing);
+* the loop as a digital controller would run it (docs/MODEL.md §7): sampled at 0.5 and 1 kHz, and with
+  the torque limited to the paper's reported 7.5 / 1.5 N·m at 1 and 10 kHz (could the paper's errors be
+  those of a sampled, saturated loop?).
+
+``--merge`` keeps the rows of ``OUT/calibration.csv`` of the solvers not run now (``--solvers``) and
+writes the report of all of them: a new solver joins the study without rerunning the others.
 
 Each combination's *distance* to the paper is the worst factor max(ours/paper, paper/ours) over the
 six numbers (two errors, two torque peaks after ``--transient`` s, two PD ratios), and infinite when
@@ -72,6 +78,10 @@ SOLVERS = {
     "Dopri5 ode45 default (1e-3, 1e-6)": ("dopri5", (1e-3, 1e-6)),
     "Dopri5 (1e-4, 1e-7)": ("dopri5", (1e-4, 1e-7)),
     "Dopri5 (1e-5, 1e-8)": ("dopri5", (1e-5, 1e-8)),
+    "Sampled 1 kHz": ("sampled", {"rate_hz": 1000.0}),
+    "Sampled 500 Hz": ("sampled", {"rate_hz": 500.0}),
+    "Sampled 1 kHz, τ ≤ 7.5/1.5 N·m": ("sampled", {"rate_hz": 1000.0, "tau_max": (7.5, 1.5)}),
+    "Sampled 10 kHz, τ ≤ 7.5/1.5 N·m": ("sampled", {"rate_hz": 10000.0, "tau_max": (7.5, 1.5)}),
 }
 QUICK = dict(drag=("2Rl", "off"), added_mass=("on", "off"), inertia=("1/4",), gravity=("dry",), dphi0=("rest",),
              solvers=("RK4 converged", "Dopri5 ode45 default (1e-3, 1e-6)"))
@@ -143,6 +153,11 @@ def evaluate_group(cfgs, solver, t_transient):
     kind, spec = SOLVERS[solver]
     base = cfgs[0]
     sim = dataclasses.replace(base.sim, **spec) if kind == "fixed" else base.sim
+    if kind == "sampled":  # the controller sampled (and its torque limited): the sampled loop
+        ctrl = dataclasses.replace(base.controller, rate_hz=spec["rate_hz"],
+                                   actuators=jaxuw.Actuators(spec.get("tau_max")))
+        base = base.replace(controller=ctrl)
+    sampled, kind = kind == "sampled", "fixed" if kind == "sampled" else kind
     if kind == "fixed":
         sim = dataclasses.replace(sim, record_every=max(1, int(round(0.01 / sim.dt))))
     dt = dtype_of(sim)
@@ -163,7 +178,7 @@ def evaluate_group(cfgs, solver, t_transient):
                 compiled[ctrl.kind] = jax.jit(jax.vmap(one, in_axes=(None, 0, 0)))
             fn = compiled[ctrl.kind]
             me1, mft, bad, peak = (np.array(a, float) for a in fn(g, plants, tasks))
-            if kind == "fixed" and sim.policy == "multirate" and bad.any():  # stability fallback, as jaxuw's
+            if kind == "fixed" and not sampled and sim.policy == "multirate" and bad.any():  # stability fallback
                 ubad = np.flatnonzero(bad)
                 usim = dataclasses.replace(sim, policy="uniform", record_every=100)
                 sub = jax.jit(jax.vmap(lambda p, tk, ctrl=ctrl: _facts_fixed(g, p, tk, ctrl, usim, t_transient)))
@@ -300,7 +315,8 @@ def write_report(out, rows, timing, base, axes, solvers, t_transient, quick, wal
     lines = [
         "# Calibration: which unstated choices reproduce the paper's numbers?", "",
         f"Written by `python scripts/calibrate_paper.py --out {out}{' --quick' if quick else ''}` (jaxuw "
-        f"{jaxuw.__version__}; {len(rows)} combinations in {wall:.0f} s on {os.cpu_count()} CPU core(s)). "
+        f"{jaxuw.__version__}; {len(rows)} combinations in {wall:.0f} s of solver time on {os.cpu_count()} CPU "
+        f"core(s)). "
         f"Scenario: {base.task.duration:g} s, evaluation window {base.task.eval_window:g} s, torque peaks after "
         f"t = {t_transient:g} s on 10-ms samples; gains: paper-GA, paper-manual and PD (Kp = 70, Kv = 30).",
         "" if not quick else "\n*Quick mode: a short scenario and a few hypotheses — a smoke test, not the study.*\n",
@@ -315,7 +331,8 @@ def write_report(out, rows, timing, base, axes, solvers, t_transient, quick, wal
         f"| link inertia | {', '.join(axes['inertia'])} | `plant.inertia_factor` (× m l²) |",
         f"| gravity | {', '.join(axes['gravity'])} | `plant.net_weight` = 0 (m_r g) / 1 ((m_r − ρV) g) |",
         f"| φ̇(0) | {', '.join(axes['dphi0'])} | `task.dphi0` = 0 / φ̇_d(0) |",
-        f"| solver | {'; '.join(solvers)} | `sim.*`; Dopri5: diffrax with an ode45-like controller |", "",
+        f"| solver | {'; '.join(solvers)} | `sim.*`; Dopri5: diffrax with an ode45-like controller; Sampled: "
+        "`controller.rate_hz`, `actuators.tau_max` (docs/MODEL.md §7) |", "",
         "Time per solver (all models, three controllers): "
         + ", ".join(f"{k} {v:.0f} s" for k, v in timing.items()) + ".", "",
         "## Conclusion", "", *concl, "",
@@ -337,12 +354,32 @@ def write_report(out, rows, timing, base, axes, solvers, t_transient, quick, wal
     return best
 
 
+def read_rows(out, exclude=()):
+    """The rows of ``out/calibration.csv`` (numbers as numbers) of the solvers not in ``exclude``, and
+    their times from ``out/CALIBRATION.md``'s "Time per solver" line."""
+    import re
+
+    with open(os.path.join(out, "calibration.csv"), newline="") as fh:
+        raw = [r for r in csv.DictReader(fh) if r["solver"] not in exclude]
+    text_fields = {"solver", *AXES, "worst_fact"}
+    rows = [{k: (v if k in text_fields else v == "True" if v in ("True", "False") else float(v))
+             for k, v in r.items()} for r in raw]
+    timing = {}
+    with open(os.path.join(out, "CALIBRATION.md"), encoding="utf-8") as fh:
+        line = next((ln for ln in fh if ln.startswith("Time per solver")), "")
+    for name, secs in re.findall(r"(?:: |, )(.+?) (\d+) s", line):
+        if name not in exclude and any(r["solver"] == name for r in rows):
+            timing[name] = float(secs)
+    return rows, timing
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", required=True, help="folder for CALIBRATION.md and calibration.csv")
     ap.add_argument("--quick", action="store_true", help="2-s scenario, a few hypotheses (for the test suite)")
     ap.add_argument("--transient", type=float, default=1.0, help="torque peaks are taken after this time (s)")
-    ap.add_argument("--solvers", help="comma-separated subset of: " + "; ".join(SOLVERS))
+    ap.add_argument("--solvers", help="semicolon-separated subset of: " + "; ".join(SOLVERS))
+    ap.add_argument("--merge", action="store_true", help="keep OUT/calibration.csv's rows of the other solvers")
     args = ap.parse_args(argv)
     if args.quick:
         base = from_dict({"task": {"duration": 2.0, "eval_window": 1.0}})
@@ -362,9 +399,12 @@ def main(argv=None):
     if not 0 <= args.transient < base.task.duration:
         print(f"calibrate_paper: error: --transient: must be in [0, {base.task.duration:g}) s", file=sys.stderr)
         return 2
-    t0 = time.perf_counter()
     rows, timing = run_study(base, axes, solvers, args.transient)
-    best = write_report(args.out, rows, timing, base, axes, solvers, args.transient, args.quick, time.perf_counter() - t0)
+    if args.merge:
+        kept, kept_timing = read_rows(args.out, exclude=solvers)
+        rows, timing = kept + rows, {**kept_timing, **timing}
+        solvers = tuple(dict.fromkeys([*kept_timing, *(r["solver"] for r in kept), *solvers]))
+    best = write_report(args.out, rows, timing, base, axes, solvers, args.transient, args.quick, sum(timing.values()))
     print(f"wrote {os.path.join(args.out, 'CALIBRATION.md')} ({len(rows)} combinations)")
     if best is not None and best["distance"] <= 2.0 and not args.quick and SOLVERS[best["solver"]][0] == "fixed":
         cfg = model_config(base, {a: best[a] for a in AXES})

@@ -123,6 +123,19 @@ def conclusions(table, sweep, tuned):
             lines.append("The gains tuned under the realistic setting do not beat the ideal-tuned ones there.")
     gi, gr = (np.asarray(tuned[k].best_genes) for k in ("ideal", "realistic"))
     corner = [n for n, v in zip(jaxuw.GAIN_NAMES, gi) if v >= 0.9 * 511]
+    real_e1 = real_real["e1"]
+    if not real_real["diverged"]:
+        lines.append(f"Under the realistic setting the realistic-tuned gains track to max|e1| = {_g(real_e1[0])} / "
+                     f"{_g(real_e1[1])} rad, {real_e1[0] / 8.14e-4:.2g}× / {real_e1[1] / 8.24e-4:.2g}× the paper's "
+                     "reported 8.14e-4 / 8.24e-4 rad.")
+        track = real_e1[0] + 2 * real_e1[1]
+        low = [n for n, v in zip(jaxuw.GAIN_NAMES, np.asarray(tuned["realistic"].best_genes)) if v <= 0.1 * 511]
+        if sum(real_real["ft"]) > 10 * track:
+            lines.append(f"Under noise the fitness is the DO error's (Σ max|f̃_T| = {_g(sum(real_real['ft']))} N·m "
+                         f"against Σ w max|e1| = {_g(track)} rad): f̃_T compares the observer's estimate with the "
+                         "disturbance computed from the true acceleration, and a noisy velocity reading moves the "
+                         "estimate by B times the noise"
+                         + (f"; the GA keeps {', '.join(low)} within the bottom 10 % of the box." if low else "."))
     lines.append(f"Ideal-tuned genes {tuple(int(v) for v in gi)} ({len(corner)} of 7 within 10 % of the box's top: "
                  f"{', '.join(corner) or 'none'}); realistic-tuned genes {tuple(int(v) for v in gr)}.")
     for name, rows in sweep.items():
@@ -149,11 +162,19 @@ def write_figure(path, traces, sweep):
 
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
     for name, tr in traces.items():
-        t = tr["t"]
-        keep = t >= 1.0
-        a.semilogy(t[keep], np.abs(tr["e1"][keep]).max(axis=1), lw=0.8, label=name)
+        t, err = tr["t"], np.abs(tr["e1"]).max(axis=1)
+        bad = ~np.isfinite(err) | (err > 1.0)
+        label = name
+        if bad.any():  # a diverged run: drawn up to its blow-up
+            end = int(np.argmax(bad))
+            label, t, err = f"{name} (diverged at t ≈ {t[end]:.2g} s)", t[:end], err[:end]
+        edges = np.arange(0.0, t[-1] + 1.0, 1.0) if len(t) else np.zeros(1)
+        peak = [err[(t >= lo) & (t < lo + 1.0)].max() if np.any((t >= lo) & (t < lo + 1.0)) else np.nan
+                for lo in edges[:-1]]
+        a.step(edges[:-1], peak, where="post", lw=1.2, label=label)
+    a.set_yscale("log")
     a.set_xlabel("t (s)")
-    a.set_ylabel("max_j |e1,j| (rad)")
+    a.set_ylabel("max_j |e1,j| over each second (rad)")
     a.set_title(f"Realistic setting ({RATE_HZ / 1000:g} kHz, τ ≤ {TAU_MAX[0]:g} / {TAU_MAX[1]:g} N·m, noise)")
     a.legend(fontsize=8)
     for name, rows in sweep.items():

@@ -77,6 +77,20 @@ def test_quick_study_writes_a_consistent_report(tmp_path):
     dop = [r for r in rows if r["solver"].startswith("Dopri5") and r["drag"] == "2Rl" and r["added_mass"] == "on"][0]
     assert float(dop["ga_fitness"]) > 2 * float(ref[0]["ga_fitness"])
     assert float(dop["e1_1"]) == pytest.approx(float(ref[0]["e1_1"]), rel=1e-4)
+    # a sampled controller joins the study without rerunning the others (--merge)
+    r = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "calibrate_paper.py"), "--quick", "--merge",
+                        "--solvers", "Sampled 1 kHz", "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    with open(tmp_path / "calibration.csv", newline="") as fh:
+        merged = list(csv.DictReader(fh))
+    assert len(merged) == 12 and {r["solver"] for r in merged} == {*cal.QUICK["solvers"], "Sampled 1 kHz"}
+    assert sorted(map(str, merged[:0] + [r for r in merged if r["solver"] != "Sampled 1 kHz"]), key=str) == \
+        sorted(map(str, rows), key=str)  # the other solvers' rows as they were
+    samp = [r for r in merged if r["solver"] == "Sampled 1 kHz" and r["drag"] == "2Rl" and r["added_mass"] == "on"][0]
+    digital = jaxuw.simulate(jaxuw.PAPER_GA, config=from_dict({"task": {"duration": 2.0, "eval_window": 1.0},
+                                                               "controller": {"rate_hz": 1000.0}}))
+    np.testing.assert_allclose([float(samp["e1_1"]), float(samp["e1_2"])], digital.metrics["max_abs_e1_last10"], rtol=1e-9)
+    assert "Sampled 1 kHz" in (tmp_path / "CALIBRATION.md").read_text()
 
 
 def test_bad_arguments_exit_2(tmp_path):
