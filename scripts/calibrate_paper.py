@@ -367,7 +367,7 @@ def read_rows(out, exclude=()):
     timing = {}
     with open(os.path.join(out, "CALIBRATION.md"), encoding="utf-8") as fh:
         line = next((ln for ln in fh if ln.startswith("Time per solver")), "")
-    for name, secs in re.findall(r"(?:: |, )(.+?) (\d+) s", line):
+    for name, secs in re.findall(r"(?:^|, )(.+?) (\d+) s", line.split("): ", 1)[-1]):
         if name not in exclude and any(r["solver"] == name for r in rows):
             timing[name] = float(secs)
     return rows, timing
@@ -379,7 +379,8 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="2-s scenario, a few hypotheses (for the test suite)")
     ap.add_argument("--transient", type=float, default=1.0, help="torque peaks are taken after this time (s)")
     ap.add_argument("--solvers", help="semicolon-separated subset of: " + "; ".join(SOLVERS))
-    ap.add_argument("--merge", action="store_true", help="keep OUT/calibration.csv's rows of the other solvers")
+    ap.add_argument("--merge", action="store_true", help="keep OUT/calibration.csv's rows of the other solvers "
+                    "(with --solvers \"\": rewrite the report from them alone)")
     args = ap.parse_args(argv)
     if args.quick:
         base = from_dict({"task": {"duration": 2.0, "eval_window": 1.0}})
@@ -390,7 +391,7 @@ def main(argv=None):
         axes = {"drag": tuple(DRAG), "added_mass": tuple(ADDED_MASS), "inertia": tuple(INERTIA),
                 "gravity": tuple(GRAVITY), "dphi0": tuple(DPHI0)}
         solvers = tuple(SOLVERS)
-    if args.solvers:
+    if args.solvers is not None:  # "" with --merge: no solver now, the report rewritten from calibration.csv
         solvers = tuple(s.strip() for s in args.solvers.split(";") if s.strip())
         unknown = [s for s in solvers if s not in SOLVERS]
         if unknown:
