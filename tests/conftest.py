@@ -48,3 +48,22 @@ def run_cli(args, cwd=None, timeout=600, env=None):
     e.update(env or {})
     return subprocess.run([sys.executable, "-m", "jaxuw", *args], cwd=cwd, capture_output=True, text=True,
                           timeout=timeout, env=e)
+
+
+def kill_mid_run(args, out, generations=2):
+    """Start ``python -m jaxuw ARGS --out OUT`` and kill -9 it once its checkpoint holds ``generations``
+    generations (asserting that it was still running then)."""
+    import signal
+    import subprocess
+
+    from tests.test_tune import _wait_for_generations
+
+    env = dict(os.environ)
+    env.setdefault("JAXUW_CACHE_DIR", TEST_CACHE)
+    proc = subprocess.Popen([sys.executable, "-m", "jaxuw", *args, "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    assert _wait_for_generations(str(out), generations, proc), "run ended before it could be killed"
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+    assert proc.returncode == -9
+

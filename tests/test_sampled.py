@@ -6,7 +6,6 @@ import dataclasses
 import json
 import math
 import os
-import signal
 import subprocess
 import sys
 
@@ -25,8 +24,8 @@ from jaxuw.sim.sampled import SampledLoop
 from jaxuw.sim.simulate import as_arrays, stack_gains
 
 from . import numpy_twin as twin
-from .conftest import random_gains, run_cli
-from .test_tune import _wait_for_generations, read_history
+from .conftest import kill_mid_run, random_gains, run_cli
+from .test_tune import read_history
 
 SHORT = Task(duration=2.0, eval_window=1.0)
 NOISY = Sensors(position_noise=1e-4, velocity_noise=1e-3, encoder_counts=16384, seed=3)
@@ -330,14 +329,7 @@ def test_a_killed_sampled_tune_resumes_to_the_uninterrupted_result(tmp_path):
     ref = tmp_path / "ref"
     assert run_cli([*args, "--out", str(ref)]).returncode == 0
     out = tmp_path / "cut"
-    env = dict(os.environ)
-    env.setdefault("JAXUW_CACHE_DIR", os.path.join(__import__("tempfile").gettempdir(), "jaxuw-test-compile-cache"))
-    proc = subprocess.Popen([sys.executable, "-m", "jaxuw", *args, "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)
-    assert _wait_for_generations(str(out), 2, proc), "run ended before it could be killed"
-    proc.send_signal(signal.SIGKILL)
-    proc.communicate(timeout=60)
-    assert proc.returncode == -9
+    kill_mid_run(args, out)
     r = run_cli(["tune", "--resume", str(out), "--no-progress"])
     assert r.returncode == 0, r.stderr
     assert (out / "best.json").read_text() == (ref / "best.json").read_text()

@@ -1,10 +1,6 @@
 """The ask/tell strategies (jaxuw.opt) and the one driver: explicit state, checkpoint, kill -9 + resume."""
 
 import json
-import os
-import signal
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -12,8 +8,8 @@ import pytest
 from jaxuw import opt
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.opt.state import rng_array, rng_from, state_arrays, state_from_arrays
-from tests.conftest import run_cli
-from tests.test_tune import _wait_for_generations, read_history
+from tests.conftest import kill_mid_run, run_cli
+from tests.test_tune import read_history
 
 SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}, "ga": {"population": 4, "generations": 3}}
 
@@ -160,14 +156,7 @@ def test_kill_9_and_resume_equals_uninterrupted(tmp_path, method):
     r = run_cli([*args, "--out", str(ref)])
     assert r.returncode == 0, r.stderr
     out = tmp_path / "cut"
-    env = dict(os.environ)
-    env.setdefault("JAXUW_CACHE_DIR", os.path.join(__import__("tempfile").gettempdir(), "jaxuw-test-compile-cache"))
-    proc = subprocess.Popen([sys.executable, "-m", "jaxuw", *args, "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)
-    assert _wait_for_generations(str(out), 2, proc), "run ended before it could be killed"
-    proc.send_signal(signal.SIGKILL)
-    proc.communicate(timeout=60)
-    assert proc.returncode == -9
+    kill_mid_run(args, out)
     with np.load(out / "checkpoint.npz") as z:
         assert len(z["populations"]) < 10  # killed mid-run
     r = run_cli(["tune", "--resume", str(out), "--no-progress"])  # the method comes from the checkpoint
