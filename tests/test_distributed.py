@@ -99,7 +99,8 @@ def test_two_processes_match_one_device_within_tolerance(runs):
 
 def test_only_process_0_writes(runs):
     names = sorted(os.listdir(runs / "p2"))
-    assert names == ["best.json", "checkpoint.npz", "config.toml", "history.csv", "population.npz", "timing.json"]
+    assert names == ["best.json", "checkpoint.npz", "checkpoint.prev.npz", "config.toml", "history.csv",
+                     "manifest.json", "population.npz", "timing.json"]
 
 
 def test_an_error_on_process_0_reaches_every_process(tmp_path):
