@@ -36,10 +36,17 @@ def main():
     modes = {"one_loop": True, "per_segment": False} if args.one_loop_ab else {"one_loop": True}
     evs, chroms = {}, {}
     for size in (int(s) for s in args.sizes.split(",")):
-        chroms[size] = GA.chromosomes_to_gains(GA.random_valid(np.random.default_rng(0), size, 9), GASettings(), 2)
+        chroms[size] = GA.chromosomes_to_gains(
+            GA.random_valid(np.random.default_rng(0), size, 9), GASettings(), 2
+        )
         for name, one in modes.items():
-            cfg = from_dict({"task": {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)},
-                             "sim": {"one_loop": one}, "evaluator": {"adaptive_batch": False}})
+            cfg = from_dict(
+                {
+                    "task": {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)},
+                    "sim": {"one_loop": one},
+                    "evaluator": {"adaptive_batch": False},
+                }
+            )
             ev, _ = _common.evaluator_of_size(cfg, size, chroms[size])
             evs[(size, name)] = ev
             print(f"size {size:3d} {name}: compiled in {ev.compile_s:.1f} s", flush=True)
@@ -51,11 +58,24 @@ def main():
             times[(size, name)].append(time.perf_counter() - t0)
     rows = []
     for (size, name), ts in times.items():
-        rows.append({"size": size, "mode": name, "s_per_call_min": min(ts), "s_per_call_median": float(np.median(ts)),
-                     "s_per_chromosome": min(ts) / size, "compile_s": evs[(size, name)].compile_s})
-        print(f"size {size:3d} {name:11s}: {min(ts):.3f} s per call (median {np.median(ts):.3f}), "
-              f"{min(ts) / size:.4f} s per chromosome", flush=True)
-    _common.write_json(args.json, {"rows": rows, "duration": args.duration, "devices": args.devices, "repeat": args.repeat})
+        rows.append(
+            {
+                "size": size,
+                "mode": name,
+                "s_per_call_min": min(ts),
+                "s_per_call_median": float(np.median(ts)),
+                "s_per_chromosome": min(ts) / size,
+                "compile_s": evs[(size, name)].compile_s,
+            }
+        )
+        print(
+            f"size {size:3d} {name:11s}: {min(ts):.3f} s per call (median {np.median(ts):.3f}), "
+            f"{min(ts) / size:.4f} s per chromosome",
+            flush=True,
+        )
+    _common.write_json(
+        args.json, {"rows": rows, "duration": args.duration, "devices": args.devices, "repeat": args.repeat}
+    )
 
 
 if __name__ == "__main__":

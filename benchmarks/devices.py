@@ -13,14 +13,13 @@ import argparse
 import time
 
 import _common
-
 import numpy as np
 
 import jaxuw
-from jaxuw.sim.rollout import steps_per_rollout
-from jaxuw.opt import ga as GA
 from jaxuw.config import from_dict
+from jaxuw.opt import ga as GA
 from jaxuw.sim.evaluator import PopulationEvaluator
+from jaxuw.sim.rollout import steps_per_rollout
 
 
 def ga_case(devices, quick):
@@ -29,23 +28,40 @@ def ga_case(devices, quick):
         data.update(task={"duration": 2.0, "eval_window": 1.0}, ga={"generations": 3})
     cfg = from_dict(data)
     res = jaxuw.tune(cfg)
-    return {"case": "paper GA", "devices": devices, "compile_s": res.compile_s, "run_s": res.run_s,
-            "simulations": res.n_evaluations, "best_fitness": res.best_fitness,
-            "best_chromosome": res.best_chromosome}
+    return {
+        "case": "paper GA",
+        "devices": devices,
+        "compile_s": res.compile_s,
+        "run_s": res.run_s,
+        "simulations": res.n_evaluations,
+        "best_fitness": res.best_fitness,
+        "best_chromosome": res.best_chromosome,
+    }
 
 
 def population_case(devices, quick, population):
     duration = 1.0 if quick else 10.0
-    cfg = from_dict({"task": {"duration": duration, "eval_window": duration / 2}, "evaluator": {"devices": devices}})
-    chroms = GA.chromosomes_to_gains(GA.random_valid(np.random.default_rng(0), population, cfg.ga.bits), cfg.ga, 2)
+    cfg = from_dict(
+        {"task": {"duration": duration, "eval_window": duration / 2}, "evaluator": {"devices": devices}}
+    )
+    chroms = GA.chromosomes_to_gains(
+        GA.random_valid(np.random.default_rng(0), population, cfg.ga.bits), cfg.ga, 2
+    )
     ev = PopulationEvaluator(cfg, population)
     t0 = time.perf_counter()
     out = ev(chroms)
     run = time.perf_counter() - t0
     steps = steps_per_rollout(cfg.task, cfg.sim)  # integrator steps under sim.policy
-    return {"case": f"P = {population}, {duration:g}-s simulations", "devices": devices, "compile_s": ev.compile_s,
-            "run_s": run, "simulations": population, "us_per_chromosome_step": 1e6 * run / (population * steps),
-            "n_diverged": int(out["diverged"].sum()), "fitness_sum": float(np.sum(out["fitness"][~out["diverged"]]))}
+    return {
+        "case": f"P = {population}, {duration:g}-s simulations",
+        "devices": devices,
+        "compile_s": ev.compile_s,
+        "run_s": run,
+        "simulations": population,
+        "us_per_chromosome_step": 1e6 * run / (population * steps),
+        "n_diverged": int(out["diverged"].sum()),
+        "fitness_sum": float(np.sum(out["fitness"][~out["diverged"]])),
+    }
 
 
 def main():
@@ -61,13 +77,19 @@ def main():
         for d in (1, 2):
             rows.append(case(d))
             r = rows[-1]
-            print(f"{r['case']:34s} {d} device(s): compile {r['compile_s']:6.2f} s  run {r['run_s']:8.1f} s  "
-                  f"({r['simulations']} simulations)", flush=True)
+            print(
+                f"{r['case']:34s} {d} device(s): compile {r['compile_s']:6.2f} s  run {r['run_s']:8.1f} s  "
+                f"({r['simulations']} simulations)",
+                flush=True,
+            )
     for a, b in zip(rows[::2], rows[1::2]):
         print(f"{a['case']}: 2 devices {a['run_s'] / b['run_s']:.2f}x faster than 1")
     ga1, ga2 = rows[0], rows[1]
-    print("same best chromosome on 1 and 2 devices:", ga1["best_chromosome"] == ga2["best_chromosome"],
-          f"(fitness {ga1['best_fitness']:.9g} vs {ga2['best_fitness']:.9g})")
+    print(
+        "same best chromosome on 1 and 2 devices:",
+        ga1["best_chromosome"] == ga2["best_chromosome"],
+        f"(fitness {ga1['best_fitness']:.9g} vs {ga2['best_fitness']:.9g})",
+    )
     _common.write_json(args.json, {"rows": rows})
 
 

@@ -26,10 +26,14 @@ import sys
 import _common
 
 STAGE_VALUES_ENV = "JAXUW_AB_STAGE_VALUES"  # the worker's sim.stage_values (default: the default)
-COMPARISONS = {"loop-kernel": {"one-kernel": {}, "per-fusion": {"JAXUW_LOOP_KERNEL": "0"}},
-               "library": {"per-fusion-stored": {"JAXUW_LOOP_KERNEL": "0"},
-                           "per-fusion-recomputed": {"JAXUW_LOOP_KERNEL": "0", STAGE_VALUES_ENV: "recomputed"}},
-               "vector-width": {"cli": {}, "width-256": {"XLA_FLAGS": "--xla_cpu_prefer_vector_width=256"}}}
+COMPARISONS = {
+    "loop-kernel": {"one-kernel": {}, "per-fusion": {"JAXUW_LOOP_KERNEL": "0"}},
+    "library": {
+        "per-fusion-stored": {"JAXUW_LOOP_KERNEL": "0"},
+        "per-fusion-recomputed": {"JAXUW_LOOP_KERNEL": "0", STAGE_VALUES_ENV: "recomputed"},
+    },
+    "vector-width": {"cli": {}, "width-256": {"XLA_FLAGS": "--xla_cpu_prefer_vector_width=256"}},
+}
 
 
 def worker(args):
@@ -43,9 +47,13 @@ def worker(args):
     from jaxuw.opt import ga as GA
     from jaxuw.run.xla_setup import loops_are_one_kernel
 
-    cfg = from_dict({"task": {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)},
-                     "sim": {"stage_values": os.environ.get(STAGE_VALUES_ENV, "stored")},
-                     "evaluator": {"adaptive_batch": False}})
+    cfg = from_dict(
+        {
+            "task": {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)},
+            "sim": {"stage_values": os.environ.get(STAGE_VALUES_ENV, "stored")},
+            "evaluator": {"adaptive_batch": False},
+        }
+    )
     evs, chroms = {}, {}
     nd = args.devices or len(jax.devices())
     for b in (int(x) for x in args.batches.split(",")):
@@ -53,9 +61,18 @@ def worker(args):
             raise SystemExit(f"--batches: {b} is not a multiple of {nd} devices with at least 2 per device")
         chroms[b] = GA.chromosomes_to_gains(GA.random_valid(np.random.default_rng(0), b, 9), cfg.ga, 2)
         evs[b], fit = _common.evaluator_of_size(cfg, b, chroms[b])
-        print(json.dumps({"batch": b, "compile_s": evs[b].compile_s, "fitness": np.asarray(fit).tolist(),
-                          "one_kernel": loops_are_one_kernel(),
-                          "xla_flags": os.environ.get("XLA_FLAGS", "")}), flush=True)
+        print(
+            json.dumps(
+                {
+                    "batch": b,
+                    "compile_s": evs[b].compile_s,
+                    "fitness": np.asarray(fit).tolist(),
+                    "one_kernel": loops_are_one_kernel(),
+                    "xla_flags": os.environ.get("XLA_FLAGS", ""),
+                }
+            ),
+            flush=True,
+        )
     for line in sys.stdin:
         b = int(line)
         t0 = time.perf_counter()
@@ -75,8 +92,17 @@ def main():
 
     MODES = COMPARISONS[args.compare]
     batches = [int(x) for x in args.batches.split(",")]
-    cmd = [sys.executable, os.path.abspath(__file__), "--worker", "--duration", str(args.duration),
-           "--batches", args.batches, "--devices", str(args.devices)]
+    cmd = [
+        sys.executable,
+        os.path.abspath(__file__),
+        "--worker",
+        "--duration",
+        str(args.duration),
+        "--batches",
+        args.batches,
+        "--devices",
+        str(args.devices),
+    ]
     procs, info = {}, {}
     for name, extra in MODES.items():  # one after the other: compilation is timed without the other running
         env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXUW_LOOP_KERNEL")}
@@ -86,24 +112,41 @@ def main():
         for _ in batches:
             row = json.loads(procs[name].stdout.readline())
             info[name][row["batch"]] = row
-            print(f"{name}: batch {row['batch']} compiled in {row['compile_s']:.1f} s "
-                  f"(XLA_FLAGS {row['xla_flags']!r})", flush=True)
+            print(
+                f"{name}: batch {row['batch']} compiled in {row['compile_s']:.1f} s "
+                f"(XLA_FLAGS {row['xla_flags']!r})",
+                flush=True,
+            )
     times = _common.alternate_workers(procs, batches, args.repeat)
     rows = []
     for b in batches:
         fa, fb = (np.asarray(info[n][b]["fitness"]) for n in MODES)
         row = {"batch": b, "max_rel_fitness_diff": float(np.max(np.abs(fa - fb) / np.abs(fb)))}
         for name in MODES:
-            row[name] = {"s_per_call_min": min(times[name][b]), "s_per_call_median": float(np.median(times[name][b])),
-                         "compile_s": info[name][b]["compile_s"]}
+            row[name] = {
+                "s_per_call_min": min(times[name][b]),
+                "s_per_call_median": float(np.median(times[name][b])),
+                "compile_s": info[name][b]["compile_s"],
+            }
         rows.append(row)
         (na, a), (no, o) = ((n, row[n]) for n in MODES)
-        print(f"batch {b:3d}: {na} {a['s_per_call_min']:.3f} s (median {a['s_per_call_median']:.3f}) | "
-              f"{no} {o['s_per_call_min']:.3f} s (median {o['s_per_call_median']:.3f}) | "
-              f"x{a['s_per_call_min'] / o['s_per_call_min']:.2f} | fitness max rel. diff "
-              f"{row['max_rel_fitness_diff']:.1e}", flush=True)
-    _common.write_json(args.json, {"rows": rows, "compare": args.compare, "duration": args.duration, "devices": args.devices,
-                                   "repeat": args.repeat})
+        print(
+            f"batch {b:3d}: {na} {a['s_per_call_min']:.3f} s (median {a['s_per_call_median']:.3f}) | "
+            f"{no} {o['s_per_call_min']:.3f} s (median {o['s_per_call_median']:.3f}) | "
+            f"x{a['s_per_call_min'] / o['s_per_call_min']:.2f} | fitness max rel. diff "
+            f"{row['max_rel_fitness_diff']:.1e}",
+            flush=True,
+        )
+    _common.write_json(
+        args.json,
+        {
+            "rows": rows,
+            "compare": args.compare,
+            "duration": args.duration,
+            "devices": args.devices,
+            "repeat": args.repeat,
+        },
+    )
 
 
 if __name__ == "__main__":

@@ -13,15 +13,25 @@ import _common
 import numpy as np
 
 import jaxuw
-from jaxuw.opt import ga as GA
 from jaxuw.config import from_dict
+from jaxuw.opt import ga as GA
 
 # rk4-window-GA-best: the GA's best with the RK4 0.1-ms window step (a sample member)
-GENES = {"rk4-window-GA-best": [293, 230, 508, 178, 478, 378, 463], "all-511": [511] * 7,
-         "random-7": [315, 391, 196, 235, 510, 412, 502]}
+GENES = {
+    "rk4-window-GA-best": [293, 230, 508, 178, 478, 378, 463],
+    "all-511": [511] * 7,
+    "random-7": [315, 391, 196, 235, 510, 412, 502],
+}
 SCENARIOS = {"60 s": {}}
-SCENARIOS.update({f"20 s, step at {st:g} s": {"task": {"duration": 20.0, "eval_window": 10.0},
-                                              "plant": {"current": {"step_time": st}}} for st in (12.0, 8.0, 4.0)})
+SCENARIOS.update(
+    {
+        f"20 s, step at {st:g} s": {
+            "task": {"duration": 20.0, "eval_window": 10.0},
+            "plant": {"current": {"step_time": st}},
+        }
+        for st in (12.0, 8.0, 4.0)
+    }
+)
 
 
 def main():
@@ -36,12 +46,25 @@ def main():
     print("|---|---|" + "---|" * len(margins))
     for label, base in SCENARIOS.items():
         ref = jaxuw.evaluate(gains, from_dict({**base, "sim": {"policy": "uniform"}}))["fitness"]
-        errs = np.array([np.abs(jaxuw.evaluate(gains, from_dict({**base, "sim": {"switch_margin": m}}))["fitness"] / ref - 1)
-                         for m in margins]).T
+        errs = np.array(
+            [
+                np.abs(
+                    jaxuw.evaluate(gains, from_dict({**base, "sim": {"switch_margin": m}}))["fitness"] / ref
+                    - 1
+                )
+                for m in margins
+            ]
+        ).T
         for name, e, r in zip(GENES, errs, ref):
             print(f"| {label} | {name} | " + " | ".join(f"{v:.1e}" for v in e) + " |", flush=True)
-            rows.append({"scenario": label, "gains": name, "uniform_fitness": float(r),
-                         "rel_err": dict(zip(map(str, margins), map(float, e)))})
+            rows.append(
+                {
+                    "scenario": label,
+                    "gains": name,
+                    "uniform_fitness": float(r),
+                    "rel_err": dict(zip(map(str, margins), map(float, e))),
+                }
+            )
     _common.write_json(args.json, {"rows": rows})
 
 

@@ -38,35 +38,53 @@ def main():
         settings[v] = v.split()
     cfgs = {}
     for name, sets in settings.items():
-        data = {"task": {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)},
-                "evaluator": {"adaptive_batch": False}}
+        data = {
+            "task": {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)},
+            "evaluator": {"adaptive_batch": False},
+        }
         try:
             for item in sets:
                 apply_set(data, item)
             cfgs[name] = from_dict(data)
         except ConfigError as exc:
-            raise SystemExit(f"policy_ab: error: {exc}")
-        print(f"{name}: {cfgs[name].sim.describe()}, {steps_per_rollout(cfgs[name].task, cfgs[name].sim)} steps",
-              flush=True)
+            raise SystemExit(f"policy_ab: error: {exc}") from None
+        print(
+            f"{name}: {cfgs[name].sim.describe()}, {steps_per_rollout(cfgs[name].task, cfgs[name].sim)} steps",
+            flush=True,
+        )
     rows = []
     for b in (int(x) for x in args.batches.split(",")):
         evs = {name: PopulationEvaluator(cfg, b) for name, cfg in cfgs.items()}
-        chrom = GA.chromosomes_to_gains(GA.random_valid(np.random.default_rng(0), evs["default"].batch, 9),
-                                        evs["default"].cfg.ga, 2)
+        chrom = GA.chromosomes_to_gains(
+            GA.random_valid(np.random.default_rng(0), evs["default"].batch, 9), evs["default"].cfg.ga, 2
+        )
         ts = _common.alternate(evs, chrom, args.repeat)
         row = {"batch": evs["default"].batch}
         for name, ev in evs.items():
-            row[name] = {"s_per_call_min": min(ts[name]), "s_per_call_median": float(np.median(ts[name])),
-                         "steps": steps_per_rollout(cfgs[name].task, cfgs[name].sim), "compile_s": ev.compile_s,
-                         "n_fallback": ev.n_fallback}
+            row[name] = {
+                "s_per_call_min": min(ts[name]),
+                "s_per_call_median": float(np.median(ts[name])),
+                "steps": steps_per_rollout(cfgs[name].task, cfgs[name].sim),
+                "compile_s": ev.compile_s,
+                "n_fallback": ev.n_fallback,
+            }
         rows.append(row)
         base = row["default"]["s_per_call_min"]
-        print(f"batch {row['batch']:3d}: " + " | ".join(
-            f"{name}: {r['s_per_call_min']:.3f} s (median {r['s_per_call_median']:.3f}, compile {r['compile_s']:.1f} s, "
-            f"x{r['s_per_call_min'] / base:.2f}" + (f", {r['n_fallback']} uniform re-runs timed in" if r["n_fallback"] else "")
-            + ")" for name, r in row.items() if name != "batch"), flush=True)
-    _common.write_json(args.json, {"rows": rows, "settings": settings, "duration": args.duration,
-                                   "devices": args.devices})
+        print(
+            f"batch {row['batch']:3d}: "
+            + " | ".join(
+                f"{name}: {r['s_per_call_min']:.3f} s (median {r['s_per_call_median']:.3f}, compile {r['compile_s']:.1f} s, "
+                f"x{r['s_per_call_min'] / base:.2f}"
+                + (f", {r['n_fallback']} uniform re-runs timed in" if r["n_fallback"] else "")
+                + ")"
+                for name, r in row.items()
+                if name != "batch"
+            ),
+            flush=True,
+        )
+    _common.write_json(
+        args.json, {"rows": rows, "settings": settings, "duration": args.duration, "devices": args.devices}
+    )
 
 
 if __name__ == "__main__":

@@ -47,14 +47,27 @@ def worker(args):
     progs, gains = {}, {}
     for b in (int(x) for x in args.batches.split(",")):
         v = np.random.default_rng(0).integers(1, 512, size=(b, 7)).astype(float)
-        gains[b] = as_arrays(jaxuw.Gains(K1=v[:, 0], K2=v[:, 1], psi=v[:, 2], gamma=v[:, 3:5] / 512.0,
-                                         mu=v[:, 5], B=v[:, 6]), F)
+        gains[b] = as_arrays(
+            jaxuw.Gains(K1=v[:, 0], K2=v[:, 1], psi=v[:, 2], gamma=v[:, 3:5] / 512.0, mu=v[:, 5], B=v[:, 6]),
+            F,
+        )
         t0 = time.perf_counter()
         progs[b] = fn.lower(gains[b]).compile()
         compile_s = time.perf_counter() - t0
         fit = np.asarray(progs[b](gains[b]).fitness)
-        print(json.dumps({"batch": b, "steps": n, "compile_s": compile_s, "fitness": fit.tolist(),
-                          "xla_flags": os.environ.get("XLA_FLAGS", ""), "package": jaxuw.__file__}), flush=True)
+        print(
+            json.dumps(
+                {
+                    "batch": b,
+                    "steps": n,
+                    "compile_s": compile_s,
+                    "fitness": fit.tolist(),
+                    "xla_flags": os.environ.get("XLA_FLAGS", ""),
+                    "package": jaxuw.__file__,
+                }
+            ),
+            flush=True,
+        )
     for line in sys.stdin:
         b = int(line)
         t0 = time.perf_counter()
@@ -69,8 +82,13 @@ def tune_once(tree, out_root):
     env.update(PYTHONPATH=tree, JAXUW_CACHE_DIR=os.path.join(out, "cache"))
     code = "import sys; from jaxuw.cli import main; sys.exit(main())"
     t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-c", code, "tune", "--out", os.path.join(out, "run"), "--no-progress"],
-                       cwd=tree, env=env, capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-c", code, "tune", "--out", os.path.join(out, "run"), "--no-progress"],
+        cwd=tree,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     wall = time.perf_counter() - t0
     if r.returncode != 0:
         sys.exit(f"revision_ab: jaxuw tune failed in {tree}:\n{r.stderr[-2000:]}")
@@ -96,26 +114,41 @@ def main():
     tmp = tempfile.mkdtemp(prefix="jaxuw-ab-")
     base = os.path.join(tmp, "baseline")
     try:
-        subprocess.run(["git", "worktree", "add", "--detach", base, args.baseline], cwd=_common.ROOT, check=True,
-                       capture_output=True, text=True)
+        subprocess.run(
+            ["git", "worktree", "add", "--detach", base, args.baseline],
+            cwd=_common.ROOT,
+            check=True,
+            capture_output=True,
+            text=True,
+        )
     except (OSError, subprocess.CalledProcessError) as exc:
         sys.exit(f"revision_ab: error: cannot check out {args.baseline!r} ({exc})")
     trees = {"this": _common.ROOT, args.baseline: base}
     try:
         batches = [int(x) for x in args.batches.split(",")]
-        cmd = [sys.executable, os.path.abspath(__file__), "--worker", "--duration", str(args.duration),
-               "--batches", args.batches]
+        cmd = [
+            sys.executable,
+            os.path.abspath(__file__),
+            "--worker",
+            "--duration",
+            str(args.duration),
+            "--batches",
+            args.batches,
+        ]
         procs, info = {}, {}
         for name, tree in trees.items():  # one after the other: compilation is timed alone
             env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXUW_LOOP_KERNEL")}
             env["PYTHONPATH"] = env["JAXUW_AB_TREE"] = tree
-            procs[name] = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env,
-                                           cwd=tree)
+            procs[name] = subprocess.Popen(
+                cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=tree
+            )
             info[name] = {}
             for _ in batches:
                 row = json.loads(procs[name].stdout.readline())
                 if not row["package"].startswith(os.path.realpath(tree)):
-                    sys.exit(f"revision_ab: the {name} worker imported {row['package']}, not {tree}'s package")
+                    sys.exit(
+                        f"revision_ab: the {name} worker imported {row['package']}, not {tree}'s package"
+                    )
                 info[name][row["batch"]] = row
         times = _common.alternate_workers(procs, batches, args.repeat)
         rows = []
@@ -123,29 +156,49 @@ def main():
             n = info["this"][b]["steps"]
             fa, fb = (np.asarray(info[k][b]["fitness"]) for k in trees)
             ok = np.isfinite(fa) & np.isfinite(fb)
-            row = {"batch": b, "steps": n, "max_rel_fitness_diff": float(np.max(np.abs(fa[ok] / fb[ok] - 1), initial=0.0)),
-                   "same_divergence": bool(np.array_equal(np.isfinite(fa), np.isfinite(fb)))}
+            row = {
+                "batch": b,
+                "steps": n,
+                "max_rel_fitness_diff": float(np.max(np.abs(fa[ok] / fb[ok] - 1), initial=0.0)),
+                "same_divergence": bool(np.array_equal(np.isfinite(fa), np.isfinite(fb))),
+            }
             for name in trees:
-                row[name] = {"us_per_step_min": 1e6 * min(times[name][b]) / n,
-                             "us_per_step_median": 1e6 * float(np.median(times[name][b])) / n,
-                             "compile_s": info[name][b]["compile_s"]}
+                row[name] = {
+                    "us_per_step_min": 1e6 * min(times[name][b]) / n,
+                    "us_per_step_median": 1e6 * float(np.median(times[name][b])) / n,
+                    "compile_s": info[name][b]["compile_s"],
+                }
             rows.append(row)
             a, z = row["this"], row[args.baseline]
-            print(f"batch {b:2d}: this {a['us_per_step_min']:7.2f} µs/step (median {a['us_per_step_median']:.2f}, "
-                  f"compile {a['compile_s']:.1f} s) | {args.baseline} {z['us_per_step_min']:7.2f} (median "
-                  f"{z['us_per_step_median']:.2f}, compile {z['compile_s']:.1f} s) | ratio "
-                  f"{a['us_per_step_min'] / z['us_per_step_min']:.3f} | fitness max rel. diff "
-                  f"{row['max_rel_fitness_diff']:.1e}", flush=True)
+            print(
+                f"batch {b:2d}: this {a['us_per_step_min']:7.2f} µs/step (median {a['us_per_step_median']:.2f}, "
+                f"compile {a['compile_s']:.1f} s) | {args.baseline} {z['us_per_step_min']:7.2f} (median "
+                f"{z['us_per_step_median']:.2f}, compile {z['compile_s']:.1f} s) | ratio "
+                f"{a['us_per_step_min'] / z['us_per_step_min']:.3f} | fitness max rel. diff "
+                f"{row['max_rel_fitness_diff']:.1e}",
+                flush=True,
+            )
         tunes = {name: [] for name in trees}
         for _ in range(args.tunes):
             for name, tree in trees.items():
                 wall, best = tune_once(tree, tmp)
-                tunes[name].append({"wall_s": wall, "best_fitness": best.get("fitness"),
-                                    "best_genes": best.get("genes")})
-                print(f"tune ({name}): {wall:.1f} s, best fitness {best.get('fitness')}, genes {best.get('genes')}",
-                      flush=True)
-        _common.write_json(args.json, {"rows": rows, "tunes": tunes, "baseline": args.baseline,
-                                       "duration": args.duration, "repeat": args.repeat})
+                tunes[name].append(
+                    {"wall_s": wall, "best_fitness": best.get("fitness"), "best_genes": best.get("genes")}
+                )
+                print(
+                    f"tune ({name}): {wall:.1f} s, best fitness {best.get('fitness')}, genes {best.get('genes')}",
+                    flush=True,
+                )
+        _common.write_json(
+            args.json,
+            {
+                "rows": rows,
+                "tunes": tunes,
+                "baseline": args.baseline,
+                "duration": args.duration,
+                "repeat": args.repeat,
+            },
+        )
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", base], cwd=_common.ROOT, capture_output=True)
 

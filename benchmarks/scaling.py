@@ -18,9 +18,15 @@ def main():
     ap.add_argument("--populations", default="1,4,16,64,256,1024,4096")
     ap.add_argument("--budget", type=float, default=4e6, help="chromosome-steps per measurement")
     ap.add_argument("--plot")
-    ap.add_argument("--devices", type=int, default=2, help="host devices (CPU cores) to shard over; default 2")
-    ap.add_argument("--kernel", default="auto", choices=("auto", "generic"),
-                    help="sim.kernel: the fused 2-link kernel (auto, default) or the generic step (the baseline)")
+    ap.add_argument(
+        "--devices", type=int, default=2, help="host devices (CPU cores) to shard over; default 2"
+    )
+    ap.add_argument(
+        "--kernel",
+        default="auto",
+        choices=("auto", "generic"),
+        help="sim.kernel: the fused 2-link kernel (auto, default) or the generic step (the baseline)",
+    )
     ap.add_argument("--json")
     args = ap.parse_args()
     _common.use_devices(args.devices)
@@ -30,12 +36,25 @@ def main():
         steps = max(200, int(args.budget / P))
         H = steps * dt
         # uniform RK4 at dt: µs per RK4 chromosome-step (the default multirate grid mixes SRK4 and QSRK5 steps)
-        cfg = from_dict({"task": {"duration": H, "eval_window": H}, "sim": {"kernel": args.kernel, "policy": "uniform"}})
+        cfg = from_dict(
+            {"task": {"duration": H, "eval_window": H}, "sim": {"kernel": args.kernel, "policy": "uniform"}}
+        )
         ev, run = _common.timed_evaluation(cfg, P)
-        rows.append({"population": P, "steps": steps, "compile_s": ev.compile_s, "run_s": run,
-                     "us_per_step": 1e6 * run / steps, "us_per_chromosome_step": 1e6 * run / (steps * P)})
-        print(f"P={P:5d}  {rows[-1]['us_per_chromosome_step']:8.3f} us/chrom-step  "
-              f"{rows[-1]['us_per_step']:9.1f} us/step  compile {ev.compile_s:.1f} s", flush=True)
+        rows.append(
+            {
+                "population": P,
+                "steps": steps,
+                "compile_s": ev.compile_s,
+                "run_s": run,
+                "us_per_step": 1e6 * run / steps,
+                "us_per_chromosome_step": 1e6 * run / (steps * P),
+            }
+        )
+        print(
+            f"P={P:5d}  {rows[-1]['us_per_chromosome_step']:8.3f} us/chrom-step  "
+            f"{rows[-1]['us_per_step']:9.1f} us/step  compile {ev.compile_s:.1f} s",
+            flush=True,
+        )
     if args.plot:
         import matplotlib
 
@@ -45,7 +64,11 @@ def main():
         P = [r["population"] for r in rows]
         fig, ax = plt.subplots(figsize=(6, 4))
         ax.loglog(P, [r["us_per_chromosome_step"] for r in rows], "o-")
-        ax.set(xlabel="population", ylabel="µs per chromosome-step", title="jaxuw evaluator scaling (RK4, float64)")
+        ax.set(
+            xlabel="population",
+            ylabel="µs per chromosome-step",
+            title="jaxuw evaluator scaling (RK4, float64)",
+        )
         ax.grid(alpha=0.3, which="both")
         fig.savefig(args.plot, dpi=130, bbox_inches="tight")
         print(f"wrote {args.plot}")

@@ -44,8 +44,11 @@ def main():
             jax.block_until_ready(f(x))
             best = min(_timed(f, x) for _ in range(5))
             fusions = f.lower(x).compile().as_text().count("fusion(")
-            print(f"| {n} | {8 * n} | {k} | {fusions} | {best / args.steps * 1e6:.2f} | "
-                  f"{best / args.steps / (2 * k) * 1e9:.0f} |", flush=True)
+            print(
+                f"| {n} | {8 * n} | {k} | {fusions} | {best / args.steps * 1e6:.2f} | "
+                f"{best / args.steps / (2 * k) * 1e9:.0f} |",
+                flush=True,
+            )
 
 
 def _timed(f, x):

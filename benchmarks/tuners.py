@@ -17,11 +17,10 @@ import argparse
 import time
 
 import _common
-
 import numpy as np
 
-from jaxuw.opt import METHODS, tuners
 from jaxuw.config import from_dict
+from jaxuw.opt import METHODS, tuners
 
 
 def curve_at(history, budget):
@@ -36,7 +35,9 @@ def main():
     ap.add_argument("--seeds", type=int)
     ap.add_argument("--population", type=int, default=16)
     ap.add_argument("--duration", type=float)
-    ap.add_argument("--budgets", type=int, nargs=2, metavar=("B1", "B2"), help="simulations (default 160 480)")
+    ap.add_argument(
+        "--budgets", type=int, nargs=2, metavar=("B1", "B2"), help="simulations (default 160 480)"
+    )
     ap.add_argument("--methods", nargs="+", default=list(METHODS[:]))
     ap.add_argument("--json")
     ap.add_argument("--plot")
@@ -59,27 +60,48 @@ def main():
             res = tuners.run(cfg, method, max_simulations=b2 if method == "ga" else None)
             wall = time.perf_counter() - t0
             hist = [{"simulations": r["simulations"], "best": r["best"]} for r in res.history]
-            row = {"method": method, "seed": seed, "best_b1": curve_at(hist, b1), "best_b2": curve_at(hist, b2),
-                   "compile_s": res.compile_s, "run_s": res.run_s, "wall_s": wall, "history": hist}
+            row = {
+                "method": method,
+                "seed": seed,
+                "best_b1": curve_at(hist, b1),
+                "best_b2": curve_at(hist, b2),
+                "compile_s": res.compile_s,
+                "run_s": res.run_s,
+                "wall_s": wall,
+                "history": hist,
+            }
             runs.append(row)
-            print(f"{method:9s} seed {seed}: best@{b1} {row['best_b1']:.4g}  best@{b2} {row['best_b2']:.4g}  "
-                  f"compile {res.compile_s:.1f} s run {res.run_s:.1f} s", flush=True)
+            print(
+                f"{method:9s} seed {seed}: best@{b1} {row['best_b1']:.4g}  best@{b2} {row['best_b2']:.4g}  "
+                f"compile {res.compile_s:.1f} s run {res.run_s:.1f} s",
+                flush=True,
+            )
     table = []
     for method in args.methods:
         rs = [r for r in runs if r["method"] == method]
-        table.append({"method": method, "median_b1": float(np.median([r["best_b1"] for r in rs])),
-                      "median_b2": float(np.median([r["best_b2"] for r in rs])),
-                      "min_b2": float(np.min([r["best_b2"] for r in rs])),
-                      "max_b2": float(np.max([r["best_b2"] for r in rs])),
-                      "median_run_s": float(np.median([r["run_s"] for r in rs])),
-                      "median_compile_s": float(np.median([r["compile_s"] for r in rs]))})
-    md = [f"Tuners at equal budgets ({seeds} seeds, population {P}, {duration:g}-s simulations, "
-          f"budgets {b1} and {b2} simulations = {b1 * duration:g} and {b2 * duration:g} chromosome-seconds):", "",
-          f"| method | median best @ {b1} | median best @ {b2} | range @ {b2} | median run (s) | compile (s) |",
-          "|---|---|---|---|---|---|"]
+        table.append(
+            {
+                "method": method,
+                "median_b1": float(np.median([r["best_b1"] for r in rs])),
+                "median_b2": float(np.median([r["best_b2"] for r in rs])),
+                "min_b2": float(np.min([r["best_b2"] for r in rs])),
+                "max_b2": float(np.max([r["best_b2"] for r in rs])),
+                "median_run_s": float(np.median([r["run_s"] for r in rs])),
+                "median_compile_s": float(np.median([r["compile_s"] for r in rs])),
+            }
+        )
+    md = [
+        f"Tuners at equal budgets ({seeds} seeds, population {P}, {duration:g}-s simulations, "
+        f"budgets {b1} and {b2} simulations = {b1 * duration:g} and {b2 * duration:g} chromosome-seconds):",
+        "",
+        f"| method | median best @ {b1} | median best @ {b2} | range @ {b2} | median run (s) | compile (s) |",
+        "|---|---|---|---|---|---|",
+    ]
     for t in table:
-        md.append(f"| {t['method']} | {t['median_b1']:.4g} | {t['median_b2']:.4g} | {t['min_b2']:.3g} – "
-                  f"{t['max_b2']:.3g} | {t['median_run_s']:.1f} | {t['median_compile_s']:.1f} |")
+        md.append(
+            f"| {t['method']} | {t['median_b1']:.4g} | {t['median_b2']:.4g} | {t['min_b2']:.3g} – "
+            f"{t['max_b2']:.3g} | {t['median_run_s']:.1f} | {t['median_compile_s']:.1f} |"
+        )
     text = "\n".join(md) + "\n"
     print(text)
     if args.markdown:
@@ -94,18 +116,31 @@ def main():
         fig, ax = plt.subplots(figsize=(7, 4.5))
         grid = np.arange(P, b2 + 1, P // 2 or 1)
         for k, method in enumerate(args.methods):
-            curves = np.array([[curve_at(r["history"], b) for b in grid] for r in runs if r["method"] == method])
+            curves = np.array(
+                [[curve_at(r["history"], b) for b in grid] for r in runs if r["method"] == method]
+            )
             med = np.median(curves, axis=0)
             ax.semilogy(grid * duration, med, color=f"C{k}", label=method)
-            ax.fill_between(grid * duration, curves.min(axis=0), curves.max(axis=0), color=f"C{k}", alpha=0.15)
+            ax.fill_between(
+                grid * duration, curves.min(axis=0), curves.max(axis=0), color=f"C{k}", alpha=0.15
+            )
         ax.set_xlabel("budget (simulated chromosome-seconds)")
         ax.set_ylabel("best fitness so far (median, min–max over seeds)")
         ax.legend()
         ax.grid(alpha=0.3)
         fig.savefig(args.plot, dpi=120, bbox_inches="tight")
         print(f"wrote {args.plot}")
-    _common.write_json(args.json, {"table": table, "runs": runs, "budgets": [b1, b2], "duration": duration,
-                                   "population": P, "seeds": seeds})
+    _common.write_json(
+        args.json,
+        {
+            "table": table,
+            "runs": runs,
+            "budgets": [b1, b2],
+            "duration": duration,
+            "population": P,
+            "seeds": seeds,
+        },
+    )
 
 
 if __name__ == "__main__":

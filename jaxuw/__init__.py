@@ -16,6 +16,10 @@ own calls (``jax.enable_x64`` as a context manager).
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, from_dict, to_dict, validate
 from jaxuw.config_text import load_toml
+from jaxuw.model import nlink
+from jaxuw.opt import seeds, tuners
+from jaxuw.opt.seeds import SeedsResult, tune_seeds
+from jaxuw.opt.tune import GenerationReport, TuneResult, tune
 from jaxuw.params import (
     GAIN_NAMES,
     PAPER_GA,
@@ -31,26 +35,62 @@ from jaxuw.params import (
     SimSettings,
     Task,
 )
-from jaxuw.settings import GASettings
-from jaxuw.sim.metrics import Metrics, Trace, fitness
-from jaxuw.sim.rollout import rollout_metrics, rollout_trace
-from jaxuw.sim.evaluator import evaluate
-from jaxuw.sim.simulate import SimResult, simulate, stack_gains
-from jaxuw.opt.tune import GenerationReport, TuneResult, tune
 from jaxuw.report.compare import compare, compare_scenarios, comparison_markdown, plot_run
 from jaxuw.run import compile_cache, distributed
+from jaxuw.settings import GASettings
 from jaxuw.sim import conditioning, scenarios
-from jaxuw.model import nlink
-from jaxuw.opt import seeds, tuners
-from jaxuw.opt.seeds import SeedsResult, tune_seeds
+from jaxuw.sim.evaluator import evaluate
+from jaxuw.sim.metrics import Metrics, Trace, fitness
+from jaxuw.sim.rollout import rollout_metrics, rollout_trace
 from jaxuw.sim.scenarios import ScenarioSet
+from jaxuw.sim.simulate import SimResult, simulate, stack_gains
 
 __all__ = [
-    "__version__", "Config", "ConfigError", "from_dict", "load_toml", "to_dict", "validate",
-    "GAIN_NAMES", "PAPER_GA", "PAPER_MANUAL", "PAPER_PD", "Controller", "Current", "Gains",
-    "GASettings", "PDGains", "Actuators", "Sensors", "Plant", "SimSettings", "Task", "Metrics", "Trace", "fitness",
-    "rollout_metrics", "rollout_trace", "SimResult", "evaluate", "simulate", "stack_gains",
-    "GenerationReport", "TuneResult", "tune", "compare", "compare_scenarios", "comparison_markdown", "plot_run",
-    "compile_cache", "conditioning", "distributed", "nlink", "scenarios", "seeds", "tuners", "ScenarioSet",
-    "SeedsResult", "tune_seeds",
+    "__version__",
+    "Config",
+    "ConfigError",
+    "from_dict",
+    "load_toml",
+    "to_dict",
+    "validate",
+    "GAIN_NAMES",
+    "PAPER_GA",
+    "PAPER_MANUAL",
+    "PAPER_PD",
+    "Controller",
+    "Current",
+    "Gains",
+    "GASettings",
+    "PDGains",
+    "Actuators",
+    "Sensors",
+    "Plant",
+    "SimSettings",
+    "Task",
+    "Metrics",
+    "Trace",
+    "fitness",
+    "rollout_metrics",
+    "rollout_trace",
+    "SimResult",
+    "evaluate",
+    "simulate",
+    "stack_gains",
+    "GenerationReport",
+    "TuneResult",
+    "tune",
+    "compare",
+    "compare_scenarios",
+    "comparison_markdown",
+    "plot_run",
+    "compile_cache",
+    "conditioning",
+    "distributed",
+    "nlink",
+    "scenarios",
+    "seeds",
+    "tuners",
+    "ScenarioSet",
+    "SeedsResult",
+    "tune_seeds",
 ]

@@ -27,23 +27,23 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Dict, Optional
+from typing import Any
 
+from jaxuw.config_rules import CHOICES, RULES, validate_sampled
+from jaxuw.config_text import ConfigError, read_waypoints
 from jaxuw.params import (
     GAIN_NAMES,
+    PAPER_GA,
+    PAPER_PD,
     Controller,
     Current,
     Gains,
-    PAPER_GA,
-    PAPER_PD,
     PDGains,
     Plant,
     SimSettings,
     Task,
 )
 from jaxuw.settings import EvaluatorSettings, GASettings, GeneRange
-from jaxuw.config_rules import CHOICES, RULES, validate_sampled
-from jaxuw.config_text import ConfigError, read_waypoints
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,16 +57,31 @@ class Config:
     ga: GASettings = dataclasses.field(default_factory=GASettings)
     evaluator: EvaluatorSettings = dataclasses.field(default_factory=EvaluatorSettings)
 
-    def replace(self, **sections) -> "Config":
+    def replace(self, **sections) -> Config:
         return dataclasses.replace(self, **sections)
 
 
-SECTIONS = ("plant", "task", "controller", "actuators", "sensors", "fitness", "sim", "gains", "pd_gains", "ga",
-            "evaluator")
+SECTIONS = (
+    "plant",
+    "task",
+    "controller",
+    "actuators",
+    "sensors",
+    "fitness",
+    "sim",
+    "gains",
+    "pd_gains",
+    "ga",
+    "evaluator",
+)
 
 #: Sections of the TOML file kept inside another parameter object: section -> (object, its field). The
 #: [fitness] table's keys are fields of the task itself (``None``).
-HOMES = {"actuators": ("controller", "actuators"), "sensors": ("controller", "sensors"), "fitness": ("task", None)}
+HOMES = {
+    "actuators": ("controller", "actuators"),
+    "sensors": ("controller", "sensors"),
+    "fitness": ("task", None),
+}
 FITNESS_FIELDS = ("effort_weight",)
 #: The name a nested object's fields have in messages: where the TOML file writes them.
 _NESTED_NAMES = {"controller.actuators": "actuators", "controller.sensors": "sensors"}
@@ -83,7 +98,7 @@ def _plain(v):
     return v
 
 
-def _dc_dict(dc) -> Dict[str, Any]:
+def _dc_dict(dc) -> dict[str, Any]:
     out = {}
     for f in dataclasses.fields(dc):
         v = getattr(dc, f.name)
@@ -91,7 +106,7 @@ def _dc_dict(dc) -> Dict[str, Any]:
     return out
 
 
-def to_dict(cfg: Config) -> Dict[str, Any]:
+def to_dict(cfg: Config) -> dict[str, Any]:
     """The full resolved configuration as nested plain Python values (``phi0 = None`` omitted)."""
     d = {name: _dc_dict(getattr(cfg, name)) for name in ("plant", "task", "controller", "sim")}
     d["actuators"] = {k: v for k, v in d["controller"].pop("actuators").items() if v is not None}
@@ -108,12 +123,14 @@ def to_dict(cfg: Config) -> Dict[str, Any]:
     d["ga"] = _dc_dict(cfg.ga)
     genes = d["ga"].pop("genes")
     if genes:  # [ga.genes.NAME] tables; absent when the paper's box is used
-        d["ga"]["genes"] = {k: {f: v for f, v in dataclasses.asdict(r).items() if v is not None} for k, r in genes.items()}
+        d["ga"]["genes"] = {
+            k: {f: v for f, v in dataclasses.asdict(r).items() if v is not None} for k, r in genes.items()
+        }
     d["evaluator"] = _dc_dict(cfg.evaluator)
     return d
 
 
-def _gene_ranges(value, base) -> Dict[str, Any]:
+def _gene_ranges(value, base) -> dict[str, Any]:
     """``[ga.genes.NAME]`` tables → {name: GeneRange}; the names and ranges are checked in :func:`validate`."""
     if not isinstance(value, dict):
         raise ConfigError("ga.genes: must be a table of gains, e.g. [ga.genes.K1] with low, high")
@@ -134,7 +151,9 @@ def _gene_ranges(value, base) -> Dict[str, Any]:
         bits = tab.get("bits")
         if bits is not None and (isinstance(bits, bool) or not isinstance(bits, int)):
             raise ConfigError(f"{where}.bits: must be an integer in [1, 30] (got {bits!r})")
-        out[name] = GeneRange(_number(f"{where}.low", tab["low"]), _number(f"{where}.high", tab["high"]), scale, bits)
+        out[name] = GeneRange(
+            _number(f"{where}.low", tab["low"]), _number(f"{where}.high", tab["high"]), scale, bits
+        )
     return out
 
 
@@ -147,7 +166,9 @@ def _unknown(where: str, key: str, allowed, what: str = ""):
     import difflib
 
     names = [a for a in allowed if a != "…"]
-    close = [a for a in names if a.lower() == key.lower()] or difflib.get_close_matches(key, names, n=1, cutoff=0.6)
+    close = [a for a in names if a.lower() == key.lower()] or difflib.get_close_matches(
+        key, names, n=1, cutoff=0.6
+    )
     hint = f"; did you mean {close[0]}?" if close else ""
     prefix = f"{what}: " if what else ""
     raise ConfigError(f"{prefix}unknown key '{where}{key}' (allowed: {', '.join(allowed)}){hint}")
@@ -175,7 +196,9 @@ def _coerce(section: str, name: str, value, default):
         if not isinstance(value, (list, tuple)) or not all(isinstance(r, (list, tuple)) for r in value):
             raise ConfigError(f"{field}: must be a list of rows, one per waypoint, each one angle per link")
         return tuple(tuple(_number(field, v) for v in r) for r in value)
-    if isinstance(default, (tuple, list)) or (name in ("phi0", "waypoint_t", "tau_max") and value is not None):
+    if isinstance(default, (tuple, list)) or (
+        name in ("phi0", "waypoint_t", "tau_max") and value is not None
+    ):
         if not isinstance(value, (list, tuple)) or len(value) < 1:
             raise ConfigError(f"{field}: must be a list of numbers, one per link (got {value!r})")
         return tuple(_number(field, v) for v in value)
@@ -190,7 +213,7 @@ def _number(field: str, value) -> float:
     return float(value)
 
 
-def _build(cls, section: str, data: Dict[str, Any], base):
+def _build(cls, section: str, data: dict[str, Any], base):
     names = _field_names(cls)
     kw = {}
     if section == "task" and "waypoints" in data:  # a CSV file: inline waypoints (and the duration)
@@ -218,7 +241,7 @@ def _build(cls, section: str, data: Dict[str, Any], base):
     return dataclasses.replace(base, **kw)
 
 
-def from_dict(data: Dict[str, Any], base: Config | None = None) -> Config:
+def from_dict(data: dict[str, Any], base: Config | None = None) -> Config:
     """Build a validated :class:`Config` from nested dicts, on top of ``base`` (default: the paper's)."""
     cfg = base or Config()
     if not isinstance(data, dict):
@@ -244,7 +267,9 @@ def from_dict(data: Dict[str, Any], base: Config | None = None) -> Config:
             for key in values:
                 if key not in FITNESS_FIELDS:
                     _unknown(f"{section}.", key, FITNESS_FIELDS)
-            kw[home] = dataclasses.replace(obj, **{k: _coerce(section, k, v, getattr(obj, k)) for k, v in values.items()})
+            kw[home] = dataclasses.replace(
+                obj, **{k: _coerce(section, k, v, getattr(obj, k)) for k, v in values.items()}
+            )
         else:
             part = getattr(obj, attr)
             kw[home] = dataclasses.replace(obj, **{attr: _build(type(part), section, values, part)})
@@ -253,14 +278,23 @@ def from_dict(data: Dict[str, Any], base: Config | None = None) -> Config:
     return cfg
 
 
-def parse_gains(values: Dict[str, Any], base: Gains = PAPER_GA, what: str = "", n_links: Optional[int] = None) -> Gains:
+def parse_gains(
+    values: dict[str, Any], base: Gains = PAPER_GA, what: str = "", n_links: int | None = None
+) -> Gains:
     """Gains from ``{name: value}`` with names among K1, K2, psi, gamma1, gamma2, mu, B (one γ per link:
     with ``n_links`` given, exactly gamma1 … gamma{n_links}). ``what`` names the flag in errors."""
     d = base.as_dict()
-    allowed = None if n_links is None else ["K1", "K2", "psi", *[f"gamma{j}" for j in range(1, n_links + 1)], "mu", "B"]
+    allowed = (
+        None
+        if n_links is None
+        else ["K1", "K2", "psi", *[f"gamma{j}" for j in range(1, n_links + 1)], "mu", "B"]
+    )
     for k, v in values.items():
-        known = k in allowed if allowed else (
-            k in d or (k.startswith("gamma") and k[5:].isdigit() and int(k[5:]) >= 1))
+        known = (
+            k in allowed
+            if allowed
+            else (k in d or (k.startswith("gamma") and k[5:].isdigit() and int(k[5:]) >= 1))
+        )
         if not known:
             _unknown("gains." if not what else "", k, allowed or [*GAIN_NAMES, "gamma3", "…"], what)
         d[k] = _number(f"gains.{k}", v)
@@ -271,7 +305,7 @@ def parse_gains(values: Dict[str, Any], base: Gains = PAPER_GA, what: str = "", 
     return Gains.from_dict(d)
 
 
-def parse_pd_gains(values: Dict[str, Any], base: PDGains = PAPER_PD) -> PDGains:
+def parse_pd_gains(values: dict[str, Any], base: PDGains = PAPER_PD) -> PDGains:
     d = base._asdict()
     for k, v in values.items():
         if k not in d:
@@ -315,7 +349,9 @@ def validate(cfg: Config) -> None:
     if n != 2 and cfg.plant.model == "closed-form":
         raise ConfigError(f"plant.model: closed-form is the 2-link model; use auto or generic for {n} links")
     if cfg.plant.drag_model == "strip" and cfg.plant.drag_area != "projected":
-        raise ConfigError("plant.drag_area: strip drag integrates 2R per unit length; drag_area applies to lumped drag only")
+        raise ConfigError(
+            "plant.drag_area: strip drag integrates 2R per unit length; drag_area applies to lumped drag only"
+        )
     if n != 2 and cfg.plant.drag_model == "strip":
         raise ConfigError(f"plant.drag_model: strip is implemented for 2 links (got {n}); use lumped")
     for sec, dc in (("plant", cfg.plant), ("task", cfg.task)):
@@ -328,12 +364,16 @@ def validate(cfg: Config) -> None:
     task, sim, ctrl, ga = cfg.task, cfg.sim, cfg.controller, cfg.ga
     if task.trajectory == "waypoints":
         if task.waypoint_t is None or task.waypoint_phi is None:
-            raise ConfigError("task.waypoints: trajectory = \"waypoints\" needs a waypoints file (or waypoint_t and "
-                              "waypoint_phi)")
+            raise ConfigError(
+                'task.waypoints: trajectory = "waypoints" needs a waypoints file (or waypoint_t and '
+                "waypoint_phi)"
+            )
         wt, wphi = task.waypoint_t, task.waypoint_phi
         if len(wt) < 2 or len(wphi) != len(wt):
-            raise ConfigError(f"task.waypoint_phi: needs one row per waypoint time, at least 2 (got {len(wphi)} rows "
-                              f"for {len(wt)} times)")
+            raise ConfigError(
+                f"task.waypoint_phi: needs one row per waypoint time, at least 2 (got {len(wphi)} rows "
+                f"for {len(wt)} times)"
+            )
         if any(len(r) != n for r in wphi):
             raise ConfigError(f"task.waypoint_phi: each row needs {n} angles, one per link")
         if any(b <= a for a, b in zip(wt, wt[1:])):
@@ -346,8 +386,10 @@ def validate(cfg: Config) -> None:
         h = getattr(sim, field)
         steps = task.duration / h
         if h > task.duration or abs(steps - round(steps)) > 1e-6:
-            raise ConfigError(f"sim.{field}: must be in (0, task.duration = {task.duration}] s and divide it into "
-                              f"whole steps (got {h})")
+            raise ConfigError(
+                f"sim.{field}: must be in (0, task.duration = {task.duration}] s and divide it into "
+                f"whole steps (got {h})"
+            )
         if steps > 2**31 - 2:
             raise ConfigError(f"sim.{field}: at most 2^31 - 2 steps per simulation (got {steps:.3g} steps)")
     if ctrl.centre_low >= ctrl.centre_high:
@@ -365,17 +407,32 @@ def validate(cfg: Config) -> None:
         if name not in names:
             _unknown("ga.genes.", name, names)
         if not (math.isfinite(r.low) and math.isfinite(r.high)) or r.low >= r.high:
-            raise ConfigError(f"{where}: must have low < high, both finite (got low = {r.low}, high = {r.high})")
+            raise ConfigError(
+                f"{where}: must have low < high, both finite (got low = {r.low}, high = {r.high})"
+            )
         if r.scale == "log" and r.low <= 0:
-            raise ConfigError(f"{where}.low: must be > 0 with scale = \"log\" (got {r.low})")
+            raise ConfigError(f'{where}.low: must be > 0 with scale = "log" (got {r.low})')
         if r.bits is not None and not 1 <= r.bits <= 30:
             raise ConfigError(f"{where}.bits: must be an integer in [1, 30] (got {r.bits})")
         floor = 1.0 if name == "K2" else 0.0
         if r.high <= floor:
-            raise ConfigError(f"{where}.high: must be > {floor:g}, the design condition {name} > {floor:g} (got {r.high})")
+            raise ConfigError(
+                f"{where}.high: must be > {floor:g}, the design condition {name} > {floor:g} (got {r.high})"
+            )
     validate_sampled(task, ctrl, n)
     if ga.tournament > ga.population:
-        raise ConfigError(f"ga.tournament: must be in [1, ga.population = {ga.population}] (got {ga.tournament})")
+        raise ConfigError(
+            f"ga.tournament: must be in [1, ga.population = {ga.population}] (got {ga.tournament})"
+        )
 
 
-__all__ = ["Config", "ConfigError", "Current", "from_dict", "to_dict", "validate", "parse_gains", "parse_pd_gains"]
+__all__ = [
+    "Config",
+    "ConfigError",
+    "Current",
+    "from_dict",
+    "to_dict",
+    "validate",
+    "parse_gains",
+    "parse_pd_gains",
+]

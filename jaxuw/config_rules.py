@@ -5,7 +5,7 @@ TOML file writes it and says what is allowed); and how a result records and name
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Dict
+from typing import Any
 
 from jaxuw.config_text import ConfigError
 from jaxuw.params import Controller, Task
@@ -14,7 +14,10 @@ CHOICES = {
     ("controller", "kind"): ("nn-do", "pd"),
     ("controller", "centres"): ("diagonal", "grid", "halton", "random"),
     ("controller", "do_error"): ("paper", "drag"),
-    **{("sim", f): ("rk4", "dp5", "srk4", "qsrk5", "heun", "euler") for f in ("integrator", "coarse_integrator", "window_integrator")},
+    **{
+        ("sim", f): ("rk4", "dp5", "srk4", "qsrk5", "heun", "euler")
+        for f in ("integrator", "coarse_integrator", "window_integrator")
+    },
     ("sim", "policy"): ("multirate", "uniform"),
     ("sim", "kernel"): ("auto", "generic"),
     ("sim", "stage_values"): ("stored", "recomputed"),
@@ -48,7 +51,10 @@ RULES = {
     ("actuators", "tau_max"): (lambda v: v > 0, "> 0 N·m, one per joint"),
     ("sensors", "position_noise"): (lambda v: v >= 0, ">= 0 rad"),
     ("sensors", "velocity_noise"): (lambda v: v >= 0, ">= 0 rad/s"),
-    ("sensors", "encoder_counts"): (lambda v: 0 <= v <= 2**40, "an integer in [0, 2^40] (0: no quantisation)"),
+    ("sensors", "encoder_counts"): (
+        lambda v: 0 <= v <= 2**40,
+        "an integer in [0, 2^40] (0: no quantisation)",
+    ),
     ("sensors", "seed"): (lambda v: 0 <= v < 2**31, "an integer in [0, 2^31 - 1]"),
     ("fitness", "effort_weight"): (lambda v: v >= 0, ">= 0 per N·m"),
     ("sim", "plant_dt"): (lambda v: v > 0, "> 0 s"),
@@ -79,38 +85,52 @@ def validate_sampled(task: Task, ctrl: Controller, n: int) -> None:
     if tau_max is not None and len(tau_max) != n:
         raise ConfigError(f"actuators.tau_max: must have {n} entries, one per joint (got {len(tau_max)})")
     if not ctrl.sampled:
-        for field, on in (("actuators.tau_max", tau_max is not None), ("controller.delay_samples", ctrl.delay_samples > 0),
-                          ("sensors.position_noise", ctrl.sensors.position_noise > 0),
-                          ("sensors.velocity_noise", ctrl.sensors.velocity_noise > 0),
-                          ("sensors.encoder_counts", ctrl.sensors.encoder_counts > 0)):
+        for field, on in (
+            ("actuators.tau_max", tau_max is not None),
+            ("controller.delay_samples", ctrl.delay_samples > 0),
+            ("sensors.position_noise", ctrl.sensors.position_noise > 0),
+            ("sensors.velocity_noise", ctrl.sensors.velocity_noise > 0),
+            ("sensors.encoder_counts", ctrl.sensors.encoder_counts > 0),
+        ):
             if on:
-                raise ConfigError(f"{field}: needs the sampled controller, controller.rate_hz > 0 (the continuous "
-                                  f"controller has no samples)")
+                raise ConfigError(
+                    f"{field}: needs the sampled controller, controller.rate_hz > 0 (the continuous "
+                    f"controller has no samples)"
+                )
         return
     samples = task.duration * ctrl.rate_hz
     if samples < 1 or abs(samples - round(samples)) > 1e-6 * max(1.0, samples):
-        raise ConfigError(f"controller.rate_hz: must give task.duration = {task.duration} s a whole number of control "
-                          f"periods, at least 1 (got {ctrl.rate_hz:g} Hz: {samples:.6g} periods)")
+        raise ConfigError(
+            f"controller.rate_hz: must give task.duration = {task.duration} s a whole number of control "
+            f"periods, at least 1 (got {ctrl.rate_hz:g} Hz: {samples:.6g} periods)"
+        )
     if task.eval_window * ctrl.rate_hz < 1 - 1e-9:
-        raise ConfigError(f"controller.rate_hz: must be >= 1/task.eval_window = {1 / task.eval_window:g} Hz, so that "
-                          f"the evaluation window holds a sample (got {ctrl.rate_hz:g})")
+        raise ConfigError(
+            f"controller.rate_hz: must be >= 1/task.eval_window = {1 / task.eval_window:g} Hz, so that "
+            f"the evaluation window holds a sample (got {ctrl.rate_hz:g})"
+        )
     if samples > 2**31 - 2:
         raise ConfigError(f"controller.rate_hz: at most 2^31 - 2 samples per simulation (got {samples:.3g})")
     if ctrl.delay_samples >= round(samples):
-        raise ConfigError(f"controller.delay_samples: must be < the run's {round(samples)} samples "
-                          f"(got {ctrl.delay_samples})")
+        raise ConfigError(
+            f"controller.delay_samples: must be < the run's {round(samples)} samples "
+            f"(got {ctrl.delay_samples})"
+        )
 
 
-def loop_settings(cfg) -> Dict[str, Any]:
+def loop_settings(cfg) -> dict[str, Any]:
     """The loop's realism as a result file records it (``metrics.json``, ``best.json``): the control rate
     (0: the continuous-time controller), and for a sampled controller its delay, torque limits and
     sensors; and the fitness's effort weight."""
     ctrl = cfg.controller
-    out: Dict[str, Any] = {"rate_hz": ctrl.rate_hz}
+    out: dict[str, Any] = {"rate_hz": ctrl.rate_hz}
     if ctrl.sampled:
         tau_max = ctrl.actuators.tau_max
-        out.update(delay_samples=ctrl.delay_samples, tau_max=None if tau_max is None else [float(v) for v in tau_max],
-                   sensors=dataclasses.asdict(ctrl.sensors))
+        out.update(
+            delay_samples=ctrl.delay_samples,
+            tau_max=None if tau_max is None else [float(v) for v in tau_max],
+            sensors=dataclasses.asdict(ctrl.sensors),
+        )
     out["effort_weight"] = cfg.task.effort_weight
     return out
 

@@ -7,14 +7,14 @@ from __future__ import annotations
 import math
 import os
 import tomllib
-from typing import Any, Dict, Optional
+from typing import Any
 
 
 class ConfigError(ValueError):
     """A user-facing configuration error: one line naming the field and what is allowed."""
 
 
-def read_waypoints(path: str, n_links: Optional[int] = None):
+def read_waypoints(path: str, n_links: int | None = None):
     """Waypoints from a CSV file: columns t, phi1 … phin (rad), one row per waypoint, t strictly
     increasing; blank lines and ``#`` comments are skipped, and a first line starting with ``t`` is a
     header. Returns (t, phi) as tuples; any problem is one ConfigError line naming file and line."""
@@ -24,7 +24,9 @@ def read_waypoints(path: str, n_links: Optional[int] = None):
     except FileNotFoundError:
         raise ConfigError(f"task.waypoints: no such file {path!r}") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"task.waypoints: cannot read {path!r}: {getattr(exc, 'strerror', None) or exc}") from None
+        raise ConfigError(
+            f"task.waypoints: cannot read {path!r}: {getattr(exc, 'strerror', None) or exc}"
+        ) from None
     rows, width = [], None
     for no, line in enumerate(lines, 1):
         text = line.split("#", 1)[0].strip()
@@ -41,9 +43,13 @@ def read_waypoints(path: str, n_links: Optional[int] = None):
         width = width or len(vals)
         want = (n_links + 1) if n_links else width
         if len(vals) != want or len(vals) < 2:
-            raise ConfigError(f"{path}:{no}: expected {want} columns (t, phi1 … phi{want - 1}), got {len(vals)}")
+            raise ConfigError(
+                f"{path}:{no}: expected {want} columns (t, phi1 … phi{want - 1}), got {len(vals)}"
+            )
         if rows and vals[0] <= rows[-1][0]:
-            raise ConfigError(f"{path}:{no}: t must be strictly increasing (t = {vals[0]:g} after {rows[-1][0]:g})")
+            raise ConfigError(
+                f"{path}:{no}: t must be strictly increasing (t = {vals[0]:g} after {rows[-1][0]:g})"
+            )
         rows.append(vals)
     if len(rows) < 2:
         raise ConfigError(f"{path}: needs at least 2 waypoints (got {len(rows)})")
@@ -58,7 +64,7 @@ def _is_float(text: str) -> bool:
     return True
 
 
-def parse_assignments(text: str, what: str) -> Dict[str, float]:
+def parse_assignments(text: str, what: str) -> dict[str, float]:
     """Parse ``"K1=1,K2=19"`` into ``{"K1": 1.0, "K2": 19.0}`` (numbers only)."""
     out = {}
     for part in filter(None, (p.strip() for p in text.split(","))):
@@ -73,7 +79,7 @@ def parse_assignments(text: str, what: str) -> Dict[str, float]:
 
 
 # ------------------------------------------------------------------------------------ TOML
-def load_toml(path: str, what: str = "--config") -> Dict[str, Any]:
+def load_toml(path: str, what: str = "--config") -> dict[str, Any]:
     """Read a TOML file; a syntax error becomes one line with the line and column."""
     try:
         with open(path, "rb") as fh:
@@ -99,7 +105,7 @@ def load_toml(path: str, what: str = "--config") -> Dict[str, Any]:
         raise ConfigError(f"{path}: invalid TOML: {msg}") from None
 
 
-def apply_set(data: Dict[str, Any], assignment: str) -> None:
+def apply_set(data: dict[str, Any], assignment: str) -> None:
     """Apply ``section.key=value`` (``--set``) to nested dicts; the value is read as TOML."""
     if "=" not in assignment:
         raise ConfigError(f"--set: expected section.key=value (got {assignment!r})")
@@ -132,7 +138,7 @@ def toml_value(v) -> str:
     return str(v)
 
 
-def dumps_toml(d: Dict[str, Any]) -> str:
+def dumps_toml(d: dict[str, Any]) -> str:
     """Write nested dicts of scalars and lists as TOML (round-trips through :func:`tomllib.loads`)."""
     lines = []
 
@@ -150,7 +156,7 @@ def dumps_toml(d: Dict[str, Any]) -> str:
     return "\n".join(lines).lstrip("\n")
 
 
-def config_diff(a: Dict[str, Any], b: Dict[str, Any], prefix: str = ""):
+def config_diff(a: dict[str, Any], b: dict[str, Any], prefix: str = ""):
     """Dotted keys whose values differ between two nested dicts (for refusing a resume)."""
     out = []
     for k in sorted(set(a) | set(b)):

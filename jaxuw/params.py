@@ -20,11 +20,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple, Optional, Tuple
+from typing import NamedTuple
 
 import jax
 
-Vec = Tuple[float, ...]
+Vec = tuple[float, ...]
 
 #: Names of the seven tuned gains, in chromosome order (docs/MODEL.md §5).
 GAIN_NAMES = ("K1", "K2", "psi", "gamma1", "gamma2", "mu", "B")
@@ -130,15 +130,17 @@ class Task:
     frequency: Vec = (0.5, 0.5)  # rad/s
     phase: Vec = (0.0, math.pi / 2)  # rad
     offset: Vec = (0.0, 0.0)  # rad
-    phi0: Optional[Vec] = None  # rad; None: φ_d(0)
+    phi0: Vec | None = None  # rad; None: φ_d(0)
     dphi0: Vec = (0.0, 0.0)  # rad/s
     duration: float = 60.0  # s (static)
     eval_window: float = 10.0  # s (static)
     trajectory: str = "sine"  # "sine" (the paper's) or "waypoints" (static)
-    waypoint_t: Optional[Vec] = None  # s, strictly increasing (trajectory = "waypoints")
-    waypoint_phi: Optional[Tuple[Vec, ...]] = None  # rad, one row per waypoint time, one column per joint
-    spline: Optional[object] = None  # derived: the spline's second derivatives (jaxuw.model.task.prepare)
-    effort_weight: float = 0.0  # config [fitness]: adds effort_weight · Σ_j RMS_window(τ_j) to eq. 40 (static)
+    waypoint_t: Vec | None = None  # s, strictly increasing (trajectory = "waypoints")
+    waypoint_phi: tuple[Vec, ...] | None = None  # rad, one row per waypoint time, one column per joint
+    spline: object | None = None  # derived: the spline's second derivatives (jaxuw.model.task.prepare)
+    effort_weight: float = (
+        0.0  # config [fitness]: adds effort_weight · Σ_j RMS_window(τ_j) to eq. 40 (static)
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,7 +152,7 @@ class Actuators:
               unlimited. Needs the sampled loop (``controller.rate_hz > 0``).
     """
 
-    tau_max: Optional[Vec] = None
+    tau_max: Vec | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -331,10 +333,12 @@ class SimSettings:
         before the window``."""
         if self.policy == "uniform":
             return f"uniform: {self.integrator} at {self.dt:g} s"
-        return (f"multirate: {self.coarse_integrator} at {self.coarse_dt:g} s, {self.window_integrator} at "
-                f"{self.window_dt:g} s from {self.switch_margin:g} s before the window")
+        return (
+            f"multirate: {self.coarse_integrator} at {self.coarse_dt:g} s, {self.window_integrator} at "
+            f"{self.window_dt:g} s from {self.switch_margin:g} s before the window"
+        )
 
-    def program_key(self, trace: bool = False) -> "SimSettings":
+    def program_key(self, trace: bool = False) -> SimSettings:
         """These settings with ``record_every`` set to its default unless ``trace`` (it does not change a
         metrics rollout's traced program): what to pass as a static ``jit`` argument."""
         return dataclasses.replace(self, record_every=self.record_every if trace else 100)
@@ -362,8 +366,10 @@ class Gains(NamedTuple):
         return {k: float(v) for k, v in d.items()}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Gains":
-        gam = tuple(float(d[k]) for k in sorted((k for k in d if k.startswith("gamma")), key=lambda s: int(s[5:])))
+    def from_dict(cls, d: dict) -> Gains:
+        gam = tuple(
+            float(d[k]) for k in sorted((k for k in d if k.startswith("gamma")), key=lambda s: int(s[5:]))
+        )
         return cls(float(d["K1"]), float(d["K2"]), float(d["psi"]), gam, float(d["mu"]), float(d["B"]))
 
 
@@ -398,5 +404,17 @@ _register(Sensors, meta=("position_noise", "velocity_noise", "encoder_counts"))
 # the nominal model's four numbers are leaves (traced: a new value reuses the compiled rollout, and a
 # batch of controllers can be vmapped); everything that chooses code paths or shapes is static
 _register(SimSettings, meta=tuple(f.name for f in dataclasses.fields(SimSettings) if f.name != "max_speed"))
-_register(Controller, meta=("kind", "n_nodes", "centres", "centre_low", "centre_high", "centre_seed", "do_error",
-                           "rate_hz", "delay_samples"))
+_register(
+    Controller,
+    meta=(
+        "kind",
+        "n_nodes",
+        "centres",
+        "centre_low",
+        "centre_high",
+        "centre_seed",
+        "do_error",
+        "rate_hz",
+        "delay_samples",
+    ),
+)

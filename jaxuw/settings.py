@@ -5,7 +5,6 @@ evaluator spreads a batch over the machine (config sections ``[ga]``, ``[ga.gene
 from __future__ import annotations
 
 import dataclasses
-from typing import Dict, Optional
 
 
 @dataclasses.dataclass(frozen=True)
@@ -18,7 +17,7 @@ class GeneRange:
     low: float
     high: float
     scale: str = "linear"
-    bits: Optional[int] = None
+    bits: int | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,4 +80,4 @@ class GASettings:
     gamma_scale: float = 1.0 / 512.0
     elitism: bool = True
     seed: int = 0
-    genes: Dict[str, GeneRange] = dataclasses.field(default_factory=dict)
+    genes: dict[str, GeneRange] = dataclasses.field(default_factory=dict)

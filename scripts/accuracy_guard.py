@@ -19,11 +19,11 @@ from jaxuw.run import xla_setup
 xla_setup.configure()  # the CLI's XLA options: one device per core, one kernel per loop
 
 import jaxuw  # noqa: E402
+from jaxuw.config import ConfigError, from_dict  # noqa: E402
+from jaxuw.config_text import apply_set  # noqa: E402
 from jaxuw.opt import ga as GA  # noqa: E402
 from jaxuw.opt.guard import guard_sample  # noqa: E402
 from jaxuw.sim.conditioning import accuracy_guard  # noqa: E402
-from jaxuw.config import ConfigError, from_dict
-from jaxuw.config_text import apply_set  # noqa: E402
 
 
 def main():
@@ -46,23 +46,43 @@ def main():
     rows = accuracy_guard(GA.genes_to_gains(genes, jaxuw.GASettings()), cfg, tolerance=args.tolerance)
     wall = time.perf_counter() - t0
     s = cfg.sim
-    print(f"{cfg.task.duration:g}-s scenario, {s.describe()}; "
-          f"reference uniform {s.integrator} at {s.dt / 4:g} s; {wall:.0f} s wall\n")
-    print("| member | genes | fitness (default) | fitness (reference) | rel. diff | spread (1e-12 rad) | verdict |")
+    print(
+        f"{cfg.task.duration:g}-s scenario, {s.describe()}; "
+        f"reference uniform {s.integrator} at {s.dt / 4:g} s; {wall:.0f} s wall\n"
+    )
+    print(
+        "| member | genes | fitness (default) | fitness (reference) | rel. diff | spread (1e-12 rad) | verdict |"
+    )
     print("|---|---|---|---|---|---|---|")
     for n, g, r in zip(names, genes, rows):
         verdict = "excluded (ill-conditioned)" if r["excluded"] else ("pass" if r["passes"] else "**FAIL**")
-        print(f"| {n} | {' '.join(str(int(v)) for v in g)} | {r['fitness']:.7g} | {r['reference']:.7g} | "
-              f"{r['rel_diff']:.1e} | {r['spread']:.1e} | {verdict} |")
+        print(
+            f"| {n} | {' '.join(str(int(v)) for v in g)} | {r['fitness']:.7g} | {r['reference']:.7g} | "
+            f"{r['rel_diff']:.1e} | {r['spread']:.1e} | {verdict} |"
+        )
     excluded = sum(r["excluded"] for r in rows)
     ok = all(r["passes"] for r in rows) and excluded <= len(rows) // 4
-    print(f"\n{excluded} of {len(rows)} excluded; max rel. diff of the rest "
-          f"{max(r['rel_diff'] for r in rows if not r['excluded']):.1e}; guard {'passes' if ok else 'FAILS'}")
+    print(
+        f"\n{excluded} of {len(rows)} excluded; max rel. diff of the rest "
+        f"{max(r['rel_diff'] for r in rows if not r['excluded']):.1e}; guard {'passes' if ok else 'FAILS'}"
+    )
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"names": names, "genes": genes.tolist(), "rows": rows, "wall_s": wall,
-                       "config": {"duration": cfg.task.duration, "sim": vars(s) if hasattr(s, "__dict__") else str(s)}},
-                      fh, indent=2, default=str)
+            json.dump(
+                {
+                    "names": names,
+                    "genes": genes.tolist(),
+                    "rows": rows,
+                    "wall_s": wall,
+                    "config": {
+                        "duration": cfg.task.duration,
+                        "sim": vars(s) if hasattr(s, "__dict__") else str(s),
+                    },
+                },
+                fh,
+                indent=2,
+                default=str,
+            )
     return 0 if ok else 1
 
 

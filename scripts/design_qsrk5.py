@@ -85,9 +85,9 @@ def unpack(x, s):
     A = np.zeros((s, s))
     k = 0
     for i in range(1, s):
-        A[i, :i] = x[k:k + i]
+        A[i, :i] = x[k : k + i]
         k += i
-    return A, x[k:k + s]
+    return A, x[k : k + s]
 
 
 def phi(k, z):
@@ -121,6 +121,7 @@ def design(s, p, span, starts, seed):
     nx = s * (s - 1) // 2 + s
     best, t0 = None, time.time()
     for start in range(starts):
+
         def orders(x):
             A, b = unpack(x, s)
             return order_residuals(A, b, p)
@@ -129,17 +130,31 @@ def design(s, p, span, starts, seed):
             A, b = unpack(x, s)
             return np.concatenate([weight * order_residuals(A, b, p), misfits(A, b, z), 1e-4 * x])
 
-        x = least_squares(lambda y: np.concatenate([orders(y), 1e-3 * y]), rng.normal(0, 0.4, nx),
-                          method="trf", max_nfev=200).x
+        x = least_squares(
+            lambda y: np.concatenate([orders(y), 1e-3 * y]),
+            rng.normal(0, 0.4, nx),
+            method="trf",
+            max_nfev=200,
+        ).x
         for weight in (10.0, 100.0, 1e3, 1e4):
             x = least_squares(lambda y: penalised(y, weight), x, method="trf", max_nfev=100).x
         anchor = x.copy()
-        x = least_squares(lambda y: np.concatenate([orders(y), 1e-6 * (y - anchor)]), x, method="trf",
-                          max_nfev=100, xtol=1e-15, ftol=1e-15, gtol=1e-15).x
+        x = least_squares(
+            lambda y: np.concatenate([orders(y), 1e-6 * (y - anchor)]),
+            x,
+            method="trf",
+            max_nfev=100,
+            xtol=1e-15,
+            ftol=1e-15,
+            gtol=1e-15,
+        ).x
         A, b = unpack(x, s)
         res, fit = np.abs(order_residuals(A, b, p)).max(), np.abs(misfits(A, b, z)).max()
-        print(f"start {start}: order residual {res:.1e}, misfit {fit:.2e}, max|a| {np.abs(A).max():.2f} "
-              f"({time.time() - t0:.0f} s)", flush=True)
+        print(
+            f"start {start}: order residual {res:.1e}, misfit {fit:.2e}, max|a| {np.abs(A).max():.2f} "
+            f"({time.time() - t0:.0f} s)",
+            flush=True,
+        )
         if res < 1e-12 and (best is None or fit < best[0]):
             best = (fit, x.copy())
     if best is None:
@@ -170,8 +185,10 @@ def main():
     R = lambda x: 1 + x * b @ np.linalg.solve(np.eye(len(b)) - x * A, np.ones(len(b)))  # noqa: E731
     xs = np.linspace(-8.0, 0.0, 8001)
     stable = xs[np.argmax([abs(R(x)) <= 1.0 for x in xs])]
-    print(f"order residual {np.abs(order_residuals(A, b, args.order)).max():.1e}, "
-          f"misfit {np.abs(misfits(A, b, z)).max():.2e}, real stability to {stable:.3f}")
+    print(
+        f"order residual {np.abs(order_residuals(A, b, args.order)).max():.1e}, "
+        f"misfit {np.abs(misfits(A, b, z)).max():.2e}, real stability to {stable:.3f}"
+    )
     print("a =", repr([tuple(row[:i]) + (0.0,) * (len(b) - i) for i, row in enumerate(A.tolist())]))
     print("b =", repr(tuple(b.tolist())))
     print("c =", repr(tuple(c.tolist())))

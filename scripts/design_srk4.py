@@ -36,6 +36,7 @@ def stability(alpha, z):
 
 def real_interval(alpha, damping=0.99):
     """Largest β with |R| ≤ 1 on [−β, 0] and |R| ≤ damping on [−β, −0.5] (bisection)."""
+
     def ok(beta):
         x = np.linspace(-beta, 0.0, 4000)
         r = np.abs(stability(alpha, x))
@@ -51,27 +52,52 @@ def real_interval(alpha, damping=0.99):
 
 
 def design_polynomial(s):
-    bounds = [(-2.0 / math.factorial(k), 2.0 / math.factorial(k)) if k < 6 else (-3e-2 ** (k - 4), 3e-2 ** (k - 4))
-              for k in range(5, s + 1)]
-    res = differential_evolution(lambda a: -real_interval(a), bounds, seed=0, maxiter=200, popsize=40, tol=1e-10,
-                                 polish=False)
+    bounds = [
+        (-2.0 / math.factorial(k), 2.0 / math.factorial(k))
+        if k < 6
+        else (-(3e-2 ** (k - 4)), 3e-2 ** (k - 4))
+        for k in range(5, s + 1)
+    ]
+    res = differential_evolution(
+        lambda a: -real_interval(a), bounds, seed=0, maxiter=200, popsize=40, tol=1e-10, polish=False
+    )
     return res.x, -res.fun
 
 
 def order_conditions(A, b):
     one = np.ones(len(b))
     c = A @ one
-    return np.array([b @ one - 1, b @ c - 1 / 2, b @ c**2 - 1 / 3, b @ A @ c - 1 / 6, b @ c**3 - 1 / 4,
-                     b @ (c * (A @ c)) - 1 / 8, b @ A @ c**2 - 1 / 12, b @ A @ A @ c - 1 / 24])
+    return np.array(
+        [
+            b @ one - 1,
+            b @ c - 1 / 2,
+            b @ c**2 - 1 / 3,
+            b @ A @ c - 1 / 6,
+            b @ c**3 - 1 / 4,
+            b @ (c * (A @ c)) - 1 / 8,
+            b @ A @ c**2 - 1 / 12,
+            b @ A @ A @ c - 1 / 24,
+        ]
+    )
 
 
 def tau5(A, b):
     """Residuals of the nine order-5 conditions (the leading error coefficients)."""
     c = A @ np.ones(len(b))
     Ac = A @ c
-    return np.array([b @ c**4 - 1 / 5, b @ (c**2 * Ac) - 1 / 10, b @ (c * (A @ c**2)) - 1 / 15,
-                     b @ (c * (A @ Ac)) - 1 / 30, b @ (Ac * Ac) - 1 / 20, b @ A @ c**3 - 1 / 20,
-                     b @ A @ (c * Ac) - 1 / 40, b @ A @ A @ c**2 - 1 / 60, b @ A @ A @ Ac - 1 / 120])
+    return np.array(
+        [
+            b @ c**4 - 1 / 5,
+            b @ (c**2 * Ac) - 1 / 10,
+            b @ (c * (A @ c**2)) - 1 / 15,
+            b @ (c * (A @ Ac)) - 1 / 30,
+            b @ (Ac * Ac) - 1 / 20,
+            b @ A @ c**3 - 1 / 20,
+            b @ A @ (c * Ac) - 1 / 40,
+            b @ A @ A @ c**2 - 1 / 60,
+            b @ A @ A @ Ac - 1 / 120,
+        ]
+    )
 
 
 def stability_coefficients(A, b):
@@ -111,8 +137,16 @@ def design_tableau(alpha, beta, trials, seed=1):
         A, b = unpack(p)
         c = A @ np.ones(s)
         q = stage_polynomials(A, xs).max(axis=1)
-        return np.concatenate([w * constraints(p), 3 * tau5(A, b), 1e-2 * p, 3 * np.clip(c - 1, 0, None),
-                               3 * np.clip(-c, 0, None), 0.1 * np.clip(q - 1.0, 0, None)])
+        return np.concatenate(
+            [
+                w * constraints(p),
+                3 * tau5(A, b),
+                1e-2 * p,
+                3 * np.clip(c - 1, 0, None),
+                3 * np.clip(-c, 0, None),
+                0.1 * np.clip(q - 1.0, 0, None),
+            ]
+        )
 
     rng = np.random.default_rng(seed)
     best, best_score = None, np.inf
@@ -144,9 +178,11 @@ def main():
     print("a = (" + ",\n     ".join("(" + ", ".join(repr(float(v)) for v in row) + ")" for row in A) + ")")
     print("b = (" + ", ".join(repr(float(v)) for v in b) + ")")
     print("c = (" + ", ".join(repr(float(v)) for v in A @ np.ones(len(b))) + ")")
-    print(f"order residuals max {np.abs(order_conditions(A, b)).max():.1e}; "
-          f"stability coefficients {stability_coefficients(A, b).tolist()}; |tau5| = {np.linalg.norm(tau5(A, b)):.2e}; "
-          f"max |Q_i| on [-beta, 0] = {stage_polynomials(A, np.linspace(-beta, 0, 2000)).max():.3f}")
+    print(
+        f"order residuals max {np.abs(order_conditions(A, b)).max():.1e}; "
+        f"stability coefficients {stability_coefficients(A, b).tolist()}; |tau5| = {np.linalg.norm(tau5(A, b)):.2e}; "
+        f"max |Q_i| on [-beta, 0] = {stage_polynomials(A, np.linspace(-beta, 0, 2000)).max():.3f}"
+    )
 
 
 if __name__ == "__main__":

@@ -46,8 +46,12 @@ SWEEP_HZ = (500.0, 1000.0, 2000.0, 5000.0, 10000.0)
 
 
 def realistic(base: Config, rate_hz: float = RATE_HZ) -> Config:
-    ctrl = dataclasses.replace(base.controller, rate_hz=rate_hz, actuators=Actuators(TAU_MAX),
-                               sensors=Sensors(velocity_noise=VELOCITY_NOISE, encoder_counts=ENCODER_COUNTS, seed=0))
+    ctrl = dataclasses.replace(
+        base.controller,
+        rate_hz=rate_hz,
+        actuators=Actuators(TAU_MAX),
+        sensors=Sensors(velocity_noise=VELOCITY_NOISE, encoder_counts=ENCODER_COUNTS, seed=0),
+    )
     return base.replace(controller=ctrl)
 
 
@@ -60,7 +64,9 @@ def tune(cfg: Config, log):
     t0 = time.perf_counter()
     res = tuners.run(cfg, "ga")
     wall = time.perf_counter() - t0
-    log(f"  tuned: fitness {res.best_fitness:.4g} in {wall:.1f} s, genes {tuple(int(v) for v in res.best_genes)}")
+    log(
+        f"  tuned: fitness {res.best_fitness:.4g} in {wall:.1f} s, genes {tuple(int(v) for v in res.best_genes)}"
+    )
     return res, wall
 
 
@@ -71,8 +77,15 @@ def measure(gains, cfg: Config):
     m = res.metrics
     n = cfg.task.duration * cfg.controller.rate_hz if cfg.controller.sampled else 0
     at_limit = [v / n for v in m["samples_at_limit"]] if "samples_at_limit" in m and n else [0.0, 0.0]
-    return dict(e1=m["max_abs_e1_last10"], ft=m["max_abs_do_error_last10"], peak=m["tau_peak"], rms=m["tau_rms"],
-                at_limit=at_limit, diverged=m["diverged"], fitness=m["fitness"]), res.trace
+    return dict(
+        e1=m["max_abs_e1_last10"],
+        ft=m["max_abs_do_error_last10"],
+        peak=m["tau_peak"],
+        rms=m["tau_rms"],
+        at_limit=at_limit,
+        diverged=m["diverged"],
+        fitness=m["fitness"],
+    ), res.trace
 
 
 def _g(x, fmt=".3g"):
@@ -88,7 +101,9 @@ def other_seeds(gains, cfg: Config, seeds=range(1, 6)):
     """(median, worst) fitness over other noise sequences: the tuned gains met one (``sensors.seed``)."""
     fits = []
     for seed in seeds:
-        ctrl = dataclasses.replace(cfg.controller, sensors=dataclasses.replace(cfg.controller.sensors, seed=seed))
+        ctrl = dataclasses.replace(
+            cfg.controller, sensors=dataclasses.replace(cfg.controller.sensors, seed=seed)
+        )
         fits.append(jaxuw.simulate(gains, config=cfg.replace(controller=ctrl)).fitness)
     return float(np.median(fits)), float(np.max(fits))
 
@@ -97,9 +112,11 @@ def _row(name, setting, r):
     seeds = f"{_g(r['seeds'][0])} / {_g(r['seeds'][1])}" if "seeds" in r else ""
     if r["diverged"]:
         return f"| {name} | {setting} | diverged | | | | | | | | {seeds} |"
-    return (f"| {name} | {setting} | {_g(r['e1'][0])} | {_g(r['e1'][1])} | {_g(r['ft'][0])} | {_g(r['ft'][1])} | "
-            f"{_g(r['peak'][0])} / {_g(r['peak'][1])} | {_g(r['rms'][0])} / {_g(r['rms'][1])} | "
-            f"{100 * r['at_limit'][0]:.1f} / {100 * r['at_limit'][1]:.1f} | {_g(r['fitness'])} | {seeds} |")
+    return (
+        f"| {name} | {setting} | {_g(r['e1'][0])} | {_g(r['e1'][1])} | {_g(r['ft'][0])} | {_g(r['ft'][1])} | "
+        f"{_g(r['peak'][0])} / {_g(r['peak'][1])} | {_g(r['rms'][0])} / {_g(r['rms'][1])} | "
+        f"{100 * r['at_limit'][0]:.1f} / {100 * r['at_limit'][1]:.1f} | {_g(r['fitness'])} | {seeds} |"
+    )
 
 
 def conclusions(table, sweep, tuned):
@@ -112,42 +129,60 @@ def conclusions(table, sweep, tuned):
         lines.append("The gains tuned for the ideal loop diverge under the realistic setting.")
     else:
         worse = max(ideal_real["e1"]) / max(ideal_ideal["e1"])
-        lines.append(f"The gains tuned for the ideal loop track {worse:.3g}× worse under the realistic setting "
-                     f"(max|e1| {_g(max(ideal_ideal['e1']))} → {_g(max(ideal_real['e1']))} rad), with "
-                     f"{100 * max(ideal_real['at_limit']):.1f} % of the samples of one joint at its torque limit.")
+        lines.append(
+            f"The gains tuned for the ideal loop track {worse:.3g}× worse under the realistic setting "
+            f"(max|e1| {_g(max(ideal_ideal['e1']))} → {_g(max(ideal_real['e1']))} rad), with "
+            f"{100 * max(ideal_real['at_limit']):.1f} % of the samples of one joint at its torque limit."
+        )
     if not real_real["diverged"]:
         if ideal_real["diverged"] or real_real["fitness"] < ideal_real["fitness"]:
-            lines.append(f"The gains tuned under the realistic setting do better there (fitness {_g(real_real['fitness'])} "
-                         f"against {_g(ideal_real['fitness'])}).")
+            lines.append(
+                f"The gains tuned under the realistic setting do better there (fitness {_g(real_real['fitness'])} "
+                f"against {_g(ideal_real['fitness'])})."
+            )
         else:
-            lines.append("The gains tuned under the realistic setting do not beat the ideal-tuned ones there.")
+            lines.append(
+                "The gains tuned under the realistic setting do not beat the ideal-tuned ones there."
+            )
     gi, gr = (np.asarray(tuned[k].best_genes) for k in ("ideal", "realistic"))
     corner = [n for n, v in zip(jaxuw.GAIN_NAMES, gi) if v >= 0.9 * 511]
     real_e1 = real_real["e1"]
     if not real_real["diverged"]:
-        lines.append(f"Under the realistic setting the realistic-tuned gains track to max|e1| = {_g(real_e1[0])} / "
-                     f"{_g(real_e1[1])} rad, {real_e1[0] / 8.14e-4:.2g}× / {real_e1[1] / 8.24e-4:.2g}× the paper's "
-                     "reported 8.14e-4 / 8.24e-4 rad.")
+        lines.append(
+            f"Under the realistic setting the realistic-tuned gains track to max|e1| = {_g(real_e1[0])} / "
+            f"{_g(real_e1[1])} rad, {real_e1[0] / 8.14e-4:.2g}× / {real_e1[1] / 8.24e-4:.2g}× the paper's "
+            "reported 8.14e-4 / 8.24e-4 rad."
+        )
         track = real_e1[0] + 2 * real_e1[1]
-        low = [n for n, v in zip(jaxuw.GAIN_NAMES, np.asarray(tuned["realistic"].best_genes)) if v <= 0.1 * 511]
+        low = [
+            n for n, v in zip(jaxuw.GAIN_NAMES, np.asarray(tuned["realistic"].best_genes)) if v <= 0.1 * 511
+        ]
         if sum(real_real["ft"]) > 10 * track:
-            lines.append(f"Under noise the fitness is the DO error's (Σ max|f̃_T| = {_g(sum(real_real['ft']))} N·m "
-                         f"against Σ w max|e1| = {_g(track)} rad): f̃_T compares the observer's estimate with the "
-                         "disturbance computed from the true acceleration, and a noisy velocity reading moves the "
-                         "estimate by B times the noise"
-                         + (f"; the GA keeps {', '.join(low)} within the bottom 10 % of the box." if low else "."))
-    lines.append(f"Ideal-tuned genes {tuple(int(v) for v in gi)} ({len(corner)} of 7 within 10 % of the box's top: "
-                 f"{', '.join(corner) or 'none'}); realistic-tuned genes {tuple(int(v) for v in gr)}.")
+            lines.append(
+                f"Under noise the fitness is the DO error's (Σ max|f̃_T| = {_g(sum(real_real['ft']))} N·m "
+                f"against Σ w max|e1| = {_g(track)} rad): f̃_T compares the observer's estimate with the "
+                "disturbance computed from the true acceleration, and a noisy velocity reading moves the "
+                "estimate by B times the noise"
+                + (f"; the GA keeps {', '.join(low)} within the bottom 10 % of the box." if low else ".")
+            )
+    lines.append(
+        f"Ideal-tuned genes {tuple(int(v) for v in gi)} ({len(corner)} of 7 within 10 % of the box's top: "
+        f"{', '.join(corner) or 'none'}); realistic-tuned genes {tuple(int(v) for v in gr)}."
+    )
     for name, rows in sweep.items():
         unstable = [r for r, v in rows.items() if v["diverged"] or not np.isfinite(v["fitness"])]
-        chatter = [r for r, v in rows.items() if not v["diverged"] and max(v["ft"]) > 10 * max(rows[max(rows)]["ft"])]
+        chatter = [
+            r for r, v in rows.items() if not v["diverged"] and max(v["ft"]) > 10 * max(rows[max(rows)]["ft"])
+        ]
         stable = [r for r in rows if r not in unstable]
         text = f"{name}: "
         if unstable:
             text += f"diverges at {', '.join(f'{r / 1000:g}' for r in unstable)} kHz; "
         if chatter:
-            text += (f"its DO error is more than 10× the {max(rows) / 1000:g}-kHz value at "
-                     f"{', '.join(f'{r / 1000:g}' for r in chatter)} kHz; ")
+            text += (
+                f"its DO error is more than 10× the {max(rows) / 1000:g}-kHz value at "
+                f"{', '.join(f'{r / 1000:g}' for r in chatter)} kHz; "
+            )
         if stable:
             text += f"stable from {min(stable) / 1000:g} kHz on in this sweep."
         lines.append(text.rstrip("; ") + ("" if text.endswith(".") else "."))
@@ -169,8 +204,10 @@ def write_figure(path, traces, sweep):
             end = int(np.argmax(bad))
             label, t, err = f"{name} (diverged at t ≈ {t[end]:.2g} s)", t[:end], err[:end]
         edges = np.arange(0.0, t[-1] + 1.0, 1.0) if len(t) else np.zeros(1)
-        peak = [err[(t >= lo) & (t < lo + 1.0)].max() if np.any((t >= lo) & (t < lo + 1.0)) else np.nan
-                for lo in edges[:-1]]
+        peak = [
+            err[(t >= lo) & (t < lo + 1.0)].max() if np.any((t >= lo) & (t < lo + 1.0)) else np.nan
+            for lo in edges[:-1]
+        ]
         a.step(edges[:-1], peak, where="post", lw=1.2, label=label)
     a.set_yscale("log")
     a.set_xlabel("t (s)")
@@ -202,16 +239,23 @@ def main(argv=None):
     t0 = time.perf_counter()
     base = Config()
     if args.quick:
-        base = base.replace(task=dataclasses.replace(base.task, duration=4.0, eval_window=2.0),
-                            ga=dataclasses.replace(base.ga, population=4, generations=3))
+        base = base.replace(
+            task=dataclasses.replace(base.task, duration=4.0, eval_window=2.0),
+            ga=dataclasses.replace(base.ga, population=4, generations=3),
+        )
     settings = {"ideal": base, "realistic": realistic(base)}
     log = print
     tuned, walls = {}, {}
     for name, cfg in settings.items():
         log(f"tuning the {name} setting ({cfg.ga.population} × {cfg.ga.generations})")
         tuned[name], walls[name] = tune(cfg, log)
-    gain_sets = {"ideal-tuned": tuned["ideal"].best_gains, "realistic-tuned": tuned["realistic"].best_gains,
-                 "paper's GA gains": PAPER_GA, "paper's manual gains": PAPER_MANUAL, "PD (Kp = 70, Kv = 30)": PAPER_PD}
+    gain_sets = {
+        "ideal-tuned": tuned["ideal"].best_gains,
+        "realistic-tuned": tuned["realistic"].best_gains,
+        "paper's GA gains": PAPER_GA,
+        "paper's manual gains": PAPER_MANUAL,
+        "PD (Kp = 70, Kv = 30)": PAPER_PD,
+    }
     table, traces = {}, {}
     for gname, g in gain_sets.items():
         for sname, cfg in settings.items():
@@ -256,7 +300,10 @@ def main(argv=None):
         "",
         "| tuned for | fitness there | gains | GA wall time |",
         "|---|---|---|---|",
-        *[f"| {n} | {_g(tuned[n].best_fitness)} | {_gains_text(tuned[n].best_gains)} | {walls[n]:.1f} s |" for n in tuned],
+        *[
+            f"| {n} | {_g(tuned[n].best_fitness)} | {_gains_text(tuned[n].best_gains)} | {walls[n]:.1f} s |"
+            for n in tuned
+        ],
         "",
         "## Every gain set under both settings",
         "",
@@ -277,9 +324,19 @@ def main(argv=None):
         "",
         "| gains | " + " | ".join(f"{r / 1000:g} kHz" for r in rates) + " |",
         "|---|" + "---|" * len(rates),
-        *["| " + name + " | " + " | ".join(
-            "diverged" if v["diverged"] else f"{_g(max(v['e1']))} rad, {_g(max(v['ft']))} N·m, {_g(max(v['peak']))} N·m"
-            for v in (rows[r] for r in rates)) + " |" for name, rows in sweep.items()],
+        *[
+            "| "
+            + name
+            + " | "
+            + " | ".join(
+                "diverged"
+                if v["diverged"]
+                else f"{_g(max(v['e1']))} rad, {_g(max(v['ft']))} N·m, {_g(max(v['peak']))} N·m"
+                for v in (rows[r] for r in rates)
+            )
+            + " |"
+            for name, rows in sweep.items()
+        ],
         "",
         "![tracking error under the realistic setting; control rate sweep](digital.png)",
         "",

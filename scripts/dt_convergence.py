@@ -14,8 +14,8 @@ import time
 import numpy as np
 
 import jaxuw
-from jaxuw.opt import ga as GA
 from jaxuw.config import from_dict
+from jaxuw.opt import ga as GA
 from jaxuw.params import Gains
 
 CORNERS = {
@@ -54,10 +54,18 @@ def main():
             table[n][dt] = float(out["fitness"][i])
         table["pd"][dt] = pd.fitness
     ref = steps[-1]
-    print(f"\n{'gain set':44s}" + "".join(f"{'dt=%g' % dt:>14s}" for dt in steps) + f"{'rel@dt':>10s}{'rel@dt/2':>10s}")
+    print(
+        f"\n{'gain set':44s}"
+        + "".join(f"{f'dt={dt:g}':>14s}" for dt in steps)
+        + f"{'rel@dt':>10s}{'rel@dt/2':>10s}"
+    )
     for n, row in table.items():
-        rel = [abs(row[dt] - row[ref]) / abs(row[ref]) if np.isfinite(row[dt]) else np.inf for dt in steps[1:3]]
-        print(f"{n[:44]:44s}" + "".join(f"{row[dt]:14.6g}" for dt in steps) + "".join(f"{r:10.1e}" for r in rel))
+        rel = [
+            abs(row[dt] - row[ref]) / abs(row[ref]) if np.isfinite(row[dt]) else np.inf for dt in steps[1:3]
+        ]
+        print(
+            f"{n[:44]:44s}" + "".join(f"{row[dt]:14.6g}" for dt in steps) + "".join(f"{r:10.1e}" for r in rel)
+        )
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({n: {str(k): v for k, v in row.items()} for n, row in table.items()}, fh, indent=2)

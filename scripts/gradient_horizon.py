@@ -30,8 +30,10 @@ def main():
     ap.add_argument("--horizons", type=float, nargs="+", default=[1, 2, 5, 10, 20, 60])
     ap.add_argument("--json")
     args = ap.parse_args()
-    sets = {"paper-GA": jaxuw.PAPER_GA,
-            "random": jaxuw.Gains(K1=120.0, K2=37.0, psi=250.0, gamma=(0.3, 0.7), mu=90.0, B=300.0)}
+    sets = {
+        "paper-GA": jaxuw.PAPER_GA,
+        "random": jaxuw.Gains(K1=120.0, K2=37.0, psi=250.0, gamma=(0.3, 0.7), mu=90.0, B=300.0),
+    }
     rows = []
     with jax.enable_x64(True):
         for T in args.horizons:
@@ -57,14 +59,29 @@ def main():
                 for h in (1e-3, 1e-4):
                     fd[h] = np.array([(f(x0.at[i].add(h)) - f(x0.at[i].add(-h))) / (2 * h) for i in range(7)])
                 grad = np.asarray(grad)
-                mis = {h: float(np.linalg.norm(grad - d) / max(np.linalg.norm(grad), 1e-300)) for h, d in fd.items()}
-                rows.append({"horizon_s": T, "gains": name, "log_surrogate": float(val), "finite": bool(np.isfinite(grad).all()),
-                             "grad_norm": float(np.linalg.norm(grad)), "fd_mismatch_1e-3": mis[1e-3],
-                             "fd_mismatch_1e-4": mis[1e-4], "value_and_grad_s": wall})
+                mis = {
+                    h: float(np.linalg.norm(grad - d) / max(np.linalg.norm(grad), 1e-300))
+                    for h, d in fd.items()
+                }
+                rows.append(
+                    {
+                        "horizon_s": T,
+                        "gains": name,
+                        "log_surrogate": float(val),
+                        "finite": bool(np.isfinite(grad).all()),
+                        "grad_norm": float(np.linalg.norm(grad)),
+                        "fd_mismatch_1e-3": mis[1e-3],
+                        "fd_mismatch_1e-4": mis[1e-4],
+                        "value_and_grad_s": wall,
+                    }
+                )
                 r = rows[-1]
-                print(f"T = {T:5g} s  {name:8s}  log F~ {r['log_surrogate']:8.3f}  |grad| {r['grad_norm']:9.3g}  "
-                      f"finite {r['finite']}  FD mismatch {r['fd_mismatch_1e-3']:.2g} (h 1e-3) "
-                      f"{r['fd_mismatch_1e-4']:.2g} (h 1e-4)  {wall:.1f} s", flush=True)
+                print(
+                    f"T = {T:5g} s  {name:8s}  log F~ {r['log_surrogate']:8.3f}  |grad| {r['grad_norm']:9.3g}  "
+                    f"finite {r['finite']}  FD mismatch {r['fd_mismatch_1e-3']:.2g} (h 1e-3) "
+                    f"{r['fd_mismatch_1e-4']:.2g} (h 1e-4)  {wall:.1f} s",
+                    flush=True,
+                )
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(rows, fh, indent=2)

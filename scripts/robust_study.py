@@ -33,28 +33,39 @@ def main():
 
     xla_setup.configure()  # the CLI's XLA options: one device per core, one kernel per loop
     import jax
+
     import jaxuw
-    from jaxuw.sim import scenarios as S
-    from jaxuw.report.compare import compare_scenarios, scenarios_markdown
     from jaxuw.config import ConfigError, from_dict
     from jaxuw.config_text import load_toml
+    from jaxuw.report.compare import compare_scenarios, scenarios_markdown
+    from jaxuw.sim import scenarios as S
 
     try:
         if os.path.exists(args.out) and os.listdir(args.out):
             raise ConfigError(f"--out: {args.out!r} is not empty")
         cfg = from_dict(load_toml(os.path.join(ROOT, "scripts", "configs", "ten_seconds.toml")))
         if args.quick:
-            cfg = from_dict({"task": {"duration": 1.0, "eval_window": 0.5}, "plant": {"current": {"step_time": 0.5}},
-                             "ga": {"generations": 3}}, base=cfg)
+            cfg = from_dict(
+                {
+                    "task": {"duration": 1.0, "eval_window": 0.5},
+                    "plant": {"current": {"step_time": 0.5}},
+                    "ga": {"generations": 3},
+                },
+                base=cfg,
+            )
         train = S.load(os.path.join(ROOT, "scripts", "scenarios", "train.toml"), cfg)
         held = S.load(os.path.join(ROOT, "scripts", "scenarios", "heldout.toml"), cfg)
     except ConfigError as exc:
         print(f"robust_study: error: {exc}", file=sys.stderr)
         return 2
     os.makedirs(args.out, exist_ok=True)
-    lines = ["# Robust tuning study", "",
-             f"Command: `python scripts/robust_study.py --out {args.out}{' --quick' if args.quick else ''}`; "
-             f"{len(jax.local_devices())} host device(s), JAX {jax.__version__}.", ""]
+    lines = [
+        "# Robust tuning study",
+        "",
+        f"Command: `python scripts/robust_study.py --out {args.out}{' --quick' if args.quick else ''}`; "
+        f"{len(jax.local_devices())} host device(s), JAX {jax.__version__}.",
+        "",
+    ]
 
     runs = {}
     for name, sc in (("nominal", None), ("robust", train)):
@@ -62,18 +73,28 @@ def main():
         res = jaxuw.tune(cfg, out=os.path.join(args.out, name), scenarios=sc)
         runs[name] = res
         sims = res.n_evaluations * (sc.size if sc else 1)
-        lines.append(f"- GA {name}: compile {res.compile_s:.1f} s, run {res.run_s:.1f} s "
-                     f"(wall {time.perf_counter() - t0:.1f} s), {res.n_evaluations} chromosomes simulated"
-                     f"{f' on {sc.size} scenarios = {sims} rollouts' if sc else ''}; best fitness "
-                     f"{res.best_fitness:.4g}{f' ({sc.aggregate} over the training set)' if sc else ''}; gains "
-                     + ", ".join(f"{k}={v:.4g}" for k, v in jaxuw.Gains.as_dict(res.best_gains).items()))
+        lines.append(
+            f"- GA {name}: compile {res.compile_s:.1f} s, run {res.run_s:.1f} s "
+            f"(wall {time.perf_counter() - t0:.1f} s), {res.n_evaluations} chromosomes simulated"
+            f"{f' on {sc.size} scenarios = {sims} rollouts' if sc else ''}; best fitness "
+            f"{res.best_fitness:.4g}{f' ({sc.aggregate} over the training set)' if sc else ''}; gains "
+            + ", ".join(f"{k}={v:.4g}" for k, v in jaxuw.Gains.as_dict(res.best_gains).items())
+        )
         print(lines[-1], flush=True)
-    controllers = {"paper-GA": jaxuw.PAPER_GA, "paper-manual": jaxuw.PAPER_MANUAL,
-                   "GA nominal": runs["nominal"].best_gains, "GA robust": runs["robust"].best_gains}
+    controllers = {
+        "paper-GA": jaxuw.PAPER_GA,
+        "paper-manual": jaxuw.PAPER_MANUAL,
+        "GA nominal": runs["nominal"].best_gains,
+        "GA robust": runs["robust"].best_gains,
+    }
     t0 = time.perf_counter()
     cmp = compare_scenarios(cfg, held, controllers, out=os.path.join(args.out, "heldout"))
-    lines += ["", f"Held-out evaluation ({time.perf_counter() - t0:.1f} s):", "",
-              scenarios_markdown(cmp["rows"], cfg, held.size, "scripts/scenarios/heldout.toml")]
+    lines += [
+        "",
+        f"Held-out evaluation ({time.perf_counter() - t0:.1f} s):",
+        "",
+        scenarios_markdown(cmp["rows"], cfg, held.size, "scripts/scenarios/heldout.toml"),
+    ]
     print(lines[-1], flush=True)
 
     # lumped vs strip drag, paper-GA gains, the paper's scenario
@@ -84,22 +105,38 @@ def main():
         r = jaxuw.simulate(jaxuw.PAPER_GA, config=c, trace=True)
         w = r.trace["t"] >= c.task.duration - c.task.eval_window
         fd = np.abs(r.trace["f_dis"])
-        rows.append({"model": model, "f_dis_peak": fd.max(axis=0).tolist(), "f_dis_peak_window": fd[w].max(axis=0).tolist(),
-                     "max_abs_e1": r.metrics["max_abs_e1_last10"], "fitness": r.fitness})
+        rows.append(
+            {
+                "model": model,
+                "f_dis_peak": fd.max(axis=0).tolist(),
+                "f_dis_peak_window": fd[w].max(axis=0).tolist(),
+                "max_abs_e1": r.metrics["max_abs_e1_last10"],
+                "fitness": r.fitness,
+            }
+        )
     a, b = rows
-    lines += ["", "Lumped vs strip-theory drag, paper-GA gains, "
-              f"{'the paper' if not args.quick else 'a short'}'s scenario "
-              "(f_dis from the trace, sampled every 10 ms; errors over the fitness window):", "",
-              "| drag model | peak \\|f_dis\\| 1 / 2 (N·m) | peak in window 1 / 2 | max\\|e1\\| 1 / 2 (rad) | fitness |",
-              "|---|---|---|---|---|"]
+    lines += [
+        "",
+        "Lumped vs strip-theory drag, paper-GA gains, "
+        f"{'the paper' if not args.quick else 'a short'}'s scenario "
+        "(f_dis from the trace, sampled every 10 ms; errors over the fitness window):",
+        "",
+        "| drag model | peak \\|f_dis\\| 1 / 2 (N·m) | peak in window 1 / 2 | max\\|e1\\| 1 / 2 (rad) | fitness |",
+        "|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['model']} | {r['f_dis_peak'][0]:.3g} / {r['f_dis_peak'][1]:.3g} | "
-                     f"{r['f_dis_peak_window'][0]:.3g} / {r['f_dis_peak_window'][1]:.3g} | "
-                     f"{r['max_abs_e1'][0]:.3e} / {r['max_abs_e1'][1]:.3e} | {r['fitness']:.5g} |")
+        lines.append(
+            f"| {r['model']} | {r['f_dis_peak'][0]:.3g} / {r['f_dis_peak'][1]:.3g} | "
+            f"{r['f_dis_peak_window'][0]:.3g} / {r['f_dis_peak_window'][1]:.3g} | "
+            f"{r['max_abs_e1'][0]:.3e} / {r['max_abs_e1'][1]:.3e} | {r['fitness']:.5g} |"
+        )
     rel = [(y - x) / x for x, y in zip(a["f_dis_peak_window"], b["f_dis_peak_window"])]
     rel_e = [(y - x) / x for x, y in zip(a["max_abs_e1"], b["max_abs_e1"])]
-    lines += ["", f"Strip vs lumped: peak drag torque in the window {rel[0]:+.1%} / {rel[1]:+.1%}, "
-              f"max tracking error {rel_e[0]:+.1%} / {rel_e[1]:+.1%} (joint 1 / 2)."]
+    lines += [
+        "",
+        f"Strip vs lumped: peak drag torque in the window {rel[0]:+.1%} / {rel[1]:+.1%}, "
+        f"max tracking error {rel_e[0]:+.1%} / {rel_e[1]:+.1%} (joint 1 / 2).",
+    ]
     text = "\n".join(lines) + "\n"
     with open(os.path.join(args.out, "REPORT.md"), "w") as fh:
         fh.write(text)

@@ -35,8 +35,14 @@ def random_gains(rng, size):
     import jaxuw
 
     v = rng.integers(2, 512, size=(size, 7))
-    return jaxuw.Gains(K1=v[:, 0] * 1.0, K2=v[:, 1] * 1.0, psi=v[:, 2] * 1.0,
-                       gamma=v[:, 3:5] / 512.0, mu=v[:, 5] * 1.0, B=v[:, 6] * 1.0)
+    return jaxuw.Gains(
+        K1=v[:, 0] * 1.0,
+        K2=v[:, 1] * 1.0,
+        psi=v[:, 2] * 1.0,
+        gamma=v[:, 3:5] / 512.0,
+        mu=v[:, 5] * 1.0,
+        B=v[:, 6] * 1.0,
+    )
 
 
 def run_cli(args, cwd=None, timeout=600, env=None):
@@ -46,8 +52,14 @@ def run_cli(args, cwd=None, timeout=600, env=None):
     e = dict(os.environ)
     e.setdefault("JAXUW_CACHE_DIR", TEST_CACHE)
     e.update(env or {})
-    return subprocess.run([sys.executable, "-m", "jaxuw", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=timeout, env=e)
+    return subprocess.run(
+        [sys.executable, "-m", "jaxuw", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=e,
+    )
 
 
 def kill_mid_run(args, out, generations=2):
@@ -60,10 +72,14 @@ def kill_mid_run(args, out, generations=2):
 
     env = dict(os.environ)
     env.setdefault("JAXUW_CACHE_DIR", TEST_CACHE)
-    proc = subprocess.Popen([sys.executable, "-m", "jaxuw", *args, "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "jaxuw", *args, "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     assert _wait_for_generations(str(out), generations, proc), "run ended before it could be killed"
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=60)
     assert proc.returncode == -9
-

@@ -15,8 +15,18 @@ import math
 
 import numpy as np
 
-PLANT = dict(m_dry=(2.0, 0.85), length=(0.35, 0.31), radius=(0.1, 0.1), rho=1000.0, g=9.81, cd=0.82,
-             v_base=0.5, v_step=1.0, t_step=34.0, k_step=5.0)
+PLANT = dict(
+    m_dry=(2.0, 0.85),
+    length=(0.35, 0.31),
+    radius=(0.1, 0.1),
+    rho=1000.0,
+    g=9.81,
+    cd=0.82,
+    v_base=0.5,
+    v_step=1.0,
+    t_step=34.0,
+    k_step=5.0,
+)
 TASK = dict(amplitude=(3.0, 3.0), frequency=(0.5, 0.5), phase=(0.0, math.pi / 2))
 N_NODES = 128
 
@@ -32,9 +42,15 @@ def derived(P):
     m_dry = np.array(P["m_dry"], float)
     m = m_dry + P.get("ca", 1.0) * P["rho"] * V
     area = math.pi * R * R if P.get("drag_area", "projected") == "disc" else 2 * R * l
-    return dict(m=m, b=P["rho"] * V, l=l, lc=l / 2, k=0.5 * P["rho"] * P["cd"] * area,
-                inertia=P.get("inertia_factor", 0.25) * m * l * l,
-                weight=m_dry - P.get("net_weight", 0.0) * P["rho"] * V)
+    return dict(
+        m=m,
+        b=P["rho"] * V,
+        l=l,
+        lc=l / 2,
+        k=0.5 * P["rho"] * P["cd"] * area,
+        inertia=P.get("inertia_factor", 0.25) * m * l * l,
+        weight=m_dry - P.get("net_weight", 0.0) * P["rho"] * V,
+    )
 
 
 def centres(n_nodes=N_NODES, lo=-3.0, hi=3.0, dim=8):
@@ -65,8 +81,12 @@ def plant_terms(P, phi, dphi, t):
     Cq = np.stack([-hh * w2 * w1 - hh * (w1 + w2) * w2, hh * w1 * w1], axis=1)
     wet = d["weight"] * P["g"]  # (m − b) g with m = m_dry + ρV: the dry weight unless net_weight > 0
     G = np.stack(
-        [wet[0] * a1 * np.cos(q1) + wet[1] * (l1 * np.cos(q1) + a2 * np.cos(q1 + q2)),
-         wet[1] * a2 * np.cos(q1 + q2)], axis=1)
+        [
+            wet[0] * a1 * np.cos(q1) + wet[1] * (l1 * np.cos(q1) + a2 * np.cos(q1 + q2)),
+            wet[1] * a2 * np.cos(q1 + q2),
+        ],
+        axis=1,
+    )
     # Morison drag at each link centre under the current along +x
     vw = P["v_base"] + P["v_step"] / (1 + np.exp(P["k_step"] * (P["t_step"] - t)))
     x1d = -a1 * np.sin(q1) * w1
@@ -78,8 +98,12 @@ def plant_terms(P, phi, dphi, t):
     s2 = d["k"][1] * np.hypot(ux2, uy2)
     fx1, fy1, fx2, fy2 = s1 * ux1, s1 * uy1, s2 * ux2, s2 * uy2
     # f_dis = J1ᵀ f1 + J2ᵀ f2
-    fd1 = (-a1 * np.sin(q1) * fx1 + a1 * np.cos(q1) * fy1
-           + (-l1 * np.sin(q1) - a2 * np.sin(q1 + q2)) * fx2 + (l1 * np.cos(q1) + a2 * np.cos(q1 + q2)) * fy2)
+    fd1 = (
+        -a1 * np.sin(q1) * fx1
+        + a1 * np.cos(q1) * fy1
+        + (-l1 * np.sin(q1) - a2 * np.sin(q1 + q2)) * fx2
+        + (l1 * np.cos(q1) + a2 * np.cos(q1 + q2)) * fy2
+    )
     fd2 = -a2 * np.sin(q1 + q2) * fx2 + a2 * np.cos(q1 + q2) * fy2
     return M, Cq, G, np.stack([fd1, fd2], axis=1)
 
@@ -147,8 +171,12 @@ def rollout_rk4(gains, duration, dt, window, P=PLANT, do_error="paper", max_spee
                 mft = np.maximum(mft, np.abs(ft))
             if k == n:
                 break
-            k2, _ = closed_loop_rhs(t + dt / 2, *[a + dt / 2 * b for a, b in zip(x, k1)], gains, P, do_error=do_error)
-            k3, _ = closed_loop_rhs(t + dt / 2, *[a + dt / 2 * b for a, b in zip(x, k2)], gains, P, do_error=do_error)
+            k2, _ = closed_loop_rhs(
+                t + dt / 2, *[a + dt / 2 * b for a, b in zip(x, k1)], gains, P, do_error=do_error
+            )
+            k3, _ = closed_loop_rhs(
+                t + dt / 2, *[a + dt / 2 * b for a, b in zip(x, k2)], gains, P, do_error=do_error
+            )
             k4, _ = closed_loop_rhs(t + dt, *[a + dt * b for a, b in zip(x, k3)], gains, P, do_error=do_error)
             x = [a + dt / 6 * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
             bad |= ~np.isfinite(x[1]).all(axis=1) | (np.abs(x[1]) > max_speed).any(axis=1)
@@ -158,15 +186,17 @@ def rollout_rk4(gains, duration, dt, window, P=PLANT, do_error="paper", max_spee
 
 
 def _single(gains):
-    return {k: np.asarray(v, float).reshape(1, -1) if k == "gamma" else np.asarray([v], float)
-            for k, v in gains.items()}
+    return {
+        k: np.asarray(v, float).reshape(1, -1) if k == "gamma" else np.asarray([v], float)
+        for k, v in gains.items()
+    }
 
 
 def flat_rhs(t, y, g1, P=PLANT, n_nodes=N_NODES):
     """ẏ for one chromosome with y = [φ, φ̇, vec(Ŵ), ê3] (for ``scipy.integrate.solve_ivp``)."""
     phi, dphi = y[None, 0:2], y[None, 2:4]
-    W = y[4:4 + 2 * n_nodes].reshape(1, n_nodes, 2)
-    e3 = y[None, 4 + 2 * n_nodes:]
+    W = y[4 : 4 + 2 * n_nodes].reshape(1, n_nodes, 2)
+    e3 = y[None, 4 + 2 * n_nodes :]
     (a, b, c, d), _ = closed_loop_rhs(t, phi, dphi, W, e3, g1, P)
     return np.concatenate([a[0], b[0], c[0].ravel(), d[0]])
 

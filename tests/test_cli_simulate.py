@@ -17,12 +17,26 @@ def test_simulate_writes_metrics_and_trace(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "fitness" in r.stdout
     m = json.loads((out / "metrics.json").read_text())
-    for key in ("max_abs_e1_last10", "max_abs_do_error_last10", "fitness", "diverged", "gains", "config",
-                "jaxuw_version"):
+    for key in (
+        "max_abs_e1_last10",
+        "max_abs_do_error_last10",
+        "fitness",
+        "diverged",
+        "gains",
+        "config",
+        "jaxuw_version",
+    ):
         assert key in m
     assert len(m["max_abs_e1_last10"]) == 2 and m["diverged"] is False and np.isfinite(m["fitness"])
-    assert m["gains"] == {"K1": 1.0, "K2": 19.0, "psi": 470.0, "gamma1": 0.5625, "gamma2": 0.0566,
-                          "mu": 47.0, "B": 27.0}
+    assert m["gains"] == {
+        "K1": 1.0,
+        "K2": 19.0,
+        "psi": 470.0,
+        "gamma1": 0.5625,
+        "gamma2": 0.0566,
+        "mu": 47.0,
+        "B": 27.0,
+    }
     assert m["config"]["task"]["duration"] == 1.0 and m["config"]["sim"]["dt"] == 0.0005
     tr = np.load(out / "trace.npz")
     for key in ("t", "phi", "phi_d", "dphi", "tau", "f_dis", "fhat", "ftilde", "e1", "v_w"):
@@ -31,12 +45,22 @@ def test_simulate_writes_metrics_and_trace(tmp_path):
 
 
 def test_simulate_pd_and_explicit_gains(tmp_path):
-    r = run_cli(["simulate", "--controller", "pd", "--pd-gains", "Kp=70,Kv=30", "--out", str(tmp_path / "pd"), *SHORT])
+    r = run_cli(
+        ["simulate", "--controller", "pd", "--pd-gains", "Kp=70,Kv=30", "--out", str(tmp_path / "pd"), *SHORT]
+    )
     assert r.returncode == 0, r.stderr
     m = json.loads((tmp_path / "pd" / "metrics.json").read_text())
     assert m["controller"] == "pd" and m["gains"] == {"Kp": 70.0, "Kv": 30.0}
-    r = run_cli(["simulate", "--gains", "K1=5,K2=20,psi=400,gamma1=0.5,gamma2=0.05,mu=40,B=20",
-                 "--out", str(tmp_path / "man"), *SHORT])
+    r = run_cli(
+        [
+            "simulate",
+            "--gains",
+            "K1=5,K2=20,psi=400,gamma1=0.5,gamma2=0.05,mu=40,B=20",
+            "--out",
+            str(tmp_path / "man"),
+            *SHORT,
+        ]
+    )
     r2 = run_cli(["simulate", "--gains", "paper-manual", "--out", str(tmp_path / "man2"), *SHORT])
     assert r.returncode == 0 and r2.returncode == 0, r.stderr + r2.stderr
     a = json.loads((tmp_path / "man" / "metrics.json").read_text())
@@ -44,26 +68,29 @@ def test_simulate_pd_and_explicit_gains(tmp_path):
     assert a["fitness"] == b["fitness"]
 
 
-@pytest.mark.parametrize("args,needle", [
-    (["--gains", "K9=1"], "--gains: unknown key 'K9' (allowed: K1, K2, psi, gamma1, gamma2, mu, B)"),
-    (["--gains", "k1=5"], "did you mean K1?"),
-    (["--gains", "gamma3=0.5"], "--gains: unknown key 'gamma3'"),  # a 2-link arm has two γ
-    (["--gains", "K1=abc"], "must be a number"),
-    (["--gains", "fastest"], "--gains"),
-    (["--pd-gains", "Kq=1"], "pd_gains.Kq"),
-    (["--dt", "0"], "--dt (sim.dt): must be > 0"),
-    (["--dt", "-0.001"], "--dt (sim.dt): must be > 0"),
-    (["--dt", "abc"], "--dt"),
-    (["--duration", "5"], "--duration (task.duration): must be >= task.eval_window"),
-    (["--set", "plant.length=[0.35,-0.31]"], "plant.length: must be > 0"),
-    (["--set", "plant.m_dry=[0,1]"], "plant.m_dry: must be > 0"),
-    (["--set", "plant.radius=0.1"], "plant.radius: must be a list of numbers"),
-    (["--set", "plant.colour=1"], "unknown key 'plant.colour'"),
-    (["--set", "sim.integrator=rk7"], "sim.integrator: must be one of"),
-    (["--controller", "lqr"], "invalid choice"),
-    (["--controller", "pd", "--gains", "paper-manual"], "takes --pd-gains"),
-    (["--out", "/proc/forbidden/x"], "--out: cannot write"),
-])
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--gains", "K9=1"], "--gains: unknown key 'K9' (allowed: K1, K2, psi, gamma1, gamma2, mu, B)"),
+        (["--gains", "k1=5"], "did you mean K1?"),
+        (["--gains", "gamma3=0.5"], "--gains: unknown key 'gamma3'"),  # a 2-link arm has two γ
+        (["--gains", "K1=abc"], "must be a number"),
+        (["--gains", "fastest"], "--gains"),
+        (["--pd-gains", "Kq=1"], "pd_gains.Kq"),
+        (["--dt", "0"], "--dt (sim.dt): must be > 0"),
+        (["--dt", "-0.001"], "--dt (sim.dt): must be > 0"),
+        (["--dt", "abc"], "--dt"),
+        (["--duration", "5"], "--duration (task.duration): must be >= task.eval_window"),
+        (["--set", "plant.length=[0.35,-0.31]"], "plant.length: must be > 0"),
+        (["--set", "plant.m_dry=[0,1]"], "plant.m_dry: must be > 0"),
+        (["--set", "plant.radius=0.1"], "plant.radius: must be a list of numbers"),
+        (["--set", "plant.colour=1"], "unknown key 'plant.colour'"),
+        (["--set", "sim.integrator=rk7"], "sim.integrator: must be one of"),
+        (["--controller", "lqr"], "invalid choice"),
+        (["--controller", "pd", "--gains", "paper-manual"], "takes --pd-gains"),
+        (["--out", "/proc/forbidden/x"], "--out: cannot write"),
+    ],
+)
 def test_simulate_bad_input_exits_2_with_one_line(tmp_path, args, needle):
     r = run_cli(["simulate", *args], cwd=tmp_path)
     assert r.returncode == 2
@@ -100,8 +127,10 @@ def test_atomic_writes_get_the_usual_file_mode(tmp_path):
 
 def test_conditioning_flag_reports_the_spread_and_the_compile_cache_is_written(tmp_path):
     out, cache = tmp_path / "run", tmp_path / "cache"
-    r = run_cli(["simulate", "--gains", "paper-ga", "--conditioning", "--out", str(out), *SHORT],
-                env={"JAXUW_CACHE_DIR": str(cache)})
+    r = run_cli(
+        ["simulate", "--gains", "paper-ga", "--conditioning", "--out", str(out), *SHORT],
+        env={"JAXUW_CACHE_DIR": str(cache)},
+    )
     assert r.returncode == 0, r.stderr
     assert cache.is_dir() and any(cache.iterdir())
     assert "fitness spread, 1e-12 rad" in r.stdout and "well-conditioned" in r.stdout

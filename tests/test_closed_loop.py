@@ -1,16 +1,15 @@
 """The controller's equations in the closed loop (docs/MODEL.md §3) and agreement with the NumPy twin."""
 
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from jaxuw.control import controller as C
-from jaxuw.sim.closed_loop import ClosedLoopState, closed_loop_derivative, initial_state
-from jaxuw.params import PAPER_GA, Controller, Plant, Task
-from jaxuw.sim.simulate import as_arrays
 from jaxuw.model.task import desired_trajectory
+from jaxuw.params import PAPER_GA, Controller, Plant, Task
+from jaxuw.sim.closed_loop import ClosedLoopState, closed_loop_derivative, initial_state
+from jaxuw.sim.simulate import as_arrays
 from tests import numpy_twin as twin
 from tests.conftest import random_gains
 
@@ -81,12 +80,26 @@ def test_closed_loop_derivative_matches_numpy_twin(rng, do_error, variant):
     for i in range(30):
         g, x, t = one(gains, i), random_state(rng), float(rng.uniform(0, 60))
         dx, sig = deriv(t, x, g, plant, TASK, ctrl, cen)
-        gd = {k: np.asarray(getattr(gains, k))[i:i + 1] for k in ("K1", "K2", "psi", "mu", "B", "gamma")}
+        gd = {k: np.asarray(getattr(gains, k))[i : i + 1] for k in ("K1", "K2", "psi", "mu", "B", "gamma")}
         (dq, ddq, dW, de3), (e1, ft, tau) = twin.closed_loop_rhs(
-            t, np.asarray(x.phi)[None], np.asarray(x.dphi)[None], np.asarray(x.ctrl.W).T[None],
-            np.asarray(x.ctrl.e3hat)[None], gd, P, do_error=do_error)
-        for a, b in [(dx.phi, dq), (dx.dphi, ddq), (dx.ctrl.W.T, dW), (dx.ctrl.e3hat, de3),
-                     (sig.e1, e1), (sig.ftilde, ft), (sig.tau, tau)]:
+            t,
+            np.asarray(x.phi)[None],
+            np.asarray(x.dphi)[None],
+            np.asarray(x.ctrl.W).T[None],
+            np.asarray(x.ctrl.e3hat)[None],
+            gd,
+            P,
+            do_error=do_error,
+        )
+        for a, b in [
+            (dx.phi, dq),
+            (dx.dphi, ddq),
+            (dx.ctrl.W.T, dW),
+            (dx.ctrl.e3hat, de3),
+            (sig.e1, e1),
+            (sig.ftilde, ft),
+            (sig.tau, tau),
+        ]:
             b = np.asarray(b)[0]
             scale = max(1.0, np.abs(b).max())
             np.testing.assert_allclose(np.asarray(a), b, rtol=0, atol=1e-12 * scale)

@@ -6,13 +6,20 @@ import os
 import numpy as np
 import pytest
 
-from jaxuw.report.compare import compare
 from jaxuw.config import from_dict
+from jaxuw.report.compare import compare
 from tests.conftest import run_cli
 
 SCENARIO = ["--duration", "2", "--dt", "0.0005", "--set", "sim.policy=uniform", "--set", "task.eval_window=1"]
-FIGURES = ["fig05_current", "fig07_08_tracking", "fig09_10_disturbance", "fig11_torques",
-           "fig12_errors_ga_vs_manual", "fig14_torques_ga_vs_manual", "fig15_16_pd_vs_proposed"]
+FIGURES = [
+    "fig05_current",
+    "fig07_08_tracking",
+    "fig09_10_disturbance",
+    "fig11_torques",
+    "fig12_errors_ga_vs_manual",
+    "fig14_torques_ga_vs_manual",
+    "fig15_16_pd_vs_proposed",
+]
 
 
 def check_rows(rows):
@@ -40,7 +47,9 @@ def test_compare_api_writes_everything(tmp_path):
 
 def test_tune_then_compare_and_plot_cli(tmp_path):
     run = tmp_path / "run"
-    r = run_cli(["tune", "--population", "4", "--generations", "3", *SCENARIO, "--no-progress", "--out", str(run)])
+    r = run_cli(
+        ["tune", "--population", "4", "--generations", "3", *SCENARIO, "--no-progress", "--out", str(run)]
+    )
     assert r.returncode == 0, r.stderr
     out = tmp_path / "cmp"
     r = run_cli(["compare", "--gains-file", str(run / "best.json"), *SCENARIO, "--out", str(out)])
@@ -60,11 +69,14 @@ def test_tune_then_compare_and_plot_cli(tmp_path):
         assert (run / "figures" / f"{stem}.png").stat().st_size > 1000
 
 
-@pytest.mark.parametrize("args,needle", [
-    (["compare", "--gains-file", "missing.json"], "--gains-file: no such file"),
-    (["plot", "not-a-run"], "RUN_DIR: no such folder 'not-a-run'"),
-    (["compare", "--dt", "-1"], "--dt (sim.dt)"),
-])
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["compare", "--gains-file", "missing.json"], "--gains-file: no such file"),
+        (["plot", "not-a-run"], "RUN_DIR: no such folder 'not-a-run'"),
+        (["compare", "--dt", "-1"], "--dt (sim.dt)"),
+    ],
+)
 def test_compare_plot_bad_input(tmp_path, args, needle):
     r = run_cli(args, cwd=tmp_path)
     assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
@@ -77,8 +89,18 @@ def test_reproduce_paper_script_quick(tmp_path):
 
     from tests.conftest import ROOT
 
-    r = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "reproduce_paper.py"), "--quick",
-                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [
+            sys.executable,
+            os.path.join(ROOT, "scripts", "reproduce_paper.py"),
+            "--quick",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr
     rep = (tmp_path / "REPORT.md").read_text()
     assert "8.14e-04" in rep or "0.000814" in rep
@@ -94,15 +116,18 @@ def test_reproduce_paper_script_quick(tmp_path):
 
 def test_compare_and_plot_reject_bad_files_before_writing(tmp_path):
     (tmp_path / "adir").mkdir()
-    (tmp_path / "bad.json").write_text('{"gains": {"K1": 1, "K2": 19, "psi": 470, "gamma1": 0.5, "gamma2": 0.05, '
-                                       '"mu": 0, "B": 27}}')
+    (tmp_path / "bad.json").write_text(
+        '{"gains": {"K1": 1, "K2": 19, "psi": 470, "gamma1": 0.5, "gamma2": 0.05, "mu": 0, "B": 27}}'
+    )
     run = tmp_path / "run"
     run.mkdir()
     (run / "config.toml").write_text("[ga]\nseed = 0\n")  # a run folder without best.json
     before = sorted(os.listdir(tmp_path))
-    for args, needle in [(["compare", "--gains-file", "adir", "--out", "o"], "--gains-file: cannot read"),
-                         (["compare", "--gains-file", "bad.json", "--out", "o"], "gains.mu: must be > 0"),
-                         (["plot", "run"], "RUN_DIR: no such file")]:
+    for args, needle in [
+        (["compare", "--gains-file", "adir", "--out", "o"], "--gains-file: cannot read"),
+        (["compare", "--gains-file", "bad.json", "--out", "o"], "gains.mu: must be > 0"),
+        (["plot", "run"], "RUN_DIR: no such file"),
+    ]:
         r = run_cli(args, cwd=tmp_path)
         assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert sorted(os.listdir(tmp_path)) == before and os.listdir(run) == ["config.toml"]
@@ -112,11 +137,18 @@ def test_plotting_leaves_the_matplotlib_backend_alone():
     import subprocess
     import sys
 
-    code = ("import matplotlib; before = matplotlib.get_backend(); import jaxuw.report.plotting, matplotlib.pyplot as plt; "
-            "assert matplotlib.get_backend() == before, matplotlib.get_backend(); "
-            "import numpy as np, tempfile; d = tempfile.mkdtemp(); "
-            "jaxuw.report.plotting.convergence([{'generation': 0, 'best': 1.0, 'mean': 2.0}, "
-            "{'generation': 1, 'best': 0.5, 'mean': 90.0}], d); assert plt.get_fignums() == []")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
-                       env={**os.environ, "MPLBACKEND": "svg"})
+    code = (
+        "import matplotlib; before = matplotlib.get_backend(); import jaxuw.report.plotting, matplotlib.pyplot as plt; "
+        "assert matplotlib.get_backend() == before, matplotlib.get_backend(); "
+        "import numpy as np, tempfile; d = tempfile.mkdtemp(); "
+        "jaxuw.report.plotting.convergence([{'generation': 0, 'best': 1.0, 'mean': 2.0}, "
+        "{'generation': 1, 'best': 0.5, 'mean': 90.0}], d); assert plt.get_fignums() == []"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "MPLBACKEND": "svg"},
+    )
     assert r.returncode == 0, r.stderr

@@ -17,8 +17,21 @@ import pytest
 
 from tests.conftest import ROOT, run_cli
 
-GA_ARGS = ["--duration", "0.5", "--set", "task.eval_window=0.25", "--dt", "5e-4", "--set", "sim.policy=uniform", "--population", "5",
-           "--generations", "4", "--no-progress"]
+GA_ARGS = [
+    "--duration",
+    "0.5",
+    "--set",
+    "task.eval_window=0.25",
+    "--dt",
+    "5e-4",
+    "--set",
+    "sim.policy=uniform",
+    "--population",
+    "5",
+    "--generations",
+    "4",
+    "--no-progress",
+]
 
 
 def _free_port() -> int:
@@ -31,9 +44,29 @@ def _two_processes(args, timeout=300):
     """Run ``jaxuw tune ARGS`` as processes 0 and 1 of a 2-process job; returns their results."""
     port = _free_port()
     env = {**os.environ, "PYTHONPATH": ROOT}
-    procs = [subprocess.Popen([sys.executable, "-m", "jaxuw", "tune", *args, "--coordinator", f"127.0.0.1:{port}",
-                               "--num-processes", "2", "--process-id", str(i)], cwd=ROOT, env=env,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in range(2)]
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "jaxuw",
+                "tune",
+                *args,
+                "--coordinator",
+                f"127.0.0.1:{port}",
+                "--num-processes",
+                "2",
+                "--process-id",
+                str(i),
+            ],
+            cwd=ROOT,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(2)
+    ]
     out = []
     for p in procs:
         try:
@@ -93,14 +126,25 @@ def test_two_processes_match_one_device_within_tolerance(runs):
     np.testing.assert_allclose(a["fitness"], b["fitness"], rtol=1e-6)
     ha, hb = _history(runs / "p2"), _history(runs / "p1d1")
     for ra, rb in zip(ha, hb):
-        np.testing.assert_allclose([float(ra[k]) for k in ("best", "mean", "worst")],
-                                   [float(rb[k]) for k in ("best", "mean", "worst")], rtol=1e-6)
+        np.testing.assert_allclose(
+            [float(ra[k]) for k in ("best", "mean", "worst")],
+            [float(rb[k]) for k in ("best", "mean", "worst")],
+            rtol=1e-6,
+        )
 
 
 def test_only_process_0_writes(runs):
     names = sorted(os.listdir(runs / "p2"))
-    assert names == ["best.json", "checkpoint.npz", "checkpoint.prev.npz", "config.toml", "history.csv",
-                     "manifest.json", "population.npz", "timing.json"]
+    assert names == [
+        "best.json",
+        "checkpoint.npz",
+        "checkpoint.prev.npz",
+        "config.toml",
+        "history.csv",
+        "manifest.json",
+        "population.npz",
+        "timing.json",
+    ]
 
 
 def test_an_error_on_process_0_reaches_every_process(tmp_path):
@@ -110,9 +154,14 @@ def test_an_error_on_process_0_reaches_every_process(tmp_path):
         assert "no run directory" in err and "Traceback" not in err
 
 
-@pytest.mark.parametrize("flags, field", [(["--num-processes", "0"], "--num-processes"),
-                                          (["--coordinator", "localhost"], "--coordinator"),
-                                          (["--num-processes", "2", "--process-id", "2"], "--process-id")])
+@pytest.mark.parametrize(
+    "flags, field",
+    [
+        (["--num-processes", "0"], "--num-processes"),
+        (["--coordinator", "localhost"], "--coordinator"),
+        (["--num-processes", "2", "--process-id", "2"], "--process-id"),
+    ],
+)
 def test_bad_distributed_flags_are_one_line(tmp_path, flags, field):
     r = run_cli(["tune", *flags, "--out", str(tmp_path / "run")], cwd=tmp_path)
     assert r.returncode == 2 and field in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
@@ -127,19 +176,59 @@ def test_a_signal_to_one_process_stops_every_process_at_one_generation(tmp_path)
 
     from tests.test_tune import _wait_for_generations
 
-    args = ["--duration", "2", "--set", "task.eval_window=0.5", "--dt", "5e-4", "--set", "sim.policy=uniform",
-            "--population", "5", "--generations", "30", "--seed", "3", "--no-progress"]
+    args = [
+        "--duration",
+        "2",
+        "--set",
+        "task.eval_window=0.5",
+        "--dt",
+        "5e-4",
+        "--set",
+        "sim.policy=uniform",
+        "--population",
+        "5",
+        "--generations",
+        "30",
+        "--seed",
+        "3",
+        "--no-progress",
+    ]
     ref = tmp_path / "ref"
     r = run_cli(["tune", *args, "--devices", "2", "--out", str(ref)])
     assert r.returncode == 0, r.stderr
     cut, port = tmp_path / "cut", _free_port()
     env = {**os.environ, "PYTHONPATH": ROOT}
-    procs = [subprocess.Popen([sys.executable, "-m", "jaxuw", "tune", *args, "--devices", "1", "--out", str(cut),
-                               "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", "--process-id", str(i)],
-                              cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-             for i in range(2)]
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "jaxuw",
+                "tune",
+                *args,
+                "--devices",
+                "1",
+                "--out",
+                str(cut),
+                "--coordinator",
+                f"127.0.0.1:{port}",
+                "--num-processes",
+                "2",
+                "--process-id",
+                str(i),
+            ],
+            cwd=ROOT,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(2)
+    ]
     try:
-        assert _wait_for_generations(str(cut), 2, procs[0], timeout=240), "run ended before it could be signalled"
+        assert _wait_for_generations(str(cut), 2, procs[0], timeout=240), (
+            "run ended before it could be signalled"
+        )
         time.sleep(0.05)
         procs[1].send_signal(signal.SIGTERM)
         results = [p.communicate(timeout=120) for p in procs]

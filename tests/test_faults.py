@@ -34,9 +34,16 @@ DISK_FULL = textwrap.dedent("""
 def test_disk_full_is_one_line_and_resume_gives_the_uninterrupted_result(tmp_path):
     out = tmp_path / "run"
     env = dict(os.environ)
-    env.setdefault("JAXUW_CACHE_DIR", os.path.join(tempfile.gettempdir(), "jaxuw-test-compile-cache"))  # as run_cli
-    r = subprocess.run([sys.executable, "-c", DISK_FULL, "tune", *SMALL_ARGS, "--out", str(out)],
-                       capture_output=True, text=True, timeout=600, env=env)
+    env.setdefault(
+        "JAXUW_CACHE_DIR", os.path.join(tempfile.gettempdir(), "jaxuw-test-compile-cache")
+    )  # as run_cli
+    r = subprocess.run(
+        [sys.executable, "-c", DISK_FULL, "tune", *SMALL_ARGS, "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
     assert r.returncode == 2, r.stderr
     line = r.stderr.strip()
     assert len(line.splitlines()) == 1 and "Traceback" not in line, line
@@ -55,14 +62,32 @@ def test_a_second_run_on_a_locked_directory_exits_2_and_a_stale_lock_is_taken_ov
     """Two `jaxuw tune --resume DIR` at once: the second exits 2 naming the first; after the first is
     killed (kill -9: its lock stays behind, its pid is gone) a resume takes the lock over."""
     out = tmp_path / "run"
-    long = ["--population", "6", "--generations", "400", "--duration", "1", "--dt", "0.0005", "--set", "sim.policy=uniform",
-            "--set", "task.eval_window=0.5", "--no-progress"]
+    long = [
+        "--population",
+        "6",
+        "--generations",
+        "400",
+        "--duration",
+        "1",
+        "--dt",
+        "0.0005",
+        "--set",
+        "sim.policy=uniform",
+        "--set",
+        "task.eval_window=0.5",
+        "--no-progress",
+    ]
     assert run_cli(["tune", *long, "--out", str(out), "--stop-after", "1"]).returncode == 0
     assert ".jaxuw.lock" not in os.listdir(out)  # released at the end of a run
     env = dict(os.environ)
     env.setdefault("JAXUW_CACHE_DIR", os.path.join(tempfile.gettempdir(), "jaxuw-test-compile-cache"))
-    first = subprocess.Popen([sys.executable, "-m", "jaxuw", "tune", "--resume", str(out), "--no-progress"],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    first = subprocess.Popen(
+        [sys.executable, "-m", "jaxuw", "tune", "--resume", str(out), "--no-progress"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     try:
         deadline = time.time() + 120
         while not (out / ".jaxuw.lock").exists():
@@ -115,8 +140,17 @@ def test_damaged_checkpoint_is_reported_once(tmp_path):
 
 
 def test_simulate_warns_about_gains_outside_the_design_conditions(tmp_path):
-    r = run_cli(["simulate", "--gains", "K1=0,K2=0.5,psi=470,gamma1=0.5,gamma2=0.05,mu=47,B=27", "--duration", "0.05",
-                 "--set", "task.eval_window=0.02"])
+    r = run_cli(
+        [
+            "simulate",
+            "--gains",
+            "K1=0,K2=0.5,psi=470,gamma1=0.5,gamma2=0.05,mu=47,B=27",
+            "--duration",
+            "0.05",
+            "--set",
+            "task.eval_window=0.02",
+        ]
+    )
     assert r.returncode == 0, r.stderr
     warn = [line for line in r.stderr.splitlines() if "warning" in line]
     assert len(warn) == 1 and "K1 > 0 (got 0)" in warn[0] and "K2 > 1 (got 0.5)" in warn[0]
@@ -124,13 +158,18 @@ def test_simulate_warns_about_gains_outside_the_design_conditions(tmp_path):
     assert r.returncode == 0 and "warning" not in r.stderr
 
 
-@pytest.mark.parametrize("module,args,extra", [
-    ("optax", ["tune", "--method", "gradient", "--out", "run"], "tuners"),
-    ("matplotlib", ["compare", "--out", "run"], "plots"),
-])
+@pytest.mark.parametrize(
+    "module,args,extra",
+    [
+        ("optax", ["tune", "--method", "gradient", "--out", "run"], "tuners"),
+        ("matplotlib", ["compare", "--out", "run"], "plots"),
+    ],
+)
 def test_a_missing_optional_dependency_names_its_extra(tmp_path, module, args, extra):
     code = f"import sys; sys.modules[{module!r}] = None; from jaxuw.cli import main; sys.exit(main({args!r}))"
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    r = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path
+    )
     assert r.returncode == 2 and f"pip install 'jaxuw[{extra}]'" in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and os.listdir(tmp_path) == []
 

@@ -6,20 +6,25 @@ import os
 import numpy as np
 import pytest
 
-from jaxuw.opt import ga as GA
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.opt import RandomSearch, gene_box
+from jaxuw.opt import ga as GA
 from tests.conftest import run_cli
 
-RANGES = {"K1": {"low": 0.1, "high": 50.0, "scale": "log", "bits": 6}, "K2": {"low": 0.0, "high": 30.0, "bits": 4},
-          "gamma2": {"low": 0.01, "high": 1.0}}
+RANGES = {
+    "K1": {"low": 0.1, "high": 50.0, "scale": "log", "bits": 6},
+    "K2": {"low": 0.0, "high": 30.0, "bits": 4},
+    "gamma2": {"low": 0.01, "high": 1.0},
+}
 
 
 def test_levels_decode_to_the_range_linear_and_log():
     cfg = from_dict({"ga": {"genes": RANGES}})
     code = GA.coding(cfg.ga, 2)
     assert code.bits == (6, 4, 9, 9, 9, 9, 9) and GA.chromosome_length(code, 2) == 55
-    levels = np.array([[0, 0, 7, 288, 0, 47, 27], [63, 15, 7, 288, 511, 47, 27], [21, 5, 7, 288, 255, 47, 27]], float)
+    levels = np.array(
+        [[0, 0, 7, 288, 0, 47, 27], [63, 15, 7, 288, 511, 47, 27], [21, 5, 7, 288, 255, 47, 27]], float
+    )
     g = GA.genes_to_gains(levels, cfg.ga)
     np.testing.assert_allclose(g.K1, [0.1, 50.0, 0.1 * 500 ** (21 / 63)], rtol=1e-14)  # geometric
     np.testing.assert_allclose(g.K2, [0.0, 30.0, 10.0], rtol=1e-14)  # linear, 2^4 levels inclusive
@@ -47,11 +52,33 @@ def test_validity_is_checked_on_the_decoded_values():
 
 def test_ga_with_ranges_through_the_cli(tmp_path):
     toml = tmp_path / "ranges.toml"
-    toml.write_text("[ga.genes.K1]\nlow = 0.1\nhigh = 50.0\nscale = \"log\"\nbits = 6\n"
-                    "[ga.genes.K2]\nlow = 0.0\nhigh = 30.0\nbits = 4\n")
+    toml.write_text(
+        '[ga.genes.K1]\nlow = 0.1\nhigh = 50.0\nscale = "log"\nbits = 6\n'
+        "[ga.genes.K2]\nlow = 0.0\nhigh = 30.0\nbits = 4\n"
+    )
     out = tmp_path / "run"
-    r = run_cli(["tune", "--config", str(toml), "--population", "6", "--generations", "3", "--duration", "1",
-                 "--dt", "0.0005", "--set", "sim.policy=uniform", "--set", "task.eval_window=0.5", "--no-progress", "--out", str(out)])
+    r = run_cli(
+        [
+            "tune",
+            "--config",
+            str(toml),
+            "--population",
+            "6",
+            "--generations",
+            "3",
+            "--duration",
+            "1",
+            "--dt",
+            "0.0005",
+            "--set",
+            "sim.policy=uniform",
+            "--set",
+            "task.eval_window=0.5",
+            "--no-progress",
+            "--out",
+            str(out),
+        ]
+    )
     assert r.returncode == 0, r.stderr
     best = json.loads((out / "best.json").read_text())
     assert len(best["chromosome"]) == 55
@@ -65,12 +92,18 @@ def test_ga_with_ranges_through_the_cli(tmp_path):
     assert r.returncode == 0 and "already complete" in r.stdout, r.stderr
 
 
-@pytest.mark.parametrize("text,needle", [
-    ("[ga.genes.K1]\nlow = 5.0\nhigh = 1.0\n", "ga.genes.K1: must have low < high"),
-    ("[ga.genes.K1]\nlow = 0.0\nhigh = 1.0\nscale = \"log\"\n", "ga.genes.K1.low: must be > 0 with scale"),
-    ("[ga.genes.K1]\nlow = 1.0\nhigh = 2.0\nbits = 31\n", "ga.genes.K1.bits: must be an integer in [1, 30]"),
-    ("[ga.genes.kappa]\nlow = 1.0\nhigh = 2.0\n", "unknown key 'ga.genes.kappa'"),
-])
+@pytest.mark.parametrize(
+    "text,needle",
+    [
+        ("[ga.genes.K1]\nlow = 5.0\nhigh = 1.0\n", "ga.genes.K1: must have low < high"),
+        ('[ga.genes.K1]\nlow = 0.0\nhigh = 1.0\nscale = "log"\n', "ga.genes.K1.low: must be > 0 with scale"),
+        (
+            "[ga.genes.K1]\nlow = 1.0\nhigh = 2.0\nbits = 31\n",
+            "ga.genes.K1.bits: must be an integer in [1, 30]",
+        ),
+        ("[ga.genes.kappa]\nlow = 1.0\nhigh = 2.0\n", "unknown key 'ga.genes.kappa'"),
+    ],
+)
 def test_bad_ranges_are_one_line(tmp_path, text, needle):
     toml = tmp_path / "bad.toml"
     toml.write_text(text)

@@ -9,16 +9,23 @@ import numpy as np
 import pytest
 
 import jaxuw
-from jaxuw.sim import kernel
-from jaxuw.sim.closed_loop import ClosedLoopState, closed_loop_derivative
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.control.controller import NNDOState, rbf_centres
-from jaxuw.params import PAPER_GA, PAPER_MANUAL, Controller, Plant, SimSettings, Task
-from jaxuw.sim.integrators import INTEGRATORS
 from jaxuw.model.numerics import sincos
+from jaxuw.params import PAPER_GA, PAPER_MANUAL, Controller, Plant, SimSettings, Task
 from jaxuw.run.xla_setup import loops_are_one_kernel
-from jaxuw.sim.rollout import (rollout_metrics, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit,
-                               steps_per_rollout, switched_stepper, time_grid)
+from jaxuw.sim import kernel
+from jaxuw.sim.closed_loop import ClosedLoopState, closed_loop_derivative
+from jaxuw.sim.integrators import INTEGRATORS
+from jaxuw.sim.rollout import (
+    rollout_metrics,
+    rollout_metrics_batch,
+    rollout_metrics_jit,
+    rollout_trace_jit,
+    steps_per_rollout,
+    switched_stepper,
+    time_grid,
+)
 from jaxuw.sim.simulate import as_arrays
 from tests.conftest import random_gains
 
@@ -28,13 +35,24 @@ TASK = as_arrays(Task(duration=2.0, eval_window=1.0), F64)
 
 
 def _random_state(rng, n_nodes=128):
-    return ClosedLoopState(jnp.asarray(rng.uniform(-3, 3, 2)), jnp.asarray(rng.uniform(-2, 2, 2)),
-                           NNDOState(jnp.asarray(rng.normal(0, 0.5, (2, n_nodes))), jnp.asarray(rng.normal(0, 3, 2))))
+    return ClosedLoopState(
+        jnp.asarray(rng.uniform(-3, 3, 2)),
+        jnp.asarray(rng.uniform(-2, 2, 2)),
+        NNDOState(jnp.asarray(rng.normal(0, 0.5, (2, n_nodes))), jnp.asarray(rng.normal(0, 3, 2))),
+    )
 
 
-@pytest.mark.parametrize("do_error,integrator,store", [("paper", "rk4", False), ("drag", "rk4", True), ("paper", "dp5", False),
-                                                            ("paper", "srk4", True), ("paper", "qsrk5", False),
-                                                            ("paper", "qsrk5", True)])
+@pytest.mark.parametrize(
+    "do_error,integrator,store",
+    [
+        ("paper", "rk4", False),
+        ("drag", "rk4", True),
+        ("paper", "dp5", False),
+        ("paper", "srk4", True),
+        ("paper", "qsrk5", False),
+        ("paper", "qsrk5", True),
+    ],
+)
 def test_one_step_equals_generic_rk4(rng, do_error, integrator, store):
     """At random states and times, for random gains, a plant with a current direction and a wave
     component and every calibration option changed (C_a, link inertia, weight, drag area), a task and
@@ -42,18 +60,38 @@ def test_one_step_equals_generic_rk4(rng, do_error, integrator, store):
     rk4_step(closed_loop_derivative) to 1e-12; the same for the other tableaux against
     explicit_rk_step, with and without stored stage values."""
     ctrl = Controller(do_error=do_error, mc_offset=2.5, mc_amplitude=0.7, cc_offset=1.2, cc_amplitude=0.3)
-    plant = as_arrays(Plant(current=jaxuw.Current(direction=0.4, oscillation_amplitude=0.2,
-                                                  oscillation_frequency=1.3),
-                            ca=0.6, inertia_factor=1.0 / 12.0, net_weight=0.5, drag_area="disc"), F64)
-    task = as_arrays(Task(amplitude=(2.0, 1.0), frequency=(0.7, 0.3), phase=(0.2, 1.1), offset=(0.3, -0.4),
-                          duration=2.0, eval_window=1.0), F64)
+    plant = as_arrays(
+        Plant(
+            current=jaxuw.Current(direction=0.4, oscillation_amplitude=0.2, oscillation_frequency=1.3),
+            ca=0.6,
+            inertia_factor=1.0 / 12.0,
+            net_weight=0.5,
+            drag_area="disc",
+        ),
+        F64,
+    )
+    task = as_arrays(
+        Task(
+            amplitude=(2.0, 1.0),
+            frequency=(0.7, 0.3),
+            phase=(0.2, 1.1),
+            offset=(0.3, -0.4),
+            duration=2.0,
+            eval_window=1.0,
+        ),
+        F64,
+    )
     centres = jnp.asarray(rbf_centres(ctrl, 2))
 
     @jax.jit
     def both(g, t, x):
         h = 5e-4
-        fast = kernel.FusedStepper(g, plant, task, ctrl, centres, integrator, store_stage_values=store)(t, x, h)
-        ref = INTEGRATORS[integrator](lambda s, y: closed_loop_derivative(s, y, g, plant, task, ctrl, centres), t, x, h)
+        fast = kernel.FusedStepper(g, plant, task, ctrl, centres, integrator, store_stage_values=store)(
+            t, x, h
+        )
+        ref = INTEGRATORS[integrator](
+            lambda s, y: closed_loop_derivative(s, y, g, plant, task, ctrl, centres), t, x, h
+        )
         return fast, ref
 
     batch = random_gains(rng, 6)
@@ -66,11 +104,22 @@ def test_one_step_equals_generic_rk4(rng, do_error, integrator, store):
 
 
 OPTIONS = {  # every SUPPORTED field of kernel.FUSED_FIELDS not already changed in the test above
-    "plant-numbers": (dict(m_dry=(9.0, 4.0), length=(0.9, 0.7), radius=(0.12, 0.08), rho=1025.0, g=9.78, cd=1.1), {}, {}),
+    "plant-numbers": (
+        dict(m_dry=(9.0, 4.0), length=(0.9, 0.7), radius=(0.12, 0.08), rho=1025.0, g=9.78, cd=1.1),
+        {},
+        {},
+    ),
     "current-step": (dict(current=jaxuw.Current(base=0.2, step=0.8, step_time=20.0, steepness=2.0)), {}, {}),
     "centres": ({}, {}, dict(n_nodes=64, centre_low=-2.0, centre_high=3.0)),
-    "waypoints": ({}, dict(trajectory="waypoints", waypoint_t=(0.0, 10.0, 30.0, 60.0),
-                           waypoint_phi=((0.0, 0.5), (1.0, -0.5), (-1.0, 1.0), (0.0, 0.0))), {}),
+    "waypoints": (
+        {},
+        dict(
+            trajectory="waypoints",
+            waypoint_t=(0.0, 10.0, 30.0, 60.0),
+            waypoint_phi=((0.0, 0.5), (1.0, -0.5), (-1.0, 1.0), (0.0, 0.0)),
+        ),
+        {},
+    ),
     "float32": ({}, {}, {}),
 }
 
@@ -95,7 +144,9 @@ def test_one_step_equals_generic_for_each_supported_option(rng, option):
     def both(g, t, x):
         h = 5e-4
         fast = kernel.FusedStepper(g, plant, task, ctrl, centres, "qsrk5")(t, x, h)
-        ref = INTEGRATORS["qsrk5"](lambda s, y: closed_loop_derivative(s, y, g, plant, task, ctrl, centres), t, x, h)
+        ref = INTEGRATORS["qsrk5"](
+            lambda s, y: closed_loop_derivative(s, y, g, plant, task, ctrl, centres), t, x, h
+        )
         return fast, ref
 
     batch = random_gains(rng, 3)
@@ -122,9 +173,15 @@ def test_switched_step_equals_the_fixed_step(rng, store):
     @jax.jit
     def both(g, t, x, h, method):
         one = kernel.FusedStepper(g, PLANT, TASK, ctrl, centres, names, store_stage_values=store)
-        fixed = [kernel.FusedStepper(g, PLANT, TASK, ctrl, centres, n, store_stage_values=store) for n in names]
-        return (one(t, x, h, None, method), [f(t, x, h) for f in fixed],
-                one.time_table(t, h, method), [f.time_table(t, h) for f in fixed])
+        fixed = [
+            kernel.FusedStepper(g, PLANT, TASK, ctrl, centres, n, store_stage_values=store) for n in names
+        ]
+        return (
+            one(t, x, h, None, method),
+            [f(t, x, h) for f in fixed],
+            one.time_table(t, h, method),
+            [f.time_table(t, h) for f in fixed],
+        )
 
     batch = random_gains(rng, 3)
     for i in range(3):
@@ -171,7 +228,9 @@ def test_one_loop_equals_one_loop_per_segment(rng):
         sim = SimSettings(switch_margin=0.5, one_loop=one)
         assert [seg.integrator for seg in time_grid(task, sim)] == ["srk4", "qsrk5"]
         out[one] = rollout_metrics_batch(batch, PLANT, task, ctrl=Controller(), sim=sim)
-        took = switched_stepper(as_arrays(PAPER_GA, F64), PLANT, task, Controller(), sim, time_grid(task, sim))
+        took = switched_stepper(
+            as_arrays(PAPER_GA, F64), PLANT, task, Controller(), sim, time_grid(task, sim)
+        )
         assert (took is not None) == one  # the one-loop path is the one taken
     for a, b in zip(out[True], out[False]):
         np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9, atol=1e-12)
@@ -182,7 +241,9 @@ def _fused_instructions(compiled_text: str) -> int:
     import re
 
     comps = dict(re.findall(r"\n(%[\w.\-]+) [^\n]*\{\n(.*?)\n\}", compiled_text, re.S))
-    body = comps[re.search(r"while\(%[\w.]+\), condition=%[\w.\-]+, body=(%[\w.\-]+)", compiled_text).group(1)]
+    body = comps[
+        re.search(r"while\(%[\w.]+\), condition=%[\w.\-]+, body=(%[\w.\-]+)", compiled_text).group(1)
+    ]
     return sum(len(comps[c].split("\n")) for c in re.findall(r"fusion\(.*?calls=(%[\w.\-]+)", body))
 
 
@@ -210,25 +271,32 @@ def test_library_process_without_loop_kernels_gives_the_same_fitness():
     import subprocess
     import sys
 
-    code = ("import json, jax; jax.config.update('jax_enable_x64', True)\n"
-            "import jaxuw, numpy as np\n"
-            "from jaxuw.run.xla_setup import loops_are_one_kernel\n"
-            "from jaxuw.params import Controller, Plant, SimSettings, Task, PAPER_GA, PAPER_MANUAL\n"
-            "from jaxuw.sim.rollout import rollout_metrics_batch\n"
-            "from jaxuw.sim.simulate import as_arrays\n"
-            "assert not loops_are_one_kernel()\n"
-            "F = jax.numpy.float64\n"
-            "m = rollout_metrics_batch(as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F), as_arrays(Plant(), F),\n"
-            "    as_arrays(Task(duration=4.0, eval_window=1.0), F), ctrl=Controller(), sim=SimSettings())\n"
-            "print(json.dumps([np.asarray(a, float).tolist() for a in m]))\n")
+    code = (
+        "import json, jax; jax.config.update('jax_enable_x64', True)\n"
+        "import jaxuw, numpy as np\n"
+        "from jaxuw.run.xla_setup import loops_are_one_kernel\n"
+        "from jaxuw.params import Controller, Plant, SimSettings, Task, PAPER_GA, PAPER_MANUAL\n"
+        "from jaxuw.sim.rollout import rollout_metrics_batch\n"
+        "from jaxuw.sim.simulate import as_arrays\n"
+        "assert not loops_are_one_kernel()\n"
+        "F = jax.numpy.float64\n"
+        "m = rollout_metrics_batch(as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F), as_arrays(Plant(), F),\n"
+        "    as_arrays(Task(duration=4.0, eval_window=1.0), F), ctrl=Controller(), sim=SimSettings())\n"
+        "print(json.dumps([np.asarray(a, float).tolist() for a in m]))\n"
+    )
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXUW_LOOP_KERNEL")}
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
     assert r.returncode == 0, r.stderr
     if not loops_are_one_kernel():  # this process has the CLI's options (tests/conftest.py) …
         pytest.skip("JAXUW_LOOP_KERNEL=0 or an XLA_FLAGS of your own: this process has no one-kernel loops")
     theirs = json.loads(r.stdout.strip().splitlines()[-1])
-    ours = rollout_metrics_batch(as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F64), PLANT,
-                                 as_arrays(Task(duration=4.0, eval_window=1.0), F64), ctrl=Controller(), sim=SimSettings())
+    ours = rollout_metrics_batch(
+        as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F64),
+        PLANT,
+        as_arrays(Task(duration=4.0, eval_window=1.0), F64),
+        ctrl=Controller(),
+        sim=SimSettings(),
+    )
     for a, b in zip(ours, theirs):
         np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9, atol=1e-10)
 
@@ -269,14 +337,21 @@ def test_kernel_applies_only_where_it_is_exact():
     assert not kernel.applies(Plant(), Controller(kind="pd"), s)
     assert not kernel.applies(Plant(), Controller(centres="halton"), s)
     assert not kernel.applies(Plant(drag_model="strip"), Controller(), s)
-    assert not kernel.applies(Plant(m_dry=(1.0, 1.0, 1.0), length=(0.3,) * 3, radius=(0.1,) * 3), Controller(), s)
+    assert not kernel.applies(
+        Plant(m_dry=(1.0, 1.0, 1.0), length=(0.3,) * 3, radius=(0.1,) * 3), Controller(), s
+    )
     assert not kernel.applies(Plant(), Controller(), dataclasses.replace(s, integrator="heun"))
 
 
 def test_multirate_grid_of_the_paper_scenario():
     """60 s, window 10 s, margin 2 s: SRK4 at 2.5 ms to 48 s, then QSRK5 at 0.5 ms; uniform: RK4 at 0.1 ms."""
     coarse, fine = time_grid(Task(), SimSettings())
-    assert (coarse.integrator, coarse.h, coarse.n, coarse.k_window) == ("srk4", 2.5e-3, 19200, 19200)  # no coarse sample in the window
+    assert (coarse.integrator, coarse.h, coarse.n, coarse.k_window) == (
+        "srk4",
+        2.5e-3,
+        19200,
+        19200,
+    )  # no coarse sample in the window
     assert (fine.integrator, fine.h, fine.k0, fine.n) == ("qsrk5", 5e-4, 96000, 24000)
     assert fine.k0 + fine.k_window == 100000  # first window sample at t = 50 s, as on the uniform grid
     assert steps_per_rollout(Task(), SimSettings()) == 43200
@@ -294,14 +369,24 @@ def test_coarse_integrator_is_the_step_before_the_margin():
     the guard's 1e-3 of uniform DP5 at 0.25 ms on a 4-s scenario with a 1-s margin (observed 5.1e-5
     with the previous RK4 0.5-ms coarse step, paper GA: the coarse error decays with its slow K1 = 1 mode)."""
     mixed = SimSettings(switch_margin=1.0)
-    assert [s.integrator for s in time_grid(Task(), SimSettings(policy="uniform", coarse_integrator="euler",
-                                                                 window_integrator="heun"))] == ["rk4"]
+    assert [
+        s.integrator
+        for s in time_grid(
+            Task(), SimSettings(policy="uniform", coarse_integrator="euler", window_integrator="heun")
+        )
+    ] == ["rk4"]
     task = as_arrays(Task(duration=4.0, eval_window=1.0), F64)
     g = as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F64)
-    sims = {"mixed": mixed, "euler": dataclasses.replace(mixed, coarse_integrator="euler"),
-            "heun": dataclasses.replace(mixed, window_integrator="heun"),
-            "uniform": dataclasses.replace(mixed, policy="uniform", integrator="dp5", dt=2.5e-4)}
-    fit = {k: np.asarray(rollout_metrics_batch(g, PLANT, task, ctrl=Controller(), sim=s).fitness) for k, s in sims.items()}
+    sims = {
+        "mixed": mixed,
+        "euler": dataclasses.replace(mixed, coarse_integrator="euler"),
+        "heun": dataclasses.replace(mixed, window_integrator="heun"),
+        "uniform": dataclasses.replace(mixed, policy="uniform", integrator="dp5", dt=2.5e-4),
+    }
+    fit = {
+        k: np.asarray(rollout_metrics_batch(g, PLANT, task, ctrl=Controller(), sim=s).fitness)
+        for k, s in sims.items()
+    }
     np.testing.assert_allclose(fit["mixed"], fit["uniform"], rtol=1e-3)
     assert np.all(np.abs(fit["euler"] / fit["uniform"] - 1) > 1e-5), fit  # the coarse method is used
     assert np.all(np.abs(fit["heun"] / fit["mixed"] - 1) > 1e-5), fit  # and the window method
@@ -313,10 +398,17 @@ def test_multirate_settings_are_validated():
     # the coarse step is the largest whole multiple of window_dt not above coarse_dt
     coarse, _ = time_grid(Task(), SimSettings(window_dt=3e-4, coarse_dt=2e-3))
     assert coarse.h == pytest.approx(1.8e-3) and coarse.n == 26666
-    assert len(time_grid(Task(), SimSettings(window_dt=1.5e-3, coarse_dt=2e-3))) == 1  # 2 ms holds no 2 steps of 1.5 ms
-    for bad, field in (({"policy": "adaptive"}, "sim.policy"), ({"coarse_integrator": "rk5"}, "sim.coarse_integrator"),
-                       ({"window_integrator": "rk5"}, "sim.window_integrator"), ({"switch_margin": -1.0}, "sim.switch_margin"),
-                       ({"window_dt": 0.0}, "sim.window_dt"), ({"window_dt": 7e-4}, "sim.window_dt: must be in")):
+    assert (
+        len(time_grid(Task(), SimSettings(window_dt=1.5e-3, coarse_dt=2e-3))) == 1
+    )  # 2 ms holds no 2 steps of 1.5 ms
+    for bad, field in (
+        ({"policy": "adaptive"}, "sim.policy"),
+        ({"coarse_integrator": "rk5"}, "sim.coarse_integrator"),
+        ({"window_integrator": "rk5"}, "sim.window_integrator"),
+        ({"switch_margin": -1.0}, "sim.switch_margin"),
+        ({"window_dt": 0.0}, "sim.window_dt"),
+        ({"window_dt": 7e-4}, "sim.window_dt: must be in"),
+    ):
         with pytest.raises(ConfigError, match=field):
             from_dict({"sim": bad})
     from_dict({"sim": {"window_dt": 7e-4, "policy": "uniform"}})  # the uniform grid never uses it
@@ -344,8 +436,11 @@ def test_multirate_trace_samples_and_torque_statistics():
     np.testing.assert_allclose(np.asarray(tr.tau_peak), np.asarray(tu.tau_peak), rtol=5e-3)
 
 
-LIGHT = {"plant": {"m_dry": [1.6, 0.68], "ca": 0.7}, "task": {"duration": 4.0, "eval_window": 0.5},
-         "sim": {"switch_margin": 0.2}}
+LIGHT = {
+    "plant": {"m_dry": [1.6, 0.68], "ca": 0.7},
+    "task": {"duration": 4.0, "eval_window": 0.5},
+    "sim": {"switch_margin": 0.2},
+}
 
 
 def test_a_multirate_blow_up_is_never_scored_as_a_bad_controller():
@@ -355,8 +450,8 @@ def test_a_multirate_blow_up_is_never_scored_as_a_bad_controller():
     are fine. evaluate, simulate and the GA's evaluator rerun such a member on the uniform grid, so
     the verdict is the uniform one."""
     from jaxuw.opt import ga as GA
-    from jaxuw.sim.simulate import uniform_policy
     from jaxuw.sim.evaluator import PopulationEvaluator
+    from jaxuw.sim.simulate import uniform_policy
 
     cfg = from_dict(LIGHT)
     genes = np.array([[1, 511, 470, 288, 29, 47, 511], [511] * 7, [1, 19, 470, 288, 29, 47, 27]])
@@ -379,13 +474,14 @@ def test_a_multirate_blow_up_is_never_scored_as_a_bad_controller():
     assert "(diverged there: stability fallback to uniform rk4 at 0.0001 s)" in format_summary(sim)
 
 
-
 def test_sincos_matches_numpy():
     """The kernel's polynomial (sin, cos) is within 2 ulp (of 1) of libm's over |x| <= 1e6 (the time
     table's arguments ω t + phase too: 1e6 rad is 1e5 s at 10 rad/s), and NaN for non-finite input."""
     rng = np.random.default_rng(0)
-    x = np.concatenate([rng.uniform(-r, r, 50_000) for r in (1.0, 10.0, 1e3, 1e5, 1e6)]
-                       + [np.arange(-64, 65) * np.pi / 4, [0.0, 1e-300, np.pi / 4, -np.pi / 4]])
+    x = np.concatenate(
+        [rng.uniform(-r, r, 50_000) for r in (1.0, 10.0, 1e3, 1e5, 1e6)]
+        + [np.arange(-64, 65) * np.pi / 4, [0.0, 1e-300, np.pi / 4, -np.pi / 4]]
+    )
     s, c = jax.jit(sincos)(x)
     assert np.abs(np.asarray(s) - np.sin(x)).max() <= 2.3e-16
     assert np.abs(np.asarray(c) - np.cos(x)).max() <= 2.3e-16
@@ -405,13 +501,17 @@ def test_time_table_is_the_model_functions_at_the_stage_times(trajectory):
     from jaxuw.sim.tableau import TABLEAUX
 
     ctrl = Controller(mc_offset=2.5, mc_amplitude=0.7, cc_offset=1.2, cc_amplitude=0.3)
-    plant = as_arrays(Plant(current=jaxuw.Current(direction=0.4, oscillation_amplitude=0.2,
-                                                  oscillation_frequency=1.3)), F64)
+    plant = as_arrays(
+        Plant(current=jaxuw.Current(direction=0.4, oscillation_amplitude=0.2, oscillation_frequency=1.3)), F64
+    )
     if trajectory == "sine":
         task = Task(amplitude=(2.0, 1.0), frequency=(0.7, 0.3), phase=(0.2, 1.1), offset=(0.3, -0.4))
     else:
-        task = Task(trajectory="waypoints", waypoint_t=(0.0, 10.0, 30.0, 60.0),
-                    waypoint_phi=((0.0, 0.5), (1.0, -0.5), (-1.0, 1.0), (0.0, 0.0)))
+        task = Task(
+            trajectory="waypoints",
+            waypoint_t=(0.0, 10.0, 30.0, 60.0),
+            waypoint_phi=((0.0, 0.5), (1.0, -0.5), (-1.0, 1.0), (0.0, 0.0)),
+        )
     task = prepare(as_arrays(task, F64))
     centres = jnp.asarray(rbf_centres(ctrl, 2))
     for name, tab in TABLEAUX.items():
@@ -424,8 +524,13 @@ def test_time_table_is_the_model_functions_at_the_stage_times(trajectory):
                 ti = jnp.asarray(t, F64) + c * h
                 ref = desired_trajectory(task, ti)
                 mc, cc = nominal_model(ctrl, ti)
-                want = np.concatenate([np.ravel(np.stack([ref.phi, ref.dphi, ref.ddphi])), [mc, cc],
-                                       np.asarray(water_current(plant.current, ti))])
+                want = np.concatenate(
+                    [
+                        np.ravel(np.stack([ref.phi, ref.dphi, ref.ddphi])),
+                        [mc, cc],
+                        np.asarray(water_current(plant.current, ti)),
+                    ]
+                )
                 tol = 4 * np.finfo(float).eps * (1.0 + t) * max(1.0, np.abs(want).max())
                 np.testing.assert_allclose(table[:, i], want, rtol=0, atol=tol)
 

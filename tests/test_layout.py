@@ -27,7 +27,12 @@ STDLIB = set(sys.stdlib_module_names)
 
 
 def _files():
-    files = sorted(os.path.relpath(os.path.join(d, f), ROOT) for d, _, fs in os.walk(ROOT) for f in fs if f.endswith(".py"))
+    files = sorted(
+        os.path.relpath(os.path.join(d, f), ROOT)
+        for d, _, fs in os.walk(ROOT)
+        for f in fs
+        if f.endswith(".py")
+    )
     names = {}
     for f in files:
         parts = ["jaxuw", *f[:-3].split(os.sep)]
@@ -62,7 +67,9 @@ def _module_imports(module_level_only=False):
     graph = {}
     for f, mod in names.items():
         deps = set()
-        for _, imported, alias, top in _imports(ast.parse(open(os.path.join(ROOT, f), encoding="utf-8").read())):
+        for _, imported, alias, top in _imports(
+            ast.parse(open(os.path.join(ROOT, f), encoding="utf-8").read())
+        ):
             if imported.split(".")[0] != "jaxuw" or (module_level_only and not top):
                 continue
             subs = {f"{imported}.{a}" for a in alias if f"{imported}.{a}" in modules}
@@ -75,12 +82,19 @@ def _deferred_imports():
     """[(module, line, imported module)] of the function-level imports outside :data:`DEFERRED_OK`."""
     bad = []
     for f, mod in _files().items():
-        for line, imported, alias, top in _imports(ast.parse(open(os.path.join(ROOT, f), encoding="utf-8").read())):
+        for line, imported, alias, top in _imports(
+            ast.parse(open(os.path.join(ROOT, f), encoding="utf-8").read())
+        ):
             if top or imported.split(".")[0] in STDLIB:
                 continue
-            for target in [f"{imported}.{a}" for a in alias] or [imported]:  # from pkg import module: the module
-                if not any((imported == i or target == i or target.startswith(i + ".") or not i)
-                           for m, i, _ in DEFERRED_OK if not m or mod == m or mod.startswith(m + ".")):
+            for target in [f"{imported}.{a}" for a in alias] or [
+                imported
+            ]:  # from pkg import module: the module
+                if not any(
+                    (imported == i or target == i or target.startswith(i + ".") or not i)
+                    for m, i, _ in DEFERRED_OK
+                    if not m or mod == m or mod.startswith(m + ".")
+                ):
                     bad.append((mod, line, target))
     return bad
 
@@ -94,7 +108,7 @@ def _cycles(graph):
             if v not in graph or v == "jaxuw":
                 continue
             if state.get(v) == "open":
-                found.append(path[path.index(v):] + [v])
+                found.append(path[path.index(v) :] + [v])
             elif v not in state:
                 visit(v, path + [v])
         state[u] = "done"
@@ -120,12 +134,17 @@ def test_the_cycle_finder_finds_a_cycle():
 def test_the_import_walk_sees_function_level_imports():
     """A cycle hidden in a function-level import is found: the walk reads imports inside functions
     and methods, and the cycle finder then reports it."""
-    src = ("from jaxuw.params import Plant\n"
-           "def f():\n    from jaxuw.model import nlink\n    return nlink\n"
-           "class A:\n    def g(self):\n        import jaxuw.sim.rollout\n")
+    src = (
+        "from jaxuw.params import Plant\n"
+        "def f():\n    from jaxuw.model import nlink\n    return nlink\n"
+        "class A:\n    def g(self):\n        import jaxuw.sim.rollout\n"
+    )
     found = _imports(ast.parse(src))
-    assert [(m, top) for _, m, _, top in found] == [("jaxuw.params", True), ("jaxuw.model", False),
-                                                    ("jaxuw.sim.rollout", False)]
+    assert [(m, top) for _, m, _, top in found] == [
+        ("jaxuw.params", True),
+        ("jaxuw.model", False),
+        ("jaxuw.sim.rollout", False),
+    ]
     graph = {"jaxuw.model.plant": {"jaxuw.model.nlink"}, "jaxuw.model.nlink": {"jaxuw.model.plant"}}
     assert _cycles(graph) == [["jaxuw.model.plant", "jaxuw.model.nlink", "jaxuw.model.plant"]]
 
@@ -146,15 +165,30 @@ def test_no_module_imports_another_modules_private_names():
             if f.endswith(".py"):
                 path = os.path.join(d, f)
                 for node in ast.walk(ast.parse(open(path, encoding="utf-8").read())):
-                    if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "jaxuw":
-                        bad += [(os.path.relpath(path, ROOT), node.lineno, a.name) for a in node.names
-                                if a.name.startswith("_") and not a.name.startswith("__")]
+                    if (
+                        isinstance(node, ast.ImportFrom)
+                        and node.module
+                        and node.module.split(".")[0] == "jaxuw"
+                    ):
+                        bad += [
+                            (os.path.relpath(path, ROOT), node.lineno, a.name)
+                            for a in node.names
+                            if a.name.startswith("_") and not a.name.startswith("__")
+                        ]
     assert bad == []
 
 
 #: the layers, lowest first: a module may import (at module level) only from its own layer or below
 LAYERS = {"base": 0, "run": 1, "model": 1, "control": 2, "sim": 3, "opt": 4, "report": 5, "cli": 6, "top": 7}
-BASE = {"jaxuw.params", "jaxuw.settings", "jaxuw.config", "jaxuw.config_rules", "jaxuw.config_text", "jaxuw.extras", "jaxuw._version"}
+BASE = {
+    "jaxuw.params",
+    "jaxuw.settings",
+    "jaxuw.config",
+    "jaxuw.config_rules",
+    "jaxuw.config_text",
+    "jaxuw.extras",
+    "jaxuw._version",
+}
 
 
 def _layer(module: str) -> str:
@@ -168,8 +202,14 @@ def _layer(module: str) -> str:
 def test_every_module_belongs_to_a_layer():
     graph = _module_imports()
     assert {_layer(m) for m in graph} <= set(LAYERS), sorted({_layer(m) for m in graph} - set(LAYERS))
-    assert {"jaxuw.model.plant", "jaxuw.control.controller", "jaxuw.sim.rollout", "jaxuw.opt.driver",
-            "jaxuw.run.rundir", "jaxuw.report.compare"} <= set(graph)
+    assert {
+        "jaxuw.model.plant",
+        "jaxuw.control.controller",
+        "jaxuw.sim.rollout",
+        "jaxuw.opt.driver",
+        "jaxuw.run.rundir",
+        "jaxuw.report.compare",
+    } <= set(graph)
 
 
 def test_no_module_imports_a_higher_layer():
@@ -177,8 +217,12 @@ def test_no_module_imports_a_higher_layer():
     directory's code, plotting or the CLI (every import, function-level ones too; ``run`` holds no
     physics)."""
     graph = _module_imports()
-    bad = [(m, d) for m, deps in graph.items() for d in deps
-           if d in graph and LAYERS[_layer(d)] > LAYERS[_layer(m)]]
+    bad = [
+        (m, d)
+        for m, deps in graph.items()
+        for d in deps
+        if d in graph and LAYERS[_layer(d)] > LAYERS[_layer(m)]
+    ]
     assert bad == []
 
 
@@ -188,6 +232,12 @@ def test_the_layer_check_can_fail():
 
 
 def test_no_module_is_longer_than_400_lines():
-    long = {os.path.relpath(os.path.join(d, f), ROOT): n for d, _, fs in os.walk(ROOT) for f in fs if f.endswith(".py")
-            for n in [sum(1 for _ in open(os.path.join(d, f), encoding="utf-8"))] if n > 410}
+    long = {
+        os.path.relpath(os.path.join(d, f), ROOT): n
+        for d, _, fs in os.walk(ROOT)
+        for f in fs
+        if f.endswith(".py")
+        for n in [sum(1 for _ in open(os.path.join(d, f), encoding="utf-8"))]
+        if n > 410
+    }
     assert long == {}

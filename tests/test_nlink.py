@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import jaxuw
-from jaxuw.model import nlink
-from jaxuw.model import plant as P
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.config_text import load_toml
+from jaxuw.model import nlink
+from jaxuw.model import plant as P
 from jaxuw.params import Plant
 from jaxuw.sim.simulate import as_arrays
 from tests.conftest import ROOT
@@ -20,8 +20,13 @@ from tests.conftest import ROOT
 
 def plant_n(n, **kw):
     rng = np.random.default_rng(n)
-    p = Plant(m_dry=tuple(rng.uniform(0.5, 2.0, n)), length=tuple(rng.uniform(0.2, 0.4, n)),
-              radius=tuple(rng.uniform(0.05, 0.1, n)), model="generic", **kw)
+    p = Plant(
+        m_dry=tuple(rng.uniform(0.5, 2.0, n)),
+        length=tuple(rng.uniform(0.2, 0.4, n)),
+        radius=tuple(rng.uniform(0.05, 0.1, n)),
+        model="generic",
+        **kw,
+    )
     return as_arrays(p, jnp.float64)
 
 
@@ -31,16 +36,30 @@ def test_generic_model_equals_closed_form_for_two_links(rng):
     for _ in range(4):
         phi, dphi = jnp.asarray(rng.uniform(-3, 3, 2)), jnp.asarray(rng.uniform(-2, 2, 2))
         tau = jnp.asarray(rng.normal(size=2))
-        np.testing.assert_allclose(nlink.inertia_matrix(generic, phi), P.inertia_matrix(closed, phi), rtol=1e-13)
-        np.testing.assert_allclose(nlink.coriolis_matrix(generic, phi, dphi) @ dphi,
-                                   P.coriolis_matrix(closed, phi, dphi) @ dphi, atol=1e-12)
-        np.testing.assert_allclose(nlink.gravity_vector(generic, phi), P.gravity_vector(closed, phi), atol=1e-12)
+        np.testing.assert_allclose(
+            nlink.inertia_matrix(generic, phi), P.inertia_matrix(closed, phi), rtol=1e-13
+        )
+        np.testing.assert_allclose(
+            nlink.coriolis_matrix(generic, phi, dphi) @ dphi,
+            P.coriolis_matrix(closed, phi, dphi) @ dphi,
+            atol=1e-12,
+        )
+        np.testing.assert_allclose(
+            nlink.gravity_vector(generic, phi), P.gravity_vector(closed, phi), atol=1e-12
+        )
         for t in (0.0, 40.0):
-            np.testing.assert_allclose(P.hydrodynamic_disturbance(generic, phi, dphi, t),
-                                       P.hydrodynamic_disturbance(closed, phi, dphi, t), atol=1e-12)
+            np.testing.assert_allclose(
+                P.hydrodynamic_disturbance(generic, phi, dphi, t),
+                P.hydrodynamic_disturbance(closed, phi, dphi, t),
+                atol=1e-12,
+            )
         f = P.hydrodynamic_disturbance(closed, phi, dphi, 40.0)
-        np.testing.assert_allclose(P.forward_dynamics(generic, phi, dphi, tau, f),
-                                   P.forward_dynamics(closed, phi, dphi, tau, f), rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(
+            P.forward_dynamics(generic, phi, dphi, tau, f),
+            P.forward_dynamics(closed, phi, dphi, tau, f),
+            rtol=1e-10,
+            atol=1e-10,
+        )
 
 
 def test_generic_rollout_equals_closed_form_rollout():
@@ -86,8 +105,11 @@ def test_three_link_mass_matrix_matches_numpy(rng):
     m = np.asarray(plant.m_dry) + np.pi * np.asarray(plant.radius) ** 2 * np.asarray(plant.length) * 1000.0
     for _ in range(5):
         phi = rng.uniform(-3, 3, 3)
-        np.testing.assert_allclose(nlink.inertia_matrix(plant, jnp.asarray(phi)),
-                                   _numpy_mass_matrix(m, np.asarray(plant.length), phi), rtol=1e-12)
+        np.testing.assert_allclose(
+            nlink.inertia_matrix(plant, jnp.asarray(phi)),
+            _numpy_mass_matrix(m, np.asarray(plant.length), phi),
+            rtol=1e-12,
+        )
 
 
 def test_three_link_energy_conserved_without_drag_and_torque():
@@ -108,7 +130,9 @@ def test_three_link_energy_conserved_without_drag_and_torque():
         k2 = f(jax.tree.map(lambda a, b: a + 0.5 * h * b, x, k1))
         k3 = f(jax.tree.map(lambda a, b: a + 0.5 * h * b, x, k2))
         k4 = f(jax.tree.map(lambda a, b: a + h * b, x, k3))
-        return jax.tree.map(lambda a, b1, b2, b3, b4: a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4), x, k1, k2, k3, k4), None
+        return jax.tree.map(
+            lambda a, b1, b2, b3, b4: a + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4), x, k1, k2, k3, k4
+        ), None
 
     x, _ = jax.jit(lambda x: jax.lax.scan(step, x, None, length=2000))((phi0, dphi0))
     e0, e1 = energy(phi0, dphi0), energy(*x)
@@ -118,8 +142,14 @@ def test_three_link_energy_conserved_without_drag_and_torque():
 def test_three_link_config_simulates_and_tunes_end_to_end():
     cfg = from_dict(load_toml(os.path.join(ROOT, "scripts", "configs", "three_link.toml")))
     assert len(cfg.plant.m_dry) == 3 and len(cfg.gains.gamma) == 3
-    small = from_dict({"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"},
-                       "ga": {"population": 4, "generations": 2}}, base=cfg)
+    small = from_dict(
+        {
+            "task": {"duration": 0.5, "eval_window": 0.25},
+            "sim": {"dt": 5e-4, "policy": "uniform"},
+            "ga": {"population": 4, "generations": 2},
+        },
+        base=cfg,
+    )
     res = jaxuw.tune(small)
     assert res.populations.shape == (2, 4, 8 * 9)  # 8 genes: one γ per link
     assert len(res.best_gains.gamma) == 3 and np.isfinite(res.best_fitness)
@@ -129,9 +159,16 @@ def test_three_link_config_simulates_and_tunes_end_to_end():
 
 
 def test_n_link_validation_errors():
-    three = {"plant": {"m_dry": [1.0, 1.0, 1.0], "length": [0.3] * 3, "radius": [0.1] * 3},
-             "task": {"amplitude": [1.0] * 3, "frequency": [0.5] * 3, "phase": [0.0] * 3, "offset": [0.0] * 3,
-                      "dphi0": [0.0] * 3}}
+    three = {
+        "plant": {"m_dry": [1.0, 1.0, 1.0], "length": [0.3] * 3, "radius": [0.1] * 3},
+        "task": {
+            "amplitude": [1.0] * 3,
+            "frequency": [0.5] * 3,
+            "phase": [0.0] * 3,
+            "offset": [0.0] * 3,
+            "dphi0": [0.0] * 3,
+        },
+    }
     with pytest.raises(ConfigError, match="gamma1..gamma3"):
         from_dict(three)
     ok = {**three, "gains": {"gamma3": 0.1}}

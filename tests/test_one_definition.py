@@ -12,14 +12,31 @@ from jaxuw.sim import kernel
 ROOT = os.path.dirname(jaxuw.__file__)
 
 #: the elementary functions of the physics: none of them is called in jaxuw/sim/ or jaxuw/opt/
-PHYSICS_FUNCTIONS = {"sin", "cos", "tan", "sincos", "exp", "expm1", "sqrt", "arctan", "arctan2", "hypot", "inv",
-                     "solve", "pinv", "cho_solve", "lu_solve"}
+PHYSICS_FUNCTIONS = {
+    "sin",
+    "cos",
+    "tan",
+    "sincos",
+    "exp",
+    "expm1",
+    "sqrt",
+    "arctan",
+    "arctan2",
+    "hypot",
+    "inv",
+    "solve",
+    "pinv",
+    "cho_solve",
+    "lu_solve",
+}
 #: (file, function, name, why) of the uses that are not physics
 NOT_PHYSICS = {
     ("sim/metrics.py", "rms", "sqrt", "the RMS of a sampled signal, a statistic"),
     ("opt/descent.py", "_sigmoid", "exp", "the logistic map from R^d to the gene box, host-side"),
-    *(("opt/search.py", f, n, "CMA-ES's own step-size and covariance arithmetic, host-side")
-      for f, n in (("__init__", "sqrt"), ("_eig", "sqrt"), ("tell", "sqrt"), ("tell", "exp"))),
+    *(
+        ("opt/search.py", f, n, "CMA-ES's own step-size and covariance arithmetic, host-side")
+        for f, n in (("__init__", "sqrt"), ("_eig", "sqrt"), ("tell", "sqrt"), ("tell", "exp"))
+    ),
 }
 
 
@@ -74,8 +91,11 @@ def test_one_polynomial_sincos():
         for f in fs:
             if f.endswith(".py"):
                 tree = ast.parse(open(os.path.join(d, f), encoding="utf-8").read())
-                defs += [os.path.relpath(os.path.join(d, f), ROOT) for n in ast.walk(tree)
-                         if isinstance(n, ast.FunctionDef) and n.name == "sincos"]
+                defs += [
+                    os.path.relpath(os.path.join(d, f), ROOT)
+                    for n in ast.walk(tree)
+                    if isinstance(n, ast.FunctionDef) and n.name == "sincos"
+                ]
     assert defs == [os.path.join("model", "numerics.py")]
 
 
@@ -84,13 +104,22 @@ def test_every_field_is_classified_for_the_fused_step():
     fused step, not part of a step, or with the values the fused step needs (otherwise the generic
     step runs). A new field fails here until it is classified, so that it cannot silently send a
     run down the slow path."""
-    sections = {"plant": params.Plant, "current": params.Current, "controller": params.Controller,
-                "actuators": params.Actuators, "sensors": params.Sensors, "task": params.Task,
-                "sim": params.SimSettings}
+    sections = {
+        "plant": params.Plant,
+        "current": params.Current,
+        "controller": params.Controller,
+        "actuators": params.Actuators,
+        "sensors": params.Sensors,
+        "task": params.Task,
+        "sim": params.SimSettings,
+    }
     assert set(kernel.FUSED_FIELDS) == set(sections)
     for name, cls in sections.items():
         fields = {f.name for f in dataclasses.fields(cls)}
         assert set(kernel.FUSED_FIELDS[name]) == fields, name
     for name, table in kernel.FUSED_FIELDS.items():
         for field, rule in table.items():
-            assert rule in (kernel.SUPPORTED, kernel.NOT_IN_THE_STEP) or (isinstance(rule, tuple) and rule), (name, field)
+            assert rule in (kernel.SUPPORTED, kernel.NOT_IN_THE_STEP) or (isinstance(rule, tuple) and rule), (
+                name,
+                field,
+            )

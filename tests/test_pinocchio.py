@@ -14,17 +14,23 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from jaxuw.model.links import mass_properties
 from jaxuw.model import nlink
 from jaxuw.model import plant as P
+from jaxuw.model.links import mass_properties
 from jaxuw.params import Plant
 from jaxuw.sim.simulate import as_arrays
 
 ARMS = {
     2: Plant(),
     3: Plant(m_dry=(2.0, 1.2, 0.6), length=(0.35, 0.3, 0.25), radius=(0.1, 0.08, 0.06)),
-    4: Plant(m_dry=(2.0, 1.4, 0.9, 0.5), length=(0.35, 0.3, 0.28, 0.2), radius=(0.1, 0.09, 0.07, 0.05),
-             ca=0.7, inertia_factor=1.0 / 12.0, net_weight=0.05),
+    4: Plant(
+        m_dry=(2.0, 1.4, 0.9, 0.5),
+        length=(0.35, 0.3, 0.28, 0.2),
+        radius=(0.1, 0.09, 0.07, 0.05),
+        ca=0.7,
+        inertia_factor=1.0 / 12.0,
+        net_weight=0.05,
+    ),
 }
 
 
@@ -41,10 +47,20 @@ def pinocchio_models(plant: Plant):
             at = pin.SE3(np.eye(3), np.array([l[i - 1] if i else 0.0, 0.0, 0.0]))
             jid = model.addJoint(parent, pin.JointModelRZ(), at, f"joint{i + 1}")
             # I_c about z as in eq. 30; the x and y moments do not enter planar motion
-            body = pin.Inertia(mass, np.array([l[i] / 2, 0.0, 0.0]), np.diag([1e-3, 1e-3, inertia[i] * mass / m[i]]))
+            body = pin.Inertia(
+                mass, np.array([l[i] / 2, 0.0, 0.0]), np.diag([1e-3, 1e-3, inertia[i] * mass / m[i]])
+            )
             model.appendBodyToJoint(jid, body, pin.SE3.Identity())
-            frames.append(model.addFrame(pin.Frame(f"centre{i + 1}", jid, pin.SE3(np.eye(3), np.array([l[i] / 2, 0, 0])),
-                                                   pin.FrameType.OP_FRAME)))
+            frames.append(
+                model.addFrame(
+                    pin.Frame(
+                        f"centre{i + 1}",
+                        jid,
+                        pin.SE3(np.eye(3), np.array([l[i] / 2, 0, 0])),
+                        pin.FrameType.OP_FRAME,
+                    )
+                )
+            )
             parent = jid
         models.append((model, frames))
     return models
@@ -62,7 +78,9 @@ def pinocchio_terms(plant: Plant, q, v):
     G = pin.computeGeneralizedGravity(gmodel, gmodel.createData(), q)
     pin.computeJointJacobians(model, data, q)
     pin.updateFramePlacements(model, data)
-    J = np.stack([pin.getFrameJacobian(model, data, f, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:2] for f in frames])
+    J = np.stack(
+        [pin.getFrameJacobian(model, data, f, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:2] for f in frames]
+    )
     del gdata
     return M, cv, G, J
 
@@ -73,10 +91,22 @@ def test_plant_terms_equal_pinocchio(rng, n):
     Pinocchio to 1e-12 at 20 random states."""
     plant = ARMS[n]
     pa = as_arrays(plant, jnp.float64)
-    generic = jax.jit(lambda q, v: (nlink.inertia_matrix(pa, q), nlink.coriolis_matrix(pa, q, v) @ v,
-                                    nlink.gravity_vector(pa, q), nlink.centre_jacobians(pa, q)))
-    closed = jax.jit(lambda q, v: (P.inertia_matrix(pa, q), P.coriolis_matrix(pa, q, v) @ v,
-                                   P.gravity_vector(pa, q), P.link_jacobians(pa, q)))
+    generic = jax.jit(
+        lambda q, v: (
+            nlink.inertia_matrix(pa, q),
+            nlink.coriolis_matrix(pa, q, v) @ v,
+            nlink.gravity_vector(pa, q),
+            nlink.centre_jacobians(pa, q),
+        )
+    )
+    closed = jax.jit(
+        lambda q, v: (
+            P.inertia_matrix(pa, q),
+            P.coriolis_matrix(pa, q, v) @ v,
+            P.gravity_vector(pa, q),
+            P.link_jacobians(pa, q),
+        )
+    )
     for _ in range(20):
         q, v = rng.uniform(-np.pi, np.pi, n), rng.uniform(-3, 3, n)
         ref = pinocchio_terms(plant, q, v)
@@ -84,7 +114,9 @@ def test_plant_terms_equal_pinocchio(rng, n):
         for ours in (generic(jnp.asarray(q), jnp.asarray(v)), closed(jnp.asarray(q), jnp.asarray(v))):
             for name, a, b in zip(("M", "C·φ̇", "G", "J"), ours, ref):
                 scale = max(1.0, np.abs(b).max())
-                np.testing.assert_allclose(np.asarray(a), b, rtol=0, atol=1e-12 * scale, err_msg=f"{n} links: {name}")
+                np.testing.assert_allclose(
+                    np.asarray(a), b, rtol=0, atol=1e-12 * scale, err_msg=f"{n} links: {name}"
+                )
 
 
 def test_calibration_options_change_what_pinocchio_says():

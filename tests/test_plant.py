@@ -38,8 +38,9 @@ def test_mdot_minus_2c_is_skew_symmetric(rng):
 def test_gravity_is_gradient_of_potential(rng):
     for phi, _ in zip(*states(rng, 50)):
         phi = jnp.asarray(phi)
-        np.testing.assert_allclose(jax.grad(lambda q: P.potential_energy(PLANT, q))(phi),
-                                   P.gravity_vector(PLANT, phi), atol=1e-12)
+        np.testing.assert_allclose(
+            jax.grad(lambda q: P.potential_energy(PLANT, q))(phi), P.gravity_vector(PLANT, phi), atol=1e-12
+        )
 
 
 def test_gravity_of_the_horizontal_arm_dry_and_net_weight():
@@ -48,11 +49,15 @@ def test_gravity_of_the_horizontal_arm_dry_and_net_weight():
     g, l1, lc1, lc2 = 9.81, 0.35, 0.175, 0.155
     V = np.pi * 0.1**2 * np.array([0.35, 0.31])
     zero = jnp.zeros(2)
-    for w, plant in [(np.array([2.0, 0.85]), PLANT),
-                     (np.array([2.0, 0.85]), dataclasses.replace(PLANT, ca=jnp.asarray(0.3))),
-                     (np.array([2.0, 0.85]) - 1000.0 * V, dataclasses.replace(PLANT, net_weight=jnp.asarray(1.0)))]:
+    for w, plant in [
+        (np.array([2.0, 0.85]), PLANT),
+        (np.array([2.0, 0.85]), dataclasses.replace(PLANT, ca=jnp.asarray(0.3))),
+        (np.array([2.0, 0.85]) - 1000.0 * V, dataclasses.replace(PLANT, net_weight=jnp.asarray(1.0))),
+    ]:
         G2 = g * w[1] * lc2
-        np.testing.assert_allclose(P.gravity_vector(plant, zero), [g * (w[0] * lc1 + w[1] * l1) + G2, G2], rtol=1e-14)
+        np.testing.assert_allclose(
+            P.gravity_vector(plant, zero), [g * (w[0] * lc1 + w[1] * l1) + G2, G2], rtol=1e-14
+        )
 
 
 def _free_motion(plant, phi, dphi, dt, steps):
@@ -111,5 +116,9 @@ def test_explicit_solve_matches_linalg(rng):
         phi, dphi = jnp.asarray(phi), jnp.asarray(dphi)
         tau, f = jnp.asarray(rng.normal(size=2)), jnp.asarray(rng.normal(size=2))
         rhs = tau - f - P.coriolis_matrix(PLANT, phi, dphi) @ dphi - P.gravity_vector(PLANT, phi)
-        np.testing.assert_allclose(P.forward_dynamics(PLANT, phi, dphi, tau, f),
-                                   jnp.linalg.solve(P.inertia_matrix(PLANT, phi), rhs), rtol=1e-11, atol=1e-12)
+        np.testing.assert_allclose(
+            P.forward_dynamics(PLANT, phi, dphi, tau, f),
+            jnp.linalg.solve(P.inertia_matrix(PLANT, phi), rhs),
+            rtol=1e-11,
+            atol=1e-12,
+        )

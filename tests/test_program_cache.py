@@ -12,8 +12,8 @@ import pytest
 
 from jaxuw.config import from_dict
 from jaxuw.opt import ga as GA
-from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.run import compile_cache
+from jaxuw.sim.evaluator import PopulationEvaluator
 from tests.conftest import ROOT, run_cli
 
 GENES = np.array([[1, 19, 470, 288, 29, 47, 27], [221, 230, 508, 197, 478, 378, 463], [511] * 7])
@@ -111,9 +111,24 @@ def test_a_program_with_a_custom_call_is_never_stored(programs):
 def test_a_fresh_process_runs_the_waypoint_program_it_loads(tmp_path):
     """The regression of the crash above: `jaxuw tune` on the waypoint example twice with one new
     cache folder; the second process loads the first one's program and runs it."""
-    args = ["tune", "--config", os.path.join(ROOT, "scripts", "configs", "waypoints.toml"), "--duration", "0.4",
-            "--set", "task.eval_window=0.2", "--population", "2", "--generations", "1", "--set", "ga.tournament=2",
-            "--set", "evaluator.adaptive_batch=false", "--no-progress"]
+    args = [
+        "tune",
+        "--config",
+        os.path.join(ROOT, "scripts", "configs", "waypoints.toml"),
+        "--duration",
+        "0.4",
+        "--set",
+        "task.eval_window=0.2",
+        "--population",
+        "2",
+        "--generations",
+        "1",
+        "--set",
+        "ga.tournament=2",
+        "--set",
+        "evaluator.adaptive_batch=false",
+        "--no-progress",
+    ]
     env = {"JAXUW_CACHE_DIR": str(tmp_path / "cache")}
     timings = []
     for i in range(2):
@@ -194,7 +209,9 @@ def test_writers_racing_on_one_entry_leave_a_sound_one(programs):
 
     scale = float(np.random.default_rng().uniform(1, 2))  # a program JAX's own cache has never seen
     compiled = jax.jit(lambda x: x * scale + 1.0).lower(jnp.ones(3)).compile()
-    threads = [threading.Thread(target=compile_cache.store_program, args=("race", compiled)) for _ in range(8)]
+    threads = [
+        threading.Thread(target=compile_cache.store_program, args=("race", compiled)) for _ in range(8)
+    ]
     for t in threads:
         t.start()
     for t in threads:
@@ -206,7 +223,9 @@ def test_writers_racing_on_one_entry_leave_a_sound_one(programs):
 
 def test_cli_cache_info_and_clear(tmp_path):
     env = {"JAXUW_CACHE_DIR": str(tmp_path / "cache")}
-    assert run_cli(["simulate", "--duration", "0.3", "--set", "task.eval_window=0.1"], env=env).returncode == 0
+    assert (
+        run_cli(["simulate", "--duration", "0.3", "--set", "task.eval_window=0.1"], env=env).returncode == 0
+    )
     r = run_cli(["cache", "info"], env=env)
     assert r.returncode == 0 and str(tmp_path / "cache") in r.stdout and "jax entries" in r.stdout, r.stderr
     assert "jax entries  0 " not in r.stdout

@@ -1,6 +1,5 @@
 """Rollouts: RK4 order, vmap/jit equivalence, divergence as data, trace vs metrics, the NumPy twin."""
 
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -17,7 +16,9 @@ F64 = jnp.float64
 PLANT = as_arrays(Plant(), F64)
 SHORT = as_arrays(Task(duration=1.0, eval_window=0.5), F64)
 CTRL = Controller()
-FAST = SimSettings(policy="uniform", dt=5e-4)  # short test horizons: the default 0.1 ms is for converged 60-s fitness
+FAST = SimSettings(
+    policy="uniform", dt=5e-4
+)  # short test horizons: the default 0.1 ms is for converged 60-s fitness
 
 
 def final_state(gains, dt, duration=0.5, integrator="rk4", kernel="auto"):
@@ -91,7 +92,9 @@ def test_diverging_member_is_flagged_and_isolated():
 
 
 def test_trace_metrics_equal_metrics_mode():
-    sim = SimSettings(policy="uniform", dt=5e-4, record_every=7)  # 2000 steps: 285 chunks and a remainder of 5
+    sim = SimSettings(
+        policy="uniform", dt=5e-4, record_every=7
+    )  # 2000 steps: 285 chunks and a remainder of 5
     g = as_arrays(PAPER_GA, F64)
     tr, m_tr = rollout_trace_jit(g, PLANT, SHORT, ctrl=CTRL, sim=sim)
     m = rollout_metrics_jit(g, PLANT, SHORT, ctrl=CTRL, sim=sim)
@@ -143,9 +146,11 @@ def test_simulate_api_does_not_flip_global_x64():
     import subprocess
     import sys
 
-    code = ("import jax, jax.numpy as jnp, jaxuw; r = jaxuw.simulate('paper-ga', task=jaxuw.Task(duration=0.1, "
-            "eval_window=0.1)); assert r.metrics['diverged'] is False; print(jnp.zeros(1).dtype, "
-            "jax.config.jax_enable_x64)")
+    code = (
+        "import jax, jax.numpy as jnp, jaxuw; r = jaxuw.simulate('paper-ga', task=jaxuw.Task(duration=0.1, "
+        "eval_window=0.1)); assert r.metrics['diverged'] is False; print(jnp.zeros(1).dtype, "
+        "jax.config.jax_enable_x64)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["float32", "False"]
 
@@ -168,7 +173,9 @@ def test_orchestration_settings_do_not_recompile_the_rollout():
     import jaxuw
     from jaxuw.sim.rollout import rollout_metrics_batch
 
-    cfg = jaxuw.from_dict({"task": {"duration": 0.05, "eval_window": 0.02}, "sim": {"dt": 5e-4, "policy": "uniform"}})
+    cfg = jaxuw.from_dict(
+        {"task": {"duration": 0.05, "eval_window": 0.02}, "sim": {"dt": 5e-4, "policy": "uniform"}}
+    )
     batch = as_arrays(jaxuw.stack_gains([jaxuw.PAPER_GA]), F64)
     plant, task = as_arrays(cfg.plant, F64), as_arrays(cfg.task, F64)
 
@@ -177,8 +184,10 @@ def test_orchestration_settings_do_not_recompile_the_rollout():
 
     first = fitness(cfg)
     size = rollout_metrics_batch._cache_size()
-    other = cfg.replace(sim=dataclasses.replace(cfg.sim, record_every=7),
-                        evaluator=dataclasses.replace(cfg.evaluator, devices=1, adaptive_batch=False))
+    other = cfg.replace(
+        sim=dataclasses.replace(cfg.sim, record_every=7),
+        evaluator=dataclasses.replace(cfg.evaluator, devices=1, adaptive_batch=False),
+    )
     assert fitness(other) == first
     assert rollout_metrics_batch._cache_size() == size
     traced = cfg.replace(sim=dataclasses.replace(cfg.sim, max_speed=40.0))  # a leaf: no compile either
@@ -203,20 +212,25 @@ def test_nominal_model_numbers_are_traced_leaves():
     from jaxuw.sim.rollout import rollout_metrics, rollout_metrics_batch
     from jaxuw.sim.simulate import as_arrays
 
-    cfg = jaxuw.from_dict({"task": {"duration": 0.05, "eval_window": 0.02}, "sim": {"dt": 5e-4, "policy": "uniform"}})
+    cfg = jaxuw.from_dict(
+        {"task": {"duration": 0.05, "eval_window": 0.02}, "sim": {"dt": 5e-4, "policy": "uniform"}}
+    )
     batch = jaxuw.stack_gains([jaxuw.PAPER_GA])
     plant_a, task_a = as_arrays(cfg.plant, jnp.float64), as_arrays(cfg.task, jnp.float64)
 
     def fitness(c):
-        return rollout_metrics_batch(as_arrays(batch, jnp.float64), plant_a, task_a, ctrl=c.controller,
-                                     sim=c.sim.program_key()).fitness[0]
+        return rollout_metrics_batch(
+            as_arrays(batch, jnp.float64), plant_a, task_a, ctrl=c.controller, sim=c.sim.program_key()
+        ).fitness[0]
 
     base = fitness(cfg)
     size = rollout_metrics_batch._cache_size()
     other = cfg.replace(controller=dataclasses.replace(cfg.controller, mc_offset=2.5, cc_amplitude=0.25))
     moved = fitness(other)
     assert rollout_metrics_batch._cache_size() == size and moved != base
-    leaves = jax.tree_util.tree_leaves(cfg.controller)  # mc_*, cc_* and the sensors' seed (tests/test_sampled.py)
+    leaves = jax.tree_util.tree_leaves(
+        cfg.controller
+    )  # mc_*, cc_* and the sensors' seed (tests/test_sampled.py)
     assert leaves == [2.0, 1.0, 1.0, 0.5, 0] and leaves[-1] is cfg.controller.sensors.seed
     g, plant, task = (as_arrays(x, jnp.float64) for x in (jaxuw.PAPER_GA, cfg.plant, cfg.task))
     ctrls = jax.tree_util.tree_map(lambda *v: jnp.asarray(v), cfg.controller, other.controller)

@@ -15,8 +15,11 @@ from jaxuw.run import manifest
 from .conftest import run_cli
 from .test_tune import read_history
 
-SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"policy": "uniform", "dt": 5e-4},
-         "ga": {"population": 4, "generations": 4, "seed": 3}}
+SMALL = {
+    "task": {"duration": 0.5, "eval_window": 0.25},
+    "sim": {"policy": "uniform", "dt": 5e-4},
+    "ga": {"population": 4, "generations": 4, "seed": 3},
+}
 
 
 def _cfg(**ga):
@@ -42,14 +45,22 @@ def _same_result(d, whole):
     assert read_history(d / "history.csv") == read_history(whole / "history.csv")
     assert json.loads((d / "best.json").read_text()) == json.loads((whole / "best.json").read_text())
     pa, pb = np.load(d / "population.npz"), np.load(whole / "population.npz")
-    assert np.array_equal(pa["chromosomes"], pb["chromosomes"]) and np.array_equal(pa["fitness"], pb["fitness"])
+    assert np.array_equal(pa["chromosomes"], pb["chromosomes"]) and np.array_equal(
+        pa["fitness"], pb["fitness"]
+    )
 
 
 def test_a_run_directory_has_a_manifest_and_keeps_the_previous_checkpoint(runs):
     whole, stopped, _ = runs
     files = json.loads((stopped / "manifest.json").read_text())["files"]
-    assert {"config.toml", "checkpoint.npz", "checkpoint.prev.npz", "history.csv", "best.json",
-            "population.npz"} <= set(files)
+    assert {
+        "config.toml",
+        "checkpoint.npz",
+        "checkpoint.prev.npz",
+        "history.csv",
+        "best.json",
+        "population.npz",
+    } <= set(files)
     for name, entry in files.items():
         assert manifest.digest(str(stopped / name)) == entry["sha256"]
     with np.load(stopped / "checkpoint.npz") as a, np.load(stopped / "checkpoint.prev.npz") as b:
@@ -66,7 +77,7 @@ def test_the_zeroed_checkpoint_resumes_from_the_previous_one(tmp_path, runs):
     shutil.copytree(stopped, d)
     data = bytearray((d / "checkpoint.npz").read_bytes())
     mid = len(data) // 2
-    data[mid:mid + 64] = bytes(64)
+    data[mid : mid + 64] = bytes(64)
     (d / "checkpoint.npz").write_bytes(bytes(data))
     r = run_cli(["check", str(d)])
     assert r.returncode == 2 and "checkpoint.npz" in r.stdout and "previous checkpoint" in r.stdout, r.stdout
@@ -90,7 +101,9 @@ def test_check_reports_a_sound_directory_and_refuses_a_broken_one(tmp_path, runs
     (d / "config.toml").write_text((d / "config.toml").read_text().replace("seed = 3", "seed = 5"))
     before = _snapshot(d)
     r = run_cli(["tune", "--resume", str(d), "--no-progress"])
-    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "config.toml" in r.stderr, r.stderr
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "config.toml" in r.stderr, (
+        r.stderr
+    )
     assert _snapshot(d) == before
     r = run_cli(["check", str(d)])
     assert r.returncode == 2 and "not resumable" in r.stdout
@@ -109,7 +122,7 @@ def _corrupt(d, other, rng):
         path.write_bytes(bytes(data))
     elif how == "truncate":
         data = path.read_bytes()
-        path.write_bytes(data[:rng.integers(len(data))])
+        path.write_bytes(data[: rng.integers(len(data))])
     elif how == "delete":
         path.unlink()
     elif (other / name).exists():

@@ -17,9 +17,9 @@ import pytest
 import jaxuw
 from jaxuw.config import Config, ConfigError, from_dict, to_dict
 from jaxuw.params import PAPER_GA, Actuators, Controller, PDGains, Plant, Sensors, SimSettings, Task
-from jaxuw.sim.rollout import rollout_metrics, rollout_trace
 from jaxuw.sim import scenarios
 from jaxuw.sim.evaluator import PopulationEvaluator
+from jaxuw.sim.rollout import rollout_metrics, rollout_trace
 from jaxuw.sim.sampled import SampledLoop
 from jaxuw.sim.simulate import as_arrays, stack_gains
 
@@ -50,7 +50,9 @@ def test_a_fast_sample_rate_approaches_the_continuous_loop():
         np.testing.assert_allclose(res.trace["t"], ref.trace["t"], rtol=0, atol=1e-12)
         errs[rate] = np.abs(res.trace["phi"] - ref.trace["phi"]).max()
         do_errs[rate] = np.abs(np.array(res.metrics["max_abs_do_error_last10"]) - want_do).max()
-        np.testing.assert_allclose(res.metrics["max_abs_e1_last10"], ref.metrics["max_abs_e1_last10"], rtol=0.05)
+        np.testing.assert_allclose(
+            res.metrics["max_abs_e1_last10"], ref.metrics["max_abs_e1_last10"], rtol=0.05
+        )
     # first order: 10x closer at 10x the rate
     assert errs[1e5] < 2e-5 and errs[1e5] < 0.2 * errs[1e4], errs
     assert do_errs[1e5] < 0.2 * do_errs[1e4] and do_errs[1e5] < 0.2 * want_do.max(), (do_errs, want_do)
@@ -86,7 +88,9 @@ def test_one_sample_updates_the_weights_and_the_observer_by_one_euler_step(tau_m
     np.testing.assert_allclose(np.asarray(s.tau), applied, rtol=1e-12)
     np.testing.assert_allclose(np.asarray(s.ctrl_next.W), (W[0] + ts * dW[0]).T, rtol=1e-11, atol=1e-15)
     mc = 2.0 + math.sin(0.0)
-    want_e3 = e3[0] + ts * (de3[0] + PAPER_GA.B / mc * (applied - tau[0]))  # the observer sees the applied torque
+    want_e3 = e3[0] + ts * (
+        de3[0] + PAPER_GA.B / mc * (applied - tau[0])
+    )  # the observer sees the applied torque
     np.testing.assert_allclose(np.asarray(s.ctrl_next.e3hat), want_e3, rtol=1e-12)
     np.testing.assert_array_equal(np.asarray(s.at_limit), np.zeros(2) if tau_max is None else np.ones(2))
 
@@ -114,7 +118,11 @@ def test_noise_seeds_fix_the_run_and_a_vmap_over_seeds_equals_single_runs():
     cfg = _cfg(rate_hz=1000.0, sensors=NOISY)
     a, b = _run(cfg).metrics, _run(cfg).metrics
     assert a == b  # bit for bit
-    other = _run(cfg.replace(controller=dataclasses.replace(cfg.controller, sensors=dataclasses.replace(NOISY, seed=4))))
+    other = _run(
+        cfg.replace(
+            controller=dataclasses.replace(cfg.controller, sensors=dataclasses.replace(NOISY, seed=4))
+        )
+    )
     assert other.metrics["fitness"] != a["fitness"]
     quiet = Sensors(encoder_counts=16384)
     q1 = _run(_cfg(rate_hz=1000.0, sensors=quiet)).metrics
@@ -145,7 +153,8 @@ def test_vmap_over_gains_equals_single_rollouts(rng):
         gi = jaxuw.Gains(*(np.asarray(v)[i] for v in gains))
         m = _run(cfg, gi).metrics
         assert m["fitness"] == pytest.approx(float(batch["fitness"][i]), rel=1e-12, abs=0) or (
-            math.isinf(m["fitness"]) and math.isinf(batch["fitness"][i]))
+            math.isinf(m["fitness"]) and math.isinf(batch["fitness"][i])
+        )
 
 
 def test_a_delay_holds_the_commands_back_by_whole_samples():
@@ -154,8 +163,12 @@ def test_a_delay_holds_the_commands_back_by_whole_samples():
     sim = SimSettings(record_every=10)  # a record every sample at 1 kHz (record_every·dt = 1 ms)
     tr0, _ = rollout_trace(g, plant, task, Controller(rate_hz=1000.0), sim)
     tr2, _ = rollout_trace(g, plant, task, Controller(rate_hz=1000.0, delay_samples=2), sim)
-    np.testing.assert_array_equal(np.asarray(tr2.signals.tau[:2]), np.zeros((2, 2)))  # nothing has arrived yet
-    np.testing.assert_array_equal(np.asarray(tr2.signals.tau[2]), np.asarray(tr0.signals.tau[0]))  # the first command
+    np.testing.assert_array_equal(
+        np.asarray(tr2.signals.tau[:2]), np.zeros((2, 2))
+    )  # nothing has arrived yet
+    np.testing.assert_array_equal(
+        np.asarray(tr2.signals.tau[2]), np.asarray(tr0.signals.tau[0])
+    )  # the first command
 
 
 def test_the_effort_term_adds_the_window_rms_torque():
@@ -179,37 +192,57 @@ def test_the_effort_term_adds_the_window_rms_torque():
     # the default multirate grid (one loop over its segments) adds the same term
     multi = _run(Config().replace(task=dataclasses.replace(SHORT, effort_weight=0.01)))
     assert multi.metrics["fitness"] - _run(Config().replace(task=SHORT)).metrics["fitness"] == pytest.approx(
-        0.01 * rms.sum(), rel=1e-3)
+        0.01 * rms.sum(), rel=1e-3
+    )
 
 
 def test_the_pd_baseline_runs_under_the_same_rate_limits_and_sensors():
     cfg = _cfg(rate_hz=1000.0, actuators=Actuators((20.0, 8.0)), sensors=NOISY)
     pd = _run(cfg, PDGains(), trace=True)
     assert pd.config.controller.rate_hz == 1000.0 and pd.config.controller.kind == "pd"
-    assert np.all(np.abs(pd.trace["tau"]) <= np.array([20.0, 8.0])) and sum(pd.metrics["samples_at_limit"]) > 0
+    assert (
+        np.all(np.abs(pd.trace["tau"]) <= np.array([20.0, 8.0])) and sum(pd.metrics["samples_at_limit"]) > 0
+    )
     fast = _run(_cfg(rate_hz=1e5), PDGains(), trace=True)
-    cont = _run(Config().replace(task=SHORT, sim=SimSettings(policy="uniform", dt=1e-4)), PDGains(), trace=True)
+    cont = _run(
+        Config().replace(task=SHORT, sim=SimSettings(policy="uniform", dt=1e-4)), PDGains(), trace=True
+    )
     assert np.abs(fast.trace["phi"] - cont.trace["phi"]).max() < 1e-5
 
 
 def test_n_links_and_scenarios_run_sampled(tmp_path):
     three = Config().replace(
         plant=Plant(m_dry=(2.0, 0.85, 0.5), length=(0.35, 0.31, 0.2), radius=(0.1, 0.1, 0.05)),
-        task=Task(amplitude=(1.0, 1.0, 1.0), frequency=(0.5, 0.5, 0.5), phase=(0.0, 1.0, 2.0), offset=(0, 0, 0),
-                  dphi0=(0, 0, 0), duration=1.0, eval_window=0.5),
-        controller=Controller(rate_hz=1000.0, n_nodes=16, actuators=Actuators((50.0, 20.0, 10.0)), sensors=NOISY),
-        gains=jaxuw.Gains(1.0, 19.0, 470.0, (0.5, 0.05, 0.05), 47.0, 27.0))
+        task=Task(
+            amplitude=(1.0, 1.0, 1.0),
+            frequency=(0.5, 0.5, 0.5),
+            phase=(0.0, 1.0, 2.0),
+            offset=(0, 0, 0),
+            dphi0=(0, 0, 0),
+            duration=1.0,
+            eval_window=0.5,
+        ),
+        controller=Controller(
+            rate_hz=1000.0, n_nodes=16, actuators=Actuators((50.0, 20.0, 10.0)), sensors=NOISY
+        ),
+        gains=jaxuw.Gains(1.0, 19.0, 470.0, (0.5, 0.05, 0.05), 47.0, 27.0),
+    )
     res = _run(three, three.gains, trace=True)
     assert not res.diverged and np.all(np.abs(res.trace["tau"]) <= np.array([50.0, 20.0, 10.0]))
     cfg = _cfg(task=Task(duration=1.0, eval_window=0.5), rate_hz=1000.0, sensors=NOISY)
-    spec = {"scenario": [{"name": "slow", "current": {"base": 0.2}}, {"name": "fast", "current": {"base": 1.2}}]}
+    spec = {
+        "scenario": [{"name": "slow", "current": {"base": 0.2}}, {"name": "fast", "current": {"base": 1.2}}]
+    }
     sc = scenarios.from_spec(spec, cfg)
     out = PopulationEvaluator(cfg, 2, sc)(stack_gains([PAPER_GA, PAPER_GA]))
     assert out["scenario_fitness"].shape == (2, 2) and np.all(np.isfinite(out["scenario_fitness"]))
     for j, name in enumerate(("slow", "fast")):  # each scenario's column is that plant's single run
-        plant = dataclasses.replace(cfg.plant, current=dataclasses.replace(cfg.plant.current,
-                                                                           base=0.2 if name == "slow" else 1.2))
-        assert out["scenario_fitness"][0, j] == pytest.approx(_run(cfg.replace(plant=plant)).fitness, rel=1e-12)
+        plant = dataclasses.replace(
+            cfg.plant, current=dataclasses.replace(cfg.plant.current, base=0.2 if name == "slow" else 1.2)
+        )
+        assert out["scenario_fitness"][0, j] == pytest.approx(
+            _run(cfg.replace(plant=plant)).fitness, rel=1e-12
+        )
 
 
 def test_the_gradient_surrogate_differentiates_the_sampled_loop():
@@ -219,7 +252,9 @@ def test_the_gradient_surrogate_differentiates_the_sampled_loop():
     plant = as_arrays(Plant(), jnp.float64)
     task = as_arrays(Task(duration=0.5, eval_window=0.25), jnp.float64)
     ctrl = Controller(rate_hz=2000.0, actuators=Actuators((60.0, 30.0)))
-    (loss, m), grad = jax.value_and_grad(lambda x: rollout_surrogate(x, plant, task, ctrl, SimSettings()), has_aux=True)(g)
+    (loss, m), grad = jax.value_and_grad(
+        lambda x: rollout_surrogate(x, plant, task, ctrl, SimSettings()), has_aux=True
+    )(g)
     assert np.isfinite(float(loss)) and all(np.all(np.isfinite(np.asarray(v))) for v in grad)
     h = 1e-4
     up = rollout_surrogate(g._replace(K2=g.K2 + h), plant, task, ctrl, SimSettings())[0]
@@ -227,20 +262,31 @@ def test_the_gradient_surrogate_differentiates_the_sampled_loop():
     assert float(grad.K2) == pytest.approx(float(up - dn) / (2 * h), rel=1e-3)
 
 
-@pytest.mark.parametrize("section,values,needle", [
-    ("controller", {"rate_hz": -1}, "controller.rate_hz: must be >= 0 Hz"),
-    ("controller", {"rate_hz": 1000, "delay_samples": -1}, "controller.delay_samples: must be an integer >= 0"),
-    ("controller", {"rate_hz": 1000, "delay_samples": 1.5}, "controller.delay_samples: must be an integer"),
-    ("actuators", {"tau_max": [20.0]}, "actuators.tau_max: must have 2 entries"),
-    ("actuators", {"tau_max": [20.0, 0.0]}, "actuators.tau_max: must be > 0 N·m"),
-    ("actuators", {"tau_max": 5}, "actuators.tau_max: must be a list of numbers"),
-    ("sensors", {"position_noise": -1e-4}, "sensors.position_noise: must be >= 0 rad"),
-    ("sensors", {"velocity_noise": -1}, "sensors.velocity_noise: must be >= 0 rad/s"),
-    ("sensors", {"encoder_counts": 100.5}, "sensors.encoder_counts: must be an integer"),
-    ("sensors", {"colour": 1}, "unknown key 'sensors.colour'"),
-    ("fitness", {"effort_weight": -1}, "fitness.effort_weight: must be >= 0"),
-    ("fitness", {"weight": 1}, "unknown key 'fitness.weight'"),
-])
+@pytest.mark.parametrize(
+    "section,values,needle",
+    [
+        ("controller", {"rate_hz": -1}, "controller.rate_hz: must be >= 0 Hz"),
+        (
+            "controller",
+            {"rate_hz": 1000, "delay_samples": -1},
+            "controller.delay_samples: must be an integer >= 0",
+        ),
+        (
+            "controller",
+            {"rate_hz": 1000, "delay_samples": 1.5},
+            "controller.delay_samples: must be an integer",
+        ),
+        ("actuators", {"tau_max": [20.0]}, "actuators.tau_max: must have 2 entries"),
+        ("actuators", {"tau_max": [20.0, 0.0]}, "actuators.tau_max: must be > 0 N·m"),
+        ("actuators", {"tau_max": 5}, "actuators.tau_max: must be a list of numbers"),
+        ("sensors", {"position_noise": -1e-4}, "sensors.position_noise: must be >= 0 rad"),
+        ("sensors", {"velocity_noise": -1}, "sensors.velocity_noise: must be >= 0 rad/s"),
+        ("sensors", {"encoder_counts": 100.5}, "sensors.encoder_counts: must be an integer"),
+        ("sensors", {"colour": 1}, "unknown key 'sensors.colour'"),
+        ("fitness", {"effort_weight": -1}, "fitness.effort_weight: must be >= 0"),
+        ("fitness", {"weight": 1}, "unknown key 'fitness.weight'"),
+    ],
+)
 def test_bad_sampled_settings_name_the_field(section, values, needle):
     data = {section: values}
     if section in ("actuators", "sensors"):
@@ -263,9 +309,14 @@ def test_rate_and_horizon_and_continuous_only_settings():
 
 
 def test_the_toml_sections_round_trip():
-    cfg = from_dict({"controller": {"rate_hz": 1000, "delay_samples": 1}, "actuators": {"tau_max": [20, 8]},
-                     "sensors": {"position_noise": 1e-4, "encoder_counts": 16384, "seed": 5},
-                     "fitness": {"effort_weight": 0.001}})
+    cfg = from_dict(
+        {
+            "controller": {"rate_hz": 1000, "delay_samples": 1},
+            "actuators": {"tau_max": [20, 8]},
+            "sensors": {"position_noise": 1e-4, "encoder_counts": 16384, "seed": 5},
+            "fitness": {"effort_weight": 0.001},
+        }
+    )
     assert cfg.controller.actuators.tau_max == (20.0, 8.0) and cfg.controller.sensors.seed == 5
     assert cfg.task.effort_weight == 0.001
     d = to_dict(cfg)
@@ -301,8 +352,20 @@ def test_cli_simulate_and_tune_a_sampled_loop(tmp_path):
     assert m["loop"]["rate_hz"] == 1000.0 and m["loop"]["tau_max"] == [20.0, 8.0]
     assert np.all(np.abs(np.load(out / "trace.npz")["tau"]) <= np.array([20.0, 8.0]))
     run = tmp_path / "tune"
-    r = run_cli(["tune", "--config", str(cfg), "--population", "4", "--generations", "2", "--no-progress",
-                 "--out", str(run)])
+    r = run_cli(
+        [
+            "tune",
+            "--config",
+            str(cfg),
+            "--population",
+            "4",
+            "--generations",
+            "2",
+            "--no-progress",
+            "--out",
+            str(run),
+        ]
+    )
     assert r.returncode == 0, r.stderr
     best = json.loads((run / "best.json").read_text())
     assert best["loop"]["sensors"]["encoder_counts"] == 16384 and math.isfinite(best["fitness"])
@@ -312,20 +375,53 @@ def test_cli_simulate_and_tune_a_sampled_loop(tmp_path):
 
 def test_every_tuner_tunes_a_sampled_loop(tmp_path):
     cfg = tmp_path / "digital.toml"
-    cfg.write_text(DIGITAL_TOML.replace("duration = 1.0", "duration = 0.5").replace("eval_window = 0.5", "eval_window = 0.25"))
+    cfg.write_text(
+        DIGITAL_TOML.replace("duration = 1.0", "duration = 0.5").replace(
+            "eval_window = 0.5", "eval_window = 0.25"
+        )
+    )
     for method in ("random", "cmaes", "gradient"):
         out = tmp_path / method
-        r = run_cli(["tune", "--config", str(cfg), "--method", method, "--population", "4", "--generations", "2",
-                     "--no-progress", "--out", str(out)])
+        r = run_cli(
+            [
+                "tune",
+                "--config",
+                str(cfg),
+                "--method",
+                method,
+                "--population",
+                "4",
+                "--generations",
+                "2",
+                "--no-progress",
+                "--out",
+                str(out),
+            ]
+        )
         assert r.returncode == 0, (method, r.stderr)
         best = json.loads((out / "best.json").read_text())
-        assert best["method"] == method and best["loop"]["rate_hz"] == 1000.0 and math.isfinite(best["fitness"])
+        assert (
+            best["method"] == method and best["loop"]["rate_hz"] == 1000.0 and math.isfinite(best["fitness"])
+        )
 
 
 def test_a_killed_sampled_tune_resumes_to_the_uninterrupted_result(tmp_path):
     cfg = tmp_path / "digital.toml"
-    cfg.write_text(DIGITAL_TOML.replace("duration = 1.0", "duration = 2.0").replace("rate_hz = 1000", "rate_hz = 2000"))
-    args = ["tune", "--config", str(cfg), "--population", "6", "--generations", "20", "--seed", "5", "--no-progress"]
+    cfg.write_text(
+        DIGITAL_TOML.replace("duration = 1.0", "duration = 2.0").replace("rate_hz = 1000", "rate_hz = 2000")
+    )
+    args = [
+        "tune",
+        "--config",
+        str(cfg),
+        "--population",
+        "6",
+        "--generations",
+        "20",
+        "--seed",
+        "5",
+        "--no-progress",
+    ]
     ref = tmp_path / "ref"
     assert run_cli([*args, "--out", str(ref)]).returncode == 0
     out = tmp_path / "cut"
@@ -337,12 +433,26 @@ def test_a_killed_sampled_tune_resumes_to_the_uninterrupted_result(tmp_path):
 
 
 def test_the_digital_study_writes_its_report(tmp_path):
-    r = subprocess.run([sys.executable, os.path.join(os.path.dirname(os.path.dirname(__file__)), "scripts",
-                                                     "digital_study.py"), "--quick", "--out", str(tmp_path)],
-                       capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [
+            sys.executable,
+            os.path.join(os.path.dirname(os.path.dirname(__file__)), "scripts", "digital_study.py"),
+            "--quick",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr
     text = (tmp_path / "DIGITAL.md").read_text()
-    for needle in ("## Every gain set under both settings", "| ideal-tuned | realistic |", "## Control rate sweep",
-                   "## Conclusions", "paper's GA gains"):
+    for needle in (
+        "## Every gain set under both settings",
+        "| ideal-tuned | realistic |",
+        "## Control rate sweep",
+        "## Conclusions",
+        "paper's GA gains",
+    ):
         assert needle in text
     assert (tmp_path / "digital.png").stat().st_size > 10_000

@@ -9,21 +9,32 @@ import numpy as np
 import pytest
 
 import jaxuw
-from jaxuw.opt import ga as GA
-from jaxuw.sim import scenarios as S
 from jaxuw.config import ConfigError, from_dict
-from jaxuw.sim.evaluator import PopulationEvaluator
+from jaxuw.opt import ga as GA
 from jaxuw.opt.tune import tune
+from jaxuw.sim import scenarios as S
+from jaxuw.sim.evaluator import PopulationEvaluator
 from tests.conftest import ROOT, run_cli
 
 SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}}
-SPEC = {"include_nominal": True,
-        "sample": {"count": 3, "seed": 7, "current": {"base": [0.2, 1.0], "direction": [-0.5, 0.5],
-                                                      "step_time": [0.1, 0.4]},
-                   "plant": {"m_dry": [-0.2, 0.2], "cd": [-0.3, 0.3], "ca": [-0.3, 0.3], "rho": [-0.03, 0.03]},
-                   "task": {"amplitude": [-0.2, 0.2], "frequency": [-0.2, 0.2]}},
-        "scenario": [{"name": "cross", "current": {"base": 1.2, "direction": 1.5708}, "plant": {"cd": 0.5},
-                      "task": {"amplitude": -0.1}}]}
+SPEC = {
+    "include_nominal": True,
+    "sample": {
+        "count": 3,
+        "seed": 7,
+        "current": {"base": [0.2, 1.0], "direction": [-0.5, 0.5], "step_time": [0.1, 0.4]},
+        "plant": {"m_dry": [-0.2, 0.2], "cd": [-0.3, 0.3], "ca": [-0.3, 0.3], "rho": [-0.03, 0.03]},
+        "task": {"amplitude": [-0.2, 0.2], "frequency": [-0.2, 0.2]},
+    },
+    "scenario": [
+        {
+            "name": "cross",
+            "current": {"base": 1.2, "direction": 1.5708},
+            "plant": {"cd": 0.5},
+            "task": {"amplitude": -0.1},
+        }
+    ],
+}
 
 
 def cfg_small(**ga):
@@ -51,16 +62,19 @@ def test_scenario_file_builds_the_documented_set():
     assert S.from_spec(other, cfg).values != sc.values
 
 
-@pytest.mark.parametrize("spec, msg", [
-    ({"sample": {"count": 0}}, "sample.count"),
-    ({"sample": {"count": 2, "plant": {"length": [0, 1]}}}, "sample.plant.length"),
-    ({"sample": {"count": 2, "current": {"base": [1.0, 0.5]}}}, "sample.current.base"),
-    ({"scenario": [{"plant": {"cd": -1.0}}]}, "plant.cd"),
-    ({"scenario": [{"wind": {}}]}, "wind"),
-    ({"aggregate": "median"}, "aggregate"),
-    ({"colour": 1}, "colour"),
-    ({}, "no scenarios"),
-])
+@pytest.mark.parametrize(
+    "spec, msg",
+    [
+        ({"sample": {"count": 0}}, "sample.count"),
+        ({"sample": {"count": 2, "plant": {"length": [0, 1]}}}, "sample.plant.length"),
+        ({"sample": {"count": 2, "current": {"base": [1.0, 0.5]}}}, "sample.current.base"),
+        ({"scenario": [{"plant": {"cd": -1.0}}]}, "plant.cd"),
+        ({"scenario": [{"wind": {}}]}, "wind"),
+        ({"aggregate": "median"}, "aggregate"),
+        ({"colour": 1}, "colour"),
+        ({}, "no scenarios"),
+    ],
+)
 def test_bad_scenario_files_name_the_field(spec, msg):
     with pytest.raises(ConfigError, match=msg):
         S.from_spec(spec, cfg_small())
@@ -90,7 +104,9 @@ def test_population_times_scenarios_equals_one_simulation_each(rng):
         # vmap over scenarios is another XLA program: equal to ~1e-8, not bitwise
         np.testing.assert_allclose(res["scenario_fitness"][:, j], single["fitness"], rtol=1e-6)
     np.testing.assert_allclose(res["fitness"], res["scenario_fitness"].mean(axis=1))
-    np.testing.assert_allclose(res["max_abs_e1"], np.max([s["max_abs_e1"] for s in singles], axis=0), rtol=1e-6)
+    np.testing.assert_allclose(
+        res["max_abs_e1"], np.max([s["max_abs_e1"] for s in singles], axis=0), rtol=1e-6
+    )
     assert len({float(v) for v in res["scenario_fitness"][0]}) == sc.size  # the scenarios really differ
 
 
@@ -98,7 +114,9 @@ def test_divergence_in_one_scenario_is_divergence_of_the_chromosome(rng):
     cfg = cfg_small()
     # a 2000 m/s current blows any controller up: that scenario diverges, the nominal one does not
     sc = S.from_spec({"include_nominal": True, "scenario": [{"current": {"base": 2000.0}}]}, cfg)
-    res = PopulationEvaluator(cfg, 2, scenarios=sc)(GA.chromosomes_to_gains(GA.random_valid(rng, 2, 9), cfg.ga, 2))
+    res = PopulationEvaluator(cfg, 2, scenarios=sc)(
+        GA.chromosomes_to_gains(GA.random_valid(rng, 2, 9), cfg.ga, 2)
+    )
     assert not res["scenario_diverged"][:, 0].any() and res["scenario_diverged"][:, 1].all()
     assert res["diverged"].all() and np.isinf(res["fitness"]).all()
 
@@ -110,7 +128,9 @@ def test_robust_tune_resumes_like_an_uninterrupted_run(tmp_path):
     part = tune(cfg, scenarios=sc, out=str(tmp_path / "r"), stop_after=2)
     rest = tune(cfg, scenarios=sc, out=str(tmp_path / "r"), resume=True)
     assert not part.complete and rest.complete
-    assert np.array_equal(rest.populations, full.populations) and np.array_equal(rest.fitnesses, full.fitnesses)
+    assert np.array_equal(rest.populations, full.populations) and np.array_equal(
+        rest.fitnesses, full.fitnesses
+    )
     best = json.load(open(tmp_path / "r" / "best.json"))
     assert best["scenarios"]["count"] == 5 and best["scenarios"]["aggregate"] == "worst"
     assert best["fitness"] == max(best["scenarios"]["fitness"])
@@ -126,10 +146,25 @@ def test_robust_tune_resumes_like_an_uninterrupted_run(tmp_path):
 def test_cli_robust_tune_and_held_out_compare(tmp_path):
     train = os.path.join(ROOT, "scripts", "scenarios", "train.toml")
     held = os.path.join(ROOT, "scripts", "scenarios", "heldout.toml")
-    args = ["--duration", "0.5", "--set", "task.eval_window=0.25", "--dt", "5e-4", "--set", "sim.policy=uniform", "--population", "4",
-            "--generations", "2", "--no-progress"]
+    args = [
+        "--duration",
+        "0.5",
+        "--set",
+        "task.eval_window=0.25",
+        "--dt",
+        "5e-4",
+        "--set",
+        "sim.policy=uniform",
+        "--population",
+        "4",
+        "--generations",
+        "2",
+        "--no-progress",
+    ]
     run = tmp_path / "robust"
-    r = run_cli(["tune", *args, "--scenarios", train, "--aggregate", "q90", "--out", str(run), "--stop-after", "1"])
+    r = run_cli(
+        ["tune", *args, "--scenarios", train, "--aggregate", "q90", "--out", str(run), "--stop-after", "1"]
+    )
     assert r.returncode == 0, r.stderr
     assert "q90 over 16 scenarios" in r.stdout and (run / "scenarios.toml").exists()
     # resuming needs no --scenarios: the run keeps its own set and aggregate
@@ -150,7 +185,9 @@ def test_cli_bad_scenario_file_is_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[sample]\ncount = 4\n[sample.current]\nspeed = [0, 1]\n")
     r = run_cli(["tune", "--scenarios", str(bad), "--out", str(tmp_path / "run")], cwd=tmp_path)
-    assert r.returncode == 2 and "sample.current.speed" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert (
+        r.returncode == 2 and "sample.current.speed" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    )
     assert not (tmp_path / "run").exists()
     r = run_cli(["tune", "--aggregate", "worst", "--out", str(tmp_path / "run")], cwd=tmp_path)
     assert r.returncode == 2 and "--aggregate" in r.stderr
@@ -170,8 +207,10 @@ def test_scenario_set_carries_strip_drag_and_dataclass_equality():
         for j, plant in enumerate(sc.plants):
             direct = jaxuw.simulate(g, config=cfg.replace(plant=plant)).fitness
             assert res["scenario_fitness"][i, j] == pytest.approx(direct, rel=1e-9)
-    lumped = jaxuw.simulate(jax.tree_util.tree_map(lambda a: a[0], gains),
-                            config=cfg.replace(plant=dataclasses.replace(sc.plants[0], drag_model="lumped"))).fitness
+    lumped = jaxuw.simulate(
+        jax.tree_util.tree_map(lambda a: a[0], gains),
+        config=cfg.replace(plant=dataclasses.replace(sc.plants[0], drag_model="lumped")),
+    ).fitness
     assert res["scenario_fitness"][0, 0] != pytest.approx(lumped, rel=1e-3)
 
 

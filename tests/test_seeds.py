@@ -8,17 +8,34 @@ import os
 import numpy as np
 import pytest
 
-from jaxuw.opt import seeds as S
 from jaxuw.config import ConfigError, from_dict
+from jaxuw.opt import seeds as S
 from jaxuw.opt.tune import tune
 from jaxuw.report.seeds_figure import write_seeds_figure
-
 from tests.conftest import run_cli
 
-TINY = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"},
-        "ga": {"population": 6, "generations": 4, "seed": 3}}
-TINY_ARGS = ["--population", "6", "--generations", "4", "--duration", "0.5", "--dt", "0.0005", "--set", "sim.policy=uniform", "--seed", "3",
-             "--set", "task.eval_window=0.25", "--no-progress"]
+TINY = {
+    "task": {"duration": 0.5, "eval_window": 0.25},
+    "sim": {"dt": 5e-4, "policy": "uniform"},
+    "ga": {"population": 6, "generations": 4, "seed": 3},
+}
+TINY_ARGS = [
+    "--population",
+    "6",
+    "--generations",
+    "4",
+    "--duration",
+    "0.5",
+    "--dt",
+    "0.0005",
+    "--set",
+    "sim.policy=uniform",
+    "--seed",
+    "3",
+    "--set",
+    "task.eval_window=0.25",
+    "--no-progress",
+]
 
 
 def tiny(**sim):
@@ -56,13 +73,21 @@ def test_run_directory_files(lockstep):
     assert tuple(rows[0]) == S.SUMMARY_COLUMNS and [int(r["seed"]) for r in rows] == [3, 4, 5]
     for r in rows:
         d = S.seed_dir(out, int(r["seed"]))
-        assert sorted(os.listdir(d)) == ["best.json", "checkpoint.npz", "checkpoint.prev.npz", "config.toml",
-                                         "history.csv", "manifest.json", "population.npz", "timing.json"]
+        assert sorted(os.listdir(d)) == [
+            "best.json",
+            "checkpoint.npz",
+            "checkpoint.prev.npz",
+            "config.toml",
+            "history.csv",
+            "manifest.json",
+            "population.npz",
+            "timing.json",
+        ]
         best = json.load(open(os.path.join(d, "best.json")))
         assert float(r["best_fitness"]) == best["fitness"] and r["chromosome"] == best["chromosome"]
         assert int(r["best_generation"]) == best["generation"] and int(r["generations_done"]) == 4
         assert float(r["K1"]) == best["gains"]["K1"] and float(r["gamma2"]) == best["gains"]["gamma2"]
-        assert "seed = %s" % r["seed"] in open(os.path.join(d, "config.toml")).read()
+        assert "seed = {}".format(r["seed"]) in open(os.path.join(d, "config.toml")).read()
     timing = json.load(open(os.path.join(out, "timing.json")))
     assert timing["seeds"] == 3 and timing["calls"] == 4 and timing["lockstep"] is True
 
@@ -113,15 +138,21 @@ def test_cli_seeds_and_resume(tmp_path):
     out = str(tmp_path / "run")
     r = run_cli(["tune", *TINY_ARGS, "--seeds", "2", "--out", out, "--stop-after", "2"])
     assert r.returncode == 0, r.stderr
-    assert "seed  best fitness" in r.stdout and "in 2 calls (one call per generation for all seeds)" in r.stdout
+    assert (
+        "seed  best fitness" in r.stdout and "in 2 calls (one call per generation for all seeds)" in r.stdout
+    )
     assert f"continue with: jaxuw tune --resume {out}" in r.stdout
     r = run_cli(["tune", "--resume", out, "--no-progress"])  # the seeds are found in seeds.json
     assert r.returncode == 0, r.stderr
     assert "best fitness over 2 seeds" in r.stdout
-    for args, msg in ((["--seeds", "0"], "--seeds: must be an integer in [1, 1000]"),
-                      (["--seeds", "2", "--method", "random"], "--seeds: runs the ga method only"),
-                      (["--resume", out, "--seeds", "3"], "--seeds: the run in")):
-        bad = run_cli(["tune", *TINY_ARGS, *args, *([] if "--resume" in args else ["--out", str(tmp_path / "x")])])
+    for args, msg in (
+        (["--seeds", "0"], "--seeds: must be an integer in [1, 1000]"),
+        (["--seeds", "2", "--method", "random"], "--seeds: runs the ga method only"),
+        (["--resume", out, "--seeds", "3"], "--seeds: the run in"),
+    ):
+        bad = run_cli(
+            ["tune", *TINY_ARGS, *args, *([] if "--resume" in args else ["--out", str(tmp_path / "x")])]
+        )
         assert bad.returncode == 2 and msg in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
     assert not os.path.exists(tmp_path / "x")
     r = run_cli(["plot", out])
@@ -134,8 +165,14 @@ def test_three_link_seeds_summary_has_every_gain(tmp_path):
     from tests.conftest import ROOT
 
     base = from_dict(load_toml(os.path.join(ROOT, "scripts", "configs", "three_link.toml")))
-    cfg = from_dict({"task": {"duration": 0.3, "eval_window": 0.2}, "sim": {"dt": 5e-4, "policy": "uniform"},
-                     "ga": {"population": 4, "generations": 1}}, base=base)
+    cfg = from_dict(
+        {
+            "task": {"duration": 0.3, "eval_window": 0.2},
+            "sim": {"dt": 5e-4, "policy": "uniform"},
+            "ga": {"population": 4, "generations": 1},
+        },
+        base=base,
+    )
     res = S.tune_seeds(cfg, 2, out=str(tmp_path / "run"))
     rows = list(csv.DictReader(open(tmp_path / "run" / "seeds.csv")))
     assert tuple(rows[0]) == S.summary_columns(3) and "gamma3" in rows[0]

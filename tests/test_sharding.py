@@ -1,10 +1,9 @@
 """The population axis sharded over 2 host devices gives the single-device results."""
 
-
 import numpy as np
 
-from jaxuw.opt import ga as GA
 from jaxuw.config import from_dict
+from jaxuw.opt import ga as GA
 from jaxuw.sim.evaluator import PopulationEvaluator
 from tests.conftest import run_cli
 
@@ -13,8 +12,12 @@ SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "po
 
 def test_sharded_equals_single_device_with_odd_population(rng):
     chrom = GA.random_valid(rng, 7, 9)
-    one = PopulationEvaluator(from_dict({**SMALL, "sim": {"dt": 5e-4, "policy": "uniform"}, "evaluator": {"devices": 1}}), 7)
-    two = PopulationEvaluator(from_dict({**SMALL, "sim": {"dt": 5e-4, "policy": "uniform"}, "evaluator": {"devices": 2}}), 7)
+    one = PopulationEvaluator(
+        from_dict({**SMALL, "sim": {"dt": 5e-4, "policy": "uniform"}, "evaluator": {"devices": 1}}), 7
+    )
+    two = PopulationEvaluator(
+        from_dict({**SMALL, "sim": {"dt": 5e-4, "policy": "uniform"}, "evaluator": {"devices": 2}}), 7
+    )
     assert (one.batch, two.batch) == (8, 8)  # padded to the devices × a power of two (>= 2)
     gains = GA.chromosomes_to_gains(chrom, one.cfg.ga, 2)
     a, b = one(gains), two(gains)

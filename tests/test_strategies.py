@@ -11,7 +11,11 @@ from jaxuw.opt.state import rng_array, rng_from, state_arrays, state_from_arrays
 from tests.conftest import kill_mid_run, run_cli
 from tests.test_tune import read_history
 
-SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}, "ga": {"population": 4, "generations": 3}}
+SMALL = {
+    "task": {"duration": 0.5, "eval_window": 0.25},
+    "sim": {"dt": 5e-4, "policy": "uniform"},
+    "ga": {"population": 4, "generations": 3},
+}
 
 
 def test_rng_state_round_trips_mid_stream():
@@ -33,7 +37,10 @@ def test_state_is_arrays_and_the_same_state_gives_the_same_ask(method):
     cfg = from_dict(SMALL)
     s = opt.strategy_for(method, cfg)
     state = s.init(5)
-    assert all(isinstance(leaf, np.ndarray) or np.isscalar(leaf) for leaf in __import__("jax").tree_util.tree_leaves(state))
+    assert all(
+        isinstance(leaf, np.ndarray) or np.isscalar(leaf)
+        for leaf in __import__("jax").tree_util.tree_leaves(state)
+    )
     a, st_a = s.ask(state)
     b, _ = s.ask(state)
     assert np.array_equal(a, b)
@@ -79,13 +86,25 @@ def test_cmaes_needs_as_many_evaluations_as_pycma_on_the_sphere():
     """Against Hansen's reference implementation (pycma, same λ, σ0, start and box [0, 1]):
     the median number of evaluations to 1e-10 over 6 seeds within 20 % (observed: 1052 vs 1004)."""
     import cma  # pycma, the oracle (test extra)
+
     lo, hi = opt.gene_box(from_dict({}))
     target = _sphere_target(lo, hi)
     ref = []
     for seed in range(6):
-        es = cma.CMAEvolutionStrategy(np.random.default_rng(seed).uniform(0, 1, len(lo)), 0.3, {
-            "popsize": 8, "bounds": [0, 1], "seed": seed + 1, "verbose": -9, "tolx": 0, "tolfun": 0,
-            "tolfunhist": 0, "tolstagnation": 10**9})
+        es = cma.CMAEvolutionStrategy(
+            np.random.default_rng(seed).uniform(0, 1, len(lo)),
+            0.3,
+            {
+                "popsize": 8,
+                "bounds": [0, 1],
+                "seed": seed + 1,
+                "verbose": -9,
+                "tolx": 0,
+                "tolfun": 0,
+                "tolfunhist": 0,
+                "tolstagnation": 10**9,
+            },
+        )
         n = 0
         while n < 4000:
             x = np.asarray(es.ask())
@@ -125,7 +144,9 @@ def test_unknown_method_and_a_resume_with_another_method_are_one_line(tmp_path):
     assert r.returncode == 2 and "tuned with random" in r.stderr and "Traceback" not in r.stderr
 
 
-@pytest.mark.parametrize("method", ["random", "cmaes"])  # the gradient method's resume: the kill -9 test below
+@pytest.mark.parametrize(
+    "method", ["random", "cmaes"]
+)  # the gradient method's resume: the kill -9 test below
 def test_stop_after_and_resume_equal_the_uninterrupted_run(method):
     from jaxuw.opt import tuners
 
@@ -143,15 +164,32 @@ def test_stop_after_and_resume_equal_the_uninterrupted_run(method):
 
 
 # long enough per iteration (~0.1 s) that the kill lands mid-run, short enough for the suite
-KILL_ARGS = {"random": ["--duration", "2", "--set", "task.eval_window=0.5"],
-             "cmaes": ["--duration", "2", "--set", "task.eval_window=0.5"],
-             "gradient": ["--duration", "0.5", "--set", "task.eval_window=0.25"]}
+KILL_ARGS = {
+    "random": ["--duration", "2", "--set", "task.eval_window=0.5"],
+    "cmaes": ["--duration", "2", "--set", "task.eval_window=0.5"],
+    "gradient": ["--duration", "0.5", "--set", "task.eval_window=0.25"],
+}
 
 
 @pytest.mark.parametrize("method", ["random", "cmaes", "gradient"])
 def test_kill_9_and_resume_equals_uninterrupted(tmp_path, method):
-    args = ["tune", "--method", method, "--population", "4", "--generations", "10", "--dt", "0.0005", "--set", "sim.policy=uniform",
-            "--seed", "4", "--no-progress", *KILL_ARGS[method]]
+    args = [
+        "tune",
+        "--method",
+        method,
+        "--population",
+        "4",
+        "--generations",
+        "10",
+        "--dt",
+        "0.0005",
+        "--set",
+        "sim.policy=uniform",
+        "--seed",
+        "4",
+        "--no-progress",
+        *KILL_ARGS[method],
+    ]
     ref = tmp_path / "ref"
     r = run_cli([*args, "--out", str(ref)])
     assert r.returncode == 0, r.stderr

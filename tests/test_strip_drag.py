@@ -9,9 +9,9 @@ import pytest
 from scipy.integrate import quad
 
 import jaxuw
-from jaxuw.model.links import mass_properties
-from jaxuw.model import plant as P
 from jaxuw.config import ConfigError, from_dict
+from jaxuw.model import plant as P
+from jaxuw.model.links import mass_properties
 from jaxuw.params import Current, Plant
 from jaxuw.sim.simulate import as_arrays
 
@@ -32,7 +32,9 @@ def test_single_link_rotating_in_still_water_has_the_closed_form(omega):
     tau = P.hydrodynamic_disturbance(plant, phi, jnp.array([0.0, omega]), 0.0)
     k = 0.5 * 1000.0 * 0.82 * 2 * 0.1 * abs(omega) * omega
     l1, l2 = 0.35, 0.31
-    np.testing.assert_allclose(tau, [k * (l1 * np.cos(0.7) * l2**3 / 3 + l2**4 / 4), k * l2**4 / 4], rtol=1e-13)
+    np.testing.assert_allclose(
+        tau, [k * (l1 * np.cos(0.7) * l2**3 / 3 + l2**4 / 4), k * l2**4 / 4], rtol=1e-13
+    )
     # joint 1 alone: link 1 rotates about the origin (k l1⁴/4 from link 1) and link 2 both moves and rotates
     tau1 = P.hydrodynamic_disturbance(plant, jnp.array([0.2, 0.0]), jnp.array([omega, 0.0]), 0.0)
     # φ2 = 0: the arm is one straight rod of length l1 + l2 rotating about the origin
@@ -47,6 +49,7 @@ def _numpy_strip(phi, dphi, v_w, rho=1000.0, cd=0.82, radius=(0.1, 0.1), length=
     n1, n2 = np.array([-e1[1], e1[0]]), np.array([-e2[1], e2[0]])
     out = np.zeros(2)
     for link in (0, 1):
+
         def point(s):
             if link == 0:
                 dp = np.stack([s * n1, np.zeros(2)], axis=1)  # ∂p/∂φ, columns per joint
@@ -56,12 +59,14 @@ def _numpy_strip(phi, dphi, v_w, rho=1000.0, cd=0.82, radius=(0.1, 0.1), length=
 
         nrm = n1 if link == 0 else n2
         for j in (0, 1):
+
             def integrand(s):
                 dp = point(s)
                 u = dp @ dphi - v_w
                 un = u @ nrm
                 force = 0.5 * rho * cd * 2 * radius[link] * abs(un) * un * nrm
                 return dp[:, j] @ force
+
             out[j] += quad(integrand, 0.0, length[link], epsabs=1e-13, epsrel=1e-12, limit=200)[0]
     return out
 
@@ -106,7 +111,9 @@ def test_strip_drag_dissipates_in_still_water(rng):
 def test_strip_and_lumped_are_close_but_not_equal_for_the_paper_gains():
     base = {"task": {"duration": 2.0, "eval_window": 1.0}}
     lumped = jaxuw.simulate(jaxuw.PAPER_GA, config=from_dict(base), trace=True)
-    strip = jaxuw.simulate(jaxuw.PAPER_GA, config=from_dict({**base, "plant": {"drag_model": "strip"}}), trace=True)
+    strip = jaxuw.simulate(
+        jaxuw.PAPER_GA, config=from_dict({**base, "plant": {"drag_model": "strip"}}), trace=True
+    )
     assert not strip.diverged
     a, b = np.abs(lumped.trace["f_dis"]).max(axis=0), np.abs(strip.trace["f_dis"]).max(axis=0)
     # strip theory lowers the peak drag torque (README: −28 % / −18 % over 60 s; −23 % / −25 % here, 2 s)

@@ -5,10 +5,10 @@ as the rooted-tree sums b·Φ(t) = 1/γ(t), and the stability function is evalua
 R(z) = 1 + z bᵀ(I − zA)⁻¹ 1, not from the design's polynomial.
 """
 
+from math import factorial
+
 import numpy as np
 import pytest
-
-from math import factorial
 
 from jaxuw.sim.tableau import DP5, QSRK5, RK4, SRK4, TABLEAUX
 
@@ -21,10 +21,25 @@ def order_residuals(tab, order):
     """Residuals b·Φ(t) − 1/γ(t) of every rooted tree with up to ``order`` (≤ 5) nodes."""
     A, b, c = arrays(tab)
     Ac, Ac2 = A @ c, A @ c**2
-    trees = [(b.sum(), 1.0), (b @ c, 1 / 2), (b @ c**2, 1 / 3), (b @ Ac, 1 / 6), (b @ c**3, 1 / 4),
-             (b @ (c * Ac), 1 / 8), (b @ Ac2, 1 / 12), (b @ A @ Ac, 1 / 24), (b @ c**4, 1 / 5),
-             (b @ (c**2 * Ac), 1 / 10), (b @ (c * Ac2), 1 / 15), (b @ (c * (A @ Ac)), 1 / 30), (b @ (Ac * Ac), 1 / 20),
-             (b @ A @ c**3, 1 / 20), (b @ A @ (c * Ac), 1 / 40), (b @ A @ Ac2, 1 / 60), (b @ A @ A @ Ac, 1 / 120)]
+    trees = [
+        (b.sum(), 1.0),
+        (b @ c, 1 / 2),
+        (b @ c**2, 1 / 3),
+        (b @ Ac, 1 / 6),
+        (b @ c**3, 1 / 4),
+        (b @ (c * Ac), 1 / 8),
+        (b @ Ac2, 1 / 12),
+        (b @ A @ Ac, 1 / 24),
+        (b @ c**4, 1 / 5),
+        (b @ (c**2 * Ac), 1 / 10),
+        (b @ (c * Ac2), 1 / 15),
+        (b @ (c * (A @ Ac)), 1 / 30),
+        (b @ (Ac * Ac), 1 / 20),
+        (b @ A @ c**3, 1 / 20),
+        (b @ A @ (c * Ac), 1 / 40),
+        (b @ A @ Ac2, 1 / 60),
+        (b @ A @ A @ Ac, 1 / 120),
+    ]
     n_trees = {1: 1, 2: 2, 3: 4, 4: 8, 5: 17}[order]
     return np.array([phi - g for phi, g in trees[:n_trees]])
 
@@ -100,8 +115,11 @@ def test_qsrk5_transfer_functions_match_the_exponential_ones():
     2.1e-4 relative (the exact values for x′ = λx + q(t)); DP5 misses R by 0.52 there. Stable on
     [−4.78, 0]."""
     z = np.linspace(-2.15, 0.0, 216)
-    fits = [(R(QSRK5, z) - np.exp(z)) / np.exp(z), transfer(QSRK5, z, 1) / phi(2, z) - 1,
-            transfer(QSRK5, z, 2) / (2 * phi(3, z)) - 1]
+    fits = [
+        (R(QSRK5, z) - np.exp(z)) / np.exp(z),
+        transfer(QSRK5, z, 1) / phi(2, z) - 1,
+        transfer(QSRK5, z, 2) / (2 * phi(3, z)) - 1,
+    ]
     assert max(np.abs(f).max() for f in fits) < 2.1e-4
     assert np.abs((R(DP5, z) - np.exp(z)) / np.exp(z)).max() > 0.4
     x = np.linspace(-4.78, 0.0, 2001)
@@ -129,5 +147,9 @@ def test_qsrk5_follows_a_stiff_equilibrium_at_twice_dp5s_step():
     corner's observer mode) tracking a slowly moving equilibrium. QSRK5 at 0.5 ms errs less than DP5 at
     0.25 ms (the previous window step), and DP5 at 0.5 ms more than 50× more (observed ≈ 200×)."""
     lam = -4772.0
-    q5, d25, d5 = quasi_static_error(QSRK5, lam, 5e-4), quasi_static_error(DP5, lam, 2.5e-4), quasi_static_error(DP5, lam, 5e-4)
+    q5, d25, d5 = (
+        quasi_static_error(QSRK5, lam, 5e-4),
+        quasi_static_error(DP5, lam, 2.5e-4),
+        quasi_static_error(DP5, lam, 5e-4),
+    )
     assert q5 < 0.5 * d25 and d5 > 50 * q5, (q5, d25, d5)

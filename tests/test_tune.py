@@ -18,9 +18,26 @@ from jaxuw.config import from_dict
 from jaxuw.opt.tune import tune
 from tests.conftest import run_cli
 
-SMALL = {"task": {"duration": 1.0, "eval_window": 0.5}, "sim": {"dt": 5e-4, "policy": "uniform"}, "ga": {"population": 6, "generations": 5}}
-SMALL_ARGS = ["--population", "6", "--generations", "5", "--duration", "1", "--dt", "0.0005", "--set", "sim.policy=uniform", "--set", "task.eval_window=0.5",
-              "--no-progress"]
+SMALL = {
+    "task": {"duration": 1.0, "eval_window": 0.5},
+    "sim": {"dt": 5e-4, "policy": "uniform"},
+    "ga": {"population": 6, "generations": 5},
+}
+SMALL_ARGS = [
+    "--population",
+    "6",
+    "--generations",
+    "5",
+    "--duration",
+    "1",
+    "--dt",
+    "0.0005",
+    "--set",
+    "sim.policy=uniform",
+    "--set",
+    "task.eval_window=0.5",
+    "--no-progress",
+]
 
 
 def small(**ga):
@@ -69,7 +86,8 @@ def test_default_run_is_bit_identical_to_the_stored_run(run_a):
 
     assert run_a.best_chromosome == "011000100001111001111010111111000100000011000000100111010010100"
     assert hashlib.sha256(np.ascontiguousarray(run_a.populations).tobytes()).hexdigest() == (
-        "6cf41bcae4fa8d924f6be1e8d7ac77e704c033676fbd456d0e5dd689c412edf3")
+        "6cf41bcae4fa8d924f6be1e8d7ac77e704c033676fbd456d0e5dd689c412edf3"
+    )
     # the GA's decisions are bit-identical; the fitness value itself moves in the 10th digit when the
     # simulator's rounding changes (the kernel's polynomial sincos: 0.00039469137164616086 before)
     assert run_a.best_fitness == pytest.approx(0.00039469137164616086, rel=1e-8)
@@ -90,8 +108,15 @@ def test_best_matches_a_direct_simulation(run_a):
 
 def test_diverging_chromosomes_are_data_not_crashes():
     # dt = 4 ms: most random chromosomes blow up numerically (docs/MODEL.md §4)
-    res = tune(from_dict({"task": {"duration": 1.0, "eval_window": 0.5}, "sim": {"dt": 0.004, "policy": "uniform"},
-                          "ga": {"population": 8, "generations": 3, "seed": 1}}))
+    res = tune(
+        from_dict(
+            {
+                "task": {"duration": 1.0, "eval_window": 0.5},
+                "sim": {"dt": 0.004, "policy": "uniform"},
+                "ga": {"population": 8, "generations": 3, "seed": 1},
+            }
+        )
+    )
     n_div = sum(r["n_diverged"] for r in res.history)
     assert n_div > 0
     assert np.isfinite(res.best_fitness) and not res.best_metrics["diverged"]
@@ -100,7 +125,10 @@ def test_diverging_chromosomes_are_data_not_crashes():
 
 def test_callback_per_generation():
     seen = []
-    tune(small(generations=3), callback=lambda rep: seen.append((rep.generation, rep.best_fitness, rep.n_evaluated)))
+    tune(
+        small(generations=3),
+        callback=lambda rep: seen.append((rep.generation, rep.best_fitness, rep.n_evaluated)),
+    )
     assert [s[0] for s in seen] == [0, 1, 2]
 
 
@@ -116,8 +144,14 @@ def test_cli_run_directory(tmp_path):
     out = tmp_path / "run"
     r = run_cli(["tune", *SMALL_ARGS, "--out", str(out)])
     assert r.returncode == 0, r.stderr
-    assert {"config.toml", "best.json", "history.csv", "population.npz", "checkpoint.npz", "timing.json"} <= set(
-        os.listdir(out))
+    assert {
+        "config.toml",
+        "best.json",
+        "history.csv",
+        "population.npz",
+        "checkpoint.npz",
+        "timing.json",
+    } <= set(os.listdir(out))
     best = json.loads((out / "best.json").read_text())
     assert set(best["gains"]) == set(jaxuw.GAIN_NAMES) and len(best["chromosome"]) == 63
     assert set(best) >= {"gains", "fitness", "chromosome", "generation", "metrics"}
@@ -127,7 +161,9 @@ def test_cli_run_directory(tmp_path):
     pop = np.load(out / "population.npz")
     assert pop["chromosomes"].shape == (5, 6, 63) and pop["fitness"].shape == (5, 6)
     # the written config.toml reproduces the run
-    r2 = run_cli(["tune", "--config", str(out / "config.toml"), "--no-progress", "--out", str(tmp_path / "again")])
+    r2 = run_cli(
+        ["tune", "--config", str(out / "config.toml"), "--no-progress", "--out", str(tmp_path / "again")]
+    )
     assert r2.returncode == 0, r2.stderr
     assert json.loads((tmp_path / "again" / "best.json").read_text()) == best
     assert read_history(out / "history.csv") == read_history(tmp_path / "again" / "history.csv")
@@ -152,8 +188,23 @@ def _wait_for_generations(out, n, proc, timeout=120):
 
 
 # 2-s simulations: a generation takes long enough (~50 ms) that the signal always lands mid-run
-INTERRUPT_ARGS = ["--population", "6", "--generations", "30", "--duration", "2", "--dt", "0.0005", "--set", "sim.policy=uniform",
-                  "--set", "task.eval_window=0.5", "--seed", "7", "--no-progress"]
+INTERRUPT_ARGS = [
+    "--population",
+    "6",
+    "--generations",
+    "30",
+    "--duration",
+    "2",
+    "--dt",
+    "0.0005",
+    "--set",
+    "sim.policy=uniform",
+    "--set",
+    "task.eval_window=0.5",
+    "--seed",
+    "7",
+    "--no-progress",
+]
 
 
 @pytest.fixture(scope="module")
@@ -168,8 +219,12 @@ def interrupt_reference(tmp_path_factory):
 def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, interrupt_reference, sig, code):
     args, ref = interrupt_reference
     out = tmp_path / "cut"
-    proc = subprocess.Popen([sys.executable, "-m", "jaxuw", "tune", *args, "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "jaxuw", "tune", *args, "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     assert _wait_for_generations(str(out), 2, proc), "run ended before it could be interrupted"
     time.sleep(np.random.default_rng().uniform(0, 0.05))  # an arbitrary moment within a generation
     proc.send_signal(sig)
@@ -202,18 +257,24 @@ def test_resume_with_different_config_is_refused(tmp_path):
     assert r.returncode == 2 and "ga.mutation" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
-@pytest.mark.parametrize("args,needle", [
-    (["--population", "1"], "--population (ga.population): must be an integer in [2, 1000000]"),
-    (["--population", "1000000000"], "--population (ga.population): must be an integer in [2, 1000000]"),
-    (["--population", "2", "--set", "ga.tournament=3"], "ga.tournament: must be in [1, ga.population = 2]"),
-    (["--mutation", "1.5"], "--mutation (ga.mutation): must be a probability in [0, 1]"),
-    (["--set", "ga.crossover=-0.1"], "ga.crossover: must be a probability in [0, 1]"),
-    (["--set", "ga.colour=1"], "unknown key 'ga.colour'"),
-    (["--set", "nonsense.x=1"], "unknown key 'nonsense'"),
-    (["--dt", "0"], "--dt (sim.dt): must be > 0"),
-    (["--do-error", "other"], "invalid choice"),
-    (["--generations", "0"], "--generations (ga.generations): must be an integer >= 1"),
-])
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--population", "1"], "--population (ga.population): must be an integer in [2, 1000000]"),
+        (["--population", "1000000000"], "--population (ga.population): must be an integer in [2, 1000000]"),
+        (
+            ["--population", "2", "--set", "ga.tournament=3"],
+            "ga.tournament: must be in [1, ga.population = 2]",
+        ),
+        (["--mutation", "1.5"], "--mutation (ga.mutation): must be a probability in [0, 1]"),
+        (["--set", "ga.crossover=-0.1"], "ga.crossover: must be a probability in [0, 1]"),
+        (["--set", "ga.colour=1"], "unknown key 'ga.colour'"),
+        (["--set", "nonsense.x=1"], "unknown key 'nonsense'"),
+        (["--dt", "0"], "--dt (sim.dt): must be > 0"),
+        (["--do-error", "other"], "invalid choice"),
+        (["--generations", "0"], "--generations (ga.generations): must be an integer >= 1"),
+    ],
+)
 def test_tune_bad_input_exits_2(tmp_path, args, needle):
     r = run_cli(["tune", *args, "--out", str(tmp_path / "run")], cwd=tmp_path)
     assert r.returncode == 2, r.stderr
@@ -239,12 +300,19 @@ def test_tune_bad_config_file_and_nonempty_out(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["bad.toml", "full", "unknown.toml"]
 
 
-@pytest.mark.parametrize("make,args,needle", [
-    (None, ["--set", "controller.kind=pd"], "controller.kind: tune tunes"),
-    (lambda d: (d / "cfgdir").mkdir(), ["--config", "cfgdir"], "--config: cannot read"),
-    (lambda d: (d / "latin1.toml").write_bytes(b"[ga]\nseed = 1 # \xe9\n"), ["--config", "latin1.toml"], "not UTF-8"),
-    (lambda d: (d / "run").write_text("x"), [], "exists and is not a directory"),
-])
+@pytest.mark.parametrize(
+    "make,args,needle",
+    [
+        (None, ["--set", "controller.kind=pd"], "controller.kind: tune tunes"),
+        (lambda d: (d / "cfgdir").mkdir(), ["--config", "cfgdir"], "--config: cannot read"),
+        (
+            lambda d: (d / "latin1.toml").write_bytes(b"[ga]\nseed = 1 # \xe9\n"),
+            ["--config", "latin1.toml"],
+            "not UTF-8",
+        ),
+        (lambda d: (d / "run").write_text("x"), [], "exists and is not a directory"),
+    ],
+)
 def test_tune_bad_files_and_controller_exit_2(tmp_path, make, args, needle):
     if make:
         make(tmp_path)
@@ -280,18 +348,31 @@ def test_resume_of_a_run_written_before_the_step_size_policy(tmp_path):
     cfg = small()
     cfg = cfg.replace(sim=dataclasses.replace(cfg.sim, policy="multirate"))
     old = to_dict(cfg)
-    for key in ("policy", "coarse_dt", "switch_margin", "kernel", "coarse_integrator", "window_dt", "window_integrator"):
+    for key in (
+        "policy",
+        "coarse_dt",
+        "switch_margin",
+        "kernel",
+        "coarse_integrator",
+        "window_dt",
+        "window_integrator",
+    ):
         del old["sim"][key]
     (tmp_path / "config.toml").write_text(dumps_toml(old))
     with pytest.raises(ConfigError, match=r"sim\.policy \('uniform' vs 'multirate'\)"):
         check_run_dir(str(tmp_path), True, cfg)
-    assert check_run_dir(str(tmp_path), True, cfg.replace(sim=dataclasses.replace(cfg.sim, policy="uniform"))) is None
+    assert (
+        check_run_dir(str(tmp_path), True, cfg.replace(sim=dataclasses.replace(cfg.sim, policy="uniform")))
+        is None
+    )
     # a multirate run written before sim.window_dt existed: its window part was sim.integrator at sim.dt
     older = to_dict(cfg)
     for key in ("coarse_integrator", "window_dt", "window_integrator"):
         del older["sim"][key]
     (tmp_path / "config.toml").write_text(dumps_toml(older))
-    with pytest.raises(ConfigError, match=r"sim\.window_integrator \('rk4' vs 'qsrk5'\)"):  # dt = window_dt here
+    with pytest.raises(
+        ConfigError, match=r"sim\.window_integrator \('rk4' vs 'qsrk5'\)"
+    ):  # dt = window_dt here
         check_run_dir(str(tmp_path), True, cfg)
     same = dataclasses.replace(cfg.sim, window_dt=cfg.sim.dt, window_integrator=cfg.sim.integrator)
     assert check_run_dir(str(tmp_path), True, cfg.replace(sim=same)) is None
@@ -304,8 +385,13 @@ def test_multirate_tune_resumes_like_an_uninterrupted_run(tmp_path):
     from jaxuw.sim.rollout import time_grid
     from jaxuw.sim.simulate import uniform_policy
 
-    cfg = from_dict({"task": {"duration": 2.0, "eval_window": 0.5}, "sim": {"switch_margin": 0.5},
-                     "ga": {"population": 4, "generations": 3, "seed": 2}})
+    cfg = from_dict(
+        {
+            "task": {"duration": 2.0, "eval_window": 0.5},
+            "sim": {"switch_margin": 0.5},
+            "ga": {"population": 4, "generations": 3, "seed": 2},
+        }
+    )
     coarse, fine = time_grid(cfg.task, cfg.sim)
     assert (coarse.h, coarse.n, fine.h, fine.n) == (2.5e-3, 400, 5e-4, 2000)
     whole = tune(cfg)
@@ -336,7 +422,7 @@ def test_fitness_bits_do_not_depend_on_the_batch(call_sizes):
         if nd in (1, 2):
             assert ev.plan(9) == ([(6, 6), (3, 4)] if nd == 2 else [(4, 4), (3, 3), (2, 2)])
     else:
-        assert ev.sizes == [nd * 2 ** k for k in range(1, 5) if nd * 2 ** k <= 16]
+        assert ev.sizes == [nd * 2**k for k in range(1, 5) if nd * 2**k <= 16]
     chrom = GA.random_valid(np.random.default_rng(0), 16, 9)
 
     def fit(c):
@@ -364,8 +450,12 @@ def test_call_plan_covers_the_batch_with_the_least_padding():
         plan = call_plan(n, sizes)
         assert sum(plan) >= n and all(s in sizes for s in plan) and plan == sorted(plan, reverse=True)
         assert sum(plan) - min(plan) < n  # no call holds only padding
-        others = [p for k in range(1, n // min(sizes) + 2) for p in itertools.combinations_with_replacement(sizes, k)
-                  if sum(p) >= n]
+        others = [
+            p
+            for k in range(1, n // min(sizes) + 2)
+            for p in itertools.combinations_with_replacement(sizes, k)
+            if sum(p) >= n
+        ]
         assert cost(plan) <= min(cost(p) for p in others) + 1e-12, (n, plan)
     sizes = (4, 6, 8)
     assert call_plan(9, sizes) == [6, 4] and call_plan(16, sizes) == [8, 8] and call_plan(2, sizes) == [4]

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import jaxuw
+from jaxuw.config import ConfigError, from_dict
 from jaxuw.opt import METHODS, tuners
 from jaxuw.opt.search import gene_box
 from jaxuw.opt.tune import TuneResult
-from jaxuw.config import ConfigError, from_dict
 from jaxuw.sim.gradient import rollout_surrogate
 from jaxuw.sim.simulate import as_arrays
 from tests.conftest import run_cli
@@ -64,12 +64,15 @@ def test_a_seed_fixes_the_run(results, method):
 
 
 def test_surrogate_gradient_matches_finite_differences():
-    cfg = from_dict({"task": {"duration": 0.3, "eval_window": 0.15}, "sim": {"dt": 5e-4, "policy": "uniform"}})
+    cfg = from_dict(
+        {"task": {"duration": 0.3, "eval_window": 0.15}, "sim": {"dt": 5e-4, "policy": "uniform"}}
+    )
     plant, task = as_arrays(cfg.plant, jnp.float64), as_arrays(cfg.task, jnp.float64)
 
     def loss(k1, b):
-        g = jaxuw.Gains(k1, jnp.asarray(19.0), jnp.asarray(470.0), jnp.asarray([0.5625, 0.0566]),
-                        jnp.asarray(47.0), b)
+        g = jaxuw.Gains(
+            k1, jnp.asarray(19.0), jnp.asarray(470.0), jnp.asarray([0.5625, 0.0566]), jnp.asarray(47.0), b
+        )
         return rollout_surrogate(g, plant, task, cfg.controller, cfg.sim)[0]
 
     with jax.enable_x64(True):
@@ -89,12 +92,17 @@ def test_the_evaluators_surrogate_gradient_through_the_gene_map_matches_finite_d
     """The one evaluator's ``program="surrogate"`` returns ∂ log F̃ / ∂gains; the gradient tuner chains
     it through ∂gains/∂genes (a log-scale ``ga.genes`` range on K1 included): the result matches
     central differences of log F̃ in the genes."""
-    from jaxuw.opt.descent import GradientDescent
     from jaxuw.opt import ga as GA
+    from jaxuw.opt.descent import GradientDescent
     from jaxuw.sim.evaluator import PopulationEvaluator
 
-    cfg = from_dict({"task": {"duration": 0.3, "eval_window": 0.15}, "sim": {"dt": 5e-4, "policy": "uniform"},
-                     "ga": {"genes": {"K1": {"low": 0.5, "high": 50.0, "scale": "log"}}}})
+    cfg = from_dict(
+        {
+            "task": {"duration": 0.3, "eval_window": 0.15},
+            "sim": {"dt": 5e-4, "policy": "uniform"},
+            "ga": {"genes": {"K1": {"low": 0.5, "high": 50.0, "scale": "log"}}},
+        }
+    )
     strategy = GradientDescent(cfg)
     ev = PopulationEvaluator(cfg, 2, program="surrogate")
     genes = np.array([[200.0, 19.0, 470.0, 288.0, 29.0, 47.0, 27.0]] * 2)
@@ -104,30 +112,52 @@ def test_the_evaluators_surrogate_gradient_through_the_gene_map_matches_finite_d
         up, dn = genes.copy(), genes.copy()
         up[:, j] += h
         dn[:, j] -= h
-        fd = (ev(GA.genes_to_gains(up, cfg.ga))["loss"][0] - ev(GA.genes_to_gains(dn, cfg.ga))["loss"][0]) / (2 * h)
+        fd = (ev(GA.genes_to_gains(up, cfg.ga))["loss"][0] - ev(GA.genes_to_gains(dn, cfg.ga))["loss"][0]) / (
+            2 * h
+        )
         np.testing.assert_allclose(grad[j], fd, rtol=1e-4)
 
 
 def test_surrogate_tends_to_the_fitness_as_p_grows():
-    cfg = from_dict({"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}})
+    cfg = from_dict(
+        {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}}
+    )
     plant, task = as_arrays(cfg.plant, jnp.float64), as_arrays(cfg.task, jnp.float64)
     g = as_arrays(jaxuw.PAPER_GA, jnp.float64)
     with jax.enable_x64(True):
-        vals = [float(jnp.exp(rollout_surrogate(g, plant, task, cfg.controller, cfg.sim, p)[0])) for p in (2, 8, 64)]
+        vals = [
+            float(jnp.exp(rollout_surrogate(g, plant, task, cfg.controller, cfg.sim, p)[0]))
+            for p in (2, 8, 64)
+        ]
         fit = float(rollout_surrogate(g, plant, task, cfg.controller, cfg.sim)[1].fitness)
     assert vals[0] < vals[1] < vals[2] <= fit * (1 + 1e-12)  # p-means grow towards the maxima
     assert vals[2] > 0.8 * fit
 
 
 def test_cli_method_runs_stops_resumes_and_refuses_scenarios_for_gradient(tmp_path):
-    args = ["--duration", "0.5", "--set", "task.eval_window=0.25", "--dt", "5e-4", "--set", "sim.policy=uniform", "--population", "4",
-            "--generations", "2", "--no-progress"]
+    args = [
+        "--duration",
+        "0.5",
+        "--set",
+        "task.eval_window=0.25",
+        "--dt",
+        "5e-4",
+        "--set",
+        "sim.policy=uniform",
+        "--population",
+        "4",
+        "--generations",
+        "2",
+        "--no-progress",
+    ]
     r = run_cli(["tune", *args, "--method", "cmaes", "--out", str(tmp_path / "c")])
     assert r.returncode == 0, r.stderr
     best = json.load(open(tmp_path / "c" / "best.json"))
     assert best["method"] == "cmaes" and best["simulations"] == 8
     assert (tmp_path / "c" / "history.csv").read_text().startswith("iteration,simulations,best")
-    r = run_cli(["compare", "--gains-file", str(tmp_path / "c" / "best.json"), "--out", str(tmp_path / "cmp")])
+    r = run_cli(
+        ["compare", "--gains-file", str(tmp_path / "c" / "best.json"), "--out", str(tmp_path / "cmp")]
+    )
     assert r.returncode == 0, r.stderr
     r = run_cli(["tune", *args, "--method", "random", "--stop-after", "1", "--out", str(tmp_path / "r")])
     assert r.returncode == 0 and "stopped after 1 of 2 iterations" in r.stdout, r.stderr

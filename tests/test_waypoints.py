@@ -13,10 +13,10 @@ from scipy.interpolate import CubicSpline
 import jaxuw
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.config_text import load_toml, read_waypoints
+from jaxuw.model.task import desired_trajectory, prepare
 from jaxuw.params import PAPER_GA, Controller, Plant, SimSettings, Task
 from jaxuw.sim.rollout import rollout_metrics
 from jaxuw.sim.simulate import as_arrays
-from jaxuw.model.task import desired_trajectory, prepare
 from tests.conftest import ROOT, run_cli
 
 EXAMPLE = os.path.join(ROOT, "scripts", "configs", "waypoints.toml")
@@ -47,7 +47,10 @@ def test_waypoint_rollouts_kernel_generic_and_a_batch_of_waypoint_sets(rng):
     """The fused kernel equals the generic step on a waypoint task, and a vmap over two tasks with
     different waypoint sets (same length) equals the single rollouts."""
     t = (0.0, 0.5, 1.2, 2.0)
-    tasks = [waypoint_task(t, rng.uniform(-1, 1, (4, 2)) + [0, 1.5], duration=2.0, eval_window=1.0) for _ in range(2)]
+    tasks = [
+        waypoint_task(t, rng.uniform(-1, 1, (4, 2)) + [0, 1.5], duration=2.0, eval_window=1.0)
+        for _ in range(2)
+    ]
     g, plant = as_arrays(PAPER_GA, jnp.float64), as_arrays(Plant(), jnp.float64)
     ctrl, sim = Controller(), SimSettings(policy="uniform", dt=5e-4)
     run = jax.jit(lambda tk, sim: rollout_metrics(g, plant, tk, ctrl, sim), static_argnums=1)
@@ -69,13 +72,16 @@ def test_toml_file_relative_path_duration_and_inline_round_trip(tmp_path):
     assert from_dict(load_toml(str(tmp_path / "copy.toml"))) == cfg
 
 
-@pytest.mark.parametrize("body,needle", [
-    (None, "no such file"),
-    ("0, 0, 1\n1, x, 2\n", ":2: not a number: 'x'"),
-    ("0, 0, 1\n2, 0, 2\n1, 0, 3\n", ":3: t must be strictly increasing"),
-    ("t, phi1, phi2\n0, 0, 1\n1, 0\n", ":3: expected 3 columns"),
-    ("0, 0, 1\n", "needs at least 2 waypoints"),
-])
+@pytest.mark.parametrize(
+    "body,needle",
+    [
+        (None, "no such file"),
+        ("0, 0, 1\n1, x, 2\n", ":2: not a number: 'x'"),
+        ("0, 0, 1\n2, 0, 2\n1, 0, 3\n", ":3: t must be strictly increasing"),
+        ("t, phi1, phi2\n0, 0, 1\n1, 0\n", ":3: expected 3 columns"),
+        ("0, 0, 1\n", "needs at least 2 waypoints"),
+    ],
+)
 def test_bad_waypoint_files_are_one_line_with_the_line(tmp_path, body, needle):
     csv = tmp_path / "w.csv"
     if body is not None:
@@ -97,10 +103,34 @@ def test_wrong_column_count_for_the_arm_and_missing_waypoints(tmp_path):
 
 
 def test_tune_and_compare_on_the_example_waypoints(tmp_path):
-    short = ["--config", EXAMPLE, "--dt", "0.0005", "--set", "sim.policy=uniform", "--duration", "2", "--set", "task.eval_window=1.0"]
+    short = [
+        "--config",
+        EXAMPLE,
+        "--dt",
+        "0.0005",
+        "--set",
+        "sim.policy=uniform",
+        "--duration",
+        "2",
+        "--set",
+        "task.eval_window=1.0",
+    ]
     out = tmp_path / "run"
-    r = run_cli(["tune", *short, "--population", "2", "--generations", "2", "--set", "ga.tournament=2", "--no-progress",
-                 "--out", str(out)])
+    r = run_cli(
+        [
+            "tune",
+            *short,
+            "--population",
+            "2",
+            "--generations",
+            "2",
+            "--set",
+            "ga.tournament=2",
+            "--no-progress",
+            "--out",
+            str(out),
+        ]
+    )
     assert r.returncode == 0, r.stderr
     assert "waypoint_t" in (out / "config.toml").read_text()
     r = run_cli(["compare", "--gains-file", str(out / "best.json"), "--out", str(tmp_path / "cmp")])

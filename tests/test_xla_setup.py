@@ -8,18 +8,25 @@ import pytest
 
 from jaxuw.run import xla_setup
 
-CODE = ("import os, sys; from jaxuw.run import xla_setup\n"
-        "if len(sys.argv) > 1: xla_setup.cpu_has_avx512 = lambda: sys.argv[1] == 'avx512'  # another CPU\n"
-        "xla_setup.configure(3)\n"
-        "import jax; from jaxuw.run.xla_setup import loops_are_one_kernel\n"
-        "print(repr(os.environ.get('XLA_FLAGS', '')), len(jax.devices()), loops_are_one_kernel())\n")
+CODE = (
+    "import os, sys; from jaxuw.run import xla_setup\n"
+    "if len(sys.argv) > 1: xla_setup.cpu_has_avx512 = lambda: sys.argv[1] == 'avx512'  # another CPU\n"
+    "xla_setup.configure(3)\n"
+    "import jax; from jaxuw.run.xla_setup import loops_are_one_kernel\n"
+    "print(repr(os.environ.get('XLA_FLAGS', '')), len(jax.devices()), loops_are_one_kernel())\n"
+)
 
 
 def _fresh(env_update, cpu=None):
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXUW_LOOP_KERNEL")}
     env.update(env_update)
-    r = subprocess.run([sys.executable, "-c", CODE, *([cpu] if cpu else [])], capture_output=True, text=True,
-                       env=env, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-c", CODE, *([cpu] if cpu else [])],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     return r.stdout.strip().splitlines()[-1]
 
@@ -28,17 +35,40 @@ LOOP = f"--xla_backend_extra_options={xla_setup.LOOP_KERNEL_OPTION}={xla_setup.L
 WIDE = " --xla_cpu_prefer_vector_width=512" if xla_setup.cpu_has_avx512() else ""  # this machine's CPU
 
 
-@pytest.mark.parametrize("env,flags,devices,one_kernel", [
-    ({}, f"'{LOOP}{WIDE}'", 3, True),
-    ({"JAXUW_LOOP_KERNEL": "0"}, f"'{WIDE.strip()}'", 3, False),
-    ({"XLA_FLAGS": "--xla_backend_extra_options=foo=1"}, f"'--xla_backend_extra_options=foo=1{WIDE}'", 3, False),
-    ({"JAXUW_LOOP_KERNEL": "off"}, f"'{WIDE.strip()}'", 3, False),
-    ({"XLA_FLAGS": f"--xla_backend_extra_options={xla_setup.LOOP_KERNEL_OPTION}=1000"},  # too small to count
-     f"'--xla_backend_extra_options={xla_setup.LOOP_KERNEL_OPTION}=1000{WIDE}'", 3, False),
-    ({"XLA_FLAGS": "--xla_force_host_platform_device_count=1"},
-     f"'--xla_force_host_platform_device_count=1 {LOOP}{WIDE}'", 1, True),
-    ({"XLA_FLAGS": "--xla_cpu_prefer_vector_width=256"}, f"'--xla_cpu_prefer_vector_width=256 {LOOP}'", 3, True),
-])
+@pytest.mark.parametrize(
+    "env,flags,devices,one_kernel",
+    [
+        ({}, f"'{LOOP}{WIDE}'", 3, True),
+        ({"JAXUW_LOOP_KERNEL": "0"}, f"'{WIDE.strip()}'", 3, False),
+        (
+            {"XLA_FLAGS": "--xla_backend_extra_options=foo=1"},
+            f"'--xla_backend_extra_options=foo=1{WIDE}'",
+            3,
+            False,
+        ),
+        ({"JAXUW_LOOP_KERNEL": "off"}, f"'{WIDE.strip()}'", 3, False),
+        (
+            {
+                "XLA_FLAGS": f"--xla_backend_extra_options={xla_setup.LOOP_KERNEL_OPTION}=1000"
+            },  # too small to count
+            f"'--xla_backend_extra_options={xla_setup.LOOP_KERNEL_OPTION}=1000{WIDE}'",
+            3,
+            False,
+        ),
+        (
+            {"XLA_FLAGS": "--xla_force_host_platform_device_count=1"},
+            f"'--xla_force_host_platform_device_count=1 {LOOP}{WIDE}'",
+            1,
+            True,
+        ),
+        (
+            {"XLA_FLAGS": "--xla_cpu_prefer_vector_width=256"},
+            f"'--xla_cpu_prefer_vector_width=256 {LOOP}'",
+            3,
+            True,
+        ),
+    ],
+)
 def test_configure(env, flags, devices, one_kernel):
     """Default: one device per requested core, one kernel per loop and, on an AVX-512 CPU, 512-bit
     vectors; ``JAXUW_LOOP_KERNEL=0`` turns the second off; a user's own ``--xla_backend_extra_options``,
@@ -65,9 +95,11 @@ def test_cpu_has_avx512_reads_the_flags_line(tmp_path):
 
 def test_configure_after_jax_started_changes_nothing():
     """Once JAX's backend runs, XLA no longer reads XLA_FLAGS: configure() leaves flags and devices."""
-    code = ("import os, jax; n = len(jax.devices())\n"
-            "from jaxuw.run import xla_setup; xla_setup.configure(3)\n"
-            "print(repr(os.environ.get('XLA_FLAGS', '')), n, len(jax.devices()))\n")
+    code = (
+        "import os, jax; n = len(jax.devices())\n"
+        "from jaxuw.run import xla_setup; xla_setup.configure(3)\n"
+        "print(repr(os.environ.get('XLA_FLAGS', '')), n, len(jax.devices()))\n"
+    )
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXUW_LOOP_KERNEL")}
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
     assert r.returncode == 0, r.stderr

@@ -8,23 +8,26 @@ anything is computed or written.
 from __future__ import annotations
 
 import sys
-from typing import List, Optional
-
-from jaxuw.config import ConfigError
-from jaxuw.run import xla_setup
 
 from jaxuw.cli.compare_cmd import cmd_compare, cmd_plot
 from jaxuw.cli.files_cmd import cmd_cache, cmd_check
 from jaxuw.cli.parser import EXIT_USAGE, UsageError, build_parser, flagged
 from jaxuw.cli.simulate_cmd import cmd_simulate
 from jaxuw.cli.tune_cmd import cmd_tune
+from jaxuw.config import ConfigError
+from jaxuw.run import xla_setup
+
+COMMANDS = {
+    "simulate": cmd_simulate,
+    "tune": cmd_tune,
+    "compare": cmd_compare,
+    "plot": cmd_plot,
+    "check": cmd_check,
+    "cache": cmd_cache,
+}
 
 
-COMMANDS = {"simulate": cmd_simulate, "tune": cmd_tune, "compare": cmd_compare, "plot": cmd_plot, "check": cmd_check,
-            "cache": cmd_cache}
-
-
-def main(argv: Optional[List[str]] = None) -> int:
+def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     xla_setup.configure()  # one device per core, one kernel per loop (before JAX starts)
     parser = build_parser()
@@ -32,8 +35,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     try:
         if not argv:
             parser.print_usage(sys.stderr)
-            print("jaxuw: error: name a command (simulate, tune, compare, plot, check, cache); jaxuw --help explains each",
-                  file=sys.stderr)
+            print(
+                "jaxuw: error: name a command (simulate, tune, compare, plot, check, cache); jaxuw --help explains each",
+                file=sys.stderr,
+            )
             return EXIT_USAGE
         args = parser.parse_args(argv)
         from jaxuw.run import compile_cache
@@ -43,7 +48,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     except UsageError as exc:
         print(f"{'jaxuw ' + cmd if cmd in COMMANDS else 'jaxuw'}: error: {exc}", file=sys.stderr)
     except ConfigError as exc:
-        print(f"{'jaxuw ' + cmd if cmd in COMMANDS else 'jaxuw'}: error: {flagged(str(exc), argv)}", file=sys.stderr)
+        print(
+            f"{'jaxuw ' + cmd if cmd in COMMANDS else 'jaxuw'}: error: {flagged(str(exc), argv)}",
+            file=sys.stderr,
+        )
     return EXIT_USAGE
 
 

@@ -26,7 +26,9 @@ def cmd_check(args) -> int:
             print(("  " if len(dirs) > 1 else "") + line)
         try:
             verdict = inspect(d)
-            sound &= not verdict.warning and all(f.status not in ("damaged", "missing") for f in verdict.findings)
+            sound &= not verdict.warning and all(
+                f.status not in ("damaged", "missing") for f in verdict.findings
+            )
         except ConfigError:
             sound = False
     return 0 if sound else 2
@@ -46,6 +48,8 @@ def cmd_cache(args) -> int:
     print(f"location     {i['location']}{'' if i['on'] else ' (off: JAXUW_COMPILE_CACHE=0)'}")
     print(f"programs     {i['programs']} ({_mb(i['programs_bytes'])}): jaxuw's compiled evaluators")
     print(f"jax entries  {i['jax_entries']} ({_mb(i['jax_bytes'])}): JAX's persistent compilation cache")
-    print(f"size         {_mb(i['bytes'])} of {_mb(i['limit_bytes'])} (least recently used evicted first; "
-          f"{compile_cache.MAX_MB_ENV} or [evaluator] cache_max_mb)")
+    print(
+        f"size         {_mb(i['bytes'])} of {_mb(i['limit_bytes'])} (least recently used evicted first; "
+        f"{compile_cache.MAX_MB_ENV} or [evaluator] cache_max_mb)"
+    )
     return 0

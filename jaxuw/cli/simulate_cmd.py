@@ -6,18 +6,16 @@ import math
 import os
 import sys
 import time
-from typing import List, Optional
 
+from jaxuw.cli.parser import config_data, prepare_out
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.config_rules import describe_loop
 from jaxuw.config_text import parse_assignments
 
-from jaxuw.cli.parser import config_data, prepare_out
-
 
 def cmd_simulate(args) -> int:
-    from jaxuw.params import GAIN_PRESETS
     from jaxuw.config import parse_gains, parse_pd_gains
+    from jaxuw.params import GAIN_PRESETS
 
     data = config_data(args)
     if args.controller:
@@ -29,16 +27,23 @@ def cmd_simulate(args) -> int:
         if args.gains in GAIN_PRESETS:
             cfg = cfg.replace(gains=GAIN_PRESETS[args.gains])
         elif "=" in args.gains:
-            cfg = cfg.replace(gains=parse_gains(parse_assignments(args.gains, "--gains"), GAIN_PRESETS["paper-ga"],
-                                                what="--gains", n_links=len(cfg.plant.m_dry)))
+            cfg = cfg.replace(
+                gains=parse_gains(
+                    parse_assignments(args.gains, "--gains"),
+                    GAIN_PRESETS["paper-ga"],
+                    what="--gains",
+                    n_links=len(cfg.plant.m_dry),
+                )
+            )
         else:
-            raise ConfigError(f"--gains: must be paper-ga, paper-manual or NAME=VALUE pairs (got {args.gains!r})")
+            raise ConfigError(
+                f"--gains: must be paper-ga, paper-manual or NAME=VALUE pairs (got {args.gains!r})"
+            )
     if args.pd_gains:
         cfg = cfg.replace(pd_gains=parse_pd_gains(parse_assignments(args.pd_gains, "--pd-gains")))
     cfg = from_dict({}, base=cfg)  # validate the result once more
     if args.out:
         prepare_out(args.out, force=args.force)
-
 
     from jaxuw.run.io import atomic_savez, atomic_write_json
     from jaxuw.sim.simulate import simulate
@@ -48,10 +53,15 @@ def cmd_simulate(args) -> int:
 
         bad = design_violations(cfg.gains)
         if bad:  # a legitimate experiment: warn, keep running
-            print(f"jaxuw simulate: warning: the gains violate the paper's design conditions (eq. 55): "
-                  f"{', '.join(bad)}", file=sys.stderr)
+            print(
+                f"jaxuw simulate: warning: the gains violate the paper's design conditions (eq. 55): "
+                f"{', '.join(bad)}",
+                file=sys.stderr,
+            )
     if args.conditioning and cfg.controller.kind != "nn-do":
-        raise ConfigError("--conditioning: measures the nn-do fitness; the pd controller has no gains to tune")
+        raise ConfigError(
+            "--conditioning: measures the nn-do fitness; the pd controller has no gains to tune"
+        )
     t0 = time.perf_counter()
     res = simulate(config=cfg, trace=bool(args.out))
     if args.conditioning:
@@ -59,8 +69,12 @@ def cmd_simulate(args) -> int:
         from jaxuw.sim.simulate import stack_gains
 
         spread = fitness_spread(stack_gains([cfg.gains]), cfg)
-        res.metrics["conditioning"] = {"delta_rad": spread["delta"], "spread": float(spread["spread"][0]),
-                                       "grid": "uniform", "fitness": [float(v) for v in spread["fitness"][0]]}
+        res.metrics["conditioning"] = {
+            "delta_rad": spread["delta"],
+            "spread": float(spread["spread"][0]),
+            "grid": "uniform",
+            "fitness": [float(v) for v in spread["fitness"][0]],
+        }
     wall = time.perf_counter() - t0
     print(format_summary(res, wall))
     if args.out:
@@ -77,8 +91,11 @@ def plain_table(markdown: str) -> str:
     def flush():
         if not block:
             return
-        rows = [[c.strip().replace("\\|", "|") for c in _cells(r)] for r in block
-                if not set(r.replace("|", "").strip()) <= set("-: ")]
+        rows = [
+            [c.strip().replace("\\|", "|") for c in _cells(r)]
+            for r in block
+            if not set(r.replace("|", "").strip()) <= set("-: ")
+        ]
         widths = [max(len(r[i]) for r in rows if i < len(r)) for i in range(max(map(len, rows)))]
         for k, r in enumerate(rows):
             out.append("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
@@ -96,14 +113,14 @@ def plain_table(markdown: str) -> str:
     return "\n".join(out)
 
 
-def _cells(row: str) -> List[str]:
+def _cells(row: str) -> list[str]:
     """Cells of a Markdown table row, splitting on pipes that are not escaped (``\\|``)."""
     inner = row.strip()[1:]
     inner = inner[:-1] if inner.endswith("|") and not inner.endswith("\\|") else inner
     return [c.replace("\x00", "\\|") for c in inner.replace("\\|", "\x00").split("|")]
 
 
-def format_summary(res, wall: Optional[float] = None) -> str:
+def format_summary(res, wall: float | None = None) -> str:
     m, cfg = res.metrics, res.config
     g = res.to_json()["gains"]
     grid = describe_loop(cfg)
@@ -112,9 +129,11 @@ def format_summary(res, wall: Optional[float] = None) -> str:
     lines = [
         f"controller  {cfg.controller.kind}   gains  " + ", ".join(f"{k}={v:g}" for k, v in g.items()),
         f"scenario    {cfg.task.duration:g} s, {grid}, {cfg.sim.precision}, DO error: {cfg.controller.do_error}",
-        f"{'':28s}" + "".join(f"{'link %d' % (j + 1):>12s}" for j in range(len(m["max_abs_e1_last10"]))),
-        f"{'max|e1|, last %g s (rad)' % cfg.task.eval_window:28s}" + "".join(f"{v:12.4e}" for v in m["max_abs_e1_last10"]),
-        f"{'max|f~_T|, last %g s (N m)' % cfg.task.eval_window:28s}" + "".join(f"{v:12.4e}" for v in m["max_abs_do_error_last10"]),
+        f"{'':28s}" + "".join(f"{f'link {j + 1}':>12s}" for j in range(len(m["max_abs_e1_last10"]))),
+        f"{f'max|e1|, last {cfg.task.eval_window:g} s (rad)':28s}"
+        + "".join(f"{v:12.4e}" for v in m["max_abs_e1_last10"]),
+        f"{f'max|f~_T|, last {cfg.task.eval_window:g} s (N m)':28s}"
+        + "".join(f"{v:12.4e}" for v in m["max_abs_do_error_last10"]),
         f"{'fitness (eq. 40)':28s}{m['fitness']:12.6g}" + ("   DIVERGED" if m["diverged"] else ""),
     ]
     if "conditioning" in m:
@@ -122,8 +141,15 @@ def format_summary(res, wall: Optional[float] = None) -> str:
         if not math.isfinite(c["spread"]):
             verdict = "a perturbed run diverged"
         else:
-            verdict = "well-conditioned" if c["spread"] <= 1e-6 else (
-                "digits beyond the spread are noise" if c["spread"] <= 1e-3 else "ILL-CONDITIONED: not converged at any step")
+            verdict = (
+                "well-conditioned"
+                if c["spread"] <= 1e-6
+                else (
+                    "digits beyond the spread are noise"
+                    if c["spread"] <= 1e-3
+                    else "ILL-CONDITIONED: not converged at any step"
+                )
+            )
         lines.append(f"{'fitness spread, 1e-12 rad':28s}{c['spread']:12.2e}   ({verdict}; uniform grid)")
     if wall is not None:
         lines.append(f"{'wall time (s)':28s}{wall:12.2f}")

@@ -5,20 +5,21 @@ from __future__ import annotations
 import json
 import os
 import sys
-from typing import Any, Dict, Optional
-
-from jaxuw.config import ConfigError, from_dict
-from jaxuw.config_text import load_toml
+from typing import Any
 
 from jaxuw.cli.parser import config_data, prepare_out
+from jaxuw.config import ConfigError, from_dict
+from jaxuw.config_text import load_toml
 
 
 def _start_distributed(args) -> None:
     """``jax.distributed.initialize`` when a flag or ``JAXUW_*`` variable asks for a multi-process run."""
     from jaxuw.run import distributed
 
-    env = any(os.environ.get(v) for v in (distributed.ENV_COORDINATOR, distributed.ENV_NUM_PROCESSES,
-                                            distributed.ENV_PROCESS_ID))
+    env = any(
+        os.environ.get(v)
+        for v in (distributed.ENV_COORDINATOR, distributed.ENV_NUM_PROCESSES, distributed.ENV_PROCESS_ID)
+    )
     flags = (args.coordinator, args.num_processes, args.process_id)
     if not (args.distributed or env or any(f is not None for f in flags)):
         return
@@ -32,15 +33,21 @@ def _start_distributed(args) -> None:
     try:
         distributed.initialize(*flags)
     except (ValueError, RuntimeError) as exc:
-        raise ConfigError(f"--coordinator/--num-processes/--process-id: cannot start jax.distributed "
-                          f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+        raise ConfigError(
+            f"--coordinator/--num-processes/--process-id: cannot start jax.distributed "
+            f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
+        ) from None
 
 
 def cmd_tune(args) -> int:
     _start_distributed(args)
     data = config_data(args)
-    for key, val in (("population", args.population), ("generations", args.generations),
-                     ("mutation", args.mutation), ("seed", args.seed)):
+    for key, val in (
+        ("population", args.population),
+        ("generations", args.generations),
+        ("mutation", args.mutation),
+        ("seed", args.seed),
+    ):
         if val is not None:
             data.setdefault("ga", {})[key] = val
     if args.devices is not None:
@@ -53,17 +60,35 @@ def _run_other_method(args, cfg, out, scenarios, resume, stop):
     from jaxuw.opt import tuners
     from jaxuw.run.distributed import is_leader
 
-    res = tuners.run(cfg, args.method, out=out, resume=resume, progress=not args.no_progress and is_leader(),
-                     scenarios=scenarios, stop_after=args.stop_after, callback=lambda row: stop())
+    res = tuners.run(
+        cfg,
+        args.method,
+        out=out,
+        resume=resume,
+        progress=not args.no_progress and is_leader(),
+        scenarios=scenarios,
+        stop_after=args.stop_after,
+        callback=lambda row: stop(),
+    )
     if stop() or not is_leader():
         return res
     it = next((r["iteration"] for r in res.history if r["best"] == res.best_fitness), len(res.history) - 1)
-    _report(out, cfg.ga.generations, len(res.history), "iterations", res.n_evaluations, res.best_fitness,
-            f"{args.method}, iteration {it}", res.best_gains, res.compile_s, res.run_s)
+    _report(
+        out,
+        cfg.ga.generations,
+        len(res.history),
+        "iterations",
+        res.n_evaluations,
+        res.best_fitness,
+        f"{args.method}, iteration {it}",
+        res.best_gains,
+        res.compile_s,
+        res.run_s,
+    )
     return res
 
 
-def _scenario_set(text: str, cfg, how: Optional[str]):
+def _scenario_set(text: str, cfg, how: str | None):
     """A scenario set from a file's text (every process parses the same text: no shared files)."""
     import tomllib
 
@@ -76,19 +101,23 @@ def _scenario_set(text: str, cfg, how: Optional[str]):
     return S.from_spec(spec, cfg, source=text).with_aggregate(how)
 
 
-def run_tune_cli(args, data: Dict[str, Any]) -> int:
+def run_tune_cli(args, data: dict[str, Any]) -> int:
     """``jaxuw tune``: resolve the configuration and the run directory, run, report."""
     import numpy as np
 
     from jaxuw.config import to_dict
+    from jaxuw.opt.tune import check_tunable, tune
     from jaxuw.run.distributed import is_leader, on_leader, process_count
     from jaxuw.run.manifest import inspect
     from jaxuw.run.rundir import CHECKPOINT, check_run_dir, default_run_dir, saved_method, saved_scenarios
-    from jaxuw.opt.tune import check_tunable, tune
 
     resume = args.resume is not None
     out = args.resume if isinstance(args.resume, str) else args.out
-    if isinstance(args.resume, str) and args.out and os.path.abspath(args.out) != os.path.abspath(args.resume):
+    if (
+        isinstance(args.resume, str)
+        and args.out
+        and os.path.abspath(args.out) != os.path.abspath(args.resume)
+    ):
         raise ConfigError(f"--resume: names {args.resume!r} but --out names {args.out!r}; give one directory")
     if resume and out is None:
         raise ConfigError("--resume: name the run directory (--resume DIR or --out DIR --resume)")
@@ -126,14 +155,18 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
             ck = check_run_dir(run_dir, resume, cfg)
         else:
             if cfg.ga.seed + n_seeds - 1 >= 2**63:
-                raise ConfigError(f"--seeds: ga.seed + N - 1 must be below 2^63 (got {cfg.ga.seed} + {n_seeds} - 1)")
+                raise ConfigError(
+                    f"--seeds: ga.seed + N - 1 must be below 2^63 (got {cfg.ga.seed} + {n_seeds} - 1)"
+                )
             ck = SEEDS.check_seeds_dir(run_dir, resume, SEEDS.seed_configs(cfg, n_seeds))[0]
         method = args.method
         if ck and n_seeds is None:
             method = saved_method(ck)
             if given_method is not None and given_method != method:
-                raise ConfigError(f"--method: the run in {run_dir!r} was tuned with {method}, not {given_method} "
-                                  f"(resume it without --method, or with --method {method})")
+                raise ConfigError(
+                    f"--method: the run in {run_dir!r} was tuned with {method}, not {given_method} "
+                    f"(resume it without --method, or with --method {method})"
+                )
         sc_text, sc_path, saved_aggregate = None, args.scenarios, None
         if sc_path is None and resume and os.path.exists(os.path.join(run_dir, "scenarios.toml")):
             sc_path = os.path.join(run_dir, "scenarios.toml")  # a robust run resumes on its own set
@@ -148,8 +181,13 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         elif args.aggregate is not None:
             raise ConfigError("--aggregate: needs --scenarios FILE.toml")
         prepare_out(run_dir)
-        return {"base": base, "out": run_dir, "scenarios": sc_text, "aggregate": args.aggregate or saved_aggregate,
-                "method": method}
+        return {
+            "base": base,
+            "out": run_dir,
+            "scenarios": sc_text,
+            "aggregate": args.aggregate or saved_aggregate,
+            "method": method,
+        }
 
     prepared = on_leader(prepare)
     args.method = prepared["method"]
@@ -165,7 +203,10 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
 
     def on_sigterm(signum, frame):  # Slurm's time limit: finish and checkpoint the running generation
         terminated.append(signum)
-        print(f"\n{signal.Signals(signum).name}: stopping after the running generation's checkpoint", file=sys.stderr)
+        print(
+            f"\n{signal.Signals(signum).name}: stopping after the running generation's checkpoint",
+            file=sys.stderr,
+        )
 
     previous = signal.signal(signal.SIGTERM, on_sigterm)
     several = process_count() > 1
@@ -176,15 +217,29 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
         if args.method != "ga":
             res = _run_other_method(args, cfg, out, scenarios, resume, lambda: bool(terminated))
         elif n_seeds is not None:
-            seeds_res = SEEDS.tune_seeds(cfg, n_seeds, out=out, resume=resume, progress=not args.no_progress,
-                                         stop_after=args.stop_after, scenarios=scenarios,
-                                         callback=lambda generation, rows: bool(terminated))
+            seeds_res = SEEDS.tune_seeds(
+                cfg,
+                n_seeds,
+                out=out,
+                resume=resume,
+                progress=not args.no_progress,
+                stop_after=args.stop_after,
+                scenarios=scenarios,
+                callback=lambda generation, rows: bool(terminated),
+            )
             res = seeds_res.results[0]
             if leader and not terminated:
                 write_seeds_figure(seeds_res)
         else:
-            res = tune(cfg, out=out, resume=resume, progress=not args.no_progress and leader,
-                       stop_after=args.stop_after, scenarios=scenarios, callback=lambda report: bool(terminated))
+            res = tune(
+                cfg,
+                out=out,
+                resume=resume,
+                progress=not args.no_progress and leader,
+                stop_after=args.stop_after,
+                scenarios=scenarios,
+                callback=lambda report: bool(terminated),
+            )
     except KeyboardInterrupt:
         done = 0
         ck = os.path.join(out if n_seeds is None else SEEDS.seed_dir(out, cfg.ga.seed), CHECKPOINT)
@@ -192,8 +247,11 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
             with np.load(ck) as z:
                 done = len(z["populations"])
         unit = "generation(s)" if args.method == "ga" else "iteration(s)"
-        print(f"\ninterrupted after {done} {unit}; checkpoint in {out}; "
-              f"continue with: jaxuw tune --resume {out}", file=sys.stderr)
+        print(
+            f"\ninterrupted after {done} {unit}; checkpoint in {out}; "
+            f"continue with: jaxuw tune --resume {out}",
+            file=sys.stderr,
+        )
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous)
@@ -204,22 +262,40 @@ def run_tune_cli(args, data: Dict[str, Any]) -> int:
     if terminated:
         done = len(res.populations) if args.method == "ga" else len(res.history)
         unit = "generation(s)" if args.method == "ga" else "iteration(s)"
-        print(f"terminated after {done} of {cfg.ga.generations} {unit}; checkpoint in {out}; "
-              f"continue with: jaxuw tune --resume {out}", file=sys.stderr)
+        print(
+            f"terminated after {done} of {cfg.ga.generations} {unit}; checkpoint in {out}; "
+            f"continue with: jaxuw tune --resume {out}",
+            file=sys.stderr,
+        )
         return 143
     if not leader or args.method != "ga":
         return 0
     if n_seeds is not None:
         if resume and seeds_res.complete and seeds_res.n_evaluations == 0:
-            print(f"{out}: already complete ({n_seeds} seeds × {cfg.ga.generations} generations); nothing to do")
+            print(
+                f"{out}: already complete ({n_seeds} seeds × {cfg.ga.generations} generations); nothing to do"
+            )
         print(SEEDS.report(seeds_res))
         if not seeds_res.complete:
-            print(f"stopped after {len(res.populations)} of {cfg.ga.generations} generations (--stop-after); "
-                  f"continue with: jaxuw tune --resume {out}")
+            print(
+                f"stopped after {len(res.populations)} of {cfg.ga.generations} generations (--stop-after); "
+                f"continue with: jaxuw tune --resume {out}"
+            )
         return 0
     robust = f" ({scenarios.aggregate} over {scenarios.size} scenarios)" if scenarios else ""
-    _report(out, cfg.ga.generations, len(res.populations), "generations", res.n_evaluations, res.best_fitness,
-            f"generation {res.best_generation}", res.best_gains, res.compile_s, res.run_s, robust)
+    _report(
+        out,
+        cfg.ga.generations,
+        len(res.populations),
+        "generations",
+        res.n_evaluations,
+        res.best_fitness,
+        f"generation {res.best_generation}",
+        res.best_gains,
+        res.compile_s,
+        res.run_s,
+        robust,
+    )
     return 0
 
 
@@ -229,8 +305,12 @@ def _report(out, total, done, unit, n_evaluations, best, where, gains, compile_s
 
     if done >= total and n_evaluations == 0:
         print(f"{out}: already complete ({done}/{total} {unit}); nothing to do")
-    print(f"best fitness{robust} {best:.6g} ({where}) gains "
-          + ", ".join(f"{k}={v:g}" for k, v in Gains.as_dict(gains).items()))
+    print(
+        f"best fitness{robust} {best:.6g} ({where}) gains "
+        + ", ".join(f"{k}={v:g}" for k, v in Gains.as_dict(gains).items())
+    )
     print(f"compile {compile_s:.1f} s, run {run_s:.1f} s, {n_evaluations} simulations; wrote {out}")
     if done < total:
-        print(f"stopped after {done} of {total} {unit} (--stop-after); continue with: jaxuw tune --resume {out}")
+        print(
+            f"stopped after {done} of {total} {unit} (--stop-after); continue with: jaxuw tune --resume {out}"
+        )

@@ -38,9 +38,17 @@ def mass_properties(plant: Plant) -> MassProperties:
     m_dry = jnp.asarray(plant.m_dry)
     m = m_dry + plant.ca * b
     area = jnp.pi * r**2 if plant.drag_area == "disc" else 2.0 * r * l
-    return MassProperties(m=m, b=b, l=l, lc=0.5 * l, area=area, m_dry=m_dry,
-                          weight=m_dry - plant.net_weight * b, inertia=plant.inertia_factor * m * l**2,
-                          drag=0.5 * plant.rho * plant.cd * area)
+    return MassProperties(
+        m=m,
+        b=b,
+        l=l,
+        lc=0.5 * l,
+        area=area,
+        m_dry=m_dry,
+        weight=m_dry - plant.net_weight * b,
+        inertia=plant.inertia_factor * m * l**2,
+        drag=0.5 * plant.rho * plant.cd * area,
+    )
 
 
 def morison_force(kd, ux, uy):

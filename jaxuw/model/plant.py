@@ -72,9 +72,14 @@ def forward_dynamics(plant: Plant, phi, dphi, tau, f_dis):
 
 def water_current(current: Current, t):
     """v_w(t) ∈ R² (paper Fig. 5): b + s/(1 + exp(k(t_s − t))) + a sin(ωt) along ``direction``."""
-    speed = (current.base + current.step / (1.0 + jnp.exp(current.steepness * (current.step_time - t)))
-             + current.oscillation_amplitude * sincos(current.oscillation_frequency * t)[0])
-    return speed * jnp.stack([jnp.cos(jnp.asarray(current.direction)), jnp.sin(jnp.asarray(current.direction))])
+    speed = (
+        current.base
+        + current.step / (1.0 + jnp.exp(current.steepness * (current.step_time - t)))
+        + current.oscillation_amplitude * sincos(current.oscillation_frequency * t)[0]
+    )
+    return speed * jnp.stack(
+        [jnp.cos(jnp.asarray(current.direction)), jnp.sin(jnp.asarray(current.direction))]
+    )
 
 
 def drag_forces(plant: Plant, phi, dphi, v_w):

@@ -53,9 +53,18 @@ def constants(plant: Plant) -> Constants:
     mp = mass_properties(plant)
     m2, l1, lc1, lc2 = mp.m[1], mp.l[0], mp.lc[0], mp.lc[1]
     m22 = m2 * lc2**2 + mp.inertia[1]
-    return Constants(l1=l1, lc1=lc1, lc2=lc2, m11c=mp.m[0] * lc1**2 + mp.inertia[0] + m2 * l1**2 + m22, m22=m22,
-                     hc=m2 * l1 * lc2, w1=plant.g * mp.weight[0], w2=plant.g * mp.weight[1],
-                     kd1=mp.drag[0], kd2=mp.drag[1])
+    return Constants(
+        l1=l1,
+        lc1=lc1,
+        lc2=lc2,
+        m11c=mp.m[0] * lc1**2 + mp.inertia[0] + m2 * l1**2 + m22,
+        m22=m22,
+        hc=m2 * l1 * lc2,
+        w1=plant.g * mp.weight[0],
+        w2=plant.g * mp.weight[1],
+        kd1=mp.drag[0],
+        kd2=mp.drag[1],
+    )
 
 
 def trig(phi1, phi2) -> Trig:
@@ -95,8 +104,10 @@ def jacobian_entries(k: Constants, tr: Trig):
     """Link-centre velocity Jacobians, v_r,i = J_i φ̇ (docs/MODEL.md §1, corrected signs):
     J1 = [[−lc1 s1, 0], [lc1 c1, 0]], J2 = [[−l1 s1 − lc2 s12, −lc2 s12], [l1 c1 + lc2 c12, lc2 c12]].
     Returns ((J1 first column), (J2 rows)) = ((j1x, j1y), (j2x1, j2x2, j2y1, j2y2))."""
-    return ((-k.lc1 * tr.s1, k.lc1 * tr.c1),
-            (-k.l1 * tr.s1 - k.lc2 * tr.s12, -k.lc2 * tr.s12, k.l1 * tr.c1 + k.lc2 * tr.c12, k.lc2 * tr.c12))
+    return (
+        (-k.lc1 * tr.s1, k.lc1 * tr.c1),
+        (-k.l1 * tr.s1 - k.lc2 * tr.s12, -k.lc2 * tr.s12, k.l1 * tr.c1 + k.lc2 * tr.c12, k.lc2 * tr.c12),
+    )
 
 
 def lumped_drag_entries(k: Constants, tr: Trig, d1, d2, vwx, vwy):
@@ -154,8 +165,12 @@ def centre_jacobians(plant: Plant, phi):
     """J_i of :func:`jacobian_entries`, shape (2 links, 2 xy, 2 joints)."""
     (j1x, j1y), (j2x1, j2x2, j2y1, j2y2) = jacobian_entries(*_at(plant, phi))
     z = jnp.zeros_like(j1x)
-    return jnp.stack([jnp.stack([jnp.stack([j1x, z]), jnp.stack([j1y, z])]),
-                      jnp.stack([jnp.stack([j2x1, j2x2]), jnp.stack([j2y1, j2y2])])])
+    return jnp.stack(
+        [
+            jnp.stack([jnp.stack([j1x, z]), jnp.stack([j1y, z])]),
+            jnp.stack([jnp.stack([j2x1, j2x2]), jnp.stack([j2y1, j2y2])]),
+        ]
+    )
 
 
 def lumped_drag(plant: Plant, phi, dphi, v_w):

@@ -35,6 +35,24 @@ def strategy_for(method: str, cfg):
     return _CLASSES[method](cfg)
 
 
-__all__ = ["CMAES", "CMAState", "Drive", "GAState", "GeneticAlgorithm", "GradientDescent",
-           "GradientState", "METHODS", "RandomSearch", "RandomState", "Run", "Strategy", "drive", "iterate",
-           "gene_box", "load_checkpoint", "rng_array", "rng_from", "strategy_for"]
+__all__ = [
+    "CMAES",
+    "CMAState",
+    "Drive",
+    "GAState",
+    "GeneticAlgorithm",
+    "GradientDescent",
+    "GradientState",
+    "METHODS",
+    "RandomSearch",
+    "RandomState",
+    "Run",
+    "Strategy",
+    "drive",
+    "iterate",
+    "gene_box",
+    "load_checkpoint",
+    "rng_array",
+    "rng_from",
+    "strategy_for",
+]

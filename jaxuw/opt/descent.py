@@ -28,11 +28,10 @@ from jaxuw.sim.evaluator import PopulationEvaluator
 GRADIENT_LR = 0.2
 
 
-
 class GradientState(NamedTuple):
-    iteration: np.ndarray   # () int64
-    z: np.ndarray           # (P, d) unconstrained parameters
-    adam: Any               # optax.adam's state, its leaves as host arrays
+    iteration: np.ndarray  # () int64
+    z: np.ndarray  # (P, d) unconstrained parameters
+    adam: Any  # optax.adam's state, its leaves as host arrays
 
 
 def _sigmoid(z):
@@ -74,9 +73,17 @@ class GradientDescent(GeneStrategy):
             upd, new = self.opt.update(jnp.asarray(g_z), adam, jnp.asarray(state.z))
             z_new = np.asarray(self.optax.apply_updates(jnp.asarray(state.z), upd))
             new = jax.tree_util.tree_map(np.asarray, new)
-        keep = lambda a, b: np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, b) if a.ndim >= 1 and a.shape[:1] == ok.shape else a  # noqa: E731
-        return GradientState(np.int64(int(state.iteration) + 1), np.where(ok[:, None], z_new, state.z),
-                             jax.tree_util.tree_map(keep, new, state.adam))
+
+        def keep(a, b):
+            if a.ndim >= 1 and a.shape[:1] == ok.shape:
+                return np.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)
+            return a
+
+        return GradientState(
+            np.int64(int(state.iteration) + 1),
+            np.where(ok[:, None], z_new, state.z),
+            jax.tree_util.tree_map(keep, new, state.adam),
+        )
 
     def evaluator(self, scenarios=None):
         if scenarios is not None:

@@ -16,7 +16,8 @@ import io
 import os
 import sys
 import time
-from typing import Any, Callable, Dict, List, Optional, Tuple
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import numpy as np
@@ -41,8 +42,9 @@ class Drive:
     n_loaded: int = 0  # programs taken from the program cache (jaxuw.run.compile_cache)
 
 
-def evaluate_pending(evaluator, pendings: List[List[np.ndarray]], together: bool,
-                     decoders: List[Callable]) -> List[Dict[str, np.ndarray]]:
+def evaluate_pending(
+    evaluator, pendings: list[list[np.ndarray]], together: bool, decoders: list[Callable]
+) -> list[dict[str, np.ndarray]]:
     """Fresh metrics for each run's pending candidates, decoded to gains by its run's decoder (the
     strategy's ``gains``) before the evaluator: one evaluator call for all of them (``together``: runs
     of one coding) or one per run; ``{}`` for a run with none."""
@@ -54,7 +56,7 @@ def evaluate_pending(evaluator, pendings: List[List[np.ndarray]], together: bool
     every = evaluator(decoders[0](np.stack(flat)))
     out, lo = [], 0
     for p in pendings:
-        out.append({k: v[lo:lo + len(p)] for k, v in every.items()} if p else {})
+        out.append({k: v[lo : lo + len(p)] for k, v in every.items()} if p else {})
         lo += len(p)
     return out
 
@@ -65,13 +67,21 @@ class Iterations:
     run, the run time (s, compilation apart)."""
 
     count: int
-    n_evaluations: List[int]
+    n_evaluations: list[int]
     run_s: float
 
 
-def iterate(runs: List[Run], evaluator, total: int, *, together: bool = False, stop_after: Optional[int] = None,
-            bar=None, save: Optional[Callable[[int], None]] = None,
-            after: Optional[Callable[[List[int], float], Tuple[bool, Dict[str, Any]]]] = None) -> Iterations:
+def iterate(
+    runs: list[Run],
+    evaluator,
+    total: int,
+    *,
+    together: bool = False,
+    stop_after: int | None = None,
+    bar=None,
+    save: Callable[[int], None] | None = None,
+    after: Callable[[list[int], float], tuple[bool, dict[str, Any]]] | None = None,
+) -> Iterations:
     """The one tuning loop, for one run or many in lock-step: every iteration, each unfinished run asks
     its strategy for candidates, the candidates never evaluated before are simulated (all runs' in one
     evaluator call with ``together``, else one call per run), each run tells its strategy and records
@@ -86,8 +96,9 @@ def iterate(runs: List[Run], evaluator, total: int, *, together: bool = False, s
         active = [i for i, r in enumerate(runs) if len(r) < total]
         asked = {i: runs[i].strategy.ask(runs[i].state) for i in active}
         pendings = {i: runs[i].pending(asked[i][0]) for i in active}
-        fresh = evaluate_pending(evaluator, [pendings[i] for i in active], together,
-                                 [runs[i].strategy.gains for i in active])
+        fresh = evaluate_pending(
+            evaluator, [pendings[i] for i in active], together, [runs[i].strategy.gains for i in active]
+        )
         told = {}
         for i, f in zip(active, fresh):
             (candidates, state), r = asked[i], runs[i]
@@ -119,9 +130,17 @@ def progress_bar(progress: bool, total: int, initial: int, unit: str, desc: str)
     return tqdm(total=total, initial=initial, unit=unit, desc=desc, dynamic_ncols=True)
 
 
-def drive(strategy, cfg: Config, *, out: Optional[str] = None, resume: bool = False,
-          callback: Optional[Callable[[Run, Dict[str, Any]], Any]] = None, progress: bool = False,
-          stop_after: Optional[int] = None, scenarios=None) -> Drive:
+def drive(
+    strategy,
+    cfg: Config,
+    *,
+    out: str | None = None,
+    resume: bool = False,
+    callback: Callable[[Run, dict[str, Any]], Any] | None = None,
+    progress: bool = False,
+    stop_after: int | None = None,
+    scenarios=None,
+) -> Drive:
     """Run ``strategy`` for ``cfg.ga.generations`` iterations (``out``, ``resume``, ``stop_after``,
     ``scenarios`` as in :func:`jaxuw.opt.tune.tune`). ``callback(run, row)`` is called after every
     iteration (``row``: the history row); if it returns ``True`` the run stops there, resumably."""
@@ -134,7 +153,9 @@ def drive(strategy, cfg: Config, *, out: Optional[str] = None, resume: bool = Fa
     def prepare_run_dir():  # process 0 only; a ConfigError reaches every process
         if out is None:
             return None
-        if resume and os.path.isdir(out):  # the lock first: nothing else may write while the files are verified
+        if resume and os.path.isdir(
+            out
+        ):  # the lock first: nothing else may write while the files are verified
             lock[0] = lock_run_dir(out)
             verify_for_resume(out, log=lambda line: print(line, file=sys.stderr))
         ck = check_run_dir(out, resume, cfg)
@@ -161,7 +182,11 @@ def drive(strategy, cfg: Config, *, out: Optional[str] = None, resume: bool = Fa
 
 def _loop(run: Run, strategy, cfg, out, writes, progress, callback, stop_after, scenarios) -> Drive:
     total = cfg.ga.generations
-    if writes and len(run) and (len(run) < total or not all(os.path.exists(os.path.join(out, n)) for n in DERIVED)):
+    if (
+        writes
+        and len(run)
+        and (len(run) < total or not all(os.path.exists(os.path.join(out, n)) for n in DERIVED))
+    ):
         write_outputs(run, out)  # derived files of a run killed between its checkpoint and them
     evaluator = strategy.evaluator(scenarios)
     desc = "jaxuw tune" + ("" if strategy.name == "ga" else f" --method {strategy.name}")
@@ -174,7 +199,11 @@ def _loop(run: Run, strategy, cfg, out, writes, progress, callback, stop_after, 
     def after(advanced, elapsed):
         row = run.history()[-1]
         done = sum(run.n_evaluated) - n_before
-        postfix = dict(best=f"{row['best']:.4g}", diverged=row["n_diverged"], evals_per_s=f"{done / max(elapsed, 1e-9):.2f}")
+        postfix = dict(
+            best=f"{row['best']:.4g}",
+            diverged=row["n_diverged"],
+            evals_per_s=f"{done / max(elapsed, 1e-9):.2f}",
+        )
         return callback is not None and callback(run, row) is True, postfix
 
     n_before = sum(run.n_evaluated)
@@ -185,11 +214,23 @@ def _loop(run: Run, strategy, cfg, out, writes, progress, callback, stop_after, 
             bar.close()
     n_evals, run_s = it.n_evaluations[0], it.run_s
     if writes and it.count:  # a resume of a finished run leaves its files alone
-        write_timing(out, {
-            "method": strategy.name, "compile_s": evaluator.compile_s, "run_s": run_s, "evaluations": n_evals,
-            "evaluations_per_s": n_evals / run_s if run_s > 0 else None, "devices": len(evaluator.devices),
-            "processes": process_count(), "scenarios": scenarios.size if scenarios else 1,
-            "device_kind": str(evaluator.devices[0].platform), "jax_version": jax.__version__,
-            "jaxuw_version": __version__, "precision": cfg.sim.precision,
-            "programs_compiled": evaluator.n_traces, "programs_loaded": evaluator.n_loaded})
+        write_timing(
+            out,
+            {
+                "method": strategy.name,
+                "compile_s": evaluator.compile_s,
+                "run_s": run_s,
+                "evaluations": n_evals,
+                "evaluations_per_s": n_evals / run_s if run_s > 0 else None,
+                "devices": len(evaluator.devices),
+                "processes": process_count(),
+                "scenarios": scenarios.size if scenarios else 1,
+                "device_kind": str(evaluator.devices[0].platform),
+                "jax_version": jax.__version__,
+                "jaxuw_version": __version__,
+                "precision": cfg.sim.precision,
+                "programs_compiled": evaluator.n_traces,
+                "programs_loaded": evaluator.n_loaded,
+            },
+        )
     return Drive(run, evaluator.compile_s, run_s, n_evals, evaluator.n_traces, evaluator.n_loaded)

@@ -21,7 +21,7 @@ x − 1 − x²/2 < 0 for every real x; it is documented here and not checked.
 
 from __future__ import annotations
 
-from typing import NamedTuple, Optional, Tuple, Union
+from typing import NamedTuple
 
 import numpy as np
 
@@ -37,7 +37,7 @@ def n_genes(n_links: int) -> int:
     return n_links + 5
 
 
-def gene_names(n_links: int) -> Tuple[str, ...]:
+def gene_names(n_links: int) -> tuple[str, ...]:
     """Gain names in chromosome order: K1, K2, psi, gamma1 … gamma_n, mu, B."""
     return ("K1", "K2", "psi", *(f"gamma{j}" for j in range(1, n_links + 1)), "mu", "B")
 
@@ -47,13 +47,13 @@ class Layout(NamedTuple):
     range (``None``: the paper's box, v as is, γ = v · gamma_scale). Without ranges the coding is the
     plain integer ``ga.bits`` and every function below takes its original, paper path."""
 
-    names: Tuple[str, ...]
-    bits: Tuple[int, ...]
-    ranges: Tuple[Optional[GeneRange], ...]
+    names: tuple[str, ...]
+    bits: tuple[int, ...]
+    ranges: tuple[GeneRange | None, ...]
     gamma_scale: float
 
 
-Coding = Union[int, Layout]
+Coding = int | Layout
 
 
 def coding(ga: GASettings, n_links: int) -> Coding:
@@ -66,7 +66,7 @@ def coding(ga: GASettings, n_links: int) -> Coding:
     return Layout(names, bits, ranges, ga.gamma_scale)
 
 
-def gene_widths(c: Coding, n_links: int) -> Tuple[int, ...]:
+def gene_widths(c: Coding, n_links: int) -> tuple[int, ...]:
     """Each gene's width in bits."""
     return c.bits if isinstance(c, Layout) else (c,) * n_genes(n_links)
 
@@ -75,11 +75,11 @@ def chromosome_length(c: Coding, n_links: int) -> int:
     return sum(gene_widths(c, n_links))
 
 
-def gene_value(v, r: Optional[GeneRange], width: int, is_gamma: bool, gamma_scale: float):
+def gene_value(v, r: GeneRange | None, width: int, is_gamma: bool, gamma_scale: float):
     """Level(s) v of one gene ↦ its gain value: the paper's box (v, or v · gamma_scale for γ) or ``r``'s range."""
     if r is None:
         return v * gamma_scale if is_gamma else v * 1.0
-    frac = v / (2.0 ** width - 1)
+    frac = v / (2.0**width - 1)
     if r.scale == "log":
         return r.low * (r.high / r.low) ** frac
     return r.low + frac * (r.high - r.low)
@@ -87,8 +87,10 @@ def gene_value(v, r: Optional[GeneRange], width: int, is_gamma: bool, gamma_scal
 
 def layout_values(levels, lay: Layout, xp=np):
     """Gene levels (..., d) ↦ gain values (..., d) under ``lay`` (NumPy, or ``xp = jax.numpy``)."""
-    cols = [gene_value(levels[..., i], r, w, name.startswith("gamma"), lay.gamma_scale)
-            for i, (name, w, r) in enumerate(zip(lay.names, lay.bits, lay.ranges))]
+    cols = [
+        gene_value(levels[..., i], r, w, name.startswith("gamma"), lay.gamma_scale)
+        for i, (name, w, r) in enumerate(zip(lay.names, lay.bits, lay.ranges))
+    ]
     return xp.stack(cols, axis=-1)
 
 
@@ -119,7 +121,7 @@ def encode(genes, bits: Coding) -> np.ndarray:
     under a :class:`Layout`)."""
     if isinstance(bits, Layout):
         genes = np.asarray(genes)
-        return np.concatenate([encode(genes[..., i:i + 1], w) for i, w in enumerate(bits.bits)], axis=-1)
+        return np.concatenate([encode(genes[..., i : i + 1], w) for i, w in enumerate(bits.bits)], axis=-1)
     g = gray_encode(genes)
     powers = np.arange(bits - 1, -1, -1)
     return ((g[..., None] >> powers) & 1).astype(np.uint8).reshape(*g.shape[:-1], -1)
@@ -130,7 +132,9 @@ def decode(chrom, bits: Coding) -> np.ndarray:
     if isinstance(bits, Layout):
         chrom = np.asarray(chrom)
         edges = np.cumsum((0,) + bits.bits)
-        return np.concatenate([decode(chrom[..., lo:hi], hi - lo) for lo, hi in zip(edges[:-1], edges[1:])], axis=-1)
+        return np.concatenate(
+            [decode(chrom[..., lo:hi], hi - lo) for lo, hi in zip(edges[:-1], edges[1:])], axis=-1
+        )
     c = np.asarray(chrom, dtype=np.int64).reshape(*np.shape(chrom)[:-1], -1, bits)
     g = (c << np.arange(bits - 1, -1, -1)).sum(axis=-1)
     return gray_decode(g)
@@ -148,9 +152,17 @@ def genes_to_gains(genes, ga: GASettings, xp=np) -> Gains:
     v = np.asarray(genes, dtype=np.float64) if xp is np else genes
     if ga.genes:  # values through each gain's range (γ without a range: v · gamma_scale, inside)
         v = layout_values(v, coding(ga, v.shape[-1] - 5), xp)
-        return Gains(K1=v[..., 0], K2=v[..., 1], psi=v[..., 2], gamma=v[..., 3:-2], mu=v[..., -2], B=v[..., -1])
-    return Gains(K1=v[..., 0], K2=v[..., 1], psi=v[..., 2], gamma=v[..., 3:-2] * ga.gamma_scale,
-                 mu=v[..., -2], B=v[..., -1])
+        return Gains(
+            K1=v[..., 0], K2=v[..., 1], psi=v[..., 2], gamma=v[..., 3:-2], mu=v[..., -2], B=v[..., -1]
+        )
+    return Gains(
+        K1=v[..., 0],
+        K2=v[..., 1],
+        psi=v[..., 2],
+        gamma=v[..., 3:-2] * ga.gamma_scale,
+        mu=v[..., -2],
+        B=v[..., -1],
+    )
 
 
 def is_valid_genes(genes) -> np.ndarray:
@@ -163,8 +175,13 @@ def design_violations(gains: Gains) -> list:
     """The design conditions (eq. 55, as checkable) that ``gains`` violates, as text: K1 > 0, K2 > 1,
     ψ > 0, γ_j > 0, μ > 0, B > 0. Eq. 55's B condition can never hold and is not checked (docs/MODEL.md §5)."""
     out = []
-    for name, value, low in (("K1", gains.K1, 0.0), ("K2", gains.K2, 1.0), ("psi", gains.psi, 0.0),
-                             ("mu", gains.mu, 0.0), ("B", gains.B, 0.0)):
+    for name, value, low in (
+        ("K1", gains.K1, 0.0),
+        ("K2", gains.K2, 1.0),
+        ("psi", gains.psi, 0.0),
+        ("mu", gains.mu, 0.0),
+        ("B", gains.B, 0.0),
+    ):
         if not float(value) > low:
             out.append(f"{name} > {low:g} (got {float(value):g})")
     for j, g in enumerate(np.atleast_1d(np.asarray(gains.gamma, float))):
@@ -199,8 +216,10 @@ def random_valid(rng: np.random.Generator, n: int, bits: Coding, genes_per: int 
                 if _valid_values(layout_values(levels.astype(np.float64), bits)):
                     break
             else:
-                raise ValueError("ga.genes: no valid chromosome found: check the ranges against the design "
-                                 "conditions (K2 > 1, the others > 0)")
+                raise ValueError(
+                    "ga.genes: no valid chromosome found: check the ranges against the design "
+                    "conditions (K2 > 1, the others > 0)"
+                )
             out[i] = encode(levels, bits)
         return out
     out = np.empty((n, genes_per * bits), dtype=np.uint8)
@@ -224,7 +243,7 @@ def cut_points(rng: np.random.Generator, length: int) -> np.ndarray:
     return np.sort(rng.choice(np.arange(1, length), size=3, replace=False))
 
 
-def crossover_at(a, b, cuts) -> Tuple[np.ndarray, np.ndarray]:
+def crossover_at(a, b, cuts) -> tuple[np.ndarray, np.ndarray]:
     """Swap parts 1 and 3 (bits [0, c1) and [c2, c3)) between parents a and b."""
     c1, c2, c3 = cuts
     x, y = np.array(a, copy=True), np.array(b, copy=True)
@@ -256,8 +275,9 @@ def mutate(rng: np.random.Generator, chrom, p: float, bits: Coding) -> np.ndarra
     return np.array(chrom, copy=True)  # pragma: no cover  (no valid one-bit neighbour)
 
 
-def next_population(rng: np.random.Generator, population, fitness, elite, ga: GASettings,
-                    code: Optional[Coding] = None) -> np.ndarray:
+def next_population(
+    rng: np.random.Generator, population, fitness, elite, ga: GASettings, code: Coding | None = None
+) -> np.ndarray:
     """One GA generation: [elite] + children of tournament-selected parents, then mutation.
 
     The elite (best chromosome so far) is carried unchanged and not mutated. Children are added in

@@ -10,22 +10,22 @@ gives the same populations bit for bit (``tests/test_tune.py`` checks a stored r
 from __future__ import annotations
 
 import json
-from typing import Any, Dict, NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from jaxuw.config import Config
 from jaxuw.opt import ga as GA
-from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.opt.state import rng_array, rng_from, seeded
+from jaxuw.sim.evaluator import PopulationEvaluator
 
 
 class GAState(NamedTuple):
-    rng: np.ndarray          # (6,) uint64: the PCG64 generator (jaxuw.opt.state.rng_array)
-    generation: np.ndarray   # () int64: generations told so far
-    population: np.ndarray   # (P, L) uint8: the last generation ((0, L) before the first)
-    fitness: np.ndarray      # (P,) float64: its fitness
-    best: np.ndarray         # (L,) uint8: the first chromosome with the lowest fitness so far
+    rng: np.ndarray  # (6,) uint64: the PCG64 generator (jaxuw.opt.state.rng_array)
+    generation: np.ndarray  # () int64: generations told so far
+    population: np.ndarray  # (P, L) uint8: the last generation ((0, L) before the first)
+    fitness: np.ndarray  # (P,) float64: its fitness
+    best: np.ndarray  # (L,) uint8: the first chromosome with the lowest fitness so far
     best_fitness: np.ndarray  # () float64
 
 
@@ -44,8 +44,14 @@ class GeneticAlgorithm:
 
     def init(self, seed: int) -> GAState:
         L = self.length
-        return GAState(seeded(seed), np.int64(0), np.zeros((0, L), np.uint8), np.zeros(0), np.zeros(L, np.uint8),
-                       np.float64(np.inf))
+        return GAState(
+            seeded(seed),
+            np.int64(0),
+            np.zeros((0, L), np.uint8),
+            np.zeros(0),
+            np.zeros(L, np.uint8),
+            np.float64(np.inf),
+        )
 
     def ask(self, state: GAState):
         rng = rng_from(state.rng)
@@ -62,8 +68,13 @@ class GeneticAlgorithm:
         best, best_fit = state.best, state.best_fitness
         if int(state.generation) == 0 or fitness[i] < best_fit:  # ties: the earliest stays the elite
             best, best_fit = np.array(pop[i], np.uint8), np.float64(fitness[i])
-        return state._replace(generation=np.int64(int(state.generation) + 1), population=np.asarray(pop, np.uint8),
-                              fitness=fitness, best=best, best_fitness=best_fit)
+        return state._replace(
+            generation=np.int64(int(state.generation) + 1),
+            population=np.asarray(pop, np.uint8),
+            fitness=fitness,
+            best=best,
+            best_fitness=best_fit,
+        )
 
     def genes(self, pop) -> np.ndarray:
         return GA.decode(np.asarray(pop), self.code)
@@ -71,14 +82,18 @@ class GeneticAlgorithm:
     def gains(self, pop):
         return GA.genes_to_gains(self.genes(pop), self.cfg.ga)
 
-    def best_fields(self, chrom) -> Dict[str, Any]:
+    def best_fields(self, chrom) -> dict[str, Any]:
         return {"chromosome": GA.to_bitstring(chrom), "genes": [int(v) for v in self.genes(chrom)]}
 
     def evaluator(self, scenarios=None):
         ga = self.cfg.ga
         # a GA's late generations are small: every adaptive size gets used, so compile them all at once
-        return PopulationEvaluator(self.cfg, batch=ga.population - 1 if ga.elitism else ga.population,
-                                   scenarios=scenarios, precompile=True)
+        return PopulationEvaluator(
+            self.cfg,
+            batch=ga.population - 1 if ga.elitism else ga.population,
+            scenarios=scenarios,
+            precompile=True,
+        )
 
     def state_of_old_checkpoint(self, z, log) -> GAState:
         """The state of a checkpoint written before strategies had one (its generator as JSON)."""

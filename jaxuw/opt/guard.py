@@ -18,9 +18,14 @@ def guard_sample(n_random: int = 8, seed: int = 0, with_qsrk5_best: bool = False
     but not the 20-s scenario of ``tests/test_accuracy.py``: there its quarter-step reference is
     0.0040 / 0.0031 against 0.0020 for the default policy, while its φ(0) spread is 5.5e-10, so the
     conditioning measure does not flag a fitness that rounding alone moves by tens of per cent."""
-    named = [("paper-ga", [1, 19, 470, 288, 29, 47, 27]), ("paper-manual", [5, 20, 400, 256, 26, 40, 20]),
-             ("all-511", [511] * 7), ("K1=K2=511", [511, 511, 470, 288, 29, 47, 27]),
-             ("psi=B=511,mu=1", [1, 19, 511, 288, 29, 1, 511]), ("K2=B=511", [1, 511, 470, 288, 29, 47, 511])]
+    named = [
+        ("paper-ga", [1, 19, 470, 288, 29, 47, 27]),
+        ("paper-manual", [5, 20, 400, 256, 26, 40, 20]),
+        ("all-511", [511] * 7),
+        ("K1=K2=511", [511, 511, 470, 288, 29, 47, 27]),
+        ("psi=B=511,mu=1", [1, 19, 511, 288, 29, 1, 511]),
+        ("K2=B=511", [1, 511, 470, 288, 29, 47, 511]),
+    ]
     rand = GA.decode(GA.random_valid(np.random.default_rng(seed), n_random, 9), 9)
     named += [(f"random-{i}", [int(v) for v in g]) for i, g in enumerate(rand)]
     if with_qsrk5_best:

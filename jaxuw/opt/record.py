@@ -14,15 +14,15 @@ import csv
 import io
 import json
 import os
-from typing import Any, Dict, List, Optional
+from typing import Any
 
 import numpy as np
 
 from jaxuw.config import Config, ConfigError, to_dict
 from jaxuw.config_rules import loop_settings
-from jaxuw.run.io import atomic_savez, atomic_write_json, atomic_write_text
 from jaxuw.opt.state import state_arrays, state_from_arrays
 from jaxuw.params import Gains
+from jaxuw.run.io import atomic_savez, atomic_write_json, atomic_write_text
 from jaxuw.run.manifest import MANIFEST, rotate_checkpoint, write_manifest
 from jaxuw.run.rundir import CHECKPOINT, RunWriteError
 from jaxuw.sim.simulate import metrics_dict
@@ -34,11 +34,11 @@ class Run:
     def __init__(self, strategy, cfg: Config, scenarios=None, state=None):
         self.strategy, self.cfg, self.scenarios = strategy, cfg, scenarios
         self.state = strategy.init(cfg.ga.seed) if state is None else state
-        self.candidates: List[np.ndarray] = []
-        self.metrics: List[Dict[str, np.ndarray]] = []
-        self.n_evaluated: List[int] = []
-        self.wall: List[float] = []
-        self.cache: Dict[bytes, Dict[str, Any]] = {}
+        self.candidates: list[np.ndarray] = []
+        self.metrics: list[dict[str, np.ndarray]] = []
+        self.n_evaluated: list[int] = []
+        self.wall: list[float] = []
+        self.cache: dict[bytes, dict[str, Any]] = {}
 
     def __len__(self) -> int:
         return len(self.candidates)
@@ -53,7 +53,7 @@ class Run:
             self.cache.setdefault(c.tobytes(), {k: v[i] for k, v in metrics.items()})
 
     # --- the cache: simulate only candidates never evaluated before
-    def pending(self, candidates) -> List[np.ndarray]:
+    def pending(self, candidates) -> list[np.ndarray]:
         """The candidates not in the cache, each unique one once, in order."""
         out, seen = [], set()
         for c in candidates:
@@ -63,7 +63,7 @@ class Run:
                 out.append(c)
         return out
 
-    def assemble(self, candidates, pending, fresh: Dict[str, np.ndarray]) -> Dict[str, np.ndarray]:
+    def assemble(self, candidates, pending, fresh: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """The iteration's metrics: ``fresh`` (rows of ``pending``) for new candidates, the cache for the rest."""
         new = {c.tobytes(): {k: v[j] for k, v in fresh.items()} for j, c in enumerate(pending)}
         rows = [self.cache.get(c.tobytes()) or new[c.tobytes()] for c in candidates]
@@ -79,7 +79,7 @@ class Run:
                 where = (g, i)
         return where
 
-    def history(self) -> List[Dict[str, Any]]:
+    def history(self) -> list[dict[str, Any]]:
         """One row per iteration with every column any strategy writes (``history_columns`` picks)."""
         rows, best, sims = [], np.inf, 0
         for g, m in enumerate(self.metrics):
@@ -90,26 +90,46 @@ class Run:
                 bad = bad | ~np.all(np.isfinite(m["grad"]), axis=1) | ~np.isfinite(m["loss"])
             best = min(best, float(fit.min()))
             sims += self.n_evaluated[g]
-            rows.append(dict(generation=g, iteration=g, simulations=sims, best=best, iteration_best=float(fit.min()),
-                             mean=float(fit[ok].mean()) if ok.any() else float("inf"),
-                             worst=float(fit[ok].max()) if ok.any() else float("inf"),
-                             n_diverged=int(bad.sum()), n_evaluated=self.n_evaluated[g], wall_s=self.wall[g]))
+            rows.append(
+                dict(
+                    generation=g,
+                    iteration=g,
+                    simulations=sims,
+                    best=best,
+                    iteration_best=float(fit.min()),
+                    mean=float(fit[ok].mean()) if ok.any() else float("inf"),
+                    worst=float(fit[ok].max()) if ok.any() else float("inf"),
+                    n_diverged=int(bad.sum()),
+                    n_evaluated=self.n_evaluated[g],
+                    wall_s=self.wall[g],
+                )
+            )
         return rows
 
-    def best_record(self) -> Dict[str, Any]:
+    def best_record(self) -> dict[str, Any]:
         """``best.json``: the method, the best gains, their fitness and metrics, where they were found."""
         g, i = self.best()
         cand = self.candidates[g][i]
         m = {k: v[i] for k, v in self.metrics[g].items()}
-        rec = {"method": self.strategy.name, "gains": Gains.as_dict(self.strategy.gains(cand)),
-               "fitness": float(m["fitness"]), **self.strategy.best_fields(cand),
-               self.strategy.iteration_column: g, "simulations": int(sum(self.n_evaluated)), "metrics": metrics_dict(m),
-               "loop": loop_settings(self.cfg)}
+        rec = {
+            "method": self.strategy.name,
+            "gains": Gains.as_dict(self.strategy.gains(cand)),
+            "fitness": float(m["fitness"]),
+            **self.strategy.best_fields(cand),
+            self.strategy.iteration_column: g,
+            "simulations": int(sum(self.n_evaluated)),
+            "metrics": metrics_dict(m),
+            "loop": loop_settings(self.cfg),
+        }
         if self.scenarios:
             sc = self.scenarios
-            rec["scenarios"] = {"count": sc.size, "aggregate": sc.aggregate, "names": list(sc.names),
-                                "fitness": [float(v) for v in m["scenario_fitness"]],
-                                "diverged": [bool(v) for v in m["scenario_diverged"]]}
+            rec["scenarios"] = {
+                "count": sc.size,
+                "aggregate": sc.aggregate,
+                "names": list(sc.names),
+                "fitness": [float(v) for v in m["scenario_fitness"]],
+                "diverged": [bool(v) for v in m["scenario_diverged"]],
+            }
         return rec
 
     # --- checkpoint
@@ -128,17 +148,24 @@ class Run:
         )
 
     @classmethod
-    def load(cls, path, strategy, cfg: Config, scenarios=None) -> "Run":
+    def load(cls, path, strategy, cfg: Config, scenarios=None) -> Run:
         run = cls(strategy, cfg, scenarios)
         with np.load(path) as z:
             method = str(z["method"]) if "method" in z.files else "ga"
             if method != strategy.name:
-                raise ConfigError(f"--method: the run was tuned with {method}, not {strategy.name} "
-                                  f"(resume it with --method {method})")
+                raise ConfigError(
+                    f"--method: the run was tuned with {method}, not {strategy.name} "
+                    f"(resume it with --method {method})"
+                )
             keys = [k[7:] for k in z.files if k.startswith("metric_")]
             for g in range(len(z["populations"])):
-                run.add(z["populations"][g], {k: z[f"metric_{k}"][g] for k in keys},
-                        int(z["n_evaluated"][g]), float(z["wall_s"][g]), run.state)
+                run.add(
+                    z["populations"][g],
+                    {k: z[f"metric_{k}"][g] for k in keys},
+                    int(z["n_evaluated"][g]),
+                    float(z["wall_s"][g]),
+                    run.state,
+                )
             if "state_0" in z.files:
                 run.state = state_from_arrays(strategy.init(cfg.ga.seed), z)
             elif "rng_state" in z.files and hasattr(strategy, "state_of_old_checkpoint"):
@@ -173,21 +200,30 @@ def write_outputs(run: Run, out: str) -> None:
     keys = run.metrics[0].keys()
     cands = np.stack(run.candidates)
     extra = {"chromosomes": cands} if s.name == "ga" else {}
-    atomic_savez(os.path.join(out, "population.npz"), **extra, genes=s.genes(cands),
-                 **{k: np.stack([m[k] for m in run.metrics]) for k in keys})
+    atomic_savez(
+        os.path.join(out, "population.npz"),
+        **extra,
+        genes=s.genes(cands),
+        **{k: np.stack([m[k] for m in run.metrics]) for k in keys},
+    )
 
 
-def save_iteration(run: Run, out: str, iterations: int, resume_dir: Optional[str] = None) -> None:
+def save_iteration(run: Run, out: str, iterations: int, resume_dir: str | None = None) -> None:
     """Checkpoint first (atomic, the current one kept as ``checkpoint.prev.npz``), then the derived files,
     then the manifest of their digests (:mod:`jaxuw.run.manifest`); an OSError becomes one RunWriteError line
     (naming ``jaxuw tune --resume resume_dir``, default ``out``)."""
     ck = os.path.join(out, CHECKPOINT)
     rotate_checkpoint(out)  # the current one becomes checkpoint.prev.npz
-    for path, write, kept in ((ck, lambda: run.save(ck), len(run) - 1), (out, lambda: write_outputs(run, out), len(run)),
-                              (os.path.join(out, MANIFEST), lambda: write_manifest(out), len(run))):
+    for path, write, kept in (
+        (ck, lambda: run.save(ck), len(run) - 1),
+        (out, lambda: write_outputs(run, out), len(run)),
+        (os.path.join(out, MANIFEST), lambda: write_manifest(out), len(run)),
+    ):
         try:
             write()
         except OSError as exc:
             where = getattr(exc, "filename", None) or path
-            raise RunWriteError(f"cannot write {where} ({exc.strerror or exc}); {ck} holds {kept} of {iterations} "
-                                f"{run.strategy.iteration_column}s: free space, then continue with: jaxuw tune --resume {resume_dir or out}") from None
+            raise RunWriteError(
+                f"cannot write {where} ({exc.strerror or exc}); {ck} holds {kept} of {iterations} "
+                f"{run.strategy.iteration_column}s: free space, then continue with: jaxuw tune --resume {resume_dir or out}"
+            ) from None

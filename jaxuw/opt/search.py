@@ -35,14 +35,14 @@ tuners benchmark this version reaches 7.56e-6 at 160 and 480 simulations in all 
 
 from __future__ import annotations
 
-from typing import Any, Dict, NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from jaxuw.config import Config, ConfigError
 from jaxuw.opt import ga as GA
-from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.opt.state import rng_array, rng_from, seeded
+from jaxuw.sim.evaluator import PopulationEvaluator
 
 CMAES_SIGMA0 = 0.3
 HISTORY_COLUMNS = ("iteration", "simulations", "best", "iteration_best", "n_diverged", "wall_s")
@@ -64,10 +64,14 @@ def gene_box(cfg: Config):
         if r is None:
             lo[i] = 2.0 if name == "K2" else 1.0
             continue
-        values = GA.gene_value(np.arange(2**width, dtype=np.float64), r, width, name.startswith("gamma"), code.gamma_scale)
+        values = GA.gene_value(
+            np.arange(2**width, dtype=np.float64), r, width, name.startswith("gamma"), code.gamma_scale
+        )
         ok = np.flatnonzero(values > floor)
         if ok.size == 0:
-            raise ConfigError(f"ga.genes.{name}: no level of the range meets the design condition {name} > {floor:g}")
+            raise ConfigError(
+                f"ga.genes.{name}: no level of the range meets the design condition {name} > {floor:g}"
+            )
         lo[i] = float(ok[0])
     return lo, hi
 
@@ -97,7 +101,7 @@ class GeneStrategy:
     def gains(self, candidates):
         return GA.genes_to_gains(self.genes(candidates), self.cfg.ga)
 
-    def best_fields(self, candidate) -> Dict[str, Any]:
+    def best_fields(self, candidate) -> dict[str, Any]:
         return {"genes": [float(v) for v in candidate]}
 
     def evaluator(self, scenarios=None):
@@ -105,8 +109,8 @@ class GeneStrategy:
 
 
 class RandomState(NamedTuple):
-    rng: np.ndarray         # (6,) uint64
-    iteration: np.ndarray   # () int64
+    rng: np.ndarray  # (6,) uint64
+    iteration: np.ndarray  # () int64
 
 
 class RandomSearch(GeneStrategy):
@@ -119,7 +123,10 @@ class RandomSearch(GeneStrategy):
 
     def ask(self, state: RandomState):
         rng = rng_from(state.rng)
-        x = rng.integers(self.lo.astype(int), self.hi.astype(int) + 1, size=(self.popsize, len(self.lo))) * 1.0
+        x = (
+            rng.integers(self.lo.astype(int), self.hi.astype(int) + 1, size=(self.popsize, len(self.lo)))
+            * 1.0
+        )
         return x, state._replace(rng=rng_array(rng))
 
     def tell(self, state: RandomState, candidates, fitness, results=None) -> RandomState:
@@ -127,14 +134,14 @@ class RandomSearch(GeneStrategy):
 
 
 class CMAState(NamedTuple):
-    rng: np.ndarray         # (6,) uint64
-    iteration: np.ndarray   # () int64: generations told
-    mean: np.ndarray        # (d,)
-    sigma: np.ndarray       # ()
-    cov: np.ndarray         # (d, d)
-    p_sigma: np.ndarray     # (d,)
-    p_c: np.ndarray         # (d,)
-    x: np.ndarray           # (λ, d): the last ask's points (before clipping)
+    rng: np.ndarray  # (6,) uint64
+    iteration: np.ndarray  # () int64: generations told
+    mean: np.ndarray  # (d,)
+    sigma: np.ndarray  # ()
+    cov: np.ndarray  # (d, d)
+    p_sigma: np.ndarray  # (d,)
+    p_c: np.ndarray  # (d,)
+    x: np.ndarray  # (λ, d): the last ask's points (before clipping)
 
 
 class CMAES(GeneStrategy):
@@ -161,7 +168,9 @@ class CMAES(GeneStrategy):
         # active CMA (tutorial eqs. 50-53): the worse half gets negative weights in the covariance update
         neg = neg[neg < 0]
         me_neg = neg.sum() ** 2 / np.sum(neg**2) if neg.size else 0.0
-        scale = min(1 + self.c_1 / self.c_mu, 1 + 2 * me_neg / (me + 2), (1 - self.c_1 - self.c_mu) / (d * self.c_mu))
+        scale = min(
+            1 + self.c_1 / self.c_mu, 1 + 2 * me_neg / (me + 2), (1 - self.c_1 - self.c_mu) / (d * self.c_mu)
+        )
         self.weights = np.concatenate([pos / pos.sum(), scale * w[mu:] / max(abs(neg.sum()), 1e-300)])
         self.mu = mu
         self.chi_d = np.sqrt(d) * (1 - 1 / (4 * d) + 1 / (21 * d * d))
@@ -170,8 +179,16 @@ class CMAES(GeneStrategy):
         rng = np.random.default_rng(seed)
         d = len(self.lo)
         mean = rng.uniform(0.0, 1.0, d)
-        return CMAState(rng_array(rng), np.int64(0), mean, np.float64(self.sigma0), np.eye(d), np.zeros(d), np.zeros(d),
-                        np.zeros((0, d)))
+        return CMAState(
+            rng_array(rng),
+            np.int64(0),
+            mean,
+            np.float64(self.sigma0),
+            np.eye(d),
+            np.zeros(d),
+            np.zeros(d),
+            np.zeros((0, d)),
+        )
 
     @staticmethod
     def _eig(cov):
@@ -206,8 +223,17 @@ class CMAES(GeneStrategy):
         w_o[neg] *= d / np.maximum(np.sum(inv_sqrt(y[neg]) ** 2, axis=1), 1e-300)
         rank_mu = (y * w_o[:, None]).T @ y
         delta = (1 - h_sigma) * cc * (2 - cc)
-        cov = ((1 + self.c_1 * delta - self.c_1 - self.c_mu * w.sum()) * state.cov
-               + self.c_1 * np.outer(p_c, p_c) + self.c_mu * rank_mu)
+        cov = (
+            (1 + self.c_1 * delta - self.c_1 - self.c_mu * w.sum()) * state.cov
+            + self.c_1 * np.outer(p_c, p_c)
+            + self.c_mu * rank_mu
+        )
         sigma = state.sigma * np.exp((cs / self.d_sigma) * (norm / self.chi_d - 1))
-        return state._replace(iteration=np.int64(g), mean=mean, sigma=np.float64(sigma), cov=0.5 * (cov + cov.T),
-                              p_sigma=p_sigma, p_c=p_c)
+        return state._replace(
+            iteration=np.int64(g),
+            mean=mean,
+            sigma=np.float64(sigma),
+            cov=0.5 * (cov + cov.T),
+            p_sigma=p_sigma,
+            p_c=p_c,
+        )

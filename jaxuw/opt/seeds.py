@@ -29,31 +29,48 @@ import dataclasses
 import json
 import os
 import sys
-from typing import Any, Callable, Dict, List, Optional
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import numpy as np
 
-from jaxuw.opt import ga as GA
-from jaxuw.sim import kernel
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, validate
-from jaxuw.run.distributed import process_count
-from jaxuw.sim.evaluator import PopulationEvaluator
-from jaxuw.run.io import atomic_write_json, atomic_write_text
-from jaxuw.run.manifest import verify_for_resume
-from jaxuw.run.rundir import CHECKPOINT, RunWriteError, check_run_dir, check_scenarios, open_run_dir, write_timing
-from jaxuw.sim.scenarios import ScenarioSet
-from jaxuw.opt.genetic import GeneticAlgorithm
+from jaxuw.opt import ga as GA
 from jaxuw.opt.driver import iterate, progress_bar
+from jaxuw.opt.genetic import GeneticAlgorithm
 from jaxuw.opt.record import Run, history_csv, load_checkpoint, save_iteration
 from jaxuw.opt.tune import TuneResult, check_tunable, result_of
+from jaxuw.run.distributed import process_count
+from jaxuw.run.io import atomic_write_json, atomic_write_text
+from jaxuw.run.manifest import verify_for_resume
+from jaxuw.run.rundir import (
+    CHECKPOINT,
+    RunWriteError,
+    check_run_dir,
+    check_scenarios,
+    open_run_dir,
+    write_timing,
+)
+from jaxuw.sim import kernel
+from jaxuw.sim.evaluator import PopulationEvaluator
+from jaxuw.sim.scenarios import ScenarioSet
 
 SEEDS_FILE = "seeds.json"
 MAX_SEEDS = 1000
+
+
 def summary_columns(n_links: int = 2):
     """``seeds.csv``'s columns: seed, best fitness, generation found, generations done, the gains, chromosome."""
-    return ("seed", "best_fitness", "best_generation", "generations_done", *GA.gene_names(n_links), "chromosome")
+    return (
+        "seed",
+        "best_fitness",
+        "best_generation",
+        "generations_done",
+        *GA.gene_names(n_links),
+        "chromosome",
+    )
 
 
 SUMMARY_COLUMNS = summary_columns(2)  # the paper's 2-link arm
@@ -64,16 +81,16 @@ class SeedsResult:
     """Outcome of :func:`tune_seeds`: one :class:`~jaxuw.opt.tune.TuneResult` per seed (in seed order) and
     the shared timings (s). ``n_calls``: evaluator calls made (one per generation on the lock-step path)."""
 
-    seeds: List[int]
-    results: List[TuneResult]
-    out: Optional[str]
+    seeds: list[int]
+    results: list[TuneResult]
+    out: str | None
     compile_s: float
     run_s: float
     n_evaluations: int
     n_calls: int
     lockstep: bool
 
-    rows: List[Dict[str, Any]]  # seeds.csv's rows
+    rows: list[dict[str, Any]]  # seeds.csv's rows
 
     @property
     def complete(self) -> bool:
@@ -84,7 +101,7 @@ def seed_dir(out: str, seed: int) -> str:
     return os.path.join(out, f"seed-{seed}")
 
 
-def saved_seeds(out: str) -> Optional[List[int]]:
+def saved_seeds(out: str) -> list[int] | None:
     """The seeds of the multi-seed run in ``out`` (``None`` if ``out`` holds none)."""
     path = os.path.join(out, SEEDS_FILE)
     if not os.path.exists(path):
@@ -103,12 +120,12 @@ def check_seeds(n: Any) -> int:
     return int(n)
 
 
-def seed_configs(cfg: Config, n: int) -> List[Config]:
+def seed_configs(cfg: Config, n: int) -> list[Config]:
     """``cfg`` with ga.seed, ga.seed + 1, …, ga.seed + n − 1."""
     return [cfg.replace(ga=dataclasses.replace(cfg.ga, seed=cfg.ga.seed + k)) for k in range(n)]
 
 
-def check_seeds_dir(out: str, resume: bool, cfgs: List[Config]) -> List[Optional[str]]:
+def check_seeds_dir(out: str, resume: bool, cfgs: list[Config]) -> list[str | None]:
     """Validate a multi-seed run directory; returns each seed's checkpoint path (or None: starts fresh)."""
     seeds = [c.ga.seed for c in cfgs]
     if not resume:
@@ -116,18 +133,32 @@ def check_seeds_dir(out: str, resume: bool, cfgs: List[Config]) -> List[Optional
         return [None] * len(cfgs)
     have = saved_seeds(out) if os.path.isdir(out) else None
     if have is None:
-        raise ConfigError(f"--resume: {out!r} holds no multi-seed run (no {SEEDS_FILE}); resume a single run "
-                          "without --seeds")
+        raise ConfigError(
+            f"--resume: {out!r} holds no multi-seed run (no {SEEDS_FILE}); resume a single run "
+            "without --seeds"
+        )
     if have != seeds:
-        raise ConfigError(f"--seeds: the run in {out!r} has seeds {have[0]}…{have[-1]} ({len(have)}); "
-                          f"got {seeds[0]}…{seeds[-1]} ({len(seeds)})")
-    return [check_run_dir(seed_dir(out, c.ga.seed), True, c) if os.path.isdir(seed_dir(out, c.ga.seed)) else None
-            for c in cfgs]
+        raise ConfigError(
+            f"--seeds: the run in {out!r} has seeds {have[0]}…{have[-1]} ({len(have)}); "
+            f"got {seeds[0]}…{seeds[-1]} ({len(seeds)})"
+        )
+    return [
+        check_run_dir(seed_dir(out, c.ga.seed), True, c) if os.path.isdir(seed_dir(out, c.ga.seed)) else None
+        for c in cfgs
+    ]
 
 
-def tune_seeds(config: Optional[Config] = None, seeds: int = 8, *, out: Optional[str] = None, resume: bool = False,
-               progress: bool = False, stop_after: Optional[int] = None, scenarios: Optional[ScenarioSet] = None,
-               callback: Optional[Callable[[int, List[Dict[str, Any]]], Any]] = None) -> SeedsResult:
+def tune_seeds(
+    config: Config | None = None,
+    seeds: int = 8,
+    *,
+    out: str | None = None,
+    resume: bool = False,
+    progress: bool = False,
+    stop_after: int | None = None,
+    scenarios: ScenarioSet | None = None,
+    callback: Callable[[int, list[dict[str, Any]]], Any] | None = None,
+) -> SeedsResult:
     """Run ``seeds`` GAs (seeds ``config.ga.seed`` … ``+ seeds − 1``) in lock-step (module docstring).
 
     ``out``: the multi-seed run directory (``None``: in memory). ``resume``: continue every seed in
@@ -156,12 +187,24 @@ def tune_seeds(config: Optional[Config] = None, seeds: int = 8, *, out: Optional
                 atomic_write_json(os.path.join(out, SEEDS_FILE), {"seeds": [c.ga.seed for c in cfgs]})
             # each seed's own lock: a `jaxuw tune --resume DIR/seed-K` beside this run exits 2
             locks += [open_run_dir(seed_dir(out, c.ga.seed), c, scenarios) for c in cfgs]
-            if resume:  # under the locks: a seed whose newest checkpoint fails continues from its previous one
-                cks = [os.path.join(seed_dir(out, c.ga.seed), CHECKPOINT) if ck and verify_for_resume(
-                    seed_dir(out, c.ga.seed), log=lambda line: print(line, file=sys.stderr)).checkpoint else ck
-                    for ck, c in zip(cks, cfgs)]
-        runs = [load_checkpoint(ck, GeneticAlgorithm(c), c, scenarios) if ck else Run(GeneticAlgorithm(c), c, scenarios)
-                for ck, c in zip(cks, cfgs)]
+            if (
+                resume
+            ):  # under the locks: a seed whose newest checkpoint fails continues from its previous one
+                cks = [
+                    os.path.join(seed_dir(out, c.ga.seed), CHECKPOINT)
+                    if ck
+                    and verify_for_resume(
+                        seed_dir(out, c.ga.seed), log=lambda line: print(line, file=sys.stderr)
+                    ).checkpoint
+                    else ck
+                    for ck, c in zip(cks, cfgs)
+                ]
+        runs = [
+            load_checkpoint(ck, GeneticAlgorithm(c), c, scenarios)
+            if ck
+            else Run(GeneticAlgorithm(c), c, scenarios)
+            for ck, c in zip(cks, cfgs)
+        ]
         return _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback)
     finally:
         for lock in locks:
@@ -175,12 +218,16 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
     # one call per seed on the single-seed run's own program, so that seed-K/ still equals it
     lockstep = scenarios is None and kernel.applies(cfg.plant, cfg.controller, cfg.sim)
     # generation 0 evaluates whole populations: one call holds them all
-    evaluator = PopulationEvaluator(cfg, batch=ga.population * len(runs) if lockstep else per_run, scenarios=scenarios)
+    evaluator = PopulationEvaluator(
+        cfg, batch=ga.population * len(runs) if lockstep else per_run, scenarios=scenarios
+    )
     if out is not None:
         for r, c in zip(runs, cfgs):
             if len(r):  # derived files of a run killed between its checkpoint and them
                 save_iteration(r, seed_dir(out, c.ga.seed), ga.generations, resume_dir=out)
-    bar = progress_bar(progress, ga.generations, min(len(r) for r in runs), "gen", f"jaxuw tune --seeds {len(runs)}")
+    bar = progress_bar(
+        progress, ga.generations, min(len(r) for r in runs), "gen", f"jaxuw tune --seeds {len(runs)}"
+    )
     calls0 = evaluator.n_calls
 
     def save(i):
@@ -196,35 +243,83 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
         return stop, dict(best=f"{min(r['best_fitness'] for r in rows):.4g}", new=new)
 
     try:
-        it = iterate(runs, evaluator, ga.generations, together=lockstep, stop_after=stop_after, bar=bar, save=save,
-                     after=after)
+        it = iterate(
+            runs,
+            evaluator,
+            ga.generations,
+            together=lockstep,
+            stop_after=stop_after,
+            bar=bar,
+            save=save,
+            after=after,
+        )
     finally:
         if bar is not None:
             bar.close()
     n_evals, run_s = it.n_evaluations, it.run_s
     compile_s = evaluator.compile_s
-    results = [result_of(r, c, seed_dir(out, c.ga.seed) if out else None, compile_s, run_s, k, evaluator.n_traces,
-                         evaluator.n_loaded)
-               for r, c, k in zip(runs, cfgs, n_evals)]
-    res = SeedsResult([c.ga.seed for c in cfgs], results, out, compile_s, run_s, sum(n_evals),
-                      evaluator.n_calls - calls0, lockstep, _summary(runs, cfgs))
+    results = [
+        result_of(
+            r,
+            c,
+            seed_dir(out, c.ga.seed) if out else None,
+            compile_s,
+            run_s,
+            k,
+            evaluator.n_traces,
+            evaluator.n_loaded,
+        )
+        for r, c, k in zip(runs, cfgs, n_evals)
+    ]
+    res = SeedsResult(
+        [c.ga.seed for c in cfgs],
+        results,
+        out,
+        compile_s,
+        run_s,
+        sum(n_evals),
+        evaluator.n_calls - calls0,
+        lockstep,
+        _summary(runs, cfgs),
+    )
     if out is not None and it.count:
-        timing = {"compile_s": compile_s, "run_s": run_s, "evaluations": sum(n_evals), "calls": res.n_calls,
-                  "seeds": len(runs), "lockstep": lockstep, "devices": len(evaluator.devices), "processes": 1,
-                  "scenarios": scenarios.size if scenarios else 1, "device_kind": str(evaluator.devices[0].platform),
-                  "jax_version": jax.__version__, "jaxuw_version": __version__, "precision": cfg.sim.precision}
+        timing = {
+            "compile_s": compile_s,
+            "run_s": run_s,
+            "evaluations": sum(n_evals),
+            "calls": res.n_calls,
+            "seeds": len(runs),
+            "lockstep": lockstep,
+            "devices": len(evaluator.devices),
+            "processes": 1,
+            "scenarios": scenarios.size if scenarios else 1,
+            "device_kind": str(evaluator.devices[0].platform),
+            "jax_version": jax.__version__,
+            "jaxuw_version": __version__,
+            "precision": cfg.sim.precision,
+        }
         write_timing(out, timing)
         for c, k in zip(cfgs, n_evals):  # each seed's share; the times are the lock-step run's
-            write_timing(seed_dir(out, c.ga.seed), {**timing, "evaluations": k, "lockstep_run": os.path.abspath(out)})
+            write_timing(
+                seed_dir(out, c.ga.seed), {**timing, "evaluations": k, "lockstep_run": os.path.abspath(out)}
+            )
     return res
 
 
-def _summary(runs, cfgs) -> List[Dict[str, Any]]:
+def _summary(runs, cfgs) -> list[dict[str, Any]]:
     rows = []
     for r, c in zip(runs, cfgs):
         b = r.best_record()
-        rows.append({"seed": c.ga.seed, "best_fitness": b["fitness"], "best_generation": b["generation"],
-                     "generations_done": len(r), **b["gains"], "chromosome": b["chromosome"]})
+        rows.append(
+            {
+                "seed": c.ga.seed,
+                "best_fitness": b["fitness"],
+                "best_generation": b["generation"],
+                "generations_done": len(r),
+                **b["gains"],
+                "chromosome": b["chromosome"],
+            }
+        )
     return rows
 
 
@@ -233,24 +328,32 @@ def _write_summary(out: str, rows, n_links: int) -> None:
     try:
         atomic_write_text(path, history_csv(rows, summary_columns(n_links)))
     except OSError as exc:
-        raise RunWriteError(f"cannot write {path} ({exc.strerror or exc}); every seed's checkpoint is complete: "
-                            f"free space, then continue with: jaxuw tune --resume {out}") from None
+        raise RunWriteError(
+            f"cannot write {path} ({exc.strerror or exc}); every seed's checkpoint is complete: "
+            f"free space, then continue with: jaxuw tune --resume {out}"
+        ) from None
 
 
 def report(res: SeedsResult) -> str:
     """The terminal summary: one row per seed, the spread of the best fitness, the timings."""
     gains = GA.gene_names(len(res.results[0].config.plant.m_dry))
     head = ["seed", "best fitness", "gen", *gains]
-    rows = [head] + [[str(r["seed"]), f"{r['best_fitness']:.6g}", str(r["best_generation"])]
-                     + [f"{r[k]:g}" for k in gains] for r in res.rows]
+    rows = [head] + [
+        [str(r["seed"]), f"{r['best_fitness']:.6g}", str(r["best_generation"])] + [f"{r[k]:g}" for k in gains]
+        for r in res.rows
+    ]
     widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
     lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows]
     fit = np.array([r["best_fitness"] for r in res.rows])
     ok = fit[np.isfinite(fit)]
     if ok.size:
-        lines.append(f"best fitness over {len(fit)} seeds: min {ok.min():.6g}, median {np.median(ok):.6g}, "
-                     f"max {ok.max():.6g} (max/min {ok.max() / ok.min():.3g})")
+        lines.append(
+            f"best fitness over {len(fit)} seeds: min {ok.min():.6g}, median {np.median(ok):.6g}, "
+            f"max {ok.max():.6g} (max/min {ok.max() / ok.min():.3g})"
+        )
     how = "one call per generation for all seeds" if res.lockstep else "one call per seed and generation"
-    lines.append(f"compile {res.compile_s:.1f} s, run {res.run_s:.1f} s, {res.n_evaluations} simulations in "
-                 f"{res.n_calls} calls ({how})" + (f"; wrote {res.out}" if res.out else ""))
+    lines.append(
+        f"compile {res.compile_s:.1f} s, run {res.run_s:.1f} s, {res.n_evaluations} simulations in "
+        f"{res.n_calls} calls ({how})" + (f"; wrote {res.out}" if res.out else "")
+    )
     return "\n".join(lines)

@@ -19,7 +19,7 @@ arrays only and ``numpy.savez`` stores it as is.
 
 from __future__ import annotations
 
-from typing import Any, Dict, Protocol, Tuple
+from typing import Any, Protocol
 
 import jax
 import numpy as np
@@ -40,8 +40,12 @@ def rng_from(words) -> np.random.Generator:
     """The generator whose state :func:`rng_array` wrote (a fresh object: the state is not shared)."""
     w = [int(v) for v in np.asarray(words, np.uint64)]
     rng = np.random.Generator(np.random.PCG64())
-    rng.bit_generator.state = {"bit_generator": "PCG64", "state": {"state": (w[0] << 64) | w[1], "inc": (w[2] << 64) | w[3]},
-                               "has_uint32": w[4], "uinteger": w[5]}
+    rng.bit_generator.state = {
+        "bit_generator": "PCG64",
+        "state": {"state": (w[0] << 64) | w[1], "inc": (w[2] << 64) | w[3]},
+        "has_uint32": w[4],
+        "uinteger": w[5],
+    }
     return rng
 
 
@@ -50,7 +54,7 @@ def seeded(seed: int) -> np.ndarray:
     return rng_array(np.random.default_rng(seed))
 
 
-def state_arrays(state) -> Dict[str, np.ndarray]:
+def state_arrays(state) -> dict[str, np.ndarray]:
     """A state pytree as ``{"state_0": leaf, …}`` host arrays (leaf order of ``jax.tree_util``)."""
     return {f"state_{i}": np.asarray(leaf) for i, leaf in enumerate(jax.tree_util.tree_leaves(state))}
 
@@ -59,28 +63,34 @@ def state_from_arrays(template, arrays) -> Any:
     """The state :func:`state_arrays` wrote, with the structure (and leaf dtypes) of ``template``
     (e.g. ``strategy.init(seed)``); raises ``KeyError`` if a leaf is missing."""
     leaves, treedef = jax.tree_util.tree_flatten(template)
-    new = [np.asarray(arrays[f"state_{i}"]).astype(np.asarray(t).dtype, copy=False) for i, t in enumerate(leaves)]
+    new = [
+        np.asarray(arrays[f"state_{i}"]).astype(np.asarray(t).dtype, copy=False) for i, t in enumerate(leaves)
+    ]
     if f"state_{len(leaves)}" in arrays:
-        raise KeyError(f"state_{len(leaves)} (the checkpoint's state has more leaves than {type(template).__name__})")
+        raise KeyError(
+            f"state_{len(leaves)} (the checkpoint's state has more leaves than {type(template).__name__})"
+        )
     return jax.tree_util.tree_unflatten(treedef, new)
 
 
 class Strategy(Protocol):
     """What :func:`jaxuw.opt.driver.drive` needs of a tuner (see the module docstring)."""
 
-    name: str                      # "ga", "random", "cmaes", "gradient"
-    history_columns: Tuple[str, ...]
+    name: str  # "ga", "random", "cmaes", "gradient"
+    history_columns: tuple[str, ...]
 
     def init(self, seed: int) -> Any: ...
 
-    def ask(self, state) -> Tuple[np.ndarray, Any]: ...
+    def ask(self, state) -> tuple[np.ndarray, Any]: ...
 
-    def tell(self, state, candidates: np.ndarray, fitness: np.ndarray, results: Dict[str, np.ndarray]) -> Any: ...
+    def tell(
+        self, state, candidates: np.ndarray, fitness: np.ndarray, results: dict[str, np.ndarray]
+    ) -> Any: ...
 
     def genes(self, candidates: np.ndarray) -> np.ndarray: ...
 
     def gains(self, candidates: np.ndarray): ...
 
-    def best_fields(self, candidate: np.ndarray) -> Dict[str, Any]: ...
+    def best_fields(self, candidate: np.ndarray) -> dict[str, Any]: ...
 
     def evaluator(self, scenarios=None): ...

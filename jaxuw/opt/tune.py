@@ -24,16 +24,17 @@ same files as an uninterrupted run.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable, Dict, List, Optional
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from jaxuw.config import Config, ConfigError, validate
-from jaxuw.sim.evaluator import local_devices
 from jaxuw.opt.driver import drive
 from jaxuw.opt.genetic import GeneticAlgorithm
 from jaxuw.opt.record import Run
 from jaxuw.params import Gains
+from jaxuw.sim.evaluator import local_devices
 from jaxuw.sim.scenarios import ScenarioSet
 
 HISTORY_COLUMNS = GeneticAlgorithm.history_columns  # history.csv of a GA run
@@ -45,7 +46,7 @@ class GenerationReport:
 
     generation: int
     best_fitness: float
-    best_gains: Dict[str, float]
+    best_gains: dict[str, float]
     mean: float
     worst: float
     n_diverged: int
@@ -76,14 +77,14 @@ class TuneResult:
     best_gains: Gains
     best_fitness: float
     best_genes: np.ndarray
-    best_chromosome: Optional[str]
+    best_chromosome: str | None
     best_generation: int
-    best_metrics: Dict[str, Any]
-    history: List[Dict[str, Any]]
+    best_metrics: dict[str, Any]
+    history: list[dict[str, Any]]
     populations: np.ndarray
     fitnesses: np.ndarray
     config: Config
-    out: Optional[str]
+    out: str | None
     simulations: int = 0
     compile_s: float = 0.0
     run_s: float = 0.0
@@ -96,13 +97,22 @@ class TuneResult:
 def check_tunable(cfg: Config) -> None:
     """Checks of a tune configuration beyond :func:`validate` (host side, before anything is written)."""
     if cfg.controller.kind != "nn-do":
-        raise ConfigError(f"controller.kind: tune tunes the seven gains of nn-do (got {cfg.controller.kind!r})")
+        raise ConfigError(
+            f"controller.kind: tune tunes the seven gains of nn-do (got {cfg.controller.kind!r})"
+        )
     local_devices(cfg.evaluator)
 
 
-def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: bool = False,
-         callback: Optional[Callable[[GenerationReport], Any]] = None, progress: bool = False,
-         stop_after: Optional[int] = None, scenarios: Optional[ScenarioSet] = None) -> TuneResult:
+def tune(
+    config: Config | None = None,
+    *,
+    out: str | None = None,
+    resume: bool = False,
+    callback: Callable[[GenerationReport], Any] | None = None,
+    progress: bool = False,
+    stop_after: int | None = None,
+    scenarios: ScenarioSet | None = None,
+) -> TuneResult:
     """Run the paper's GA on ``config`` (default: the paper's settings, docs/MODEL.md §5).
 
     ``out``: run directory (``config.toml``, ``best.json``, ``history.csv``, ``population.npz``,
@@ -129,25 +139,66 @@ def tune(config: Optional[Config] = None, *, out: Optional[str] = None, resume: 
     def on_iteration(run, row):
         if callback is None:
             return None
-        return callback(GenerationReport(row["generation"], row["best"], run.best_record()["gains"], row["mean"],
-                                         row["worst"], row["n_diverged"], row["n_evaluated"], row["wall_s"],
-                                         run.candidates[-1], run.metrics[-1]["fitness"]))
+        return callback(
+            GenerationReport(
+                row["generation"],
+                row["best"],
+                run.best_record()["gains"],
+                row["mean"],
+                row["worst"],
+                row["n_diverged"],
+                row["n_evaluated"],
+                row["wall_s"],
+                run.candidates[-1],
+                run.metrics[-1]["fitness"],
+            )
+        )
 
-    d = drive(GeneticAlgorithm(cfg), cfg, out=out, resume=resume, callback=on_iteration, progress=progress,
-              stop_after=stop_after, scenarios=scenarios)
+    d = drive(
+        GeneticAlgorithm(cfg),
+        cfg,
+        out=out,
+        resume=resume,
+        callback=on_iteration,
+        progress=progress,
+        stop_after=stop_after,
+        scenarios=scenarios,
+    )
     return result_of(d.run, cfg, out, d.compile_s, d.run_s, d.n_evaluations, d.n_traces, d.n_loaded)
 
 
-def result_of(run: Run, cfg: Config, out: Optional[str], compile_s: float, run_s: float, n_evals: int,
-              n_traces: int, n_loaded: int = 0) -> TuneResult:
+def result_of(
+    run: Run,
+    cfg: Config,
+    out: str | None,
+    compile_s: float,
+    run_s: float,
+    n_evals: int,
+    n_traces: int,
+    n_loaded: int = 0,
+) -> TuneResult:
     """The :class:`TuneResult` of a run's state (any strategy)."""
     best = run.best_record()
     g, i = run.best()
     s = run.strategy
     return TuneResult(
-        method=s.name, best_gains=Gains.from_dict(best["gains"]), best_fitness=best["fitness"],
-        best_genes=np.asarray(s.genes(run.candidates[g][i]), np.float64), best_chromosome=best.get("chromosome"),
-        best_generation=best[s.iteration_column], best_metrics=best["metrics"], history=run.history(),
-        populations=np.stack(run.candidates), fitnesses=np.stack([m["fitness"] for m in run.metrics]), config=cfg,
-        out=out, simulations=int(sum(run.n_evaluated)), compile_s=compile_s, run_s=run_s, n_evaluations=n_evals,
-        n_traces=n_traces, n_loaded=n_loaded, complete=len(run) >= cfg.ga.generations)
+        method=s.name,
+        best_gains=Gains.from_dict(best["gains"]),
+        best_fitness=best["fitness"],
+        best_genes=np.asarray(s.genes(run.candidates[g][i]), np.float64),
+        best_chromosome=best.get("chromosome"),
+        best_generation=best[s.iteration_column],
+        best_metrics=best["metrics"],
+        history=run.history(),
+        populations=np.stack(run.candidates),
+        fitnesses=np.stack([m["fitness"] for m in run.metrics]),
+        config=cfg,
+        out=out,
+        simulations=int(sum(run.n_evaluated)),
+        compile_s=compile_s,
+        run_s=run_s,
+        n_evaluations=n_evals,
+        n_traces=n_traces,
+        n_loaded=n_loaded,
+        complete=len(run) >= cfg.ga.generations,
+    )

@@ -23,16 +23,23 @@ multi-process runs. Every method returns a :class:`jaxuw.opt.tune.TuneResult`.
 
 from __future__ import annotations
 
-from typing import Optional
-
 from jaxuw.config import Config, ConfigError, validate
 from jaxuw.opt import drive, strategy_for
 from jaxuw.opt.tune import TuneResult, check_tunable, result_of
 
 
-def run(config: Optional[Config] = None, method: str = "ga", *, out: Optional[str] = None, resume: bool = False,
-        progress: bool = False, scenarios=None, callback=None, max_simulations: Optional[int] = None,
-        stop_after: Optional[int] = None) -> TuneResult:
+def run(
+    config: Config | None = None,
+    method: str = "ga",
+    *,
+    out: str | None = None,
+    resume: bool = False,
+    progress: bool = False,
+    scenarios=None,
+    callback=None,
+    max_simulations: int | None = None,
+    stop_after: int | None = None,
+) -> TuneResult:
     """Tune with ``method`` for ``ga.generations`` iterations of ``ga.population`` candidates.
 
     ``out`` (a fresh or empty directory, or the run to continue with ``resume=True``) receives
@@ -52,6 +59,14 @@ def run(config: Optional[Config] = None, method: str = "ga", *, out: Optional[st
         stop = callback(row) if callback is not None else None
         return stop is True or (max_simulations is not None and row["simulations"] >= max_simulations)
 
-    d = drive(strategy, cfg, out=out, resume=resume, callback=on_iteration, progress=progress, stop_after=stop_after,
-              scenarios=scenarios)
+    d = drive(
+        strategy,
+        cfg,
+        out=out,
+        resume=resume,
+        callback=on_iteration,
+        progress=progress,
+        stop_after=stop_after,
+        scenarios=scenarios,
+    )
     return result_of(d.run, cfg, out, d.compile_s, d.run_s, d.n_evaluations, d.n_traces, d.n_loaded)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import csv
 import json
 import os
-from typing import Any, Dict, List, Optional
+from typing import Any
 
 import numpy as np
 
@@ -20,9 +20,9 @@ from jaxuw.config import Config, ConfigError, from_dict, parse_gains, to_dict
 from jaxuw.config_rules import describe_loop
 from jaxuw.config_text import load_toml
 from jaxuw.extras import require
-from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.params import PAPER_GA, PAPER_MANUAL, Gains
 from jaxuw.run.io import atomic_write_json, atomic_write_text
+from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.sim.simulate import simulate
 
 PAPER_REPORTED = {
@@ -66,7 +66,7 @@ def load_best_gains(path: str, what: str = "--gains-file") -> Gains:
         raise ConfigError(f"{what}: {path!r} holds no gains table ({type(exc).__name__}: {exc})") from None
 
 
-def read_history(run_dir: str) -> Optional[List[Dict[str, Any]]]:
+def read_history(run_dir: str) -> list[dict[str, Any]] | None:
     path = os.path.join(run_dir, "history.csv")
     if not os.path.exists(path):
         return None
@@ -82,30 +82,59 @@ def load_run_config(run_dir: str) -> Config:
     return from_dict(load_toml(path, "RUN_DIR"))
 
 
-def _row(name: str, res) -> Dict[str, Any]:
+def _row(name: str, res) -> dict[str, Any]:
     m = res.metrics
-    return {"controller": name, "gains": res.to_json()["gains"],
-            **{k: m[k] for k in ("max_abs_e1_last10", "max_abs_do_error_last10", "fitness", "diverged",
-                                 "tau_peak", "tau_rms")}}
+    return {
+        "controller": name,
+        "gains": res.to_json()["gains"],
+        **{
+            k: m[k]
+            for k in (
+                "max_abs_e1_last10",
+                "max_abs_do_error_last10",
+                "fitness",
+                "diverged",
+                "tau_peak",
+                "tau_rms",
+            )
+        },
+    }
 
 
-def comparison_markdown(rows: List[Dict[str, Any]], cfg: Config) -> str:
+def comparison_markdown(rows: list[dict[str, Any]], cfg: Config) -> str:
     w = cfg.task.eval_window
-    head = ("| controller | max\\|e1\\| link 1 (rad) | max\\|e1\\| link 2 (rad) | max\\|f̃_T\\| 1 (N·m) | "
-            "max\\|f̃_T\\| 2 (N·m) | fitness | peak \\|τ1\\| | peak \\|τ2\\| | RMS τ1 | RMS τ2 |")
-    lines = [f"Scenario: {cfg.task.duration:g} s, {describe_loop(cfg)}, DO error `{cfg.controller.do_error}`; "
-             f"maxima over the last {w:g} s, torques (N·m) over the whole run.", "", head,
-             "|" + "---|" * 10]
+    head = (
+        "| controller | max\\|e1\\| link 1 (rad) | max\\|e1\\| link 2 (rad) | max\\|f̃_T\\| 1 (N·m) | "
+        "max\\|f̃_T\\| 2 (N·m) | fitness | peak \\|τ1\\| | peak \\|τ2\\| | RMS τ1 | RMS τ2 |"
+    )
+    lines = [
+        f"Scenario: {cfg.task.duration:g} s, {describe_loop(cfg)}, DO error `{cfg.controller.do_error}`; "
+        f"maxima over the last {w:g} s, torques (N·m) over the whole run.",
+        "",
+        head,
+        "|" + "---|" * 10,
+    ]
     for r in rows:
         vals = [*r["max_abs_e1_last10"], *r["max_abs_do_error_last10"]]
         fit = "diverged" if r["diverged"] else f"{r['fitness']:.4g}"
-        lines.append(f"| {r['controller']} | " + " | ".join(f"{v:.3e}" for v in vals) + f" | {fit} | "
-                     + " | ".join(f"{v:.3g}" for v in (*r["tau_peak"], *r["tau_rms"])) + " |")
+        lines.append(
+            f"| {r['controller']} | "
+            + " | ".join(f"{v:.3e}" for v in vals)
+            + f" | {fit} | "
+            + " | ".join(f"{v:.3g}" for v in (*r["tau_peak"], *r["tau_rms"]))
+            + " |"
+        )
     return "\n".join(lines) + "\n"
 
 
-def compare(config: Optional[Config] = None, *, ga_gains: Optional[Gains] = None, out: Optional[str] = None,
-            history=None, figures: bool = True) -> Dict[str, Any]:
+def compare(
+    config: Config | None = None,
+    *,
+    ga_gains: Gains | None = None,
+    out: str | None = None,
+    history=None,
+    figures: bool = True,
+) -> dict[str, Any]:
     """Simulate GA-tuned, paper-manual and PD on ``config``'s scenario; write the comparison to ``out``.
 
     Returns ``{"rows": [...], "traces": {name: trace}, "files": [...]}``. Each row: controller, gains,
@@ -113,16 +142,25 @@ def compare(config: Optional[Config] = None, *, ga_gains: Optional[Gains] = None
     """
 
     cfg = config or Config()
-    runs = {"GA-tuned": simulate(ga_gains or PAPER_GA, config=cfg, trace=True),
-            "paper-manual": simulate(PAPER_MANUAL, config=cfg, trace=True),
-            "PD": simulate(cfg.pd_gains, config=cfg, trace=True)}
+    runs = {
+        "GA-tuned": simulate(ga_gains or PAPER_GA, config=cfg, trace=True),
+        "paper-manual": simulate(PAPER_MANUAL, config=cfg, trace=True),
+        "PD": simulate(cfg.pd_gains, config=cfg, trace=True),
+    }
     rows = [_row(k, v) for k, v in runs.items()]
     traces = {k: v.trace for k, v in runs.items()}
-    files: List[str] = []
+    files: list[str] = []
     if out is not None:
         os.makedirs(out, exist_ok=True)
-        atomic_write_json(os.path.join(out, "comparison.json"), {
-            "rows": rows, "config": to_dict(cfg), "paper_reported": PAPER_REPORTED, "jaxuw_version": __version__})
+        atomic_write_json(
+            os.path.join(out, "comparison.json"),
+            {
+                "rows": rows,
+                "config": to_dict(cfg),
+                "paper_reported": PAPER_REPORTED,
+                "jaxuw_version": __version__,
+            },
+        )
         atomic_write_text(os.path.join(out, "comparison.md"), comparison_markdown(rows, cfg))
         files += [os.path.join(out, "comparison.json"), os.path.join(out, "comparison.md")]
         if figures:
@@ -132,32 +170,50 @@ def compare(config: Optional[Config] = None, *, ga_gains: Optional[Gains] = None
     return {"rows": rows, "traces": traces, "files": files}
 
 
-def scenario_stats(fitness: np.ndarray, diverged: np.ndarray) -> Dict[str, Any]:
+def scenario_stats(fitness: np.ndarray, diverged: np.ndarray) -> dict[str, Any]:
     """Median, mean, 90th percentile and worst fitness over a scenario set; a diverged scenario
     counts as +inf (so one divergence makes the worst case inf) and is counted. The q90 here is
     the value of an actual scenario (inverted CDF, defined with infinities); ``tune --aggregate
     q90`` interpolates linearly between the two nearest (:func:`jaxuw.sim.scenarios.aggregate`)."""
     f = np.where(np.asarray(diverged), np.inf, np.asarray(fitness, np.float64))
     fin = f[np.isfinite(f)]
-    return {"median": float(np.median(f)), "mean": float(np.mean(f)),
-            "q90": float(np.quantile(f, 0.9, method="inverted_cdf")),  # an actual scenario's value
-            "worst": float(np.max(f)), "best": float(fin.min()) if len(fin) else float("inf"),
-            "n_diverged": int(np.sum(~np.isfinite(f))), "n_scenarios": int(len(f))}
+    return {
+        "median": float(np.median(f)),
+        "mean": float(np.mean(f)),
+        "q90": float(np.quantile(f, 0.9, method="inverted_cdf")),  # an actual scenario's value
+        "worst": float(np.max(f)),
+        "best": float(fin.min()) if len(fin) else float("inf"),
+        "n_diverged": int(np.sum(~np.isfinite(f))),
+        "n_scenarios": int(len(f)),
+    }
 
 
-def scenarios_markdown(rows: List[Dict[str, Any]], cfg: Config, n: int, name: str = "") -> str:
-    lines = [f"Held-out scenario set{f' `{name}`' if name else ''}: {n} scenarios, {cfg.task.duration:g}-s "
-             f"simulations, {describe_loop(cfg)}, fitness eq. 40 over the last {cfg.task.eval_window:g} s.", "",
-             "| controller | median | mean | q90 | worst | diverged |", "|---|---|---|---|---|---|"]
+def scenarios_markdown(rows: list[dict[str, Any]], cfg: Config, n: int, name: str = "") -> str:
+    lines = [
+        f"Held-out scenario set{f' `{name}`' if name else ''}: {n} scenarios, {cfg.task.duration:g}-s "
+        f"simulations, {describe_loop(cfg)}, fitness eq. 40 over the last {cfg.task.eval_window:g} s.",
+        "",
+        "| controller | median | mean | q90 | worst | diverged |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in rows:
         st = r["stats"]
-        lines.append(f"| {r['controller']} | " + " | ".join(
-            f"{st[k]:.4g}" for k in ("median", "mean", "q90", "worst")) + f" | {st['n_diverged']} / {n} |")
+        lines.append(
+            f"| {r['controller']} | "
+            + " | ".join(f"{st[k]:.4g}" for k in ("median", "mean", "q90", "worst"))
+            + f" | {st['n_diverged']} / {n} |"
+        )
     return "\n".join(lines) + "\n"
 
 
-def compare_scenarios(config: Optional[Config], scenarios, controllers: Dict[str, Gains], *,
-                      out: Optional[str] = None, figures: bool = True) -> Dict[str, Any]:
+def compare_scenarios(
+    config: Config | None,
+    scenarios,
+    controllers: dict[str, Gains],
+    *,
+    out: str | None = None,
+    figures: bool = True,
+) -> dict[str, Any]:
     """Fitness distribution of NN-DO gain sets over a (held-out) scenario set, in one compiled
     population × scenarios call. Writes ``scenarios.json``, ``scenarios.md`` and the box plot.
 
@@ -166,31 +222,52 @@ def compare_scenarios(config: Optional[Config], scenarios, controllers: Dict[str
 
     cfg = config or Config()
     names = list(controllers)
-    batch = Gains(*(np.stack([np.asarray(getattr(controllers[k], f), np.float64) for k in names])
-                    for f in Gains._fields))
+    batch = Gains(
+        *(
+            np.stack([np.asarray(getattr(controllers[k], f), np.float64) for k in names])
+            for f in Gains._fields
+        )
+    )
     res = PopulationEvaluator(cfg, len(names), scenarios=scenarios)(batch)
     rows = []
     for i, k in enumerate(names):
         fit, div = res["scenario_fitness"][i], res["scenario_diverged"][i]
-        rows.append({"controller": k, "gains": Gains.as_dict(controllers[k]), "stats": scenario_stats(fit, div),
-                     "fitness": [float(v) for v in fit], "diverged": [bool(v) for v in div]})
-    files: List[str] = []
+        rows.append(
+            {
+                "controller": k,
+                "gains": Gains.as_dict(controllers[k]),
+                "stats": scenario_stats(fit, div),
+                "fitness": [float(v) for v in fit],
+                "diverged": [bool(v) for v in div],
+            }
+        )
+    files: list[str] = []
     if out is not None:
         os.makedirs(out, exist_ok=True)
-        atomic_write_json(os.path.join(out, "scenarios.json"), {
-            "rows": rows, "scenario_names": list(scenarios.names), "scenario_values": list(scenarios.values),
-            "config": to_dict(cfg), "jaxuw_version": __version__})
+        atomic_write_json(
+            os.path.join(out, "scenarios.json"),
+            {
+                "rows": rows,
+                "scenario_names": list(scenarios.names),
+                "scenario_values": list(scenarios.values),
+                "config": to_dict(cfg),
+                "jaxuw_version": __version__,
+            },
+        )
         atomic_write_text(os.path.join(out, "scenarios.md"), scenarios_markdown(rows, cfg, scenarios.size))
         files += [os.path.join(out, "scenarios.json"), os.path.join(out, "scenarios.md")]
         if figures:
             plotting = _plotting()
 
-            files += plotting.scenario_distribution({r["controller"]: np.asarray(r["fitness"]) for r in rows},
-                                                    {r["controller"]: np.asarray(r["diverged"]) for r in rows}, out)
+            files += plotting.scenario_distribution(
+                {r["controller"]: np.asarray(r["fitness"]) for r in rows},
+                {r["controller"]: np.asarray(r["diverged"]) for r in rows},
+                out,
+            )
     return {"rows": rows, "files": files}
 
 
-def plot_run(run_dir: str, out: Optional[str] = None) -> List[str]:
+def plot_run(run_dir: str, out: str | None = None) -> list[str]:
     """Redraw a tune run's figures (convergence; trajectories of its best gains) into ``out``."""
     plotting = _plotting()
 

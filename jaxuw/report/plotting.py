@@ -12,7 +12,7 @@ core never imports this module.
 from __future__ import annotations
 
 import os
-from typing import Dict, List, Sequence
+from collections.abc import Sequence
 
 import matplotlib
 import matplotlib.ticker
@@ -30,7 +30,7 @@ def _subplots(*args, figsize=None, **kw):
     return fig, fig.subplots(*args, **kw)
 
 
-def _save(fig, folder: str, stem: str) -> List[str]:
+def _save(fig, folder: str, stem: str) -> list[str]:
     os.makedirs(folder, exist_ok=True)
     paths = []
     for ext in ("png", "pdf"):
@@ -55,7 +55,7 @@ def _abs_log(ax, t, y, **kw):
     ax.semilogy(t, np.maximum(np.abs(y), 1e-16), **kw)
 
 
-def water_current(trace: Dict[str, np.ndarray], folder: str) -> List[str]:
+def water_current(trace: dict[str, np.ndarray], folder: str) -> list[str]:
     """Fig. 5: the water current speed."""
     fig, ax = _subplots(figsize=(6, 3))
     ax.plot(trace["t"], np.hypot(trace["v_w"][:, 0], trace["v_w"][:, 1]))
@@ -64,7 +64,7 @@ def water_current(trace: Dict[str, np.ndarray], folder: str) -> List[str]:
     return _save(fig, folder, "fig05_current")
 
 
-def convergence(history: Sequence[Dict], folder: str) -> List[str]:
+def convergence(history: Sequence[dict], folder: str) -> list[str]:
     """Fig. 6: best (so far) fitness per generation, and below it on its own axis the mean, log scales. A history of another
     tuner (``jaxuw tune --method``: iteration, best, iteration_best) is drawn the same way."""
     ga = "generation" in history[0]
@@ -75,7 +75,14 @@ def convergence(history: Sequence[Dict], folder: str) -> List[str]:
     fig, (ax, ax2) = _subplots(2, 1, figsize=(6, 5), sharex=True, height_ratios=(3, 2))
     ax.semilogy(g, best, "o-", ms=3, label="best so far")
     ax.set(ylabel="best fitness (eq. 40)", title="GA convergence (Fig. 6)" if ga else "Tuner convergence")
-    ax2.semilogy(g, second, ".--", color="C1", alpha=0.8, label="mean (non-diverged)" if ga else "best of the iteration")
+    ax2.semilogy(
+        g,
+        second,
+        ".--",
+        color="C1",
+        alpha=0.8,
+        label="mean (non-diverged)" if ga else "best of the iteration",
+    )
     ax2.set(xlabel="generation" if ga else "iteration", ylabel="fitness")
     for a in (ax, ax2):
         a.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
@@ -84,16 +91,24 @@ def convergence(history: Sequence[Dict], folder: str) -> List[str]:
     return _save(fig, folder, "fig06_convergence")
 
 
-def tracking(trace, folder: str, label="GA-tuned", waypoints=None) -> List[str]:
+def tracking(trace, folder: str, label="GA-tuned", waypoints=None) -> list[str]:
     """Figs. 7–8: actual vs desired trajectory and |tracking error| per link (log scale); with
     ``waypoints = (t, phi)`` the waypoints the desired spline passes through are marked."""
     fig, axes = _subplots(2, 2, figsize=(10, 6), sharex=True)
     for j in range(2):
         axes[0, j].plot(trace["t"], trace["phi_d"][:, j], "k--", lw=1.2, label="desired φ_d")
         if waypoints is not None:
-            axes[0, j].plot(np.asarray(waypoints[0]), np.asarray(waypoints[1])[:, j], "ks", ms=4, mfc="none",
-                            label="waypoints")
-        axes[0, j].plot(trace["t"], trace["phi"][:, j], COLOURS.get(label, "C0"), lw=0.9, label=f"actual φ ({label})")
+            axes[0, j].plot(
+                np.asarray(waypoints[0]),
+                np.asarray(waypoints[1])[:, j],
+                "ks",
+                ms=4,
+                mfc="none",
+                label="waypoints",
+            )
+        axes[0, j].plot(
+            trace["t"], trace["phi"][:, j], COLOURS.get(label, "C0"), lw=0.9, label=f"actual φ ({label})"
+        )
         axes[0, j].set(ylabel=f"φ{j + 1} (rad)", title=f"Link {j + 1} (Fig. {7 + j})")
         axes[0, j].legend(loc="upper right", fontsize=8)
         _abs_log(axes[1, j], trace["t"], trace["e1"][:, j], lw=0.8, color=COLOURS.get(label, "C0"))
@@ -103,13 +118,15 @@ def tracking(trace, folder: str, label="GA-tuned", waypoints=None) -> List[str]:
     return _save(fig, folder, "fig07_08_tracking")
 
 
-def disturbance(trace, folder: str) -> List[str]:
+def disturbance(trace, folder: str) -> list[str]:
     """Figs. 9–10: external disturbance f_dis, its DO estimate, and the DO error per link."""
     fig, axes = _subplots(2, 2, figsize=(10, 6), sharex=True)
     for j in range(2):
         axes[0, j].plot(trace["t"], trace["f_dis"][:, j], "k", lw=1.0, label="f_dis (drag)")
         axes[0, j].plot(trace["t"], trace["fhat"][:, j], "C0--", lw=0.9, label="DO estimate f̂_T")
-        axes[0, j].set(ylabel=f"torque {j + 1} (N·m)", title=f"Link {j + 1} (Fig. {9 + j}); y fitted to t ≥ 1 s")
+        axes[0, j].set(
+            ylabel=f"torque {j + 1} (N·m)", title=f"Link {j + 1} (Fig. {9 + j}); y fitted to t ≥ 1 s"
+        )
         _clip_startup(axes[0, j], trace["t"], [trace["f_dis"][:, j], trace["fhat"][:, j]])
         axes[0, j].legend(loc="upper right", fontsize=8)
         _abs_log(axes[1, j], trace["t"], trace["ftilde"][:, j], lw=0.8, color="C2")
@@ -119,7 +136,7 @@ def disturbance(trace, folder: str) -> List[str]:
     return _save(fig, folder, "fig09_10_disturbance")
 
 
-def torques(traces: Dict[str, Dict], folder: str, stem: str, title: str) -> List[str]:
+def torques(traces: dict[str, dict], folder: str, stem: str, title: str) -> list[str]:
     """Figs. 11 and 14: input torques per joint for one or several controllers."""
     fig, axes = _subplots(2, 1, figsize=(8, 5.5), sharex=True)
     for name, tr in traces.items():
@@ -135,7 +152,7 @@ def torques(traces: Dict[str, Dict], folder: str, stem: str, title: str) -> List
     return _save(fig, folder, stem)
 
 
-def error_comparison(traces: Dict[str, Dict], folder: str, stem: str, title: str) -> List[str]:
+def error_comparison(traces: dict[str, dict], folder: str, stem: str, title: str) -> list[str]:
     """Figs. 12, 15–16: |tracking error| per link for several controllers, log scale."""
     fig, axes = _subplots(2, 1, figsize=(8, 5.5), sharex=True)
     for name, tr in traces.items():
@@ -150,7 +167,7 @@ def error_comparison(traces: Dict[str, Dict], folder: str, stem: str, title: str
     return _save(fig, folder, stem)
 
 
-def all_figures(traces: Dict[str, Dict], folder: str, history=None, waypoints=None) -> List[str]:
+def all_figures(traces: dict[str, dict], folder: str, history=None, waypoints=None) -> list[str]:
     """Every figure of docs/MODEL.md §6 from the traces of 'GA-tuned', 'paper-manual' and 'PD'."""
     ga = traces["GA-tuned"]
     files = water_current(ga, folder)
@@ -161,16 +178,26 @@ def all_figures(traces: Dict[str, Dict], folder: str, history=None, waypoints=No
     files += torques({"GA-tuned": ga}, folder, "fig11_torques", "Input torques, GA-tuned gains (Fig. 11)")
     if "paper-manual" in traces:
         pair = {"GA-tuned": ga, "paper-manual": traces["paper-manual"]}
-        files += error_comparison(pair, folder, "fig12_errors_ga_vs_manual", "Tracking errors: GA vs manual (Fig. 12)")
+        files += error_comparison(
+            pair, folder, "fig12_errors_ga_vs_manual", "Tracking errors: GA vs manual (Fig. 12)"
+        )
         files += torques(pair, folder, "fig14_torques_ga_vs_manual", "Torques: GA vs manual (Fig. 14)")
     if "PD" in traces:
-        files += error_comparison({"PD": traces["PD"], "GA-tuned": ga}, folder, "fig15_16_pd_vs_proposed",
-                                  "Tracking errors: PD vs proposed (Figs. 15–16)")
+        files += error_comparison(
+            {"PD": traces["PD"], "GA-tuned": ga},
+            folder,
+            "fig15_16_pd_vs_proposed",
+            "Tracking errors: PD vs proposed (Figs. 15–16)",
+        )
     return files
 
 
-def scenario_distribution(fitness: Dict[str, np.ndarray], diverged: Dict[str, np.ndarray], folder: str,
-                          title: str = "Fitness over the held-out scenarios") -> List[str]:
+def scenario_distribution(
+    fitness: dict[str, np.ndarray],
+    diverged: dict[str, np.ndarray],
+    folder: str,
+    title: str = "Fitness over the held-out scenarios",
+) -> list[str]:
     """Box plot (with the points) of log10 fitness per controller over a scenario set; diverged
     scenarios are left out of the box and counted in the label."""
     fig, ax = _subplots(figsize=(1.8 + 1.6 * len(fitness), 4.2))
@@ -179,16 +206,20 @@ def scenario_distribution(fitness: Dict[str, np.ndarray], diverged: Dict[str, np
     ax.boxplot([d if len(d) else [np.nan] for d in data], whis=(0, 100), widths=0.5)
     for i, d in enumerate(data, start=1):
         ax.plot(np.full(len(d), i) + np.linspace(-0.12, 0.12, len(d)), d, ".", alpha=0.5, color="C0")
-    ax.set_xticks(range(1, len(names) + 1),
-                  [f"{k}\n{int(np.sum(diverged[k]))} diverged" for k in names])
+    ax.set_xticks(range(1, len(names) + 1), [f"{k}\n{int(np.sum(diverged[k]))} diverged" for k in names])
     ax.set_ylabel("log10 fitness (eq. 40)")
     ax.set_title(title)
     ax.grid(alpha=0.3, axis="y")
     return _save(fig, folder, "scenarios_fitness")
 
 
-def seeds_spread(curves: Dict[int, Sequence[float]], gene_names: Sequence[str], positions: np.ndarray,
-                 folder: str, stem: str = "seeds") -> List[str]:
+def seeds_spread(
+    curves: dict[int, Sequence[float]],
+    gene_names: Sequence[str],
+    positions: np.ndarray,
+    folder: str,
+    stem: str = "seeds",
+) -> list[str]:
     """Many GA seeds (``jaxuw tune --seeds``): best fitness so far per seed (left) and where each
     seed's best gains lie in their search range, 0 = lowest level, 1 = highest (right; one dot per
     seed, the median as a bar)."""
@@ -201,7 +232,7 @@ def seeds_spread(curves: Dict[int, Sequence[float]], gene_names: Sequence[str], 
         a.legend(fontsize=7, ncol=2)
     pos = np.asarray(positions, float)
     rng = np.random.default_rng(0)
-    for j, name in enumerate(gene_names):
+    for j in range(len(gene_names)):
         x = j + 0.15 * (rng.random(len(pos)) - 0.5)
         b.plot(x, pos[:, j], "o", ms=4, alpha=0.7, color="C0")
         b.plot([j - 0.3, j + 0.3], [np.median(pos[:, j])] * 2, "k-", lw=2)

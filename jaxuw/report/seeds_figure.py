@@ -3,14 +3,12 @@ seed's best gains lie in their search range."""
 
 from __future__ import annotations
 
-from typing import List
-
 import numpy as np
 
 from jaxuw.opt import ga as GA
 
 
-def write_seeds_figure(res) -> List[str]:
+def write_seeds_figure(res) -> list[str]:
     """Write ``DIR/seeds.png`` and ``.pdf`` for a :class:`~jaxuw.opt.seeds.SeedsResult` whose ``out`` is
     DIR (left: best fitness so far per seed; right: each gain's position in its search range, one dot
     per seed); returns the paths. Skipped, with an empty list, without matplotlib or an ``out``."""

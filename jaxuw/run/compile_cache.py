@@ -52,16 +52,17 @@ import stat
 import sys
 import threading
 import zlib
-from typing import Any, Callable, Dict, Optional, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from jaxuw.run.io import atomic_write_bytes
 
 #: the program cache's folder, set by :func:`enable` (``None``: off)
-_PROGRAMS: Optional[str] = None
-_SOURCE_DIGEST: Optional[str] = None
+_PROGRAMS: str | None = None
+_SOURCE_DIGEST: str | None = None
 DEFAULT_MAX_MB = 2048.0
 MAX_MB_ENV = "JAXUW_CACHE_MAX_MB"
-_LIMIT_MB: Optional[float] = None  # [evaluator] cache_max_mb, set by set_limit
+_LIMIT_MB: float | None = None  # [evaluator] cache_max_mb, set by set_limit
 _MAGIC = b"jaxuw-program-1\n"
 _NOTED: set = set()
 
@@ -73,7 +74,7 @@ def _note(message: str) -> None:
         print(f"jaxuw: {message}", file=sys.stderr)
 
 
-def set_limit(max_mb: Optional[float]) -> None:
+def set_limit(max_mb: float | None) -> None:
     """The folder's size limit in MB (``[evaluator] cache_max_mb``); ``None`` or 0: the environment's."""
     global _LIMIT_MB
     _LIMIT_MB = max_mb or None
@@ -88,12 +89,14 @@ def limit_bytes() -> int:
             if not mb > 0:
                 raise ValueError
         except ValueError:
-            _note(f"{MAX_MB_ENV}={os.environ[MAX_MB_ENV]!r} is not a size in MB > 0; using {DEFAULT_MAX_MB:g} MB")
+            _note(
+                f"{MAX_MB_ENV}={os.environ[MAX_MB_ENV]!r} is not a size in MB > 0; using {DEFAULT_MAX_MB:g} MB"
+            )
             mb = None
     return int((mb or DEFAULT_MAX_MB) * 2**20)
 
 
-def not_private(path: str) -> Optional[str]:
+def not_private(path: str) -> str | None:
     """Why ``path`` may not be trusted (not yours, or writable by others), or ``None``."""
     st = os.lstat(path)
     if stat.S_ISLNK(st.st_mode):
@@ -118,7 +121,7 @@ def enabled_by_environment() -> bool:
     return os.environ.get("JAXUW_COMPILE_CACHE", "1").strip().lower() not in ("0", "false", "no", "off")
 
 
-def enable(path: Optional[str] = None) -> Optional[str]:
+def enable(path: str | None = None) -> str | None:
     """Point JAX's persistent compilation cache at ``path`` (default :func:`cache_dir`) and cache every
     program, however fast it compiled. Returns the folder, or ``None`` when the environment turns the
     cache off or the folder cannot be created (then compiling simply happens every time)."""
@@ -133,8 +136,10 @@ def enable(path: Optional[str] = None) -> Optional[str]:
     for folder in (path, os.path.join(path, "programs")):
         why = not_private(folder)
         if why:
-            _note(f"compile cache skipped: {folder} is {why}, and a program file can run code when it is loaded "
-                  f"(chmod 700 it, or set JAXUW_CACHE_DIR to a folder of your own)")
+            _note(
+                f"compile cache skipped: {folder} is {why}, and a program file can run code when it is loaded "
+                f"(chmod 700 it, or set JAXUW_CACHE_DIR to a folder of your own)"
+            )
             return None
     import jax
 
@@ -146,7 +151,7 @@ def enable(path: Optional[str] = None) -> Optional[str]:
     return path
 
 
-def programs_dir() -> Optional[str]:
+def programs_dir() -> str | None:
     """The program cache's folder, or ``None`` when :func:`enable` has not turned it on."""
     return _PROGRAMS
 
@@ -201,16 +206,30 @@ def program_key(*parts: Any) -> str:
     import jaxlib
     import numpy
 
-    flags = sorted((k, v) for k, v in jax.config.values.items()
-                   if isinstance(v, (bool, int, float, str, type(None))) and "cache" not in k
-                   and not k.startswith(("jax_log", "jax_debug_log", "jax_explain")))
+    flags = sorted(
+        (k, v)
+        for k, v in jax.config.values.items()
+        if isinstance(v, (bool, int, float, str, type(None)))
+        and "cache" not in k
+        and not k.startswith(("jax_log", "jax_debug_log", "jax_explain"))
+    )
     try:
         backend = jax.devices()[0].client.platform_version
     except Exception:
         backend = ""
     # numpy: the "random" RBF centres are drawn with numpy and become constants of the program
-    env = (source_digest(), jax.__version__, jaxlib.__version__, numpy.__version__, backend, sys.version,
-           platform.machine(), _cpu(), os.environ.get("XLA_FLAGS", ""), flags)
+    env = (
+        source_digest(),
+        jax.__version__,
+        jaxlib.__version__,
+        numpy.__version__,
+        backend,
+        sys.version,
+        platform.machine(),
+        _cpu(),
+        os.environ.get("XLA_FLAGS", ""),
+        flags,
+    )
     h = hashlib.sha256()
     for p in (*env, *parts):
         h.update(repr(p).encode() + b"\0")
@@ -242,7 +261,7 @@ def compile_fresh(lowered):
     return compiled, getattr(_HITS, "n", 0) == before
 
 
-def key_for(devices: Sequence[Any], *parts: Any) -> Optional[str]:
+def key_for(devices: Sequence[Any], *parts: Any) -> str | None:
     """:func:`program_key` of ``parts`` and ``devices`` when the program cache is on in a
     single-process run, else ``None`` (a ``jax.distributed`` run traces as before)."""
     import jax
@@ -252,7 +271,7 @@ def key_for(devices: Sequence[Any], *parts: Any) -> Optional[str]:
     return program_key(*parts, [(d.platform, d.device_kind, d.id) for d in devices])
 
 
-def build(key: Optional[str], devices: Sequence[Any], lower: Callable[[], Any]):
+def build(key: str | None, devices: Sequence[Any], lower: Callable[[], Any]):
     """``(program, loaded)``: the program stored under ``key``, else ``lower().compile()``, stored
     under ``key`` when XLA compiled it afresh (:func:`compile_fresh`)."""
     program = load_program(key, devices)
@@ -271,7 +290,7 @@ def program_name(base: str) -> str:
     return base if _PROGRAMS is None else f"{base}_{source_digest()[:12]}"
 
 
-def load_program(key: Optional[str], devices: Sequence[Any]):
+def load_program(key: str | None, devices: Sequence[Any]):
     """The compiled program stored under ``key`` for ``devices``, or ``None`` (off, absent, or not
     loadable: then the caller builds it)."""
     if _PROGRAMS is None or key is None:
@@ -285,16 +304,19 @@ def load_program(key: Optional[str], devices: Sequence[Any]):
                 return None
             data = fh.read()
         head = len(_MAGIC) + 32
-        if data[:len(_MAGIC)] != _MAGIC or hashlib.sha256(data[head:]).digest() != data[len(_MAGIC):head]:
-            _note(f"compile cache: {path} failed its checksum (damaged or truncated); deleted, compiling again")
+        if data[: len(_MAGIC)] != _MAGIC or hashlib.sha256(data[head:]).digest() != data[len(_MAGIC) : head]:
+            _note(
+                f"compile cache: {path} failed its checksum (damaged or truncated); deleted, compiling again"
+            )
             os.unlink(path)
             return None
         os.utime(path)  # recently used: the last to be evicted
         payload, in_tree, out_tree = pickle.loads(zlib.decompress(data[head:]))
         from jax.experimental import serialize_executable
 
-        return serialize_executable.deserialize_and_load(payload, in_tree, out_tree,
-                                                         execution_devices=list(devices))
+        return serialize_executable.deserialize_and_load(
+            payload, in_tree, out_tree, execution_devices=list(devices)
+        )
     except FileNotFoundError:
         return None
     except Exception:  # written by another jaxlib, truncated by hand, …: drop it, the caller rebuilds it
@@ -315,7 +337,7 @@ def has_custom_calls(compiled) -> bool:
     return text is None or "custom_call_target=" in text
 
 
-def store_program(key: Optional[str], compiled) -> bool:
+def store_program(key: str | None, compiled) -> bool:
     """Write ``compiled`` under ``key`` (atomically); ``False`` when off, when it could not be
     written, or when the program holds a custom call (a LAPACK solve, a host callback).
 
@@ -329,9 +351,13 @@ def store_program(key: Optional[str], compiled) -> bool:
     try:
         from jax.experimental import serialize_executable
 
-        data = zlib.compress(pickle.dumps(serialize_executable.serialize(compiled), protocol=pickle.HIGHEST_PROTOCOL), 1)
+        data = zlib.compress(
+            pickle.dumps(serialize_executable.serialize(compiled), protocol=pickle.HIGHEST_PROTOCOL), 1
+        )
         os.makedirs(_PROGRAMS, mode=0o700, exist_ok=True)
-        atomic_write_bytes(os.path.join(_PROGRAMS, key + ".pkl"), _MAGIC + hashlib.sha256(data).digest() + data, 0o600)
+        atomic_write_bytes(
+            os.path.join(_PROGRAMS, key + ".pkl"), _MAGIC + hashlib.sha256(data).digest() + data, 0o600
+        )
     except Exception:  # a full disk, a read-only folder, a program that cannot be serialized
         return False
     evict(os.path.dirname(_PROGRAMS))
@@ -352,7 +378,7 @@ def _entries(root: str):
     return out
 
 
-def evict(root: str, limit: Optional[int] = None) -> int:
+def evict(root: str, limit: int | None = None) -> int:
     """Delete the least recently used files under ``root`` until it holds at most ``limit`` bytes
     (default :func:`limit_bytes`); returns how many were deleted."""
     limit = limit_bytes() if limit is None else limit
@@ -369,17 +395,24 @@ def evict(root: str, limit: Optional[int] = None) -> int:
     return gone
 
 
-def info(root: Optional[str] = None) -> Dict[str, Any]:
+def info(root: str | None = None) -> dict[str, Any]:
     """``jaxuw cache info``: the folder, its programs and JAX's entries (count, bytes) and the limit."""
     root = root or cache_dir()
     entries = _entries(root) if os.path.isdir(root) else []
     programs = [e for e in entries if os.path.dirname(e[0]) == os.path.join(root, "programs")]
-    return {"location": root, "programs": len(programs), "programs_bytes": sum(e[1] for e in programs),
-            "jax_entries": len(entries) - len(programs), "jax_bytes": sum(e[1] for e in entries) - sum(e[1] for e in programs),
-            "bytes": sum(e[1] for e in entries), "limit_bytes": limit_bytes(), "on": enabled_by_environment()}
+    return {
+        "location": root,
+        "programs": len(programs),
+        "programs_bytes": sum(e[1] for e in programs),
+        "jax_entries": len(entries) - len(programs),
+        "jax_bytes": sum(e[1] for e in entries) - sum(e[1] for e in programs),
+        "bytes": sum(e[1] for e in entries),
+        "limit_bytes": limit_bytes(),
+        "on": enabled_by_environment(),
+    }
 
 
-def clear(root: Optional[str] = None) -> Dict[str, int]:
+def clear(root: str | None = None) -> dict[str, int]:
     """``jaxuw cache clear``: delete everything in the folder (the folder stays). Returns what went."""
     root = root or cache_dir()
     entries = _entries(root) if os.path.isdir(root) else []

@@ -19,7 +19,8 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Any, Callable, Optional
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -30,8 +31,9 @@ ENV_NUM_PROCESSES = "JAXUW_NUM_PROCESSES"
 ENV_PROCESS_ID = "JAXUW_PROCESS_ID"
 
 
-def initialize(coordinator: Optional[str] = None, num_processes: Optional[int] = None,
-               process_id: Optional[int] = None) -> None:
+def initialize(
+    coordinator: str | None = None, num_processes: int | None = None, process_id: int | None = None
+) -> None:
     """``jax.distributed.initialize`` with jaxuw's defaults.
 
     Arguments left ``None`` come from ``JAXUW_COORDINATOR`` (``host:port``), ``JAXUW_NUM_PROCESSES``
@@ -49,8 +51,9 @@ def initialize(coordinator: Optional[str] = None, num_processes: Optional[int] =
         jax.config.update("jax_cpu_collectives_implementation", "gloo")
     except Exception:  # pragma: no cover  (an installed JAX without the option)
         pass
-    jax.distributed.initialize(coordinator_address=coordinator, num_processes=num_processes,
-                               process_id=process_id)
+    jax.distributed.initialize(
+        coordinator_address=coordinator, num_processes=num_processes, process_id=process_id
+    )
 
 
 def process_count() -> int:
@@ -66,7 +69,7 @@ def is_leader() -> bool:
     return jax.process_index() == 0
 
 
-def broadcast_bytes(payload: Optional[bytes]) -> bytes:
+def broadcast_bytes(payload: bytes | None) -> bytes:
     """Process 0's ``payload`` on every process (a no-op in a single-process run)."""
     if process_count() == 1:
         return payload or b""

@@ -9,7 +9,6 @@ import io
 import json
 import os
 import tempfile
-from typing import Optional
 
 import numpy as np
 
@@ -20,7 +19,7 @@ def _umask() -> int:
     return mask
 
 
-def atomic_write_bytes(path: str, data: bytes, mode: Optional[int] = None) -> None:
+def atomic_write_bytes(path: str, data: bytes, mode: int | None = None) -> None:
     """Write ``data`` to ``path`` atomically, with file mode ``mode`` (default: 0666 less the umask)."""
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
@@ -83,7 +82,7 @@ class RunLock:
         except (OSError, ValueError):
             return None  # unreadable or half-written: treated as stale
 
-    def acquire(self) -> "RunLock":
+    def acquire(self) -> RunLock:
         import socket
 
         me = f"{os.getpid()} {socket.gethostname()}\n"
@@ -95,10 +94,12 @@ class RunLock:
                 if owner is not None and owner[0] != os.getpid():
                     pid, host = owner
                     if host != socket.gethostname():
-                        raise LockedError(f"in use by process {pid} on {host} (lock {self.path}; delete it if that "
-                                          "process is gone)")
+                        raise LockedError(
+                            f"in use by process {pid} on {host} (lock {self.path}; delete it if that "
+                            "process is gone)"
+                        ) from None
                     if _alive(pid):
-                        raise LockedError(f"in use by process {pid} (lock {self.path})")
+                        raise LockedError(f"in use by process {pid} (lock {self.path})") from None
                 os.unlink(self.path)  # stale (dead owner) or our own: take it over
                 continue
             with os.fdopen(fd, "w") as fh:

@@ -25,7 +25,7 @@ import hashlib
 import json
 import os
 import zipfile
-from typing import Dict, List, NamedTuple, Optional
+from typing import NamedTuple
 
 import numpy as np
 
@@ -65,7 +65,7 @@ def rotate_checkpoint(out: str) -> None:
         os.replace(ck, os.path.join(out, PREVIOUS))
 
 
-def read_manifest(out: str) -> Optional[Dict[str, Dict]]:
+def read_manifest(out: str) -> dict[str, dict] | None:
     """The manifest's files (``None`` when the directory has none: a run written without one)."""
     path = os.path.join(out, MANIFEST)
     if not os.path.exists(path):
@@ -74,13 +74,15 @@ def read_manifest(out: str) -> Optional[Dict[str, Dict]]:
         with open(path, encoding="utf-8") as fh:
             data = json.load(fh)
         files = data["files"]
-        if not isinstance(files, dict) or not all(isinstance(v, dict) and isinstance(v.get("sha256"), str)
-                                                  for v in files.values()):
+        if not isinstance(files, dict) or not all(
+            isinstance(v, dict) and isinstance(v.get("sha256"), str) for v in files.values()
+        ):
             raise ValueError("no table of files with their sha256")
         return files
     except (OSError, ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot be read ({type(exc).__name__}: {exc}); the run directory cannot be "
-                          "verified") from None
+        raise ConfigError(
+            f"{path}: cannot be read ({type(exc).__name__}: {exc}); the run directory cannot be verified"
+        ) from None
 
 
 def check_checkpoint(path: str) -> int:
@@ -114,7 +116,7 @@ class Finding(NamedTuple):
     detail: str = ""
 
 
-def _state(out: str, name: str, listed: Optional[Dict[str, Dict]]) -> Finding:
+def _state(out: str, name: str, listed: dict[str, dict] | None) -> Finding:
     path = os.path.join(out, name)
     if not os.path.exists(path):
         return Finding(name, "missing" if listed and name in listed else "absent")
@@ -129,8 +131,8 @@ def _state(out: str, name: str, listed: Optional[Dict[str, Dict]]) -> Finding:
 
 
 class Verdict(NamedTuple):
-    findings: List[Finding]
-    checkpoint: Optional[str]  # the checkpoint the run continues from (CHECKPOINT or PREVIOUS), if any
+    findings: list[Finding]
+    checkpoint: str | None  # the checkpoint the run continues from (CHECKPOINT or PREVIOUS), if any
     iterations: int
     warning: str = ""
 
@@ -143,13 +145,19 @@ def inspect(out: str) -> Verdict:
     for name in ("config.toml", "scenarios.toml"):
         f = findings[name]
         if f.status in ("damaged", "missing"):
-            raise ConfigError(f"{os.path.join(out, name)}: {f.detail or 'missing'} (the run directory was changed or "
-                              "damaged; nothing was run)")
+            raise ConfigError(
+                f"{os.path.join(out, name)}: {f.detail or 'missing'} (the run directory was changed or "
+                "damaged; nothing was run)"
+            )
     new, old = findings[CHECKPOINT], findings[PREVIOUS]
     # the manifest lists the previous checkpoint's content as the newest: the run stopped after renaming
     # the checkpoint and before rewriting the manifest (so a newest checkpoint is newer than the manifest)
-    vouched = bool(listed and CHECKPOINT in listed and os.path.exists(os.path.join(out, PREVIOUS))
-                   and digest(os.path.join(out, PREVIOUS)) == listed[CHECKPOINT]["sha256"])
+    vouched = bool(
+        listed
+        and CHECKPOINT in listed
+        and os.path.exists(os.path.join(out, PREVIOUS))
+        and digest(os.path.join(out, PREVIOUS)) == listed[CHECKPOINT]["sha256"]
+    )
 
     def full_read(name):
         try:
@@ -167,16 +175,28 @@ def inspect(out: str) -> Verdict:
     elif new.status == "absent" and not os.path.exists(os.path.join(out, PREVIOUS)):
         return Verdict(list(findings.values()), None, 0)  # no iteration finished yet
     why = findings[CHECKPOINT].detail or findings[CHECKPOINT].status
-    if not os.path.exists(os.path.join(out, PREVIOUS)) or not (listed is None or old.status == "verified" or vouched):
-        raise ConfigError(f"{os.path.join(out, CHECKPOINT)}: {why}, and no verified previous checkpoint to continue "
-                          "from (nothing was run)")
+    if not os.path.exists(os.path.join(out, PREVIOUS)) or not (
+        listed is None or old.status == "verified" or vouched
+    ):
+        raise ConfigError(
+            f"{os.path.join(out, CHECKPOINT)}: {why}, and no verified previous checkpoint to continue "
+            "from (nothing was run)"
+        )
     n = full_read(PREVIOUS)
     if n is None:
-        raise ConfigError(f"{os.path.join(out, CHECKPOINT)}: {why}; {PREVIOUS}: {findings[PREVIOUS].detail} "
-                          "(nothing was run)")
+        raise ConfigError(
+            f"{os.path.join(out, CHECKPOINT)}: {why}; {PREVIOUS}: {findings[PREVIOUS].detail} "
+            "(nothing was run)"
+        )
     quiet = new.status == "missing" and vouched
-    warning = "" if quiet else (f"{os.path.join(out, CHECKPOINT)}: {why}; continuing from the previous "
-                                f"checkpoint ({n} iteration(s))")
+    warning = (
+        ""
+        if quiet
+        else (
+            f"{os.path.join(out, CHECKPOINT)}: {why}; continuing from the previous "
+            f"checkpoint ({n} iteration(s))"
+        )
+    )
     return Verdict(list(findings.values()), PREVIOUS, n, warning)
 
 
@@ -202,14 +222,17 @@ def verify_for_resume(out: str, log=None) -> Verdict:
     return verdict
 
 
-def describe(out: str) -> List[str]:
+def describe(out: str) -> list[str]:
     """``jaxuw check``'s lines: each kept file's state and what a resume would do."""
     try:
         verdict = inspect(out)
     except ConfigError as exc:
         return [f"not resumable: {exc}"]
-    lines = [f"{f.name:22s} {f.status}{' (' + f.detail + ')' if f.detail else ''}" for f in verdict.findings
-             if f.status != "absent"]
+    lines = [
+        f"{f.name:22s} {f.status}{' (' + f.detail + ')' if f.detail else ''}"
+        for f in verdict.findings
+        if f.status != "absent"
+    ]
     if verdict.checkpoint is None:
         lines.append("no checkpoint: a resume starts the run from its first iteration")
     elif verdict.warning:
@@ -222,5 +245,12 @@ def describe(out: str) -> List[str]:
     return lines
 
 
-__all__ = ["MANIFEST", "inspect", "verify_for_resume", "write_manifest", "rotate_checkpoint", "describe",
-           "check_checkpoint"]
+__all__ = [
+    "MANIFEST",
+    "inspect",
+    "verify_for_resume",
+    "write_manifest",
+    "rotate_checkpoint",
+    "describe",
+    "check_checkpoint",
+]

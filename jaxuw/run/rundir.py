@@ -11,7 +11,7 @@ from __future__ import annotations
 import datetime
 import json
 import os
-from typing import Any, Dict, Optional
+from typing import Any
 
 import numpy as np
 
@@ -31,7 +31,7 @@ class RunWriteError(ConfigError):
     the checkpoint still holds and how to continue."""
 
 
-def _checkpoint_text(ck: str, name: str, default: Optional[str] = None) -> str:
+def _checkpoint_text(ck: str, name: str, default: str | None = None) -> str:
     """One text field of a checkpoint (``default`` if absent; required if ``None``); a damaged file
     is one ConfigError line."""
     try:
@@ -51,7 +51,7 @@ def saved_method(ck: str) -> str:
     return _checkpoint_text(ck, "method", "ga")
 
 
-def _saved_checkpoint_config(ck: str) -> Dict[str, Any]:
+def _saved_checkpoint_config(ck: str) -> dict[str, Any]:
     text = _checkpoint_text(ck, "config")  # a damaged file: its own one-line error
     try:
         return json.loads(text)
@@ -73,17 +73,19 @@ def clean_stale_temporaries(out: str) -> None:
             os.unlink(os.path.join(out, name))
 
 
-def check_scenarios(ck: Optional[str], scenarios) -> None:
+def check_scenarios(ck: str | None, scenarios) -> None:
     """A resumed run (checkpoint ``ck``) must use the scenario set it was written with."""
     if not ck:
         return
     saved = saved_scenarios(ck)
     if saved != (scenarios.fingerprint() if scenarios else ""):
-        raise ConfigError("--scenarios: the scenario set (or --aggregate) differs from the run's "
-                          f"({'none' if not saved else json.loads(saved)['aggregate'] + ' over its set'})")
+        raise ConfigError(
+            "--scenarios: the scenario set (or --aggregate) differs from the run's "
+            f"({'none' if not saved else json.loads(saved)['aggregate'] + ' over its set'})"
+        )
 
 
-def open_run_dir(out: str, cfg: Config, scenarios=None, lock: Optional[RunLock] = None) -> RunLock:
+def open_run_dir(out: str, cfg: Config, scenarios=None, lock: RunLock | None = None) -> RunLock:
     """Create ``out`` and take its lock (held until released; a second run on it exits 2; ``lock``: the
     one already taken), remove a killed run's temporaries, and write ``config.toml`` (and
     ``scenarios.toml``) if absent, with the manifest that vouches for them."""
@@ -102,7 +104,7 @@ def open_run_dir(out: str, cfg: Config, scenarios=None, lock: Optional[RunLock] 
     return lock
 
 
-def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
+def check_run_dir(out: str, resume: bool, cfg: Config) -> str | None:
     """Validate the run directory against ``resume``; returns the checkpoint path to load, if any."""
     ck = os.path.join(out, CHECKPOINT)
     if not resume:
@@ -120,8 +122,10 @@ def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
     if not os.path.exists(ck):
         others = sorted(set(os.listdir(out)) - RESTARTABLE)
         if os.path.exists(os.path.join(out, "config.toml")) and others:
-            raise ConfigError(f"--resume: {out!r} has no {CHECKPOINT} but holds {', '.join(others)}: resuming would "
-                              "restart the run and overwrite them (move them away, or tune into a new --out)")
+            raise ConfigError(
+                f"--resume: {out!r} has no {CHECKPOINT} but holds {', '.join(others)}: resuming would "
+                "restart the run and overwrite them (move them away, or tune into a new --out)"
+            )
     if os.path.exists(ck):
         saved = _saved_checkpoint_config(ck)
     elif os.path.exists(os.path.join(out, "config.toml")):
@@ -132,7 +136,11 @@ def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
         # written before the step-size policy existed: that run integrated on the uniform grid, so a
         # resume must say --set sim.policy=uniform rather than silently switch the integration
         saved["sim"]["policy"] = "uniform"
-    if isinstance(saved.get("sim"), dict) and "window_dt" not in saved["sim"] and saved["sim"]["policy"] == "multirate":
+    if (
+        isinstance(saved.get("sim"), dict)
+        and "window_dt" not in saved["sim"]
+        and saved["sim"]["policy"] == "multirate"
+    ):
         # written before sim.window_dt existed: its multirate fine part was sim.integrator at sim.dt
         saved["sim"]["window_dt"] = saved["sim"].get("dt", 1e-4)
         saved["sim"]["window_integrator"] = saved["sim"].get("integrator", "rk4")
@@ -146,7 +154,7 @@ def check_run_dir(out: str, resume: bool, cfg: Config) -> Optional[str]:
     return ck if os.path.exists(ck) else None
 
 
-def write_timing(out: str, timing: Dict[str, Any]) -> None:
+def write_timing(out: str, timing: dict[str, Any]) -> None:
     """``timing.json``: this call's timings at the top level, those of the earlier calls of a resumed
     run kept under ``earlier_calls``."""
     path = os.path.join(out, "timing.json")
@@ -161,8 +169,10 @@ def write_timing(out: str, timing: Dict[str, Any]) -> None:
     try:
         atomic_write_json(path, {**timing, "earlier_calls": previous})
     except OSError as exc:
-        raise RunWriteError(f"cannot write {path} ({exc.strerror or exc}); the checkpoint and results in {out} are "
-                            "complete, only this call's timings are lost") from None
+        raise RunWriteError(
+            f"cannot write {path} ({exc.strerror or exc}); the checkpoint and results in {out} are "
+            "complete, only this call's timings are lost"
+        ) from None
 
 
 def default_run_dir(root: str = "runs", prefix: str = "tune") -> str:

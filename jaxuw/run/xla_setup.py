@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import os
 import re
-from typing import Optional
 
 LOOP_KERNEL_OPTION = "xla_cpu_small_while_loop_byte_threshold"
 LOOP_KERNEL_ENV = "JAXUW_LOOP_KERNEL"
@@ -79,7 +78,7 @@ def _backend_started() -> bool:
         return False
 
 
-def configure(devices: Optional[int] = None) -> None:
+def configure(devices: int | None = None) -> None:
     """Set this process's XLA options (module docstring): ``devices`` host devices (default: one per
     usable core; kept when ``XLA_FLAGS`` already forces a count), unless ``JAXUW_LOOP_KERNEL=0``
     one kernel per while loop, and on an AVX-512 CPU 512-bit vectors. Does nothing once JAX's backend

@@ -7,7 +7,7 @@ integrator stage: τ is a function of (t, x), not held over a step.
 
 from __future__ import annotations
 
-from typing import NamedTuple, Optional, Union
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -26,7 +26,7 @@ class ClosedLoopState(NamedTuple):
 
     phi: jnp.ndarray
     dphi: jnp.ndarray
-    ctrl: Optional[C.NNDOState]
+    ctrl: C.NNDOState | None
 
 
 class Signals(NamedTuple):
@@ -41,7 +41,7 @@ class Signals(NamedTuple):
     v_w: jnp.ndarray  # water current (x, y), m/s
 
 
-AnyGains = Union[Gains, PDGains]
+AnyGains = Gains | PDGains
 
 
 def depend_on_gains(gains, tree):
@@ -76,8 +76,9 @@ class ControllerTerms(NamedTuple):
     cc: jnp.ndarray  # the nominal C_c(t) (scalar)
 
 
-def nn_do_controller(t, phi, dphi, state: C.NNDOState, gains: Gains, task: Task, ctrl: Controller, centres,
-                     ref=None) -> ControllerTerms:
+def nn_do_controller(
+    t, phi, dphi, state: C.NNDOState, gains: Gains, task: Task, ctrl: Controller, centres, ref=None
+) -> ControllerTerms:
     """The NN-DO controller's output at time t for the reading (φ, φ̇): eqs. 7–9, 13, 19 and 22.
     ``ref``: the reference at t if the caller has it. Continuous loop: the true state; sampled loop
     (:mod:`jaxuw.sim.sampled`): the sensors' reading."""
@@ -98,12 +99,15 @@ def nn_do_controller(t, phi, dphi, state: C.NNDOState, gains: Gains, task: Task,
 def controller_rates(gains: Gains, terms: ControllerTerms, state: C.NNDOState, tau, dphi) -> C.NNDOState:
     """(dŴᵀ/dt, dê3/dt) of the controller's state (eqs. 14, 20) given the torque τ the observer sees and
     the velocity reading φ̇."""
-    return C.NNDOState(C.adaptive_law(gains, terms.theta, terms.err.e2, state.W),
-                       C.disturbance_observer_dynamics(gains, terms.mc, terms.cc, tau, dphi, terms.fhat))
+    return C.NNDOState(
+        C.adaptive_law(gains, terms.theta, terms.err.e2, state.W),
+        C.disturbance_observer_dynamics(gains, terms.mc, terms.cc, tau, dphi, terms.fhat),
+    )
 
 
-def closed_loop_derivative(t, x: ClosedLoopState, gains: AnyGains, plant: Plant, task: Task,
-                           ctrl: Controller, centres):
+def closed_loop_derivative(
+    t, x: ClosedLoopState, gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, centres
+):
     """ẋ = f(t, x) of plant (eq. 4) + controller (eqs. 13, 14, 17–20, 22); returns (ẋ, Signals).
 
     DO error f̃_T: :func:`jaxuw.control.controller.observer_error`. The PD baseline has no observer and no
@@ -121,6 +125,8 @@ def closed_loop_derivative(t, x: ClosedLoopState, gains: AnyGains, plant: Plant,
     c = nn_do_controller(t, x.phi, x.dphi, x.ctrl, gains, task, ctrl, centres, ref)
     ddphi = P.forward_dynamics(plant, x.phi, x.dphi, c.tau, f_dis)
     rates = controller_rates(gains, c, x.ctrl, c.tau, x.dphi)
-    ftilde = C.observer_error(ctrl.do_error, c.fhat, c.tau, c.cc, c.mc, x.dphi, ddphi, c.err.dalpha, c.nn_out, f_dis)
+    ftilde = C.observer_error(
+        ctrl.do_error, c.fhat, c.tau, c.cc, c.mc, x.dphi, ddphi, c.err.dalpha, c.nn_out, f_dis
+    )
     sig = Signals(ref.phi, c.tau, f_dis, c.fhat, ftilde, c.err.e1, v_w)
     return ClosedLoopState(x.dphi, ddphi, rates), sig

@@ -16,7 +16,7 @@ tolerance (their digits mean nothing at any step). ``jaxuw simulate --conditioni
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Dict, List, Optional
+from typing import Any
 
 import numpy as np
 
@@ -31,7 +31,7 @@ from jaxuw.sim.simulate import uniform_policy
 DELTA = 1e-12
 
 
-def _uniform(cfg: Config, dt: Optional[float] = None) -> Config:
+def _uniform(cfg: Config, dt: float | None = None) -> Config:
     ucfg = uniform_policy(cfg)
     return ucfg if dt is None else ucfg.replace(sim=dataclasses.replace(ucfg.sim, dt=dt))
 
@@ -51,8 +51,9 @@ def _perturbed_tasks(cfg: Config, delta: float, per_joint: bool = True):
     return [dataclasses.replace(cfg.task, phi0=tuple(float(v) for v in p)) for p in rows]
 
 
-def fitness_spread(gains: Gains, config: Optional[Config] = None, delta: float = DELTA,
-                   per_joint: bool = True) -> Dict[str, np.ndarray]:
+def fitness_spread(
+    gains: Gains, config: Config | None = None, delta: float = DELTA, per_joint: bool = True
+) -> dict[str, np.ndarray]:
     """Fitness of each gain set (leading axis B) under φ(0) perturbations, uniform grid of ``sim.dt``.
 
     Returns ``fitness`` (B, 2n+1: nominal first; (B, 3) with ``per_joint=False``, which moves all
@@ -64,9 +65,14 @@ def fitness_spread(gains: Gains, config: Optional[Config] = None, delta: float =
     validate(cfg)
     ucfg = _uniform(cfg)
     tasks = _perturbed_tasks(ucfg, delta, per_joint)
-    states = ScenarioSet(plants=tuple(ucfg.plant for _ in tasks), tasks=tuple(tasks),
-                         names=tuple(f"phi0-{i}" for i in range(len(tasks))), values=tuple({} for _ in tasks),
-                         spec={"phi0_perturbation": delta}, aggregate="worst")
+    states = ScenarioSet(
+        plants=tuple(ucfg.plant for _ in tasks),
+        tasks=tuple(tasks),
+        names=tuple(f"phi0-{i}" for i in range(len(tasks))),
+        values=tuple({} for _ in tasks),
+        spec={"phi0_perturbation": delta},
+        aggregate="worst",
+    )
     fit = PopulationEvaluator(ucfg, batch_size(gains), scenarios=states)(gains)["scenario_fitness"]
     lo, hi = fit.min(axis=1), fit.max(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -79,9 +85,16 @@ def _fitness_of(gains: Gains, cfg: Config) -> np.ndarray:
     return PopulationEvaluator(cfg, batch_size(gains))(gains)["fitness"]
 
 
-def accuracy_guard(gains: Gains, config: Optional[Config] = None, *, tolerance: float = 1e-3,
-                   exclude_above: Optional[float] = None, reference_divisor: int = 4,
-                   delta: float = DELTA, per_joint: bool = True) -> List[Dict[str, Any]]:
+def accuracy_guard(
+    gains: Gains,
+    config: Config | None = None,
+    *,
+    tolerance: float = 1e-3,
+    exclude_above: float | None = None,
+    reference_divisor: int = 4,
+    delta: float = DELTA,
+    per_joint: bool = True,
+) -> list[dict[str, Any]]:
     """For each gain set: fitness under ``config``'s policy, a uniform ``dt / reference_divisor``
     reference, their relative difference, the conditioning spread, and whether the member is excluded
     (spread > ``exclude_above``, default ``tolerance``) or passes (difference <= ``tolerance``)."""
@@ -96,6 +109,14 @@ def accuracy_guard(gains: Gains, config: Optional[Config] = None, *, tolerance: 
         f, r = float(fast[i]), float(ref[i])
         rel = abs(f / r - 1.0) if np.isfinite(f) and np.isfinite(r) else float("inf")
         excluded = bool(spread[i] > exclude_above)
-        rows.append({"fitness": f, "reference": r, "rel_diff": rel, "spread": float(spread[i]),
-                     "excluded": excluded, "passes": excluded or rel <= tolerance})
+        rows.append(
+            {
+                "fitness": f,
+                "reference": r,
+                "rel_diff": rel,
+                "spread": float(spread[i]),
+                "excluded": excluded,
+                "passes": excluded or rel <= tolerance,
+            }
+        )
     return rows

@@ -18,7 +18,7 @@ import json
 import time
 from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any, Dict, Optional
+from typing import Any
 
 import jax
 import numpy as np
@@ -27,8 +27,8 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from jaxuw.config import Config, ConfigError, to_dict, validate
 from jaxuw.params import Gains
-from jaxuw.settings import EvaluatorSettings
 from jaxuw.run import compile_cache, xla_setup
+from jaxuw.settings import EvaluatorSettings
 from jaxuw.sim.gradient import rollout_surrogate
 from jaxuw.sim.rollout import rollout_metrics
 from jaxuw.sim.scenarios import ScenarioSet, aggregate
@@ -51,7 +51,9 @@ def call_plan(n: int, sizes) -> list:
     """
     cost, last = [(0.0, 0)], [0]  # for m chromosomes: (Σ (size + overhead), calls), the last call's size
     for m in range(1, n + 1):
-        c, s = min(((cost[max(0, m - s)][0] + s + CALL_OVERHEAD, cost[max(0, m - s)][1] + 1), s) for s in sizes)
+        c, s = min(
+            ((cost[max(0, m - s)][0] + s + CALL_OVERHEAD, cost[max(0, m - s)][1] + 1), s) for s in sizes
+        )
         cost.append(c)
         last.append(s)
     plan = []
@@ -72,7 +74,7 @@ def local_devices(settings: EvaluatorSettings) -> list:
         raise ConfigError(f"evaluator.devices: must be in [0, {len(devs)}] on this machine (got {n})")
     if jax.process_count() == 1:
         return devs[: n or len(devs)]
-    per_process: Dict[int, list] = {}
+    per_process: dict[int, list] = {}
     for d in jax.devices():
         per_process.setdefault(d.process_index, []).append(d)
     return [d for p in sorted(per_process) for d in per_process[p][: n or len(per_process[p])]]
@@ -91,8 +93,17 @@ def batch_size(gains: Gains) -> int:
 def gains_vector(gains: Gains) -> np.ndarray:
     """A batch of gains (leading axis m) as (m, 5 + n) in chromosome order: K1, K2, ψ, γ_1..γ_n, μ, B."""
     g = jax.tree_util.tree_map(np.asarray, gains)
-    return np.concatenate([g.K1[:, None], g.K2[:, None], g.psi[:, None], np.asarray(g.gamma).reshape(len(g.K1), -1),
-                           g.mu[:, None], g.B[:, None]], axis=1)
+    return np.concatenate(
+        [
+            g.K1[:, None],
+            g.K2[:, None],
+            g.psi[:, None],
+            np.asarray(g.gamma).reshape(len(g.K1), -1),
+            g.mu[:, None],
+            g.B[:, None],
+        ],
+        axis=1,
+    )
 
 
 class PopulationEvaluator:
@@ -131,8 +142,14 @@ class PopulationEvaluator:
     XLA compilation + loading time.
     """
 
-    def __init__(self, cfg: Config, batch: int, scenarios: Optional[ScenarioSet] = None, precompile: bool = False,
-                 program: str = "metrics"):
+    def __init__(
+        self,
+        cfg: Config,
+        batch: int,
+        scenarios: ScenarioSet | None = None,
+        precompile: bool = False,
+        program: str = "metrics",
+    ):
         if program not in PROGRAMS:
             raise ValueError(f"program: one of {PROGRAMS} (got {program!r})")
         if program == "surrogate" and scenarios is not None:
@@ -142,7 +159,7 @@ class PopulationEvaluator:
         self.cfg, self.n_traces, self.n_loaded, self.n_calls, self.compile_s = cfg, 0, 0, 0, 0.0
         self.n_programs_run = 0  # compiled calls: several per evaluator call where the plan splits it
         self.scenarios = scenarios
-        self._fallback: Optional["PopulationEvaluator"] = None
+        self._fallback: PopulationEvaluator | None = None
         self.n_fallback = 0  # rollouts re-simulated on the uniform grid after diverging under multirate
         ctrl, sim, hw = cfg.controller, cfg.sim, cfg.evaluator
         if hw.cache_max_mb:
@@ -157,12 +174,18 @@ class PopulationEvaluator:
         per_device = max(2, -(-batch // nd))
         self.batch = nd * (1 << (per_device - 1).bit_length())
         self.sizes = [self.batch]
-        self.split = program == "metrics" and hw.adaptive_batch and (
-            hw.call_sizes == "split" or (hw.call_sizes == "auto" and all(d.platform == "cpu" for d in self.devices)))
+        self.split = (
+            program == "metrics"
+            and hw.adaptive_batch
+            and (
+                hw.call_sizes == "split"
+                or (hw.call_sizes == "auto" and all(d.platform == "cpu" for d in self.devices))
+            )
+        )
         if self.split:
             self.sizes = [nd * p for p in SPLIT_PER_DEVICE if p <= max(SPLIT_PER_DEVICE[0], per_device)]
         elif hw.adaptive_batch and program == "metrics":
-            self.sizes = sorted({nd * 2 ** k for k in range(1, 64) if nd * 2 ** k < self.batch} | {self.batch})
+            self.sizes = sorted({nd * 2**k for k in range(1, 64) if nd * 2**k < self.batch} | {self.batch})
         mesh = Mesh(np.array(self.devices), ("population",))
         self._sharded = NamedSharding(mesh, PartitionSpec("population"))
         replicated = NamedSharding(mesh, PartitionSpec())
@@ -170,6 +193,7 @@ class PopulationEvaluator:
         def population_metrics(gains, plant, task):
             self.n_traces += 1
             if program == "surrogate":  # log F̃, the metrics and ∂ log F̃ / ∂gains, per gain set
+
                 def value(g):
                     return rollout_surrogate(g, plant, task, ctrl, sim, SURROGATE_P)
 
@@ -189,13 +213,24 @@ class PopulationEvaluator:
                 plant, task = as_arrays(cfg.plant, dt), as_arrays(cfg.task, dt)
             else:
                 plant, task = scenarios.stacked(dt)
-            self._key_parts = ("PopulationEvaluator", program, cfg.plant, cfg.task, ctrl, sim,
-                               compile_cache.tree_digest((plant, task)), SURROGATE_P if program == "surrogate" else None)
+            self._key_parts = (
+                "PopulationEvaluator",
+                program,
+                cfg.plant,
+                cfg.task,
+                ctrl,
+                sim,
+                compile_cache.tree_digest((plant, task)),
+                SURROGATE_P if program == "surrogate" else None,
+            )
             self._plant = global_array(plant, replicated)
             self._task = global_array(task, replicated)
-            self._fn = jax.jit(population_metrics, in_shardings=(self._sharded, replicated, replicated),
-                               out_shardings=self._sharded)
-        self._compiled: Dict[int, Any] = {}
+            self._fn = jax.jit(
+                population_metrics,
+                in_shardings=(self._sharded, replicated, replicated),
+                out_shardings=self._sharded,
+            )
+        self._compiled: dict[int, Any] = {}
         if precompile:  # every size now, XLA's compilations side by side (see :meth:`precompile`)
             self.precompile()
         else:
@@ -207,7 +242,7 @@ class PopulationEvaluator:
             example = self._gains(Gains(K1=one, K2=one, psi=one, gamma=np.ones((size, n)), mu=one, B=one))
             return self._fn.lower(example, self._plant, self._task)
 
-    def _key(self, size: int) -> Optional[str]:
+    def _key(self, size: int) -> str | None:
         """The program cache's key of the ``size`` program (``None``: cache off, or several processes)."""
         return compile_cache.key_for(self.devices, *self._key_parts, size)
 
@@ -228,12 +263,14 @@ class PopulationEvaluator:
             t0 = time.perf_counter()
             key = self._key(size)
             with precision_context(self.cfg.sim):
-                self._compiled[size], loaded = compile_cache.build(key, self.devices, lambda: self._lowered(size))
+                self._compiled[size], loaded = compile_cache.build(
+                    key, self.devices, lambda: self._lowered(size)
+                )
             self.n_loaded += loaded
             self.compile_s += time.perf_counter() - t0
         return self._compiled[size]
 
-    def precompile(self, threads: Optional[int] = None) -> None:
+    def precompile(self, threads: int | None = None) -> None:
         """Compile every program size of ``evaluator.adaptive_batch`` now instead of on first need: traced
         and lowered one after the other (Python), each handed to XLA to compile in one of ``threads``
         threads (default: the CPUs this process may use) as soon as it is lowered, so that XLA's
@@ -265,7 +302,7 @@ class PopulationEvaluator:
         cast = jax.tree_util.tree_map(lambda a: np.asarray(a, dtype_of(self.cfg.sim)), gains)
         return global_array(cast, self._sharded)
 
-    def __call__(self, gains: Gains) -> Dict[str, np.ndarray]:
+    def __call__(self, gains: Gains) -> dict[str, np.ndarray]:
         """Metrics of a batch of gain sets (host arrays with a leading axis m, any values): fitness (m,),
         diverged (m,), max_abs_e1/ftilde (m, n).
 
@@ -282,17 +319,25 @@ class PopulationEvaluator:
         res = uniform_fallback(self.cfg, gains, res, bad, self._uniform_raw)
         if self.scenarios is None:
             return res
-        return {"fitness": aggregate(res["fitness"], res["diverged"], self.scenarios.aggregate),
-                "diverged": res["diverged"].any(axis=1),
-                "max_abs_e1": res["max_abs_e1"].max(axis=1), "max_abs_ftilde": res["max_abs_ftilde"].max(axis=1),
-                "scenario_fitness": res["fitness"], "scenario_diverged": res["diverged"]}
+        return {
+            "fitness": aggregate(res["fitness"], res["diverged"], self.scenarios.aggregate),
+            "diverged": res["diverged"].any(axis=1),
+            "max_abs_e1": res["max_abs_e1"].max(axis=1),
+            "max_abs_ftilde": res["max_abs_ftilde"].max(axis=1),
+            "scenario_fitness": res["fitness"],
+            "scenario_diverged": res["diverged"],
+        }
 
-    def _uniform_raw(self, gains: Gains, uniform_cfg: Config) -> Dict[str, np.ndarray]:
+    def _uniform_raw(self, gains: Gains, uniform_cfg: Config) -> dict[str, np.ndarray]:
         """Per-rollout metrics on the uniform grid (the stability fallback's evaluator, compiled on
         first need; its compile time and traces count as this evaluator's)."""
         if self._fallback is None:
             self._fallback = PopulationEvaluator(uniform_cfg, self.batch, self.scenarios)
-        compile0, traces0, loaded0 = self._fallback.compile_s, self._fallback.n_traces, self._fallback.n_loaded
+        compile0, traces0, loaded0 = (
+            self._fallback.compile_s,
+            self._fallback.n_traces,
+            self._fallback.n_loaded,
+        )
         out = self._fallback._raw(gains)
         self.compile_s += self._fallback.compile_s - compile0
         self.n_traces += self._fallback.n_traces - traces0
@@ -311,29 +356,34 @@ class PopulationEvaluator:
             calls.append((n, next(s for s in self.sizes if s >= n)))
         return calls
 
-    def _raw(self, gains: Gains) -> Dict[str, np.ndarray]:
+    def _raw(self, gains: Gains) -> dict[str, np.ndarray]:
         """The compiled calls of :meth:`plan` on ``gains``: per-rollout metrics."""
         parts, lo = [], 0
         for n, size in self.plan(len(gains.K1)):
-            chunk = jax.tree_util.tree_map(lambda a: a[lo:lo + n], gains)
+            chunk = jax.tree_util.tree_map(lambda a: a[lo : lo + n], gains)
             lo += n
             program = self._program(size)
             pad = size - n
             if pad:
-                chunk = jax.tree_util.tree_map(lambda a: np.concatenate([a, np.repeat(a[:1], pad, axis=0)]), chunk)
+                chunk = jax.tree_util.tree_map(
+                    lambda a: np.concatenate([a, np.repeat(a[:1], pad, axis=0)]), chunk
+                )
             with precision_context(self.cfg.sim):
                 out = program(self._gains(chunk), self._plant, self._task)
                 parts.append({k: jax.tree_util.tree_map(lambda v: gather(v)[:n], v) for k, v in out.items()})
             self.n_programs_run += 1
         self.n_calls += 1
-        return {k: jax.tree_util.tree_map(lambda *v: np.concatenate(v), *[p[k] for p in parts]) for k in parts[0]}
+        return {
+            k: jax.tree_util.tree_map(lambda *v: np.concatenate(v), *[p[k] for p in parts]) for k in parts[0]
+        }
 
 
 def global_array(tree, sharding):
     """Host arrays (the same on every process) as global arrays laid out by ``sharding``; each
     process fills only its addressable shards (``jax.make_array_from_callback``)."""
     return jax.tree_util.tree_map(
-        lambda a: jax.make_array_from_callback(np.shape(a), sharding, lambda idx: np.asarray(a)[idx]), tree)
+        lambda a: jax.make_array_from_callback(np.shape(a), sharding, lambda idx: np.asarray(a)[idx]), tree
+    )
 
 
 def gather(x) -> np.ndarray:
@@ -345,11 +395,11 @@ def gather(x) -> np.ndarray:
 
 
 #: the evaluators :func:`evaluate` keeps, least recently used last out
-_EVALUATORS: "OrderedDict[str, PopulationEvaluator]" = OrderedDict()
+_EVALUATORS: OrderedDict[str, PopulationEvaluator] = OrderedDict()
 EVALUATE_KEEPS = 8
 
 
-def evaluate(gains_batch: Gains, config: Optional[Config] = None) -> Dict[str, np.ndarray]:
+def evaluate(gains_batch: Gains, config: Config | None = None) -> dict[str, np.ndarray]:
     """Metrics of a batch of NN-DO gain sets (leading axis on every leaf): ``jaxuw.evaluate``.
 
     Returns NumPy arrays: ``max_abs_e1`` (B, n), ``max_abs_ftilde`` (B, n), ``fitness`` (B,),

@@ -19,8 +19,16 @@ import jax.numpy as jnp
 
 from jaxuw.params import Controller, Plant, SimSettings, Task
 from jaxuw.sim.metrics import rms, tracking_weights
-from jaxuw.sim.rollout import (Segment, finish_metrics, initial_carry, make_body, scan_segment, step_and_initial_state,
-                               uniform_grid, window_weight)
+from jaxuw.sim.rollout import (
+    Segment,
+    finish_metrics,
+    initial_carry,
+    make_body,
+    scan_segment,
+    step_and_initial_state,
+    uniform_grid,
+    window_weight,
+)
 from jaxuw.sim.sampled import SampledLoop
 
 
@@ -35,8 +43,10 @@ def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: Si
 
     def p_sums(acc, sig, in_window, h=None):
         se1, sft = acc
-        return (se1 + jnp.where(in_window, (sig.e1 * sig.e1) ** (p / 2), 0.0),
-                sft + jnp.where(in_window, (sig.ftilde * sig.ftilde) ** (p / 2), 0.0))
+        return (
+            se1 + jnp.where(in_window, (sig.e1 * sig.e1) ** (p / 2), 0.0),
+            sft + jnp.where(in_window, (sig.ftilde * sig.ftilde) ** (p / 2), 0.0),
+        )
 
     if ctrl.sampled:
         loop = SampledLoop(gains, plant, task, ctrl, sim)
@@ -51,11 +61,14 @@ def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: Si
         carry0 = initial_carry(gains, x0, sim, 2, effort=task.effort_weight > 0)
         carry, _ = scan_segment(body, carry0, jnp.arange(n, dtype=jnp.int32), checkpoint=True)
         weight = window_weight([seg])
-        metrics, last, (se1, sft) = finish_metrics(stepper, carry, jnp.asarray(n * sim.dt, x0.phi.dtype), sim.dt,
-                                                   p_sums, task.effort_weight, weight)
+        metrics, last, (se1, sft) = finish_metrics(
+            stepper, carry, jnp.asarray(n * sim.dt, x0.phi.dtype), sim.dt, p_sums, task.effort_weight, weight
+        )
         count = n - k_start
         effort = None if carry.effort is None else rms(carry.effort + sim.dt * last[3].tau ** 2, weight)
-    soft = jnp.sum(tracking_weights(metrics.max_abs_e1) * (se1 / count) ** (1 / p)) + jnp.sum((sft / count) ** (1 / p))
+    soft = jnp.sum(tracking_weights(metrics.max_abs_e1) * (se1 / count) ** (1 / p)) + jnp.sum(
+        (sft / count) ** (1 / p)
+    )
     if task.effort_weight > 0:
         soft = soft + task.effort_weight * jnp.sum(effort)
     return jnp.log(soft), metrics

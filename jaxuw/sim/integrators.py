@@ -6,7 +6,7 @@ a tableau). Each ``step(f, t, x, dt)`` returns ``(x⁺, aux of the stage at t)``
 from __future__ import annotations
 
 import functools
-from typing import Callable
+from collections.abc import Callable
 
 import jax
 
@@ -59,9 +59,14 @@ def euler_step(f: Callable, t, x, dt):
     return _axpy(dt, k1, x), aux
 
 
-INTEGRATORS = {"rk4": rk4_step, "dp5": explicit_rk_step, "srk4": functools.partial(explicit_rk_step, tableau=SRK4),
-               "qsrk5": functools.partial(explicit_rk_step, tableau=QSRK5),
-               "heun": heun_step, "euler": euler_step}
+INTEGRATORS = {
+    "rk4": rk4_step,
+    "dp5": explicit_rk_step,
+    "srk4": functools.partial(explicit_rk_step, tableau=SRK4),
+    "qsrk5": functools.partial(explicit_rk_step, tableau=QSRK5),
+    "heun": heun_step,
+    "euler": euler_step,
+}
 
 
 class GenericStepper:

@@ -43,7 +43,7 @@ Equal to the reference step up to rounding (``tests/test_kernel.py``: one step t
 
 from __future__ import annotations
 
-from typing import Sequence, Union
+from collections.abc import Sequence
 
 import jax
 import jax.numpy as jnp
@@ -56,7 +56,6 @@ from jaxuw.params import Controller, Plant, SimSettings
 from jaxuw.sim.closed_loop import ClosedLoopState, Signals
 from jaxuw.sim.tableau import TABLEAUX
 
-
 #: Every configuration field, as the fused step sees it: ``SUPPORTED`` (every value works and
 #: ``tests/test_kernel.py`` compares the fused step with the generic one under a changed value),
 #: ``NOT_IN_THE_STEP`` (the field shapes the grid, the run or the machine, not a step), or the values the
@@ -64,28 +63,86 @@ from jaxuw.sim.tableau import TABLEAUX
 #: ``tests/test_kernel.py::test_every_field_is_classified_for_the_fused_step`` fails for a field left out.
 SUPPORTED, NOT_IN_THE_STEP = "supported", "not in the step"
 FUSED_FIELDS = {
-    "plant": {"m_dry": SUPPORTED, "length": SUPPORTED, "radius": SUPPORTED, "rho": SUPPORTED, "g": SUPPORTED,
-              "cd": SUPPORTED, "current": SUPPORTED, "ca": SUPPORTED, "inertia_factor": SUPPORTED,
-              "net_weight": SUPPORTED, "drag_area": SUPPORTED, "drag_model": ("lumped",),
-              "strip_points": NOT_IN_THE_STEP, "model": ("auto", "closed-form")},
-    "current": {f: SUPPORTED for f in ("base", "step", "step_time", "steepness", "direction", "oscillation_amplitude",
-                                       "oscillation_frequency")},
-    "controller": {"kind": ("nn-do",), "n_nodes": SUPPORTED, "centres": ("diagonal",), "centre_low": SUPPORTED,
-                   "centre_high": SUPPORTED, "centre_seed": NOT_IN_THE_STEP, "do_error": SUPPORTED,
-                   "mc_offset": SUPPORTED, "mc_amplitude": SUPPORTED, "cc_offset": SUPPORTED, "cc_amplitude": SUPPORTED,
-                   # a sampled controller (rate_hz > 0) runs the sampled loop (jaxuw.sim.sampled), not a step
-                   "rate_hz": NOT_IN_THE_STEP, "delay_samples": NOT_IN_THE_STEP, "actuators": NOT_IN_THE_STEP,
-                   "sensors": NOT_IN_THE_STEP},
+    "plant": {
+        "m_dry": SUPPORTED,
+        "length": SUPPORTED,
+        "radius": SUPPORTED,
+        "rho": SUPPORTED,
+        "g": SUPPORTED,
+        "cd": SUPPORTED,
+        "current": SUPPORTED,
+        "ca": SUPPORTED,
+        "inertia_factor": SUPPORTED,
+        "net_weight": SUPPORTED,
+        "drag_area": SUPPORTED,
+        "drag_model": ("lumped",),
+        "strip_points": NOT_IN_THE_STEP,
+        "model": ("auto", "closed-form"),
+    },
+    "current": {
+        f: SUPPORTED
+        for f in (
+            "base",
+            "step",
+            "step_time",
+            "steepness",
+            "direction",
+            "oscillation_amplitude",
+            "oscillation_frequency",
+        )
+    },
+    "controller": {
+        "kind": ("nn-do",),
+        "n_nodes": SUPPORTED,
+        "centres": ("diagonal",),
+        "centre_low": SUPPORTED,
+        "centre_high": SUPPORTED,
+        "centre_seed": NOT_IN_THE_STEP,
+        "do_error": SUPPORTED,
+        "mc_offset": SUPPORTED,
+        "mc_amplitude": SUPPORTED,
+        "cc_offset": SUPPORTED,
+        "cc_amplitude": SUPPORTED,
+        # a sampled controller (rate_hz > 0) runs the sampled loop (jaxuw.sim.sampled), not a step
+        "rate_hz": NOT_IN_THE_STEP,
+        "delay_samples": NOT_IN_THE_STEP,
+        "actuators": NOT_IN_THE_STEP,
+        "sensors": NOT_IN_THE_STEP,
+    },
     "actuators": {"tau_max": NOT_IN_THE_STEP},
     "sensors": {f: NOT_IN_THE_STEP for f in ("position_noise", "velocity_noise", "encoder_counts", "seed")},
-    "task": {"amplitude": SUPPORTED, "frequency": SUPPORTED, "phase": SUPPORTED, "offset": SUPPORTED, "phi0": SUPPORTED,
-             "dphi0": SUPPORTED, "duration": NOT_IN_THE_STEP, "eval_window": NOT_IN_THE_STEP, "trajectory": SUPPORTED,
-             "waypoint_t": SUPPORTED, "waypoint_phi": SUPPORTED, "spline": SUPPORTED, "effort_weight": NOT_IN_THE_STEP},
-    "sim": {"dt": NOT_IN_THE_STEP, "integrator": tuple(TABLEAUX), "policy": NOT_IN_THE_STEP,
-            "window_dt": NOT_IN_THE_STEP, "window_integrator": NOT_IN_THE_STEP, "coarse_dt": NOT_IN_THE_STEP,
-            "coarse_integrator": NOT_IN_THE_STEP, "switch_margin": NOT_IN_THE_STEP, "one_loop": NOT_IN_THE_STEP,
-            "kernel": ("auto",), "stage_values": SUPPORTED, "precision": SUPPORTED, "max_speed": NOT_IN_THE_STEP,
-            "record_every": NOT_IN_THE_STEP, "plant_dt": NOT_IN_THE_STEP},
+    "task": {
+        "amplitude": SUPPORTED,
+        "frequency": SUPPORTED,
+        "phase": SUPPORTED,
+        "offset": SUPPORTED,
+        "phi0": SUPPORTED,
+        "dphi0": SUPPORTED,
+        "duration": NOT_IN_THE_STEP,
+        "eval_window": NOT_IN_THE_STEP,
+        "trajectory": SUPPORTED,
+        "waypoint_t": SUPPORTED,
+        "waypoint_phi": SUPPORTED,
+        "spline": SUPPORTED,
+        "effort_weight": NOT_IN_THE_STEP,
+    },
+    "sim": {
+        "dt": NOT_IN_THE_STEP,
+        "integrator": tuple(TABLEAUX),
+        "policy": NOT_IN_THE_STEP,
+        "window_dt": NOT_IN_THE_STEP,
+        "window_integrator": NOT_IN_THE_STEP,
+        "coarse_dt": NOT_IN_THE_STEP,
+        "coarse_integrator": NOT_IN_THE_STEP,
+        "switch_margin": NOT_IN_THE_STEP,
+        "one_loop": NOT_IN_THE_STEP,
+        "kernel": ("auto",),
+        "stage_values": SUPPORTED,
+        "precision": SUPPORTED,
+        "max_speed": NOT_IN_THE_STEP,
+        "record_every": NOT_IN_THE_STEP,
+        "plant_dt": NOT_IN_THE_STEP,
+    },
 }
 
 
@@ -132,8 +189,16 @@ class FusedStepper:
 
     has_time_table = True
 
-    def __init__(self, gains, plant: Plant, task, ctrl: Controller, centres,
-                 methods: Union[str, Sequence[str]] = "rk4", store_stage_values: bool = True):
+    def __init__(
+        self,
+        gains,
+        plant: Plant,
+        task,
+        ctrl: Controller,
+        centres,
+        methods: str | Sequence[str] = "rk4",
+        store_stage_values: bool = True,
+    ):
         self.gains, self.plant, self.task, self.ctrl = gains, plant, task, ctrl
         self.store_stage_values = bool(store_stage_values)
         self.c = centres[:, 0]  # diagonal layout: o_i = c_i (1, …, 1)
@@ -170,11 +235,18 @@ class FusedStepper:
         m = jnp.asarray(len(tabs) - 1 if method is None else method)
 
         def pick(rows):
-            return jnp.select([m == i for i in range(len(tabs) - 1)], [jnp.asarray(r, dt) for r in rows[:-1]],
-                              jnp.asarray(rows[-1], dt))
+            return jnp.select(
+                [m == i for i in range(len(tabs) - 1)],
+                [jnp.asarray(r, dt) for r in rows[:-1]],
+                jnp.asarray(rows[-1], dt),
+            )
 
         a, b, c = pick([t.a for t in tabs]), pick([t.b for t in tabs]), pick([t.c for t in tabs])
-        return [[a[i, j] for j in range(n)] for i in range(n)], [b[i] for i in range(n)], [c[i] for i in range(n)]
+        return (
+            [[a[i, j] for j in range(n)] for i in range(n)],
+            [b[i] for i in range(n)],
+            [c[i] for i in range(n)],
+        )
 
     def time_table(self, t, h, method=None):
         """:func:`time_table_of` at the step's distinct stage times t + c_i h, (10, len(nodes)) (a
@@ -206,20 +278,34 @@ class FusedStepper:
         nn1, nn2 = network(theta)
         tr = two_link.Trig(*stored(*two_link.trig(p1, p2)))
         fd1, fd2 = two_link.lumped_drag_entries(k, tr, d1, d2, vwx, vwy)  # eqs. 2, 3
-        fh1, fh2 = C.disturbance_observer(g, e31, er1.e2), C.disturbance_observer(g, e32, er2.e2)  # eqs. 17, 19
+        fh1, fh2 = (
+            C.disturbance_observer(g, e31, er1.e2),
+            C.disturbance_observer(g, e32, er2.e2),
+        )  # eqs. 17, 19
         tau1 = C.control_law(g, cc, er1, nn1, fh1)  # eq. 22
         tau2 = C.control_law(g, cc, er2, nn2, fh2)
         tau1, tau2, fd1, fd2 = stored(tau1, tau2, fd1, fd2)
         dd1, dd2 = two_link.acceleration_entries(k, tr, d1, d2, tau1 - fd1, tau2 - fd2)  # eq. 4
-        de31, de32 = stored(C.disturbance_observer_dynamics(g, mc, cc, tau1, d1, fh1),  # eqs. 18, 20
-                            C.disturbance_observer_dynamics(g, mc, cc, tau2, d2, fh2))
+        de31, de32 = stored(
+            C.disturbance_observer_dynamics(g, mc, cc, tau1, d1, fh1),  # eqs. 18, 20
+            C.disturbance_observer_dynamics(g, mc, cc, tau2, d2, fh2),
+        )
         do = self.ctrl.do_error
         ft1 = C.observer_error(do, fh1, tau1, cc, mc, d1, dd1, er1.dalpha, nn1, fd1)
         ft2 = C.observer_error(do, fh2, tau2, cc, mc, d2, dd2, er2.dalpha, nn2, fd2)
-        law = (stored(*C.adaptive_law_coefficients(g.psi, g.gamma[0], er1.e2)),  # eq. 14
-               stored(*C.adaptive_law_coefficients(g.psi, g.gamma[1], er2.e2)))
-        sig = Signals(jnp.stack([tf[0], tf[1]]), jnp.stack([tau1, tau2]), jnp.stack([fd1, fd2]),
-                      jnp.stack([fh1, fh2]), jnp.stack([ft1, ft2]), jnp.stack([er1.e1, er2.e1]), jnp.stack([vwx, vwy]))
+        law = (
+            stored(*C.adaptive_law_coefficients(g.psi, g.gamma[0], er1.e2)),  # eq. 14
+            stored(*C.adaptive_law_coefficients(g.psi, g.gamma[1], er2.e2)),
+        )
+        sig = Signals(
+            jnp.stack([tf[0], tf[1]]),
+            jnp.stack([tau1, tau2]),
+            jnp.stack([fd1, fd2]),
+            jnp.stack([fh1, fh2]),
+            jnp.stack([ft1, ft2]),
+            jnp.stack([er1.e1, er2.e1]),
+            jnp.stack([vwx, vwy]),
+        )
         return (d1, d2, dd1, dd2, de31, de32), theta, law, sig
 
     # ------------------------------------------------------------------ the step
@@ -242,13 +328,17 @@ class FusedStepper:
                 nz = [(r, ta[s][r] * h) for r in range(s) if nonzero_a[s][r]]
                 xs = tuple(xi + sum(a * slopes[r][i] for r, a in nz) for i, xi in enumerate(x0))
                 cw = tuple(1.0 + sum(a * wslopes[r][0][j] for r, a in nz) for j in range(2))
-                cth = tuple(tuple(sum(a * wslopes[r][1][j][q] for r, a in nz if q <= r) for q in range(s))
-                            for j in range(2))
+                cth = tuple(
+                    tuple(sum(a * wslopes[r][1][j][q] for r, a in nz if q <= r) for q in range(s))
+                    for j in range(2)
+                )
 
             def network(theta, s=s, cw=cw, cth=cth):
                 rows = jnp.stack([W[0], W[1], *thetas]) if s else W
                 dots = rows @ theta  # [W_1·Θ, W_2·Θ, Θ_1·Θ, …, Θ_{s-1}·Θ]
-                return tuple(cw[j] * dots[j] + sum(cth[j][r] * dots[2 + r] for r in range(s)) for j in range(2))
+                return tuple(
+                    cw[j] * dots[j] + sum(cth[j][r] * dots[2 + r] for r in range(s)) for j in range(2)
+                )
 
             slope, theta, law, sig = self.stage(table[:, self.node_of[s]], *xs, network)
             if s == 0:
@@ -258,8 +348,12 @@ class FusedStepper:
             thetas.append(theta)
             slopes.append(slope)
             # slope of W_j at this stage: a_j Θ_s + b_j W_j^(s), in the basis (W_j, Θ_1..Θ_s)
-            wslopes.append((tuple(law[j][1] * cw[j] for j in range(2)),
-                            tuple(tuple(law[j][1] * v for v in cth[j]) + (law[j][0],) for j in range(2))))
+            wslopes.append(
+                (
+                    tuple(law[j][1] * cw[j] for j in range(2)),
+                    tuple(tuple(law[j][1] * v for v in cth[j]) + (law[j][0],) for j in range(2)),
+                )
+            )
         wb = [(s, tb[s]) for s in range(n_stages) if nonzero_b[s]]
         new = [xi + h * sum(w * slopes[s][i] for s, w in wb) for i, xi in enumerate(x0)]
         rows = []
@@ -267,8 +361,9 @@ class FusedStepper:
             cw = 1.0 + h * sum(w * wslopes[s][0][j] for s, w in wb)
             cth = [h * sum(w * wslopes[s][1][j][r] for s, w in wb if s >= r) for r in range(n_stages)]
             rows.append(cw * W[j] + sum(cth[r] * thetas[r] for r in range(n_stages)))
-        x_new = ClosedLoopState(jnp.stack(new[0:2]), jnp.stack(new[2:4]),
-                                C.NNDOState(jnp.stack(rows), jnp.stack(new[4:6])))
+        x_new = ClosedLoopState(
+            jnp.stack(new[0:2]), jnp.stack(new[2:4]), C.NNDOState(jnp.stack(rows), jnp.stack(new[4:6]))
+        )
         return x_new, sig0
 
     __call__ = step

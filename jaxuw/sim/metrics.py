@@ -4,7 +4,7 @@ recorded trace. Shared by the continuous loop (:mod:`jaxuw.sim.rollout`) and the
 
 from __future__ import annotations
 
-from typing import NamedTuple, Optional
+from typing import NamedTuple
 
 import jax.numpy as jnp
 
@@ -29,7 +29,7 @@ class Trace(NamedTuple):
     signals: Signals
     tau_peak: jnp.ndarray  # (n,) max |τ_j| over every grid time (sample) of the run, N·m
     tau_rms: jnp.ndarray  # (n,) RMS of τ_j over the run, N·m
-    tau_at_limit: Optional[jnp.ndarray] = None  # (n,) samples whose command reached ±tau_max (sampled loop)
+    tau_at_limit: jnp.ndarray | None = None  # (n,) samples whose command reached ±tau_max (sampled loop)
 
 
 def tracking_weights(e1):

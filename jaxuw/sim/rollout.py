@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Callable, NamedTuple, Optional
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -24,7 +25,13 @@ from jaxuw.control.controller import rbf_centres
 from jaxuw.model.task import prepare
 from jaxuw.params import Controller, Plant, SimSettings, Task
 from jaxuw.sim import kernel, sampled
-from jaxuw.sim.closed_loop import AnyGains, ClosedLoopState, closed_loop_derivative, depend_on_gains, initial_state
+from jaxuw.sim.closed_loop import (
+    AnyGains,
+    ClosedLoopState,
+    closed_loop_derivative,
+    depend_on_gains,
+    initial_state,
+)
 from jaxuw.sim.integrators import GenericStepper
 from jaxuw.sim.metrics import Metrics, Trace, fitness, is_bad, rms
 from jaxuw.sim.tableau import TABLEAUX
@@ -74,8 +81,9 @@ def time_grid(task: Task, sim: SimSettings):
         h = ratio * hw
         segments.append(Segment(0, h, n_coarse, n_coarse, _record_stride(sim, h), sim.coarse_integrator))
         k0 = n_coarse * ratio
-    segments.append(Segment(k0, hw, n_total - k0, max(k_start - k0, 0), _record_stride(sim, hw),
-                            sim.window_integrator))
+    segments.append(
+        Segment(k0, hw, n_total - k0, max(k_start - k0, 0), _record_stride(sim, hw), sim.window_integrator)
+    )
     return tuple(segments)
 
 
@@ -127,7 +135,9 @@ def prepared(gains, plant, task, ctrl: Controller):
     return task, x0, centres
 
 
-def step_and_initial_state(gains, plant, task, ctrl: Controller, sim: SimSettings, integrator: Optional[str] = None):
+def step_and_initial_state(
+    gains, plant, task, ctrl: Controller, sim: SimSettings, integrator: str | None = None
+):
     """(the stepper of ``integrator`` (default ``sim.integrator``), x(0)) (:func:`make_stepper`)."""
     task, x0, centres = prepared(gains, plant, task, ctrl)
     return make_stepper(gains, plant, task, ctrl, sim, integrator or sim.integrator, centres), x0
@@ -162,7 +172,11 @@ def switched_clock(segments, dtype):
     def clock(k):
         i = sum((k >= starts[j]).astype(jnp.int32) for j in range(1, len(segments)))
         pick = lambda vals: jnp.select([i == j for j in range(len(vals) - 1)], vals[:-1], vals[-1])  # noqa: E731
-        local = k - jnp.asarray(starts[:-1], jnp.int32)[i] + jnp.asarray([seg.k0 for seg in segments], jnp.int32)[i]
+        local = (
+            k
+            - jnp.asarray(starts[:-1], jnp.int32)[i]
+            + jnp.asarray([seg.k0 for seg in segments], jnp.int32)[i]
+        )
         h = pick([jnp.asarray(seg.h, dtype) for seg in segments])
         return local.astype(dtype) * h, h, i
 
@@ -185,8 +199,15 @@ class Body:
 
     A carry with an ``effort`` sum (``task.effort_weight > 0``) adds h τ² of each window sample to it."""
 
-    def __init__(self, stepper, clock: Callable, k_window: Optional[int], sim: SimSettings, record: bool = False,
-                 reduce: Optional[Callable] = None):
+    def __init__(
+        self,
+        stepper,
+        clock: Callable,
+        k_window: int | None,
+        sim: SimSettings,
+        record: bool = False,
+        reduce: Callable | None = None,
+    ):
         self.stepper, self.clock, self.k_window, self.max_speed = stepper, clock, k_window, sim.max_speed
         self.record, self.reduce = record, reduce
 
@@ -209,11 +230,18 @@ class Body:
         return RolloutCarry(x_new, bad, me1, mft, acc, self.initial_table(k + 1), effort), out
 
 
-def make_body(stepper, seg: Segment, sim: SimSettings, dtype, record: bool = False,
-              reduce: Optional[Callable] = None) -> Body:
+def make_body(
+    stepper, seg: Segment, sim: SimSettings, dtype, record: bool = False, reduce: Callable | None = None
+) -> Body:
     """The :class:`Body` of one segment (its clock, its window)."""
-    return Body(stepper, segment_clock(seg, dtype), seg.k_window if seg.k_window < seg.n else None, sim,
-                record, reduce)
+    return Body(
+        stepper,
+        segment_clock(seg, dtype),
+        seg.k_window if seg.k_window < seg.n else None,
+        sim,
+        record,
+        reduce,
+    )
 
 
 def switched_stepper(gains, plant, task, ctrl, sim: SimSettings, segments):
@@ -221,8 +249,12 @@ def switched_stepper(gains, plant, task, ctrl, sim: SimSettings, segments):
     with a tuple of methods), or ``None`` where one loop does not apply: ``sim.one_loop`` off, a single
     segment, a segment the kernel does not cover, or methods of different stage counts."""
     names = tuple(seg.integrator for seg in segments)
-    if (not sim.one_loop or len(segments) < 2 or not fused_applies(plant, ctrl, sim, names)
-            or len({TABLEAUX[n].stages for n in names}) > 1):
+    if (
+        not sim.one_loop
+        or len(segments) < 2
+        or not fused_applies(plant, ctrl, sim, names)
+        or len({TABLEAUX[n].stages for n in names}) > 1
+    ):
         return None
     task, _, centres = prepared(gains, plant, task, ctrl)
     return make_stepper(gains, plant, task, ctrl, sim, names, centres)
@@ -261,8 +293,15 @@ def window_weight(segments) -> float:
     return (max(last.n - last.k_window, 0) + 1) * last.h
 
 
-def finish_metrics(stepper, carry: RolloutCarry, t_end, h_last, reduce: Optional[Callable] = None,
-                   effort_weight: float = 0.0, weight: float = 1.0):
+def finish_metrics(
+    stepper,
+    carry: RolloutCarry,
+    t_end,
+    h_last,
+    reduce: Callable | None = None,
+    effort_weight: float = 0.0,
+    weight: float = 1.0,
+):
     """Add the final sample (t = duration, weight ``h_last``) to the maxima (and to ``reduce``'s
     accumulator, if given) and compute the fitness, with ``effort_weight`` times the window's RMS torque
     (Σ h τ² / ``weight``)^½ where the carry has an effort sum. Returns (Metrics, the final sample, the
@@ -277,12 +316,21 @@ def finish_metrics(stepper, carry: RolloutCarry, t_end, h_last, reduce: Optional
     return Metrics(me1, mft, fit, bad), (t_end, x.phi, x.dphi, sig), acc
 
 
-def initial_carry(gains, x0: ClosedLoopState, sim: SimSettings, acc_like: int = 0, effort: bool = False) -> RolloutCarry:
+def initial_carry(
+    gains, x0: ClosedLoopState, sim: SimSettings, acc_like: int = 0, effort: bool = False
+) -> RolloutCarry:
     """The carry at t = 0 with ``acc_like`` accumulators shaped like φ (zeros), and an effort sum (zeros)
     if ``effort``; every carried leaf depends on the gains (:func:`~jaxuw.sim.closed_loop.depend_on_gains`)."""
     x0, zeros = depend_on_gains(gains, (x0, jnp.zeros_like(x0.phi)))
-    return RolloutCarry(x0, is_bad(x0, sim.max_speed), zeros, zeros, tuple(zeros for _ in range(acc_like)),
-                        None, zeros if effort else None)
+    return RolloutCarry(
+        x0,
+        is_bad(x0, sim.max_speed),
+        zeros,
+        zeros,
+        tuple(zeros for _ in range(acc_like)),
+        None,
+        zeros if effort else None,
+    )
 
 
 def _start(gains, plant, task, ctrl, sim, record):
@@ -291,7 +339,9 @@ def _start(gains, plant, task, ctrl, sim, record):
     steppers = {}
     for seg in segments:
         if seg.integrator not in steppers:
-            steppers[seg.integrator], x0 = step_and_initial_state(gains, plant, task, ctrl, sim, seg.integrator)
+            steppers[seg.integrator], x0 = step_and_initial_state(
+                gains, plant, task, ctrl, sim, seg.integrator
+            )
     carry = initial_carry(gains, x0, sim, 2 if record else 0, effort=task.effort_weight > 0)
     return [(seg, steppers[seg.integrator]) for seg in segments], x0.phi.dtype, carry
 
@@ -318,7 +368,9 @@ def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller,
     if one is not None:  # one loop over every segment: XLA compiles the step once
         body, n = make_switched_body(one, [seg for seg, _ in segments], sim, dtype)
         carry, _ = scan_segment(body, carry, jnp.arange(n, dtype=jnp.int32))
-        return finish_metrics(one, carry, *_t_end(segments, dtype), None, *effort)[0]  # the last method at t_end
+        return finish_metrics(one, carry, *_t_end(segments, dtype), None, *effort)[
+            0
+        ]  # the last method at t_end
     for seg, stepper in segments:
         body = make_body(stepper, seg, sim, dtype)
         carry, _ = scan_segment(body, carry, jnp.arange(seg.n, dtype=jnp.int32))
@@ -358,8 +410,15 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
         if rem:
             carry, _ = scan_segment(body, carry, head + n_chunks * every + jnp.arange(rem, dtype=jnp.int32))
     t_end, h_last = _t_end(segments, dtype)
-    metrics, last, (peak, sumsq) = finish_metrics(stepper, carry, t_end, h_last, torque_statistics,
-                                                  task.effort_weight, window_weight([seg for seg, _ in segments]))
+    metrics, last, (peak, sumsq) = finish_metrics(
+        stepper,
+        carry,
+        t_end,
+        h_last,
+        torque_statistics,
+        task.effort_weight,
+        window_weight([seg for seg, _ in segments]),
+    )
     t, phi, dphi, sigs = jax.tree_util.tree_map(lambda l, *r: jnp.concatenate([*r, l[None]]), last, *parts)
     total = sum(seg.n * seg.h for seg, _ in segments) + h_last
     return Trace(t, phi, dphi, sigs, peak, rms(sumsq, total)), metrics

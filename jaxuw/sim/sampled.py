@@ -27,7 +27,8 @@ metrics, the trace and the gradient surrogate; ``vmap`` it at the edge like the 
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, NamedTuple, Optional
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -37,8 +38,14 @@ from jaxuw.control.controller import rbf_centres
 from jaxuw.model import plant as P
 from jaxuw.model.task import desired_trajectory, prepare
 from jaxuw.params import Controller, Plant, SimSettings, Task
-from jaxuw.sim.closed_loop import (ClosedLoopState, Signals, controller_rates, depend_on_gains, initial_state,
-                                   nn_do_controller)
+from jaxuw.sim.closed_loop import (
+    ClosedLoopState,
+    Signals,
+    controller_rates,
+    depend_on_gains,
+    initial_state,
+    nn_do_controller,
+)
 from jaxuw.sim.integrators import INTEGRATORS
 from jaxuw.sim.metrics import Metrics, Trace, fitness, is_bad, rms
 
@@ -152,12 +159,16 @@ class SampledLoop:
         f_dis = P.hydrodynamic_disturbance(self.plant, x.phi, x.dphi, t, v_w)
         e1 = x.phi - ref.phi
         if ctrl.kind == "pd":
-            return Sample(tau, at_limit, None, queue, Signals(ref.phi, tau, f_dis, jnp.zeros_like(tau), -f_dis, e1, v_w))
+            return Sample(
+                tau, at_limit, None, queue, Signals(ref.phi, tau, f_dis, jnp.zeros_like(tau), -f_dis, e1, v_w)
+            )
         rates = controller_rates(gains, c, x.ctrl, tau, y_dphi)
         ctrl_next = jax.tree_util.tree_map(lambda s, r: s + ts * r, x.ctrl, rates)
         ddphi = P.forward_dynamics(self.plant, x.phi, x.dphi, tau, f_dis)
         dalpha = C.tracking_errors(gains, ref, x.phi, x.dphi).dalpha  # of the true state
-        ftilde = C.observer_error(ctrl.do_error, c.fhat, tau, c.cc, c.mc, x.dphi, ddphi, dalpha, c.nn_out, f_dis)
+        ftilde = C.observer_error(
+            ctrl.do_error, c.fhat, tau, c.cc, c.mc, x.dphi, ddphi, dalpha, c.nn_out, f_dis
+        )
         return Sample(tau, at_limit, ctrl_next, queue, Signals(ref.phi, tau, f_dis, c.fhat, ftilde, e1, v_w))
 
     # ------------------------------------------------------------------ the plant between samples
@@ -189,10 +200,20 @@ class SampledLoop:
         zeros = jnp.zeros_like(x0.phi)
         queue = jnp.zeros((self.ctrl.delay_samples, n), self.dtype) if self.ctrl.delay_samples > 0 else None
         x0, zeros, queue = depend_on_gains(self.gains, (x0, zeros, queue))
-        return SampledCarry(x0, queue, is_bad(x0, self.sim.max_speed), zeros, zeros, zeros, zeros, zeros, zeros,
-                            tuple(zeros for _ in range(acc_like)))
+        return SampledCarry(
+            x0,
+            queue,
+            is_bad(x0, self.sim.max_speed),
+            zeros,
+            zeros,
+            zeros,
+            zeros,
+            zeros,
+            zeros,
+            tuple(zeros for _ in range(acc_like)),
+        )
 
-    def body(self, reduce: Optional[Callable] = None, record: bool = False):
+    def body(self, reduce: Callable | None = None, record: bool = False):
         """The scan body over sample numbers k: one sample, the metrics' updates, the plant to t_{k+1}.
         ``reduce(acc, signals, in_window)`` folds each sample into the carry's accumulator; ``record``
         outputs (t_k, φ, φ̇, Signals)."""
@@ -203,19 +224,30 @@ class SampledLoop:
             sig, tau = s.signals, s.tau
             inwin = k >= k_window
             me1 = jnp.where(inwin, jnp.maximum(carry.max_abs_e1, jnp.abs(sig.e1)), carry.max_abs_e1)
-            mft = jnp.where(inwin, jnp.maximum(carry.max_abs_ftilde, jnp.abs(sig.ftilde)), carry.max_abs_ftilde)
+            mft = jnp.where(
+                inwin, jnp.maximum(carry.max_abs_ftilde, jnp.abs(sig.ftilde)), carry.max_abs_ftilde
+            )
             effort = jnp.where(inwin, carry.effort + tau * tau, carry.effort)
             acc = carry.acc if reduce is None else reduce(carry.acc, sig, inwin)
             phi, dphi = self.hold(k, carry.x.phi, carry.x.dphi, tau)
             x_new = ClosedLoopState(phi, dphi, s.ctrl_next)
             out = (k.astype(self.dtype) * self.grid.ts, carry.x.phi, carry.x.dphi, sig) if record else None
-            return SampledCarry(x_new, s.queue, carry.diverged | is_bad(x_new, max_speed), me1, mft, effort,
-                                jnp.maximum(carry.tau_peak, jnp.abs(tau)), carry.tau_sumsq + tau * tau,
-                                carry.at_limit + s.at_limit, acc), out
+            return SampledCarry(
+                x_new,
+                s.queue,
+                carry.diverged | is_bad(x_new, max_speed),
+                me1,
+                mft,
+                effort,
+                jnp.maximum(carry.tau_peak, jnp.abs(tau)),
+                carry.tau_sumsq + tau * tau,
+                carry.at_limit + s.at_limit,
+                acc,
+            ), out
 
         return step
 
-    def finish(self, carry: SampledCarry, reduce: Optional[Callable] = None):
+    def finish(self, carry: SampledCarry, reduce: Callable | None = None):
         """The final sample t_K = duration (its maxima and reducer; its torque is never applied) and the
         fitness. Returns (Metrics, the final record, the accumulator)."""
         g = self.grid
@@ -228,7 +260,7 @@ class SampledLoop:
         fit, bad = fitness(me1, mft, carry.diverged, effort, self.task.effort_weight)
         return Metrics(me1, mft, fit, bad), (k.astype(self.dtype) * g.ts, carry.x.phi, carry.x.dphi, sig), acc
 
-    def run(self, reduce: Optional[Callable] = None, acc_like: int = 0, checkpoint: bool = False):
+    def run(self, reduce: Callable | None = None, acc_like: int = 0, checkpoint: bool = False):
         """The whole loop in one ``lax.scan`` (``checkpoint``: reverse mode stores only the carry per
         sample). Returns (Metrics, the final carry, the accumulator)."""
         body = self.body(reduce)

@@ -46,14 +46,13 @@ import dataclasses
 import json
 import math
 import re
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any
 
 import jax
 import numpy as np
 
 from jaxuw.config import ConfigError, validate
-from jaxuw.config_text import load_toml
-from jaxuw.config_text import dumps_toml, toml_value
+from jaxuw.config_text import dumps_toml, load_toml, toml_value
 from jaxuw.sim.simulate import as_arrays
 
 CURRENT_KEYS = ("base", "step", "step_time", "direction", "oscillation_amplitude", "oscillation_frequency")
@@ -94,20 +93,22 @@ class ScenarioSet:
     ``names`` their labels, ``values`` the perturbations drawn or listed (for reports), ``spec`` the
     parsed file (a plain dict: what a resumed run must match), ``aggregate`` how to combine."""
 
-    plants: Tuple[Any, ...]
-    tasks: Tuple[Any, ...]
-    names: Tuple[str, ...]
-    values: Tuple[Dict[str, float], ...]
-    spec: Dict[str, Any]
+    plants: tuple[Any, ...]
+    tasks: tuple[Any, ...]
+    names: tuple[str, ...]
+    values: tuple[dict[str, float], ...]
+    spec: dict[str, Any]
     aggregate: str = "worst"
-    source: Optional[str] = None  # the file's text, copied into a run directory
+    source: str | None = None  # the file's text, copied into a run directory
 
     @property
     def size(self) -> int:
         return len(self.plants)
 
-    def with_aggregate(self, how: Optional[str]) -> "ScenarioSet":
-        return self if how is None else dataclasses.replace(self, aggregate=check_aggregate(how, "--aggregate"))
+    def with_aggregate(self, how: str | None) -> ScenarioSet:
+        return (
+            self if how is None else dataclasses.replace(self, aggregate=check_aggregate(how, "--aggregate"))
+        )
 
     def to_toml(self) -> str:
         """The set as a scenario file (the parsed spec with the effective aggregate): what a run
@@ -134,7 +135,6 @@ class ScenarioSet:
     def stacked(self, dtype):
         """(plants, tasks) as single pytrees whose leaves have a leading scenario axis (host arrays)."""
 
-
         def stack(items):
             arrs = [as_arrays(x, dtype) for x in items]
             return jax.tree_util.tree_map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *arrs)
@@ -142,15 +142,20 @@ class ScenarioSet:
         return stack(self.plants), stack(self.tasks)
 
 
-def _range(where: str, v) -> Tuple[float, float]:
-    if (not isinstance(v, list) or len(v) != 2
-            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
-            or v[0] > v[1]):
-        raise ConfigError(f"{where}: must be a range [lo, hi] of two finite numbers with lo <= hi (got {v!r})")
+def _range(where: str, v) -> tuple[float, float]:
+    if (
+        not isinstance(v, list)
+        or len(v) != 2
+        or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)
+        or v[0] > v[1]
+    ):
+        raise ConfigError(
+            f"{where}: must be a range [lo, hi] of two finite numbers with lo <= hi (got {v!r})"
+        )
     return float(v[0]), float(v[1])
 
 
-def _apply(cfg, where: str, values: Dict[str, Dict[str, float]]):
+def _apply(cfg, where: str, values: dict[str, dict[str, float]]):
     """The (plant, task) of one scenario: absolute current values, relative plant/task factors."""
     plant, task = cfg.plant, cfg.task
     cur = dataclasses.replace(plant.current, **values.get("current", {}))
@@ -174,7 +179,7 @@ def _apply(cfg, where: str, values: Dict[str, Dict[str, float]]):
     return plant, task
 
 
-def from_spec(spec: Dict[str, Any], cfg, source: Optional[str] = None, what: str = "--scenarios") -> ScenarioSet:
+def from_spec(spec: dict[str, Any], cfg, source: str | None = None, what: str = "--scenarios") -> ScenarioSet:
     """Build a :class:`ScenarioSet` from a parsed scenario file, on top of the configuration ``cfg``."""
     if not isinstance(spec, dict):
         raise ConfigError(f"{what}: must be a table")
@@ -185,7 +190,7 @@ def from_spec(spec: Dict[str, Any], cfg, source: Optional[str] = None, what: str
     include_nominal = spec.get("include_nominal", False)
     if not isinstance(include_nominal, bool):
         raise ConfigError(f"{what}: include_nominal: must be true or false (got {include_nominal!r})")
-    drawn: List[Tuple[str, Dict[str, Dict[str, float]]]] = []
+    drawn: list[tuple[str, dict[str, dict[str, float]]]] = []
     if include_nominal:
         drawn.append(("nominal", {}))
     sample = spec.get("sample")
@@ -213,8 +218,8 @@ def from_spec(spec: Dict[str, Any], cfg, source: Optional[str] = None, what: str
         rng = np.random.default_rng(seed)
         order = sorted(ranges)  # a fixed draw order: the set depends only on the file
         for i in range(count):
-            vals: Dict[str, Dict[str, float]] = {}
-            for (g, k) in order:
+            vals: dict[str, dict[str, float]] = {}
+            for g, k in order:
                 lo, hi = ranges[(g, k)]
                 vals.setdefault(g, {})[k] = float(rng.uniform(lo, hi))
             drawn.append((f"sample {i}", vals))
@@ -241,16 +246,25 @@ def from_spec(spec: Dict[str, Any], cfg, source: Optional[str] = None, what: str
                 vals.setdefault(k, {})[kk] = float(v)
         drawn.append((str(sc.get("name", f"scenario {j}")), vals))
     if not drawn:
-        raise ConfigError(f"{what}: no scenarios (give [sample] with a count, [[scenario]] tables, "
-                          "or include_nominal = true)")
+        raise ConfigError(
+            f"{what}: no scenarios (give [sample] with a count, [[scenario]] tables, "
+            "or include_nominal = true)"
+        )
     plants, tasks = [], []
     for i, (name, vals) in enumerate(drawn):
         p, t = _apply(cfg, f"{what}: scenario {i} ({name})", vals)
         plants.append(p)
         tasks.append(t)
     flat = tuple({f"{g}.{k}": v for g, tab in vals.items() for k, v in tab.items()} for _, vals in drawn)
-    return ScenarioSet(tuple(plants), tuple(tasks), tuple(n for n, _ in drawn), flat,
-                       json.loads(json.dumps(spec)), how, source)
+    return ScenarioSet(
+        tuple(plants),
+        tuple(tasks),
+        tuple(n for n, _ in drawn),
+        flat,
+        json.loads(json.dumps(spec)),
+        how,
+        source,
+    )
 
 
 def load(path: str, cfg, what: str = "--scenarios") -> ScenarioSet:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-from typing import Any, Dict, Optional, Union
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -41,7 +41,7 @@ def has_fallback(cfg: Config) -> bool:
     return cfg.sim.policy == "multirate" and not cfg.controller.sampled
 
 
-def uniform_fallback(cfg: Config, gains, result: Dict[str, np.ndarray], bad, rerun) -> Dict[str, np.ndarray]:
+def uniform_fallback(cfg: Config, gains, result: dict[str, np.ndarray], bad, rerun) -> dict[str, np.ndarray]:
     """The stability fallback of a batch: under the multirate policy, the rows ``bad`` of ``result``
     (host arrays with a leading batch axis) are replaced by ``rerun(gains[bad], uniform_policy(cfg))``,
     so that only the uniform grid may call a run diverged. Returns ``result`` (updated in place)."""
@@ -58,8 +58,16 @@ def dtype_of(sim: SimSettings):
     return jnp.float64 if sim.precision == "float64" else jnp.float32
 
 
-STATIC_FIELDS = ("duration", "eval_window", "trajectory", "effort_weight", "drag_area", "drag_model", "strip_points",
-                 "model")
+STATIC_FIELDS = (
+    "duration",
+    "eval_window",
+    "trajectory",
+    "effort_weight",
+    "drag_area",
+    "drag_model",
+    "strip_points",
+    "model",
+)
 
 
 def as_arrays(tree, dtype):
@@ -68,8 +76,12 @@ def as_arrays(tree, dtype):
         return None
     if dataclasses.is_dataclass(tree):
         return dataclasses.replace(
-            tree, **{f.name: as_arrays(getattr(tree, f.name), dtype) for f in dataclasses.fields(tree)
-                     if f.name not in STATIC_FIELDS}
+            tree,
+            **{
+                f.name: as_arrays(getattr(tree, f.name), dtype)
+                for f in dataclasses.fields(tree)
+                if f.name not in STATIC_FIELDS
+            },
         )
     if isinstance(tree, tuple) and hasattr(tree, "_fields"):
         return type(tree)(*(as_arrays(v, dtype) for v in tree))
@@ -90,9 +102,9 @@ class SimResult:
              f_dis, fhat, ftilde, e1, v_w.
     """
 
-    metrics: Dict[str, Any]
+    metrics: dict[str, Any]
     config: Config
-    trace: Optional[Dict[str, np.ndarray]] = None
+    trace: dict[str, np.ndarray] | None = None
 
     @property
     def fitness(self) -> float:
@@ -102,16 +114,25 @@ class SimResult:
     def diverged(self) -> bool:
         return self.metrics["diverged"]
 
-    def to_json(self) -> Dict[str, Any]:
+    def to_json(self) -> dict[str, Any]:
         """What ``metrics.json`` holds: the metrics, the gains by name, the full config, the version."""
         cfg = self.config
-        gains = cfg.gains.as_dict() if cfg.controller.kind == "nn-do" else {
-            k: float(v) for k, v in cfg.pd_gains._asdict().items()}
-        return {**self.metrics, "controller": cfg.controller.kind, "gains": gains, "loop": loop_settings(cfg),
-                "config": to_dict(cfg), "jaxuw_version": __version__}
+        gains = (
+            cfg.gains.as_dict()
+            if cfg.controller.kind == "nn-do"
+            else {k: float(v) for k, v in cfg.pd_gains._asdict().items()}
+        )
+        return {
+            **self.metrics,
+            "controller": cfg.controller.kind,
+            "gains": gains,
+            "loop": loop_settings(cfg),
+            "config": to_dict(cfg),
+            "jaxuw_version": __version__,
+        }
 
 
-def metrics_dict(m) -> Dict[str, Any]:
+def metrics_dict(m) -> dict[str, Any]:
     """The JSON form of one rollout's metrics (a :class:`Metrics`, or a mapping with its field names)."""
     if isinstance(m, dict):
         m = Metrics(**{k: m[k] for k in Metrics._fields})
@@ -123,22 +144,33 @@ def metrics_dict(m) -> Dict[str, Any]:
     }
 
 
-def resolve_gains(gains) -> Union[Gains, PDGains]:
+def resolve_gains(gains) -> Gains | PDGains:
     if isinstance(gains, str):
         if gains not in GAIN_PRESETS:
-            raise ConfigError(f"--gains: unknown preset {gains!r} (allowed: {', '.join(GAIN_PRESETS)} or K1=…,…)")
+            raise ConfigError(
+                f"--gains: unknown preset {gains!r} (allowed: {', '.join(GAIN_PRESETS)} or K1=…,…)"
+            )
         return GAIN_PRESETS[gains]
     if isinstance(gains, dict):
         return Gains.from_dict(gains)
     return gains
 
 
-def make_config(gains=None, *, config: Optional[Config] = None, plant: Optional[Plant] = None,
-                task: Optional[Task] = None, controller: Optional[Controller] = None,
-                sim: Optional[SimSettings] = None, pd_gains: Optional[PDGains] = None) -> Config:
+def make_config(
+    gains=None,
+    *,
+    config: Config | None = None,
+    plant: Plant | None = None,
+    task: Task | None = None,
+    controller: Controller | None = None,
+    sim: SimSettings | None = None,
+    pd_gains: PDGains | None = None,
+) -> Config:
     """Merge keyword overrides into ``config`` (default: the paper's) and validate the result."""
     cfg = config or Config()
-    kw = {k: v for k, v in dict(plant=plant, task=task, controller=controller, sim=sim).items() if v is not None}
+    kw = {
+        k: v for k, v in dict(plant=plant, task=task, controller=controller, sim=sim).items() if v is not None
+    }
     gains = resolve_gains(gains)
     if isinstance(gains, PDGains):
         kw["pd_gains"] = gains
@@ -152,24 +184,33 @@ def make_config(gains=None, *, config: Optional[Config] = None, plant: Optional[
     return cfg
 
 
-def _trace_dict(tr) -> Dict[str, np.ndarray]:
+def _trace_dict(tr) -> dict[str, np.ndarray]:
     out = {"t": np.asarray(tr.t), "phi": np.asarray(tr.phi), "dphi": np.asarray(tr.dphi)}
     out.update({k: np.asarray(v) for k, v in tr.signals._asdict().items()})
     return out
 
 
-def _torque_dict(tr) -> Dict[str, Any]:
-    out = {"tau_peak": [float(v) for v in np.asarray(tr.tau_peak)],
-           "tau_rms": [float(v) for v in np.asarray(tr.tau_rms)]}
+def _torque_dict(tr) -> dict[str, Any]:
+    out = {
+        "tau_peak": [float(v) for v in np.asarray(tr.tau_peak)],
+        "tau_rms": [float(v) for v in np.asarray(tr.tau_rms)],
+    }
     if tr.tau_at_limit is not None:
         out["samples_at_limit"] = [int(v) for v in np.asarray(tr.tau_at_limit)]
     return out
 
 
-def simulate(gains=None, *, config: Optional[Config] = None, plant: Optional[Plant] = None,
-             task: Optional[Task] = None, controller: Optional[Controller] = None,
-             sim: Optional[SimSettings] = None, pd_gains: Optional[PDGains] = None,
-             trace: bool = False) -> SimResult:
+def simulate(
+    gains=None,
+    *,
+    config: Config | None = None,
+    plant: Plant | None = None,
+    task: Task | None = None,
+    controller: Controller | None = None,
+    sim: SimSettings | None = None,
+    pd_gains: PDGains | None = None,
+    trace: bool = False,
+) -> SimResult:
     """Simulate one closed loop and return its :class:`SimResult`.
 
     ``gains``: a :class:`Gains`, a preset name (``"paper-ga"``, ``"paper-manual"``), a dict by name,
@@ -177,8 +218,9 @@ def simulate(gains=None, *, config: Optional[Config] = None, plant: Optional[Pla
     (default: the paper's scenario, :class:`jaxuw.Config`). ``trace=True`` also records the
     trajectory every ``sim.record_every·sim.dt`` seconds (10 ms).
     """
-    cfg = make_config(gains, config=config, plant=plant, task=task, controller=controller, sim=sim,
-                      pd_gains=pd_gains)
+    cfg = make_config(
+        gains, config=config, plant=plant, task=task, controller=controller, sim=sim, pd_gains=pd_gains
+    )
     res = _simulate(cfg, trace)
     if has_fallback(cfg) and res.diverged:  # only the uniform grid may call a run diverged
         res = _simulate(uniform_policy(cfg), trace)
@@ -204,4 +246,3 @@ def _simulate(cfg: Config, trace: bool) -> SimResult:
 def stack_gains(gains_list) -> Gains:
     """A batch of :class:`Gains` (leading axis) from a list of single gain sets."""
     return Gains(*(np.stack([np.asarray(getattr(g, f), float) for g in gains_list]) for f in Gains._fields))
-
