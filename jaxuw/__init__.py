@@ -1,6 +1,6 @@
 """jaxuw: adaptive RBF-NN + disturbance-observer control of an underwater 2-link arm, tuned by a GA.
 
-Public API (see README.md)::
+Public API (docs/reference/api.md)::
 
     jaxuw.simulate(gains, plant=..., task=..., controller=..., sim=..., trace=True) -> SimResult
     jaxuw.evaluate(gains_batch, config) -> metrics of a batch (the tuners' compiled, sharded evaluator)

@@ -9,7 +9,7 @@ HERE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "notebooks
 SWITCH = """import os
 # JAXUW_SMALL=1 (set by the test suite) runs everything on tiny settings, in seconds.
 SMALL = os.environ.get("JAXUW_SMALL") == "1"
-# the jaxuw CLI's XLA options (one device per core, one kernel per loop: README "Devices");
+# the jaxuw CLI's XLA options (one device per core, one kernel per loop: docs/guide/scaling.md);
 # XLA reads them once, so this runs before any JAX computation
 from jaxuw.run import xla_setup
 xla_setup.configure()"""
@@ -73,7 +73,7 @@ plt.tight_layout()""",
         (
             "code",
             """pd = jaxuw.simulate(jaxuw.PAPER_PD, task=task, sim=sim)
-ratio = np.array(pd.metrics["max_abs_e1_last10"]) / np.array(res.metrics["max_abs_e1_last10"])
+ratio = np.array(pd.metrics["max_abs_e1_window"]) / np.array(res.metrics["max_abs_e1_window"])
 print("PD / NN-DO tracking error, per link:", ratio)""",
         ),
     ]

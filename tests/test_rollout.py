@@ -160,7 +160,7 @@ def test_float32_option_runs_and_is_close():
     r64 = jaxuw.simulate("paper-ga", task=task)
     r32 = jaxuw.simulate("paper-ga", task=task, sim=SimSettings(precision="float32"))
     assert not r32.diverged
-    # observed 8e-4 on this 1-s run; float32's error grows with the horizon (README "Precision")
+    # observed 8e-4 on this 1-s run; float32's error grows with the horizon (docs/guide/accuracy.md)
     assert r32.fitness == pytest.approx(r64.fitness, rel=1e-2)
 
 

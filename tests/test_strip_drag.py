@@ -91,7 +91,7 @@ def test_strip_drag_matches_numpy_twin_and_converges_in_points(rng):
             kinked += 1
             assert errs[-1] < errs[0] / 10 and errs[-2] < errs[0], errs
     assert kinked >= 3
-    # README's medians (2, 4, 8, 16, 32 nodes: 9.7e-2, 6.4e-3, 6.1e-4, 6.9e-5, 3.2e-6), within 3×
+    # docs/guide/robust.md's medians (2, 4, 8, 16, 32 nodes: 9.7e-2, 6.4e-3, 6.1e-4, 6.9e-5, 3.2e-6), within 3×
     median = np.median(np.array(table), axis=0)
     assert np.all(median < 3 * np.array([9.7e-2, 6.4e-3, 6.1e-4, 6.9e-5, 3.2e-6])), median
     # a flow with no sign change along either link is smooth: 8 points are exact to 1e-10
@@ -116,7 +116,7 @@ def test_strip_and_lumped_are_close_but_not_equal_for_the_paper_gains():
     )
     assert not strip.diverged
     a, b = np.abs(lumped.trace["f_dis"]).max(axis=0), np.abs(strip.trace["f_dis"]).max(axis=0)
-    # strip theory lowers the peak drag torque (README: −28 % / −18 % over 60 s; −23 % / −25 % here, 2 s)
+    # strip theory lowers the peak drag torque (docs/guide/robust.md: −28 % / −18 % over 60 s; −23 % / −25 % here, 2 s)
     assert np.all(b > 0.65 * a) and np.all(b < 0.9 * a), b / a
 
 

@@ -36,7 +36,7 @@ class Parser(argparse.ArgumentParser):
 
 
 def _add_config_args(p: argparse.ArgumentParser, do_error=True):
-    p.add_argument("--config", metavar="FILE.toml", help="configuration file (see README: Configuration)")
+    p.add_argument("--config", metavar="FILE.toml", help="configuration file (docs/reference/configuration.md)")
     p.add_argument(
         "--set",
         metavar="KEY=VALUE",
@@ -71,7 +71,7 @@ def build_parser() -> Parser:
             "Simulate and tune an adaptive RBF neural-network controller with a disturbance observer for an "
             "underwater robot arm (the paper's 2-link arm by default, any n-link arm by configuration), against "
             "Morison drag from a stepping water current. Tuners: the paper's Gray-coded GA (default), random "
-            "search, CMA-ES, gradient. Every command takes --config/--set; see README.md."
+            "search, CMA-ES, gradient. Every command takes --config/--set; see docs/guide/."
         ),
     )
     p.add_argument("--version", action="version", version=f"jaxuw {__version__}")
@@ -139,13 +139,13 @@ def build_parser() -> Parser:
         "--method",
         choices=("ga", "random", "cmaes", "gradient"),
         default=None,
-        help="tuner (default ga, the paper's; a --resume continues with the run's own; README: Other "
-        "tuners): P candidates x G iterations each",
+        help="tuner (default ga, the paper's; a --resume continues with the run's own; docs/guide/tune.md"
+        "): P candidates x G iterations each",
     )
     t.add_argument(
         "--scenarios",
         metavar="FILE.toml",
-        help="robust tuning: fitness aggregated over this scenario set (README: Robust tuning)",
+        help="robust tuning: fitness aggregated over this scenario set (docs/guide/robust.md)",
     )
     t.add_argument(
         "--aggregate",
@@ -163,9 +163,9 @@ def build_parser() -> Parser:
         type=int,
         metavar="N",
         help="N independent GAs (seeds ga.seed … ga.seed+N-1) in lock-step, one compiled call per "
-        "generation: DIR/seed-K/ each, DIR/seeds.csv, DIR/seeds.png (README: Many seeds)",
+        "generation: DIR/seed-K/ each, DIR/seeds.csv, DIR/seeds.png (docs/guide/tune.md)",
     )
-    d = t.add_argument_group("multi-process (jax.distributed; README: Scaling out)")
+    d = t.add_argument_group("multi-process (jax.distributed; docs/guide/scaling.md)")
     d.add_argument("--coordinator", metavar="HOST:PORT", help="coordinator address (env JAXUW_COORDINATOR)")
     d.add_argument(
         "--num-processes", type=int, metavar="N", help="number of processes (env JAXUW_NUM_PROCESSES)"

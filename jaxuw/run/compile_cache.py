@@ -1,4 +1,4 @@
-"""Compile caches for jaxuw's programs (README "Compile cache"): JAX's persistent compilation cache,
+"""Compile caches for jaxuw's programs (docs/guide/cache.md): JAX's persistent compilation cache,
 and jaxuw's own cache of the GA evaluator's finished programs.
 
 A paper GA compiles one XLA program per batch size (≈ 7 s of XLA and ≈ 3 s of tracing and lowering

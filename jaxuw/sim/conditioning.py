@@ -1,4 +1,4 @@
-"""Is a fitness value trustworthy to its digits? Conditioning and the accuracy guard (README "Step size and precision").
+"""Is a fitness value trustworthy to its digits? Conditioning and the accuracy guard (docs/guide/accuracy.md).
 
 Some closed loops amplify round-off: a transiently unstable oscillation grows from 1e-14 to 1e-6 rad
 and its peak sets max|f̃_T|, so the fitness moves by tens of per cent under a 1e-13 rad change of

@@ -59,7 +59,7 @@ def _record_stride(sim: SimSettings, h: float) -> int:
 
 
 def time_grid(task: Task, sim: SimSettings):
-    """The rollout's segments for ``sim.policy`` (README "Step size and precision").
+    """The rollout's segments for ``sim.policy`` (docs/guide/accuracy.md).
 
     ``"uniform"``: one segment of ``sim.integrator`` steps of ``sim.dt`` (0 → duration), the reference.
     ``"multirate"`` (default): ``sim.coarse_integrator`` steps of h from 0 up to the last coarse grid

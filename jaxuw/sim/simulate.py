@@ -31,7 +31,7 @@ def precision_context(sim: SimSettings):
 
 def uniform_policy(cfg: Config) -> Config:
     """``cfg`` with ``sim.policy = "uniform"``: the reference grid, and the stability fallback of a
-    multirate run that diverged (README "Step size and precision")."""
+    multirate run that diverged (docs/guide/accuracy.md)."""
     return cfg.replace(sim=dataclasses.replace(cfg.sim, policy="uniform"))
 
 
@@ -92,7 +92,7 @@ def as_arrays(tree, dtype):
 class SimResult:
     """Outcome of :func:`simulate`.
 
-    metrics  ``max_abs_e1_last10`` (rad, per link), ``max_abs_do_error_last10`` (N·m, per link),
+    metrics  ``max_abs_e1_window`` (rad, per link), ``max_abs_do_error_window`` (N·m, per link),
              ``fitness`` (eq. 40, ``inf`` when diverged), ``diverged``; the maxima are over the
              evaluation window (the last ``task.eval_window`` = 10 s by default); with ``trace=True``
              (and always for a sampled controller) also ``tau_peak`` and ``tau_rms`` (N·m per joint, over
@@ -137,8 +137,8 @@ def metrics_dict(m) -> dict[str, Any]:
     if isinstance(m, dict):
         m = Metrics(**{k: m[k] for k in Metrics._fields})
     return {
-        "max_abs_e1_last10": [float(v) for v in np.asarray(m.max_abs_e1)],
-        "max_abs_do_error_last10": [float(v) for v in np.asarray(m.max_abs_ftilde)],
+        "max_abs_e1_window": [float(v) for v in np.asarray(m.max_abs_e1)],
+        "max_abs_do_error_window": [float(v) for v in np.asarray(m.max_abs_ftilde)],
         "fitness": float(m.fitness),
         "diverged": bool(m.diverged),
     }
