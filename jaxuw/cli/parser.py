@@ -36,7 +36,9 @@ class Parser(argparse.ArgumentParser):
 
 
 def _add_config_args(p: argparse.ArgumentParser, do_error=True):
-    p.add_argument("--config", metavar="FILE.toml", help="configuration file (docs/reference/configuration.md)")
+    p.add_argument(
+        "--config", metavar="FILE.toml", help="configuration file (docs/reference/configuration.md)"
+    )
     p.add_argument(
         "--set",
         metavar="KEY=VALUE",

@@ -315,4 +315,6 @@ def _report(out, total, done, unit, n_evaluations, best, where, gains, compile_s
             f"stopped after {done} of {total} {unit} (--stop-after); continue with: jaxuw tune --resume {out}"
         )
     else:
-        print(f"figures: jaxuw plot {out}   comparison with the paper's gains: jaxuw compare --gains-file {out}/best.json")
+        print(
+            f"figures: jaxuw plot {out}   comparison with the paper's gains: jaxuw compare --gains-file {out}/best.json"
+        )
