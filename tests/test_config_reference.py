@@ -75,3 +75,14 @@ def test_the_committed_page_is_current():
     )
     for table in TABLES:
         assert f"## `[{table}]`" in text
+
+
+def test_the_guide_shows_the_defaults():
+    """The configuration guide's annotated file is the default configuration, key for key."""
+    import tomllib
+
+    text = (PAGE.parents[1] / "guide" / "configuration.md").read_text()
+    start = text.index("```toml") + len("```toml")
+    block = tomllib.loads(text[start : text.index("```", start)])
+    assert from_dict(block) == Config()
+    assert set(to_dict(Config())) - set(block) <= {"actuators"}  # tau_max has no default: commented out
