@@ -40,52 +40,11 @@ def machine():
     }
 
 
-def add_side_by_side_args(ap, repeat):
-    """The options of the side-by-side benchmarks (policy_ab.py, loop_kernel_ab.py): horizon, batch sizes,
-    alternating repeats, devices, JSON output."""
-    ap.add_argument("--duration", type=float, default=60.0)
-    ap.add_argument("--batches", default="4,8,16")
-    ap.add_argument("--repeat", type=int, default=repeat)
-    ap.add_argument("--devices", type=int, default=2)
-    ap.add_argument("--json")
-
-
-def alternate(evaluators, gains, repeat):
-    """Call each evaluator of the dict once (warm-up), then all of them in turn ``repeat`` times on the
-    same gains, so that the machine's drift hits all alike. Returns {name: [seconds per call]}."""
-    import time
-
-    for ev in evaluators.values():
-        ev(gains)
-    times = {name: [] for name in evaluators}
-    for _ in range(repeat):
-        for name, ev in evaluators.items():
-            t0 = time.perf_counter()
-            ev(gains)
-            times[name].append(time.perf_counter() - t0)
-    return times
-
-
 def write_json(path, data):
     if path:
         with open(path, "w") as fh:
             json.dump({"machine": machine(), **data}, fh, indent=2)
         print(f"wrote {path}")
-
-
-def evaluator_of_size(cfg, size, gains):
-    """A ``PopulationEvaluator`` whose one program holds exactly ``size`` chromosomes (3 per device
-    too, which the evaluator's own rounding to the devices × a power of two would not build), compiled
-    and warmed up on ``gains`` (a batch of ``size``); its ``compile_s`` counts only the programs of that size."""
-    from jaxuw.sim.evaluator import PopulationEvaluator
-
-    ev = PopulationEvaluator(cfg, size)  # compiles size rounded up to the devices × a power of two
-    built = ev.compile_s if ev.batch == size else 0.0
-    c0 = ev.compile_s
-    ev.batch, ev.sizes = size, [size]
-    fit = ev(gains)["fitness"]  # compiles this size if it was not the rounded one, and warms it up
-    ev.compile_s = built + ev.compile_s - c0
-    return ev, fit
 
 
 def timed_evaluation(cfg, population, chromosomes=None):

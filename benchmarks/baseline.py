@@ -8,6 +8,7 @@ Each is timed per simulated second on a short horizon, side by side with jaxuw's
 population evaluator in the same process (compile time reported apart, not in the ratio).
 
     python benchmarks/baseline.py [--horizon 0.2] [--populations 1,16,256] [--json FILE]
+    python benchmarks/baseline.py --populations 16 --json benchmarks/baseline.json   # the committed results
 """
 
 import argparse

@@ -2,7 +2,7 @@
 
     python benchmarks/devices.py                   # paper GA (16 × 50, 60 s) and P = 1024 (10-s simulations)
     python benchmarks/devices.py --quick           # 16 × 3 generations of 2-s simulations, P = 64 of 1 s
-    python benchmarks/devices.py --json out.json
+    python benchmarks/devices.py --json benchmarks/devices.json   # the committed results
 
 The process exposes two host devices (CPU cores); each case runs with ``evaluator.devices = 1`` and then
 ``evaluator.devices = 2`` (the population axis sharded over both), through the same code as ``jaxuw tune``

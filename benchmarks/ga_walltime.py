@@ -2,9 +2,10 @@
 
     python benchmarks/ga_walltime.py                  # 16 × 50 generations, 60-s simulations, default dt
     python benchmarks/ga_walltime.py --quick          # 16 × 3 generations, 10-s simulations
-    python benchmarks/ga_walltime.py --json out.json  # also write the figures as JSON
-    python benchmarks/ga_walltime.py --versus scripts/configs/digital.toml --repeat 2 --json benchmarks/ga_walltime_digital.json
+    python benchmarks/ga_walltime.py --json FILE      # also write the figures as JSON
+    python benchmarks/ga_walltime.py --versus examples/digital.toml --repeat 2 --json benchmarks/ga_walltime_digital.json
                                                       # the default GA and the same GA on that config, alternately
+                                                      # (the committed results, docs/performance.md)
 
 Reports compile time and run time separately, simulations per second, chromosome-steps per second
 and simulated seconds per wall second. ``--versus`` runs the default and the given configuration's GA

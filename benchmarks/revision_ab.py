@@ -3,6 +3,7 @@ default ``jaxuw tune``'s wall time.
 
     python benchmarks/revision_ab.py [--baseline REV] [--batches 1,4,8] [--repeat 5] [--duration 60]
                                      [--tunes 2] [--json FILE]
+    python benchmarks/revision_ab.py --baseline REV --json benchmarks/revision_ab.json   # the committed results
 
 ``--baseline`` (default ``HEAD``) is checked out into a temporary git worktree. Per step: two worker
 processes, one importing each tree's ``jaxuw`` (with the CLI's XLA options, one host device), each

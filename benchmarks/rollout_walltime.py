@@ -1,6 +1,7 @@
 """Wall time of one 60-s rollout and of a batch of 16, compile and run apart.
 
     python benchmarks/rollout_walltime.py [--duration 60] [--devices 2] [--json FILE]
+    python benchmarks/rollout_walltime.py --json benchmarks/rollout_walltime.json   # the committed results
 
 Single rollout: ``jaxuw.sim.rollout.rollout_metrics_jit`` on the paper's GA gains. Batch of 16: the GA's
 ``PopulationEvaluator`` (one jit(vmap) call, population sharded over 1 and over ``--devices`` devices).

@@ -1,6 +1,7 @@
 """Cost per chromosome-step of jaxuw's compiled population evaluator against the population size.
 
-    python benchmarks/scaling.py [--populations 1,4,16,64,256,1024,4096] [--kernel generic] [--plot scaling.png] [--json FILE]
+    python benchmarks/scaling.py [--populations 1,4,16,64,256,1024,4096] [--kernel generic] [--plot PNG] [--json FILE]
+    python benchmarks/scaling.py --plot benchmarks/scaling.png --json benchmarks/scaling.json   # the committed results
 
 On the uniform RK4 grid of sim.dt (the reference). Each size runs a fixed budget of about --budget
 chromosome-steps (at least 200 steps), after its compilation (reported apart).

@@ -2,7 +2,8 @@
 
     python benchmarks/tuners.py                          # 5 seeds, 2-s simulations, budgets 160 and 480 simulations
     python benchmarks/tuners.py --quick                  # 2 seeds, 0.5-s simulations, budgets 32 and 64
-    python benchmarks/tuners.py --json t.json --plot benchmarks/tuners.png --markdown benchmarks/tuners.md
+    python benchmarks/tuners.py --json benchmarks/tuners.json --plot benchmarks/tuners.png --markdown benchmarks/tuners.md
+                                                         # the committed results
 
 Every method runs ``--population`` candidates per iteration for ``budget / population``
 iterations through ``jaxuw.opt.tuners.run`` (the code of ``jaxuw tune --method``); the best fitness

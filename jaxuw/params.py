@@ -281,7 +281,7 @@ class SimSettings:
                   switches tableau per step (:func:`jaxuw.sim.rollout.make_switched_body`), so that XLA
                   compiles the 7-stage step once instead of once per segment [decision: on by default,
                   it takes a GA program's compilation from ≈ 9–12 s to ≈ 6 s at the same run time and
-                  fitness within rounding, ``benchmarks/call_cost.py --one-loop-ab``]; ``false``: one
+                  fitness within rounding, docs/performance.md]; ``false``: one
                   loop per segment. Metrics mode only; trace mode always has one loop
                   per segment.
     kernel        ``"auto"`` (default): the fused step of :mod:`jaxuw.sim.kernel` where it applies (two

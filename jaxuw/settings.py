@@ -37,7 +37,7 @@ class EvaluatorSettings:
                     per device, a larger batch split into several calls (the fewest padded slots, plus one
                     slot's cost per call): on a CPU a call costs in proportion to its batch from 2 per
                     device on (one kernel per loop), so larger programs buy nothing and padding a
-                    generation of 5 to 8 wastes 3 of 8 slots (``benchmarks/call_cost.py``).
+                    generation of 5 to 8 wastes 3 of 8 slots (docs/performance.md).
                     ``"powers"``: one call of the smallest devices·2^k that holds the batch (right where
                     a call's cost hardly grows with its batch, as on an accelerator). ``"auto"``
                     (default): ``"split"`` on CPU devices, else ``"powers"``.

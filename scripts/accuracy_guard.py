@@ -4,7 +4,7 @@ Same sample and rules as ``tests/test_accuracy.py`` (:func:`jaxuw.sim.conditioni
 paper's GA and manual gains, four high-gain corners, eight seeded random chromosomes and the default GA
 run's best with each window step it has had (QSRK5, RK4, DP5: 17 members; the test leaves out the
 QSRK5 one, see :func:`~jaxuw.opt.guard.guard_sample`); a member whose fitness spread under ±1e-12 rad changes of φ(0) exceeds the tolerance is
-excluded. Prints a Markdown table (the one in benchmarks/NOTES.md). Usage::
+excluded. Prints a Markdown table (the one in docs/performance.md). Usage::
 
     python scripts/accuracy_guard.py [--duration 60] [--set sim.switch_margin=0.1 ...] [--json FILE]
 """

@@ -589,7 +589,9 @@ def main(argv=None):
     ):
         cfg = model_config(base, {a: best[a] for a in AXES})
         cfg = cfg.replace(sim=dataclasses.replace(cfg.sim, **SOLVERS[best["solver"]][1]))
-        path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "configs", "paper_calibrated.toml")
+        path = os.path.join(
+            os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "examples", "paper_calibrated.toml"
+        )
         atomic_write_text(
             path, "# written by scripts/calibrate_paper.py: its best combination\n" + dumps_toml(to_dict(cfg))
         )

@@ -294,7 +294,7 @@ def main(argv=None):
         f"steady tracking. A 14-bit encoder's step is 2π/16384 = 3.8e-4 rad (quantisation noise 1.1e-4 rad). "
         f"Its angle differentiated at 1 kHz has white noise of √2·1.1e-4/1 ms ≈ 0.16 rad/s; a 50-Hz velocity "
         f"filter passes √(2·50/1000) ≈ 0.32 of it: {VELOCITY_NOISE:g} rad/s. The configuration is "
-        "`scripts/configs/digital.toml`.",
+        "`examples/digital.toml`.",
         "",
         "## Tuned gains",
         "",

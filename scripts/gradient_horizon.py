@@ -1,7 +1,7 @@
 """Where gradients through the rollout stop being useful: the surrogate's gradient vs the horizon.
 
     python scripts/gradient_horizon.py                      # horizons 1, 2, 5, 10, 20, 60 s
-    python scripts/gradient_horizon.py --horizons 1 2 --json g.json
+    python scripts/gradient_horizon.py --horizons 1 5 20 60 --json docs/gradient_horizon.json
 
 For the paper-GA gains and one random chromosome, at each horizon (fitness window = the last half,
 at most 10 s): the reverse-mode gradient of log F̃ (jaxuw.sim.gradient) with respect to log-gains,

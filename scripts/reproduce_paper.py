@@ -147,11 +147,13 @@ def explanations(cfg, e1, e1_ratio, paper_ga, ratio, pd, tau_late, ga, man, fdis
     return out
 
 
-PRESET = os.path.join(os.path.dirname(os.path.abspath(__file__)), "configs", "paper_calibrated.toml")
+PRESET = os.path.join(
+    os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "examples", "paper_calibrated.toml"
+)
 
 
 def calibrated_preset_rows(cfg):
-    """Rows for scripts/configs/paper_calibrated.toml (the calibration's best), when it exists."""
+    """Rows for examples/paper_calibrated.toml (the calibration's best), when it exists."""
     if not os.path.exists(PRESET):
         return []
     from jaxuw.config_text import load_toml
@@ -163,7 +165,7 @@ def calibrated_preset_rows(cfg):
     r = jaxuw.simulate(jaxuw.PAPER_GA, config=pcfg, trace=True)
     e1, tau = r.metrics["max_abs_e1_last10"], peak_after(r.trace, 1.0)
     return [
-        f"| paper-GA gains, calibrated preset (`scripts/configs/paper_calibrated.toml`): max\\|e1\\| (rad); "
+        f"| paper-GA gains, calibrated preset (`examples/paper_calibrated.toml`): max\\|e1\\| (rad); "
         f"peak \\|τ\\| after 1 s (N·m) | {PAPER['e1'][0]:.3g}, {PAPER['e1'][1]:.3g}; within {PAPER['tau'][0]}, "
         f"{PAPER['tau'][1]} | {e1[0]:.3g}, {e1[1]:.3g}; {tau[0]:.3g}, {tau[1]:.3g} |"
     ]

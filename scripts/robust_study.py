@@ -3,9 +3,9 @@
     python scripts/robust_study.py --out docs/robust            # the study (about 10 minutes on 2 cores)
     python scripts/robust_study.py --out /tmp/r --quick         # a 1-s, 3-generation smoke version
 
-1. GA on the nominal scenario of ``scripts/configs/ten_seconds.toml`` (16 × 20, 10-s simulations).
-2. GA on ``scripts/scenarios/train.toml`` (16 scenarios, worst case), same settings.
-3. paper-GA, paper-manual, the nominal and the robust gains on ``scripts/scenarios/heldout.toml``
+1. GA on the nominal scenario of ``examples/ten_seconds.toml`` (16 × 20, 10-s simulations).
+2. GA on ``examples/scenarios/train.toml`` (16 scenarios, worst case), same settings.
+3. paper-GA, paper-manual, the nominal and the robust gains on ``examples/scenarios/heldout.toml``
    (32 scenarios, another seed): median / worst fitness and divergences (``jaxuw compare --scenarios``).
 4. Lumped vs strip-theory drag for the paper-GA gains on the paper's 60-s scenario: peak drag
    torque and the tracking error.
@@ -43,7 +43,7 @@ def main():
     try:
         if os.path.exists(args.out) and os.listdir(args.out):
             raise ConfigError(f"--out: {args.out!r} is not empty")
-        cfg = from_dict(load_toml(os.path.join(ROOT, "scripts", "configs", "ten_seconds.toml")))
+        cfg = from_dict(load_toml(os.path.join(ROOT, "examples", "ten_seconds.toml")))
         if args.quick:
             cfg = from_dict(
                 {
@@ -53,8 +53,8 @@ def main():
                 },
                 base=cfg,
             )
-        train = S.load(os.path.join(ROOT, "scripts", "scenarios", "train.toml"), cfg)
-        held = S.load(os.path.join(ROOT, "scripts", "scenarios", "heldout.toml"), cfg)
+        train = S.load(os.path.join(ROOT, "examples", "scenarios", "train.toml"), cfg)
+        held = S.load(os.path.join(ROOT, "examples", "scenarios", "heldout.toml"), cfg)
     except ConfigError as exc:
         print(f"robust_study: error: {exc}", file=sys.stderr)
         return 2
@@ -93,7 +93,7 @@ def main():
         "",
         f"Held-out evaluation ({time.perf_counter() - t0:.1f} s):",
         "",
-        scenarios_markdown(cmp["rows"], cfg, held.size, "scripts/scenarios/heldout.toml"),
+        scenarios_markdown(cmp["rows"], cfg, held.size, "examples/scenarios/heldout.toml"),
     ]
     print(lines[-1], flush=True)
 

@@ -2,7 +2,7 @@
 1e-3 relative, for every member of a fixed sample whose fitness is well-conditioned.
 
 Scenario: 20 s with the paper's 10-s window and the current step moved to t = 12 s, so that the window
-holds the step as in the 60-s scenario (the 60-s table: ``scripts/accuracy_guard.py``, benchmarks/NOTES.md).
+holds the step as in the 60-s scenario (the 60-s table: ``scripts/accuracy_guard.py``, docs/performance.md).
 Conditioning is measured, not hand-picked (:func:`jaxuw.sim.conditioning.fitness_spread`): a member whose
 fitness moves by more than 1e-4 (a tenth of the tolerance, for margin against round-off that differs
 between machines) under ±1e-12 rad changes of φ(0) is excluded from the 1e-3 check (no step converges

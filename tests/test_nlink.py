@@ -140,7 +140,7 @@ def test_three_link_energy_conserved_without_drag_and_torque():
 
 
 def test_three_link_config_simulates_and_tunes_end_to_end():
-    cfg = from_dict(load_toml(os.path.join(ROOT, "scripts", "configs", "three_link.toml")))
+    cfg = from_dict(load_toml(os.path.join(ROOT, "examples", "three_link.toml")))
     assert len(cfg.plant.m_dry) == 3 and len(cfg.gains.gamma) == 3
     small = from_dict(
         {

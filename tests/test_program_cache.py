@@ -114,7 +114,7 @@ def test_a_fresh_process_runs_the_waypoint_program_it_loads(tmp_path):
     args = [
         "tune",
         "--config",
-        os.path.join(ROOT, "scripts", "configs", "waypoints.toml"),
+        os.path.join(ROOT, "examples", "waypoints.toml"),
         "--duration",
         "0.4",
         "--set",

@@ -144,8 +144,8 @@ def test_robust_tune_resumes_like_an_uninterrupted_run(tmp_path):
 
 
 def test_cli_robust_tune_and_held_out_compare(tmp_path):
-    train = os.path.join(ROOT, "scripts", "scenarios", "train.toml")
-    held = os.path.join(ROOT, "scripts", "scenarios", "heldout.toml")
+    train = os.path.join(ROOT, "examples", "scenarios", "train.toml")
+    held = os.path.join(ROOT, "examples", "scenarios", "heldout.toml")
     args = [
         "--duration",
         "0.5",

@@ -164,7 +164,7 @@ def test_three_link_seeds_summary_has_every_gain(tmp_path):
     from jaxuw.config_text import load_toml
     from tests.conftest import ROOT
 
-    base = from_dict(load_toml(os.path.join(ROOT, "scripts", "configs", "three_link.toml")))
+    base = from_dict(load_toml(os.path.join(ROOT, "examples", "three_link.toml")))
     cfg = from_dict(
         {
             "task": {"duration": 0.3, "eval_window": 0.2},

@@ -1,6 +1,6 @@
 """The Butcher tableaux of jaxuw/sim/tableau.py: order conditions, and SRK4's stability design (docs/MODEL.md §4.2).
 
-Independent of scripts/design_srk4.py and scripts/design_qsrk5.py (which made SRK4 and QSRK5): the order conditions are written out here
+Independent of tools/design_srk4.py and tools/design_qsrk5.py (which made SRK4 and QSRK5): the order conditions are written out here
 as the rooted-tree sums b·Φ(t) = 1/γ(t), and the stability function is evaluated from the tableau as
 R(z) = 1 + z bᵀ(I − zA)⁻¹ 1, not from the design's polynomial.
 """

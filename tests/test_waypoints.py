@@ -19,7 +19,7 @@ from jaxuw.sim.rollout import rollout_metrics
 from jaxuw.sim.simulate import as_arrays
 from tests.conftest import ROOT, run_cli
 
-EXAMPLE = os.path.join(ROOT, "scripts", "configs", "waypoints.toml")
+EXAMPLE = os.path.join(ROOT, "examples", "waypoints.toml")
 
 
 def waypoint_task(t, phi, **kw):

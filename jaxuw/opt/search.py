@@ -30,7 +30,7 @@ the negative ones.
 driver's checkpoint and bit-exact resume, which pycma's object is not. pycma stays the oracle:
 on a 7-d quadratic both need ≈ 1 000 evaluations to 1e-10 (``tests/test_strategies.py``); on the
 tuners benchmark this version reaches 7.56e-6 at 160 and 480 simulations in all 5 seeds, pycma
-9.1e-6 / 7.8e-6 (benchmarks/NOTES.md).
+9.1e-6 / 7.8e-6 (``benchmarks/tuners.py``, docs/performance.md).
 """
 
 from __future__ import annotations

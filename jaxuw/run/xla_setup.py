@@ -10,13 +10,13 @@ does (a user's own process keeps its own flags). Three options:
   fewer than N bytes as one kernel, instead of dispatching each of its ~60–220 fusions per iteration
   through its thread pool. With the fused step's stored stage values
   (:func:`loops_are_one_kernel`) a step of a small batch then takes about half the time
-  (``benchmarks/loop_kernel_ab.py``). ``JAXUW_LOOP_KERNEL=0`` (or ``false``, ``off``, ``no``)
+  (docs/performance.md). ``JAXUW_LOOP_KERNEL=0`` (or ``false``, ``off``, ``no``)
   leaves it off; a user's own ``--xla_backend_extra_options`` in ``XLA_FLAGS`` is left as it is;
 * **512-bit vectors on a CPU with AVX-512** (:func:`cpu_has_avx512`): ``--xla_cpu_prefer_vector_width=512``.
   XLA:CPU vectorises for 256-bit registers by default; with 512 the (N,)-shaped RBF work of the fused
   step runs on 8 float64 lanes per instruction instead of 4: a GA call took 0.80–0.82× the time and the
   default tune's run part 0.78–0.87× on a Sapphire Rapids VM, with the same fitness bits
-  (``benchmarks/loop_kernel_ab.py --compare vector-width``). A ``--xla_cpu_prefer_vector_width`` of your own in
+  (docs/performance.md). A ``--xla_cpu_prefer_vector_width`` of your own in
   ``XLA_FLAGS`` (e.g. ``=256``, XLA's default) is left as it is.
 
 XLA reads ``XLA_FLAGS`` once, when its CPU backend starts, so :func:`configure` must run before the
@@ -32,7 +32,7 @@ LOOP_KERNEL_OPTION = "xla_cpu_small_while_loop_byte_threshold"
 LOOP_KERNEL_ENV = "JAXUW_LOOP_KERNEL"
 LOOP_KERNEL_BYTES = 1 << 30  # every loop of a GA-sized program (and of a 1024-chromosome one)
 #: the smallest threshold for which :func:`loops_are_one_kernel` counts the option as set (the GA's
-#: 16-chromosome program needs ≈ 1.4e6, benchmarks/NOTES.md row 32)
+#: 16-chromosome program needs ≈ 1.4e6, docs/performance.md)
 MIN_LOOP_KERNEL_BYTES = 1 << 21
 _OFF = ("0", "false", "off", "no")
 VECTOR_WIDTH_FLAG = "xla_cpu_prefer_vector_width"

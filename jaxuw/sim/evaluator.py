@@ -37,7 +37,7 @@ from jaxuw.sim.simulate import as_arrays, dtype_of, precision_context, uniform_f
 #: ``evaluator.call_sizes = "split"``: the chromosomes per device of the compiled programs
 SPLIT_PER_DEVICE = (2, 3, 4)
 #: the cost of one call beyond its chromosomes, in chromosomes, with which :func:`call_plan` weighs
-#: fewer calls against fewer padded slots (a 60-s GA call on the 2-core CPU VMs of benchmarks/NOTES.md:
+#: fewer calls against fewer padded slots (a 60-s GA call on the 2-core CPU VMs of docs/performance.md:
 #: ≈ 0 on one, ≈ 1.3 on another)
 CALL_OVERHEAD = 1.0
 
@@ -118,7 +118,7 @@ class PopulationEvaluator:
     * ``"split"`` (``"auto"`` on CPU devices): ``nd × (2, 3, 4)`` chromosomes (those up to ``batch``
       per device, at least the first), and a call of n chromosomes is the calls of :func:`call_plan` (a generation of 9 is a
       call of 6 and one of 4). On a CPU a call costs in proportion to its batch from 2 per device on,
-      so padding is what costs, not the number of calls (``benchmarks/call_cost.py``).
+      so padding is what costs, not the number of calls (docs/performance.md).
     * ``"powers"`` (``"auto"`` elsewhere): ``2nd, 4nd, 8nd, …, batch``, a call of n running on the
       smallest that holds n (chunks of ``batch`` first).
 
@@ -276,7 +276,7 @@ class PopulationEvaluator:
         threads (default: the CPUs this process may use) as soon as it is lowered, so that XLA's
         compilations (which release the GIL) overlap each other and the next size's tracing. A GA
         uses every size (its late generations are small), and two compilations on two cores take
-        about the time of one (benchmarks/NOTES.md); sizes already compiled are skipped."""
+        about the time of one (docs/performance.md); sizes already compiled are skipped."""
 
         t0 = time.perf_counter()
         cpus = xla_setup.usable_cores()

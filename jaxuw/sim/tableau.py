@@ -9,9 +9,9 @@ An s-stage explicit method advances x' = f(t, x) by
 Dormand–Prince 5(4) pair (6 stages; its 7th, FSAL stage only serves the embedded error estimate,
 which a fixed step does not use). ``"srk4"`` (the multirate policy's coarse step) is a 7-stage method of
 order 4 whose stability interval on the negative real axis is [−14.5, 0] instead of RK4's [−2.79, 0]
-(designed by ``scripts/design_srk4.py``); ``"qsrk5"`` (the window step) a 7-stage method of order 5
+(designed by ``tools/design_srk4.py``); ``"qsrk5"`` (the window step) a 7-stage method of order 5
 whose linear transfer functions match the exact step's for hλ ∈ [−2.15, 0] (designed by
-``scripts/design_qsrk5.py``; both in docs/MODEL.md §4.2). All four are used by the generic step
+``tools/design_qsrk5.py``; both in docs/MODEL.md §4.2). All four are used by the generic step
 (:func:`jaxuw.sim.integrators.explicit_rk_step`) and by the fused 2-link kernel (:mod:`jaxuw.sim.kernel`).
 """
 
@@ -56,7 +56,7 @@ DP5 = Tableau(
     order=5,
 )
 
-#: Extended-stability RK4 (``scripts/design_srk4.py``): order 4 with 7 stages; stability function
+#: Extended-stability RK4 (``tools/design_srk4.py``): order 4 with 7 stages; stability function
 #: R(z) = Σ_{k≤4} z^k/k! + α5 z⁵ + α6 z⁶ + α7 z⁷, α = (5.85721795e-3, 3.90448291e-4, 9.65111798e-6), chosen so
 #: that |R(x)| ≤ 1 on [−14.566, 0] and ≤ 0.99 on [−14.566, −0.5]; among the tableaux with that R, one with
 #: small 5th-order error coefficients (‖τ₅‖ = 3.6e-3 against RK4's 2.2e-2) and stage polynomials
@@ -116,7 +116,7 @@ SRK4 = Tableau(
     order=4,
 )
 
-#: Quasi-static RK5 (``scripts/design_qsrk5.py``; the multirate policy's window step): order 5 with 7 stages,
+#: Quasi-static RK5 (``tools/design_qsrk5.py``; the multirate policy's window step): order 5 with 7 stages,
 #: whose linear transfer functions match the exact ones on z = hλ ∈ [−2.15, 0]: R(z) = e^z and
 #: bᵀ(I − zA)⁻¹cᵏ = k! φ_{k+1}(z) for k = 1, 2 (φ_j the exponential-integrator functions), within
 #: 2.1e-4 relative (DP5's R: 0.52 off at z = −2.15, 1.1e-2 at −1.34). These functions fix how a stiff

@@ -1,6 +1,6 @@
 """Design of ``"srk4"``, the coarse step of the multirate policy: 7 stages, order 4, real stability to −14.5.
 
-    python scripts/design_srk4.py [--stages 7] [--trials 60]     (about 10 minutes, one core)
+    python tools/design_srk4.py [--stages 7] [--trials 60]     (about 10 minutes, one core)
 
 Why (docs/MODEL.md §4.2): before the evaluation window the step is limited by stability, not accuracy.
 The closed loop's fastest modes are real (the observer's ê3, up to |λ| ≈ 5500 s⁻¹ in the GA box) and its

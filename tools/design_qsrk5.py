@@ -1,7 +1,7 @@
 """Design of ``"qsrk5"``, the window step of the multirate policy: 7 stages, order 5, exact-like response
 of a stiff mode to slow forcing for z = hλ ∈ [−2.15, 0].
 
-    python scripts/design_qsrk5.py [--stages 7] [--span 2.15] [--starts 12] [--seed 3]   (about 5 minutes)
+    python tools/design_qsrk5.py [--stages 7] [--span 2.15] [--starts 12] [--seed 3]   (about 5 minutes)
 
 Why (docs/MODEL.md §4.2): inside the evaluation window the DO-error metric f̃_T reads the observer state
 ê3, the closed loop's stiff mode (|λ| up to ≈ 5400 s⁻¹ over the GA box), which follows an equilibrium
