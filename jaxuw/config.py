@@ -213,7 +213,7 @@ def _number(field: str, value) -> float:
     return float(value)
 
 
-def _build(cls, section: str, data: dict[str, Any], base):
+def _build(cls, section: str, data: dict[str, Any], base, n_links: int | None = None):
     names = _field_names(cls)
     kw = {}
     if section == "task" and "waypoints" in data:  # a CSV file: inline waypoints (and the duration)
@@ -221,7 +221,7 @@ def _build(cls, section: str, data: dict[str, Any], base):
         path = data.pop("waypoints")
         if not isinstance(path, str):
             raise ConfigError(f"task.waypoints: must be a file name (got {path!r})")
-        wt, wphi = read_waypoints(path)
+        wt, wphi = read_waypoints(path, n_links)
         data.setdefault("waypoint_t", list(wt))
         data.setdefault("waypoint_phi", [list(r) for r in wphi])
         data.setdefault("trajectory", "waypoints")
@@ -247,7 +247,8 @@ def from_dict(data: dict[str, Any], base: Config | None = None) -> Config:
     if not isinstance(data, dict):
         raise ConfigError("configuration must be a table of sections")
     kw, nested = {}, []
-    for section, values in data.items():
+    # the task after the plant: a waypoints file is checked against the arm's number of links
+    for section, values in sorted(data.items(), key=lambda item: item[0] == "task"):
         if section not in SECTIONS:
             _unknown("", section, SECTIONS)
         if not isinstance(values, dict):
@@ -259,7 +260,8 @@ def from_dict(data: dict[str, Any], base: Config | None = None) -> Config:
         elif section == "pd_gains":
             kw["pd_gains"] = parse_pd_gains(values, cfg.pd_gains)
         else:
-            kw[section] = _build(type(getattr(cfg, section)), section, values, getattr(cfg, section))
+            n = len(kw.get("plant", cfg.plant).m_dry)
+            kw[section] = _build(type(getattr(cfg, section)), section, values, getattr(cfg, section), n)
     for section, values in nested:  # on top of their object's own section
         home, attr = HOMES[section]
         obj = kw.get(home, getattr(cfg, home))

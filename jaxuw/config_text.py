@@ -15,11 +15,13 @@ class ConfigError(ValueError):
 
 
 def read_waypoints(path: str, n_links: int | None = None):
-    """Waypoints from a CSV file: columns t, phi1 … phin (rad), one row per waypoint, t strictly
-    increasing; blank lines and ``#`` comments are skipped, and a first line starting with ``t`` is a
-    header. Returns (t, phi) as tuples; any problem is one ConfigError line naming file and line."""
+    """Waypoints from a CSV file: an optional header ``t, phi1, …, phin``, then one row per waypoint,
+    t (s) strictly increasing and one angle (rad) per joint; blank lines and ``#`` comments are
+    skipped, and a first line whose first cell is not a number is the header. With ``n_links`` the
+    file must have exactly that many angle columns. Returns (t, phi) as tuples; any problem is one
+    ConfigError line naming the file, the line and, where one cell is at fault, its column."""
     try:
-        with open(path, encoding="utf-8") as fh:
+        with open(path, encoding="utf-8-sig") as fh:
             lines = fh.read().splitlines()
     except FileNotFoundError:
         raise ConfigError(f"task.waypoints: no such file {path!r}") from None
@@ -27,32 +29,61 @@ def read_waypoints(path: str, n_links: int | None = None):
         raise ConfigError(
             f"task.waypoints: cannot read {path!r}: {getattr(exc, 'strerror', None) or exc}"
         ) from None
-    rows, width = [], None
+
+    def fail(no, what):
+        raise ConfigError(f"{path} line {no}: {what}")
+
+    def columns(n):
+        return ["t", *(f"phi{j}" for j in range(1, n + 1))]
+
+    def header_rule(n):
+        return f"header must be {', '.join(columns(n))}" + ("" if n_links else "[, …]")
+
+    rows, names, last_no = [], None, 0
     for no, line in enumerate(lines, 1):
         text = line.split("#", 1)[0].strip()
-        if not text or (not rows and width is None and text.lower().startswith("t")):
+        if not text:
             continue
         cells = [c.strip() for c in text.split(",")]
-        try:
-            vals = [float(c) for c in cells]
-        except ValueError:
-            bad = next(c for c in cells if not _is_float(c))
-            raise ConfigError(f"{path}:{no}: not a number: {bad!r}") from None
-        if not all(math.isfinite(v) for v in vals):
-            raise ConfigError(f"{path}:{no}: must be finite numbers")
-        width = width or len(vals)
-        want = (n_links + 1) if n_links else width
-        if len(vals) != want or len(vals) < 2:
-            raise ConfigError(
-                f"{path}:{no}: expected {want} columns (t, phi1 … phi{want - 1}), got {len(vals)}"
+        if len(cells) == 1 and ";" in text:
+            fail(no, "no commas: the cells of a line are separated by commas")
+        if names is None and not rows and cells[0] and not _is_float(cells[0]):  # the header
+            n = n_links or max(len(cells) - 1, 1)
+            for i, want in enumerate(columns(n)):
+                if i >= len(cells):
+                    fail(no, f"missing column {want!r} ({header_rule(n)})")
+                if cells[i].lower() != want:
+                    fail(no, f"column {i + 1} is {cells[i]!r}, expected {want!r} ({header_rule(n)})")
+            if len(cells) > n + 1:
+                fail(no, f"unexpected column {cells[n + 1]!r} for a {n}-link arm ({header_rule(n)})")
+            names = columns(n)
+            continue
+        names = names or columns(n_links or max(len(cells) - 1, 1))
+        if len(cells) != len(names):
+            fail(
+                no, f"{len(cells)} cell{'s' * (len(cells) != 1)}, expected {len(names)} ({', '.join(names)})"
             )
+        vals = []
+        for i, c in enumerate(cells):
+            if not _is_float(c):
+                fail(no, f"column {i + 1} ({names[i]}): " + ("empty" if not c else f"not a number: {c!r}"))
+            vals.append(float(c))
+            if not math.isfinite(vals[-1]):
+                fail(no, f"column {i + 1} ({names[i]}): must be a finite number (got {c!r})")
         if rows and vals[0] <= rows[-1][0]:
-            raise ConfigError(
-                f"{path}:{no}: t must be strictly increasing (t = {vals[0]:g} after {rows[-1][0]:g})"
+            fail(
+                no,
+                f"column 1 (t): must be strictly increasing (t = {vals[0]:g} after t = {rows[-1][0]:g} "
+                f"on line {last_no})",
             )
         rows.append(vals)
+        last_no = no
+    if not rows:
+        what = "no waypoints" if any(line.strip() for line in lines) else "empty file"
+        want = ", ".join(names or columns(n_links or 1)) + ("" if names or n_links else ", …")
+        raise ConfigError(f"{path}: {what}: needs at least 2 waypoints, one line each of {want}")
     if len(rows) < 2:
-        raise ConfigError(f"{path}: needs at least 2 waypoints (got {len(rows)})")
+        fail(last_no, "the only waypoint: the file needs at least 2")
     return tuple(r[0] for r in rows), tuple(tuple(r[1:]) for r in rows)
 
 

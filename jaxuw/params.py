@@ -387,7 +387,7 @@ def _tolist(x):
         return [float(x)]
 
 
-#: GA-tuned gains reported by the paper (§5).
+#: The GA gains the paper reports (§5): `paper-ga`, labelled paper-GA in comparisons.
 PAPER_GA = Gains(K1=1.0, K2=19.0, psi=470.0, gamma=(0.5625, 0.0566), mu=47.0, B=27.0)
 #: Manually tuned gains reported by the paper (§5).
 PAPER_MANUAL = Gains(K1=5.0, K2=20.0, psi=400.0, gamma=(0.5, 0.05), mu=40.0, B=20.0)

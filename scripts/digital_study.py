@@ -78,8 +78,8 @@ def measure(gains, cfg: Config):
     n = cfg.task.duration * cfg.controller.rate_hz if cfg.controller.sampled else 0
     at_limit = [v / n for v in m["samples_at_limit"]] if "samples_at_limit" in m and n else [0.0, 0.0]
     return dict(
-        e1=m["max_abs_e1_last10"],
-        ft=m["max_abs_do_error_last10"],
+        e1=m["max_abs_e1_window"],
+        ft=m["max_abs_do_error_window"],
         peak=m["tau_peak"],
         rms=m["tau_rms"],
         at_limit=at_limit,

@@ -28,7 +28,7 @@ quickstart = nb(
     [
         (
             "md",
-            "# jaxuw quickstart\n\nSimulate the paper's GA-tuned gains on the paper's scenario (60 s, current stepping "
+            "# jaxuw quickstart\n\nSimulate the paper's GA gains (paper-GA) on the paper's scenario (60 s, current stepping "
             "from 0.5 to 1.5 m/s near t = 34 s) and look at tracking and disturbance estimation.",
         ),
         ("code", SWITCH),
@@ -84,7 +84,7 @@ tune_compare = nb(
         (
             "md",
             "# A small GA, its convergence, and the comparison table\n\nThe same GA as `jaxuw tune`, driven from "
-            "Python with a per-generation callback; then GA-tuned vs paper-manual vs PD.",
+            "Python with a per-generation callback; then these tuned gains (`tuned (this run)`) vs paper-manual vs PD.",
         ),
         ("code", SWITCH),
         (

@@ -23,10 +23,19 @@ import numpy as np
 import jaxuw
 from jaxuw.config import from_dict
 from jaxuw.params import PAPER_PD
-from jaxuw.report.compare import compare, comparison_markdown, load_best_gains, load_run_config, read_history
+from jaxuw.report.compare import (
+    TUNED_LABEL,
+    compare,
+    comparison_markdown,
+    load_best_gains,
+    load_run_config,
+    read_history,
+)
 from jaxuw.run.io import atomic_write_text
 
 PAPER = {"e1": (8.14e-4, 8.24e-4), "tau": (7.5, 1.5), "pd_ratio": 20.0}
+#: What the captions of the figures whose y-range skips the start-up spike say about it.
+STARTUP = "the torque axes fit t ≥ 1 s, past the start-up spike"
 
 
 def peak_after(trace, t0):
@@ -56,7 +65,7 @@ def _pair(x, fmt=".3g"):
 def explanations(cfg, e1, e1_ratio, paper_ga, ratio, pd, tau_late, ga, man, fdis_late, grav_peak, dphi_d0):
     """Each sentence is chosen by a condition on the measured numbers it cites."""
     out = []
-    pe1 = np.asarray(paper_ga.metrics["max_abs_e1_last10"])
+    pe1 = np.asarray(paper_ga.metrics["max_abs_e1_window"])
     paper_e1 = np.asarray(PAPER["e1"])
     if e1_ratio.max() < 1:
         word = "smaller than"
@@ -65,7 +74,7 @@ def explanations(cfg, e1, e1_ratio, paper_ga, ratio, pd, tau_late, ga, man, fdis
     else:
         word = "mixed against"
     s = (
-        f"- **Tracking error.** The GA-tuned max|e1| is {word} the paper's ({e1_ratio[0]:.2g}× and "
+        f"- **Tracking error.** With the gains tuned in this run max|e1| is {word} the paper's ({e1_ratio[0]:.2g}× and "
         f"{e1_ratio[1]:.2g}× the reported values)."
     )
     if (pe1 < paper_e1).all():
@@ -84,7 +93,7 @@ def explanations(cfg, e1, e1_ratio, paper_ga, ratio, pd, tau_late, ga, man, fdis
             "the paper's simulation rather than to the dynamics."
         )
     out.append(s)
-    pd_e1 = np.asarray(pd["max_abs_e1_last10"])
+    pd_e1 = np.asarray(pd["max_abs_e1_window"])
     est = fdis_late / PAPER_PD.Kp
     s = (
         f"- **PD ratio.** PD leaves max|e1| = {_pair(pd_e1)} rad, the proposed controller {_pair(np.asarray(e1))}: "
@@ -134,7 +143,7 @@ def explanations(cfg, e1, e1_ratio, paper_ga, ratio, pd, tau_late, ga, man, fdis
     out.append(s)
     better = ga["fitness"] < man["fitness"]
     s = (
-        f"- **GA vs manual.** Under the same fitness the GA-tuned gains score {ga['fitness']:.4g} and the manual "
+        f"- **GA vs manual.** Under the same fitness the gains tuned in this run score {ga['fitness']:.4g} and the manual "
         f"ones {man['fitness']:.4g}: the GA result is {'better' if better else 'not better'} (paper: better). The "
         f"paper's own GA gains score {paper_ga.fitness:.4g}"
     )
@@ -163,7 +172,7 @@ def calibrated_preset_rows(cfg):
         task=dataclasses.replace(pcfg.task, duration=cfg.task.duration, eval_window=cfg.task.eval_window)
     )
     r = jaxuw.simulate(jaxuw.PAPER_GA, config=pcfg, trace=True)
-    e1, tau = r.metrics["max_abs_e1_last10"], peak_after(r.trace, 1.0)
+    e1, tau = r.metrics["max_abs_e1_window"], peak_after(r.trace, 1.0)
     return [
         f"| paper-GA gains, calibrated preset (`examples/paper_calibrated.toml`): max\\|e1\\| (rad); "
         f"peak \\|τ\\| after 1 s (N·m) | {PAPER['e1'][0]:.3g}, {PAPER['e1'][1]:.3g}; within {PAPER['tau'][0]}, "
@@ -205,12 +214,12 @@ def calibration_lines(rows):
 
 def report(out, cfg, rows, traces, run_dir, tune_wall, calibration=None):
     by = {r["controller"]: r for r in rows}
-    ga, man, pd = by["GA-tuned"], by["paper-manual"], by["PD"]
+    ga, man, pd = by[TUNED_LABEL], by["paper-manual"], by["PD"]
     paper_ga = jaxuw.simulate(jaxuw.PAPER_GA, config=cfg)
-    e1 = ga["max_abs_e1_last10"]
-    ratio = np.array(pd["max_abs_e1_last10"]) / np.array(e1)
-    tau_late = peak_after(traces["GA-tuned"], 1.0)
-    tr = traces["GA-tuned"]
+    e1 = ga["max_abs_e1_window"]
+    ratio = np.array(pd["max_abs_e1_window"]) / np.array(e1)
+    tau_late = peak_after(traces[TUNED_LABEL], 1.0)
+    tr = traces[TUNED_LABEL]
     late = tr["t"] >= min(40.0, 0.5 * cfg.task.duration)
     fdis_late = np.abs(tr["f_dis"][late]).max(axis=0)
     e1_ratio = np.array(e1) / np.array(PAPER["e1"])
@@ -231,17 +240,17 @@ def report(out, cfg, rows, traces, run_dir, tune_wall, calibration=None):
         "",
         "| quantity | paper | jaxuw |",
         "|---|---|---|",
-        f"| max\\|e1\\| link 1, last {cfg.task.eval_window:g} s, GA-tuned (rad) | {PAPER['e1'][0]:.3g} | {e1[0]:.3g} |",
-        f"| max\\|e1\\| link 2, last {cfg.task.eval_window:g} s, GA-tuned (rad) | {PAPER['e1'][1]:.3g} | {e1[1]:.3g} |",
+        f"| max\\|e1\\| link 1, last {cfg.task.eval_window:g} s, gains tuned in this run (rad) | {PAPER['e1'][0]:.3g} | {e1[0]:.3g} |",
+        f"| max\\|e1\\| link 2, last {cfg.task.eval_window:g} s, gains tuned in this run (rad) | {PAPER['e1'][1]:.3g} | {e1[1]:.3g} |",
         f"| same with the paper's GA gains (rad) | {PAPER['e1'][0]:.3g}, {PAPER['e1'][1]:.3g} | "
-        f"{paper_ga.metrics['max_abs_e1_last10'][0]:.3g}, {paper_ga.metrics['max_abs_e1_last10'][1]:.3g} |",
+        f"{paper_ga.metrics['max_abs_e1_window'][0]:.3g}, {paper_ga.metrics['max_abs_e1_window'][1]:.3g} |",
         f"| peak \\|τ1\\|, \\|τ2\\| after the first second (N·m) | within {PAPER['tau'][0]}, {PAPER['tau'][1]} | "
         f"{tau_late[0]:.3g}, {tau_late[1]:.3g} |",
         f"| peak \\|τ1\\|, \\|τ2\\| including the start-up transient (N·m) | — | "
         f"{ga['tau_peak'][0]:.3g}, {ga['tau_peak'][1]:.3g} |",
         f"| PD / proposed, max\\|e1\\| last {cfg.task.eval_window:g} s, per link | about {PAPER['pd_ratio']:.0f}× | "
         f"{ratio[0]:.0f}×, {ratio[1]:.0f}× |",
-        f"| fitness (eq. 40): GA-tuned / paper-GA gains / manual | GA better than manual | "
+        f"| fitness (eq. 40): {TUNED_LABEL} / paper-GA / paper-manual | GA better than manual | "
         f"{ga['fitness']:.4g} / {paper_ga.fitness:.4g} / {man['fitness']:.4g} |",
         *calibrated_preset_rows(cfg),
         "",
@@ -261,12 +270,24 @@ def report(out, cfg, rows, traces, run_dir, tune_wall, calibration=None):
     for stem, cap in [
         ("fig05_current", "Water current (Fig. 5)"),
         ("fig06_convergence", "GA convergence (Fig. 6)"),
-        ("fig07_08_tracking", "Trajectories and tracking errors (Figs. 7–8)"),
-        ("fig09_10_disturbance", "Disturbance, estimate and DO error (Figs. 9–10)"),
-        ("fig11_torques", "Input torques (Fig. 11)"),
-        ("fig12_errors_ga_vs_manual", "Tracking errors, GA vs manual (Fig. 12)"),
-        ("fig14_torques_ga_vs_manual", "Torques, GA vs manual (Fig. 14)"),
-        ("fig15_16_pd_vs_proposed", "Tracking errors, PD vs proposed (Figs. 15–16)"),
+        ("fig07_08_tracking", "Trajectories and tracking errors, gains tuned in this run (Figs. 7–8)"),
+        (
+            "fig09_10_disturbance",
+            "Disturbance, its DO estimate and the DO error, gains tuned in this run (Figs. 9–10); " + STARTUP,
+        ),
+        ("fig11_torques", "Input torques, gains tuned in this run (Fig. 11); " + STARTUP),
+        (
+            "fig12_errors_ga_vs_manual",
+            "Tracking errors, gains tuned in this run vs the paper's manual gains (Fig. 12)",
+        ),
+        (
+            "fig14_torques_ga_vs_manual",
+            "Input torques, gains tuned in this run vs the paper's manual gains (Fig. 14); " + STARTUP,
+        ),
+        (
+            "fig15_16_pd_vs_proposed",
+            "Tracking errors, PD vs the proposed controller with the gains tuned in this run (Figs. 15–16)",
+        ),
     ]:
         if os.path.exists(os.path.join(out, stem + ".png")):
             lines += [f"![{cap}]({stem}.png)", "", f"*{cap}*", ""]

@@ -110,7 +110,7 @@ def main():
                 "model": model,
                 "f_dis_peak": fd.max(axis=0).tolist(),
                 "f_dis_peak_window": fd[w].max(axis=0).tolist(),
-                "max_abs_e1": r.metrics["max_abs_e1_last10"],
+                "max_abs_e1": r.metrics["max_abs_e1_window"],
                 "fitness": r.fitness,
             }
         )

@@ -109,7 +109,7 @@ def test_quick_study_writes_a_consistent_report(tmp_path):
         ),
     )
     np.testing.assert_allclose(
-        [float(ref[0]["e1_1"]), float(ref[0]["e1_2"])], sim.metrics["max_abs_e1_last10"], rtol=1e-9
+        [float(ref[0]["e1_1"]), float(ref[0]["e1_2"])], sim.metrics["max_abs_e1_window"], rtol=1e-9
     )
     # the solver hypothesis is live: at ode45's tolerances the DO-error metric (so the fitness) is far
     # from the converged one, while the tracking error agrees to ~1e-6
@@ -149,7 +149,7 @@ def test_quick_study_writes_a_consistent_report(tmp_path):
         config=from_dict({"task": {"duration": 2.0, "eval_window": 1.0}, "controller": {"rate_hz": 1000.0}}),
     )
     np.testing.assert_allclose(
-        [float(samp["e1_1"]), float(samp["e1_2"])], digital.metrics["max_abs_e1_last10"], rtol=1e-9
+        [float(samp["e1_1"]), float(samp["e1_2"])], digital.metrics["max_abs_e1_window"], rtol=1e-9
     )
     assert "Sampled 1 kHz" in (tmp_path / "CALIBRATION.md").read_text()
 
@@ -181,18 +181,18 @@ def test_report_explanations_follow_the_numbers():
     from jaxuw.config import Config
 
     class Sim:  # the paper-GA simulation's result
-        metrics = {"max_abs_e1_last10": [5e-5, 1e-5]}
+        metrics = {"max_abs_e1_window": [5e-5, 1e-5]}
         fitness = 0.003
 
     def lines(fdis, grav, e1=(2e-8, 5e-9), tau=(36.0, 12.0), ga_fit=0.002, man_fit=0.005):
         e1 = np.array(e1)
-        pd = {"max_abs_e1_last10": [0.47, 0.14]}
+        pd = {"max_abs_e1_window": [0.47, 0.14]}
         return rep.explanations(
             Config(),
             e1,
             e1 / np.array(rep.PAPER["e1"]),
             Sim(),
-            np.array(pd["max_abs_e1_last10"]) / e1,
+            np.array(pd["max_abs_e1_window"]) / e1,
             pd,
             np.array(tau),
             {"fitness": ga_fit, "tau_peak": [596.0, 31.0]},

@@ -18,8 +18,8 @@ def test_simulate_writes_metrics_and_trace(tmp_path):
     assert "fitness" in r.stdout
     m = json.loads((out / "metrics.json").read_text())
     for key in (
-        "max_abs_e1_last10",
-        "max_abs_do_error_last10",
+        "max_abs_e1_window",
+        "max_abs_do_error_window",
         "fitness",
         "diverged",
         "gains",
@@ -27,7 +27,9 @@ def test_simulate_writes_metrics_and_trace(tmp_path):
         "jaxuw_version",
     ):
         assert key in m
-    assert len(m["max_abs_e1_last10"]) == 2 and m["diverged"] is False and np.isfinite(m["fitness"])
+    assert len(m["max_abs_e1_window"]) == 2 and m["diverged"] is False and np.isfinite(m["fitness"])
+    # the window is task.eval_window (0.5 s here): no metric name or label carries another length
+    assert not [k for k in m if "last" in k] and "max|e1|, last 0.5 s" in r.stdout, (list(m), r.stdout)
     assert m["gains"] == {
         "K1": 1.0,
         "K2": 19.0,

@@ -22,10 +22,11 @@ FIGURES = [
 ]
 
 
-def check_rows(rows):
-    assert [r["controller"] for r in rows] == ["GA-tuned", "paper-manual", "PD"]
+def check_rows(rows, ga="paper-GA"):
+    """Three finite rows; the GA gains are the paper's (``paper-GA``) or a run's (``tuned (this run)``)."""
+    assert [r["controller"] for r in rows] == [ga, "paper-manual", "PD"]
     for r in rows:
-        for key in ("max_abs_e1_last10", "max_abs_do_error_last10", "tau_peak", "tau_rms"):
+        for key in ("max_abs_e1_window", "max_abs_do_error_window", "tau_peak", "tau_rms"):
             assert len(r[key]) == 2 and np.isfinite(r[key]).all()
         assert np.isfinite(r["fitness"]) and r["diverged"] is False
 
@@ -42,7 +43,7 @@ def test_compare_api_writes_everything(tmp_path):
     md = (tmp_path / "comparison.md").read_text()
     assert md.count("\n| ") == 4  # header + 3 controllers
     # the PD baseline tracks far worse than the proposed controller
-    assert res["rows"][2]["max_abs_e1_last10"][0] > 10 * res["rows"][0]["max_abs_e1_last10"][0]
+    assert res["rows"][2]["max_abs_e1_window"][0] > 10 * res["rows"][0]["max_abs_e1_window"][0]
 
 
 def test_tune_then_compare_and_plot_cli(tmp_path):
@@ -54,13 +55,14 @@ def test_tune_then_compare_and_plot_cli(tmp_path):
     out = tmp_path / "cmp"
     r = run_cli(["compare", "--gains-file", str(run / "best.json"), *SCENARIO, "--out", str(out)])
     assert r.returncode == 0, r.stderr
-    assert "GA-tuned" in r.stdout and "max|e1|" in r.stdout and "\\|" not in r.stdout  # a plain table
+    assert "tuned (this run)" in r.stdout and "paper-GA" not in r.stdout  # the run's gains, not the paper's
+    assert "max|e1|" in r.stdout and "\\|" not in r.stdout  # a plain table
     again = run_cli(["compare", "--gains-file", str(run / "best.json"), *SCENARIO, "--out", str(out)])
     assert again.returncode == 2 and "is not empty" in again.stderr and "--force" in again.stderr
     for stem in FIGURES + ["fig06_convergence"]:
         assert (out / f"{stem}.png").stat().st_size > 1000 and (out / f"{stem}.pdf").stat().st_size > 1000
     rows = json.loads((out / "comparison.json").read_text())["rows"]
-    check_rows(rows)
+    check_rows(rows, ga="tuned (this run)")
     best = json.loads((run / "best.json").read_text())
     assert rows[0]["gains"] == best["gains"]
     r = run_cli(["plot", str(run)])
@@ -112,6 +114,8 @@ def test_reproduce_paper_script_quick(tmp_path):
     assert ("Calibration." in names) == os.path.exists(os.path.join(ROOT, "docs", "calibration.csv"))
     for stem in FIGURES + ["fig06_convergence"]:
         assert f"({stem}.png)" in rep and (tmp_path / f"{stem}.png").stat().st_size > 1000
+    # the run's own gains are "tuned (this run)"; the paper's published ones "paper-GA"
+    assert "GA-tuned" not in rep and "| tuned (this run) |" in rep and "paper-GA" in rep
 
 
 def test_compare_and_plot_reject_bad_files_before_writing(tmp_path):
@@ -152,3 +156,65 @@ def test_plotting_leaves_the_matplotlib_backend_alone():
         env={**os.environ, "MPLBACKEND": "svg"},
     )
     assert r.returncode == 0, r.stderr
+
+
+def synthetic_trace(scale, n=500):
+    """A trace dict like simulate(trace=True)'s: e1(0) = 0 exactly, errors of size ``scale``."""
+    t = np.linspace(0.0, 10.0, n)
+    e1 = scale * np.stack([np.sin(t), 0.5 * np.sin(1.3 * t)], axis=1)
+    phi_d = np.stack([3 * np.sin(0.5 * t), 3 * np.cos(0.5 * t)], axis=1)
+    tau = np.stack([10 * np.sin(t), 2 * np.cos(t)], axis=1)
+    tau[0] = (500.0, -80.0)  # the start-up spike
+    return {
+        "t": t,
+        "phi_d": phi_d,
+        "phi": phi_d - e1,
+        "e1": e1,
+        "tau": tau,
+        "f_dis": tau,
+        "fhat": tau + 1e-3,
+        "ftilde": np.full_like(tau, -1e-3) * np.sin(t)[:, None],
+        "v_w": np.ones((n, 2)),
+    }
+
+
+def test_figures_log_floor_legends_off_the_curves_and_plain_titles(tmp_path, monkeypatch):
+    """Log |error| axes start at the data's floor (1st percentile), not at the 1e-16 of e1(0) = 0;
+    each figure has one legend, outside every axes; titles carry no working notes; the run's gains
+    are labelled "tuned (this run)"."""
+    from matplotlib.text import Text
+
+    from jaxuw.report import plotting
+
+    figs = {}
+    monkeypatch.setattr(plotting, "_save", lambda fig, folder, stem: figs.setdefault(stem, fig) and [])
+    traces = {
+        "tuned (this run)": synthetic_trace(1e-8),
+        "paper-manual": synthetic_trace(1e-5),
+        "PD": synthetic_trace(1e-1),
+    }
+    plotting.all_figures(traces, str(tmp_path))
+    assert set(figs) == set(FIGURES)
+    for stem, fig in figs.items():
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        texts = [t.get_text() for t in fig.findobj(Text)]
+        assert not [t for t in texts if "fitted" in t or "GA-tuned" in t or ";" in t], (stem, texts)
+        for ax in fig.axes:
+            if ax.get_yscale() == "log":
+                lows = [np.abs(line.get_ydata()).min() for line in ax.get_lines()]
+                assert ax.get_ylim()[0] > 1e-12 and ax.get_ylim()[0] == pytest.approx(min(lows)), stem
+        if stem == "fig05_current":
+            continue
+        assert [ax.get_legend() for ax in fig.axes] == [None] * len(fig.axes) and len(fig.legends) == 1, stem
+        box = fig.legends[0].get_window_extent(renderer)
+        assert not [ax for ax in fig.axes if box.overlaps(ax.get_window_extent(renderer))], stem
+        labels = [t.get_text() for t in fig.legends[0].get_texts()]
+        assert stem == "fig09_10_disturbance" or any("tuned (this run)" in la for la in labels), (
+            stem,
+            labels,
+        )
+    # the 1st percentile of |e1| of the tuned gains, far above round-off
+    floor = plotting.log_floor([traces["tuned (this run)"]["e1"][:, 0]])
+    assert 1e-11 < floor < 1e-9
+    assert plotting.log_floor([np.zeros(5)]) is None

@@ -154,7 +154,7 @@ def test_three_link_config_simulates_and_tunes_end_to_end():
     assert res.populations.shape == (2, 4, 8 * 9)  # 8 genes: one γ per link
     assert len(res.best_gains.gamma) == 3 and np.isfinite(res.best_fitness)
     sim = jaxuw.simulate(res.best_gains, config=small)
-    assert len(sim.metrics["max_abs_e1_last10"]) == 3
+    assert len(sim.metrics["max_abs_e1_window"]) == 3
     np.testing.assert_allclose(sim.fitness, res.best_fitness, rtol=1e-6)
 
 

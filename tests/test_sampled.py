@@ -44,14 +44,14 @@ def test_a_fast_sample_rate_approaches_the_continuous_loop():
     torque and the Euler updates are first order in T_s)."""
     ref = _run(Config().replace(task=SHORT, sim=SimSettings(policy="uniform", dt=2.5e-5)), trace=True)
     errs, do_errs = {}, {}
-    want_do = np.array(ref.metrics["max_abs_do_error_last10"])
+    want_do = np.array(ref.metrics["max_abs_do_error_window"])
     for rate in (1e4, 1e5):  # recorded every 2.5 ms, as the reference
         res = _run(_cfg(rate_hz=rate).replace(sim=SimSettings(dt=2.5e-5)), trace=True)
         np.testing.assert_allclose(res.trace["t"], ref.trace["t"], rtol=0, atol=1e-12)
         errs[rate] = np.abs(res.trace["phi"] - ref.trace["phi"]).max()
-        do_errs[rate] = np.abs(np.array(res.metrics["max_abs_do_error_last10"]) - want_do).max()
+        do_errs[rate] = np.abs(np.array(res.metrics["max_abs_do_error_window"]) - want_do).max()
         np.testing.assert_allclose(
-            res.metrics["max_abs_e1_last10"], ref.metrics["max_abs_e1_last10"], rtol=0.05
+            res.metrics["max_abs_e1_window"], ref.metrics["max_abs_e1_window"], rtol=0.05
         )
     # first order: 10x closer at 10x the rate
     assert errs[1e5] < 2e-5 and errs[1e5] < 0.2 * errs[1e4], errs

@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import os
+import re
 
 import jax
 import jax.numpy as jnp
@@ -72,34 +73,76 @@ def test_toml_file_relative_path_duration_and_inline_round_trip(tmp_path):
     assert from_dict(load_toml(str(tmp_path / "copy.toml"))) == cfg
 
 
-@pytest.mark.parametrize(
-    "body,needle",
-    [
-        (None, "no such file"),
-        ("0, 0, 1\n1, x, 2\n", ":2: not a number: 'x'"),
-        ("0, 0, 1\n2, 0, 2\n1, 0, 3\n", ":3: t must be strictly increasing"),
-        ("t, phi1, phi2\n0, 0, 1\n1, 0\n", ":3: expected 3 columns"),
-        ("0, 0, 1\n", "needs at least 2 waypoints"),
-    ],
-)
-def test_bad_waypoint_files_are_one_line_with_the_line(tmp_path, body, needle):
+BAD_FILES = [
+    (None, "task.waypoints: no such file '{csv}'"),
+    ("t, phi1\n0, 0\n1, 0.5\n", "{csv} line 1: missing column 'phi2' (header must be t, phi1, phi2)"),
+    ("# t, phi1\n0, 0\n1, 0.5\n", "{csv} line 2: 2 cells, expected 3 (t, phi1, phi2)"),
+    ("time, phi1, phi2\n0, 0, 1\n", "{csv} line 1: column 1 is 'time', expected 't' (header must be"),
+    ("t, phi1, phi2\n0, 0, 1\n\n1, x, 2\n", "{csv} line 4: column 2 (phi1): not a number: 'x'"),
+    ("0, 0, 1\n1, 0, \n", "{csv} line 2: column 3 (phi2): empty"),
+    ("0, 0, 1\n1, nan, 2\n", "{csv} line 2: column 2 (phi1): must be a finite number (got 'nan')"),
+    (
+        "0, 0, 1\n2, 0, 2\n# a comment\n2, 0, 3\n",
+        "{csv} line 4: column 1 (t): must be strictly increasing (t = 2 after t = 2 on line 2)",
+    ),
+    ("t, phi1, phi2\n0, 0, 1\n1, 0\n", "{csv} line 3: 2 cells, expected 3 (t, phi1, phi2)"),
+    ("0, 0, 1\n1, 0, 1, 2\n", "{csv} line 2: 4 cells, expected 3 (t, phi1, phi2)"),
+    ("0; 0; 1\n1; 0; 1\n", "{csv} line 1: no commas: the cells of a line are separated by commas"),
+    ("", "{csv}: empty file: needs at least 2 waypoints, one line each of t, phi1, phi2"),
+    ("t, phi1, phi2\n", "{csv}: no waypoints: needs at least 2 waypoints"),
+    ("t, phi1, phi2\n0, 0, 1\n", "{csv} line 2: the only waypoint: the file needs at least 2"),
+]
+
+
+def _bad_file(tmp_path, body, needle):
     csv = tmp_path / "w.csv"
     if body is not None:
         csv.write_text(body)
     (tmp_path / "w.toml").write_text('[task]\nwaypoints = "w.csv"\neval_window = 0.5\n')
-    with pytest.raises(ConfigError, match=needle.replace("(", r"\(").replace("…", ".")):
-        from_dict(load_toml(str(tmp_path / "w.toml")))
-    r = run_cli(["simulate", "--config", str(tmp_path / "w.toml")])
-    assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    return str(tmp_path / "w.toml"), needle.format(csv=csv)
 
 
-def test_wrong_column_count_for_the_arm_and_missing_waypoints(tmp_path):
+@pytest.mark.parametrize("body,needle", BAD_FILES)
+def test_bad_waypoint_files_are_one_line_with_the_file_and_line(tmp_path, body, needle):
+    """Every malformed CSV is one ConfigError line naming the file, the line and the column at fault,
+    not a configuration key."""
+    toml, needle = _bad_file(tmp_path, body, needle)
+    with pytest.raises(ConfigError, match=re.escape(needle)) as err:
+        from_dict(load_toml(toml))
+    assert "\n" not in str(err.value) and "task.waypoint_" not in str(err.value)
+
+
+# BAD_FILES: no such file, missing column, not a number, t not increasing, short line, empty file
+@pytest.mark.parametrize("case", [0, 1, 4, 7, 8, 11])
+def test_bad_waypoint_files_exit_2_with_the_line_alone(tmp_path, case):
+    """The CLI prints that one line (no traceback) and exits 2: a missing file or column, a cell that
+    is not a number, a time not after the one before, a short line, an empty file."""
+    toml, needle = _bad_file(tmp_path, *BAD_FILES[case])
+    r = run_cli(["simulate", "--config", toml])
+    assert r.returncode == 2 and needle in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "task.waypoint_" not in r.stderr, r.stderr
+
+
+def test_waypoint_columns_follow_the_arm_and_missing_waypoints(tmp_path):
+    """The CSV's angle columns are checked against the plant's number of links, whichever section
+    comes first; without a plant (read_waypoints alone) the first line sets the width."""
     (tmp_path / "w.csv").write_text("0, 0, 1, 2\n1, 0, 1, 2\n")
-    with pytest.raises(ConfigError, match="task.waypoint_phi: each row needs 2 angles"):
+    with pytest.raises(ConfigError, match=re.escape("w.csv line 1: 4 cells, expected 3 (t, phi1, phi2)")):
         from_dict({"task": {"waypoints": str(tmp_path / "w.csv"), "eval_window": 0.5}})
+    task = {"waypoints": str(tmp_path / "w.csv"), "eval_window": 0.5}
+    task |= {k: [0.0] * 3 for k in ("amplitude", "frequency", "phase", "offset", "dphi0")}
+    plant = {"m_dry": [2.0, 0.85, 0.5], "length": [0.35, 0.31, 0.25], "radius": [0.1, 0.1, 0.08]}
+    cfg = from_dict({"task": task, "plant": plant, "gains": {"gamma3": 0.05}})  # the task before the plant
+    assert cfg.task.waypoint_phi == ((0.0, 1.0, 2.0), (0.0, 1.0, 2.0))
     with pytest.raises(ConfigError, match="needs a waypoints file"):
         from_dict({"task": {"trajectory": "waypoints"}})
     assert read_waypoints(str(tmp_path / "w.csv"))[0] == (0.0, 1.0)
+    (tmp_path / "h.csv").write_text("\ufefft, phi1, phi2, phi3\n0, 0, 1, 2\n1, 0, 1, 2\n")  # a BOM, a header
+    assert read_waypoints(str(tmp_path / "h.csv"))[1] == ((0.0, 1.0, 2.0), (0.0, 1.0, 2.0))
+    with pytest.raises(
+        ConfigError, match=re.escape("h.csv line 1: unexpected column 'phi3' for a 2-link arm")
+    ):
+        read_waypoints(str(tmp_path / "h.csv"), n_links=2)
 
 
 def test_tune_and_compare_on_the_example_waypoints(tmp_path):

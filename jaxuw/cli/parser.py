@@ -181,8 +181,9 @@ def build_parser() -> Parser:
 
     c = sub.add_parser(
         "compare",
-        help="GA-tuned vs paper-manual vs PD on one scenario, with the paper's figures",
-        description="Simulate GA-tuned (paper-GA or --gains-file), paper-manual and PD gains on one "
+        help="GA gains (the paper's or your run's) vs paper-manual vs PD on one scenario, with the paper's figures",
+        description="Simulate GA gains (the paper's, labelled paper-GA, or a run's --gains-file, labelled "
+        "'tuned (this run)'), paper-manual and PD gains on one "
         "scenario and write comparison.json, comparison.md and the paper's figures "
         "(Figs. 5, 6, 7–8, 9–10, 11, 12, 14, 15–16) as PNG and PDF.",
     )
@@ -192,8 +193,8 @@ def build_parser() -> Parser:
         metavar="RUN/best.json",
         action="append",
         default=[],
-        help="GA-tuned gains from a tune run (default: the paper's GA gains); "
-        "with --scenarios, repeat it to compare several runs",
+        help="your tuned gains, from a tune run, labelled 'tuned (this run)' (default: the paper's GA "
+        "gains, paper-GA); with --scenarios, repeat it to compare several runs, each labelled by its folder",
     )
     c.add_argument(
         "--scenarios",

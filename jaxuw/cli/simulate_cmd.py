@@ -129,11 +129,11 @@ def format_summary(res, wall: float | None = None) -> str:
     lines = [
         f"controller  {cfg.controller.kind}   gains  " + ", ".join(f"{k}={v:g}" for k, v in g.items()),
         f"scenario    {cfg.task.duration:g} s, {grid}, {cfg.sim.precision}, DO error: {cfg.controller.do_error}",
-        f"{'':28s}" + "".join(f"{f'link {j + 1}':>12s}" for j in range(len(m["max_abs_e1_last10"]))),
+        f"{'':28s}" + "".join(f"{f'link {j + 1}':>12s}" for j in range(len(m["max_abs_e1_window"]))),
         f"{f'max|e1|, last {cfg.task.eval_window:g} s (rad)':28s}"
-        + "".join(f"{v:12.4e}" for v in m["max_abs_e1_last10"]),
+        + "".join(f"{v:12.4e}" for v in m["max_abs_e1_window"]),
         f"{f'max|f~_T|, last {cfg.task.eval_window:g} s (N m)':28s}"
-        + "".join(f"{v:12.4e}" for v in m["max_abs_do_error_last10"]),
+        + "".join(f"{v:12.4e}" for v in m["max_abs_do_error_window"]),
         f"{'fitness (eq. 40)':28s}{m['fitness']:12.6g}" + ("   DIVERGED" if m["diverged"] else ""),
     ]
     if "conditioning" in m:

@@ -1,9 +1,10 @@
 """``jaxuw compare`` and ``jaxuw plot``: the paper's comparison and figures from our own runs.
 
-:func:`compare` simulates, on one scenario, the GA-tuned controller (gains from a tune run's
-``best.json``, or the paper's GA gains), the paper's manual gains and the PD baseline, and writes
-``comparison.json``, ``comparison.md`` and the figures of docs/MODEL.md §6. :func:`plot_run` redraws a
-tune run's figures without re-running the GA.
+:func:`compare` simulates, on one scenario, the proposed controller with GA gains (the paper's
+published ones, labelled ``paper-GA``, or those of a tune run's ``best.json``, labelled
+``tuned (this run)``), the paper's manual gains and the PD baseline, and writes ``comparison.json``,
+``comparison.md`` and the figures of docs/MODEL.md §6. :func:`plot_run` redraws a tune run's figures
+without re-running the GA.
 """
 
 from __future__ import annotations
@@ -25,8 +26,12 @@ from jaxuw.run.io import atomic_write_json, atomic_write_text
 from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.sim.simulate import simulate
 
+#: The controllers' labels (rows, legends): the paper's published GA gains, and gains from a jaxuw run.
+PAPER_GA_LABEL = "paper-GA"
+TUNED_LABEL = "tuned (this run)"
+
 PAPER_REPORTED = {
-    "max_abs_e1_last10": [8.14e-4, 8.24e-4],
+    "max_abs_e1_window": [8.14e-4, 8.24e-4],
     "tau_bound": [7.5, 1.5],
     "pd_ratio": "about twenty times",
 }
@@ -90,8 +95,8 @@ def _row(name: str, res) -> dict[str, Any]:
         **{
             k: m[k]
             for k in (
-                "max_abs_e1_last10",
-                "max_abs_do_error_last10",
+                "max_abs_e1_window",
+                "max_abs_do_error_window",
                 "fitness",
                 "diverged",
                 "tau_peak",
@@ -115,7 +120,7 @@ def comparison_markdown(rows: list[dict[str, Any]], cfg: Config) -> str:
         "|" + "---|" * 10,
     ]
     for r in rows:
-        vals = [*r["max_abs_e1_last10"], *r["max_abs_do_error_last10"]]
+        vals = [*r["max_abs_e1_window"], *r["max_abs_do_error_window"]]
         fit = "diverged" if r["diverged"] else f"{r['fitness']:.4g}"
         lines.append(
             f"| {r['controller']} | "
@@ -135,15 +140,19 @@ def compare(
     history=None,
     figures: bool = True,
 ) -> dict[str, Any]:
-    """Simulate GA-tuned, paper-manual and PD on ``config``'s scenario; write the comparison to ``out``.
+    """Simulate the GA gains, paper-manual and PD on ``config``'s scenario; write the comparison to
+    ``out``. The GA gains are ``ga_gains``, labelled :data:`TUNED_LABEL`, or without them the paper's,
+    labelled :data:`PAPER_GA_LABEL`.
 
     Returns ``{"rows": [...], "traces": {name: trace}, "files": [...]}``. Each row: controller, gains,
-    max_abs_e1_last10, max_abs_do_error_last10, fitness, diverged, tau_peak, tau_rms.
+    max_abs_e1_window, max_abs_do_error_window, fitness, diverged, tau_peak, tau_rms.
     """
 
     cfg = config or Config()
     runs = {
-        "GA-tuned": simulate(ga_gains or PAPER_GA, config=cfg, trace=True),
+        (TUNED_LABEL if ga_gains is not None else PAPER_GA_LABEL): simulate(
+            PAPER_GA if ga_gains is None else ga_gains, config=cfg, trace=True
+        ),
         "paper-manual": simulate(PAPER_MANUAL, config=cfg, trace=True),
         "PD": simulate(cfg.pd_gains, config=cfg, trace=True),
     }
@@ -277,7 +286,7 @@ def plot_run(run_dir: str, out: str | None = None) -> list[str]:
     out = out or os.path.join(run_dir, "figures")
     tr = simulate(gains, config=cfg, trace=True).trace
     files = plotting.convergence(history, out) if history else []
-    files += plotting.tracking(tr, out, waypoints=_waypoints(cfg))
+    files += plotting.tracking(tr, out, label=TUNED_LABEL, waypoints=_waypoints(cfg))
     files += plotting.disturbance(tr, out)
-    files += plotting.torques({"GA-tuned": tr}, out, "fig11_torques", "Input torques, best gains of the run")
+    files += plotting.torques({TUNED_LABEL: tr}, out, "fig11_torques", "Input torques (Fig. 11)")
     return files

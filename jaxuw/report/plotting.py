@@ -20,14 +20,32 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-COLOURS = {"GA-tuned": "C0", "paper-manual": "C1", "PD": "C3", "desired": "k"}
+#: Colours by controller; any other name (the GA gains: ``paper-GA`` or ``tuned (this run)``) is C0.
+COLOURS = {"paper-manual": "C1", "PD": "C3", "desired": "k"}
 
 
 def _subplots(*args, figsize=None, **kw):
-    """``plt.subplots`` without pyplot: a Figure on an Agg canvas and its axes."""
-    fig = Figure(figsize=figsize)
+    """``plt.subplots`` without pyplot: a Figure on an Agg canvas (constrained layout, so a legend
+    can sit outside the axes) and its axes."""
+    fig = Figure(figsize=figsize, layout="constrained")
     FigureCanvasAgg(fig)
     return fig, fig.subplots(*args, **kw)
+
+
+def _legend_outside(fig, ax, side="above"):
+    """One legend for the whole figure from ``ax``'s lines, outside the axes so that it covers no
+    curve: above them in one row, or to their right in one column."""
+    handles, labels = ax.get_legend_handles_labels()
+    if side == "above":
+        fig.legend(handles, labels, loc="outside upper center", ncol=len(labels), fontsize=8, frameon=False)
+    else:
+        fig.legend(handles, labels, loc="outside right upper", fontsize=8, frameon=False)
+
+
+def _grid(ax):
+    """Major grid lines, and fainter minor ones (a log axis spanning a few decades has many)."""
+    ax.grid(alpha=0.3)
+    ax.grid(alpha=0.1, which="minor")
 
 
 def _save(fig, folder: str, stem: str) -> list[str]:
@@ -41,7 +59,8 @@ def _save(fig, folder: str, stem: str) -> list[str]:
 
 
 def _clip_startup(ax, t, ys, t0=1.0):
-    """Fit the y-range to t ≥ t0 so the start-up spike (φ̇(0) = 0 ≠ φ̇_d(0)) does not flatten the rest."""
+    """Fit the y-range to t ≥ t0 so the start-up spike (φ̇(0) = 0 ≠ φ̇_d(0)) does not flatten the rest
+    (a figure's caption says so, not its title)."""
     keep = np.asarray(t) >= t0
     if keep.sum() < 2:
         return
@@ -51,8 +70,29 @@ def _clip_startup(ax, t, ys, t0=1.0):
     ax.set_ylim(lo - pad, hi + pad)
 
 
-def _abs_log(ax, t, y, **kw):
-    ax.semilogy(t, np.maximum(np.abs(y), 1e-16), **kw)
+def log_floor(ys, q: float = 1.0) -> float | None:
+    """The lower limit of a log-scale panel of |y| curves: the smallest of the curves' ``q``-th
+    percentiles of their positive values. An exact zero (e1(0) = 0) or a zero crossing would
+    otherwise pull the axis down to round-off (1e-16) and squash the signal into its top decades;
+    every curve keeps at least 99 % of its samples above the floor. None without positive data."""
+    floors = []
+    for y in ys:
+        a = np.abs(np.asarray(y, np.float64)).ravel()
+        a = a[np.isfinite(a) & (a > 0)]
+        if a.size:
+            floors.append(float(np.percentile(a, q)))
+    return min(floors) if floors else None
+
+
+def _abs_log(ax, curves):
+    """``curves`` = [(t, y, plot keywords), …]: |y| of each on a log scale, the axis starting at
+    :func:`log_floor` (samples below it drawn at the floor)."""
+    floor = log_floor([y for _, y, _ in curves])
+    for t, y, kw in curves:
+        a = np.abs(np.asarray(y, np.float64))
+        ax.semilogy(t, a if floor is None else np.maximum(a, floor), **kw)
+    if floor is not None:
+        ax.set_ylim(bottom=floor)
 
 
 def water_current(trace: dict[str, np.ndarray], folder: str) -> list[str]:
@@ -91,9 +131,10 @@ def convergence(history: Sequence[dict], folder: str) -> list[str]:
     return _save(fig, folder, "fig06_convergence")
 
 
-def tracking(trace, folder: str, label="GA-tuned", waypoints=None) -> list[str]:
-    """Figs. 7–8: actual vs desired trajectory and |tracking error| per link (log scale); with
-    ``waypoints = (t, phi)`` the waypoints the desired spline passes through are marked."""
+def tracking(trace, folder: str, label: str | None = None, waypoints=None) -> list[str]:
+    """Figs. 7–8: actual vs desired trajectory and |tracking error| per link (log scale) of the
+    controller ``label``; with ``waypoints = (t, phi)`` the waypoints the desired spline passes
+    through are marked. The legend sits above the panels, off the curves."""
     fig, axes = _subplots(2, 2, figsize=(10, 6), sharex=True)
     for j in range(2):
         axes[0, j].plot(trace["t"], trace["phi_d"][:, j], "k--", lw=1.2, label="desired φ_d")
@@ -107,47 +148,53 @@ def tracking(trace, folder: str, label="GA-tuned", waypoints=None) -> list[str]:
                 label="waypoints",
             )
         axes[0, j].plot(
-            trace["t"], trace["phi"][:, j], COLOURS.get(label, "C0"), lw=0.9, label=f"actual φ ({label})"
+            trace["t"],
+            trace["phi"][:, j],
+            COLOURS.get(label, "C0"),
+            lw=0.9,
+            label=f"actual φ, {label}" if label else "actual φ",
         )
         axes[0, j].set(ylabel=f"φ{j + 1} (rad)", title=f"Link {j + 1} (Fig. {7 + j})")
-        axes[0, j].legend(loc="upper right", fontsize=8)
-        _abs_log(axes[1, j], trace["t"], trace["e1"][:, j], lw=0.8, color=COLOURS.get(label, "C0"))
+        _abs_log(
+            axes[1, j], [(trace["t"], trace["e1"][:, j], {"lw": 0.8, "color": COLOURS.get(label, "C0")})]
+        )
         axes[1, j].set(xlabel="t (s)", ylabel=f"|e1,{j + 1}| (rad)")
         for a in axes[:, j]:
-            a.grid(alpha=0.3, which="both")
+            _grid(a)
+    _legend_outside(fig, axes[0, 0])
     return _save(fig, folder, "fig07_08_tracking")
 
 
 def disturbance(trace, folder: str) -> list[str]:
-    """Figs. 9–10: external disturbance f_dis, its DO estimate, and the DO error per link."""
+    """Figs. 9–10: external disturbance f_dis, its DO estimate (y-range fitted to t ≥ 1 s), and the DO
+    error per link (log scale)."""
     fig, axes = _subplots(2, 2, figsize=(10, 6), sharex=True)
     for j in range(2):
         axes[0, j].plot(trace["t"], trace["f_dis"][:, j], "k", lw=1.0, label="f_dis (drag)")
         axes[0, j].plot(trace["t"], trace["fhat"][:, j], "C0--", lw=0.9, label="DO estimate f̂_T")
-        axes[0, j].set(
-            ylabel=f"torque {j + 1} (N·m)", title=f"Link {j + 1} (Fig. {9 + j}); y fitted to t ≥ 1 s"
-        )
+        axes[0, j].set(ylabel=f"torque {j + 1} (N·m)", title=f"Link {j + 1} (Fig. {9 + j})")
         _clip_startup(axes[0, j], trace["t"], [trace["f_dis"][:, j], trace["fhat"][:, j]])
-        axes[0, j].legend(loc="upper right", fontsize=8)
-        _abs_log(axes[1, j], trace["t"], trace["ftilde"][:, j], lw=0.8, color="C2")
-        axes[1, j].set(xlabel="t (s)", ylabel=f"|f̃_T,{j + 1}| (N·m)")
+        _abs_log(axes[1, j], [(trace["t"], trace["ftilde"][:, j], {"lw": 0.8, "color": "C2"})])
+        axes[1, j].set(xlabel="t (s)", ylabel=f"DO error |f̃_T,{j + 1}| (N·m)")
         for a in axes[:, j]:
-            a.grid(alpha=0.3, which="both")
+            _grid(a)
+    _legend_outside(fig, axes[0, 0])
     return _save(fig, folder, "fig09_10_disturbance")
 
 
 def torques(traces: dict[str, dict], folder: str, stem: str, title: str) -> list[str]:
-    """Figs. 11 and 14: input torques per joint for one or several controllers."""
+    """Figs. 11 and 14: input torques per joint for one or several controllers (named in the legend
+    beside the panels), the y-range fitted to t ≥ 1 s."""
     fig, axes = _subplots(2, 1, figsize=(8, 5.5), sharex=True)
     for name, tr in traces.items():
         for j in range(2):
-            axes[j].plot(tr["t"], tr["tau"][:, j], color=COLOURS.get(name), lw=0.9, label=name)
+            axes[j].plot(tr["t"], tr["tau"][:, j], color=COLOURS.get(name, "C0"), lw=0.9, label=name)
     for j in range(2):
         axes[j].set(ylabel=f"τ{j + 1} (N·m)")
         _clip_startup(axes[j], next(iter(traces.values()))["t"], [tr["tau"][:, j] for tr in traces.values()])
         axes[j].grid(alpha=0.3)
-        axes[j].legend(loc="upper right", fontsize=8)
-    axes[0].set_title(title + "; y fitted to t ≥ 1 s")
+    axes[0].set_title(title)
+    _legend_outside(fig, axes[0], "right")
     axes[1].set_xlabel("t (s)")
     return _save(fig, folder, stem)
 
@@ -155,39 +202,46 @@ def torques(traces: dict[str, dict], folder: str, stem: str, title: str) -> list
 def error_comparison(traces: dict[str, dict], folder: str, stem: str, title: str) -> list[str]:
     """Figs. 12, 15–16: |tracking error| per link for several controllers, log scale."""
     fig, axes = _subplots(2, 1, figsize=(8, 5.5), sharex=True)
-    for name, tr in traces.items():
-        for j in range(2):
-            _abs_log(axes[j], tr["t"], tr["e1"][:, j], color=COLOURS.get(name), lw=0.8, label=name)
     for j in range(2):
+        _abs_log(
+            axes[j],
+            [
+                (tr["t"], tr["e1"][:, j], {"color": COLOURS.get(k, "C0"), "lw": 0.8, "label": k})
+                for k, tr in traces.items()
+            ],
+        )
         axes[j].set(ylabel=f"|e1,{j + 1}| (rad)")
-        axes[j].grid(alpha=0.3, which="both")
-        axes[j].legend(loc="lower left", fontsize=8)
+        _grid(axes[j])
     axes[0].set_title(title)
+    _legend_outside(fig, axes[0], "right")
     axes[1].set_xlabel("t (s)")
     return _save(fig, folder, stem)
 
 
 def all_figures(traces: dict[str, dict], folder: str, history=None, waypoints=None) -> list[str]:
-    """Every figure of docs/MODEL.md §6 from the traces of 'GA-tuned', 'paper-manual' and 'PD'."""
-    ga = traces["GA-tuned"]
+    """Every figure of docs/MODEL.md §6 from the traces of the proposed controller with GA gains (the
+    first entry, by its label: ``paper-GA`` or ``tuned (this run)``), 'paper-manual' and 'PD'."""
+    label, ga = next(iter(traces.items()))
     files = water_current(ga, folder)
     if history:
         files += convergence(history, folder)
-    files += tracking(ga, folder, waypoints=waypoints)
+    files += tracking(ga, folder, label=label, waypoints=waypoints)
     files += disturbance(ga, folder)
-    files += torques({"GA-tuned": ga}, folder, "fig11_torques", "Input torques, GA-tuned gains (Fig. 11)")
+    files += torques({label: ga}, folder, "fig11_torques", "Input torques (Fig. 11)")
     if "paper-manual" in traces:
-        pair = {"GA-tuned": ga, "paper-manual": traces["paper-manual"]}
+        pair = {label: ga, "paper-manual": traces["paper-manual"]}
         files += error_comparison(
-            pair, folder, "fig12_errors_ga_vs_manual", "Tracking errors: GA vs manual (Fig. 12)"
+            pair, folder, "fig12_errors_ga_vs_manual", "Tracking errors, GA vs manual gains (Fig. 12)"
         )
-        files += torques(pair, folder, "fig14_torques_ga_vs_manual", "Torques: GA vs manual (Fig. 14)")
+        files += torques(
+            pair, folder, "fig14_torques_ga_vs_manual", "Input torques, GA vs manual gains (Fig. 14)"
+        )
     if "PD" in traces:
         files += error_comparison(
-            {"PD": traces["PD"], "GA-tuned": ga},
+            {"PD": traces["PD"], label: ga},
             folder,
             "fig15_16_pd_vs_proposed",
-            "Tracking errors: PD vs proposed (Figs. 15–16)",
+            "Tracking errors, PD vs the proposed controller (Figs. 15–16)",
         )
     return files
 
