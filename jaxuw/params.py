@@ -231,7 +231,7 @@ class Controller:
 
 @dataclasses.dataclass(frozen=True)
 class SimSettings:
-    """Settings of the numerical simulation (README "Step size and precision"); a pytree whose one
+    """Settings of the numerical simulation (docs/guide/accuracy.md); a pytree whose one
     leaf is ``max_speed`` (traced), every other field static (it fixes shapes or code paths). How a
     batch is spread over the machine is :class:`jaxuw.settings.EvaluatorSettings`, apart.
 
@@ -276,7 +276,7 @@ class SimSettings:
                   stability).
     switch_margin seconds of window steps before the window (2 s): the errors of the coarse steps must
                   decay before the window; with 0.1–1 s the default GA's best gains are 2e-2 to 1800×
-                  off on a 20-s scenario (README "Step size and precision"), with 2 s 7e-8.
+                  off on a 20-s scenario (docs/guide/accuracy.md), with 2 s 7e-8.
     one_loop      under ``multirate``, integrate every segment in one ``lax.scan`` whose fused step
                   switches tableau per step (:func:`jaxuw.sim.rollout.make_switched_body`), so that XLA
                   compiles the 7-stage step once instead of once per segment [decision: on by default,
