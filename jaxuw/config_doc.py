@@ -17,8 +17,8 @@ import sys
 
 from jaxuw.config import Config, to_dict
 from jaxuw.config_rules import CHOICES, RULES
-from jaxuw.params import PDGains
-from jaxuw.settings import GeneRange
+from jaxuw.params import Actuators, Controller, Current, PDGains, Plant, Sensors, SimSettings, Task
+from jaxuw.settings import EvaluatorSettings, GASettings, GeneRange
 
 #: (section, key) -> (unit, meaning). Sections are the TOML file's tables.
 DOCS: dict[tuple[str, str], tuple[str, str]] = {
@@ -248,9 +248,6 @@ NOT_KEYS = {
 
 def _types() -> dict[str, type]:
     """Each table's parameter type."""
-    from jaxuw.params import Actuators, Controller, Current, Plant, Sensors, SimSettings, Task
-    from jaxuw.settings import EvaluatorSettings, GASettings
-
     return {
         "plant": Plant,
         "plant.current": Current,
@@ -377,9 +374,8 @@ def main(argv=None) -> int:
     if not argv:
         sys.stdout.write(text)
         return 0
-    from jaxuw.run.io import atomic_write_text
-
-    atomic_write_text(argv[0], text)
+    with open(argv[0], "w", encoding="utf-8") as f:
+        f.write(text)
     return 0
 
 

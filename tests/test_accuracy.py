@@ -10,12 +10,15 @@ its digits), and at most a quarter of the sample may be excluded.
 """
 
 import numpy as np
+import pytest
 
 import jaxuw
 from jaxuw.config import from_dict
 from jaxuw.opt import ga as GA
 from jaxuw.opt.guard import guard_sample
 from jaxuw.sim.conditioning import accuracy_guard, fitness_spread
+
+pytestmark = pytest.mark.slow  # the 20-s accuracy guard on the fine reference grid
 
 SCENARIO = {"task": {"duration": 20.0, "eval_window": 10.0}, "plant": {"current": {"step_time": 12.0}}}
 

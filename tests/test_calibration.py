@@ -12,6 +12,8 @@ import pytest
 
 from tests.conftest import ROOT
 
+pytestmark = pytest.mark.slow  # the calibration study's quick run
+
 spec = importlib.util.spec_from_file_location(
     "calibrate_paper", os.path.join(ROOT, "scripts", "calibrate_paper.py")
 )

@@ -11,6 +11,7 @@ from tests.conftest import run_cli
 SHORT = ["--duration", "1", "--dt", "0.0005", "--set", "sim.policy=uniform", "--set", "task.eval_window=0.5"]
 
 
+@pytest.mark.slow
 def test_simulate_writes_metrics_and_trace(tmp_path):
     out = tmp_path / "run"
     r = run_cli(["simulate", "--gains", "paper-ga", "--out", str(out), *SHORT])
@@ -46,6 +47,7 @@ def test_simulate_writes_metrics_and_trace(tmp_path):
     assert not [p for p in os.listdir(out) if p.endswith(".tmp")]
 
 
+@pytest.mark.slow
 def test_simulate_pd_and_explicit_gains(tmp_path):
     r = run_cli(
         ["simulate", "--controller", "pd", "--pd-gains", "Kp=70,Kv=30", "--out", str(tmp_path / "pd"), *SHORT]
@@ -70,6 +72,7 @@ def test_simulate_pd_and_explicit_gains(tmp_path):
     assert a["fitness"] == b["fitness"]
 
 
+@pytest.mark.slow  # one CLI process per case
 @pytest.mark.parametrize(
     "args,needle",
     [
@@ -127,6 +130,7 @@ def test_atomic_writes_get_the_usual_file_mode(tmp_path):
     assert p.read_text() == "hello" and (p.stat().st_mode & 0o777) == (0o666 & ~mask)
 
 
+@pytest.mark.slow
 def test_conditioning_flag_reports_the_spread_and_the_compile_cache_is_written(tmp_path):
     out, cache = tmp_path / "run", tmp_path / "cache"
     r = run_cli(
@@ -142,6 +146,7 @@ def test_conditioning_flag_reports_the_spread_and_the_compile_cache_is_written(t
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--conditioning" in r.stderr
 
 
+@pytest.mark.slow
 def test_compile_cache_can_be_turned_off(tmp_path):
     off = tmp_path / "off"
     r = run_cli(["simulate", *SHORT], env={"JAXUW_CACHE_DIR": str(off), "JAXUW_COMPILE_CACHE": "0"})

@@ -31,6 +31,7 @@ def check_rows(rows, ga="paper-GA"):
         assert np.isfinite(r["fitness"]) and r["diverged"] is False
 
 
+@pytest.mark.slow
 def test_compare_api_writes_everything(tmp_path):
     cfg = from_dict({"task": {"duration": 2.0, "eval_window": 1.0}, "sim": {"dt": 5e-4, "policy": "uniform"}})
     res = compare(cfg, out=str(tmp_path))
@@ -46,6 +47,7 @@ def test_compare_api_writes_everything(tmp_path):
     assert res["rows"][2]["max_abs_e1_window"][0] > 10 * res["rows"][0]["max_abs_e1_window"][0]
 
 
+@pytest.mark.slow
 def test_tune_then_compare_and_plot_cli(tmp_path):
     run = tmp_path / "run"
     r = run_cli(
@@ -85,6 +87,7 @@ def test_compare_plot_bad_input(tmp_path, args, needle):
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_reproduce_paper_script_quick(tmp_path):
     import subprocess
     import sys
@@ -118,6 +121,7 @@ def test_reproduce_paper_script_quick(tmp_path):
     assert "GA-tuned" not in rep and "| tuned (this run) |" in rep and "paper-GA" in rep
 
 
+@pytest.mark.slow
 def test_compare_and_plot_reject_bad_files_before_writing(tmp_path):
     (tmp_path / "adir").mkdir()
     (tmp_path / "bad.json").write_text(

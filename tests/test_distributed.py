@@ -17,6 +17,8 @@ import pytest
 
 from tests.conftest import ROOT, run_cli
 
+pytestmark = pytest.mark.slow  # two-process jax.distributed runs
+
 GA_ARGS = [
     "--duration",
     "0.5",

@@ -16,6 +16,8 @@ from jaxuw.opt.tune import tune
 from tests.conftest import run_cli
 from tests.test_tune import SMALL_ARGS, small
 
+pytestmark = pytest.mark.slow  # CLI runs under injected faults and signals
+
 DISK_FULL = textwrap.dedent("""
     import errno, sys
     import jaxuw.opt.record as T  # the module that writes checkpoints, for every method

@@ -50,6 +50,7 @@ def test_validity_is_checked_on_the_decoded_values():
     assert (genes >= lo).all() and (genes <= hi).all()
 
 
+@pytest.mark.slow
 def test_ga_with_ranges_through_the_cli(tmp_path):
     toml = tmp_path / "ranges.toml"
     toml.write_text(
@@ -92,6 +93,7 @@ def test_ga_with_ranges_through_the_cli(tmp_path):
     assert r.returncode == 0 and "already complete" in r.stdout, r.stderr
 
 
+@pytest.mark.slow  # one CLI process per case
 @pytest.mark.parametrize(
     "text,needle",
     [

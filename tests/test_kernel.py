@@ -53,6 +53,7 @@ def _random_state(rng, n_nodes=128):
         ("paper", "qsrk5", True),
     ],
 )
+@pytest.mark.slow
 def test_one_step_equals_generic_rk4(rng, do_error, integrator, store):
     """At random states and times, for random gains, a plant with a current direction and a wave
     component and every calibration option changed (C_a, link inertia, weight, drag area), a task and
@@ -124,6 +125,7 @@ OPTIONS = {  # every SUPPORTED field of kernel.FUSED_FIELDS not already changed 
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("option", sorted(OPTIONS))
 def test_one_step_equals_generic_for_each_supported_option(rng, option):
     """The fused step equals the generic step (one QSRK5 step, stored stage values) for each option of
@@ -160,6 +162,7 @@ def test_one_step_equals_generic_for_each_supported_option(rng, option):
             np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=0, atol=tol * scale)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("store", [False, True])
 def test_switched_step_equals_the_fixed_step(rng, store):
     """The switched step (``FusedStepper`` with a tuple of methods: the multirate grid's one loop body),
@@ -217,6 +220,7 @@ def test_signals_alone_are_the_full_steps_signals(rng):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+@pytest.mark.slow
 def test_one_loop_equals_one_loop_per_segment(rng):
     """The multirate grid as one loop with a switched step (``sim.one_loop``, default) gives the
     metrics of one loop per segment: within 1e-9 relative (1e-12 absolute) for well-conditioned gains,
@@ -247,6 +251,7 @@ def _fused_instructions(compiled_text: str) -> int:
     return sum(len(comps[c].split("\n")) for c in re.findall(r"fusion\(.*?calls=(%[\w.\-]+)", body))
 
 
+@pytest.mark.slow
 def test_stored_stage_values_cut_the_fused_arithmetic(rng, monkeypatch):
     """What ``store_stage_values`` is for: XLA copies each stage's cheap scalar chain into every fusion
     that reads it; stored, the loop body of a QSRK5 rollout of two chromosomes holds at most 0.75×
@@ -262,6 +267,7 @@ def test_stored_stage_values_cut_the_fused_arithmetic(rng, monkeypatch):
     assert counts[True] <= 0.75 * counts[False], counts
 
 
+@pytest.mark.slow
 def test_library_process_without_loop_kernels_gives_the_same_fitness():
     """The library's default process (no XLA options: each fusion dispatched, stage values not stored)
     and this suite's CLI-like process (one kernel per loop, stored values) agree to 1e-9 relative on
@@ -301,6 +307,7 @@ def test_library_process_without_loop_kernels_gives_the_same_fitness():
         np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9, atol=1e-10)
 
 
+@pytest.mark.slow
 def test_rollout_equals_generic_kernel():
     """Whole rollouts (uniform grid, 2 s) of well-conditioned gains: kernel vs generic within 1e-9
     relative or 1e-12 absolute (rad, N·m): 20 000 steps of last-bit differences (the kernel's
@@ -314,6 +321,7 @@ def test_rollout_equals_generic_kernel():
         np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_kernel_vmap_equals_single():
     """vmap(rollout)(batch)[i] equals rollout(batch[i]) on the fast path (multirate, 3 s), for gain
     sets that do not amplify last-bit differences (the batched and single programs round differently)."""
@@ -362,6 +370,7 @@ def test_multirate_grid_of_the_paper_scenario():
     assert (only.integrator, only.h, only.n, only.k_window) == ("qsrk5", 5e-4, 4000, 2000)
 
 
+@pytest.mark.slow
 def test_coarse_integrator_is_the_step_before_the_margin():
     """``sim.coarse_integrator`` sets the coarse segment's method, ``sim.window_integrator`` the window's
     (each changes the fitness when changed);
@@ -414,6 +423,7 @@ def test_multirate_settings_are_validated():
     from_dict({"sim": {"window_dt": 7e-4, "policy": "uniform"}})  # the uniform grid never uses it
 
 
+@pytest.mark.slow
 def test_multirate_trace_samples_and_torque_statistics():
     """A multirate trace with a switch time off a record multiple (margin 0.123 s) samples the fine
     part at the uniform trace's times; its metrics equal the metrics rollout; its time-weighted torque
@@ -443,6 +453,7 @@ LIGHT = {
 }
 
 
+@pytest.mark.slow
 def test_a_multirate_blow_up_is_never_scored_as_a_bad_controller():
     """A lighter arm (m_dry × 0.8, C_a = 0.7, inside the robust study's ranges) at the stiffest corner
     of the GA box (K2 = B = 511) and at all-511: SRK4 at 2.5 ms is past its stability bound there (at
@@ -535,6 +546,7 @@ def test_time_table_is_the_model_functions_at_the_stage_times(trajectory):
                 np.testing.assert_allclose(table[:, i], want, rtol=0, atol=tol)
 
 
+@pytest.mark.slow
 def test_carried_time_table_equals_the_table_computed_in_the_step(monkeypatch):
     """The rollout carries each step's time table from the step before; a rollout whose step has no
     carried table (``has_time_table`` off: the step computes it inside) gives the same metrics, on the default multirate

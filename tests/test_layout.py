@@ -186,6 +186,7 @@ BASE = {
     "jaxuw.config",
     "jaxuw.config_rules",
     "jaxuw.config_text",
+    "jaxuw.config_doc",
     "jaxuw.extras",
     "jaxuw._version",
 }
@@ -232,12 +233,13 @@ def test_the_layer_check_can_fail():
 
 
 def test_no_module_is_longer_than_400_lines():
+    """At most 400 lines that are not blank (the formatter's blank lines between definitions do not count)."""
     long = {
         os.path.relpath(os.path.join(d, f), ROOT): n
         for d, _, fs in os.walk(ROOT)
         for f in fs
         if f.endswith(".py")
-        for n in [sum(1 for _ in open(os.path.join(d, f), encoding="utf-8"))]
-        if n > 410
+        for n in [sum(1 for line in open(os.path.join(d, f), encoding="utf-8") if line.strip())]
+        if n > 400
     }
     assert long == {}

@@ -30,6 +30,7 @@ def plant_n(n, **kw):
     return as_arrays(p, jnp.float64)
 
 
+@pytest.mark.slow
 def test_generic_model_equals_closed_form_for_two_links(rng):
     closed = as_arrays(Plant(), jnp.float64)
     generic = dataclasses.replace(closed, model="generic")
@@ -69,6 +70,7 @@ def test_generic_rollout_equals_closed_form_rollout():
     np.testing.assert_allclose(b.fitness, a.fitness, rtol=1e-8)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [3, 4])
 def test_mass_matrix_spd_and_mdot_minus_2c_skew(n, rng):
     plant = plant_n(n)
@@ -139,6 +141,7 @@ def test_three_link_energy_conserved_without_drag_and_torque():
     assert abs(float(e1 - e0)) < 1e-8 * abs(float(e0))
 
 
+@pytest.mark.slow
 def test_three_link_config_simulates_and_tunes_end_to_end():
     cfg = from_dict(load_toml(os.path.join(ROOT, "examples", "three_link.toml")))
     assert len(cfg.plant.m_dry) == 3 and len(cfg.gains.gamma) == 3

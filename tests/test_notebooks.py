@@ -8,6 +8,8 @@ from nbclient import NotebookClient
 
 from tests.conftest import ROOT
 
+pytestmark = pytest.mark.slow  # both notebooks executed end to end
+
 NOTEBOOKS = ["01_quickstart.ipynb", "02_tune_and_compare.ipynb"]
 
 

@@ -31,6 +31,7 @@ def programs(tmp_path, monkeypatch):
     return tmp_path / "programs"
 
 
+@pytest.mark.slow
 def test_second_evaluator_loads_the_program_with_the_same_bits(programs):
     cfg = from_dict(SHORT)
     first = PopulationEvaluator(cfg, 4)
@@ -48,6 +49,7 @@ def test_second_evaluator_loads_the_program_with_the_same_bits(programs):
     assert (third.n_traces, third.n_loaded) == (1, 0)
 
 
+@pytest.mark.slow
 def test_a_broken_entry_is_rebuilt_and_a_failed_write_is_not_an_error(programs, monkeypatch):
     cfg = from_dict(SHORT)
     PopulationEvaluator(cfg, 4)
@@ -108,6 +110,7 @@ def test_a_program_with_a_custom_call_is_never_stored(programs):
     assert not compile_cache.has_custom_calls(plain)
 
 
+@pytest.mark.slow
 def test_a_fresh_process_runs_the_waypoint_program_it_loads(tmp_path):
     """The regression of the crash above: `jaxuw tune` on the waypoint example twice with one new
     cache folder; the second process loads the first one's program and runs it."""
@@ -140,6 +143,7 @@ def test_a_fresh_process_runs_the_waypoint_program_it_loads(tmp_path):
     assert best[0] == best[1]
 
 
+@pytest.mark.slow
 def test_a_damaged_entry_fails_its_checksum_and_is_never_unpickled(programs, monkeypatch, capsys):
     cfg = from_dict(SHORT)
     PopulationEvaluator(cfg, 4)
@@ -169,6 +173,7 @@ def test_the_least_recently_used_entries_go_first(tmp_path):
     assert (info["programs"], info["bytes"]) == (2, 2000)
 
 
+@pytest.mark.slow
 def test_the_size_limit_comes_from_the_config_the_environment_or_the_default(monkeypatch):
     monkeypatch.delenv(compile_cache.MAX_MB_ENV, raising=False)
     monkeypatch.setattr(compile_cache, "_LIMIT_MB", None)
@@ -221,6 +226,7 @@ def test_writers_racing_on_one_entry_leave_a_sound_one(programs):
     assert np.allclose(np.asarray(loaded(jnp.ones(3))), scale + 1.0)
 
 
+@pytest.mark.slow
 def test_cli_cache_info_and_clear(tmp_path):
     env = {"JAXUW_CACHE_DIR": str(tmp_path / "cache")}
     assert (

@@ -33,6 +33,7 @@ def final_state(gains, dt, duration=0.5, integrator="rk4", kernel="auto"):
 SMOOTH = Gains(K1=1.0, K2=5.0, psi=5.0, gamma=(0.0, 0.0), mu=40.0, B=5.0)
 
 
+@pytest.mark.slow
 def test_rk4_observed_order_is_four():
     """Observed order of RK4 on the smooth closed loop, in the asymptotic regime (dt ≤ 4 ms)."""
     ref = final_state(SMOOTH, 1.25e-4)
@@ -41,6 +42,7 @@ def test_rk4_observed_order_is_four():
     assert np.all((orders > 3.6) & (orders < 4.4)), (errs, orders)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("integrator,top", [("dp5", 5.5), ("qsrk5", 5.6)])
 def test_fifth_order_tableaux_observed_order_is_five(integrator, top):
     """The Dormand–Prince tableau (``"dp5"``) and the quasi-static one (``"qsrk5"``, the multirate
@@ -52,6 +54,7 @@ def test_fifth_order_tableaux_observed_order_is_five(integrator, top):
     assert np.all((orders > 4.5) & (orders < top)), (errs, orders)
 
 
+@pytest.mark.slow
 def test_srk4_observed_order_is_four():
     """The extended-stability tableau (``"srk4"``, the multirate coarse step) on the fused kernel: order 4."""
     ref = final_state(SMOOTH, 1.25e-4, integrator="srk4")
@@ -60,6 +63,7 @@ def test_srk4_observed_order_is_four():
     assert np.all((orders > 3.6) & (orders < 4.6)), (errs, orders)
 
 
+@pytest.mark.slow
 def test_vmap_equals_single_and_jit_equals_eager(rng):
     sim = FAST
     batch = random_gains(rng, 4)
@@ -80,6 +84,7 @@ def test_vmap_equals_single_and_jit_equals_eager(rng):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_diverging_member_is_flagged_and_isolated():
     blow = Gains(K1=511.0, K2=5e5, psi=511.0, gamma=(0.99, 0.99), mu=511.0, B=5e5)
     batch = stack_gains([PAPER_GA, blow, PAPER_MANUAL])
@@ -91,6 +96,7 @@ def test_diverging_member_is_flagged_and_isolated():
         np.testing.assert_allclose(out.fitness[i], alone.fitness, rtol=1e-8)
 
 
+@pytest.mark.slow
 def test_trace_metrics_equal_metrics_mode():
     sim = SimSettings(
         policy="uniform", dt=5e-4, record_every=7
@@ -142,6 +148,7 @@ def test_rollout_matches_numpy_twin(rng):
     np.testing.assert_allclose(np.asarray(out.fitness)[ok], fit[ok], rtol=1e-9, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_simulate_api_does_not_flip_global_x64():
     import subprocess
     import sys
@@ -155,6 +162,7 @@ def test_simulate_api_does_not_flip_global_x64():
     assert out.stdout.split() == ["float32", "False"]
 
 
+@pytest.mark.slow
 def test_float32_option_runs_and_is_close():
     task = Task(duration=1.0, eval_window=0.5)
     r64 = jaxuw.simulate("paper-ga", task=task)
@@ -164,6 +172,7 @@ def test_float32_option_runs_and_is_close():
     assert r32.fitness == pytest.approx(r64.fitness, rel=1e-2)
 
 
+@pytest.mark.slow
 def test_orchestration_settings_do_not_recompile_the_rollout():
     """The evaluator's settings (devices, adaptive_batch) are not simulation settings, record_every
     outside trace mode is normalised out of the jit key, and sim.max_speed is a traced leaf: no second
@@ -200,6 +209,7 @@ def test_orchestration_settings_do_not_recompile_the_rollout():
     assert jaxuw.evaluate(jaxuw.stack_gains([jaxuw.PAPER_GA]), cfg)["fitness"] == first
 
 
+@pytest.mark.slow
 def test_nominal_model_numbers_are_traced_leaves():
     """controller.mc_*/cc_* are pytree leaves: a new value reuses the compiled rollout, and a batch of
     controllers vmaps to the same fitness as each one alone."""

@@ -15,6 +15,8 @@ from jaxuw.run import manifest
 from .conftest import run_cli
 from .test_tune import read_history
 
+pytestmark = pytest.mark.slow  # CLI runs, kill -9 and the 60-case corruption fuzz
+
 SMALL = {
     "task": {"duration": 0.5, "eval_window": 0.25},
     "sim": {"policy": "uniform", "dt": 5e-4},

@@ -39,6 +39,7 @@ def _run(cfg, gains=PAPER_GA, trace=False):
     return jaxuw.simulate(gains, config=cfg, trace=trace)
 
 
+@pytest.mark.slow
 def test_a_fast_sample_rate_approaches_the_continuous_loop():
     """No noise, no limits: the sampled loop converges to the continuous one as rate_hz grows (the held
     torque and the Euler updates are first order in T_s)."""
@@ -95,6 +96,7 @@ def test_one_sample_updates_the_weights_and_the_observer_by_one_euler_step(tau_m
     np.testing.assert_array_equal(np.asarray(s.at_limit), np.zeros(2) if tau_max is None else np.ones(2))
 
 
+@pytest.mark.slow
 def test_the_torque_limit_holds_and_is_counted():
     cfg = _cfg(rate_hz=1000.0, actuators=Actuators((20.0, 8.0)), sensors=NOISY)
     res = _run(cfg, trace=True)
@@ -114,6 +116,7 @@ def test_quantisation_to_encoder_counts():
     np.testing.assert_array_equal(np.asarray(dy), [0.3, -0.2])  # velocities are not quantised
 
 
+@pytest.mark.slow
 def test_noise_seeds_fix_the_run_and_a_vmap_over_seeds_equals_single_runs():
     cfg = _cfg(rate_hz=1000.0, sensors=NOISY)
     a, b = _run(cfg).metrics, _run(cfg).metrics
@@ -145,6 +148,7 @@ def test_noise_seeds_fix_the_run_and_a_vmap_over_seeds_equals_single_runs():
     assert float(jax.jit(one)(jnp.asarray(3, jnp.int32)).fitness) == a["fitness"]
 
 
+@pytest.mark.slow
 def test_vmap_over_gains_equals_single_rollouts(rng):
     gains = random_gains(rng, 3)
     cfg = _cfg(rate_hz=2000.0, actuators=Actuators((60.0, 30.0)), sensors=NOISY)
@@ -157,6 +161,7 @@ def test_vmap_over_gains_equals_single_rollouts(rng):
         )
 
 
+@pytest.mark.slow
 def test_a_delay_holds_the_commands_back_by_whole_samples():
     g = jaxuw.Gains(*(jnp.asarray(v, jnp.float64) for v in PAPER_GA))
     plant, task = as_arrays(Plant(), jnp.float64), as_arrays(SHORT, jnp.float64)
@@ -171,6 +176,7 @@ def test_a_delay_holds_the_commands_back_by_whole_samples():
     )  # the first command
 
 
+@pytest.mark.slow
 def test_the_effort_term_adds_the_window_rms_torque():
     sim = SimSettings(record_every=10)
     base = Config().replace(task=SHORT, controller=Controller(rate_hz=1000.0), sim=sim)
@@ -196,6 +202,7 @@ def test_the_effort_term_adds_the_window_rms_torque():
     )
 
 
+@pytest.mark.slow
 def test_the_pd_baseline_runs_under_the_same_rate_limits_and_sensors():
     cfg = _cfg(rate_hz=1000.0, actuators=Actuators((20.0, 8.0)), sensors=NOISY)
     pd = _run(cfg, PDGains(), trace=True)
@@ -210,6 +217,7 @@ def test_the_pd_baseline_runs_under_the_same_rate_limits_and_sensors():
     assert np.abs(fast.trace["phi"] - cont.trace["phi"]).max() < 1e-5
 
 
+@pytest.mark.slow
 def test_n_links_and_scenarios_run_sampled(tmp_path):
     three = Config().replace(
         plant=Plant(m_dry=(2.0, 0.85, 0.5), length=(0.35, 0.31, 0.2), radius=(0.1, 0.1, 0.05)),
@@ -245,6 +253,7 @@ def test_n_links_and_scenarios_run_sampled(tmp_path):
         )
 
 
+@pytest.mark.slow
 def test_the_gradient_surrogate_differentiates_the_sampled_loop():
     from jaxuw.sim.gradient import rollout_surrogate
 
@@ -341,6 +350,7 @@ eval_window = 0.5
 """
 
 
+@pytest.mark.slow
 def test_cli_simulate_and_tune_a_sampled_loop(tmp_path):
     cfg = tmp_path / "digital.toml"
     cfg.write_text(DIGITAL_TOML)
@@ -373,6 +383,7 @@ def test_cli_simulate_and_tune_a_sampled_loop(tmp_path):
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "controller.rate_hz" in r.stderr
 
 
+@pytest.mark.slow
 def test_every_tuner_tunes_a_sampled_loop(tmp_path):
     cfg = tmp_path / "digital.toml"
     cfg.write_text(
@@ -405,6 +416,7 @@ def test_every_tuner_tunes_a_sampled_loop(tmp_path):
         )
 
 
+@pytest.mark.slow
 def test_a_killed_sampled_tune_resumes_to_the_uninterrupted_result(tmp_path):
     cfg = tmp_path / "digital.toml"
     cfg.write_text(
@@ -432,6 +444,7 @@ def test_a_killed_sampled_tune_resumes_to_the_uninterrupted_result(tmp_path):
     assert read_history(out / "history.csv") == read_history(ref / "history.csv")
 
 
+@pytest.mark.slow
 def test_the_digital_study_writes_its_report(tmp_path):
     r = subprocess.run(
         [

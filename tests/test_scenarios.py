@@ -16,6 +16,8 @@ from jaxuw.sim import scenarios as S
 from jaxuw.sim.evaluator import PopulationEvaluator
 from tests.conftest import ROOT, run_cli
 
+pytestmark = pytest.mark.slow  # GA runs over scenario sets
+
 SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}}
 SPEC = {
     "include_nominal": True,

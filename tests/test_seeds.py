@@ -14,6 +14,8 @@ from jaxuw.opt.tune import tune
 from jaxuw.report.seeds_figure import write_seeds_figure
 from tests.conftest import run_cli
 
+pytestmark = pytest.mark.slow  # lock-step GA runs of several seeds
+
 TINY = {
     "task": {"duration": 0.5, "eval_window": 0.25},
     "sim": {"dt": 5e-4, "policy": "uniform"},

@@ -1,6 +1,7 @@
 """The population axis sharded over 2 host devices gives the single-device results."""
 
 import numpy as np
+import pytest
 
 from jaxuw.config import from_dict
 from jaxuw.opt import ga as GA
@@ -10,6 +11,7 @@ from tests.conftest import run_cli
 SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}}
 
 
+@pytest.mark.slow
 def test_sharded_equals_single_device_with_odd_population(rng):
     chrom = GA.random_valid(rng, 7, 9)
     one = PopulationEvaluator(

@@ -11,6 +11,8 @@ from jaxuw.opt.state import rng_array, rng_from, state_arrays, state_from_arrays
 from tests.conftest import kill_mid_run, run_cli
 from tests.test_tune import read_history
 
+pytestmark = pytest.mark.slow  # every tuner run, stopped and resumed through the CLI
+
 SMALL = {
     "task": {"duration": 0.5, "eval_window": 0.25},
     "sim": {"dt": 5e-4, "policy": "uniform"},

@@ -108,6 +108,7 @@ def test_strip_drag_dissipates_in_still_water(rng):
         assert float(-P.hydrodynamic_disturbance(plant, phi, dphi, 0.0) @ dphi) <= 1e-14
 
 
+@pytest.mark.slow
 def test_strip_and_lumped_are_close_but_not_equal_for_the_paper_gains():
     base = {"task": {"duration": 2.0, "eval_window": 1.0}}
     lumped = jaxuw.simulate(jaxuw.PAPER_GA, config=from_dict(base), trace=True)

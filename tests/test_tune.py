@@ -18,6 +18,8 @@ from jaxuw.config import from_dict
 from jaxuw.opt.tune import tune
 from tests.conftest import run_cli
 
+pytestmark = pytest.mark.slow  # GA runs through the CLI and the API
+
 SMALL = {
     "task": {"duration": 1.0, "eval_window": 0.5},
     "sim": {"dt": 5e-4, "policy": "uniform"},

@@ -28,6 +28,7 @@ def results():
     return {m: tuners.run(cfg_small(seed=2), m) for m in METHODS}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", METHODS)
 def test_every_method_tunes_in_the_box_with_a_monotone_history(results, method):
     res = results[method]
@@ -54,6 +55,7 @@ def test_every_method_tunes_in_the_box_with_a_monotone_history(results, method):
     np.testing.assert_allclose(sim.fitness, res.best_fitness, rtol=1e-5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["random", "cmaes"])
 def test_a_seed_fixes_the_run(results, method):
     # (the gradient method's only randomness is its starts, drawn by RandomSearch with the same seed)
@@ -63,6 +65,7 @@ def test_a_seed_fixes_the_run(results, method):
     assert not np.array_equal(other.best_genes, results[method].best_genes)
 
 
+@pytest.mark.slow
 def test_surrogate_gradient_matches_finite_differences():
     cfg = from_dict(
         {"task": {"duration": 0.3, "eval_window": 0.15}, "sim": {"dt": 5e-4, "policy": "uniform"}}
@@ -88,6 +91,7 @@ def test_surrogate_gradient_matches_finite_differences():
             np.testing.assert_allclose(grad[i], fd, rtol=1e-4)
 
 
+@pytest.mark.slow
 def test_the_evaluators_surrogate_gradient_through_the_gene_map_matches_finite_differences():
     """The one evaluator's ``program="surrogate"`` returns ∂ log F̃ / ∂gains; the gradient tuner chains
     it through ∂gains/∂genes (a log-scale ``ga.genes`` range on K1 included): the result matches
@@ -118,6 +122,7 @@ def test_the_evaluators_surrogate_gradient_through_the_gene_map_matches_finite_d
         np.testing.assert_allclose(grad[j], fd, rtol=1e-4)
 
 
+@pytest.mark.slow
 def test_surrogate_tends_to_the_fitness_as_p_grows():
     cfg = from_dict(
         {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}}
@@ -134,6 +139,7 @@ def test_surrogate_tends_to_the_fitness_as_p_grows():
     assert vals[2] > 0.8 * fit
 
 
+@pytest.mark.slow
 def test_cli_method_runs_stops_resumes_and_refuses_scenarios_for_gradient(tmp_path):
     args = [
         "--duration",

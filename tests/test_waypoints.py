@@ -44,6 +44,7 @@ def test_spline_equals_scipy_clamped_cubic_spline(rng):
     assert float(jnp.abs(late.dphi).max()) == 0.0 and float(jnp.abs(late.ddphi).max()) == 0.0
 
 
+@pytest.mark.slow
 def test_waypoint_rollouts_kernel_generic_and_a_batch_of_waypoint_sets(rng):
     """The fused kernel equals the generic step on a waypoint task, and a vmap over two tasks with
     different waypoint sets (same length) equals the single rollouts."""
@@ -113,6 +114,7 @@ def test_bad_waypoint_files_are_one_line_with_the_file_and_line(tmp_path, body, 
 
 
 # BAD_FILES: no such file, missing column, not a number, t not increasing, short line, empty file
+@pytest.mark.slow  # one CLI process per case
 @pytest.mark.parametrize("case", [0, 1, 4, 7, 8, 11])
 def test_bad_waypoint_files_exit_2_with_the_line_alone(tmp_path, case):
     """The CLI prints that one line (no traceback) and exits 2: a missing file or column, a cell that
@@ -145,6 +147,7 @@ def test_waypoint_columns_follow_the_arm_and_missing_waypoints(tmp_path):
         read_waypoints(str(tmp_path / "h.csv"), n_links=2)
 
 
+@pytest.mark.slow
 def test_tune_and_compare_on_the_example_waypoints(tmp_path):
     short = [
         "--config",
