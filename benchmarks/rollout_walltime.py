@@ -48,7 +48,7 @@ def main():
         lowered = rollout_metrics_jit.lower(*args64, ctrl=cfg.controller, sim=cfg.sim).compile()
         out["single_compile_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        jax.block_until_ready(lowered(*args64))
+        jax.block_until_ready(lowered(*args64, ctrl=cfg.controller, sim=cfg.sim))
         out["single_run_s"] = time.perf_counter() - t0
     print(
         f"one {args.duration:g}-s rollout: compile {out['single_compile_s']:.2f} s, run {out['single_run_s']:.2f} s"
