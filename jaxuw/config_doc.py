@@ -15,9 +15,19 @@ from __future__ import annotations
 import dataclasses
 import sys
 
-from jaxuw.config import Config, to_dict
+from jaxuw.config import FITNESS_FIELDS, Config, to_dict
 from jaxuw.config_rules import CHOICES, RULES
-from jaxuw.params import Actuators, Controller, Current, PDGains, Plant, Sensors, SimSettings, Task
+from jaxuw.params import (
+    GAIN_NAMES,
+    Actuators,
+    Controller,
+    Current,
+    PDGains,
+    Plant,
+    Sensors,
+    SimSettings,
+    Task,
+)
 from jaxuw.settings import EvaluatorSettings, GASettings, GeneRange
 
 #: (section, key) -> (unit, meaning). Sections are the TOML file's tables.
@@ -269,8 +279,9 @@ def schema_keys() -> set[tuple[str, str]]:
     for table, cls in _types().items():
         names = cls._fields if hasattr(cls, "_fields") else [f.name for f in dataclasses.fields(cls)]
         keys |= {(table, n) for n in names if (table, n) not in NOT_KEYS}
-    keys |= {("gains", k) for k in ("K1", "K2", "psi", "gamma1", "mu", "B")}
-    keys |= {("fitness", "effort_weight")}
+    # one row for every gamma_j: gamma1 stands for gamma1 … gamman
+    keys |= {("gains", k) for k in GAIN_NAMES if not (k.startswith("gamma") and k != "gamma1")}
+    keys |= {("fitness", k) for k in FITNESS_FIELDS}
     return keys
 
 
