@@ -1,8 +1,12 @@
 """Test configuration: float64 everywhere (as in diffrax/equinox), and shared helpers."""
 
+import contextlib
+import io
 import os
+import shutil
 import sys
 import tempfile
+from typing import NamedTuple
 
 import jax
 import numpy as np
@@ -22,7 +26,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TEST_CACHE = os.path.join(tempfile.gettempdir(), "jaxuw-test-compile-cache")
 from jaxuw.run import compile_cache  # noqa: E402
 
-compile_cache.enable(os.environ.get("JAXUW_CACHE_DIR", TEST_CACHE))
+os.environ.setdefault("JAXUW_CACHE_DIR", TEST_CACHE)  # the in-process CLI (cli) and its subprocesses
+compile_cache.enable(os.environ["JAXUW_CACHE_DIR"])
 
 
 @pytest.fixture
@@ -43,6 +48,44 @@ def random_gains(rng, size):
         mu=v[:, 5] * 1.0,
         B=v[:, 6] * 1.0,
     )
+
+
+class CliRun(NamedTuple):
+    """What ``jaxuw ARGS`` gave: its exit code and everything it printed."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+
+def cli(args, cwd=None, env=None) -> CliRun:
+    """``jaxuw ARGS`` in this process: :func:`jaxuw.cli.main` with stdout and stderr captured, run in
+    ``cwd`` with ``env`` added to the environment (both restored afterwards). The same code as the
+    console entry point below ``sys.exit``, without a fresh ``import jax`` and a fresh trace of every
+    program; an exception that escapes ``main`` fails the test (a subprocess would print a traceback).
+    ``run_cli`` is for the tests where a process is the point (signals, kill -9, the entry point)."""
+    from jaxuw.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    here = os.getcwd()
+    saved = {k: os.environ.get(k) for k in env or {}}
+    try:
+        os.environ.update(env or {})
+        if cwd is not None:
+            os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main([str(a) for a in args])
+            except SystemExit as exc:  # argparse's --help and --version
+                code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    finally:
+        os.chdir(here)
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return CliRun(code, out.getvalue(), err.getvalue())
 
 
 def run_cli(args, cwd=None, timeout=600, env=None):
@@ -83,3 +126,82 @@ def kill_mid_run(args, out, generations=2):
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=60)
     assert proc.returncode == -9
+
+
+# ---------------------------------------------------------------------------------------------------
+# One canonical small problem for the suite: a 1-s task on the uniform 0.5-ms RK4 grid, a 6 × 5 GA and
+# one compiled batch (adaptive batch sizes are tested where they are the point, in test_tune). Tests
+# that do not need a problem of their own use it, so its programs are compiled once per worker and
+# loaded from the suite's program cache after that.
+
+SMALL_CONFIG = {
+    "task": {"duration": 1.0, "eval_window": 0.5},
+    "sim": {"dt": 5e-4, "policy": "uniform"},
+    "ga": {"population": 6, "generations": 5},
+    "evaluator": {"adaptive_batch": False},
+}
+#: the same problem as CLI flags (``jaxuw tune SMALL_ARGS``; ``simulate``/``compare`` take SIM_ARGS)
+SIM_ARGS = [
+    "--duration",
+    "1",
+    "--dt",
+    "0.0005",
+    "--set",
+    "sim.policy=uniform",
+    "--set",
+    "task.eval_window=0.5",
+]
+SMALL_ARGS = [
+    "--population",
+    "6",
+    "--generations",
+    "5",
+    *SIM_ARGS,
+    "--set",
+    "evaluator.adaptive_batch=false",
+    "--no-progress",
+]
+
+
+def small_config(**ga):
+    """:data:`SMALL_CONFIG` as a validated Config, with ``ga`` fields replaced."""
+    from jaxuw.config import from_dict
+
+    return from_dict({**SMALL_CONFIG, "ga": {**SMALL_CONFIG["ga"], **ga}})
+
+
+class SharedRuns(NamedTuple):
+    """Run directories made once per test worker: read them, or :func:`copy_run` them to change them."""
+
+    finished: str  # the canonical tune (seed 0), all 5 generations
+    stopped: str  # the same run stopped after 2 generations (its resume must give ``finished``)
+    digital: str  # examples/digital.toml's sampled loop on the canonical task, 6 × 3, finished
+
+
+@pytest.fixture(scope="session")
+def shared_runs(tmp_path_factory) -> SharedRuns:
+    root = tmp_path_factory.mktemp("shared-runs")
+    finished, stopped, digital = (str(root / n) for n in ("finished", "stopped", "digital"))
+    for argv in (
+        ["tune", *SMALL_ARGS, "--out", finished],
+        ["tune", *SMALL_ARGS, "--out", stopped, "--stop-after", "2"],
+        [
+            "tune",
+            "--config",
+            os.path.join(ROOT, "examples", "digital.toml"),
+            *SMALL_ARGS,
+            "--generations",
+            "3",
+            "--out",
+            digital,
+        ],
+    ):
+        r = cli(argv)
+        assert r.returncode == 0, r.stderr
+    return SharedRuns(finished, stopped, digital)
+
+
+def copy_run(src: str, dst) -> str:
+    """A private copy of a shared run directory (for a test that changes it)."""
+    shutil.copytree(src, str(dst))
+    return str(dst)
