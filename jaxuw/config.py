@@ -422,10 +422,6 @@ def validate(cfg: Config) -> None:
                 f"{where}.high: must be > {floor:g}, the design condition {name} > {floor:g} (got {r.high})"
             )
     validate_sampled(task, ctrl, n)
-    if ga.tournament > ga.population:
-        raise ConfigError(
-            f"ga.tournament: must be in [1, ga.population = {ga.population}] (got {ga.tournament})"
-        )
 
 
 __all__ = [

@@ -1,37 +1,50 @@
-"""The benchmark scripts a user runs: each prints its help, and the rollout benchmark runs end to end."""
+"""The benchmark scripts a user runs: each prints its help, and the rollout benchmark runs end to end.
 
+Each script runs in this process as ``python benchmarks/NAME.py ARGS`` would run it: its file executed
+as ``__main__`` with ``benchmarks/`` first on ``sys.path`` and ``ARGS`` in ``sys.argv``."""
+
+import contextlib
+import io
 import os
-import subprocess
+import runpy
 import sys
 
 import pytest
 
 from tests.conftest import ROOT
 
-SCRIPTS = sorted(
-    f for f in os.listdir(os.path.join(ROOT, "benchmarks")) if f.endswith(".py") and not f.startswith("_")
-)
+BENCHMARKS = os.path.join(ROOT, "benchmarks")
+SCRIPTS = sorted(f for f in os.listdir(BENCHMARKS) if f.endswith(".py") and not f.startswith("_"))
 
 
-def _run(args, timeout):
-    return subprocess.run(
-        [sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout, check=False
-    )
+def _run(script, *args):
+    """(exit code, stdout, stderr) of ``python benchmarks/SCRIPT ARGS``, run in this process."""
+    out, err = io.StringIO(), io.StringIO()
+    argv, path = sys.argv, list(sys.path)
+    sys.argv = [os.path.join(BENCHMARKS, script), *map(str, args)]
+    sys.path.insert(0, BENCHMARKS)  # what running the file as a script does
+    code = 0
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                runpy.run_path(sys.argv[0], run_name="__main__")
+            except SystemExit as exc:  # argparse's --help, or the script's own exit code
+                code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    finally:
+        sys.argv, sys.path[:] = argv, path
+    return code, out.getvalue(), err.getvalue()
 
 
-@pytest.mark.slow
-def test_every_benchmark_has_help():
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_every_benchmark_has_help(script):
     assert 1 <= len(SCRIPTS) <= 8
-    for script in SCRIPTS:
-        r = _run([os.path.join("benchmarks", script), "--help"], 120)
-        assert r.returncode == 0 and "usage:" in r.stdout, (script, r.stderr[-2000:])
+    code, out, err = _run(script, "--help")
+    assert code == 0 and "usage:" in out, (script, err[-2000:])
 
 
 @pytest.mark.slow
 def test_the_rollout_benchmark_runs(tmp_path):
     out = tmp_path / "rollout.json"
-    r = _run(
-        ["benchmarks/rollout_walltime.py", "--duration", "12", "--devices", "1", "--json", str(out)], 600
-    )
-    assert r.returncode == 0, r.stderr[-2000:]
-    assert "one 12-s rollout" in r.stdout and out.exists()
+    code, stdout, stderr = _run("rollout_walltime.py", "--duration", "12", "--devices", "1", "--json", out)
+    assert code == 0, stderr[-2000:]
+    assert "one 12-s rollout" in stdout and out.exists()

@@ -1,18 +1,15 @@
-"""scripts/calibrate_paper.py: the scoring against the paper's facts, and a --quick run's report."""
+"""scripts/calibrate_paper.py: the scoring against the paper's facts, and a --quick run's report (its
+``main(argv)`` called in this process, as ``python scripts/calibrate_paper.py ARGV`` runs it)."""
 
 import csv
 import importlib.util
 import math
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 from tests.conftest import ROOT
-
-pytestmark = pytest.mark.slow  # the calibration study's quick run
 
 spec = importlib.util.spec_from_file_location(
     "calibrate_paper", os.path.join(ROOT, "scripts", "calibrate_paper.py")
@@ -61,20 +58,9 @@ def test_model_hypotheses_set_the_documented_fields():
     np.testing.assert_allclose(cfg.task.dphi0, (1.5, 0.0), atol=1e-15)
 
 
+@pytest.mark.slow  # the calibration study's quick run, twice
 def test_quick_study_writes_a_consistent_report(tmp_path):
-    r = subprocess.run(
-        [
-            sys.executable,
-            os.path.join(ROOT, "scripts", "calibrate_paper.py"),
-            "--quick",
-            "--out",
-            str(tmp_path),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert r.returncode == 0, r.stderr
+    assert cal.main(["--quick", "--out", str(tmp_path)]) == 0
     md = (tmp_path / "CALIBRATION.md").read_text()
     for section in (
         "## Hypotheses",
@@ -121,22 +107,7 @@ def test_quick_study_writes_a_consistent_report(tmp_path):
     assert float(dop["ga_fitness"]) > 2 * float(ref[0]["ga_fitness"])
     assert float(dop["e1_1"]) == pytest.approx(float(ref[0]["e1_1"]), rel=1e-4)
     # a sampled controller joins the study without rerunning the others (--merge)
-    r = subprocess.run(
-        [
-            sys.executable,
-            os.path.join(ROOT, "scripts", "calibrate_paper.py"),
-            "--quick",
-            "--merge",
-            "--solvers",
-            "Sampled 1 kHz",
-            "--out",
-            str(tmp_path),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert r.returncode == 0, r.stderr
+    assert cal.main(["--quick", "--merge", "--solvers", "Sampled 1 kHz", "--out", str(tmp_path)]) == 0
     with open(tmp_path / "calibration.csv", newline="") as fh:
         merged = list(csv.DictReader(fh))
     assert len(merged) == 12 and {r["solver"] for r in merged} == {*cal.QUICK["solvers"], "Sampled 1 kHz"}
@@ -156,21 +127,10 @@ def test_quick_study_writes_a_consistent_report(tmp_path):
     assert "Sampled 1 kHz" in (tmp_path / "CALIBRATION.md").read_text()
 
 
-def test_bad_arguments_exit_2(tmp_path):
-    r = subprocess.run(
-        [
-            sys.executable,
-            os.path.join(ROOT, "scripts", "calibrate_paper.py"),
-            "--out",
-            str(tmp_path),
-            "--solvers",
-            "RK9",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert r.returncode == 2 and "--solvers: unknown 'RK9'" in r.stderr and os.listdir(tmp_path) == []
+def test_bad_arguments_exit_2(tmp_path, capsys):
+    code = cal.main(["--out", str(tmp_path), "--solvers", "RK9"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--solvers: unknown 'RK9'" in err and os.listdir(tmp_path) == []
 
 
 def test_report_explanations_follow_the_numbers():

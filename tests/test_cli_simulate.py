@@ -6,15 +6,14 @@ import os
 import numpy as np
 import pytest
 
-from tests.conftest import run_cli
+from tests.conftest import SIM_ARGS, cli, run_cli
 
-SHORT = ["--duration", "1", "--dt", "0.0005", "--set", "sim.policy=uniform", "--set", "task.eval_window=0.5"]
+SHORT = SIM_ARGS  # the canonical 1-s task: 0.5-ms uniform grid, 0.5-s window
 
 
-@pytest.mark.slow
 def test_simulate_writes_metrics_and_trace(tmp_path):
     out = tmp_path / "run"
-    r = run_cli(["simulate", "--gains", "paper-ga", "--out", str(out), *SHORT])
+    r = cli(["simulate", "--gains", "paper-ga", "--out", str(out), *SHORT])
     assert r.returncode == 0, r.stderr
     assert "fitness" in r.stdout
     m = json.loads((out / "metrics.json").read_text())
@@ -47,15 +46,14 @@ def test_simulate_writes_metrics_and_trace(tmp_path):
     assert not [p for p in os.listdir(out) if p.endswith(".tmp")]
 
 
-@pytest.mark.slow
 def test_simulate_pd_and_explicit_gains(tmp_path):
-    r = run_cli(
+    r = cli(
         ["simulate", "--controller", "pd", "--pd-gains", "Kp=70,Kv=30", "--out", str(tmp_path / "pd"), *SHORT]
     )
     assert r.returncode == 0, r.stderr
     m = json.loads((tmp_path / "pd" / "metrics.json").read_text())
     assert m["controller"] == "pd" and m["gains"] == {"Kp": 70.0, "Kv": 30.0}
-    r = run_cli(
+    r = cli(
         [
             "simulate",
             "--gains",
@@ -65,14 +63,13 @@ def test_simulate_pd_and_explicit_gains(tmp_path):
             *SHORT,
         ]
     )
-    r2 = run_cli(["simulate", "--gains", "paper-manual", "--out", str(tmp_path / "man2"), *SHORT])
+    r2 = cli(["simulate", "--gains", "paper-manual", "--out", str(tmp_path / "man2"), *SHORT])
     assert r.returncode == 0 and r2.returncode == 0, r.stderr + r2.stderr
     a = json.loads((tmp_path / "man" / "metrics.json").read_text())
     b = json.loads((tmp_path / "man2" / "metrics.json").read_text())
     assert a["fitness"] == b["fitness"]
 
 
-@pytest.mark.slow  # one CLI process per case
 @pytest.mark.parametrize(
     "args,needle",
     [
@@ -97,7 +94,7 @@ def test_simulate_pd_and_explicit_gains(tmp_path):
     ],
 )
 def test_simulate_bad_input_exits_2_with_one_line(tmp_path, args, needle):
-    r = run_cli(["simulate", *args], cwd=tmp_path)
+    r = cli(["simulate", *args], cwd=tmp_path)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], r.stderr
@@ -108,7 +105,7 @@ def test_simulate_bad_input_exits_2_with_one_line(tmp_path, args, needle):
 def test_unwritable_out_writes_nothing(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    r = run_cli(["simulate", "--out", str(blocker / "sub"), *SHORT])
+    r = cli(["simulate", "--out", str(blocker / "sub"), *SHORT])
     assert r.returncode == 2 and "--out" in r.stderr
     assert sorted(os.listdir(tmp_path)) == ["file"]
 
@@ -116,7 +113,7 @@ def test_unwritable_out_writes_nothing(tmp_path):
 def test_malformed_config_file(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[plant]\ncd = = 1\n")
-    r = run_cli(["simulate", "--config", str(bad)])
+    r = cli(["simulate", "--config", str(bad)])
     assert r.returncode == 2 and "line 2" in r.stderr and "column" in r.stderr
 
 
@@ -132,6 +129,7 @@ def test_atomic_writes_get_the_usual_file_mode(tmp_path):
 
 @pytest.mark.slow
 def test_conditioning_flag_reports_the_spread_and_the_compile_cache_is_written(tmp_path):
+    """In a CLI process with its own JAXUW_CACHE_DIR: the cache is written there."""
     out, cache = tmp_path / "run", tmp_path / "cache"
     r = run_cli(
         ["simulate", "--gains", "paper-ga", "--conditioning", "--out", str(out), *SHORT],
@@ -142,12 +140,13 @@ def test_conditioning_flag_reports_the_spread_and_the_compile_cache_is_written(t
     assert "fitness spread, 1e-12 rad" in r.stdout and "well-conditioned" in r.stdout
     c = json.loads((out / "metrics.json").read_text())["conditioning"]
     assert c["delta_rad"] == 1e-12 and len(c["fitness"]) == 5 and 0 <= c["spread"] < 1e-6
-    r = run_cli(["simulate", "--controller", "pd", "--conditioning", *SHORT])
+    r = cli(["simulate", "--controller", "pd", "--conditioning", *SHORT])
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--conditioning" in r.stderr
 
 
 @pytest.mark.slow
 def test_compile_cache_can_be_turned_off(tmp_path):
+    """A CLI process with JAXUW_COMPILE_CACHE=0 writes no cache."""
     off = tmp_path / "off"
     r = run_cli(["simulate", *SHORT], env={"JAXUW_CACHE_DIR": str(off), "JAXUW_COMPILE_CACHE": "0"})
     assert r.returncode == 0, r.stderr

@@ -2,15 +2,14 @@
 
 import json
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from jaxuw.config import from_dict
 from jaxuw.report.compare import compare
-from tests.conftest import run_cli
+from tests.conftest import SIM_ARGS, cli, copy_run, run_cli, small_config
 
-SCENARIO = ["--duration", "2", "--dt", "0.0005", "--set", "sim.policy=uniform", "--set", "task.eval_window=1"]
 FIGURES = [
     "fig05_current",
     "fig07_08_tracking",
@@ -33,8 +32,7 @@ def check_rows(rows, ga="paper-GA"):
 
 @pytest.mark.slow
 def test_compare_api_writes_everything(tmp_path):
-    cfg = from_dict({"task": {"duration": 2.0, "eval_window": 1.0}, "sim": {"dt": 5e-4, "policy": "uniform"}})
-    res = compare(cfg, out=str(tmp_path))
+    res = compare(small_config(), out=str(tmp_path))  # the canonical task (SIM_ARGS)
     check_rows(res["rows"])
     for stem in FIGURES:
         for ext in ("png", "pdf"):
@@ -48,18 +46,16 @@ def test_compare_api_writes_everything(tmp_path):
 
 
 @pytest.mark.slow
-def test_tune_then_compare_and_plot_cli(tmp_path):
-    run = tmp_path / "run"
-    r = run_cli(
-        ["tune", "--population", "4", "--generations", "3", *SCENARIO, "--no-progress", "--out", str(run)]
-    )
-    assert r.returncode == 0, r.stderr
+def test_tune_then_compare_and_plot_cli(tmp_path, shared_runs):
+    """A tuned run's gains through ``jaxuw compare`` and its figures through ``jaxuw plot`` (each in a
+    CLI process)."""
+    run = Path(copy_run(shared_runs.finished, tmp_path / "run"))  # jaxuw tune SMALL_ARGS (SIM_ARGS' task)
     out = tmp_path / "cmp"
-    r = run_cli(["compare", "--gains-file", str(run / "best.json"), *SCENARIO, "--out", str(out)])
+    r = run_cli(["compare", "--gains-file", str(run / "best.json"), *SIM_ARGS, "--out", str(out)])
     assert r.returncode == 0, r.stderr
     assert "tuned (this run)" in r.stdout and "paper-GA" not in r.stdout  # the run's gains, not the paper's
     assert "max|e1|" in r.stdout and "\\|" not in r.stdout  # a plain table
-    again = run_cli(["compare", "--gains-file", str(run / "best.json"), *SCENARIO, "--out", str(out)])
+    again = cli(["compare", "--gains-file", str(run / "best.json"), *SIM_ARGS, "--out", str(out)])
     assert again.returncode == 2 and "is not empty" in again.stderr and "--force" in again.stderr
     for stem in FIGURES + ["fig06_convergence"]:
         assert (out / f"{stem}.png").stat().st_size > 1000 and (out / f"{stem}.pdf").stat().st_size > 1000
@@ -82,31 +78,25 @@ def test_tune_then_compare_and_plot_cli(tmp_path):
     ],
 )
 def test_compare_plot_bad_input(tmp_path, args, needle):
-    r = run_cli(args, cwd=tmp_path)
+    r = cli(args, cwd=tmp_path)
     assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert os.listdir(tmp_path) == []
 
 
 @pytest.mark.slow
-def test_reproduce_paper_script_quick(tmp_path):
-    import subprocess
-    import sys
+def test_reproduce_paper_script_quick(tmp_path, capsys):
+    """scripts/reproduce_paper.py --quick (its main, in this process): tune, compare and REPORT.md."""
+    import importlib.util
 
     from tests.conftest import ROOT
 
-    r = subprocess.run(
-        [
-            sys.executable,
-            os.path.join(ROOT, "scripts", "reproduce_paper.py"),
-            "--quick",
-            "--out",
-            str(tmp_path),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
+    spec = importlib.util.spec_from_file_location(
+        "reproduce_paper", os.path.join(ROOT, "scripts", "reproduce_paper.py")
     )
-    assert r.returncode == 0, r.stderr
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    assert script.main(["--quick", "--out", str(tmp_path)]) == 0
+    assert "REPORT.md" in capsys.readouterr().out
     rep = (tmp_path / "REPORT.md").read_text()
     assert "8.14e-04" in rep or "0.000814" in rep
     why = rep.split("## Why the numbers differ")[1].split("## Figures")[0]
@@ -121,7 +111,6 @@ def test_reproduce_paper_script_quick(tmp_path):
     assert "GA-tuned" not in rep and "| tuned (this run) |" in rep and "paper-GA" in rep
 
 
-@pytest.mark.slow
 def test_compare_and_plot_reject_bad_files_before_writing(tmp_path):
     (tmp_path / "adir").mkdir()
     (tmp_path / "bad.json").write_text(
@@ -136,7 +125,7 @@ def test_compare_and_plot_reject_bad_files_before_writing(tmp_path):
         (["compare", "--gains-file", "bad.json", "--out", "o"], "gains.mu: must be > 0"),
         (["plot", "run"], "RUN_DIR: no such file"),
     ]:
-        r = run_cli(args, cwd=tmp_path)
+        r = cli(args, cwd=tmp_path)
         assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert sorted(os.listdir(tmp_path)) == before and os.listdir(run) == ["config.toml"]
 

@@ -15,9 +15,7 @@ import sys
 import numpy as np
 import pytest
 
-from tests.conftest import ROOT, run_cli
-
-pytestmark = pytest.mark.slow  # two-process jax.distributed runs
+from tests.conftest import ROOT, cli
 
 GA_ARGS = [
     "--duration",
@@ -99,7 +97,8 @@ def _best(run):
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     d = tmp_path_factory.mktemp("dist")
-    one = [run_cli(["tune", *GA_ARGS, "--devices", str(k), "--out", str(d / f"p1d{k}")]) for k in (1, 2)]
+    # one process (this one) on 1 and on 2 devices
+    one = [cli(["tune", *GA_ARGS, "--devices", str(k), "--out", str(d / f"p1d{k}")]) for k in (1, 2)]
     for r in one:
         assert r.returncode == 0, r.stderr
     # two processes, interrupted cleanly after 2 generations and resumed by two fresh processes
@@ -113,6 +112,7 @@ def runs(tmp_path_factory):
     return d
 
 
+@pytest.mark.slow  # two-process jax.distributed runs
 def test_two_processes_equal_one_process_on_two_devices(runs):
     assert _best(runs / "p2") == _best(runs / "p1d2")
     assert _history(runs / "p2") == _history(runs / "p1d2")
@@ -122,6 +122,7 @@ def test_two_processes_equal_one_process_on_two_devices(runs):
     assert len(timing["earlier_calls"]) == 1  # the resumed call kept the first one's timing
 
 
+@pytest.mark.slow  # two-process jax.distributed runs
 def test_two_processes_match_one_device_within_tolerance(runs):
     a, b = _best(runs / "p2"), _best(runs / "p1d1")
     assert a["chromosome"] == b["chromosome"]
@@ -135,6 +136,7 @@ def test_two_processes_match_one_device_within_tolerance(runs):
         )
 
 
+@pytest.mark.slow  # two-process jax.distributed runs
 def test_only_process_0_writes(runs):
     names = sorted(os.listdir(runs / "p2"))
     assert names == [
@@ -149,6 +151,7 @@ def test_only_process_0_writes(runs):
     ]
 
 
+@pytest.mark.slow  # two-process jax.distributed runs
 def test_an_error_on_process_0_reaches_every_process(tmp_path):
     res = _two_processes(["--devices", "1", "--resume", str(tmp_path / "missing")], timeout=120)
     for code, _, err in res:
@@ -165,11 +168,12 @@ def test_an_error_on_process_0_reaches_every_process(tmp_path):
     ],
 )
 def test_bad_distributed_flags_are_one_line(tmp_path, flags, field):
-    r = run_cli(["tune", *flags, "--out", str(tmp_path / "run")], cwd=tmp_path)
+    r = cli(["tune", *flags, "--out", str(tmp_path / "run")], cwd=tmp_path)
     assert r.returncode == 2 and field in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow  # two-process jax.distributed runs
 def test_a_signal_to_one_process_stops_every_process_at_one_generation(tmp_path):
     """SIGTERM to process 1 alone: both processes stop at the same generation boundary (exit 143) with
     one checkpoint, and two fresh processes resume it to the uninterrupted run's result."""
@@ -196,7 +200,7 @@ def test_a_signal_to_one_process_stops_every_process_at_one_generation(tmp_path)
         "--no-progress",
     ]
     ref = tmp_path / "ref"
-    r = run_cli(["tune", *args, "--devices", "2", "--out", str(ref)])
+    r = cli(["tune", *args, "--devices", "2", "--out", str(ref)])  # the uninterrupted run, in this process
     assert r.returncode == 0, r.stderr
     cut, port = tmp_path / "cut", _free_port()
     env = {**os.environ, "PYTHONPATH": ROOT}

@@ -10,7 +10,7 @@ import pytest
 from jaxuw.config import from_dict, validate
 from jaxuw.config_text import load_toml
 from jaxuw.sim import scenarios
-from tests.conftest import ROOT, run_cli
+from tests.conftest import ROOT, cli
 
 EXAMPLES = os.path.join(ROOT, "examples")
 CONFIGS = sorted(glob.glob(os.path.join(EXAMPLES, "*.toml")))
@@ -53,12 +53,13 @@ def test_my_arm_is_another_arm_with_its_own_ranges_and_a_digital_loop():
 def test_my_arm_tunes_and_plots_through_the_cli(tmp_path):
     out = tmp_path / "my_arm"
     tiny = ["--duration", "1", "--set", "task.eval_window=0.5", "--population", "4", "--generations", "2"]
-    r = run_cli(["tune", "--config", MY_ARM, *tiny, "--no-progress", "--out", str(out)])
+    tiny += ["--set", "evaluator.adaptive_batch=false"]  # one compiled batch size
+    r = cli(["tune", "--config", MY_ARM, *tiny, "--no-progress", "--out", str(out)])
     assert r.returncode == 0, r.stderr
     best = json.loads((out / "best.json").read_text())
     assert best["fitness"] > 0 and set(best["gains"]) >= {"K1", "K2", "psi", "mu", "B"}
     assert best["loop"]["rate_hz"] == 1000  # the digital loop of the example was tuned
-    r = run_cli(["plot", str(out)])
+    r = cli(["plot", str(out)])
     assert r.returncode == 0, r.stderr
     for stem in ("fig06_convergence", "fig07_08_tracking", "fig11_torques"):
         assert (out / "figures" / f"{stem}.png").stat().st_size > 1000

@@ -9,7 +9,7 @@ import pytest
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.opt import RandomSearch, gene_box
 from jaxuw.opt import ga as GA
-from tests.conftest import run_cli
+from tests.conftest import SMALL_ARGS, cli
 
 RANGES = {
     "K1": {"low": 0.1, "high": 50.0, "scale": "log", "bits": 6},
@@ -58,28 +58,7 @@ def test_ga_with_ranges_through_the_cli(tmp_path):
         "[ga.genes.K2]\nlow = 0.0\nhigh = 30.0\nbits = 4\n"
     )
     out = tmp_path / "run"
-    r = run_cli(
-        [
-            "tune",
-            "--config",
-            str(toml),
-            "--population",
-            "6",
-            "--generations",
-            "3",
-            "--duration",
-            "1",
-            "--dt",
-            "0.0005",
-            "--set",
-            "sim.policy=uniform",
-            "--set",
-            "task.eval_window=0.5",
-            "--no-progress",
-            "--out",
-            str(out),
-        ]
-    )
+    r = cli(["tune", "--config", str(toml), *SMALL_ARGS, "--out", str(out)])
     assert r.returncode == 0, r.stderr
     best = json.loads((out / "best.json").read_text())
     assert len(best["chromosome"]) == 55
@@ -87,13 +66,12 @@ def test_ga_with_ranges_through_the_cli(tmp_path):
     assert np.min(np.abs(k1_levels - best["gains"]["K1"])) < 1e-12 * best["gains"]["K1"]  # on the grid
     assert best["gains"]["K2"] > 1 and best["gains"]["K2"] in [30.0 * v / 15 for v in range(16)]
     pop = np.load(out / "population.npz")
-    assert pop["chromosomes"].shape == (3, 6, 55)
+    assert pop["chromosomes"].shape == (5, 6, 55)  # generations × population × bits
     assert "[ga.genes.K1]" in (out / "config.toml").read_text()
-    r = run_cli(["tune", "--resume", str(out), "--no-progress"])  # the saved ranges round-trip
+    r = cli(["tune", "--resume", str(out), "--no-progress"])  # the saved ranges round-trip
     assert r.returncode == 0 and "already complete" in r.stdout, r.stderr
 
 
-@pytest.mark.slow  # one CLI process per case
 @pytest.mark.parametrize(
     "text,needle",
     [
@@ -109,7 +87,7 @@ def test_ga_with_ranges_through_the_cli(tmp_path):
 def test_bad_ranges_are_one_line(tmp_path, text, needle):
     toml = tmp_path / "bad.toml"
     toml.write_text(text)
-    r = run_cli(["tune", "--config", str(toml), "--out", str(tmp_path / "run")])
+    r = cli(["tune", "--config", str(toml), "--out", str(tmp_path / "run")])
     assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert not os.path.exists(tmp_path / "run")
     with pytest.raises(ConfigError):

@@ -1,5 +1,7 @@
 """Rollouts: RK4 order, vmap/jit equivalence, divergence as data, trace vs metrics, the NumPy twin."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -7,7 +9,16 @@ import pytest
 
 import jaxuw
 from jaxuw.params import PAPER_GA, PAPER_MANUAL, Controller, Gains, Plant, SimSettings, Task
-from jaxuw.sim.rollout import rollout_metrics, rollout_metrics_batch, rollout_metrics_jit, rollout_trace_jit
+from jaxuw.sim.kernel import FusedStepper
+from jaxuw.sim.rollout import (
+    Body,
+    initial_carry,
+    rollout_metrics,
+    rollout_metrics_batch,
+    rollout_metrics_jit,
+    rollout_trace_jit,
+    step_and_initial_state,
+)
 from jaxuw.sim.simulate import as_arrays, stack_gains
 from tests import numpy_twin as twin
 from tests.conftest import random_gains
@@ -21,11 +32,31 @@ FAST = SimSettings(
 )  # short test horizons: the default 0.1 ms is for converged 60-s fitness
 
 
-def final_state(gains, dt, duration=0.5, integrator="rk4", kernel="auto"):
+@functools.cache
+def _final_state_program(integrator, duration=0.5):
+    """x(duration) on the uniform grid of ``integrator`` as ONE compiled program for every step size: the
+    rollout's own step (:class:`~jaxuw.sim.rollout.Body` of the fused kernel, the time table carried
+    from step to step) in a loop of n = duration / h steps, h and n traced arguments."""
     task = as_arrays(Task(duration=duration, eval_window=duration), F64)
-    sim = SimSettings(policy="uniform", dt=dt, record_every=10**9, integrator=integrator, kernel=kernel)
-    tr, _ = rollout_trace_jit(as_arrays(gains, F64), PLANT, task, ctrl=CTRL, sim=sim)
-    return np.concatenate([tr.phi[-1], tr.dphi[-1]])
+    sim = SimSettings(policy="uniform", integrator=integrator)
+
+    @jax.jit
+    def run(gains, h, n):
+        stepper, x0 = step_and_initial_state(gains, PLANT, task, CTRL, sim, integrator)
+        assert isinstance(stepper, FusedStepper)
+        body = Body(stepper, lambda k: (k.astype(h.dtype) * h, h, None), None, sim)
+        carry = initial_carry(gains, x0, sim)
+        carry = carry._replace(table=body.initial_table(jnp.int32(0)))
+        carry = jax.lax.fori_loop(0, n, lambda k, c: body(c, k)[0], carry)
+        return jnp.concatenate([carry.x.phi, carry.x.dphi])
+
+    return lambda gains, dt: np.asarray(
+        run(as_arrays(gains, F64), jnp.asarray(dt, F64), jnp.int32(round(duration / dt)))
+    )
+
+
+def final_state(gains, dt, integrator="rk4"):
+    return _final_state_program(integrator)(gains, dt)
 
 
 # γ = 0: the leakage term γ|e2|Ŵ of eq. 14 is not differentiable where e2,j = 0 (and e2,2(0) = 0),

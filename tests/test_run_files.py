@@ -3,40 +3,36 @@ checkpoint kept, the fallback resume, ``jaxuw check``, and a seeded fuzz of stop
 
 import json
 import os
+import re
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from jaxuw.config import ConfigError, from_dict
+from jaxuw.config import ConfigError
 from jaxuw.opt import tuners
 from jaxuw.run import manifest
 
-from .conftest import run_cli
+from .conftest import SMALL_ARGS, cli, run_cli, small_config
 from .test_tune import read_history
 
-pytestmark = pytest.mark.slow  # CLI runs, kill -9 and the 60-case corruption fuzz
-
-SMALL = {
-    "task": {"duration": 0.5, "eval_window": 0.25},
-    "sim": {"policy": "uniform", "dt": 5e-4},
-    "ga": {"population": 4, "generations": 4, "seed": 3},
-}
+pytestmark = pytest.mark.slow  # GA runs and the 60-case corruption fuzz
 
 
 def _cfg(**ga):
-    return from_dict({**SMALL, "ga": {**SMALL["ga"], **ga}})
+    """The canonical problem of ``shared_runs`` (seed 0) as a Config."""
+    return small_config(**{"seed": 0, **ga})
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
-    """(the uninterrupted run's directory, a run stopped after 2 of 4 generations, another run's stopped
-    directory (another seed) to swap files from)."""
-    root = tmp_path_factory.mktemp("runs")
-    tuners.run(_cfg(), "ga", out=str(root / "whole"))
-    tuners.run(_cfg(), "ga", out=str(root / "stopped"), stop_after=2)
-    tuners.run(_cfg(seed=4), "ga", out=str(root / "other"), stop_after=2)
-    return root / "whole", root / "stopped", root / "other"
+def runs(shared_runs, tmp_path_factory):
+    """(the uninterrupted canonical run's directory, the same run stopped after 2 of 5 generations,
+    another seed's stopped directory to swap files from)."""
+    other = tmp_path_factory.mktemp("runs") / "other"
+    r = cli(["tune", *SMALL_ARGS, "--seed", "4", "--out", str(other), "--stop-after", "2"])
+    assert r.returncode == 0, r.stderr
+    return Path(shared_runs.finished), Path(shared_runs.stopped), other
 
 
 def _snapshot(d):
@@ -83,31 +79,34 @@ def test_the_zeroed_checkpoint_resumes_from_the_previous_one(tmp_path, runs):
     (d / "checkpoint.npz").write_bytes(bytes(data))
     r = run_cli(["check", str(d)])
     assert r.returncode == 2 and "checkpoint.npz" in r.stdout and "previous checkpoint" in r.stdout, r.stdout
-    r = run_cli(["tune", "--resume", str(d), "--no-progress"])
+    r = cli(["tune", "--resume", str(d), "--no-progress"])
     assert r.returncode == 0, r.stderr
     warnings = [ln for ln in r.stderr.splitlines() if ln.startswith("warning:")]
     assert len(warnings) == 1 and "continuing from the previous checkpoint" in warnings[0], r.stderr
     assert "Traceback" not in r.stderr
     _same_result(d, whole)
     assert (d / "checkpoint.npz.damaged").exists()
-    r = run_cli(["check", str(d)])
-    assert r.returncode == 0 and "resumable: 4 iteration(s)" in r.stdout, r.stdout
+    r = cli(["check", str(d)])
+    assert r.returncode == 0 and "complete: 5 of 5 generations" in r.stdout, r.stdout
 
 
 def test_check_reports_a_sound_directory_and_refuses_a_broken_one(tmp_path, runs):
     _, stopped, _ = runs
-    r = run_cli(["check", str(stopped)])
+    r = cli(["check", str(stopped)])
     assert r.returncode == 0 and "config.toml" in r.stdout and "verified" in r.stdout, (r.stdout, r.stderr)
     d = tmp_path / "run"
     shutil.copytree(stopped, d)
-    (d / "config.toml").write_text((d / "config.toml").read_text().replace("seed = 3", "seed = 5"))
+    text = (d / "config.toml").read_text()
+    changed = re.sub(r"(\[ga\][^\[]*\nseed = )0\n", r"\g<1>5\n", text)  # ga.seed
+    assert changed != text
+    (d / "config.toml").write_text(changed)
     before = _snapshot(d)
-    r = run_cli(["tune", "--resume", str(d), "--no-progress"])
+    r = cli(["tune", "--resume", str(d), "--no-progress"])
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "config.toml" in r.stderr, (
         r.stderr
     )
     assert _snapshot(d) == before
-    r = run_cli(["check", str(d)])
+    r = cli(["check", str(d)])
     assert r.returncode == 2 and "not resumable" in r.stdout
 
 

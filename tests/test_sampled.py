@@ -3,11 +3,10 @@ sample against a hand computation with the NumPy twin, torque limits, quantisati
 the effort term, the PD baseline, batches, validation and the CLI."""
 
 import dataclasses
+import importlib.util
 import json
 import math
 import os
-import subprocess
-import sys
 
 import jax
 import jax.numpy as jnp
@@ -24,7 +23,7 @@ from jaxuw.sim.sampled import SampledLoop
 from jaxuw.sim.simulate import as_arrays, stack_gains
 
 from . import numpy_twin as twin
-from .conftest import kill_mid_run, random_gains, run_cli
+from .conftest import ROOT, SMALL_ARGS, cli, kill_mid_run, random_gains
 from .test_tune import read_history
 
 SHORT = Task(duration=2.0, eval_window=1.0)
@@ -351,64 +350,30 @@ eval_window = 0.5
 
 
 @pytest.mark.slow
-def test_cli_simulate_and_tune_a_sampled_loop(tmp_path):
+def test_cli_simulate_and_tune_a_sampled_loop(tmp_path, shared_runs):
     cfg = tmp_path / "digital.toml"
     cfg.write_text(DIGITAL_TOML)
     out = tmp_path / "sim"
-    r = run_cli(["simulate", "--config", str(cfg), "--out", str(out)])
+    r = cli(["simulate", "--config", str(cfg), "--out", str(out)])
     assert r.returncode == 0, r.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert np.all(np.array(m["tau_peak"]) <= np.array([20.0, 8.0])) and "samples_at_limit" in m
     assert m["loop"]["rate_hz"] == 1000.0 and m["loop"]["tau_max"] == [20.0, 8.0]
     assert np.all(np.abs(np.load(out / "trace.npz")["tau"]) <= np.array([20.0, 8.0]))
-    run = tmp_path / "tune"
-    r = run_cli(
-        [
-            "tune",
-            "--config",
-            str(cfg),
-            "--population",
-            "4",
-            "--generations",
-            "2",
-            "--no-progress",
-            "--out",
-            str(run),
-        ]
-    )
-    assert r.returncode == 0, r.stderr
-    best = json.loads((run / "best.json").read_text())
+    # a tune of a sampled loop (examples/digital.toml's 14-bit encoder): its best.json names the loop
+    best = json.loads(open(os.path.join(shared_runs.digital, "best.json")).read())
     assert best["loop"]["sensors"]["encoder_counts"] == 16384 and math.isfinite(best["fitness"])
-    r = run_cli(["simulate", "--config", str(cfg), "--set", "controller.rate_hz=-5"])
+    r = cli(["simulate", "--config", str(cfg), "--set", "controller.rate_hz=-5"])
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "controller.rate_hz" in r.stderr
 
 
 @pytest.mark.slow
 def test_every_tuner_tunes_a_sampled_loop(tmp_path):
-    cfg = tmp_path / "digital.toml"
-    cfg.write_text(
-        DIGITAL_TOML.replace("duration = 1.0", "duration = 0.5").replace(
-            "eval_window = 0.5", "eval_window = 0.25"
-        )
-    )
+    # examples/digital.toml on the canonical problem: random and cmaes run the sampled GA's program
+    cfg = os.path.join(ROOT, "examples", "digital.toml")
     for method in ("random", "cmaes", "gradient"):
         out = tmp_path / method
-        r = run_cli(
-            [
-                "tune",
-                "--config",
-                str(cfg),
-                "--method",
-                method,
-                "--population",
-                "4",
-                "--generations",
-                "2",
-                "--no-progress",
-                "--out",
-                str(out),
-            ]
-        )
+        r = cli(["tune", "--config", cfg, *SMALL_ARGS, "--method", method, "--out", str(out)])
         assert r.returncode == 0, (method, r.stderr)
         best = json.loads((out / "best.json").read_text())
         assert (
@@ -432,13 +397,15 @@ def test_a_killed_sampled_tune_resumes_to_the_uninterrupted_result(tmp_path):
         "20",
         "--seed",
         "5",
+        "--set",
+        "evaluator.adaptive_batch=false",
         "--no-progress",
     ]
     ref = tmp_path / "ref"
-    assert run_cli([*args, "--out", str(ref)]).returncode == 0
+    assert cli([*args, "--out", str(ref)]).returncode == 0  # the uninterrupted run, in this process
     out = tmp_path / "cut"
     kill_mid_run(args, out)
-    r = run_cli(["tune", "--resume", str(out), "--no-progress"])
+    r = cli(["tune", "--resume", str(out), "--no-progress"])
     assert r.returncode == 0, r.stderr
     assert (out / "best.json").read_text() == (ref / "best.json").read_text()
     assert read_history(out / "history.csv") == read_history(ref / "history.csv")
@@ -446,19 +413,12 @@ def test_a_killed_sampled_tune_resumes_to_the_uninterrupted_result(tmp_path):
 
 @pytest.mark.slow
 def test_the_digital_study_writes_its_report(tmp_path):
-    r = subprocess.run(
-        [
-            sys.executable,
-            os.path.join(os.path.dirname(os.path.dirname(__file__)), "scripts", "digital_study.py"),
-            "--quick",
-            "--out",
-            str(tmp_path),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=600,
+    spec = importlib.util.spec_from_file_location(
+        "digital_study", os.path.join(ROOT, "scripts", "digital_study.py")
     )
-    assert r.returncode == 0, r.stderr
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    assert study.main(["--quick", "--out", str(tmp_path)]) == 0  # in this process
     text = (tmp_path / "DIGITAL.md").read_text()
     for needle in (
         "## Every gain set under both settings",

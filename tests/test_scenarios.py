@@ -14,11 +14,8 @@ from jaxuw.opt import ga as GA
 from jaxuw.opt.tune import tune
 from jaxuw.sim import scenarios as S
 from jaxuw.sim.evaluator import PopulationEvaluator
-from tests.conftest import ROOT, run_cli
+from tests.conftest import ROOT, SMALL_ARGS, SMALL_CONFIG, cli, small_config
 
-pytestmark = pytest.mark.slow  # GA runs over scenario sets
-
-SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}}
 SPEC = {
     "include_nominal": True,
     "sample": {
@@ -39,12 +36,8 @@ SPEC = {
 }
 
 
-def cfg_small(**ga):
-    return from_dict({**SMALL, "ga": {"population": 5, "generations": 3, **ga}})
-
-
 def test_scenario_file_builds_the_documented_set():
-    cfg = cfg_small()
+    cfg = small_config()
     sc = S.from_spec(SPEC, cfg)
     assert sc.size == 5 and sc.names[0] == "nominal" and sc.names[-1] == "cross"
     assert sc.plants[0] == cfg.plant and sc.tasks[0] == cfg.task
@@ -79,7 +72,7 @@ def test_scenario_file_builds_the_documented_set():
 )
 def test_bad_scenario_files_name_the_field(spec, msg):
     with pytest.raises(ConfigError, match=msg):
-        S.from_spec(spec, cfg_small())
+        S.from_spec(spec, small_config())
 
 
 def test_aggregate_worst_mean_quantile_and_divergence():
@@ -94,12 +87,17 @@ def test_aggregate_worst_mean_quantile_and_divergence():
             S.check_aggregate(bad)
 
 
+@pytest.mark.slow
 def test_population_times_scenarios_equals_one_simulation_each(rng):
-    cfg = cfg_small()
+    cfg = small_config()
     sc = S.from_spec(SPEC, cfg).with_aggregate("mean")
-    chroms = GA.random_valid(rng, 3, 9)
-    res = PopulationEvaluator(cfg, 3, scenarios=sc)(GA.chromosomes_to_gains(chroms, cfg.ga, 2))
-    assert res["scenario_fitness"].shape == (3, sc.size)
+    # a population's worth of chromosomes: the program of the robust tune below (the aggregate is applied
+    # on the host, after the call)
+    chroms = GA.random_valid(rng, cfg.ga.population, 9)
+    res = PopulationEvaluator(cfg, cfg.ga.population, scenarios=sc)(
+        GA.chromosomes_to_gains(chroms, cfg.ga, 2)
+    )
+    assert res["scenario_fitness"].shape == (cfg.ga.population, sc.size)
     gains = GA.genes_to_gains(GA.decode(chroms, 9), cfg.ga)
     singles = [jaxuw.evaluate(gains, cfg.replace(plant=p, task=t)) for p, t in zip(sc.plants, sc.tasks)]
     for j, single in enumerate(singles):
@@ -112,8 +110,9 @@ def test_population_times_scenarios_equals_one_simulation_each(rng):
     assert len({float(v) for v in res["scenario_fitness"][0]}) == sc.size  # the scenarios really differ
 
 
+@pytest.mark.slow
 def test_divergence_in_one_scenario_is_divergence_of_the_chromosome(rng):
-    cfg = cfg_small()
+    cfg = small_config()
     # a 2000 m/s current blows any controller up: that scenario diverges, the nominal one does not
     sc = S.from_spec({"include_nominal": True, "scenario": [{"current": {"base": 2000.0}}]}, cfg)
     res = PopulationEvaluator(cfg, 2, scenarios=sc)(
@@ -123,8 +122,9 @@ def test_divergence_in_one_scenario_is_divergence_of_the_chromosome(rng):
     assert res["diverged"].all() and np.isinf(res["fitness"]).all()
 
 
+@pytest.mark.slow
 def test_robust_tune_resumes_like_an_uninterrupted_run(tmp_path):
-    cfg = cfg_small(generations=4)
+    cfg = small_config()
     sc = S.from_spec(SPEC, cfg)
     full = tune(cfg, scenarios=sc)
     part = tune(cfg, scenarios=sc, out=str(tmp_path / "r"), stop_after=2)
@@ -145,37 +145,24 @@ def test_robust_tune_resumes_like_an_uninterrupted_run(tmp_path):
         tune(cfg, stop_after=0)
 
 
+@pytest.mark.slow
 def test_cli_robust_tune_and_held_out_compare(tmp_path):
     train = os.path.join(ROOT, "examples", "scenarios", "train.toml")
     held = os.path.join(ROOT, "examples", "scenarios", "heldout.toml")
-    args = [
-        "--duration",
-        "0.5",
-        "--set",
-        "task.eval_window=0.25",
-        "--dt",
-        "5e-4",
-        "--set",
-        "sim.policy=uniform",
-        "--population",
-        "4",
-        "--generations",
-        "2",
-        "--no-progress",
-    ]
+    args = [*SMALL_ARGS, "--generations", "2"]
     run = tmp_path / "robust"
-    r = run_cli(
+    r = cli(
         ["tune", *args, "--scenarios", train, "--aggregate", "q90", "--out", str(run), "--stop-after", "1"]
     )
     assert r.returncode == 0, r.stderr
     assert "q90 over 16 scenarios" in r.stdout and (run / "scenarios.toml").exists()
     # resuming needs no --scenarios: the run keeps its own set and aggregate
-    r = run_cli(["tune", "--resume", str(run), "--no-progress"])
+    r = cli(["tune", "--resume", str(run), "--no-progress"])
     assert r.returncode == 0, r.stderr
-    r = run_cli(["tune", "--resume", str(run), "--aggregate", "worst", "--no-progress"])
+    r = cli(["tune", "--resume", str(run), "--aggregate", "worst", "--no-progress"])
     assert r.returncode == 2 and "scenario set" in r.stderr
     out = tmp_path / "cmp"
-    r = run_cli(["compare", "--scenarios", held, "--gains-file", str(run / "best.json"), "--out", str(out)])
+    r = cli(["compare", "--scenarios", held, "--gains-file", str(run / "best.json"), "--out", str(out)])
     assert r.returncode == 0, r.stderr
     data = json.load(open(out / "scenarios.json"))
     assert [row["controller"] for row in data["rows"]] == ["paper-GA", "paper-manual", "robust"]
@@ -186,19 +173,20 @@ def test_cli_robust_tune_and_held_out_compare(tmp_path):
 def test_cli_bad_scenario_file_is_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[sample]\ncount = 4\n[sample.current]\nspeed = [0, 1]\n")
-    r = run_cli(["tune", "--scenarios", str(bad), "--out", str(tmp_path / "run")], cwd=tmp_path)
+    r = cli(["tune", "--scenarios", str(bad), "--out", str(tmp_path / "run")], cwd=tmp_path)
     assert (
         r.returncode == 2 and "sample.current.speed" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     )
     assert not (tmp_path / "run").exists()
-    r = run_cli(["tune", "--aggregate", "worst", "--out", str(tmp_path / "run")], cwd=tmp_path)
+    r = cli(["tune", "--aggregate", "worst", "--out", str(tmp_path / "run")], cwd=tmp_path)
     assert r.returncode == 2 and "--aggregate" in r.stderr
-    r = run_cli(["compare", "--gains-file", "a.json", "--gains-file", "b.json"], cwd=tmp_path)
+    r = cli(["compare", "--gains-file", "a.json", "--gains-file", "b.json"], cwd=tmp_path)
     assert r.returncode == 2 and "--gains-file" in r.stderr
 
 
+@pytest.mark.slow
 def test_scenario_set_carries_strip_drag_and_dataclass_equality():
-    cfg = from_dict({**SMALL, "plant": {"drag_model": "strip", "strip_points": 4}})
+    cfg = from_dict({**SMALL_CONFIG, "plant": {"drag_model": "strip", "strip_points": 4}})
     sc = S.from_spec({"sample": {"count": 2, "plant": {"cd": [-0.1, 0.1]}}}, cfg)
     assert all(p.drag_model == "strip" and p.strip_points == 4 for p in sc.plants)
     chrom = GA.random_valid(np.random.default_rng(0), 2, 9)
@@ -219,7 +207,7 @@ def test_scenario_set_carries_strip_drag_and_dataclass_equality():
 def test_run_directory_copy_of_a_set_rebuilds_the_same_set():
     import tomllib
 
-    cfg = cfg_small()
+    cfg = small_config()
     sc = S.from_spec(SPEC, cfg).with_aggregate("q75")  # built in Python: no source text
     again = S.from_spec(tomllib.loads(sc.to_toml()), cfg)
     assert again.fingerprint() == sc.fingerprint() and again.aggregate == "q75"

@@ -6,20 +6,20 @@ import pytest
 from jaxuw.config import from_dict
 from jaxuw.opt import ga as GA
 from jaxuw.sim.evaluator import PopulationEvaluator
-from tests.conftest import run_cli
+from tests.conftest import SMALL_CONFIG, cli
 
-SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}}
+
+def _evaluator(devices, batch):
+    """The canonical problem's evaluator (one compiled batch size) on ``devices`` devices."""
+    return PopulationEvaluator(
+        from_dict({**SMALL_CONFIG, "evaluator": {**SMALL_CONFIG["evaluator"], "devices": devices}}), batch
+    )
 
 
 @pytest.mark.slow
 def test_sharded_equals_single_device_with_odd_population(rng):
     chrom = GA.random_valid(rng, 7, 9)
-    one = PopulationEvaluator(
-        from_dict({**SMALL, "sim": {"dt": 5e-4, "policy": "uniform"}, "evaluator": {"devices": 1}}), 7
-    )
-    two = PopulationEvaluator(
-        from_dict({**SMALL, "sim": {"dt": 5e-4, "policy": "uniform"}, "evaluator": {"devices": 2}}), 7
-    )
+    one, two = _evaluator(1, 7), _evaluator(2, 7)
     assert (one.batch, two.batch) == (8, 8)  # padded to the devices × a power of two (>= 2)
     gains = GA.chromosomes_to_gains(chrom, one.cfg.ga, 2)
     a, b = one(gains), two(gains)
@@ -33,6 +33,6 @@ def test_sharded_equals_single_device_with_odd_population(rng):
 
 
 def test_too_many_devices_is_a_config_error(tmp_path):
-    r = run_cli(["tune", "--devices", "64", "--out", str(tmp_path / "run")], cwd=tmp_path)
+    r = cli(["tune", "--devices", "64", "--out", str(tmp_path / "run")], cwd=tmp_path)
     assert r.returncode == 2 and "evaluator.devices" in r.stderr
     assert list(tmp_path.iterdir()) == []

@@ -8,16 +8,8 @@ import pytest
 from jaxuw import opt
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.opt.state import rng_array, rng_from, state_arrays, state_from_arrays
-from tests.conftest import kill_mid_run, run_cli
+from tests.conftest import SMALL_CONFIG, cli, kill_mid_run, small_config
 from tests.test_tune import read_history
-
-pytestmark = pytest.mark.slow  # every tuner run, stopped and resumed through the CLI
-
-SMALL = {
-    "task": {"duration": 0.5, "eval_window": 0.25},
-    "sim": {"dt": 5e-4, "policy": "uniform"},
-    "ga": {"population": 4, "generations": 3},
-}
 
 
 def test_rng_state_round_trips_mid_stream():
@@ -32,11 +24,14 @@ def test_rng_state_round_trips_mid_stream():
     assert np.array_equal(rng.standard_normal(7), copy.standard_normal(7))
 
 
-@pytest.mark.parametrize("method", ["ga", "random", "cmaes", "gradient"])
+# (the gradient strategy compiles its gene map's Jacobian: seconds)
+@pytest.mark.parametrize(
+    "method", ["ga", "random", "cmaes", pytest.param("gradient", marks=pytest.mark.slow)]
+)
 def test_state_is_arrays_and_the_same_state_gives_the_same_ask(method):
     """No hidden state: asking twice from one state gives the same candidates, and a state written as
     arrays and read back asks the same again (what a checkpoint relies on)."""
-    cfg = from_dict(SMALL)
+    cfg = small_config()
     s = opt.strategy_for(method, cfg)
     state = s.init(5)
     assert all(
@@ -84,6 +79,7 @@ def test_cmaes_converges_on_a_quadratic_like_cma_es_should():
     assert max(evals) < 2500, evals
 
 
+@pytest.mark.slow  # 2 × 6 runs to 1e-10
 def test_cmaes_needs_as_many_evaluations_as_pycma_on_the_sphere():
     """Against Hansen's reference implementation (pycma, same λ, σ0, start and box [0, 1]):
     the median number of evaluations to 1e-10 over 6 seeds within 20 % (observed: 1052 vs 1004)."""
@@ -132,27 +128,29 @@ def test_cmaes_handles_diverged_candidates_and_stays_in_the_box():
     assert np.all(np.isfinite(state.cov)) and np.isfinite(state.sigma)
 
 
+@pytest.mark.slow
 def test_unknown_method_and_a_resume_with_another_method_are_one_line(tmp_path):
     with pytest.raises(ConfigError, match="--method"):
-        opt.strategy_for("annealing", from_dict(SMALL))
+        opt.strategy_for("annealing", from_dict(SMALL_CONFIG))
     from jaxuw.opt import tuners
 
-    cfg = from_dict(SMALL)
+    cfg = small_config()
     out = str(tmp_path / "r")
     tuners.run(cfg, "random", out=out, stop_after=1)
     with pytest.raises(ConfigError, match="tuned with random, not cmaes"):
         tuners.run(cfg, "cmaes", out=out, resume=True)
-    r = run_cli(["tune", "--resume", out, "--method", "cmaes", "--no-progress"])
+    r = cli(["tune", "--resume", out, "--method", "cmaes", "--no-progress"])
     assert r.returncode == 2 and "tuned with random" in r.stderr and "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "method", ["random", "cmaes"]
 )  # the gradient method's resume: the kill -9 test below
 def test_stop_after_and_resume_equal_the_uninterrupted_run(method):
     from jaxuw.opt import tuners
 
-    cfg = from_dict(SMALL)
+    cfg = small_config()
     whole = tuners.run(cfg, method)
     import tempfile
 
@@ -173,6 +171,7 @@ KILL_ARGS = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["random", "cmaes", "gradient"])
 def test_kill_9_and_resume_equals_uninterrupted(tmp_path, method):
     args = [
@@ -189,22 +188,24 @@ def test_kill_9_and_resume_equals_uninterrupted(tmp_path, method):
         "sim.policy=uniform",
         "--seed",
         "4",
+        "--set",
+        "evaluator.adaptive_batch=false",
         "--no-progress",
         *KILL_ARGS[method],
     ]
     ref = tmp_path / "ref"
-    r = run_cli([*args, "--out", str(ref)])
+    r = cli([*args, "--out", str(ref)])  # the uninterrupted run, in this process
     assert r.returncode == 0, r.stderr
     out = tmp_path / "cut"
     kill_mid_run(args, out)
     with np.load(out / "checkpoint.npz") as z:
         assert len(z["populations"]) < 10  # killed mid-run
-    r = run_cli(["tune", "--resume", str(out), "--no-progress"])  # the method comes from the checkpoint
+    r = cli(["tune", "--resume", str(out), "--no-progress"])  # the method comes from the checkpoint
     assert r.returncode == 0, r.stderr
     a, b = json.loads((out / "best.json").read_text()), json.loads((ref / "best.json").read_text())
     assert a == b and a["method"] == method
     assert read_history(out / "history.csv") == read_history(ref / "history.csv")
     pa, pb = np.load(out / "population.npz"), np.load(ref / "population.npz")
     assert np.array_equal(pa["genes"], pb["genes"]) and np.array_equal(pa["fitness"], pb["fitness"])
-    r = run_cli(["tune", "--resume", str(out), "--no-progress"])
+    r = cli(["tune", "--resume", str(out), "--no-progress"])
     assert r.returncode == 0 and "already complete (10/10 iterations)" in r.stdout, (r.stdout, r.stderr)

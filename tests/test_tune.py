@@ -16,51 +16,41 @@ import pytest
 import jaxuw
 from jaxuw.config import from_dict
 from jaxuw.opt.tune import tune
-from tests.conftest import run_cli
+from tests.conftest import SMALL_ARGS, cli, copy_run, small_config
 
-pytestmark = pytest.mark.slow  # GA runs through the CLI and the API
+#: the canonical small problem (tests/conftest.py), under the names other test modules import
+small = small_config
 
-SMALL = {
+#: the configuration the stored run below was made with: the canonical task and GA with the adaptive
+#: batch sizes (the evaluator's default), so the batch-size tests see several programs
+STORED = {
     "task": {"duration": 1.0, "eval_window": 0.5},
     "sim": {"dt": 5e-4, "policy": "uniform"},
     "ga": {"population": 6, "generations": 5},
 }
-SMALL_ARGS = [
-    "--population",
-    "6",
-    "--generations",
-    "5",
-    "--duration",
-    "1",
-    "--dt",
-    "0.0005",
-    "--set",
-    "sim.policy=uniform",
-    "--set",
-    "task.eval_window=0.5",
-    "--no-progress",
-]
 
 
-def small(**ga):
-    d = json.loads(json.dumps(SMALL))
+def stored(**ga):
+    d = json.loads(json.dumps(STORED))
     d["ga"].update(ga)
     return from_dict(d)
 
 
 @pytest.fixture(scope="module")
 def run_a():
-    return tune(small(seed=3))
+    return tune(stored(seed=3))
 
 
+@pytest.mark.slow  # GA runs
 def test_fixed_batch_is_one_compilation_and_agrees_with_adaptive(run_a):
-    cfg = small(seed=3)
+    cfg = stored(seed=3)
     fixed = tune(cfg.replace(evaluator=dataclasses.replace(cfg.evaluator, adaptive_batch=False)))
     assert fixed.n_traces + fixed.n_loaded == 1  # built here, or taken from the program cache
     assert np.array_equal(fixed.populations, run_a.populations)
     np.testing.assert_allclose(fixed.fitnesses, run_a.fitnesses, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_one_compilation_per_batch_size_elite_not_resimulated_best_never_worse(run_a):
     h = run_a.history
     # one compilation per batch size, all up front (the GA's evaluator precompiles them side by side):
@@ -81,8 +71,9 @@ def test_one_compilation_per_batch_size_elite_not_resimulated_best_never_worse(r
     assert run_a.n_evaluations == sum(r["n_evaluated"] for r in h)
 
 
+@pytest.mark.slow
 def test_default_run_is_bit_identical_to_the_stored_run(run_a):
-    """The paper's chromosome is unchanged by per-gain ranges (ga.genes empty): this run (small, seed 3)
+    """The paper's chromosome is unchanged by per-gain ranges (ga.genes empty): this run (STORED, seed 3)
     was stored before they existed."""
     import hashlib
 
@@ -95,19 +86,22 @@ def test_default_run_is_bit_identical_to_the_stored_run(run_a):
     assert run_a.best_fitness == pytest.approx(0.00039469137164616086, rel=1e-8)
 
 
+@pytest.mark.slow
 def test_same_seed_same_run_different_seed_different_run(run_a):
-    again = tune(small(seed=3))
+    again = tune(stored(seed=3))
     assert np.array_equal(again.populations, run_a.populations)
     assert np.array_equal(again.fitnesses, run_a.fitnesses)
-    other = tune(small(seed=4))
+    other = tune(stored(seed=4))
     assert not np.array_equal(other.populations, run_a.populations)
 
 
+@pytest.mark.slow
 def test_best_matches_a_direct_simulation(run_a):
     r = jaxuw.simulate(run_a.best_gains, config=run_a.config)
     assert r.fitness == pytest.approx(run_a.best_fitness, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_diverging_chromosomes_are_data_not_crashes():
     # dt = 4 ms: most random chromosomes blow up numerically (docs/MODEL.md §4)
     res = tune(
@@ -125,6 +119,7 @@ def test_diverging_chromosomes_are_data_not_crashes():
     assert np.isinf(res.fitnesses).sum() == n_div
 
 
+@pytest.mark.slow
 def test_callback_per_generation():
     seen = []
     tune(
@@ -142,10 +137,10 @@ def read_history(path):
     return rows
 
 
-def test_cli_run_directory(tmp_path):
-    out = tmp_path / "run"
-    r = run_cli(["tune", *SMALL_ARGS, "--out", str(out)])
-    assert r.returncode == 0, r.stderr
+@pytest.mark.slow  # a GA run
+def test_cli_run_directory(tmp_path, shared_runs):
+    out = shared_runs.finished  # jaxuw tune SMALL_ARGS --out DIR
+    names = set(os.listdir(out))
     assert {
         "config.toml",
         "best.json",
@@ -153,23 +148,22 @@ def test_cli_run_directory(tmp_path):
         "population.npz",
         "checkpoint.npz",
         "timing.json",
-    } <= set(os.listdir(out))
-    best = json.loads((out / "best.json").read_text())
+    } <= names
+    best = json.loads(open(os.path.join(out, "best.json")).read())
     assert set(best["gains"]) == set(jaxuw.GAIN_NAMES) and len(best["chromosome"]) == 63
     assert set(best) >= {"gains", "fitness", "chromosome", "generation", "metrics"}
-    with open(out / "history.csv") as fh:
+    with open(os.path.join(out, "history.csv")) as fh:
         header = next(csv.reader(fh))
     assert header == ["generation", "best", "mean", "worst", "n_diverged", "n_evaluated", "wall_s"]
-    pop = np.load(out / "population.npz")
+    pop = np.load(os.path.join(out, "population.npz"))
     assert pop["chromosomes"].shape == (5, 6, 63) and pop["fitness"].shape == (5, 6)
     # the written config.toml reproduces the run
-    r2 = run_cli(
-        ["tune", "--config", str(out / "config.toml"), "--no-progress", "--out", str(tmp_path / "again")]
-    )
+    again = tmp_path / "again"
+    r2 = cli(["tune", "--config", os.path.join(out, "config.toml"), "--no-progress", "--out", str(again)])
     assert r2.returncode == 0, r2.stderr
-    assert json.loads((tmp_path / "again" / "best.json").read_text()) == best
-    assert read_history(out / "history.csv") == read_history(tmp_path / "again" / "history.csv")
-    assert not [p for p in os.listdir(out) if p.endswith(".tmp")]
+    assert json.loads((again / "best.json").read_text()) == best
+    assert read_history(os.path.join(out, "history.csv")) == read_history(again / "history.csv")
+    assert not [p for p in names if p.endswith(".tmp")]
 
 
 def _wait_for_generations(out, n, proc, timeout=120):
@@ -203,6 +197,8 @@ INTERRUPT_ARGS = [
     "sim.policy=uniform",
     "--set",
     "task.eval_window=0.5",
+    "--set",
+    "evaluator.adaptive_batch=false",
     "--seed",
     "7",
     "--no-progress",
@@ -213,12 +209,16 @@ INTERRUPT_ARGS = [
 def interrupt_reference(tmp_path_factory):
     """The uninterrupted run every interrupted one must equal after its resume."""
     ref = tmp_path_factory.mktemp("interrupt") / "ref"
-    assert run_cli(["tune", *INTERRUPT_ARGS, "--out", str(ref)]).returncode == 0
+    r = cli(["tune", *INTERRUPT_ARGS, "--out", str(ref)])
+    assert r.returncode == 0, r.stderr
     return INTERRUPT_ARGS, ref
 
 
+@pytest.mark.slow  # a CLI process per signal
 @pytest.mark.parametrize("sig,code", [(signal.SIGKILL, -9), (signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, interrupt_reference, sig, code):
+    """A ``jaxuw tune`` process signalled mid-run, then resumed (in this process), equals the
+    uninterrupted run."""
     args, ref = interrupt_reference
     out = tmp_path / "cut"
     proc = subprocess.Popen(
@@ -236,7 +236,7 @@ def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, interrupt_refere
         assert "--resume" in err
     if sig == signal.SIGTERM:  # Slurm's stop: the running generation is finished and checkpointed first
         assert "terminated after" in err and not os.path.exists(out / ".jaxuw.lock")
-    r = run_cli(["tune", *args, "--out", str(out), "--resume"])
+    r = cli(["tune", *args, "--out", str(out), "--resume"])
     assert r.returncode == 0, r.stderr
     assert (out / "best.json").read_text() == (ref / "best.json").read_text()
     assert read_history(out / "history.csv") == read_history(ref / "history.csv")
@@ -246,16 +246,16 @@ def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, interrupt_refere
     assert timing["evaluations"] > 0 and len(timing["earlier_calls"]) == (sig == signal.SIGTERM)
     # resuming a finished run by directory alone says so and leaves every file alone
     before = {n: (out / n).read_bytes() for n in os.listdir(out)}
-    r = run_cli(["tune", "--resume", str(out), "--no-progress"])
+    r = cli(["tune", "--resume", str(out), "--no-progress"])
     assert r.returncode == 0, r.stderr
     assert "already complete (30/30 generations)" in r.stdout
     assert {n: (out / n).read_bytes() for n in os.listdir(out)} == before
 
 
-def test_resume_with_different_config_is_refused(tmp_path):
-    out = tmp_path / "run"
-    assert run_cli(["tune", *SMALL_ARGS, "--out", str(out)]).returncode == 0
-    r = run_cli(["tune", *SMALL_ARGS, "--mutation", "0.5", "--out", str(out), "--resume"])
+@pytest.mark.slow  # the shared GA runs
+def test_resume_with_different_config_is_refused(tmp_path, shared_runs):
+    out = copy_run(shared_runs.finished, tmp_path / "run")
+    r = cli(["tune", *SMALL_ARGS, "--mutation", "0.5", "--out", out, "--resume"])
     assert r.returncode == 2 and "ga.mutation" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
@@ -278,7 +278,7 @@ def test_resume_with_different_config_is_refused(tmp_path):
     ],
 )
 def test_tune_bad_input_exits_2(tmp_path, args, needle):
-    r = run_cli(["tune", *args, "--out", str(tmp_path / "run")], cwd=tmp_path)
+    r = cli(["tune", *args, "--out", str(tmp_path / "run")], cwd=tmp_path)
     assert r.returncode == 2, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and needle in r.stderr, r.stderr
     assert os.listdir(tmp_path) == []
@@ -287,16 +287,16 @@ def test_tune_bad_input_exits_2(tmp_path, args, needle):
 def test_tune_bad_config_file_and_nonempty_out(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[ga]\npopulation = 16\nmutation = [\n")
-    r = run_cli(["tune", "--config", str(bad), "--out", str(tmp_path / "run")])
+    r = cli(["tune", "--config", str(bad), "--out", str(tmp_path / "run")])
     assert r.returncode == 2 and "line" in r.stderr and "column" in r.stderr
     unknown = tmp_path / "unknown.toml"
     unknown.write_text("[ga]\npopulaton = 16\n")
-    r = run_cli(["tune", "--config", str(unknown), "--out", str(tmp_path / "run")])
+    r = cli(["tune", "--config", str(unknown), "--out", str(tmp_path / "run")])
     assert r.returncode == 2 and "unknown key 'ga.populaton'" in r.stderr
     full = tmp_path / "full"
     full.mkdir()
     (full / "keep.txt").write_text("mine")
-    r = run_cli(["tune", *SMALL_ARGS, "--out", str(full)])
+    r = cli(["tune", *SMALL_ARGS, "--out", str(full)])
     assert r.returncode == 2 and "not empty" in r.stderr
     assert os.listdir(full) == ["keep.txt"]
     assert sorted(os.listdir(tmp_path)) == ["bad.toml", "full", "unknown.toml"]
@@ -319,7 +319,7 @@ def test_tune_bad_files_and_controller_exit_2(tmp_path, make, args, needle):
     if make:
         make(tmp_path)
     before = sorted(os.listdir(tmp_path))
-    r = run_cli(["tune", *args, "--out", "run"], cwd=tmp_path)
+    r = cli(["tune", *args, "--out", "run"], cwd=tmp_path)
     assert r.returncode == 2 and needle in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert sorted(os.listdir(tmp_path)) == before
 
@@ -328,7 +328,7 @@ def test_resume_with_damaged_config_is_one_line(tmp_path):
     out = tmp_path / "run"
     out.mkdir()
     (out / "config.toml").write_text("[ga\n")
-    r = run_cli(["tune", "--resume", str(out)])
+    r = cli(["tune", "--resume", str(out)])
     assert r.returncode == 2 and "invalid TOML" in r.stderr and "Traceback" not in r.stderr
 
 
@@ -380,6 +380,7 @@ def test_resume_of_a_run_written_before_the_step_size_policy(tmp_path):
     assert check_run_dir(str(tmp_path), True, cfg.replace(sim=same)) is None
 
 
+@pytest.mark.slow
 def test_multirate_tune_resumes_like_an_uninterrupted_run(tmp_path):
     """On a grid where the multirate policy is active (SRK4 at 2.5 ms to 1 s, then QSRK5 at 0.5 ms): a run
     stopped after one generation and resumed equals the uninterrupted run, and its best fitness is the
@@ -407,6 +408,7 @@ def test_multirate_tune_resumes_like_an_uninterrupted_run(tmp_path):
     np.testing.assert_allclose(whole.best_fitness, ref, rtol=1e-3)  # the guard's tolerance; observed 1.1e-4
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("call_sizes", ["split", "powers"])
 def test_fitness_bits_do_not_depend_on_the_batch(call_sizes):
     """The evaluator's programs (2, 3, 4 chromosomes per device under "split", the CPU's default; a

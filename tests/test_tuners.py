@@ -14,44 +14,40 @@ from jaxuw.opt.search import gene_box
 from jaxuw.opt.tune import TuneResult
 from jaxuw.sim.gradient import rollout_surrogate
 from jaxuw.sim.simulate import as_arrays
-from tests.conftest import run_cli
-
-SMALL = {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}}
-
-
-def cfg_small(**ga):
-    return from_dict({**SMALL, "ga": {"population": 4, "generations": 3, **ga}})
+from tests.conftest import SMALL_ARGS, SMALL_CONFIG, cli, small_config
 
 
 @pytest.fixture(scope="module")
 def results():
-    return {m: tuners.run(cfg_small(seed=2), m) for m in METHODS}
+    return {m: tuners.run(small_config(seed=2), m) for m in METHODS}
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("method", METHODS)
 def test_every_method_tunes_in_the_box_with_a_monotone_history(results, method):
     res = results[method]
-    assert np.isfinite(res.best_fitness) and len(res.history) == 3
+    cfg = small_config()
+    P, G = cfg.ga.population, cfg.ga.generations
+    assert np.isfinite(res.best_fitness) and len(res.history) == G
     best = [r["best"] for r in res.history]
     assert all(b1 <= b0 for b0, b1 in zip(best, best[1:])) and best[-1] == res.best_fitness
     assert res.best_fitness == min(r["iteration_best"] for r in res.history)
-    lo, hi = gene_box(cfg_small())
+    lo, hi = gene_box(cfg)
     assert np.all(res.best_genes >= lo - 1e-9) and np.all(res.best_genes <= hi + 1e-9)
     if method != "ga":
-        assert res.simulations == 12  # P x G
+        assert res.simulations == P * G
     # one result type for every method: the GA's also names its chromosome, the others have none
     assert isinstance(res, TuneResult) and res.method == method
     assert (res.best_chromosome is not None) == (method == "ga")
-    assert res.populations.shape[:2] == res.fitnesses.shape == (3, 4)
+    assert res.populations.shape[:2] == res.fitnesses.shape == (G, P)
     # the reported best fitness is the fitness of the reported gains: in the batched program that scored
     # it, and in simulate's single-rollout program within 1e-5 (cmaes' best, K1 = 317, ψ = 511, B = 487,
     # differs by 1.8e-6 there: the batched fused kernel's max|f̃_T2| is 3.3e-6 off the unbatched and
     # generic programs', which agree with each other to 5e-9 — a rounding difference this high-gain set
     # amplifies; its φ(0) spread is 3.7e-10)
-    batch = jaxuw.evaluate(jaxuw.stack_gains([res.best_gains]), cfg_small())["fitness"][0]
+    batch = jaxuw.evaluate(jaxuw.stack_gains([res.best_gains]), cfg)["fitness"][0]
     np.testing.assert_allclose(batch, res.best_fitness, rtol=1e-8)
-    sim = jaxuw.simulate(res.best_gains, config=cfg_small())
+    sim = jaxuw.simulate(res.best_gains, config=cfg)
     np.testing.assert_allclose(sim.fitness, res.best_fitness, rtol=1e-5)
 
 
@@ -59,17 +55,15 @@ def test_every_method_tunes_in_the_box_with_a_monotone_history(results, method):
 @pytest.mark.parametrize("method", ["random", "cmaes"])
 def test_a_seed_fixes_the_run(results, method):
     # (the gradient method's only randomness is its starts, drawn by RandomSearch with the same seed)
-    again = tuners.run(cfg_small(seed=2), method)
+    again = tuners.run(small_config(seed=2), method)
     assert again.best_fitness == results[method].best_fitness
-    other = tuners.run(cfg_small(seed=3), method)
+    other = tuners.run(small_config(seed=3), method)
     assert not np.array_equal(other.best_genes, results[method].best_genes)
 
 
 @pytest.mark.slow
 def test_surrogate_gradient_matches_finite_differences():
-    cfg = from_dict(
-        {"task": {"duration": 0.3, "eval_window": 0.15}, "sim": {"dt": 5e-4, "policy": "uniform"}}
-    )
+    cfg = small_config()
     plant, task = as_arrays(cfg.plant, jnp.float64), as_arrays(cfg.task, jnp.float64)
 
     def loss(k1, b):
@@ -100,16 +94,13 @@ def test_the_evaluators_surrogate_gradient_through_the_gene_map_matches_finite_d
     from jaxuw.opt.descent import GradientDescent
     from jaxuw.sim.evaluator import PopulationEvaluator
 
-    cfg = from_dict(
-        {
-            "task": {"duration": 0.3, "eval_window": 0.15},
-            "sim": {"dt": 5e-4, "policy": "uniform"},
-            "ga": {"genes": {"K1": {"low": 0.5, "high": 50.0, "scale": "log"}}},
-        }
-    )
+    genes_k1 = {"K1": {"low": 0.5, "high": 50.0, "scale": "log"}}
+    cfg = from_dict({**SMALL_CONFIG, "ga": {**SMALL_CONFIG["ga"], "genes": genes_k1}})
     strategy = GradientDescent(cfg)
-    ev = PopulationEvaluator(cfg, 2, program="surrogate")
-    genes = np.array([[200.0, 19.0, 470.0, 288.0, 29.0, 47.0, 27.0]] * 2)
+    # a population's batch: the gradient tuner's program (the gene map is applied outside it)
+    P = cfg.ga.population
+    ev = PopulationEvaluator(cfg, P, program="surrogate")
+    genes = np.array([[200.0, 19.0, 470.0, 288.0, 29.0, 47.0, 27.0]] * P)
     out = ev(GA.genes_to_gains(genes, cfg.ga))
     grad = np.einsum("mi,mij->mj", out["grad"], strategy.gains_jacobian(genes))[0]
     for j, h in ((0, 1e-2), (6, 1e-2)):
@@ -124,9 +115,7 @@ def test_the_evaluators_surrogate_gradient_through_the_gene_map_matches_finite_d
 
 @pytest.mark.slow
 def test_surrogate_tends_to_the_fitness_as_p_grows():
-    cfg = from_dict(
-        {"task": {"duration": 0.5, "eval_window": 0.25}, "sim": {"dt": 5e-4, "policy": "uniform"}}
-    )
+    cfg = small_config()
     plant, task = as_arrays(cfg.plant, jnp.float64), as_arrays(cfg.task, jnp.float64)
     g = as_arrays(jaxuw.PAPER_GA, jnp.float64)
     with jax.enable_x64(True):
@@ -141,36 +130,22 @@ def test_surrogate_tends_to_the_fitness_as_p_grows():
 
 @pytest.mark.slow
 def test_cli_method_runs_stops_resumes_and_refuses_scenarios_for_gradient(tmp_path):
-    args = [
-        "--duration",
-        "0.5",
-        "--set",
-        "task.eval_window=0.25",
-        "--dt",
-        "5e-4",
-        "--set",
-        "sim.policy=uniform",
-        "--population",
-        "4",
-        "--generations",
-        "2",
-        "--no-progress",
-    ]
-    r = run_cli(["tune", *args, "--method", "cmaes", "--out", str(tmp_path / "c")])
+    cfg = small_config()
+    P, G = cfg.ga.population, cfg.ga.generations
+    args = SMALL_ARGS
+    r = cli(["tune", *args, "--method", "cmaes", "--out", str(tmp_path / "c")])
     assert r.returncode == 0, r.stderr
     best = json.load(open(tmp_path / "c" / "best.json"))
-    assert best["method"] == "cmaes" and best["simulations"] == 8
+    assert best["method"] == "cmaes" and best["simulations"] == P * G
     assert (tmp_path / "c" / "history.csv").read_text().startswith("iteration,simulations,best")
-    r = run_cli(
-        ["compare", "--gains-file", str(tmp_path / "c" / "best.json"), "--out", str(tmp_path / "cmp")]
-    )
+    r = cli(["compare", "--gains-file", str(tmp_path / "c" / "best.json"), "--out", str(tmp_path / "cmp")])
     assert r.returncode == 0, r.stderr
-    r = run_cli(["tune", *args, "--method", "random", "--stop-after", "1", "--out", str(tmp_path / "r")])
-    assert r.returncode == 0 and "stopped after 1 of 2 iterations" in r.stdout, r.stderr
-    r = run_cli(["tune", "--resume", str(tmp_path / "r"), "--no-progress"])
+    r = cli(["tune", *args, "--method", "random", "--stop-after", "1", "--out", str(tmp_path / "r")])
+    assert r.returncode == 0 and f"stopped after 1 of {G} iterations" in r.stdout, r.stderr
+    r = cli(["tune", "--resume", str(tmp_path / "r"), "--no-progress"])
     assert r.returncode == 0 and "(random, iteration" in r.stdout, r.stderr
-    assert json.load(open(tmp_path / "r" / "best.json"))["simulations"] == 8
-    r = run_cli(["tune", "--method", "gradient", "--scenarios", "x.toml", "--out", str(tmp_path / "g")])
+    assert json.load(open(tmp_path / "r" / "best.json"))["simulations"] == P * G
+    r = cli(["tune", "--method", "gradient", "--scenarios", "x.toml", "--out", str(tmp_path / "g")])
     assert r.returncode == 2 and "--scenarios" in r.stderr
     with pytest.raises(ConfigError, match="--method"):
-        tuners.run(cfg_small(), "annealing")
+        tuners.run(small_config(), "annealing")

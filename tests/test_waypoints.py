@@ -18,7 +18,7 @@ from jaxuw.model.task import desired_trajectory, prepare
 from jaxuw.params import PAPER_GA, Controller, Plant, SimSettings, Task
 from jaxuw.sim.rollout import rollout_metrics
 from jaxuw.sim.simulate import as_arrays
-from tests.conftest import ROOT, run_cli
+from tests.conftest import ROOT, SMALL_ARGS, cli
 
 EXAMPLE = os.path.join(ROOT, "examples", "waypoints.toml")
 
@@ -114,13 +114,12 @@ def test_bad_waypoint_files_are_one_line_with_the_file_and_line(tmp_path, body, 
 
 
 # BAD_FILES: no such file, missing column, not a number, t not increasing, short line, empty file
-@pytest.mark.slow  # one CLI process per case
 @pytest.mark.parametrize("case", [0, 1, 4, 7, 8, 11])
 def test_bad_waypoint_files_exit_2_with_the_line_alone(tmp_path, case):
     """The CLI prints that one line (no traceback) and exits 2: a missing file or column, a cell that
     is not a number, a time not after the one before, a short line, an empty file."""
     toml, needle = _bad_file(tmp_path, *BAD_FILES[case])
-    r = run_cli(["simulate", "--config", toml])
+    r = cli(["simulate", "--config", toml])
     assert r.returncode == 2 and needle in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "task.waypoint_" not in r.stderr, r.stderr
 
@@ -149,37 +148,12 @@ def test_waypoint_columns_follow_the_arm_and_missing_waypoints(tmp_path):
 
 @pytest.mark.slow
 def test_tune_and_compare_on_the_example_waypoints(tmp_path):
-    short = [
-        "--config",
-        EXAMPLE,
-        "--dt",
-        "0.0005",
-        "--set",
-        "sim.policy=uniform",
-        "--duration",
-        "2",
-        "--set",
-        "task.eval_window=1.0",
-    ]
+    # the example's waypoints on the canonical GA and grid (its first second)
     out = tmp_path / "run"
-    r = run_cli(
-        [
-            "tune",
-            *short,
-            "--population",
-            "2",
-            "--generations",
-            "2",
-            "--set",
-            "ga.tournament=2",
-            "--no-progress",
-            "--out",
-            str(out),
-        ]
-    )
+    r = cli(["tune", "--config", EXAMPLE, *SMALL_ARGS, "--out", str(out)])
     assert r.returncode == 0, r.stderr
     assert "waypoint_t" in (out / "config.toml").read_text()
-    r = run_cli(["compare", "--gains-file", str(out / "best.json"), "--out", str(tmp_path / "cmp")])
+    r = cli(["compare", "--gains-file", str(out / "best.json"), "--out", str(tmp_path / "cmp")])
     assert r.returncode == 0, r.stderr
     rows = json.loads((tmp_path / "cmp" / "comparison.json").read_text())["rows"]
     assert all(np.isfinite(row["fitness"]) for row in rows[:2])

@@ -2,11 +2,15 @@
 
 Every user error (bad flag, bad value, malformed config, unwritable output) ends with one line on
 stderr, ``jaxuw <command>: error: <field>: <what is allowed> (got …)``, and exit code 2, before
-anything is computed or written.
+anything is computed or written. A write that fails while a command runs (a full disk, a quota, a
+read-only or forbidden folder: :data:`jaxuw.run.io.WRITE_ERRNOS`) is one line naming the path, exit
+code 2, and the files and folders the command created are removed again, except a run directory that
+holds a checkpoint (``jaxuw tune --resume`` continues it; the line says how).
 """
 
 from __future__ import annotations
 
+import os
 import sys
 
 from jaxuw.cli.compare_cmd import cmd_compare, cmd_plot
@@ -16,6 +20,8 @@ from jaxuw.cli.simulate_cmd import cmd_simulate
 from jaxuw.cli.tune_cmd import cmd_tune
 from jaxuw.config import ConfigError
 from jaxuw.run import xla_setup
+from jaxuw.run.io import is_write_error, journal, undo
+from jaxuw.run.rundir import RunWriteError
 
 COMMANDS = {
     "simulate": cmd_simulate,
@@ -44,7 +50,20 @@ def main(argv: list[str] | None = None) -> int:
         from jaxuw.run import compile_cache
 
         compile_cache.enable()  # JAXUW_COMPILE_CACHE=0 turns it off
-        return COMMANDS[args.command](args)
+        with journal() as written:
+            try:
+                return COMMANDS[args.command](args)
+            except (ConfigError, OSError) as exc:
+                if isinstance(exc, OSError) and not is_write_error(exc):
+                    raise
+                kept = undo(written, keep=holds_checkpoint)
+                if isinstance(exc, OSError):
+                    raise ConfigError(write_failure(exc, kept)) from None
+                if isinstance(exc, RunWriteError) and not kept and exc.path:  # no checkpoint to resume
+                    raise ConfigError(
+                        f"cannot write {exc.path} ({exc.strerror}); nothing was written"
+                    ) from None
+                raise
     except UsageError as exc:
         print(f"{'jaxuw ' + cmd if cmd in COMMANDS else 'jaxuw'}: error: {exc}", file=sys.stderr)
     except ConfigError as exc:
@@ -53,6 +72,25 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
     return EXIT_USAGE
+
+
+def holds_checkpoint(folder: str) -> bool:
+    """Whether ``folder`` is a run directory with a checkpoint (kept after a failed write: resumable)."""
+    from jaxuw.run.manifest import PREVIOUS
+    from jaxuw.run.rundir import CHECKPOINT
+
+    return any(os.path.exists(os.path.join(folder, n)) for n in (CHECKPOINT, PREVIOUS))
+
+
+def write_failure(exc: OSError, kept: list[str]) -> str:
+    """The one line for a failed write: the path, why, and what is left."""
+    where = exc.filename or "a file"
+    if kept:
+        return (
+            f"cannot write {where} ({exc.strerror}); the run in {kept[0]} keeps its last checkpoint: free "
+            f"space, then continue with: jaxuw tune --resume {kept[0]}"
+        )
+    return f"cannot write {where} ({exc.strerror}); nothing was written"
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -266,13 +266,15 @@ def prepare_out(path: str, what: str = "--out", force: bool | None = None) -> No
     False, a non-empty folder is refused (its files would mix with the new ones); None: no check."""
     import tempfile
 
+    from jaxuw.run.io import make_dirs
+
     if force is False and os.path.isdir(path) and os.listdir(path):
         raise ConfigError(
             f"{what}: {path!r} is not empty (an earlier run's files would stay beside the new ones); "
             "choose a new folder or add --force"
         )
     try:
-        os.makedirs(path, exist_ok=True)
+        make_dirs(path)
         with tempfile.TemporaryFile(dir=path):
             pass
     except OSError as exc:

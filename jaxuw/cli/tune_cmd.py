@@ -149,7 +149,7 @@ def run_tune_cli(args, data: dict[str, Any]) -> int:
             # resume on top of the run's own configuration: flags given now must agree with it
             base = to_dict(from_dict(load_toml(os.path.join(out, "config.toml"), "--resume")))
         cfg = from_dict(data, base=from_dict(base))
-        check_tunable(cfg)
+        check_tunable(cfg, None if resume else args.method)  # a resumed run's method: its checkpoint's
         run_dir = out or default_run_dir()
         if n_seeds is None:
             ck = check_run_dir(run_dir, resume, cfg)
@@ -167,6 +167,7 @@ def run_tune_cli(args, data: dict[str, Any]) -> int:
                     f"--method: the run in {run_dir!r} was tuned with {method}, not {given_method} "
                     f"(resume it without --method, or with --method {method})"
                 )
+        check_tunable(cfg, method)
         sc_text, sc_path, saved_aggregate = None, args.scenarios, None
         if sc_path is None and resume and os.path.exists(os.path.join(run_dir, "scenarios.toml")):
             sc_path = os.path.join(run_dir, "scenarios.toml")  # a robust run resumes on its own set
@@ -192,7 +193,7 @@ def run_tune_cli(args, data: dict[str, Any]) -> int:
     prepared = on_leader(prepare)
     args.method = prepared["method"]
     cfg, out = from_dict(data, base=from_dict(prepared["base"])), prepared["out"]
-    check_tunable(cfg)
+    check_tunable(cfg, args.method)
     scenarios = None
     if prepared["scenarios"] is not None:
         scenarios = _scenario_set(prepared["scenarios"], cfg, prepared["aggregate"])
@@ -303,13 +304,18 @@ def _report(out, total, done, unit, n_evaluations, best, where, gains, compile_s
     """The closing lines of ``jaxuw tune`` (one run, any method)."""
     from jaxuw.params import Gains
 
-    if done >= total and n_evaluations == 0:
-        print(f"{out}: already complete ({done}/{total} {unit}); nothing to do")
+    unchanged = done >= total and n_evaluations == 0
+    if unchanged:
+        print(
+            f"{out}: already complete ({done}/{total} {unit}); nothing to do (--generations N with N > "
+            f"{total} continues it)"
+        )
     print(
         f"best fitness{robust} {best:.6g} ({where}) gains "
         + ", ".join(f"{k}={v:g}" for k, v in Gains.as_dict(gains).items())
     )
-    print(f"compile {compile_s:.1f} s, run {run_s:.1f} s, {n_evaluations} simulations; wrote {out}")
+    if not unchanged:
+        print(f"compile {compile_s:.1f} s, run {run_s:.1f} s, {n_evaluations} simulations; wrote {out}")
     if done < total:
         print(
             f"stopped after {done} of {total} {unit} (--stop-after); continue with: jaxuw tune --resume {out}"

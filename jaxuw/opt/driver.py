@@ -26,7 +26,7 @@ from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, validate
 from jaxuw.opt.record import Run, load_checkpoint, save_iteration, write_outputs
 from jaxuw.run.distributed import any_process, broadcast_bytes, is_leader, on_leader, process_count
-from jaxuw.run.manifest import DERIVED, verify_for_resume
+from jaxuw.run.manifest import up_to_date, verify_for_resume, write_manifest
 from jaxuw.run.rundir import check_run_dir, check_scenarios, lock_run_dir, open_run_dir, write_timing
 
 
@@ -182,12 +182,10 @@ def drive(
 
 def _loop(run: Run, strategy, cfg, out, writes, progress, callback, stop_after, scenarios) -> Drive:
     total = cfg.ga.generations
-    if (
-        writes
-        and len(run)
-        and (len(run) < total or not all(os.path.exists(os.path.join(out, n)) for n in DERIVED))
-    ):
-        write_outputs(run, out)  # derived files of a run killed between its checkpoint and them
+    if writes and len(run) and (len(run) < total or not up_to_date(out)):
+        write_outputs(run, out)  # derived files of a run stopped between its checkpoint and them
+        if len(run) >= total:  # a finished run: no later iteration rewrites the manifest
+            write_manifest(out)
     evaluator = strategy.evaluator(scenarios)
     desc = "jaxuw tune" + ("" if strategy.name == "ga" else f" --method {strategy.name}")
     bar = progress_bar(progress, total, len(run), "gen" if strategy.name == "ga" else "it", desc)

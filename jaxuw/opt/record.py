@@ -225,5 +225,7 @@ def save_iteration(run: Run, out: str, iterations: int, resume_dir: str | None =
             where = getattr(exc, "filename", None) or path
             raise RunWriteError(
                 f"cannot write {where} ({exc.strerror or exc}); {ck} holds {kept} of {iterations} "
-                f"{run.strategy.iteration_column}s: free space, then continue with: jaxuw tune --resume {resume_dir or out}"
+                f"{run.strategy.iteration_column}s: free space, then continue with: jaxuw tune --resume {resume_dir or out}",
+                path=where,
+                strerror=exc.strerror or str(exc),
             ) from None

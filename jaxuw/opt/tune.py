@@ -94,11 +94,17 @@ class TuneResult:
     complete: bool = True
 
 
-def check_tunable(cfg: Config) -> None:
-    """Checks of a tune configuration beyond :func:`validate` (host side, before anything is written)."""
+def check_tunable(cfg: Config, method: str | None = "ga") -> None:
+    """Checks of a tune configuration with ``method`` beyond :func:`validate` (host side, before
+    anything is written): a method's own settings are checked for that method only (the tournament
+    size is the GA's; ``None``: the method is not known yet, none of them)."""
     if cfg.controller.kind != "nn-do":
         raise ConfigError(
             f"controller.kind: tune tunes the seven gains of nn-do (got {cfg.controller.kind!r})"
+        )
+    if method == "ga" and cfg.ga.tournament > cfg.ga.population:
+        raise ConfigError(
+            f"ga.tournament: must be in [1, ga.population = {cfg.ga.population}] (got {cfg.ga.tournament})"
         )
     local_devices(cfg.evaluator)
 

@@ -51,7 +51,7 @@ def run(
     cfg = config or Config()
     validate(cfg)
     strategy = strategy_for(method, cfg)
-    check_tunable(cfg)
+    check_tunable(cfg, method)
     if scenarios is not None and method == "gradient":
         raise ConfigError("--scenarios: the gradient method tunes on the nominal scenario only")
 

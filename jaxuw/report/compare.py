@@ -22,7 +22,7 @@ from jaxuw.config_rules import describe_loop
 from jaxuw.config_text import load_toml
 from jaxuw.extras import require
 from jaxuw.params import PAPER_GA, PAPER_MANUAL, Gains
-from jaxuw.run.io import atomic_write_json, atomic_write_text
+from jaxuw.run.io import atomic_write_json, atomic_write_text, make_dirs
 from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.sim.simulate import simulate
 
@@ -160,7 +160,7 @@ def compare(
     traces = {k: v.trace for k, v in runs.items()}
     files: list[str] = []
     if out is not None:
-        os.makedirs(out, exist_ok=True)
+        make_dirs(out)
         atomic_write_json(
             os.path.join(out, "comparison.json"),
             {
@@ -252,7 +252,7 @@ def compare_scenarios(
         )
     files: list[str] = []
     if out is not None:
-        os.makedirs(out, exist_ok=True)
+        make_dirs(out)
         atomic_write_json(
             os.path.join(out, "scenarios.json"),
             {

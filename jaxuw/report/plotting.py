@@ -11,6 +11,7 @@ core never imports this module.
 
 from __future__ import annotations
 
+import io
 import os
 from collections.abc import Sequence
 
@@ -19,6 +20,8 @@ import matplotlib.ticker
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+from jaxuw.run.io import atomic_write_bytes, make_dirs
 
 #: Colours by controller; any other name (the GA gains: ``paper-GA`` or ``tuned (this run)``) is C0.
 COLOURS = {"paper-manual": "C1", "PD": "C3", "desired": "k"}
@@ -49,11 +52,14 @@ def _grid(ax):
 
 
 def _save(fig, folder: str, stem: str) -> list[str]:
-    os.makedirs(folder, exist_ok=True)
+    """``stem.png`` and ``stem.pdf`` in ``folder``, each written atomically."""
+    make_dirs(folder)
     paths = []
     for ext in ("png", "pdf"):
         p = os.path.join(folder, f"{stem}.{ext}")
-        fig.savefig(p, dpi=130, bbox_inches="tight")
+        buf = io.BytesIO()
+        fig.savefig(buf, format=ext, dpi=130, bbox_inches="tight")
+        atomic_write_bytes(p, buf.getvalue())
         paths.append(p)
     return paths
 

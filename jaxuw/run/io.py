@@ -1,16 +1,104 @@
 """Atomic file output: write to a temporary file in the same folder, fsync, then rename.
 
 A reader (or a run killed with ``kill -9``) sees either the old file or the new one, never half.
+Every file and folder jaxuw writes goes through this module (:func:`atomic_write_bytes`,
+:func:`make_dirs`, :class:`RunLock`), so a command can list what it created (:func:`journal`) and
+take it back when a write fails (:func:`undo`): a full disk leaves no half-written output.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import io
 import json
 import os
 import tempfile
+from collections.abc import Iterator
 
 import numpy as np
+
+#: the errors of a write that the user must fix outside jaxuw (free space, quota, a read-only or
+#: forbidden folder): one line naming the path, exit 2
+WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM})
+
+
+def is_write_error(exc: BaseException) -> bool:
+    """Whether ``exc`` is an OSError of :data:`WRITE_ERRNOS`."""
+    return isinstance(exc, OSError) and exc.errno in WRITE_ERRNOS
+
+
+class Written:
+    """The files and folders created (not merely replaced) while a :func:`journal` was open, in order."""
+
+    def __init__(self) -> None:
+        self.paths: list[tuple[str, bool]] = []  # (absolute path, is a folder)
+
+
+_JOURNALS: list[Written] = []
+
+
+@contextlib.contextmanager
+def journal() -> Iterator[Written]:
+    """Record every file and folder this module creates inside the ``with`` block."""
+    w = Written()
+    _JOURNALS.append(w)
+    try:
+        yield w
+    finally:
+        _JOURNALS.remove(w)
+
+
+def _created(path: str, folder: bool) -> None:
+    for w in _JOURNALS:
+        w.paths.append((os.path.abspath(path), folder))
+
+
+def undo(written: Written, keep=lambda folder: False) -> list[str]:
+    """Delete what ``written`` lists, newest first (a folder only when empty), except the files of
+    folders for which ``keep(folder)`` is true (a run directory that a resume continues); returns
+    those folders."""
+    kept: list[str] = []
+    for path, folder in reversed(written.paths):
+        try:
+            if folder:
+                if not os.listdir(path):
+                    os.rmdir(path)
+            elif keep(os.path.dirname(path)):
+                kept += [] if os.path.dirname(path) in kept else [os.path.dirname(path)]
+            elif os.path.lexists(path):
+                os.unlink(path)
+        except OSError:
+            pass
+    return kept
+
+
+def _mkdir(path: str, mode: int) -> None:
+    os.mkdir(path, mode)
+
+
+def make_dirs(path: str, mode: int = 0o777) -> None:
+    """``os.makedirs(path, exist_ok=True)``, each folder it creates recorded in the open journals."""
+    path = os.path.abspath(path)
+    if os.path.isdir(path):
+        return
+    parent = os.path.dirname(path)
+    if parent != path:
+        make_dirs(parent, mode)
+    try:
+        _mkdir(path, mode)
+    except FileExistsError:
+        if not os.path.isdir(path):
+            raise
+        return
+    _created(path, True)
+
+
+def _write(fh, data: bytes, path: str) -> None:
+    """Write ``data`` to ``fh``, the open file ``path``, and put it on disk (every byte jaxuw writes)."""
+    fh.write(data)
+    fh.flush()
+    os.fsync(fh.fileno())
 
 
 def _umask() -> int:
@@ -23,17 +111,20 @@ def atomic_write_bytes(path: str, data: bytes, mode: int | None = None) -> None:
     """Write ``data`` to ``path`` atomically, with file mode ``mode`` (default: 0666 less the umask)."""
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
+    new = not os.path.lexists(path)
     try:
         os.fchmod(fd, 0o666 & ~_umask() if mode is None else mode)  # mkstemp creates 0600
         with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
+            _write(fh, data, tmp)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.filename in (None, tmp):
+            raise OSError(exc.errno, exc.strerror, path) from None  # name the file, not its temporary
         raise
+    if new:
+        _created(path, False)
 
 
 def atomic_write_text(path: str, text: str) -> None:
@@ -102,8 +193,12 @@ class RunLock:
                         raise LockedError(f"in use by process {pid} (lock {self.path})") from None
                 os.unlink(self.path)  # stale (dead owner) or our own: take it over
                 continue
-            with os.fdopen(fd, "w") as fh:
-                fh.write(me)
+            try:
+                with os.fdopen(fd, "wb") as fh:
+                    _write(fh, me.encode(), self.path)
+            except BaseException:
+                os.unlink(self.path)  # no half-written lock left behind
+                raise
             self.held = True
             return self
         raise LockedError(f"cannot take the lock {self.path}")

@@ -65,6 +65,13 @@ def rotate_checkpoint(out: str) -> None:
         os.replace(ck, os.path.join(out, PREVIOUS))
 
 
+def up_to_date(out: str) -> bool:
+    """Whether the manifest lists the checkpoint and every derived file of ``out`` as they are (a run
+    stopped between its newest checkpoint and its manifest has derived files to rewrite)."""
+    listed = read_manifest(out)
+    return all(_state(out, n, listed).status == "verified" for n in (CHECKPOINT, *DERIVED))
+
+
 def read_manifest(out: str) -> dict[str, dict] | None:
     """The manifest's files (``None`` when the directory has none: a run written without one)."""
     path = os.path.join(out, MANIFEST)
@@ -112,7 +119,8 @@ def check_checkpoint(path: str) -> int:
 
 class Finding(NamedTuple):
     name: str
-    status: str  # "verified", "unlisted" (present, not in the manifest), "missing", "damaged"
+    status: str  # "verified", "unlisted" (present, not in the manifest), "missing", "damaged", "newer"
+    # ("newer": the newest checkpoint, written after the manifest, which lists its predecessor)
     detail: str = ""
 
 
@@ -158,6 +166,8 @@ def inspect(out: str) -> Verdict:
         and os.path.exists(os.path.join(out, PREVIOUS))
         and digest(os.path.join(out, PREVIOUS)) == listed[CHECKPOINT]["sha256"]
     )
+    if vouched:  # the previous checkpoint is the one the manifest lists as the newest
+        findings[PREVIOUS] = Finding(PREVIOUS, "verified", f"the manifest's {CHECKPOINT}, renamed")
 
     def full_read(name):
         try:
@@ -171,6 +181,10 @@ def inspect(out: str) -> Verdict:
     if new.status in ("verified", "unlisted") or (new.status == "damaged" and vouched):
         n = full_read(CHECKPOINT)
         if n is not None:
+            if new.status == "damaged":  # vouched for: written after the manifest was last rewritten
+                findings[CHECKPOINT] = Finding(
+                    CHECKPOINT, "newer", f"{n} iteration(s), newer than the manifest"
+                )
             return Verdict(list(findings.values()), CHECKPOINT, n)
     elif new.status == "absent" and not os.path.exists(os.path.join(out, PREVIOUS)):
         return Verdict(list(findings.values()), None, 0)  # no iteration finished yet
@@ -222,8 +236,14 @@ def verify_for_resume(out: str, log=None) -> Verdict:
     return verdict
 
 
-def describe(out: str) -> list[str]:
-    """``jaxuw check``'s lines: each kept file's state and what a resume would do."""
+def _method(ck: str) -> str:
+    with np.load(ck) as z:
+        return str(z["method"]) if "method" in z.files else "ga"
+
+
+def describe(out: str, budget: int | None = None) -> list[str]:
+    """``jaxuw check``'s lines: each kept file's state and what a resume would do (``budget``: the
+    run's ``ga.generations``, so that a finished run says it is complete)."""
     try:
         verdict = inspect(out)
     except ConfigError as exc:
@@ -237,8 +257,15 @@ def describe(out: str) -> list[str]:
         lines.append("no checkpoint: a resume starts the run from its first iteration")
     elif verdict.warning:
         lines.append(f"resumable from the previous checkpoint: {verdict.warning}")
+    elif budget is not None and verdict.iterations >= budget:
+        unit = "generations" if _method(os.path.join(out, verdict.checkpoint)) == "ga" else "iterations"
+        lines.append(
+            f"complete: {verdict.iterations} of {budget} {unit} in {verdict.checkpoint}; a resume has "
+            f"nothing to do (jaxuw tune --resume {out} --generations N, N > {budget}, continues it)"
+        )
     else:
-        lines.append(f"resumable: {verdict.iterations} iteration(s) in {verdict.checkpoint}")
+        of = "" if budget is None else f" of {budget}"
+        lines.append(f"resumable: {verdict.iterations} iteration(s){of} in {verdict.checkpoint}")
     damaged = [f.name for f in verdict.findings if f.status == "damaged" and f.name in DERIVED]
     if damaged:
         lines.append(f"{', '.join(damaged)}: rewritten from the checkpoint when the run continues")

@@ -17,8 +17,9 @@ import numpy as np
 
 from jaxuw.config import Config, ConfigError, from_dict, to_dict
 from jaxuw.config_text import config_diff, dumps_toml, load_toml
-from jaxuw.run.io import LockedError, RunLock, atomic_write_json, atomic_write_text
-from jaxuw.run.manifest import inspect, write_manifest
+from jaxuw.run.io import LockedError, RunLock, atomic_write_json, atomic_write_text, make_dirs
+from jaxuw.run.manifest import PREVIOUS, inspect, write_manifest
+from jaxuw.settings import GASettings
 
 CHECKPOINT = "checkpoint.npz"
 LOCK = ".jaxuw.lock"
@@ -28,7 +29,11 @@ RESTARTABLE = {"config.toml", "scenarios.toml", LOCK}
 
 class RunWriteError(ConfigError):
     """A run directory could not be written (disk full, permissions): one line naming the file, what
-    the checkpoint still holds and how to continue."""
+    the checkpoint still holds and how to continue; ``path`` and ``strerror`` name the failed write."""
+
+    def __init__(self, message: str, path: str | None = None, strerror: str | None = None):
+        super().__init__(message)
+        self.path, self.strerror = path, strerror
 
 
 def _checkpoint_text(ck: str, name: str, default: str | None = None) -> str:
@@ -89,19 +94,44 @@ def open_run_dir(out: str, cfg: Config, scenarios=None, lock: RunLock | None = N
     """Create ``out`` and take its lock (held until released; a second run on it exits 2; ``lock``: the
     one already taken), remove a killed run's temporaries, and write ``config.toml`` (and
     ``scenarios.toml``) if absent, with the manifest that vouches for them."""
-    os.makedirs(out, exist_ok=True)
+    make_dirs(out)
     lock = lock or lock_run_dir(out)
-    clean_stale_temporaries(out)
-    wrote = False
-    if not os.path.exists(os.path.join(out, "config.toml")):
-        atomic_write_text(os.path.join(out, "config.toml"), dumps_toml(to_dict(cfg)))
-        wrote = True
-    if scenarios is not None and not os.path.exists(os.path.join(out, "scenarios.toml")):
-        atomic_write_text(os.path.join(out, "scenarios.toml"), scenarios.to_toml())
-        wrote = True
-    if wrote:
-        write_manifest(out)
+    try:
+        clean_stale_temporaries(out)
+        wrote = False
+        path = os.path.join(out, "config.toml")
+        if not os.path.exists(path) or _saved_budget(path) != cfg.ga.generations:  # new, or a new budget
+            atomic_write_text(path, dumps_toml(to_dict(cfg)))
+            wrote = True
+        if scenarios is not None and not os.path.exists(os.path.join(out, "scenarios.toml")):
+            atomic_write_text(os.path.join(out, "scenarios.toml"), scenarios.to_toml())
+            wrote = True
+        if wrote:
+            write_manifest(out)
+    except BaseException:
+        lock.release()
+        raise
     return lock
+
+
+def _saved_budget(path: str) -> int | None:
+    """``ga.generations`` of a run's ``config.toml`` (the default where it names none)."""
+    ga = load_toml(path, "--resume").get("ga", {})
+    return ga.get("generations", GASettings().generations) if isinstance(ga, dict) else None
+
+
+def run_budget(out: str) -> int | None:
+    """The iteration budget (``ga.generations``) of the run in ``out``; ``None`` where its
+    ``config.toml`` cannot be read (verification names that)."""
+    try:
+        return _saved_budget(os.path.join(out, "config.toml"))
+    except ConfigError:
+        return None
+
+
+def is_run_dir(out: str) -> bool:
+    """Whether ``out`` holds a jaxuw run: a ``config.toml`` or a checkpoint."""
+    return any(os.path.exists(os.path.join(out, n)) for n in ("config.toml", CHECKPOINT, PREVIOUS))
 
 
 def check_run_dir(out: str, resume: bool, cfg: Config) -> str | None:
@@ -113,25 +143,13 @@ def check_run_dir(out: str, resume: bool, cfg: Config) -> str | None:
         if os.path.isdir(out) and os.listdir(out):
             raise ConfigError(f"--out: {out!r} is not empty (use --resume to continue a run there)")
         return None
-    if not os.path.isdir(out):
-        raise ConfigError(f"--resume: no run directory {out!r}")
-    verdict = inspect(out)  # read-only; a run directory that fails verification is one line, here
+    verdict = check_resumable(out)
     if verdict.checkpoint:
         ck = os.path.join(out, verdict.checkpoint)  # the previous one where the newest fails (kept, resumed)
-    saved = None
-    if not os.path.exists(ck):
-        others = sorted(set(os.listdir(out)) - RESTARTABLE)
-        if os.path.exists(os.path.join(out, "config.toml")) and others:
-            raise ConfigError(
-                f"--resume: {out!r} has no {CHECKPOINT} but holds {', '.join(others)}: resuming would "
-                "restart the run and overwrite them (move them away, or tune into a new --out)"
-            )
     if os.path.exists(ck):
         saved = _saved_checkpoint_config(ck)
-    elif os.path.exists(os.path.join(out, "config.toml")):
-        saved = load_toml(os.path.join(out, "config.toml"), "--resume")
     else:
-        raise ConfigError(f"--resume: {out!r} holds no jaxuw run (no config.toml or {CHECKPOINT})")
+        saved = load_toml(os.path.join(out, "config.toml"), "--resume")
     if isinstance(saved.get("sim"), dict) and "policy" not in saved["sim"]:
         # written before the step-size policy existed: that run integrated on the uniform grid, so a
         # resume must say --set sim.policy=uniform rather than silently switch the integration
@@ -148,10 +166,40 @@ def check_run_dir(out: str, resume: bool, cfg: Config) -> str | None:
         saved = to_dict(from_dict(saved))
     except ConfigError:
         pass
+    ga = saved.get("ga")
+    if isinstance(ga, dict) and ga.get("generations") != cfg.ga.generations:
+        # the budget may change on resume, down to the iterations already done: the GA's (and every
+        # tuner's) next iteration depends on its state only, so the run equals an uninterrupted one
+        if cfg.ga.generations < verdict.iterations:
+            raise ConfigError(
+                f"ga.generations: the run in {out!r} has done {verdict.iterations}; a resume sets a budget "
+                f">= {verdict.iterations} (got {cfg.ga.generations})"
+            )
+        ga["generations"] = cfg.ga.generations
     diff = config_diff(saved, to_dict(cfg))
     if diff:
         raise ConfigError(f"--resume: the configuration differs from the run's: {'; '.join(diff)}")
     return ck if os.path.exists(ck) else None
+
+
+def check_resumable(out: str, what: str = "--resume"):
+    """The verdict (:func:`jaxuw.run.manifest.inspect`) on ``out`` as a run that ``--resume`` can
+    continue; one ConfigError line where it cannot: no such folder, not a jaxuw run, a failed
+    verification, or results without a checkpoint (a resume would restart over them). ``jaxuw check``
+    and ``jaxuw tune --resume`` ask the same question here."""
+    if not os.path.isdir(out):
+        raise ConfigError(f"{what}: no run directory {out!r}")
+    verdict = inspect(out)  # read-only; a run directory that fails verification is one line, here
+    if not is_run_dir(out):
+        raise ConfigError(f"{what}: {out!r} holds no jaxuw run (no config.toml or {CHECKPOINT})")
+    if verdict.checkpoint is None:
+        others = sorted(set(os.listdir(out)) - RESTARTABLE)
+        if others:
+            raise ConfigError(
+                f"{what}: {out!r} has no {CHECKPOINT} but holds {', '.join(others)}: resuming would "
+                "restart the run and overwrite them (move them away, or tune into a new --out)"
+            )
+    return verdict
 
 
 def write_timing(out: str, timing: dict[str, Any]) -> None:
