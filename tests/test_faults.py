@@ -174,6 +174,34 @@ def test_a_full_disk_at_the_third_checkpoint_resumes_to_the_uninterrupted_result
     assert np.array_equal(np.load(out / "population.npz")["chromosomes"], ref.populations)
 
 
+def test_a_failed_command_keeps_the_program_it_stored_in_the_compile_cache(tmp_path, monkeypatch):
+    """The first checkpoint of a tune that compiled its program afresh finds the disk full: the command
+    removes what it created in its run directory, but not the compile cache's entry, which the next
+    run loads instead of tracing again (JAX's own cache would serve the compilation, and a program
+    JAX served is never stored, so a removed entry would stay missing)."""
+    from jaxuw.run import compile_cache
+
+    programs = tmp_path / "programs"
+    monkeypatch.setattr(compile_cache, "_PROGRAMS", str(programs))
+    monkeypatch.setattr(compile_cache, "enable", lambda path=None: str(tmp_path))  # the CLI keeps it
+    digest = os.urandom(32).hex()  # a source no run has compiled: a fresh compilation, stored
+    monkeypatch.setattr(compile_cache, "source_digest", lambda: digest)
+    real = IO._write
+
+    def full(fh, data, path):
+        if os.path.basename(path).startswith(".checkpoint.npz"):
+            raise OSError(errno.ENOSPC, "No space left on device", path)
+        return real(fh, data, path)
+
+    monkeypatch.setattr(IO, "_write", full)
+    r = cli(["tune", *SMALL_ARGS, "--out", str(tmp_path / "run")])
+    assert "No space left on device" in _one_line(r) and not (tmp_path / "run").exists()
+    assert len(list(programs.iterdir())) == 1
+    monkeypatch.setattr(IO, "_write", real)
+    again = tune(small_config())
+    assert (again.n_traces, again.n_loaded) == (0, 1)
+
+
 @pytest.fixture
 def small_tmpfs(tmp_path):
     """A real 300-kB tmpfs, 292 kB of it already full (root only: skipped where mounting is refused)."""

@@ -356,7 +356,10 @@ def store_program(key: str | None, compiled) -> bool:
         )
         os.makedirs(_PROGRAMS, mode=0o700, exist_ok=True)
         atomic_write_bytes(
-            os.path.join(_PROGRAMS, key + ".pkl"), _MAGIC + hashlib.sha256(data).digest() + data, 0o600
+            os.path.join(_PROGRAMS, key + ".pkl"),
+            _MAGIC + hashlib.sha256(data).digest() + data,
+            0o600,
+            journaled=False,  # kept when the command that compiled it fails afterwards
         )
     except Exception:  # a full disk, a read-only folder, a program that cannot be serialized
         return False

@@ -107,8 +107,10 @@ def _umask() -> int:
     return mask
 
 
-def atomic_write_bytes(path: str, data: bytes, mode: int | None = None) -> None:
-    """Write ``data`` to ``path`` atomically, with file mode ``mode`` (default: 0666 less the umask)."""
+def atomic_write_bytes(path: str, data: bytes, mode: int | None = None, journaled: bool = True) -> None:
+    """Write ``data`` to ``path`` atomically, with file mode ``mode`` (default: 0666 less the umask);
+    a new file goes into the open journals unless ``journaled`` is false (a cache entry, which a
+    failed command must not take with it)."""
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
     new = not os.path.lexists(path)
@@ -123,7 +125,7 @@ def atomic_write_bytes(path: str, data: bytes, mode: int | None = None) -> None:
         if isinstance(exc, OSError) and exc.filename in (None, tmp):
             raise OSError(exc.errno, exc.strerror, path) from None  # name the file, not its temporary
         raise
-    if new:
+    if new and journaled:
         _created(path, False)
 
 
