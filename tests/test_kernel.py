@@ -220,16 +220,23 @@ def test_signals_alone_are_the_full_steps_signals(rng):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+#: the multirate rollout several tests below share (one compiled program): 4 s, SRK4 at 2.5 ms to 2.5 s,
+#: then QSRK5 at 0.5 ms, for three well-conditioned gain sets (a mild one beside the paper's two)
+MULTIRATE_TASK = as_arrays(Task(duration=4.0, eval_window=1.0), F64)
+MULTIRATE_SIM = SimSettings(switch_margin=0.5)
+MILD = jaxuw.Gains(K1=5.0, K2=30.0, psi=100.0, gamma=(0.3, 0.1), mu=20.0, B=50.0)
+MULTIRATE_BATCH = as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL, MILD]), F64)
+
+
 @pytest.mark.slow
 def test_one_loop_equals_one_loop_per_segment(rng):
     """The multirate grid as one loop with a switched step (``sim.one_loop``, default) gives the
     metrics of one loop per segment: within 1e-9 relative (1e-12 absolute) for well-conditioned gains,
     over 4 s (SRK4 at 2.5 ms to 2.5 s, then QSRK5 at 0.5 ms), for a vmapped batch (the GA's path)."""
-    task = as_arrays(Task(duration=4.0, eval_window=1.0), F64)
-    batch = as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F64)
+    task, batch = MULTIRATE_TASK, MULTIRATE_BATCH
     out = {}
     for one in (True, False):
-        sim = SimSettings(switch_margin=0.5, one_loop=one)
+        sim = dataclasses.replace(MULTIRATE_SIM, one_loop=one)
         assert [seg.integrator for seg in time_grid(task, sim)] == ["srk4", "qsrk5"]
         out[one] = rollout_metrics_batch(batch, PLANT, task, ctrl=Controller(), sim=sim)
         took = switched_stepper(
@@ -271,8 +278,8 @@ def test_stored_stage_values_cut_the_fused_arithmetic(rng, monkeypatch):
 def test_library_process_without_loop_kernels_gives_the_same_fitness():
     """The library's default process (no XLA options: each fusion dispatched, stage values not stored)
     and this suite's CLI-like process (one kernel per loop, stored values) agree to 1e-9 relative on
-    the default multirate rollout (4 s: SRK4 steps to 1 s, then QSRK5) of two well-conditioned gain
-    sets, or 1e-10 absolute (f̃_T is a difference of torque-sized terms, known to ≈ 1e-12·|τ|)."""
+    the multirate rollout the tests above share (4 s: SRK4 steps to 2.5 s, then QSRK5) of three
+    well-conditioned gain sets, or 1e-10 absolute (f̃_T is a difference of torque-sized terms, known to ≈ 1e-12·|τ|)."""
     import json
     import subprocess
     import sys
@@ -286,8 +293,10 @@ def test_library_process_without_loop_kernels_gives_the_same_fitness():
         "from jaxuw.sim.simulate import as_arrays\n"
         "assert not loops_are_one_kernel()\n"
         "F = jax.numpy.float64\n"
-        "m = rollout_metrics_batch(as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F), as_arrays(Plant(), F),\n"
-        "    as_arrays(Task(duration=4.0, eval_window=1.0), F), ctrl=Controller(), sim=SimSettings())\n"
+        "mild = jaxuw.Gains(K1=5.0, K2=30.0, psi=100.0, gamma=(0.3, 0.1), mu=20.0, B=50.0)\n"
+        "g = as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL, mild]), F)\n"
+        "m = rollout_metrics_batch(g, as_arrays(Plant(), F), as_arrays(Task(duration=4.0, eval_window=1.0), F),\n"
+        "    ctrl=Controller(), sim=SimSettings(switch_margin=0.5))\n"
         "print(json.dumps([np.asarray(a, float).tolist() for a in m]))\n"
     )
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXUW_LOOP_KERNEL")}
@@ -296,13 +305,7 @@ def test_library_process_without_loop_kernels_gives_the_same_fitness():
     if not loops_are_one_kernel():  # this process has the CLI's options (tests/conftest.py) …
         pytest.skip("JAXUW_LOOP_KERNEL=0 or an XLA_FLAGS of your own: this process has no one-kernel loops")
     theirs = json.loads(r.stdout.strip().splitlines()[-1])
-    ours = rollout_metrics_batch(
-        as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F64),
-        PLANT,
-        as_arrays(Task(duration=4.0, eval_window=1.0), F64),
-        ctrl=Controller(),
-        sim=SimSettings(),
-    )
+    ours = rollout_metrics_batch(MULTIRATE_BATCH, PLANT, MULTIRATE_TASK, ctrl=Controller(), sim=MULTIRATE_SIM)
     for a, b in zip(ours, theirs):
         np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9, atol=1e-10)
 
@@ -323,13 +326,10 @@ def test_rollout_equals_generic_kernel():
 
 @pytest.mark.slow
 def test_kernel_vmap_equals_single():
-    """vmap(rollout)(batch)[i] equals rollout(batch[i]) on the fast path (multirate, 3 s), for gain
+    """vmap(rollout)(batch)[i] equals rollout(batch[i]) on the fast path (multirate, 4 s), for gain
     sets that do not amplify last-bit differences (the batched and single programs round differently)."""
-    task = as_arrays(Task(duration=3.0, eval_window=0.5), F64)
-    sim = SimSettings(switch_margin=0.5)
-    assert len(time_grid(Task(duration=3.0, eval_window=0.5), sim)) == 2
-    mild = jaxuw.Gains(K1=5.0, K2=30.0, psi=100.0, gamma=(0.3, 0.1), mu=20.0, B=50.0)
-    batch = as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL, mild]), F64)
+    task, sim, batch = MULTIRATE_TASK, MULTIRATE_SIM, MULTIRATE_BATCH
+    assert len(time_grid(Task(duration=4.0, eval_window=1.0), sim)) == 2
     out = rollout_metrics_batch(batch, PLANT, task, ctrl=Controller(), sim=sim)
     for i in range(3):
         gi = jax.tree_util.tree_map(lambda a: a[i], batch)
@@ -375,17 +375,15 @@ def test_coarse_integrator_is_the_step_before_the_margin():
     """``sim.coarse_integrator`` sets the coarse segment's method, ``sim.window_integrator`` the window's
     (each changes the fitness when changed);
     under ``uniform`` only ``sim.integrator`` exists. The default (SRK4 2.5 ms, then QSRK5 0.5 ms) is within
-    the guard's 1e-3 of uniform DP5 at 0.25 ms on a 4-s scenario with a 1-s margin (observed 5.1e-5
-    with the previous RK4 0.5-ms coarse step, paper GA: the coarse error decays with its slow K1 = 1 mode)."""
-    mixed = SimSettings(switch_margin=1.0)
+    the guard's 1e-3 of uniform DP5 at 0.25 ms on the shared 4-s multirate rollout (a 0.5-s margin)."""
+    mixed = MULTIRATE_SIM
     assert [
         s.integrator
         for s in time_grid(
             Task(), SimSettings(policy="uniform", coarse_integrator="euler", window_integrator="heun")
         )
     ] == ["rk4"]
-    task = as_arrays(Task(duration=4.0, eval_window=1.0), F64)
-    g = as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL]), F64)
+    task, g = MULTIRATE_TASK, MULTIRATE_BATCH
     sims = {
         "mixed": mixed,
         "euler": dataclasses.replace(mixed, coarse_integrator="euler"),

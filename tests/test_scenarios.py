@@ -14,7 +14,7 @@ from jaxuw.opt import ga as GA
 from jaxuw.opt.tune import tune
 from jaxuw.sim import scenarios as S
 from jaxuw.sim.evaluator import PopulationEvaluator
-from tests.conftest import ROOT, SMALL_ARGS, SMALL_CONFIG, cli, small_config
+from tests.conftest import ROOT, SIM_ARGS, SMALL_ARGS, SMALL_CONFIG, cli, small_config
 
 SPEC = {
     "include_nominal": True,
@@ -162,7 +162,9 @@ def test_cli_robust_tune_and_held_out_compare(tmp_path):
     r = cli(["tune", "--resume", str(run), "--aggregate", "worst", "--no-progress"])
     assert r.returncode == 2 and "scenario set" in r.stderr
     out = tmp_path / "cmp"
-    r = cli(["compare", "--scenarios", held, "--gains-file", str(run / "best.json"), "--out", str(out)])
+    r = cli(
+        ["compare", "--scenarios", held, "--gains-file", str(run / "best.json"), *SIM_ARGS, "--out", str(out)]
+    )
     assert r.returncode == 0, r.stderr
     data = json.load(open(out / "scenarios.json"))
     assert [row["controller"] for row in data["rows"]] == ["paper-GA", "paper-manual", "robust"]

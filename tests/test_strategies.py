@@ -8,7 +8,7 @@ import pytest
 from jaxuw import opt
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.opt.state import rng_array, rng_from, state_arrays, state_from_arrays
-from tests.conftest import SMALL_CONFIG, cli, kill_mid_run, small_config
+from tests.conftest import SMALL_ARGS, SMALL_CONFIG, cli, kill_mid_run, small_config
 from tests.test_tune import read_history
 
 
@@ -163,43 +163,20 @@ def test_stop_after_and_resume_equal_the_uninterrupted_run(method):
     assert [r["best"] for r in rest.history] == [r["best"] for r in whole.history]
 
 
-# long enough per iteration (~0.1 s) that the kill lands mid-run, short enough for the suite
-KILL_ARGS = {
-    "random": ["--duration", "2", "--set", "task.eval_window=0.5"],
-    "cmaes": ["--duration", "2", "--set", "task.eval_window=0.5"],
-    "gradient": ["--duration", "0.5", "--set", "task.eval_window=0.25"],
-}
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("method", ["random", "cmaes", "gradient"])
 def test_kill_9_and_resume_equals_uninterrupted(tmp_path, method):
-    args = [
-        "tune",
-        "--method",
-        method,
-        "--population",
-        "4",
-        "--generations",
-        "10",
-        "--dt",
-        "0.0005",
-        "--set",
-        "sim.policy=uniform",
-        "--seed",
-        "4",
-        "--set",
-        "evaluator.adaptive_batch=false",
-        "--no-progress",
-        *KILL_ARGS[method],
-    ]
+    # the canonical problem (its programs: the GA's evaluator, the surrogate of test_tuners) for enough
+    # iterations that the kill after 2 lands mid-run (a gradient iteration takes ~0.4 s, the others ~30 ms)
+    n = 12 if method == "gradient" else 60
+    args = ["tune", "--method", method, *SMALL_ARGS, "--generations", str(n), "--seed", "4"]
     ref = tmp_path / "ref"
     r = cli([*args, "--out", str(ref)])  # the uninterrupted run, in this process
     assert r.returncode == 0, r.stderr
     out = tmp_path / "cut"
     kill_mid_run(args, out)
     with np.load(out / "checkpoint.npz") as z:
-        assert len(z["populations"]) < 10  # killed mid-run
+        assert len(z["populations"]) < n  # killed mid-run
     r = cli(["tune", "--resume", str(out), "--no-progress"])  # the method comes from the checkpoint
     assert r.returncode == 0, r.stderr
     a, b = json.loads((out / "best.json").read_text()), json.loads((ref / "best.json").read_text())
@@ -208,4 +185,4 @@ def test_kill_9_and_resume_equals_uninterrupted(tmp_path, method):
     pa, pb = np.load(out / "population.npz"), np.load(ref / "population.npz")
     assert np.array_equal(pa["genes"], pb["genes"]) and np.array_equal(pa["fitness"], pb["fitness"])
     r = cli(["tune", "--resume", str(out), "--no-progress"])
-    assert r.returncode == 0 and "already complete (10/10 iterations)" in r.stdout, (r.stdout, r.stderr)
+    assert r.returncode == 0 and f"already complete ({n}/{n} iterations)" in r.stdout, (r.stdout, r.stderr)

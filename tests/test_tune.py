@@ -183,26 +183,9 @@ def _wait_for_generations(out, n, proc, timeout=120):
     return False
 
 
-# 2-s simulations: a generation takes long enough (~50 ms) that the signal always lands mid-run
-INTERRUPT_ARGS = [
-    "--population",
-    "6",
-    "--generations",
-    "30",
-    "--duration",
-    "2",
-    "--dt",
-    "0.0005",
-    "--set",
-    "sim.policy=uniform",
-    "--set",
-    "task.eval_window=0.5",
-    "--set",
-    "evaluator.adaptive_batch=false",
-    "--seed",
-    "7",
-    "--no-progress",
-]
+# the canonical problem for 100 generations: the signal, sent after the first checkpoints, always lands
+# mid-run
+INTERRUPT_ARGS = [*SMALL_ARGS, "--generations", "100", "--seed", "7"]
 
 
 @pytest.fixture(scope="module")
@@ -248,7 +231,7 @@ def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, interrupt_refere
     before = {n: (out / n).read_bytes() for n in os.listdir(out)}
     r = cli(["tune", "--resume", str(out), "--no-progress"])
     assert r.returncode == 0, r.stderr
-    assert "already complete (30/30 generations)" in r.stdout
+    assert "already complete (100/100 generations)" in r.stdout
     assert {n: (out / n).read_bytes() for n in os.listdir(out)} == before
 
 
