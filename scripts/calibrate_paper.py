@@ -545,7 +545,9 @@ def main(argv=None):
     )
     args = ap.parse_args(argv)
     if args.quick:
-        base = from_dict({"task": {"duration": 2.0, "eval_window": 1.0}})
+        base = from_dict(
+            {"task": {"duration": 2.0, "eval_window": 1.0}, "evaluator": {"adaptive_batch": False}}
+        )  # one compiled batch size per GA
         axes = {a: QUICK[a] for a in AXES}
         solvers = QUICK["solvers"]
     else:

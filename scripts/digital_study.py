@@ -242,6 +242,7 @@ def main(argv=None):
         base = base.replace(
             task=dataclasses.replace(base.task, duration=4.0, eval_window=2.0),
             ga=dataclasses.replace(base.ga, population=4, generations=3),
+            evaluator=dataclasses.replace(base.evaluator, adaptive_batch=False),  # one batch size
         )
     settings = {"ideal": base, "realistic": realistic(base)}
     log = print

@@ -317,6 +317,7 @@ def main(argv=None):
                     "task": {"duration": 4.0, "eval_window": 2.0},
                     "sim": {"policy": "uniform", "dt": 5e-4},
                     "ga": {"population": 4, "generations": 2},
+                    "evaluator": {"adaptive_batch": False},  # one compiled batch size
                 }
             )
             if args.quick

@@ -166,10 +166,12 @@ def test_stop_after_and_resume_equal_the_uninterrupted_run(method):
 @pytest.mark.slow
 @pytest.mark.parametrize("method", ["random", "cmaes", "gradient"])
 def test_kill_9_and_resume_equals_uninterrupted(tmp_path, method):
-    # the canonical problem (its programs: the GA's evaluator, the surrogate of test_tuners) for enough
-    # iterations that the kill after 2 lands mid-run (a gradient iteration takes ~0.4 s, the others ~30 ms)
-    n = 12 if method == "gradient" else 60
+    # random and CMA-ES: the canonical problem (the GA's evaluator program) for 60 iterations, so that
+    # the kill after 2 lands mid-run; the gradient method: a 0.5-s task, 10 iterations of ~0.2 s
+    n = 10 if method == "gradient" else 60
     args = ["tune", "--method", method, *SMALL_ARGS, "--generations", str(n), "--seed", "4"]
+    if method == "gradient":
+        args += ["--population", "4", "--duration", "0.5", "--set", "task.eval_window=0.25"]
     ref = tmp_path / "ref"
     r = cli([*args, "--out", str(ref)])  # the uninterrupted run, in this process
     assert r.returncode == 0, r.stderr
