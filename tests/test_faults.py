@@ -283,6 +283,7 @@ def test_a_finished_run_continues_to_a_raised_budget_equal_to_an_uninterrupted_r
     assert np.array_equal(np.load(os.path.join(stopped, "population.npz"))["chromosomes"], ref.populations)
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # CMA-ES's weights at mu = 1: no division by zero
 def test_a_population_of_two_is_refused_only_by_the_method_with_a_tournament(tmp_path):
     two = ["--population", "2", "--generations", "2", *SIM_ARGS, "--no-progress"]
     r = cli(["tune", *two, "--out", str(tmp_path / "ga")])

@@ -168,9 +168,10 @@ class CMAES(GeneStrategy):
         # active CMA (tutorial eqs. 50-53): the worse half gets negative weights in the covariance update
         neg = neg[neg < 0]
         me_neg = neg.sum() ** 2 / np.sum(neg**2) if neg.size else 0.0
-        scale = min(
-            1 + self.c_1 / self.c_mu, 1 + 2 * me_neg / (me + 2), (1 - self.c_1 - self.c_mu) / (d * self.c_mu)
-        )
+        bounds = [1 + 2 * me_neg / (me + 2)]
+        if self.c_mu > 0:  # c_mu = 0 (a population of 2): those bounds are +inf, the rank-mu update off
+            bounds += [1 + self.c_1 / self.c_mu, (1 - self.c_1 - self.c_mu) / (d * self.c_mu)]
+        scale = min(bounds)
         self.weights = np.concatenate([pos / pos.sum(), scale * w[mu:] / max(abs(neg.sum()), 1e-300)])
         self.mu = mu
         self.chi_d = np.sqrt(d) * (1 - 1 / (4 * d) + 1 / (21 * d * d))
