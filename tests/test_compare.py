@@ -130,6 +130,7 @@ def test_compare_and_plot_reject_bad_files_before_writing(tmp_path):
     assert sorted(os.listdir(tmp_path)) == before and os.listdir(run) == ["config.toml"]
 
 
+@pytest.mark.slow  # a fresh process
 def test_plotting_leaves_the_matplotlib_backend_alone():
     import subprocess
     import sys

@@ -66,6 +66,7 @@ def _in_cache(path):
     return os.path.abspath(path).startswith(os.path.abspath(os.environ["JAXUW_CACHE_DIR"]))
 
 
+@pytest.mark.slow  # runs a GA (or the shared runs)
 def test_a_full_disk_at_any_write_of_a_tune_is_one_line_and_leaves_nothing_half_written(
     tmp_path, monkeypatch, shared_runs
 ):
@@ -116,6 +117,7 @@ def test_a_quota_a_read_only_or_a_forbidden_folder_is_one_line_too(tmp_path, mon
         assert os.strerror(err) in line and out.name in line and not out.exists(), line
 
 
+@pytest.mark.slow  # runs a GA (or the shared runs)
 def test_a_full_disk_in_simulate_and_plot_removes_what_the_command_wrote(tmp_path, monkeypatch, shared_runs):
     """`simulate --out` (its folder, trace.npz, metrics.json) and `plot` (the figures folder and every
     figure) at each write in turn: one line, exit 2, and the folder as it was before the command."""
@@ -148,6 +150,7 @@ def test_a_full_disk_in_simulate_and_plot_removes_what_the_command_wrote(tmp_pat
         assert "No space left on device" in _one_line(r) and _files(run) == before, k
 
 
+@pytest.mark.slow  # runs a GA (or the shared runs)
 def test_a_full_disk_at_the_third_checkpoint_resumes_to_the_uninterrupted_result(tmp_path, monkeypatch):
     out = tmp_path / "run"
     calls = []
@@ -174,6 +177,7 @@ def test_a_full_disk_at_the_third_checkpoint_resumes_to_the_uninterrupted_result
     assert np.array_equal(np.load(out / "population.npz")["chromosomes"], ref.populations)
 
 
+@pytest.mark.slow  # runs a GA (or the shared runs)
 def test_a_failed_command_keeps_the_program_it_stored_in_the_compile_cache(tmp_path, monkeypatch):
     """The first checkpoint of a tune that compiled its program afresh finds the disk full: the command
     removes what it created in its run directory, but not the compile cache's entry, which the next
@@ -248,6 +252,7 @@ def test_a_folder_that_holds_no_run_is_one_line_for_check_and_resume(tmp_path, m
     assert _files(d) == before
 
 
+@pytest.mark.slow  # runs a GA (or the shared runs)
 def test_check_says_a_finished_run_is_complete_and_a_resume_changes_nothing(shared_runs, tmp_path):
     run = copy_run(shared_runs.finished, tmp_path / "run")
     r = cli(["check", run])
@@ -262,6 +267,7 @@ def test_check_says_a_finished_run_is_complete_and_a_resume_changes_nothing(shar
     assert {n: open(os.path.join(run, n), "rb").read() for n in os.listdir(run)} == before
 
 
+@pytest.mark.slow  # runs a GA (or the shared runs)
 def test_a_finished_run_continues_to_a_raised_budget_equal_to_an_uninterrupted_run(shared_runs, tmp_path):
     run = copy_run(shared_runs.finished, tmp_path / "run")
     r = cli(["tune", "--resume", run, "--generations", "4"])
@@ -283,6 +289,7 @@ def test_a_finished_run_continues_to_a_raised_budget_equal_to_an_uninterrupted_r
     assert np.array_equal(np.load(os.path.join(stopped, "population.npz"))["chromosomes"], ref.populations)
 
 
+@pytest.mark.slow  # runs a GA (or the shared runs)
 @pytest.mark.filterwarnings("error::RuntimeWarning")  # CMA-ES's weights at mu = 1: no division by zero
 def test_a_population_of_two_is_refused_only_by_the_method_with_a_tournament(tmp_path):
     two = ["--population", "2", "--generations", "2", *SIM_ARGS, "--no-progress"]
@@ -403,6 +410,7 @@ def test_first_contact_messages():
         assert sub.description and len(sub.description) > 40, name
 
 
+@pytest.mark.slow  # runs a GA (or the shared runs)
 def test_the_console_entry_point_runs_each_command_in_a_process(tmp_path, shared_runs):
     """`python -m jaxuw` (the console script's code path, below sys.exit) for the commands without a
     process test of their own elsewhere: check and cache; a bad flag exits 2 from the process too."""

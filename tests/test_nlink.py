@@ -34,35 +34,31 @@ def plant_n(n, **kw):
 def test_generic_model_equals_closed_form_for_two_links(rng):
     closed = as_arrays(Plant(), jnp.float64)
     generic = dataclasses.replace(closed, model="generic")
+
+    @jax.jit
+    def terms(plant, phi, dphi, tau):  # M, C φ̇, G, f_dis at t = 0 and 40 s, φ̈: one program per model
+        f = P.hydrodynamic_disturbance(closed, phi, dphi, 40.0)
+        return (
+            P.inertia_matrix(plant, phi),
+            P.coriolis_matrix(plant, phi, dphi) @ dphi,
+            P.gravity_vector(plant, phi),
+            [P.hydrodynamic_disturbance(plant, phi, dphi, t) for t in (0.0, 40.0)],
+            P.forward_dynamics(plant, phi, dphi, tau, f),
+        )
+
     for _ in range(4):
         phi, dphi = jnp.asarray(rng.uniform(-3, 3, 2)), jnp.asarray(rng.uniform(-2, 2, 2))
         tau = jnp.asarray(rng.normal(size=2))
-        np.testing.assert_allclose(
-            nlink.inertia_matrix(generic, phi), P.inertia_matrix(closed, phi), rtol=1e-13
-        )
-        np.testing.assert_allclose(
-            nlink.coriolis_matrix(generic, phi, dphi) @ dphi,
-            P.coriolis_matrix(closed, phi, dphi) @ dphi,
-            atol=1e-12,
-        )
-        np.testing.assert_allclose(
-            nlink.gravity_vector(generic, phi), P.gravity_vector(closed, phi), atol=1e-12
-        )
-        for t in (0.0, 40.0):
-            np.testing.assert_allclose(
-                P.hydrodynamic_disturbance(generic, phi, dphi, t),
-                P.hydrodynamic_disturbance(closed, phi, dphi, t),
-                atol=1e-12,
-            )
-        f = P.hydrodynamic_disturbance(closed, phi, dphi, 40.0)
-        np.testing.assert_allclose(
-            P.forward_dynamics(generic, phi, dphi, tau, f),
-            P.forward_dynamics(closed, phi, dphi, tau, f),
-            rtol=1e-10,
-            atol=1e-10,
-        )
+        g, c = terms(generic, phi, dphi, tau), terms(closed, phi, dphi, tau)
+        np.testing.assert_allclose(g[0], c[0], rtol=1e-13)
+        np.testing.assert_allclose(g[1], c[1], atol=1e-12)
+        np.testing.assert_allclose(g[2], c[2], atol=1e-12)
+        for a, b in zip(g[3], c[3]):
+            np.testing.assert_allclose(a, b, atol=1e-12)
+        np.testing.assert_allclose(g[4], c[4], rtol=1e-10, atol=1e-10)
 
 
+@pytest.mark.slow  # two rollouts
 def test_generic_rollout_equals_closed_form_rollout():
     base = {"task": {"duration": 1.0, "eval_window": 0.5}, "sim": {"dt": 5e-4, "policy": "uniform"}}
     a = jaxuw.simulate(jaxuw.PAPER_GA, config=from_dict(base))
@@ -74,13 +70,17 @@ def test_generic_rollout_equals_closed_form_rollout():
 @pytest.mark.parametrize("n", [3, 4])
 def test_mass_matrix_spd_and_mdot_minus_2c_skew(n, rng):
     plant = plant_n(n)
+
+    @jax.jit
+    def m_and_skew(phi, dphi):  # M and Ṁ − 2C, Ṁ = dM/dφ · φ̇ by forward-mode differentiation
+        M, Mdot = jax.jvp(lambda q: nlink.inertia_matrix(plant, q), (phi,), (dphi,))
+        return M, Mdot - 2 * nlink.coriolis_matrix(plant, phi, dphi)
+
     for _ in range(2):
         phi, dphi = jnp.asarray(rng.uniform(-3, 3, n)), jnp.asarray(rng.uniform(-2, 2, n))
-        M = nlink.inertia_matrix(plant, phi)
+        M, S = m_and_skew(phi, dphi)
         np.testing.assert_allclose(M, M.T, atol=1e-14)
         assert np.linalg.eigvalsh(np.asarray(M)).min() > 0
-        Mdot = jax.jvp(lambda q: nlink.inertia_matrix(plant, q), (phi,), (dphi,))[1]
-        S = Mdot - 2 * nlink.coriolis_matrix(plant, phi, dphi)
         np.testing.assert_allclose(S, -S.T, atol=1e-12)
 
 

@@ -20,27 +20,31 @@ def states(rng, n=200):
 
 
 def test_inertia_symmetric_positive_definite(rng):
+    inertia = jax.jit(lambda q: P.inertia_matrix(PLANT, q))  # one program for every state
     for phi, _ in zip(*states(rng)):
-        M = np.asarray(P.inertia_matrix(PLANT, jnp.asarray(phi)))
+        M = np.asarray(inertia(jnp.asarray(phi)))
         assert np.allclose(M, M.T, rtol=0, atol=0)
         assert np.all(np.linalg.eigvalsh(M) > 0)
 
 
 def test_mdot_minus_2c_is_skew_symmetric(rng):
-    for phi, dphi in zip(*states(rng)):
-        phi, dphi = jnp.asarray(phi), jnp.asarray(dphi)
+    @jax.jit
+    def skew(phi, dphi):  # Ṁ = dM/dφ · φ̇ by forward-mode differentiation
         _, Mdot = jax.jvp(lambda q: P.inertia_matrix(PLANT, q), (phi,), (dphi,))
-        S = np.asarray(Mdot - 2 * P.coriolis_matrix(PLANT, phi, dphi))
+        return Mdot - 2 * P.coriolis_matrix(PLANT, phi, dphi)
+
+    for phi, dphi in zip(*states(rng)):
+        S = np.asarray(skew(jnp.asarray(phi), jnp.asarray(dphi)))
         assert np.allclose(S, -S.T, atol=1e-13)
         assert np.abs(np.diag(S)).max() < 1e-13
 
 
 def test_gravity_is_gradient_of_potential(rng):
+    both = jax.jit(
+        lambda q: (jax.grad(lambda r: P.potential_energy(PLANT, r))(q), P.gravity_vector(PLANT, q))
+    )
     for phi, _ in zip(*states(rng, 50)):
-        phi = jnp.asarray(phi)
-        np.testing.assert_allclose(
-            jax.grad(lambda q: P.potential_energy(PLANT, q))(phi), P.gravity_vector(PLANT, phi), atol=1e-12
-        )
+        np.testing.assert_allclose(*both(jnp.asarray(phi)), atol=1e-12)
 
 
 def test_gravity_of_the_horizontal_arm_dry_and_net_weight():
@@ -88,17 +92,18 @@ def test_energy_conserved_without_drag_and_torque(gravity):
 
 def test_drag_opposes_relative_motion(rng):
     plant = dataclasses.replace(PLANT)
+    drag = jax.jit(lambda q, v, t: P.drag_forces(plant, q, v, P.water_current(plant.current, t)))
     for phi, dphi in zip(*states(rng)):
         for t in (0.0, 34.0, 60.0):
-            v_w = P.water_current(plant.current, t)
-            f, u = P.drag_forces(plant, jnp.asarray(phi), jnp.asarray(dphi), v_w)
+            f, u = drag(jnp.asarray(phi), jnp.asarray(dphi), t)
             # Morison: each link's force is ½ρC_dA‖u‖ times u, against the relative motion
             k = 0.5 * 1000.0 * 0.82 * 2 * 0.1 * np.array([0.35, 0.31])
             np.testing.assert_allclose(f, (k * np.linalg.norm(u, axis=1))[:, None] * u, rtol=1e-13)
     # in still water, the disturbance torque dissipates the arm's own motion: −f_disᵀ φ̇ ≤ 0
     still = dataclasses.replace(PLANT, current=as_arrays(Current(base=0.0, step=0.0), jnp.float64))
+    disturbance = jax.jit(lambda q, v: P.hydrodynamic_disturbance(still, q, v, 10.0))
     for phi, dphi in zip(*states(rng)):
-        fd = P.hydrodynamic_disturbance(still, jnp.asarray(phi), jnp.asarray(dphi), 10.0)
+        fd = disturbance(jnp.asarray(phi), jnp.asarray(dphi))
         assert float(-fd @ dphi) <= 1e-15
 
 

@@ -35,6 +35,7 @@ LOOP = f"--xla_backend_extra_options={xla_setup.LOOP_KERNEL_OPTION}={xla_setup.L
 WIDE = " --xla_cpu_prefer_vector_width=512" if xla_setup.cpu_has_avx512() else ""  # this machine's CPU
 
 
+@pytest.mark.slow  # a fresh process each
 @pytest.mark.parametrize(
     "env,flags,devices,one_kernel",
     [
@@ -76,6 +77,7 @@ def test_configure(env, flags, devices, one_kernel):
     assert _fresh(env) == f"{flags} {devices} {one_kernel}"
 
 
+@pytest.mark.slow  # a fresh process each
 @pytest.mark.parametrize("cpu,wide", [("avx512", True), ("avx2", False)])
 def test_vector_width_follows_the_cpu(cpu, wide):
     """Whatever this machine's CPU: 512-bit vectors are added on an AVX-512 CPU and only there."""
@@ -93,6 +95,7 @@ def test_cpu_has_avx512_reads_the_flags_line(tmp_path):
     assert not xla_setup.cpu_has_avx512(str(tmp_path / "missing"))
 
 
+@pytest.mark.slow  # a fresh process each
 def test_configure_after_jax_started_changes_nothing():
     """Once JAX's backend runs, XLA no longer reads XLA_FLAGS: configure() leaves flags and devices."""
     code = (
