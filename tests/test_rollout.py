@@ -275,5 +275,5 @@ def test_nominal_model_numbers_are_traced_leaves():
     assert leaves == [2.0, 1.0, 1.0, 0.5, 0] and leaves[-1] is cfg.controller.sensors.seed
     g, plant, task = (as_arrays(x, jnp.float64) for x in (jaxuw.PAPER_GA, cfg.plant, cfg.task))
     ctrls = jax.tree_util.tree_map(lambda *v: jnp.asarray(v), cfg.controller, other.controller)
-    fits = jax.vmap(lambda c: rollout_metrics(g, plant, task, c, cfg.sim).fitness)(ctrls)
+    fits = jax.jit(jax.vmap(lambda c: rollout_metrics(g, plant, task, c, cfg.sim).fitness))(ctrls)
     np.testing.assert_allclose(fits, [base, moved], rtol=1e-12)

@@ -260,13 +260,12 @@ def test_the_gradient_surrogate_differentiates_the_sampled_loop():
     plant = as_arrays(Plant(), jnp.float64)
     task = as_arrays(Task(duration=0.5, eval_window=0.25), jnp.float64)
     ctrl = Controller(rate_hz=2000.0, actuators=Actuators((60.0, 30.0)))
-    (loss, m), grad = jax.value_and_grad(
-        lambda x: rollout_surrogate(x, plant, task, ctrl, SimSettings()), has_aux=True
-    )(g)
+    surrogate = lambda x: rollout_surrogate(x, plant, task, ctrl, SimSettings())  # noqa: E731
+    (loss, m), grad = jax.jit(jax.value_and_grad(surrogate, has_aux=True))(g)
     assert np.isfinite(float(loss)) and all(np.all(np.isfinite(np.asarray(v))) for v in grad)
     h = 1e-4
-    up = rollout_surrogate(g._replace(K2=g.K2 + h), plant, task, ctrl, SimSettings())[0]
-    dn = rollout_surrogate(g._replace(K2=g.K2 - h), plant, task, ctrl, SimSettings())[0]
+    loss_at = jax.jit(lambda x: surrogate(x)[0])  # one program for both central-difference points
+    up, dn = loss_at(g._replace(K2=g.K2 + h)), loss_at(g._replace(K2=g.K2 - h))
     assert float(grad.K2) == pytest.approx(float(up - dn) / (2 * h), rel=1e-3)
 
 
