@@ -129,6 +129,49 @@ def test_surrogate_tends_to_the_fitness_as_p_grows():
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("loop", ["continuous", "sampled"])
+def test_surrogate_is_the_p_mean_over_the_window_samples_of_the_trace(loop):
+    """F̃ at p = 2 is Σ_j w_j RMS(e1_j) + Σ_j RMS(f̃_T,j) + effort_weight Σ_j RMS(τ_j) over the
+    window's samples t_k ≥ T − eval_window, the final sample t = T included (the fitness's maxima
+    include it too), recomputed from a trace that records every sample: on the uniform grid and on the
+    sampled loop's sample grid (whose effort term, like its fitness, sums the held torques of the
+    window's samples before T)."""
+    from jaxuw.params import SimSettings
+    from jaxuw.sim.metrics import tracking_weights
+    from jaxuw.sim.rollout import rollout_trace_jit
+
+    cfg = small_config()
+    task = as_arrays(cfg.task.__class__(duration=1.0, eval_window=0.5, effort_weight=0.01), jnp.float64)
+    ctrl = cfg.controller
+    if loop == "sampled":
+        import dataclasses
+
+        ctrl = dataclasses.replace(ctrl, rate_hz=1000.0)
+    sim = SimSettings(policy="uniform", dt=5e-4, record_every=1 if loop == "continuous" else 2)
+    plant, g = as_arrays(cfg.plant, jnp.float64), as_arrays(jaxuw.PAPER_GA, jnp.float64)
+    with jax.enable_x64(True):
+        loss, metrics = jax.jit(lambda x: rollout_surrogate(x, plant, task, ctrl, sim, 2.0))(g)
+        trace, _ = rollout_trace_jit(g, plant, task, ctrl=ctrl, sim=sim)
+    t = np.asarray(trace.t)
+    if loop == "sampled":
+        np.testing.assert_allclose(np.diff(t), 1e-3, rtol=1e-9)  # a record at every sample
+    window = t >= 0.5 - 1e-9
+    assert window[-1] and abs(t[-1] - 1.0) < 1e-12
+    e1, ft, tau = (np.asarray(getattr(trace.signals, k))[window] for k in ("e1", "ftilde", "tau"))
+    rms = lambda a: np.sqrt(np.mean(a**2, axis=0))  # noqa: E731
+    if loop == "sampled":
+        effort = rms(tau[:-1])  # the torque computed at t = T is never applied
+    else:  # the continuous loop's time-weighted RMS: every window step, the final sample included
+        effort = rms(tau)
+    want = (
+        np.sum(np.asarray(tracking_weights(metrics.max_abs_e1)) * rms(e1))
+        + np.sum(rms(ft))
+        + 0.01 * np.sum(effort)
+    )
+    np.testing.assert_allclose(float(jnp.exp(loss)), want, rtol=1e-9)
+
+
+@pytest.mark.slow
 def test_cli_method_runs_stops_resumes_and_refuses_scenarios_for_gradient(tmp_path):
     cfg = small_config()
     P, G = cfg.ga.population, cfg.ga.generations

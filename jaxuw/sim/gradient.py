@@ -64,7 +64,7 @@ def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: Si
         metrics, last, (se1, sft) = finish_metrics(
             stepper, carry, jnp.asarray(n * sim.dt, x0.phi.dtype), sim.dt, p_sums, task.effort_weight, weight
         )
-        count = n - k_start
+        count = n - k_start + 1  # the window's steps and the final sample (as window_weight)
         effort = None if carry.effort is None else rms(carry.effort + sim.dt * last[3].tau ** 2, weight)
     soft = jnp.sum(tracking_weights(metrics.max_abs_e1) * (se1 / count) ** (1 / p)) + jnp.sum(
         (sft / count) ** (1 / p)
