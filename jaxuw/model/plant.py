@@ -77,9 +77,8 @@ def water_current(current: Current, t):
         + current.step / (1.0 + jnp.exp(current.steepness * (current.step_time - t)))
         + current.oscillation_amplitude * sincos(current.oscillation_frequency * t)[0]
     )
-    return speed * jnp.stack(
-        [jnp.cos(jnp.asarray(current.direction)), jnp.sin(jnp.asarray(current.direction))]
-    )
+    s, c = sincos(jnp.asarray(current.direction))
+    return speed * jnp.stack([c, s])
 
 
 def drag_forces(plant: Plant, phi, dphi, v_w):
@@ -123,8 +122,9 @@ def strip_drag_torque(plant: Plant, phi, dphi, v_w):
     l = jnp.asarray(plant.length)
     r = jnp.asarray(plant.radius)
     a1, a12 = phi[0], phi[0] + phi[1]
-    n1 = jnp.stack([-jnp.sin(a1), jnp.cos(a1)])
-    n2 = jnp.stack([-jnp.sin(a12), jnp.cos(a12)])
+    (s_1, c_1), (s_12, c_12) = sincos(a1), sincos(a12)
+    n1 = jnp.stack([-s_1, c_1])
+    n2 = jnp.stack([-s_12, c_12])
     k = 0.5 * plant.rho * plant.cd * 2.0 * r  # per unit length, per link
     # link 1: s ∈ [0, l1]; only φ̇1 moves it
     s1 = 0.5 * l[0] * (x + 1.0)
