@@ -136,3 +136,31 @@ def test_every_angle_goes_through_the_one_sincos():
                 rel = os.path.relpath(os.path.join(d, f), ROOT)
                 uses += [(rel, fn, n) for fn, n in _calls(os.path.join(d, f)) if n in ("sin", "cos")]
     assert uses == []
+
+
+def test_the_network_input_is_built_by_rbf_input():
+    """h = [φ, φ̇, α, α̇] is :func:`jaxuw.control.controller.rbf_input`'s: in jaxuw/sim/ no RBF call
+    takes a locally written list or tuple as its input, nor a literal input count 4n, and no list of
+    four unpacked vectors is written out."""
+    rbf = {"rbf_input_sums", "rbf_basis", "rbf_basis_diagonal"}
+    found = []
+    for d, _, fs in os.walk(os.path.join(ROOT, "sim")):
+        for f in sorted(fs):
+            if not f.endswith(".py"):
+                continue
+            for node in ast.walk(ast.parse(open(os.path.join(d, f), encoding="utf-8").read())):
+                if (
+                    isinstance(node, (ast.List, ast.Tuple))
+                    and sum(isinstance(e, ast.Starred) for e in node.elts) >= 4
+                ):
+                    found.append((f, node.lineno, "[*φ, *φ̇, *α, *α̇]", "an input vector written out"))
+                if not isinstance(node, ast.Call) or not node.args:
+                    continue
+                fn = node.func
+                name = fn.attr if isinstance(fn, ast.Attribute) else getattr(fn, "id", None)
+                if name in rbf and isinstance(node.args[0], (ast.List, ast.Tuple)):
+                    found.append((f, node.lineno, name, "a literal input vector"))
+                if name == "rbf_basis_diagonal" and len(node.args) == 5:
+                    if isinstance(node.args[4], ast.Constant):
+                        found.append((f, node.lineno, name, "a literal input count"))
+    assert found == []

@@ -89,6 +89,19 @@ def tracking_errors(gains: Gains, ref: Reference, phi, dphi) -> TrackingErrors:
     return TrackingErrors(e1, alpha, dphi - alpha, -gains.K1 * (dphi - ref.dphi) + ref.ddphi)
 
 
+def rbf_input(phi, dphi, alpha, dalpha) -> list:
+    """The network's input h = [φ, φ̇, α, α̇] (docs/MODEL.md §3.2: 4n values for n joints) as a list of the
+    joints' values in that order; each argument is an (n,) array or a sequence of n per-joint values
+    (the fused step's scalars). ``len(h)`` is the 4n of :func:`rbf_basis_diagonal`."""
+    return [*phi, *dphi, *alpha, *dalpha]
+
+
+def observer_gain_function(gains: Gains, e2):
+    """Φ(e2) = B e2, the observer's gain function (eq. 19): f̂_T = ê3 − Φ(e2), and ê3(0) = Φ(e2(0)) so
+    that f̂_T(0) = 0 [decision, docs/MODEL.md §3]."""
+    return gains.B * e2
+
+
 def rbf_basis(h, centres, mu):
     """Θ_i(h) = exp(−‖h − o_i‖² / μ²), i = 1..N (eq. 13). h: (4n,), centres: (N, 4n) → (N,)."""
     d2 = jnp.sum((h[None, :] - centres) ** 2, axis=-1)
@@ -127,8 +140,8 @@ def adaptive_law(gains: Gains, theta, e2, W):
 
 
 def disturbance_observer(gains: Gains, e3hat, e2):
-    """Estimate f̂_T = ê3 − Φ(e2), Φ(e2) = B e2 (eqs. 17, 19)."""
-    return e3hat - gains.B * e2
+    """Estimate f̂_T = ê3 − Φ(e2), Φ(e2) = B e2 (eqs. 17, 19; :func:`observer_gain_function`)."""
+    return e3hat - observer_gain_function(gains, e2)
 
 
 def disturbance_observer_dynamics(gains: Gains, mc, cc, tau, dphi, fhat):

@@ -60,7 +60,7 @@ def initial_state(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller) -
         return ClosedLoopState(phi, dphi, None)
     err = C.tracking_errors(gains, desired_trajectory(task, 0.0), phi, dphi)
     W = jnp.zeros((phi.shape[0], ctrl.n_nodes), dtype=phi.dtype)
-    return ClosedLoopState(phi, dphi, C.NNDOState(W, gains.B * err.e2))
+    return ClosedLoopState(phi, dphi, C.NNDOState(W, C.observer_gain_function(gains, err.e2)))
 
 
 class ControllerTerms(NamedTuple):
@@ -86,7 +86,7 @@ def nn_do_controller(
         ref = desired_trajectory(task, t)
     mc, cc = C.nominal_model(ctrl, t)
     err = C.tracking_errors(gains, ref, phi, dphi)
-    h = [*phi, *dphi, *err.alpha, *err.dalpha]
+    h = C.rbf_input(phi, dphi, err.alpha, err.dalpha)
     if ctrl.centres == "diagonal":  # centres[:, 0] holds the c_i
         theta = C.rbf_basis_diagonal(*C.rbf_input_sums(h), centres[:, 0], 1.0 / gains.mu**2, len(h))
     else:

@@ -273,8 +273,9 @@ class FusedStepper:
         mc, cc, vwx, vwy = tf[6], tf[7], tf[8], tf[9]
         er1 = C.tracking_errors(g, Reference(tf[0], tf[2], tf[4]), p1, d1)  # eqs. 7–9, joint 1
         er2 = C.tracking_errors(g, Reference(tf[1], tf[3], tf[5]), p2, d2)
-        hsum, hsq = stored(*C.rbf_input_sums((p1, p2, d1, d2, er1.alpha, er2.alpha, er1.dalpha, er2.dalpha)))
-        theta = C.rbf_basis_diagonal(hsum, hsq, self.c, self.inv_mu2, 8)  # eq. 13
+        h = C.rbf_input((p1, p2), (d1, d2), (er1.alpha, er2.alpha), (er1.dalpha, er2.dalpha))
+        hsum, hsq = stored(*C.rbf_input_sums(h))
+        theta = C.rbf_basis_diagonal(hsum, hsq, self.c, self.inv_mu2, len(h))  # eq. 13
         nn1, nn2 = network(theta)
         tr = two_link.Trig(*stored(*two_link.trig(p1, p2)))
         fd1, fd2 = two_link.lumped_drag_entries(k, tr, d1, d2, vwx, vwy)  # eqs. 2, 3
