@@ -42,6 +42,11 @@ NOT_PHYSICS = {
 
 def _calls(path):
     """[(enclosing function, called name)] of the attribute or plain-name calls in ``path``."""
+    return _calls_named(path, PHYSICS_FUNCTIONS)
+
+
+def _calls_named(path, names):
+    """[(enclosing function, called name)] of the calls in ``path`` to a name in ``names``."""
     tree = ast.parse(open(path, encoding="utf-8").read())
     found = []
 
@@ -50,8 +55,8 @@ def _calls(path):
             name = ch.name if isinstance(ch, (ast.FunctionDef, ast.AsyncFunctionDef)) else fn
             if isinstance(ch, ast.Call):
                 f = ch.func
-                called = f.attr if isinstance(f, ast.Attribute) else f.id if isinstance(f, ast.Name) else None
-                if called in PHYSICS_FUNCTIONS:
+                called = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", None)
+                if called in names:
                     found.append((fn, called))
             visit(ch, name)
 
@@ -164,3 +169,20 @@ def test_the_network_input_is_built_by_rbf_input():
                     if isinstance(node.args[4], ast.Constant):
                         found.append((f, node.lineno, name, "a literal input count"))
     assert found == []
+
+
+def test_the_plant_derivative_and_the_pd_law_are_composed_once():
+    """Every loop in jaxuw/sim/ takes the arm's φ̈, f_dis and v_w from
+    :func:`jaxuw.model.plant.arm_in_water` (the fused step from the two-link entries it is tested
+    against) and the PD torque from :func:`jaxuw.sim.closed_loop.pd_controller`."""
+    composed = {"forward_dynamics", "hydrodynamic_disturbance", "water_current", "pd_control"}
+    found = []
+    for d, _, fs in os.walk(os.path.join(ROOT, "sim")):
+        for f in sorted(fs):
+            if f.endswith(".py"):
+                for fn, name in _calls_named(os.path.join(d, f), composed):
+                    found.append((f, fn, name))
+    assert found == [
+        ("closed_loop.py", "pd_controller", "pd_control"),
+        ("kernel.py", "time_table_of", "water_current"),  # the fused step's table of time functions
+    ]

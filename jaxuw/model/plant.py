@@ -12,6 +12,8 @@ matrices n×n. Joint 1 is at the origin, gravity acts along −y.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax.numpy as jnp
 import numpy as np
 
@@ -68,6 +70,22 @@ def link_jacobians(plant: Plant, phi):
 def forward_dynamics(plant: Plant, phi, dphi, tau, f_dis):
     """φ̈ = M(φ)⁻¹ (τ − f_dis − C(φ, φ̇) φ̇ − G(φ)) (eq. 4)."""
     return arm(plant).forward_dynamics(plant, phi, dphi, tau, f_dis)
+
+
+class InWater(NamedTuple):
+    """The arm in the current at one instant: φ̈ (eq. 4), f_dis (eqs. 2, 3) and v_w (Fig. 5)."""
+
+    ddphi: jnp.ndarray  # (n,) rad/s²
+    f_dis: jnp.ndarray  # (n,) N·m
+    v_w: jnp.ndarray  # (2,) m/s
+
+
+def arm_in_water(plant: Plant, t, phi, dphi, tau) -> InWater:
+    """The plant's derivative at t under the torque τ: v_w(t), f_dis(φ, φ̇, v_w) and
+    φ̈ = M⁻¹(τ − f_dis − C φ̇ − G) (eq. 4); what every loop integrates."""
+    v_w = water_current(plant.current, t)
+    f_dis = hydrodynamic_disturbance(plant, phi, dphi, t, v_w)
+    return InWater(forward_dynamics(plant, phi, dphi, tau, f_dis), f_dis, v_w)
 
 
 def water_current(current: Current, t):

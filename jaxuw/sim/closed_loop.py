@@ -96,6 +96,18 @@ def nn_do_controller(
     return ControllerTerms(C.control_law(gains, cc, err, nn_out, fhat), ref, err, theta, nn_out, fhat, mc, cc)
 
 
+def pd_controller(gains: PDGains, ref, phi, dphi):
+    """The PD baseline's torque from a reading (φ, φ̇) and the reference at its time (paper §5):
+    τ = −Kp (φ − φ_d) − Kv (φ̇ − φ̇_d)."""
+    return C.pd_control(gains, phi - ref.phi, dphi - ref.dphi)
+
+
+def pd_signals(ref, phi, tau, arm: P.InWater) -> Signals:
+    """The PD loop's Signals at the true φ: no observer (f̂_T = 0) and no network, so f_T = f_dis and
+    f̃_T = −f_dis."""
+    return Signals(ref.phi, tau, arm.f_dis, jnp.zeros_like(tau), -arm.f_dis, phi - ref.phi, arm.v_w)
+
+
 def controller_rates(gains: Gains, terms: ControllerTerms, state: C.NNDOState, tau, dphi) -> C.NNDOState:
     """(dŴᵀ/dt, dê3/dt) of the controller's state (eqs. 14, 20) given the torque τ the observer sees and
     the velocity reading φ̇."""
@@ -114,19 +126,16 @@ def closed_loop_derivative(
     network (δ = 0, so f_T = f_dis): its f̃_T = −f_dis under either reference.
     """
     ref = desired_trajectory(task, t)
-    v_w = P.water_current(plant.current, t)
-    f_dis = P.hydrodynamic_disturbance(plant, x.phi, x.dphi, t, v_w)
     if ctrl.kind == "pd":
-        tau = C.pd_control(gains, x.phi - ref.phi, x.dphi - ref.dphi)
-        ddphi = P.forward_dynamics(plant, x.phi, x.dphi, tau, f_dis)
-        sig = Signals(ref.phi, tau, f_dis, jnp.zeros_like(tau), -f_dis, x.phi - ref.phi, v_w)
-        return ClosedLoopState(x.dphi, ddphi, None), sig
+        tau = pd_controller(gains, ref, x.phi, x.dphi)
+        arm = P.arm_in_water(plant, t, x.phi, x.dphi, tau)
+        return ClosedLoopState(x.dphi, arm.ddphi, None), pd_signals(ref, x.phi, tau, arm)
 
     c = nn_do_controller(t, x.phi, x.dphi, x.ctrl, gains, task, ctrl, centres, ref)
-    ddphi = P.forward_dynamics(plant, x.phi, x.dphi, c.tau, f_dis)
+    arm = P.arm_in_water(plant, t, x.phi, x.dphi, c.tau)
     rates = controller_rates(gains, c, x.ctrl, c.tau, x.dphi)
     ftilde = C.observer_error(
-        ctrl.do_error, c.fhat, c.tau, c.cc, c.mc, x.dphi, ddphi, c.err.dalpha, c.nn_out, f_dis
+        ctrl.do_error, c.fhat, c.tau, c.cc, c.mc, x.dphi, arm.ddphi, c.err.dalpha, c.nn_out, arm.f_dis
     )
-    sig = Signals(ref.phi, c.tau, f_dis, c.fhat, ftilde, c.err.e1, v_w)
-    return ClosedLoopState(x.dphi, ddphi, rates), sig
+    sig = Signals(ref.phi, c.tau, arm.f_dis, c.fhat, ftilde, c.err.e1, arm.v_w)
+    return ClosedLoopState(x.dphi, arm.ddphi, rates), sig

@@ -45,6 +45,8 @@ from jaxuw.sim.closed_loop import (
     depend_on_gains,
     initial_state,
     nn_do_controller,
+    pd_controller,
+    pd_signals,
 )
 from jaxuw.sim.integrators import INTEGRATORS
 from jaxuw.sim.metrics import Metrics, Trace, fitness, is_bad, rms
@@ -142,7 +144,7 @@ class SampledLoop:
         y_phi, y_dphi = self.measure(k, x.phi, x.dphi)
         if ctrl.kind == "pd":
             ref = desired_trajectory(self.task, t)
-            command = C.pd_control(gains, y_phi - ref.phi, y_dphi - ref.dphi)
+            command = pd_controller(gains, ref, y_phi, y_dphi)
         else:
             c = nn_do_controller(t, y_phi, y_dphi, x.ctrl, gains, self.task, ctrl, self.centres)
             ref, command = c.ref, c.tau
@@ -155,21 +157,17 @@ class SampledLoop:
             tau = limited
         else:  # the oldest command goes out, the new one joins the line
             tau, queue = queue[0], jnp.concatenate([queue[1:], limited[None]])
-        v_w = P.water_current(self.plant.current, t)
-        f_dis = P.hydrodynamic_disturbance(self.plant, x.phi, x.dphi, t, v_w)
-        e1 = x.phi - ref.phi
+        arm = P.arm_in_water(self.plant, t, x.phi, x.dphi, tau)  # the true state under the applied τ
         if ctrl.kind == "pd":
-            return Sample(
-                tau, at_limit, None, queue, Signals(ref.phi, tau, f_dis, jnp.zeros_like(tau), -f_dis, e1, v_w)
-            )
+            return Sample(tau, at_limit, None, queue, pd_signals(ref, x.phi, tau, arm))
         rates = controller_rates(gains, c, x.ctrl, tau, y_dphi)
         ctrl_next = jax.tree_util.tree_map(lambda s, r: s + ts * r, x.ctrl, rates)
-        ddphi = P.forward_dynamics(self.plant, x.phi, x.dphi, tau, f_dis)
-        dalpha = C.tracking_errors(gains, ref, x.phi, x.dphi).dalpha  # of the true state
+        err = C.tracking_errors(gains, ref, x.phi, x.dphi)  # of the true state
         ftilde = C.observer_error(
-            ctrl.do_error, c.fhat, tau, c.cc, c.mc, x.dphi, ddphi, dalpha, c.nn_out, f_dis
+            ctrl.do_error, c.fhat, tau, c.cc, c.mc, x.dphi, arm.ddphi, err.dalpha, c.nn_out, arm.f_dis
         )
-        return Sample(tau, at_limit, ctrl_next, queue, Signals(ref.phi, tau, f_dis, c.fhat, ftilde, e1, v_w))
+        sig = Signals(ref.phi, tau, arm.f_dis, c.fhat, ftilde, err.e1, arm.v_w)
+        return Sample(tau, at_limit, ctrl_next, queue, sig)
 
     # ------------------------------------------------------------------ the plant between samples
     def plant_rate(self, tau):
@@ -178,8 +176,7 @@ class SampledLoop:
 
         def f(t, s):
             phi, dphi = s
-            f_dis = P.hydrodynamic_disturbance(plant, phi, dphi, t, P.water_current(plant.current, t))
-            return (dphi, P.forward_dynamics(plant, phi, dphi, tau, f_dis)), None
+            return (dphi, P.arm_in_water(plant, t, phi, dphi, tau).ddphi), None
 
         return f
 
