@@ -42,6 +42,7 @@ from jaxuw.params import (
     Plant,
     SimSettings,
     Task,
+    gain_names,
 )
 from jaxuw.settings import EvaluatorSettings, GASettings, GeneRange
 
@@ -286,11 +287,7 @@ def parse_gains(
     """Gains from ``{name: value}`` with names among K1, K2, psi, gamma1, gamma2, mu, B (one γ per link:
     with ``n_links`` given, exactly gamma1 … gamma{n_links}). ``what`` names the flag in errors."""
     d = base.as_dict()
-    allowed = (
-        None
-        if n_links is None
-        else ["K1", "K2", "psi", *[f"gamma{j}" for j in range(1, n_links + 1)], "mu", "B"]
-    )
+    allowed = None if n_links is None else list(gain_names(n_links))
     for k, v in values.items():
         known = (
             k in allowed
@@ -403,7 +400,7 @@ def validate(cfg: Config) -> None:
             f"controller.mc_offset: must be > |mc_amplitude| = {abs(ctrl.mc_amplitude)} so M_c stays "
             f"positive (got {ctrl.mc_offset})"
         )
-    names = ("K1", "K2", "psi", *(f"gamma{j}" for j in range(1, n + 1)), "mu", "B")
+    names = gain_names(n)
     for name, r in ga.genes.items():
         where = f"ga.genes.{name}"
         if name not in names:

@@ -23,11 +23,19 @@ import math
 from typing import NamedTuple
 
 import jax
+import numpy as np
 
 Vec = tuple[float, ...]
 
-#: Names of the seven tuned gains, in chromosome order (docs/MODEL.md §5).
-GAIN_NAMES = ("K1", "K2", "psi", "gamma1", "gamma2", "mu", "B")
+
+def gain_names(n_links: int = 2) -> tuple[str, ...]:
+    """The tuned gains' names in chromosome order (docs/MODEL.md §5): K1, K2, psi, gamma1 …
+    gamma_n, mu, B; the one definition of that order (:meth:`Gains.as_vector`, the GA's genes)."""
+    return ("K1", "K2", "psi", *(f"gamma{j}" for j in range(1, n_links + 1)), "mu", "B")
+
+
+#: Names of the seven tuned gains of the 2-link arm, in chromosome order (docs/MODEL.md §5).
+GAIN_NAMES = gain_names(2)
 
 
 def _register(cls, meta=()):
@@ -357,13 +365,24 @@ class Gains(NamedTuple):
     mu: float
     B: float
 
+    def as_vector(self, xp=np):
+        """The gains along a last axis of 5 + n in chromosome order (:func:`gain_names`): shape
+        (…, 5 + n) for leaves of shape (…) and γ of shape (…, n). ``xp``: ``numpy`` or ``jax.numpy``."""
+        scalars = [xp.asarray(v)[..., None] for v in (self.K1, self.K2, self.psi)]
+        return xp.concatenate(
+            [*scalars, xp.asarray(self.gamma), xp.asarray(self.mu)[..., None], xp.asarray(self.B)[..., None]],
+            axis=-1,
+        )
+
+    @classmethod
+    def from_vector(cls, v) -> Gains:
+        """The inverse of :meth:`as_vector`: K1, K2, ψ, γ_1 … γ_n, μ, B along ``v``'s last axis."""
+        return cls(K1=v[..., 0], K2=v[..., 1], psi=v[..., 2], gamma=v[..., 3:-2], mu=v[..., -2], B=v[..., -1])
+
     def as_dict(self) -> dict:
         """Gains by name, as plain floats (γ split into gamma1, gamma2, …)."""
-        d = {"K1": self.K1, "K2": self.K2, "psi": self.psi}
-        for j, gj in enumerate(_tolist(self.gamma)):
-            d[f"gamma{j + 1}"] = gj
-        d.update(mu=self.mu, B=self.B)
-        return {k: float(v) for k, v in d.items()}
+        v = self._replace(gamma=_tolist(self.gamma)).as_vector()
+        return {k: float(x) for k, x in zip(gain_names(len(v) - 5), v)}
 
     @classmethod
     def from_dict(cls, d: dict) -> Gains:

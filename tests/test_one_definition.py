@@ -186,3 +186,38 @@ def test_the_plant_derivative_and_the_pd_law_are_composed_once():
         ("closed_loop.py", "pd_controller", "pd_control"),
         ("kernel.py", "time_table_of", "water_current"),  # the fused step's table of time functions
     ]
+
+
+def test_the_gain_order_is_written_once():
+    """K1, K2, ψ, γ_1 … γ_n, μ, B: :func:`jaxuw.params.gain_names` and :meth:`Gains.as_vector` /
+    :meth:`Gains.from_vector`; no other module of jaxuw spells the order out (a string "psi" next to
+    "K2", or the six-field concatenation)."""
+    import jax.numpy as jnp
+    import numpy as np
+
+    from jaxuw.params import Gains, gain_names
+
+    assert gain_names(3) == ("K1", "K2", "psi", "gamma1", "gamma2", "gamma3", "mu", "B")
+    assert jaxuw.GAIN_NAMES == gain_names(2)
+    g = Gains(
+        K1=np.array([1.0, 2.0]),
+        K2=np.array([3.0, 4.0]),
+        psi=np.array([5.0, 6.0]),
+        gamma=np.array([[0.1, 0.2, 0.3], [0.4, 0.5, 0.6]]),
+        mu=np.array([7.0, 8.0]),
+        B=np.array([9.0, 10.0]),
+    )
+    v = g.as_vector()
+    assert v.shape == (2, 8) and list(v[1]) == [2.0, 4.0, 6.0, 0.4, 0.5, 0.6, 8.0, 10.0]
+    back = Gains.from_vector(jnp.asarray(v))
+    for a, b in zip(back, g):
+        np.testing.assert_array_equal(np.asarray(a), b)
+    assert dict(zip(gain_names(2), jaxuw.PAPER_GA.as_vector())) == jaxuw.PAPER_GA.as_dict()
+    spelled = []
+    for d, _, fs in os.walk(ROOT):
+        for f in sorted(fs):
+            if f.endswith(".py") and f != "params.py":
+                text = open(os.path.join(d, f), encoding="utf-8").read()
+                if '"K2", "psi"' in text or "g.K1, g.K2, g.psi" in text or "K1=v[..., 0]" in text:
+                    spelled.append(f)
+    assert spelled == []

@@ -98,8 +98,7 @@ class GradientDescent(GeneStrategy):
                 ga = self.cfg.ga
 
                 def vector(v):
-                    g = GA.genes_to_gains(v[None, :], ga, jnp)
-                    return jnp.concatenate([g.K1, g.K2, g.psi, jnp.ravel(g.gamma), g.mu, g.B])
+                    return GA.genes_to_gains(v[None, :], ga, jnp).as_vector(jnp)[0]
 
                 self._jacobian = jax.jit(jax.vmap(jax.jacfwd(vector)))
             return np.asarray(self._jacobian(jnp.asarray(genes, jnp.float64)))

@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxuw.params import Gains
+from jaxuw.params import Gains, gain_names
 from jaxuw.settings import GASettings, GeneRange
 
 N_GENES = 7  # the paper's 2-link arm
@@ -35,11 +35,6 @@ MAX_RETRIES = 10_000
 def n_genes(n_links: int) -> int:
     """Genes per chromosome: K1, K2, ψ, γ_1 … γ_n, μ, B."""
     return n_links + 5
-
-
-def gene_names(n_links: int) -> tuple[str, ...]:
-    """Gain names in chromosome order: K1, K2, psi, gamma1 … gamma_n, mu, B."""
-    return ("K1", "K2", "psi", *(f"gamma{j}" for j in range(1, n_links + 1)), "mu", "B")
 
 
 class Layout(NamedTuple):
@@ -60,7 +55,7 @@ def coding(ga: GASettings, n_links: int) -> Coding:
     """``ga.bits`` (the paper's chromosome) or a :class:`Layout` when ``ga.genes`` is set."""
     if not ga.genes:
         return ga.bits
-    names = gene_names(n_links)
+    names = gain_names(n_links)
     ranges = tuple(ga.genes.get(k) for k in names)
     bits = tuple(r.bits if r is not None and r.bits is not None else ga.bits for r in ranges)
     return Layout(names, bits, ranges, ga.gamma_scale)
@@ -151,18 +146,9 @@ def genes_to_gains(genes, ga: GASettings, xp=np) -> Gains:
     ``xp = jax.numpy`` traceable, for continuous levels under a gradient)."""
     v = np.asarray(genes, dtype=np.float64) if xp is np else genes
     if ga.genes:  # values through each gain's range (γ without a range: v · gamma_scale, inside)
-        v = layout_values(v, coding(ga, v.shape[-1] - 5), xp)
-        return Gains(
-            K1=v[..., 0], K2=v[..., 1], psi=v[..., 2], gamma=v[..., 3:-2], mu=v[..., -2], B=v[..., -1]
-        )
-    return Gains(
-        K1=v[..., 0],
-        K2=v[..., 1],
-        psi=v[..., 2],
-        gamma=v[..., 3:-2] * ga.gamma_scale,
-        mu=v[..., -2],
-        B=v[..., -1],
-    )
+        return Gains.from_vector(layout_values(v, coding(ga, v.shape[-1] - 5), xp))
+    g = Gains.from_vector(v)
+    return g._replace(gamma=g.gamma * ga.gamma_scale)
 
 
 def is_valid_genes(genes) -> np.ndarray:

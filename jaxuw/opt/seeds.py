@@ -37,11 +37,11 @@ import numpy as np
 
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, validate
-from jaxuw.opt import ga as GA
 from jaxuw.opt.driver import iterate, progress_bar
 from jaxuw.opt.genetic import GeneticAlgorithm
 from jaxuw.opt.record import Run, history_csv, load_checkpoint, save_iteration
 from jaxuw.opt.tune import TuneResult, check_tunable, result_of
+from jaxuw.params import gain_names
 from jaxuw.run.distributed import process_count
 from jaxuw.run.io import atomic_write_json, atomic_write_text
 from jaxuw.run.manifest import verify_for_resume
@@ -68,7 +68,7 @@ def summary_columns(n_links: int = 2):
         "best_fitness",
         "best_generation",
         "generations_done",
-        *GA.gene_names(n_links),
+        *gain_names(n_links),
         "chromosome",
     )
 
@@ -336,7 +336,7 @@ def _write_summary(out: str, rows, n_links: int) -> None:
 
 def report(res: SeedsResult) -> str:
     """The terminal summary: one row per seed, the spread of the best fitness, the timings."""
-    gains = GA.gene_names(len(res.results[0].config.plant.m_dry))
+    gains = gain_names(len(res.results[0].config.plant.m_dry))
     head = ["seed", "best fitness", "gen", *gains]
     rows = [head] + [
         [str(r["seed"]), f"{r['best_fitness']:.6g}", str(r["best_generation"])] + [f"{r[k]:g}" for k in gains]

@@ -21,7 +21,7 @@ from jaxuw.config import Config, ConfigError, from_dict, parse_gains, to_dict
 from jaxuw.config_rules import describe_loop
 from jaxuw.config_text import load_toml
 from jaxuw.extras import require
-from jaxuw.params import PAPER_GA, PAPER_MANUAL, Gains
+from jaxuw.params import PAPER_GA, PAPER_MANUAL, Gains, gain_names
 from jaxuw.run.io import atomic_write_json, atomic_write_text, make_dirs
 from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.sim.simulate import simulate
@@ -59,7 +59,7 @@ def load_best_gains(path: str, what: str = "--gains-file") -> Gains:
         with open(path, encoding="utf-8") as fh:
             data = json.load(fh)
         table = data["gains"]
-        missing = [k for k in ("K1", "K2", "psi", "gamma1", "mu", "B") if k not in table]
+        missing = [k for k in gain_names(1) if k not in table]  # at least one γ
         if missing:
             raise ConfigError(f"{what}: {path!r}: gains table lacks {', '.join(missing)}")
         return parse_gains(table)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from jaxuw.opt import ga as GA
+from jaxuw.params import gain_names
 
 
 def write_seeds_figure(res) -> list[str]:
@@ -21,7 +22,7 @@ def write_seeds_figure(res) -> list[str]:
     cfg = res.results[0].config
     n = len(cfg.plant.m_dry)
     code = GA.coding(cfg.ga, n)
-    names = GA.gene_names(n)
+    names = gain_names(n)
     top = 2.0 ** np.asarray(GA.gene_widths(code, n)) - 1
     pos = np.array([GA.decode(GA.from_bitstring(r.best_chromosome), code) / top for r in res.results])
     curves = {s: [h["best"] for h in r.history] for s, r in zip(res.seeds, res.results)}

@@ -91,19 +91,9 @@ def batch_size(gains: Gains) -> int:
 
 
 def gains_vector(gains: Gains) -> np.ndarray:
-    """A batch of gains (leading axis m) as (m, 5 + n) in chromosome order: K1, K2, ψ, γ_1..γ_n, μ, B."""
+    """A batch of gains (leading axis m) as (m, 5 + n) in chromosome order (:meth:`Gains.as_vector`)."""
     g = jax.tree_util.tree_map(np.asarray, gains)
-    return np.concatenate(
-        [
-            g.K1[:, None],
-            g.K2[:, None],
-            g.psi[:, None],
-            np.asarray(g.gamma).reshape(len(g.K1), -1),
-            g.mu[:, None],
-            g.B[:, None],
-        ],
-        axis=1,
-    )
+    return g._replace(gamma=np.asarray(g.gamma).reshape(len(g.K1), -1)).as_vector()
 
 
 class PopulationEvaluator:
