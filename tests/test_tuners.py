@@ -192,3 +192,23 @@ def test_cli_method_runs_stops_resumes_and_refuses_scenarios_for_gradient(tmp_pa
     assert r.returncode == 2 and "--scenarios" in r.stderr
     with pytest.raises(ConfigError, match="--method"):
         tuners.run(small_config(), "annealing")
+
+
+def test_the_gradient_method_refuses_a_scenario_set_at_every_entry_point():
+    """One rule, one message (jaxuw.sim.evaluator.check_program): the library's tuners.run, the
+    surrogate evaluator and the check itself refuse scenarios for the gradient method before
+    anything runs; the metrics program takes them."""
+    from jaxuw.sim.evaluator import PopulationEvaluator, check_program
+
+    sc = object()  # stands for a ScenarioSet: refused before it is looked at
+    message = "^--scenarios: the gradient method tunes on the nominal scenario only$"
+    for call in (
+        lambda: check_program("surrogate", sc),
+        lambda: tuners.run(small_config(), "gradient", scenarios=sc),
+        lambda: PopulationEvaluator(small_config(), 2, sc, program="surrogate"),
+    ):
+        with pytest.raises(ConfigError, match=message):
+            call()
+    check_program("metrics", sc)
+    with pytest.raises(ValueError, match="program: one of"):
+        check_program("trace")

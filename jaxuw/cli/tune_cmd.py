@@ -138,8 +138,9 @@ def run_tune_cli(args, data: dict[str, Any]) -> int:
         from jaxuw.extras import require
 
         require("optax", "--method gradient")  # before anything is written
-        if args.scenarios is not None:
-            raise ConfigError("--scenarios: the gradient method tunes on the nominal scenario only")
+        from jaxuw.sim.evaluator import check_program
+
+        check_program("surrogate", args.scenarios)
 
     def prepare():  # on process 0 only (the one that owns the files); its errors reach every process
         base = {}

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxuw.config import Config, ConfigError
+from jaxuw.config import Config
 from jaxuw.extras import require
 from jaxuw.opt import ga as GA
 from jaxuw.opt.search import GeneStrategy, RandomSearch
@@ -86,9 +86,7 @@ class GradientDescent(GeneStrategy):
         )
 
     def evaluator(self, scenarios=None):
-        if scenarios is not None:
-            raise ConfigError("--scenarios: the gradient method tunes on the nominal scenario only")
-        return PopulationEvaluator(self.cfg, self.popsize, program="surrogate")
+        return PopulationEvaluator(self.cfg, self.popsize, scenarios, program="surrogate")
 
     def gains_jacobian(self, genes) -> np.ndarray:
         """∂gains/∂genes (m, 5 + n, d) at continuous gene levels ``genes`` (m, d), gains in chromosome

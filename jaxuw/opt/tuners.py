@@ -23,9 +23,10 @@ multi-process runs. Every method returns a :class:`jaxuw.opt.tune.TuneResult`.
 
 from __future__ import annotations
 
-from jaxuw.config import Config, ConfigError, validate
+from jaxuw.config import Config, validate
 from jaxuw.opt import drive, strategy_for
 from jaxuw.opt.tune import TuneResult, check_tunable, result_of
+from jaxuw.sim.evaluator import check_program
 
 
 def run(
@@ -52,8 +53,7 @@ def run(
     validate(cfg)
     strategy = strategy_for(method, cfg)
     check_tunable(cfg, method)
-    if scenarios is not None and method == "gradient":
-        raise ConfigError("--scenarios: the gradient method tunes on the nominal scenario only")
+    check_program("surrogate" if method == "gradient" else "metrics", scenarios)  # before anything is written
 
     def on_iteration(r, row):
         stop = callback(row) if callback is not None else None

@@ -90,6 +90,16 @@ def batch_size(gains: Gains) -> int:
     return len(np.atleast_1d(np.asarray(gains.K1)))
 
 
+def check_program(program: str, scenarios=None) -> None:
+    """An evaluator's program: ``"metrics"`` (on the nominal plant or a scenario set) or
+    ``"surrogate"`` (the gradient tuner's, on the nominal plant only); ``scenarios``: the set (or
+    anything not ``None`` that stands for one, such as a ``--scenarios`` file)."""
+    if program not in PROGRAMS:
+        raise ValueError(f"program: one of {PROGRAMS} (got {program!r})")
+    if program == "surrogate" and scenarios is not None:
+        raise ConfigError("--scenarios: the gradient method tunes on the nominal scenario only")
+
+
 def gains_vector(gains: Gains) -> np.ndarray:
     """A batch of gains (leading axis m) as (m, 5 + n) in chromosome order (:meth:`Gains.as_vector`)."""
     g = jax.tree_util.tree_map(np.asarray, gains)
@@ -140,10 +150,7 @@ class PopulationEvaluator:
         precompile: bool = False,
         program: str = "metrics",
     ):
-        if program not in PROGRAMS:
-            raise ValueError(f"program: one of {PROGRAMS} (got {program!r})")
-        if program == "surrogate" and scenarios is not None:
-            raise ConfigError("--scenarios: the gradient method tunes on the nominal scenario only")
+        check_program(program, scenarios)
         self.program = program
 
         self.cfg, self.n_traces, self.n_loaded, self.n_calls, self.compile_s = cfg, 0, 0, 0, 0.0
