@@ -157,3 +157,27 @@ def test_fuzzed_run_directories_fail_cleanly_or_resume_to_the_same_result(tmp_pa
             outcomes["resumed"] += 1
         shutil.rmtree(d)
     assert outcomes["refused"] > 0 and outcomes["resumed"] > 0, outcomes
+
+
+def test_a_ga_checkpoint_with_the_generator_as_json_loads_to_the_state_it_held(shared_runs, tmp_path):
+    """A GA checkpoint that holds the generator as JSON (``rng_state``) instead of the strategy's state
+    arrays (``state_*``, as jaxuw 0.1 wrote them) loads to the same GAState: the generator, the
+    generation count, the last population and its fitness, and the elite, rebuilt by telling the
+    logged generations again."""
+    from jaxuw.opt import strategy_for
+    from jaxuw.opt.record import Run
+    from jaxuw.opt.state import rng_from
+    from tests.conftest import small_config
+
+    cfg = small_config()
+    ck = os.path.join(shared_runs.stopped, "checkpoint.npz")
+    strategy = strategy_for("ga", cfg)
+    now = Run.load(ck, strategy, cfg)
+    with np.load(ck) as z:
+        old = {k: z[k] for k in z.files if not k.startswith("state_")}
+    old["rng_state"] = np.asarray(json.dumps(rng_from(now.state.rng).bit_generator.state))
+    np.savez(tmp_path / "old.npz", **old)
+    then = Run.load(str(tmp_path / "old.npz"), strategy, cfg)
+    assert int(then.state.generation) == 2 == len(then.candidates)
+    for a, b in zip(then.state, now.state):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

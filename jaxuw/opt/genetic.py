@@ -3,8 +3,8 @@
 State (:class:`GAState`): the generator, the generation count, the last population and its
 fitness, and the best chromosome so far (the elite). ``ask`` draws generation 0 with
 :func:`~jaxuw.opt.ga.random_valid` and every later one with :func:`~jaxuw.opt.ga.next_population`
-(selection, crossover, mutation, elitism), in the order of the GA loop this replaces, so a seed
-gives the same populations bit for bit (``tests/test_tune.py`` checks a stored run).
+(selection, crossover, mutation, elitism), drawing the generator's numbers in a fixed order, so a
+seed gives the same populations bit for bit (``tests/test_tune.py`` checks a stored run).
 """
 
 from __future__ import annotations
@@ -96,7 +96,8 @@ class GeneticAlgorithm:
         )
 
     def state_of_old_checkpoint(self, z, log) -> GAState:
-        """The state of a checkpoint written before strategies had one (its generator as JSON)."""
+        """The state of a GA checkpoint of jaxuw 0.1, which holds the generator as JSON (``rng_state``)
+        instead of the state arrays: the logged generations told again on that generator."""
 
         rng = np.random.default_rng()
         rng.bit_generator.state = json.loads(str(z["rng_state"]))

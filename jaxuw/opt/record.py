@@ -169,7 +169,7 @@ class Run:
             if "state_0" in z.files:
                 run.state = state_from_arrays(strategy.init(cfg.ga.seed), z)
             elif "rng_state" in z.files and hasattr(strategy, "state_of_old_checkpoint"):
-                run.state = strategy.state_of_old_checkpoint(z, run)  # written before strategies had a state
+                run.state = strategy.state_of_old_checkpoint(z, run)  # jaxuw 0.1: the generator as JSON
             else:
                 raise KeyError("state_0")
         return run

@@ -37,8 +37,6 @@ from jaxuw.params import Gains
 from jaxuw.sim.evaluator import local_devices
 from jaxuw.sim.scenarios import ScenarioSet
 
-HISTORY_COLUMNS = GeneticAlgorithm.history_columns  # history.csv of a GA run
-
 
 @dataclasses.dataclass
 class GenerationReport:
