@@ -7,9 +7,11 @@ Following brax / gymnax, the *model* (what does not change during a rollout) is 
   whose leaves are numbers or arrays, so a batch of plants or tasks can be ``vmap``-ed over.
 * :class:`Gains` and :class:`PDGains` are ``NamedTuple`` pytrees: the GA's population is a
   :class:`Gains` whose leaves have a leading batch axis.
-* :class:`Controller` and :class:`SimSettings` are frozen, hashable dataclasses: they fix shapes and
-  code paths (number of RBF nodes, centre layout, integrator, dt, number of steps) and are passed to
-  ``jit`` as static arguments.
+* :class:`Controller` and :class:`SimSettings` are frozen, hashable dataclasses whose fields fix
+  shapes and code paths (number of RBF nodes, centre layout, integrator, dt, number of steps): those
+  are static (``jit``'s meta fields). A few numbers that change neither are traced leaves instead
+  (the nominal model's ``mc_*``/``cc_*``, the sensors' seed, ``max_speed``), so a new value reuses
+  the compiled rollout and a batch of them can be ``vmap``-ed over.
 
 The tuners' own settings (the GA, per-gain ranges, the population evaluator) are :mod:`jaxuw.settings`.
 Every default is the one of docs/MODEL.md (section numbers below are that document's).
@@ -270,8 +272,9 @@ class SimSettings:
                   how well the method follows that mode's moving equilibrium (docs/MODEL.md §4.2), not
                   its order. Over the guard's sample (60-s scenario) QSRK5 at 0.5 ms stays within 6.0e-4
                   of the dt/4 reference apart from random-0's coarse-step error (DP5 at 0.25 ms: 1.6e-4;
-                  on the 20-s scenario DP5 or RK6 at 0.4 ms: 0.23 and 0.77) in half the steps of DP5 at 0.25 ms, each ≈ 1.1–1.3 DP5
-                  steps; ``window_integrator = "dp5"`` with ``window_dt = 2.5e-4`` is the accurate alternative.
+                  DP5 at 0.4 ms errs 0.23 on the 20-s scenario), in half the steps of DP5 at 0.25 ms,
+                  each ≈ 1.1–1.3 DP5 steps; ``window_integrator = "dp5"`` with ``window_dt = 2.5e-4`` is
+                  the accurate alternative.
     window_integrator  the method at ``window_dt`` (``"qsrk5"``; same choices as ``integrator``).
     coarse_dt     the multirate step before the margin (s); the step used is the largest whole multiple
                   of ``window_dt`` not above it (with ``window_dt`` > ``coarse_dt/2``: ``window_dt``

@@ -81,8 +81,8 @@ def test_default_run_is_bit_identical_to_the_stored_run(run_a):
     assert hashlib.sha256(np.ascontiguousarray(run_a.populations).tobytes()).hexdigest() == (
         "6cf41bcae4fa8d924f6be1e8d7ac77e704c033676fbd456d0e5dd689c412edf3"
     )
-    # the GA's decisions are bit-identical; the fitness value itself moves in the 10th digit when the
-    # simulator's rounding changes (the kernel's polynomial sincos: 0.00039469137164616086 before)
+    # the GA's decisions are bit-identical; the fitness value itself may move in the 10th digit with
+    # the simulator's rounding (a change of an elementary function's form, say), hence 1e-8
     assert run_a.best_fitness == pytest.approx(0.00039469137164616086, rel=1e-8)
 
 

@@ -1,9 +1,10 @@
 """High-level simulation API: validate on the host, cast to the chosen precision, run compiled.
 
-``simulate`` runs one controller; ``evaluate`` runs a batch of NN-DO gain sets in one
-``jit(vmap(rollout_metrics))`` call. Both enable float64 only for their own computation
-(``jax.enable_x64`` as a context manager): importing or calling jaxuw never flips the user's
-global JAX settings.
+``simulate`` runs one controller (``jaxuw.simulate``), with the stability fallback to the uniform
+grid, and the helpers the batch evaluator (:mod:`jaxuw.sim.evaluator`, ``jaxuw.evaluate``) shares
+with it: the precision context, the cast to arrays, the fallback. float64 is enabled only for
+jaxuw's own computation (``jax.enable_x64`` as a context manager): importing or calling jaxuw never
+flips the user's global JAX settings.
 """
 
 from __future__ import annotations
