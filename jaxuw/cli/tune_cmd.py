@@ -101,16 +101,8 @@ def _scenario_set(text: str, cfg, how: str | None):
     return S.from_spec(spec, cfg, source=text).with_aggregate(how)
 
 
-def run_tune_cli(args, data: dict[str, Any]) -> int:
-    """``jaxuw tune``: resolve the configuration and the run directory, run, report."""
-    import numpy as np
-
-    from jaxuw.config import to_dict
-    from jaxuw.opt.tune import check_tunable, tune
-    from jaxuw.run.distributed import is_leader, on_leader, process_count
-    from jaxuw.run.manifest import inspect
-    from jaxuw.run.rundir import CHECKPOINT, check_run_dir, default_run_dir, saved_method, saved_scenarios
-
+def _run_directory(args) -> tuple[bool, str | None]:
+    """(resume, the run directory named by --resume/--out or None), with the flags' own checks."""
     resume = args.resume is not None
     out = args.resume if isinstance(args.resume, str) else args.out
     if (
@@ -123,11 +115,14 @@ def run_tune_cli(args, data: dict[str, Any]) -> int:
         raise ConfigError("--resume: name the run directory (--resume DIR or --out DIR --resume)")
     if args.stop_after is not None and args.stop_after < 1:
         raise ConfigError(f"--stop-after: must be an integer >= 1 (got {args.stop_after})")
-    from jaxuw.opt import seeds as SEEDS
-    from jaxuw.report.seeds_figure import write_seeds_figure
+    return resume, out
 
-    given_method = args.method
-    args.method = args.method or "ga"  # until a resumed run's checkpoint says otherwise (below)
+
+def _seed_count(args, resume: bool, out: str | None) -> int | None:
+    """The number of GA seeds (``--seeds N``, or a resumed multi-seed run's), else None; checks the
+    method against it, and a gradient run's extra and scenarios, before anything is written."""
+    from jaxuw.opt import seeds as SEEDS
+
     n_seeds = None if args.seeds is None else SEEDS.check_seeds(args.seeds)
     on_disk = SEEDS.saved_seeds(out) if resume and n_seeds is None and os.path.isdir(out) else None
     if on_disk:
@@ -136,153 +131,101 @@ def run_tune_cli(args, data: dict[str, Any]) -> int:
         raise ConfigError(f"--seeds: runs the ga method only (got --method {args.method})")
     if args.method == "gradient":
         from jaxuw.extras import require
-
-        require("optax", "--method gradient")  # before anything is written
         from jaxuw.sim.evaluator import check_program
 
+        require("optax", "--method gradient")
         check_program("surrogate", args.scenarios)
+    return n_seeds
 
-    def prepare():  # on process 0 only (the one that owns the files); its errors reach every process
-        base = {}
-        if resume and n_seeds is None and os.path.isdir(out):
-            inspect(out)  # a run directory that fails verification: one line, before any of it is read
-        if resume and os.path.exists(os.path.join(out, "config.toml")):
-            # resume on top of the run's own configuration: flags given now must agree with it
-            base = to_dict(from_dict(load_toml(os.path.join(out, "config.toml"), "--resume")))
-        cfg = from_dict(data, base=from_dict(base))
-        check_tunable(cfg, None if resume else args.method)  # a resumed run's method: its checkpoint's
-        run_dir = out or default_run_dir()
-        if n_seeds is None:
-            ck = check_run_dir(run_dir, resume, cfg)
-        else:
-            if cfg.ga.seed + n_seeds - 1 >= 2**63:
-                raise ConfigError(
-                    f"--seeds: ga.seed + N - 1 must be below 2^63 (got {cfg.ga.seed} + {n_seeds} - 1)"
-                )
-            ck = SEEDS.check_seeds_dir(run_dir, resume, SEEDS.seed_configs(cfg, n_seeds))[0]
-        method = args.method
-        if ck and n_seeds is None:
-            method = saved_method(ck)
-            if given_method is not None and given_method != method:
-                raise ConfigError(
-                    f"--method: the run in {run_dir!r} was tuned with {method}, not {given_method} "
-                    f"(resume it without --method, or with --method {method})"
-                )
-        check_tunable(cfg, method)
-        sc_text, sc_path, saved_aggregate = None, args.scenarios, None
-        if sc_path is None and resume and os.path.exists(os.path.join(run_dir, "scenarios.toml")):
-            sc_path = os.path.join(run_dir, "scenarios.toml")  # a robust run resumes on its own set
-        saved = saved_scenarios(ck) if ck else ""
-        if saved:
-            saved_aggregate = json.loads(saved)["aggregate"]
-        if sc_path is not None:
-            load_toml(sc_path, "--scenarios")  # one-line errors for a missing or malformed file
-            with open(sc_path, encoding="utf-8") as fh:
-                sc_text = fh.read()
-            _scenario_set(sc_text, cfg, args.aggregate or saved_aggregate)  # validated before writing
-        elif args.aggregate is not None:
-            raise ConfigError("--aggregate: needs --scenarios FILE.toml")
-        prepare_out(run_dir)
-        return {
-            "base": base,
-            "out": run_dir,
-            "scenarios": sc_text,
-            "aggregate": args.aggregate or saved_aggregate,
-            "method": method,
-        }
 
-    prepared = on_leader(prepare)
+def _prepare(args, data, resume: bool, out: str | None, n_seeds: int | None, given_method) -> dict:
+    """On process 0 only (the one that owns the files; its errors reach every process): the resumed
+    run's configuration, the run directory checked and created, the method (a resumed run's is its
+    checkpoint's) and the scenario file's text. Plain data, so that every process rebuilds the same
+    Config from it."""
+    from jaxuw.config import to_dict
+    from jaxuw.opt import seeds as SEEDS
+    from jaxuw.opt.tune import check_tunable
+    from jaxuw.run.manifest import inspect
+    from jaxuw.run.rundir import check_run_dir, default_run_dir, saved_method, saved_scenarios
+
+    base = {}
+    if resume and n_seeds is None and os.path.isdir(out):
+        inspect(out)  # a run directory that fails verification: one line, before any of it is read
+    if resume and os.path.exists(os.path.join(out, "config.toml")):
+        # resume on top of the run's own configuration: flags given now must agree with it
+        base = to_dict(from_dict(load_toml(os.path.join(out, "config.toml"), "--resume")))
+    cfg = from_dict(data, base=from_dict(base))
+    check_tunable(cfg, None if resume else args.method)  # a resumed run's method: its checkpoint's
+    run_dir = out or default_run_dir()
+    if n_seeds is None:
+        ck = check_run_dir(run_dir, resume, cfg)
+    else:
+        if cfg.ga.seed + n_seeds - 1 >= 2**63:
+            raise ConfigError(
+                f"--seeds: ga.seed + N - 1 must be below 2^63 (got {cfg.ga.seed} + {n_seeds} - 1)"
+            )
+        ck = SEEDS.check_seeds_dir(run_dir, resume, SEEDS.seed_configs(cfg, n_seeds))[0]
+    method = args.method
+    if ck and n_seeds is None:
+        method = saved_method(ck)
+        if given_method is not None and given_method != method:
+            raise ConfigError(
+                f"--method: the run in {run_dir!r} was tuned with {method}, not {given_method} "
+                f"(resume it without --method, or with --method {method})"
+            )
+    check_tunable(cfg, method)
+    sc_text, sc_path, saved_aggregate = None, args.scenarios, None
+    if sc_path is None and resume and os.path.exists(os.path.join(run_dir, "scenarios.toml")):
+        sc_path = os.path.join(run_dir, "scenarios.toml")  # a robust run resumes on its own set
+    saved = saved_scenarios(ck) if ck else ""
+    if saved:
+        saved_aggregate = json.loads(saved)["aggregate"]
+    if sc_path is not None:
+        load_toml(sc_path, "--scenarios")  # one-line errors for a missing or malformed file
+        with open(sc_path, encoding="utf-8") as fh:
+            sc_text = fh.read()
+        _scenario_set(sc_text, cfg, args.aggregate or saved_aggregate)  # validated before writing
+    elif args.aggregate is not None:
+        raise ConfigError("--aggregate: needs --scenarios FILE.toml")
+    prepare_out(run_dir)
+    return {
+        "base": base,
+        "out": run_dir,
+        "scenarios": sc_text,
+        "aggregate": args.aggregate or saved_aggregate,
+        "method": method,
+    }
+
+
+def _unit(method: str) -> str:
+    return "generation(s)" if method == "ga" else "iteration(s)"
+
+
+def run_tune_cli(args, data: dict[str, Any]) -> int:
+    """``jaxuw tune``: resolve the configuration and the run directory, run, report."""
+    from jaxuw.opt.tune import check_tunable
+    from jaxuw.run.distributed import is_leader, on_leader
+
+    resume, out = _run_directory(args)
+    given_method = args.method
+    args.method = args.method or "ga"  # until a resumed run's checkpoint says otherwise (_prepare)
+    n_seeds = _seed_count(args, resume, out)
+    prepared = on_leader(lambda: _prepare(args, data, resume, out, n_seeds, given_method))
     args.method = prepared["method"]
     cfg, out = from_dict(data, base=from_dict(prepared["base"])), prepared["out"]
     check_tunable(cfg, args.method)
     scenarios = None
     if prepared["scenarios"] is not None:
         scenarios = _scenario_set(prepared["scenarios"], cfg, prepared["aggregate"])
-    leader = is_leader()
-    import signal
-
-    terminated = []
-
-    def on_sigterm(signum, frame):  # Slurm's time limit: finish and checkpoint the running generation
-        terminated.append(signum)
-        print(
-            f"\n{signal.Signals(signum).name}: stopping after the running generation's checkpoint",
-            file=sys.stderr,
-        )
-
-    previous = signal.signal(signal.SIGTERM, on_sigterm)
-    several = process_count() > 1
-    # several processes stop together at a generation boundary (the loop agrees on it), so Ctrl-C to
-    # any of them does what SIGTERM does instead of leaving the others waiting for it
-    previous_int = signal.signal(signal.SIGINT, on_sigterm) if several else None
-    try:
-        if args.method != "ga":
-            res = _run_other_method(args, cfg, out, scenarios, resume, lambda: bool(terminated))
-        elif n_seeds is not None:
-            seeds_res = SEEDS.tune_seeds(
-                cfg,
-                n_seeds,
-                out=out,
-                resume=resume,
-                progress=not args.no_progress,
-                stop_after=args.stop_after,
-                scenarios=scenarios,
-                callback=lambda generation, rows: bool(terminated),
-            )
-            res = seeds_res.results[0]
-            if leader and not terminated:
-                write_seeds_figure(seeds_res)
-        else:
-            res = tune(
-                cfg,
-                out=out,
-                resume=resume,
-                progress=not args.no_progress and leader,
-                stop_after=args.stop_after,
-                scenarios=scenarios,
-                callback=lambda report: bool(terminated),
-            )
-    except KeyboardInterrupt:
-        done = 0
-        ck = os.path.join(out if n_seeds is None else SEEDS.seed_dir(out, cfg.ga.seed), CHECKPOINT)
-        if os.path.exists(ck):
-            with np.load(ck) as z:
-                done = len(z["populations"])
-        unit = "generation(s)" if args.method == "ga" else "iteration(s)"
-        print(
-            f"\ninterrupted after {done} {unit}; checkpoint in {out}; "
-            f"continue with: jaxuw tune --resume {out}",
-            file=sys.stderr,
-        )
-        return 130
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-        if previous_int is not None:
-            signal.signal(signal.SIGINT, previous_int)
-    if several and not terminated and not res.complete and args.stop_after is None:
-        terminated.append("peer")  # another process of the run was signalled: all stopped at one boundary
-    if terminated:
-        done = len(res.populations) if args.method == "ga" else len(res.history)
-        unit = "generation(s)" if args.method == "ga" else "iteration(s)"
-        print(
-            f"terminated after {done} of {cfg.ga.generations} {unit}; checkpoint in {out}; "
-            f"continue with: jaxuw tune --resume {out}",
-            file=sys.stderr,
-        )
-        return 143
-    if not leader or args.method != "ga":
+    outcome = _run_until_done_or_signalled(args, cfg, out, scenarios, resume, n_seeds)
+    if isinstance(outcome, int):
+        return outcome
+    res, seeds_res = outcome
+    if not is_leader() or args.method != "ga":
         return 0
     if n_seeds is not None:
-        if resume and seeds_res.complete and seeds_res.n_evaluations == 0:
-            print(
-                f"{out}: already complete ({n_seeds} seeds × {cfg.ga.generations} generations); nothing to do"
-            )
-        print(SEEDS.report(seeds_res))
-        if not seeds_res.complete:
-            print(
-                f"stopped after {len(res.populations)} of {cfg.ga.generations} generations (--stop-after); "
-                f"continue with: jaxuw tune --resume {out}"
-            )
+        _report_seeds(seeds_res, res, out, resume, n_seeds, cfg.ga.generations)
         return 0
     robust = f" ({scenarios.aggregate} over {scenarios.size} scenarios)" if scenarios else ""
     _report(
@@ -299,6 +242,105 @@ def run_tune_cli(args, data: dict[str, Any]) -> int:
         robust,
     )
     return 0
+
+
+def _run_until_done_or_signalled(args, cfg, out, scenarios, resume, n_seeds):
+    """Run the method (SIGTERM, and with several processes SIGINT, finish and checkpoint the running
+    generation). Returns (result, the seeds' result or None), or the exit code 130 (Ctrl-C) or 143
+    (terminated) after one line saying where the checkpoint is and how to continue."""
+    import signal
+
+    import numpy as np
+
+    from jaxuw.opt import seeds as SEEDS
+    from jaxuw.opt.tune import tune
+    from jaxuw.report.seeds_figure import write_seeds_figure
+    from jaxuw.run.distributed import is_leader, process_count
+    from jaxuw.run.rundir import CHECKPOINT
+
+    terminated = []
+
+    def on_sigterm(signum, frame):  # Slurm's time limit: finish and checkpoint the running generation
+        terminated.append(signum)
+        print(
+            f"\n{signal.Signals(signum).name}: stopping after the running generation's checkpoint",
+            file=sys.stderr,
+        )
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    several = process_count() > 1
+    # several processes stop together at a generation boundary (the loop agrees on it), so Ctrl-C to
+    # any of them does what SIGTERM does instead of leaving the others waiting for it
+    previous_int = signal.signal(signal.SIGINT, on_sigterm) if several else None
+    seeds_res = None
+    try:
+        if args.method != "ga":
+            res = _run_other_method(args, cfg, out, scenarios, resume, lambda: bool(terminated))
+        elif n_seeds is not None:
+            seeds_res = SEEDS.tune_seeds(
+                cfg,
+                n_seeds,
+                out=out,
+                resume=resume,
+                progress=not args.no_progress,
+                stop_after=args.stop_after,
+                scenarios=scenarios,
+                callback=lambda generation, rows: bool(terminated),
+            )
+            res = seeds_res.results[0]
+            if is_leader() and not terminated:
+                write_seeds_figure(seeds_res)
+        else:
+            res = tune(
+                cfg,
+                out=out,
+                resume=resume,
+                progress=not args.no_progress and is_leader(),
+                stop_after=args.stop_after,
+                scenarios=scenarios,
+                callback=lambda report: bool(terminated),
+            )
+    except KeyboardInterrupt:
+        done = 0
+        ck = os.path.join(out if n_seeds is None else SEEDS.seed_dir(out, cfg.ga.seed), CHECKPOINT)
+        if os.path.exists(ck):
+            with np.load(ck) as z:
+                done = len(z["populations"])
+        print(
+            f"\ninterrupted after {done} {_unit(args.method)}; checkpoint in {out}; "
+            f"continue with: jaxuw tune --resume {out}",
+            file=sys.stderr,
+        )
+        return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        if previous_int is not None:
+            signal.signal(signal.SIGINT, previous_int)
+    if several and not terminated and not res.complete and args.stop_after is None:
+        terminated.append("peer")  # another process of the run was signalled: all stopped at one boundary
+    if terminated:
+        done = len(res.populations) if args.method == "ga" else len(res.history)
+        print(
+            f"terminated after {done} of {cfg.ga.generations} {_unit(args.method)}; checkpoint in {out}; "
+            f"continue with: jaxuw tune --resume {out}",
+            file=sys.stderr,
+        )
+        return 143
+    return res, seeds_res
+
+
+def _report_seeds(seeds_res, res, out, resume, n_seeds, generations) -> None:
+    """The closing lines of ``jaxuw tune --seeds N``."""
+    from jaxuw.opt import seeds as SEEDS
+
+    if resume and seeds_res.complete and seeds_res.n_evaluations == 0:
+        print(f"{out}: already complete ({n_seeds} seeds × {generations} generations); nothing to do")
+    print(SEEDS.report(seeds_res))
+    if not seeds_res.complete:
+        print(
+            f"stopped after {len(res.populations)} of {generations} generations (--stop-after); "
+            f"continue with: jaxuw tune --resume {out}"
+        )
 
 
 def _report(out, total, done, unit, n_evaluations, best, where, gains, compile_s, run_s, robust="") -> None:
