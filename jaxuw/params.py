@@ -10,8 +10,9 @@ Following brax / gymnax, the *model* (what does not change during a rollout) is 
 * :class:`Controller` and :class:`SimSettings` are frozen, hashable dataclasses whose fields fix
   shapes and code paths (number of RBF nodes, centre layout, integrator, dt, number of steps): those
   are static (``jit``'s meta fields). A few numbers that change neither are traced leaves instead
-  (the nominal model's ``mc_*``/``cc_*``, the sensors' seed, ``max_speed``), so a new value reuses
-  the compiled rollout and a batch of them can be ``vmap``-ed over.
+  (the nominal model's ``mc_*``/``cc_*``, the torque limits ``tau_max``, the sensors' seed,
+  ``max_speed``), so a new value reuses the compiled rollout and a batch of them can be
+  ``vmap``-ed over.
 
 The tuners' own settings (the GA, per-gain ranges, the population evaluator) are :mod:`jaxuw.settings`.
 Every default is the one of docs/MODEL.md (section numbers below are that document's).
@@ -194,7 +195,8 @@ class Sensors:
 @dataclasses.dataclass(frozen=True)
 class Controller:
     """Settings of the controller (docs/MODEL.md §3); a pytree whose leaves are the nominal model's
-    ``mc_*``/``cc_*`` (traced), every other field static (it fixes code paths or shapes).
+    ``mc_*``/``cc_*``, the actuators' ``tau_max`` (when set) and the sensors' ``seed`` (traced), every
+    other field static (it fixes code paths or shapes).
 
     kind        ``"nn-do"`` (adaptive RBF network + disturbance observer, eq. 22) or ``"pd"``
                 (the baseline τ = −Kp e1 − Kv ė1).
@@ -384,8 +386,9 @@ class Gains(NamedTuple):
 
     def as_dict(self) -> dict:
         """Gains by name, as plain floats (γ split into gamma1, gamma2, …)."""
-        v = self._replace(gamma=_tolist(self.gamma)).as_vector()
-        return {k: float(x) for k, x in zip(gain_names(len(v) - 5), v)}
+        gamma = _tolist(self.gamma)
+        values = (self.K1, self.K2, self.psi, *gamma, self.mu, self.B)
+        return {k: float(v) for k, v in zip(gain_names(len(gamma)), values)}
 
     @classmethod
     def from_dict(cls, d: dict) -> Gains:
@@ -423,8 +426,9 @@ _register(Plant, meta=("drag_area", "drag_model", "strip_points", "model"))
 _register(Task, meta=("duration", "eval_window", "trajectory", "effort_weight"))
 _register(Actuators)
 _register(Sensors, meta=("position_noise", "velocity_noise", "encoder_counts"))
-# the nominal model's four numbers are leaves (traced: a new value reuses the compiled rollout, and a
-# batch of controllers can be vmapped); everything that chooses code paths or shapes is static
+# the nominal model's four numbers, the torque limits and the noise seed are leaves (traced: a new
+# value reuses the compiled rollout, and a batch of controllers can be vmapped); everything that
+# chooses code paths or shapes is static
 _register(SimSettings, meta=tuple(f.name for f in dataclasses.fields(SimSettings) if f.name != "max_speed"))
 _register(
     Controller,

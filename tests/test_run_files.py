@@ -173,8 +173,9 @@ def test_a_ga_checkpoint_with_the_generator_as_json_loads_to_the_state_it_held(s
     ck = os.path.join(shared_runs.stopped, "checkpoint.npz")
     strategy = strategy_for("ga", cfg)
     now = Run.load(ck, strategy, cfg)
-    with np.load(ck) as z:
-        old = {k: z[k] for k in z.files if not k.startswith("state_")}
+    with np.load(ck) as z:  # the entries jaxuw 0.1 wrote (no method, no state arrays)
+        kept = ("populations", "n_evaluated", "wall_s", "config", "scenarios")
+        old = {k: z[k] for k in z.files if k in kept or k.startswith("metric_")}
     old["rng_state"] = np.asarray(json.dumps(rng_from(now.state.rng).bit_generator.state))
     np.savez(tmp_path / "old.npz", **old)
     then = Run.load(str(tmp_path / "old.npz"), strategy, cfg)

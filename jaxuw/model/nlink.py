@@ -24,7 +24,6 @@ import jax
 import jax.numpy as jnp
 
 from jaxuw.model.links import drag_forces, mass_properties
-from jaxuw.model.numerics import sincos
 from jaxuw.params import Plant
 
 
@@ -32,8 +31,9 @@ def centre_positions(plant: Plant, phi):
     """p_i, shape (n, 2): joint 1 at the origin, link i's centre at Σ_{k<i} l_k e_k + (l_i/2) e_i."""
     l = mass_properties(plant).l
     a = jnp.cumsum(phi)
-    sin, cos = sincos(a)
-    e = jnp.stack([cos, sin], axis=-1)  # (n, 2)
+    # XLA's sin and cos, not the polynomial sincos: the mass matrix and C differentiate these
+    # positions twice, and the polynomial's derivatives make a 3-link tune about 35 % slower
+    e = jnp.stack([jnp.cos(a), jnp.sin(a)], axis=-1)  # (n, 2)
     joints = jnp.cumsum(l[:, None] * e, axis=0) - l[:, None] * e  # Σ_{k<i} l_k e_k
     return joints + 0.5 * l[:, None] * e
 

@@ -21,7 +21,7 @@ does not (it never changes a caller's global JAX settings), so in your own proce
   Any change of jaxuw's code or of a setting gives a new key; an entry that cannot be read is
   deleted and the program built again (it is stored again only when XLA compiled it afresh, see
   :func:`compile_fresh`); a failed write (a full disk) only costs the next run the compilation.
-  Single-process runs only (a ``jax.distributed`` run traces as before).
+  Single-process runs only (a ``jax.distributed`` run traces every program, without the program cache).
 
 **Integrity and safety.** Each program file starts with the SHA-256 of its contents, checked before
 anything of it is unpickled or loaded: a damaged or truncated entry is deleted with a one-line note
@@ -263,7 +263,7 @@ def compile_fresh(lowered):
 
 def key_for(devices: Sequence[Any], *parts: Any) -> str | None:
     """:func:`program_key` of ``parts`` and ``devices`` when the program cache is on in a
-    single-process run, else ``None`` (a ``jax.distributed`` run traces as before)."""
+    single-process run, else ``None`` (a ``jax.distributed`` run traces every program, without the program cache)."""
     import jax
 
     if _PROGRAMS is None or jax.process_count() > 1:

@@ -52,7 +52,7 @@ def saved_scenarios(ck: str) -> str:
 
 
 def saved_method(ck: str) -> str:
-    """The tuner a checkpoint was written by (``"ga"`` for checkpoints from before there were others)."""
+    """The tuner a checkpoint was written by (``"ga"`` for a checkpoint without a ``method`` entry: jaxuw 0.1's)."""
     return _checkpoint_text(ck, "method", "ga")
 
 
