@@ -40,11 +40,6 @@ NOT_PHYSICS = {
 }
 
 
-def _calls(path):
-    """[(enclosing function, called name)] of the attribute or plain-name calls in ``path``."""
-    return _calls_named(path, PHYSICS_FUNCTIONS)
-
-
 def _calls_named(path, names):
     """[(enclosing function, called name)] of the calls in ``path`` to a name in ``names``."""
     tree = ast.parse(open(path, encoding="utf-8").read())
@@ -64,14 +59,17 @@ def _calls_named(path, names):
     return found
 
 
-def _uses(package):
-    out = []
+def _sources(package=""):
+    """(path relative to jaxuw/, path) of every Python file of jaxuw/``package``."""
     for d, _, fs in os.walk(os.path.join(ROOT, package)):
         for f in sorted(fs):
             if f.endswith(".py"):
-                rel = os.path.relpath(os.path.join(d, f), ROOT)
-                out += [(rel, fn, name) for fn, name in _calls(os.path.join(d, f))]
-    return out
+                yield os.path.relpath(os.path.join(d, f), ROOT), os.path.join(d, f)
+
+
+def _uses(package, names=PHYSICS_FUNCTIONS):
+    """[(file, enclosing function, called name)] of the calls to ``names`` in jaxuw/``package``."""
+    return [(rel, fn, name) for rel, path in _sources(package) for fn, name in _calls_named(path, names)]
 
 
 def test_no_physics_functions_in_sim_or_opt():
@@ -86,21 +84,17 @@ def test_no_physics_functions_in_sim_or_opt():
 def test_the_rule_sees_a_physics_call(tmp_path):
     src = tmp_path / "f.py"
     src.write_text("import jax.numpy as jnp\ndef step(x):\n    return jnp.sin(x) + jnp.linalg.solve(x, x)\n")
-    assert _calls(str(src)) == [("step", "sin"), ("step", "solve")]
+    assert _calls_named(str(src), PHYSICS_FUNCTIONS) == [("step", "sin"), ("step", "solve")]
 
 
 def test_one_polynomial_sincos():
     """The polynomial sin/cos is defined once, in :mod:`jaxuw.model.numerics`."""
-    defs = []
-    for d, _, fs in os.walk(ROOT):
-        for f in fs:
-            if f.endswith(".py"):
-                tree = ast.parse(open(os.path.join(d, f), encoding="utf-8").read())
-                defs += [
-                    os.path.relpath(os.path.join(d, f), ROOT)
-                    for n in ast.walk(tree)
-                    if isinstance(n, ast.FunctionDef) and n.name == "sincos"
-                ]
+    defs = [
+        rel
+        for rel, path in _sources()
+        for n in ast.walk(ast.parse(open(path, encoding="utf-8").read()))
+        if isinstance(n, ast.FunctionDef) and n.name == "sincos"
+    ]
     assert defs == [os.path.join("model", "numerics.py")]
 
 
@@ -137,13 +131,7 @@ def test_every_angle_goes_through_the_one_sincos():
     except the n-link model's centre positions (differentiated twice for M and C, where XLA's own
     sin and cos are cheaper; the n-link model is checked against the closed form and NumPy)."""
     allowed = [("model/nlink.py", "centre_positions", "cos"), ("model/nlink.py", "centre_positions", "sin")]
-    uses = []
-    for d, _, fs in os.walk(ROOT):
-        for f in sorted(fs):
-            if f.endswith(".py"):
-                rel = os.path.relpath(os.path.join(d, f), ROOT)
-                uses += [(rel, fn, n) for fn, n in _calls(os.path.join(d, f)) if n in ("sin", "cos")]
-    assert uses == allowed
+    assert _uses("", {"sin", "cos"}) == allowed
 
 
 def test_the_network_input_is_built_by_rbf_input():
@@ -152,25 +140,22 @@ def test_the_network_input_is_built_by_rbf_input():
     four unpacked vectors is written out."""
     rbf = {"rbf_input_sums", "rbf_basis", "rbf_basis_diagonal"}
     found = []
-    for d, _, fs in os.walk(os.path.join(ROOT, "sim")):
-        for f in sorted(fs):
-            if not f.endswith(".py"):
+    for f, path in _sources("sim"):
+        for node in ast.walk(ast.parse(open(path, encoding="utf-8").read())):
+            if (
+                isinstance(node, (ast.List, ast.Tuple))
+                and sum(isinstance(e, ast.Starred) for e in node.elts) >= 4
+            ):
+                found.append((f, node.lineno, "[*φ, *φ̇, *α, *α̇]", "an input vector written out"))
+            if not isinstance(node, ast.Call) or not node.args:
                 continue
-            for node in ast.walk(ast.parse(open(os.path.join(d, f), encoding="utf-8").read())):
-                if (
-                    isinstance(node, (ast.List, ast.Tuple))
-                    and sum(isinstance(e, ast.Starred) for e in node.elts) >= 4
-                ):
-                    found.append((f, node.lineno, "[*φ, *φ̇, *α, *α̇]", "an input vector written out"))
-                if not isinstance(node, ast.Call) or not node.args:
-                    continue
-                fn = node.func
-                name = fn.attr if isinstance(fn, ast.Attribute) else getattr(fn, "id", None)
-                if name in rbf and isinstance(node.args[0], (ast.List, ast.Tuple)):
-                    found.append((f, node.lineno, name, "a literal input vector"))
-                if name == "rbf_basis_diagonal" and len(node.args) == 5:
-                    if isinstance(node.args[4], ast.Constant):
-                        found.append((f, node.lineno, name, "a literal input count"))
+            fn = node.func
+            name = fn.attr if isinstance(fn, ast.Attribute) else getattr(fn, "id", None)
+            if name in rbf and isinstance(node.args[0], (ast.List, ast.Tuple)):
+                found.append((f, node.lineno, name, "a literal input vector"))
+            if name == "rbf_basis_diagonal" and len(node.args) == 5:
+                if isinstance(node.args[4], ast.Constant):
+                    found.append((f, node.lineno, name, "a literal input count"))
     assert found == []
 
 
@@ -179,15 +164,9 @@ def test_the_plant_derivative_and_the_pd_law_are_composed_once():
     :func:`jaxuw.model.plant.arm_in_water` (the fused step from the two-link entries it is tested
     against) and the PD torque from :func:`jaxuw.sim.closed_loop.pd_controller`."""
     composed = {"forward_dynamics", "hydrodynamic_disturbance", "water_current", "pd_control"}
-    found = []
-    for d, _, fs in os.walk(os.path.join(ROOT, "sim")):
-        for f in sorted(fs):
-            if f.endswith(".py"):
-                for fn, name in _calls_named(os.path.join(d, f), composed):
-                    found.append((f, fn, name))
-    assert found == [
-        ("closed_loop.py", "pd_controller", "pd_control"),
-        ("kernel.py", "time_table_of", "water_current"),  # the fused step's table of time functions
+    assert _uses("sim", composed) == [
+        ("sim/closed_loop.py", "pd_controller", "pd_control"),
+        ("sim/kernel.py", "time_table_of", "water_current"),  # the fused step's table of time functions
     ]
 
 
@@ -216,11 +195,10 @@ def test_the_gain_order_is_written_once():
     for a, b in zip(back, g):
         np.testing.assert_array_equal(np.asarray(a), b)
     assert dict(zip(gain_names(2), jaxuw.PAPER_GA.as_vector())) == jaxuw.PAPER_GA.as_dict()
-    spelled = []
-    for d, _, fs in os.walk(ROOT):
-        for f in sorted(fs):
-            if f.endswith(".py") and f != "params.py":
-                text = open(os.path.join(d, f), encoding="utf-8").read()
-                if '"K2", "psi"' in text or "g.K1, g.K2, g.psi" in text or "K1=v[..., 0]" in text:
-                    spelled.append(f)
+    patterns = ('"K2", "psi"', "g.K1, g.K2, g.psi", "K1=v[..., 0]")
+    spelled = [
+        rel
+        for rel, path in _sources()
+        if rel != "params.py" and any(p in open(path, encoding="utf-8").read() for p in patterns)
+    ]
     assert spelled == []
