@@ -33,47 +33,55 @@ def _fresh(env_update, cpu=None):
 
 LOOP = f"--xla_backend_extra_options={xla_setup.LOOP_KERNEL_OPTION}={xla_setup.LOOP_KERNEL_BYTES}"
 WIDE = " --xla_cpu_prefer_vector_width=512" if xla_setup.cpu_has_avx512() else ""  # this machine's CPU
+EMIT = " --xla_cpu_use_fusion_emitters=false" if xla_setup.knows_fusion_emitter_flag() else ""  # its jaxlib
 
 
 @pytest.mark.slow  # a fresh process each
 @pytest.mark.parametrize(
     "env,flags,devices,one_kernel",
     [
-        ({}, f"'{LOOP}{WIDE}'", 3, True),
-        ({"JAXUW_LOOP_KERNEL": "0"}, f"'{WIDE.strip()}'", 3, False),
+        ({}, f"'{LOOP}{WIDE}{EMIT}'", 3, True),
+        ({"JAXUW_LOOP_KERNEL": "0"}, f"'{(WIDE + EMIT).strip()}'", 3, False),
         (
             {"XLA_FLAGS": "--xla_backend_extra_options=foo=1"},
-            f"'--xla_backend_extra_options=foo=1{WIDE}'",
+            f"'--xla_backend_extra_options=foo=1{WIDE}{EMIT}'",
             3,
             False,
         ),
-        ({"JAXUW_LOOP_KERNEL": "off"}, f"'{WIDE.strip()}'", 3, False),
+        ({"JAXUW_LOOP_KERNEL": "off"}, f"'{(WIDE + EMIT).strip()}'", 3, False),
         (
             {
                 "XLA_FLAGS": f"--xla_backend_extra_options={xla_setup.LOOP_KERNEL_OPTION}=1000"
             },  # too small to count
-            f"'--xla_backend_extra_options={xla_setup.LOOP_KERNEL_OPTION}=1000{WIDE}'",
+            f"'--xla_backend_extra_options={xla_setup.LOOP_KERNEL_OPTION}=1000{WIDE}{EMIT}'",
             3,
             False,
         ),
         (
             {"XLA_FLAGS": "--xla_force_host_platform_device_count=1"},
-            f"'--xla_force_host_platform_device_count=1 {LOOP}{WIDE}'",
+            f"'--xla_force_host_platform_device_count=1 {LOOP}{WIDE}{EMIT}'",
             1,
             True,
         ),
         (
             {"XLA_FLAGS": "--xla_cpu_prefer_vector_width=256"},
-            f"'--xla_cpu_prefer_vector_width=256 {LOOP}'",
+            f"'--xla_cpu_prefer_vector_width=256 {LOOP}{EMIT}'",
+            3,
+            True,
+        ),
+        (
+            {"XLA_FLAGS": "--xla_cpu_use_fusion_emitters=true"},
+            f"'--xla_cpu_use_fusion_emitters=true {LOOP}{WIDE}'",
             3,
             True,
         ),
     ],
 )
 def test_configure(env, flags, devices, one_kernel):
-    """Default: one device per requested core, one kernel per loop and, on an AVX-512 CPU, 512-bit
-    vectors; ``JAXUW_LOOP_KERNEL=0`` turns the second off; a user's own ``--xla_backend_extra_options``,
-    vector width and device count are kept."""
+    """Default: one device per requested core, one kernel per loop, on an AVX-512 CPU 512-bit vectors
+    and on a known jaxlib the elemental fusion emitter; ``JAXUW_LOOP_KERNEL=0`` turns the second off;
+    a user's own ``--xla_backend_extra_options``, vector width, fusion emitter and device count are
+    kept."""
     assert _fresh(env) == f"{flags} {devices} {one_kernel}"
 
 
@@ -81,8 +89,17 @@ def test_configure(env, flags, devices, one_kernel):
 @pytest.mark.parametrize("cpu,wide", [("avx512", True), ("avx2", False)])
 def test_vector_width_follows_the_cpu(cpu, wide):
     """Whatever this machine's CPU: 512-bit vectors are added on an AVX-512 CPU and only there."""
-    want = f"'{LOOP}{' --xla_cpu_prefer_vector_width=512' if wide else ''}' 3 True"
+    want = f"'{LOOP}{' --xla_cpu_prefer_vector_width=512' if wide else ''}{EMIT}' 3 True"
     assert _fresh({}, cpu) == want
+
+
+def test_the_fusion_emitter_flag_is_set_only_for_a_jaxlib_that_knows_it():
+    """XLA aborts on an unknown flag: only the listed (major, minor) versions get it."""
+    assert xla_setup.knows_fusion_emitter_flag("0.10.2")
+    assert xla_setup.knows_fusion_emitter_flag("0.10.0.dev20261201")
+    assert not xla_setup.knows_fusion_emitter_flag("0.11.0")
+    assert not xla_setup.knows_fusion_emitter_flag("0.9.7")
+    assert not xla_setup.knows_fusion_emitter_flag("nightly")
 
 
 def test_cpu_has_avx512_reads_the_flags_line(tmp_path):

@@ -1,7 +1,7 @@
 """XLA options a jaxuw process sets for itself before JAX's CPU backend starts.
 
 The ``jaxuw`` CLI and the benchmark scripts call :func:`configure` first thing; the library never
-does (a user's own process keeps its own flags). Three options:
+does (a user's own process keeps its own flags). Four options:
 
 * **one host device per usable core** (``jax_num_cpu_devices``), so that a population can be sharded
   over the cores;
@@ -17,7 +17,13 @@ does (a user's own process keeps its own flags). Three options:
   step runs on 8 float64 lanes per instruction instead of 4: a GA call took 0.80–0.82× the time and the
   default tune's run part 0.78–0.87× on a Sapphire Rapids VM, with the same fitness bits
   (docs/performance.md). A ``--xla_cpu_prefer_vector_width`` of your own in
-  ``XLA_FLAGS`` (e.g. ``=256``, XLA's default) is left as it is.
+  ``XLA_FLAGS`` (e.g. ``=256``, XLA's default) is left as it is;
+* **XLA:CPU's elemental fusion emitter** on the jaxlib versions known to have the flag
+  (:data:`FUSION_EMITTER_JAXLIB`): ``--xla_cpu_use_fusion_emitters=false``. XLA's MLIR fusion
+  emitters spend more time compiling the fused step's hundreds of small fusions than the elemental
+  emitter does (test_kernel.py's programs: 0.8× the compile time), and the compiled loop runs as
+  fast, with the same fitness bits (docs/performance.md). XLA aborts the process on a flag it does
+  not know, hence the version check. A ``--xla_cpu_use_fusion_emitters`` of your own is left as it is.
 
 XLA reads ``XLA_FLAGS`` once, when its CPU backend starts, so :func:`configure` must run before the
 first JAX computation; afterwards it changes nothing.
@@ -36,6 +42,9 @@ LOOP_KERNEL_BYTES = 1 << 30  # every loop of a GA-sized program (and of a 1024-c
 MIN_LOOP_KERNEL_BYTES = 1 << 21
 _OFF = ("0", "false", "off", "no")
 VECTOR_WIDTH_FLAG = "xla_cpu_prefer_vector_width"
+FUSION_EMITTER_FLAG = "xla_cpu_use_fusion_emitters"
+#: the jaxlib (major, minor) versions whose XLA knows ``--xla_cpu_use_fusion_emitters``
+FUSION_EMITTER_JAXLIB = ((0, 10),)
 
 
 def loops_are_one_kernel() -> bool:
@@ -61,6 +70,18 @@ def cpu_has_avx512(cpuinfo: str = "/proc/cpuinfo") -> bool:
         return False
 
 
+def knows_fusion_emitter_flag(version: str | None = None) -> bool:
+    """Whether the installed jaxlib (or ``version``, e.g. ``"0.10.2"``) is one of
+    :data:`FUSION_EMITTER_JAXLIB`, whose XLA accepts ``--xla_cpu_use_fusion_emitters``."""
+    if version is None:
+        try:
+            from jaxlib.version import __version__ as version
+        except ImportError:  # pragma: no cover  (no jaxlib: JAX cannot run either)
+            return False
+    m = re.match(r"(\d+)\.(\d+)", version)
+    return m is not None and (int(m.group(1)), int(m.group(2))) in FUSION_EMITTER_JAXLIB
+
+
 def usable_cores() -> int:
     """The cores this process may run on (its CPU affinity: what Slurm's --cpus-per-task grants)."""
     try:
@@ -81,8 +102,8 @@ def _backend_started() -> bool:
 def configure(devices: int | None = None) -> None:
     """Set this process's XLA options (module docstring): ``devices`` host devices (default: one per
     usable core; kept when ``XLA_FLAGS`` already forces a count), unless ``JAXUW_LOOP_KERNEL=0``
-    one kernel per while loop, and on an AVX-512 CPU 512-bit vectors. Does nothing once JAX's backend
-    has started."""
+    one kernel per while loop, on an AVX-512 CPU 512-bit vectors, and on a known jaxlib the
+    elemental fusion emitter. Does nothing once JAX's backend has started."""
     if _backend_started():
         return
     flags = os.environ.get("XLA_FLAGS", "")
@@ -92,6 +113,8 @@ def configure(devices: int | None = None) -> None:
         add.append(f"--xla_backend_extra_options={LOOP_KERNEL_OPTION}={LOOP_KERNEL_BYTES}")
     if VECTOR_WIDTH_FLAG not in flags and cpu_has_avx512():
         add.append(f"--{VECTOR_WIDTH_FLAG}=512")
+    if FUSION_EMITTER_FLAG not in flags and knows_fusion_emitter_flag():
+        add.append(f"--{FUSION_EMITTER_FLAG}=false")
     if add:
         os.environ["XLA_FLAGS"] = " ".join([flags, *add]).strip()
     if "xla_force_host_platform_device_count" in flags:
