@@ -31,6 +31,7 @@ first JAX computation; afterwards it changes nothing.
 
 from __future__ import annotations
 
+import importlib.metadata
 import os
 import re
 
@@ -75,8 +76,8 @@ def knows_fusion_emitter_flag(version: str | None = None) -> bool:
     :data:`FUSION_EMITTER_JAXLIB`, whose XLA accepts ``--xla_cpu_use_fusion_emitters``."""
     if version is None:
         try:
-            from jaxlib.version import __version__ as version
-        except ImportError:  # pragma: no cover  (no jaxlib: JAX cannot run either)
+            version = importlib.metadata.version("jaxlib")
+        except importlib.metadata.PackageNotFoundError:  # pragma: no cover  (no jaxlib: no JAX either)
             return False
     m = re.match(r"(\d+)\.(\d+)", version)
     return m is not None and (int(m.group(1)), int(m.group(2))) in FUSION_EMITTER_JAXLIB
