@@ -30,6 +30,22 @@ os.environ.setdefault("JAXUW_CACHE_DIR", TEST_CACHE)  # the in-process CLI (cli)
 compile_cache.enable(os.environ["JAXUW_CACHE_DIR"])
 
 
+def pytest_collection_modifyitems(config, items):
+    """Each fixture that makes runs once per worker is made once per test run: the tests that use
+    :func:`shared_runs` form one ``xdist_group`` and the tests that share a fixture of module scope
+    another per module, and ``--dist loadgroup`` (pyproject.toml) sends each group to one worker."""
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        if info is None:
+            continue
+        if "shared_runs" in info.names_closure:
+            item.add_marker(pytest.mark.xdist_group("shared-runs"))
+            continue
+        scopes = {d[-1].scope for n, d in info.name2fixturedefs.items() if d and n in info.names_closure}
+        if "module" in scopes:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)
@@ -171,7 +187,8 @@ def small_config(**ga):
 
 
 class SharedRuns(NamedTuple):
-    """Run directories made once per test worker: read them, or :func:`copy_run` them to change them."""
+    """Run directories made once per test run (its users run on one worker, see
+    :func:`pytest_collection_modifyitems`): read them, or :func:`copy_run` them to change them."""
 
     finished: str  # the canonical tune (seed 0), all 5 generations
     stopped: str  # the same run stopped after 2 generations (its resume must give ``finished``)
