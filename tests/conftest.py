@@ -33,10 +33,11 @@ compile_cache.enable(os.environ["JAXUW_CACHE_DIR"])
 def pytest_collection_modifyitems(config, items):
     """Each fixture that makes runs once per worker is made once per test run: the tests that use
     :func:`shared_runs` form one ``xdist_group`` and the tests that share a fixture of module scope
-    another per module, and ``--dist loadgroup`` (pyproject.toml) sends each group to one worker."""
+    another per module, and ``--dist loadgroup`` (pyproject.toml) sends each group to one worker. A
+    test that names its group itself keeps it (:data:`SMALL_SURROGATE`)."""
     for item in items:
         info = getattr(item, "_fixtureinfo", None)
-        if info is None:
+        if info is None or item.get_closest_marker("xdist_group") is not None:
             continue
         if "shared_runs" in info.names_closure:
             item.add_marker(pytest.mark.xdist_group("shared-runs"))
@@ -177,6 +178,11 @@ SMALL_ARGS = [
     "evaluator.adaptive_batch=false",
     "--no-progress",
 ]
+
+
+#: the tests that build the canonical problem's gradient-surrogate program (one of the suite's costliest
+#: compilations, ~20 s) run on one worker, so it is compiled once and loaded after that
+SMALL_SURROGATE = pytest.mark.xdist_group("small-surrogate")
 
 
 def small_config(**ga):

@@ -8,7 +8,7 @@ import pytest
 from jaxuw import opt
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.opt.state import rng_array, rng_from, state_arrays, state_from_arrays
-from tests.conftest import SMALL_ARGS, SMALL_CONFIG, cli, kill_mid_run, small_config
+from tests.conftest import SMALL_ARGS, SMALL_CONFIG, SMALL_SURROGATE, cli, kill_mid_run, small_config
 from tests.test_tune import read_history
 
 
@@ -164,14 +164,13 @@ def test_stop_after_and_resume_equal_the_uninterrupted_run(method):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("method", ["random", "cmaes", "gradient"])
+@pytest.mark.parametrize("method", ["random", "cmaes", pytest.param("gradient", marks=SMALL_SURROGATE)])
 def test_kill_9_and_resume_equals_uninterrupted(tmp_path, method):
-    # random and CMA-ES: the canonical problem (the GA's evaluator program) for 60 iterations, so that
-    # the kill after 2 lands mid-run; the gradient method: a 0.5-s task, 10 iterations of ~0.2 s
+    # the canonical problem: random and CMA-ES (the GA's evaluator program) for 60 iterations, so that
+    # the kill after 2 lands mid-run; the gradient method (its surrogate program) for 10 iterations of
+    # ~0.5 s
     n = 10 if method == "gradient" else 60
     args = ["tune", "--method", method, *SMALL_ARGS, "--generations", str(n), "--seed", "4"]
-    if method == "gradient":
-        args += ["--population", "4", "--duration", "0.5", "--set", "task.eval_window=0.25"]
     ref = tmp_path / "ref"
     r = cli([*args, "--out", str(ref)])  # the uninterrupted run, in this process
     assert r.returncode == 0, r.stderr

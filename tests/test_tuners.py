@@ -14,7 +14,9 @@ from jaxuw.opt.search import gene_box
 from jaxuw.opt.tune import TuneResult
 from jaxuw.sim.gradient import rollout_surrogate
 from jaxuw.sim.simulate import as_arrays
-from tests.conftest import SMALL_ARGS, SMALL_CONFIG, cli, small_config
+from tests.conftest import SMALL_ARGS, SMALL_CONFIG, SMALL_SURROGATE, cli, small_config
+
+pytestmark = SMALL_SURROGATE  # the results fixture and the evaluator's surrogate test share its program
 
 
 @pytest.fixture(scope="module")
