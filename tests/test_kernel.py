@@ -42,6 +42,15 @@ def _random_state(rng, n_nodes=128):
     )
 
 
+def _generic_step(integrator, g, plant, task, ctrl, centres, t, x, h=5e-4):
+    """The generic step, ``INTEGRATORS[integrator]`` of :func:`closed_loop_derivative`, evaluated op by
+    op: the reference of the one-step checks below, which compile only the fused step (the generic
+    step's own compiled form equals it: test_rollout's jit-equals-eager and rollout checks)."""
+    return INTEGRATORS[integrator](
+        lambda s, y: closed_loop_derivative(s, y, g, plant, task, ctrl, centres), t, x, h
+    )
+
+
 @pytest.mark.parametrize(
     "do_error,integrator,store",
     [
@@ -83,22 +92,16 @@ def test_one_step_equals_generic_rk4(rng, do_error, integrator, store):
         F64,
     )
     centres = jnp.asarray(rbf_centres(ctrl, 2))
-
-    @jax.jit
-    def both(g, t, x):
-        h = 5e-4
-        fast = kernel.FusedStepper(g, plant, task, ctrl, centres, integrator, store_stage_values=store)(
-            t, x, h
-        )
-        ref = INTEGRATORS[integrator](
-            lambda s, y: closed_loop_derivative(s, y, g, plant, task, ctrl, centres), t, x, h
-        )
-        return fast, ref
-
+    fast = jax.jit(
+        lambda g, t, x: kernel.FusedStepper(
+            g, plant, task, ctrl, centres, integrator, store_stage_values=store
+        )(t, x, 5e-4)
+    )
     batch = random_gains(rng, 6)
     for i in range(6):
         g = as_arrays(jax.tree_util.tree_map(lambda a: a[i], batch), F64)
-        (xa, sa), (xb, sb) = both(g, float(rng.uniform(0, 60)), _random_state(rng))
+        t, x = float(rng.uniform(0, 60)), _random_state(rng)
+        (xa, sa), (xb, sb) = fast(g, t, x), _generic_step(integrator, g, plant, task, ctrl, centres, t, x)
         for a, b in zip(jax.tree_util.tree_leaves((xa, sa)), jax.tree_util.tree_leaves((xb, sb))):
             scale = max(1.0, float(jnp.max(jnp.abs(b))))
             np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=0, atol=1e-12 * scale)
@@ -141,22 +144,14 @@ def test_one_step_equals_generic_for_each_supported_option(rng, option):
     task = prepare(as_arrays(Task(duration=2.0, eval_window=1.0, **task_kw), dt))
     centres = jnp.asarray(rbf_centres(ctrl, 2), dt)
     assert kernel.applies(Plant(**plant_kw), ctrl, SimSettings(integrator="qsrk5"))
-
-    @jax.jit
-    def both(g, t, x):
-        h = 5e-4
-        fast = kernel.FusedStepper(g, plant, task, ctrl, centres, "qsrk5")(t, x, h)
-        ref = INTEGRATORS["qsrk5"](
-            lambda s, y: closed_loop_derivative(s, y, g, plant, task, ctrl, centres), t, x, h
-        )
-        return fast, ref
-
+    fast = jax.jit(lambda g, t, x: kernel.FusedStepper(g, plant, task, ctrl, centres, "qsrk5")(t, x, 5e-4))
     batch = random_gains(rng, 3)
     tol = 1e-4 if option == "float32" else 1e-12
     for i in range(3):
         g = as_arrays(jax.tree_util.tree_map(lambda a: a[i], batch), dt)
         x = jax.tree_util.tree_map(lambda a: jnp.asarray(a, dt), _random_state(rng, ctrl.n_nodes))
-        (xa, sa), (xb, sb) = both(g, jnp.asarray(rng.uniform(0, 60), dt), x)
+        t = jnp.asarray(rng.uniform(0, 60), dt)
+        (xa, sa), (xb, sb) = fast(g, t, x), _generic_step("qsrk5", g, plant, task, ctrl, centres, t, x)
         for a, b in zip(jax.tree_util.tree_leaves((xa, sa)), jax.tree_util.tree_leaves((xb, sb))):
             scale = max(1.0, float(jnp.max(jnp.abs(b))))
             np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=0, atol=tol * scale)
