@@ -233,15 +233,20 @@ def write_figure(path, traces, sweep):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", required=True, help="folder for DIGITAL.md and digital.png")
-    ap.add_argument("--quick", action="store_true", help="4-s scenario, a 4 × 3 GA (for the test suite)")
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="a 1-s scenario on a uniform 0.5-ms grid, a 6 × 3 GA: the test suite's small problem",
+    )
     args = ap.parse_args(argv)
     xla_setup.configure()  # as the CLI: one device per core, one kernel per loop (before JAX starts)
     t0 = time.perf_counter()
     base = Config()
-    if args.quick:
+    if args.quick:  # tests/conftest.py's SMALL_CONFIG (3 generations): its programs are the suite's
         base = base.replace(
-            task=dataclasses.replace(base.task, duration=4.0, eval_window=2.0),
-            ga=dataclasses.replace(base.ga, population=4, generations=3),
+            task=dataclasses.replace(base.task, duration=1.0, eval_window=0.5),
+            sim=dataclasses.replace(base.sim, policy="uniform", dt=5e-4),
+            ga=dataclasses.replace(base.ga, population=6, generations=3),
             evaluator=dataclasses.replace(base.evaluator, adaptive_batch=False),  # one batch size
         )
     settings = {"ideal": base, "realistic": realistic(base)}
