@@ -2,7 +2,7 @@
 
     python scripts/reproduce_paper.py --out runs/paper            # full: 16 × 50 GA, 60-s runs
     python scripts/reproduce_paper.py --out runs/paper --run DIR  # reuse a finished tune run
-    python scripts/reproduce_paper.py --out runs/quick --quick    # seconds: a 6 × 5 GA, 1-s runs
+    python scripts/reproduce_paper.py --out runs/quick --quick    # seconds: tiny GA, 4-s runs
 
 The report puts our numbers beside the paper's (max |e1| over the last 10 s of 8.14e-4 and
 8.24e-4 rad, torques within 7.5 and 1.5 N·m, PD errors "about twenty times" larger, GA better than
@@ -312,11 +312,11 @@ def main(argv=None):
         load_best_gains(os.path.join(run_dir, "best.json"), "--run")
     else:
         cfg = (
-            from_dict(  # tests/conftest.py's SMALL_CONFIG: its programs are the test suite's
+            from_dict(
                 {
-                    "task": {"duration": 1.0, "eval_window": 0.5},
+                    "task": {"duration": 4.0, "eval_window": 2.0},
                     "sim": {"policy": "uniform", "dt": 5e-4},
-                    "ga": {"population": 6, "generations": 5},
+                    "ga": {"population": 4, "generations": 2},
                     "evaluator": {"adaptive_batch": False},  # one compiled batch size
                 }
             )

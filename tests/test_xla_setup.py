@@ -69,11 +69,14 @@ EMIT = " --xla_cpu_use_fusion_emitters=false" if xla_setup.knows_fusion_emitter_
             3,
             True,
         ),
-        (
+        pytest.param(
             {"XLA_FLAGS": "--xla_cpu_use_fusion_emitters=true"},
             f"'--xla_cpu_use_fusion_emitters=true {LOOP}{WIDE}'",
             3,
             True,
+            marks=pytest.mark.skipif(
+                not xla_setup.knows_fusion_emitter_flag(), reason="this jaxlib's XLA does not know the flag"
+            ),
         ),
     ],
 )

@@ -21,9 +21,10 @@ does (a user's own process keeps its own flags). Four options:
 * **XLA:CPU's elemental fusion emitter** on the jaxlib versions known to have the flag
   (:data:`FUSION_EMITTER_JAXLIB`): ``--xla_cpu_use_fusion_emitters=false``. XLA's MLIR fusion
   emitters spend more time compiling the fused step's hundreds of small fusions than the elemental
-  emitter does (test_kernel.py's programs: 0.8× the compile time), and the compiled loop runs as
-  fast, with the same fitness bits (docs/performance.md). XLA aborts the process on a flag it does
-  not know, hence the version check. A ``--xla_cpu_use_fusion_emitters`` of your own is left as it is.
+  emitter does (which compiles one QSRK5 step in about 0.7× the time), and the compiled loop runs
+  as fast, with the same fitness bits (docs/performance.md). XLA aborts the process on a flag it
+  does not know, hence the version check. A ``--xla_cpu_use_fusion_emitters`` of your own is left
+  as it is.
 
 XLA reads ``XLA_FLAGS`` once, when its CPU backend starts, so :func:`configure` must run before the
 first JAX computation; afterwards it changes nothing.
