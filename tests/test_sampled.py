@@ -382,10 +382,10 @@ def test_every_tuner_tunes_a_sampled_loop(tmp_path):
 
 @pytest.mark.slow
 def test_a_killed_sampled_tune_resumes_to_the_uninterrupted_result(tmp_path):
-    # examples/digital.toml on the canonical problem (the shared digital run's program) for 60
+    # examples/digital.toml on the canonical problem (the shared digital run's program) for 30
     # generations, so that the kill after 2 lands mid-run
     cfg = os.path.join(ROOT, "examples", "digital.toml")
-    args = ["tune", "--config", cfg, *SMALL_ARGS, "--generations", "60", "--seed", "5"]
+    args = ["tune", "--config", cfg, *SMALL_ARGS, "--generations", "30", "--seed", "5"]
     ref = tmp_path / "ref"
     assert cli([*args, "--out", str(ref)]).returncode == 0  # the uninterrupted run, in this process
     out = tmp_path / "cut"

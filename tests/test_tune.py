@@ -110,6 +110,7 @@ def test_diverging_chromosomes_are_data_not_crashes():
                 "task": {"duration": 1.0, "eval_window": 0.5},
                 "sim": {"dt": 0.004, "policy": "uniform"},
                 "ga": {"population": 8, "generations": 3, "seed": 1},
+                "evaluator": {"adaptive_batch": False},  # one program: batch sizes are tested below
             }
         )
     )
@@ -183,9 +184,9 @@ def _wait_for_generations(out, n, proc, timeout=120):
     return False
 
 
-# the canonical problem for 100 generations: the signal, sent after the first checkpoints, always lands
-# mid-run
-INTERRUPT_ARGS = [*SMALL_ARGS, "--generations", "100", "--seed", "7"]
+# the canonical problem for 40 generations: the signal, sent after the first 2 checkpoints, lands mid-run
+# (38 generations, about 3 s, before the end)
+INTERRUPT_ARGS = [*SMALL_ARGS, "--generations", "40", "--seed", "7"]
 
 
 @pytest.fixture(scope="module")
@@ -231,7 +232,7 @@ def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, interrupt_refere
     before = {n: (out / n).read_bytes() for n in os.listdir(out)}
     r = cli(["tune", "--resume", str(out), "--no-progress"])
     assert r.returncode == 0, r.stderr
-    assert "already complete (100/100 generations)" in r.stdout
+    assert "already complete (40/40 generations)" in r.stdout
     assert {n: (out / n).read_bytes() for n in os.listdir(out)} == before
 
 

@@ -21,12 +21,12 @@ from jaxuw.params import Controller, Plant, SimSettings, Task
 from jaxuw.sim.metrics import rms, tracking_weights
 from jaxuw.sim.rollout import (
     Segment,
-    finish_metrics,
     initial_carry,
     make_body,
     scan_segment,
     step_and_initial_state,
     uniform_grid,
+    window_metrics,
     window_weight,
 )
 from jaxuw.sim.sampled import SampledLoop
@@ -57,15 +57,13 @@ def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: Si
         stepper, x0 = step_and_initial_state(gains, plant, task, ctrl, sim)
         n, k_start = uniform_grid(task, sim)
         seg = Segment(0, sim.dt, n, k_start, 1)
-        body = make_body(stepper, seg, sim, x0.phi.dtype, False, p_sums)
+        body = make_body(stepper, seg, sim, x0.phi.dtype, False, p_sums, final=True)
         carry0 = initial_carry(gains, x0, sim, 2, effort=task.effort_weight > 0)
-        carry, _ = scan_segment(body, carry0, jnp.arange(n, dtype=jnp.int32), checkpoint=True)
+        carry, _ = scan_segment(body, carry0, jnp.arange(n + 1, dtype=jnp.int32), checkpoint=True)
         weight = window_weight([seg])
-        metrics, last, (se1, sft) = finish_metrics(
-            stepper, carry, jnp.asarray(n * sim.dt, x0.phi.dtype), sim.dt, p_sums, task.effort_weight, weight
-        )
+        metrics, (se1, sft) = window_metrics(carry, task.effort_weight, weight), carry.acc
         count = n - k_start + 1  # the window's steps and the final sample (as window_weight)
-        effort = None if carry.effort is None else rms(carry.effort + sim.dt * last[3].tau ** 2, weight)
+        effort = None if carry.effort is None else rms(carry.effort, weight)
     soft = jnp.sum(tracking_weights(metrics.max_abs_e1) * (se1 / count) ** (1 / p)) + jnp.sum(
         (sft / count) ** (1 / p)
     )

@@ -8,7 +8,8 @@ Two single-instance modes, both pure and jit-able (``ctrl`` and ``sim`` static):
 
 Samples are taken at the grid times t_k of :func:`time_grid`'s segments (the final state included); a sample is in
 the evaluation window when t_k ≥ duration − eval_window. The signals at t_k come from the first
-integrator stage, so they cost nothing extra.
+integrator stage, so they cost nothing extra. In metrics mode the final sample (t = duration) is the
+loop's last iteration, whose step is not taken, so that the program holds one copy of the step.
 """
 
 from __future__ import annotations
@@ -197,7 +198,13 @@ class Body:
     step before: a value that crosses the loop boundary is stored once, where one computed inside the
     step would be recomputed by XLA in every fusion that reads it. The values are the same.
 
-    A carry with an ``effort`` sum (``task.effort_weight > 0``) adds h τ² of each window sample to it."""
+    A carry with an ``effort`` sum (``task.effort_weight > 0``) adds h τ² of each window sample to it.
+
+    ``k_final``: the number of the iteration at t = duration, the final sample (scan the step numbers
+    up to and including it): its signals count like any window sample's, its step's state is not
+    checked for divergence, and the carry's state after it is not used (it is one step past the end).
+    ``None``: the scan ends at the last step (trace mode adds the final sample with
+    :func:`finish_metrics`)."""
 
     def __init__(
         self,
@@ -207,9 +214,10 @@ class Body:
         sim: SimSettings,
         record: bool = False,
         reduce: Callable | None = None,
+        k_final: int | None = None,
     ):
         self.stepper, self.clock, self.k_window, self.max_speed = stepper, clock, k_window, sim.max_speed
-        self.record, self.reduce = record, reduce
+        self.record, self.reduce, self.k_final = record, reduce, k_final
 
     def initial_table(self, k):
         return self.stepper.time_table(*self.clock(k)) if self.stepper.has_time_table else None
@@ -226,21 +234,33 @@ class Body:
                 effort = jnp.where(inwin, effort + h * sig.tau**2, effort)
         acc = carry.acc if self.reduce is None else self.reduce(carry.acc, sig, inwin, h)
         out = (t, carry.x.phi, carry.x.dphi, sig) if self.record else None
-        bad = carry.diverged | is_bad(x_new, self.max_speed)
+        blown_up = is_bad(x_new, self.max_speed)
+        if self.k_final is not None:  # the final sample's step goes past the end
+            blown_up = blown_up & (k < self.k_final)
+        bad = carry.diverged | blown_up
         return RolloutCarry(x_new, bad, me1, mft, acc, self.initial_table(k + 1), effort), out
 
 
 def make_body(
-    stepper, seg: Segment, sim: SimSettings, dtype, record: bool = False, reduce: Callable | None = None
+    stepper,
+    seg: Segment,
+    sim: SimSettings,
+    dtype,
+    record: bool = False,
+    reduce: Callable | None = None,
+    final: bool = False,
 ) -> Body:
-    """The :class:`Body` of one segment (its clock, its window)."""
+    """The :class:`Body` of one segment (its clock, its window); ``final``: the segment ends at
+    t = duration and its scan runs ``seg.n + 1`` iterations, the last the final sample."""
+    last = seg.n if final else seg.n - 1  # the last iteration's step number
     return Body(
         stepper,
         segment_clock(seg, dtype),
-        seg.k_window if seg.k_window < seg.n else None,
+        seg.k_window if seg.k_window <= last else None,
         sim,
         record,
         reduce,
+        seg.n if final else None,
     )
 
 
@@ -262,14 +282,14 @@ def switched_stepper(gains, plant, task, ctrl, sim: SimSettings, segments):
 
 def make_switched_body(stepper, segments, sim: SimSettings, dtype):
     """The :class:`Body` of the whole multirate grid as one loop (metrics mode, a switched ``stepper``):
-    the window maxima are those of the last segment's in-window steps (the others have none: checked).
-    The values of one loop per segment within rounding (tested to 1e-9). Returns (body, total steps)."""
+    the window maxima are those of the last segment's in-window steps and the final sample (the
+    others have none: checked). The values of one loop per segment within rounding (tested to 1e-9).
+    Returns (body, total steps n): scan the step numbers 0 … n, the last the final sample."""
     if any(seg.k_window < seg.n for seg in segments[:-1]):
         raise ValueError("make_switched_body: only the last segment may hold window samples")
     clock, n, starts = switched_clock(segments, dtype)
-    last = segments[-1]
-    k_window = starts[-2] + last.k_window if last.k_window < last.n else None
-    return Body(stepper, clock, k_window, sim), n
+    k_window = starts[-2] + min(segments[-1].k_window, segments[-1].n)
+    return Body(stepper, clock, k_window, sim, k_final=n), n
 
 
 def scan_segment(body: Body, carry: RolloutCarry, ks, checkpoint: bool = False):
@@ -293,6 +313,15 @@ def window_weight(segments) -> float:
     return (max(last.n - last.k_window, 0) + 1) * last.h
 
 
+def window_metrics(carry: RolloutCarry, effort_weight: float = 0.0, weight: float = 1.0) -> Metrics:
+    """The metrics of a carry whose maxima hold every window sample, the final one included: the
+    fitness, with ``effort_weight`` times the window's RMS torque (Σ h τ² / ``weight``)^½ where the
+    carry has an effort sum."""
+    effort = None if carry.effort is None else rms(carry.effort, weight)
+    fit, bad = fitness(carry.max_abs_e1, carry.max_abs_ftilde, carry.diverged, effort, effort_weight)
+    return Metrics(carry.max_abs_e1, carry.max_abs_ftilde, fit, bad)
+
+
 def finish_metrics(
     stepper,
     carry: RolloutCarry,
@@ -303,17 +332,18 @@ def finish_metrics(
     weight: float = 1.0,
 ):
     """Add the final sample (t = duration, weight ``h_last``) to the maxima (and to ``reduce``'s
-    accumulator, if given) and compute the fitness, with ``effort_weight`` times the window's RMS torque
-    (Σ h τ² / ``weight``)^½ where the carry has an effort sum. Returns (Metrics, the final sample, the
-    accumulator)."""
+    accumulator, if given) of a scan that ended at the last step (trace mode), and compute
+    :func:`window_metrics`. Returns (Metrics, the final sample, the accumulator)."""
     x = carry.x
     sig = stepper.signals(t_end, x)
     me1 = jnp.maximum(carry.max_abs_e1, jnp.abs(sig.e1))
     mft = jnp.maximum(carry.max_abs_ftilde, jnp.abs(sig.ftilde))
     acc = carry.acc if reduce is None else reduce(carry.acc, sig, True, h_last)
-    effort = None if carry.effort is None else rms(carry.effort + h_last * sig.tau**2, weight)
-    fit, bad = fitness(me1, mft, carry.diverged, effort, effort_weight)
-    return Metrics(me1, mft, fit, bad), (t_end, x.phi, x.dphi, sig), acc
+    effort = None if carry.effort is None else carry.effort + h_last * sig.tau**2
+    metrics = window_metrics(
+        carry._replace(max_abs_e1=me1, max_abs_ftilde=mft, effort=effort), effort_weight, weight
+    )
+    return metrics, (t_end, x.phi, x.dphi, sig), acc
 
 
 def initial_carry(
@@ -367,14 +397,13 @@ def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller,
     one = switched_stepper(gains, plant, task, ctrl, sim, [seg for seg, _ in segments])
     if one is not None:  # one loop over every segment: XLA compiles the step once
         body, n = make_switched_body(one, [seg for seg, _ in segments], sim, dtype)
-        carry, _ = scan_segment(body, carry, jnp.arange(n, dtype=jnp.int32))
-        return finish_metrics(one, carry, *_t_end(segments, dtype), None, *effort)[
-            0
-        ]  # the last method at t_end
-    for seg, stepper in segments:
-        body = make_body(stepper, seg, sim, dtype)
-        carry, _ = scan_segment(body, carry, jnp.arange(seg.n, dtype=jnp.int32))
-    return finish_metrics(stepper, carry, *_t_end(segments, dtype), None, *effort)[0]
+        carry, _ = scan_segment(body, carry, jnp.arange(n + 1, dtype=jnp.int32))  # + the final sample
+        return window_metrics(carry, *effort)
+    for i, (seg, stepper) in enumerate(segments):
+        final = i == len(segments) - 1  # the last segment's scan ends with the final sample
+        body = make_body(stepper, seg, sim, dtype, final=final)
+        carry, _ = scan_segment(body, carry, jnp.arange(seg.n + final, dtype=jnp.int32))
+    return window_metrics(carry, *effort)
 
 
 def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings):

@@ -210,61 +210,77 @@ class SampledLoop:
             tuple(zeros for _ in range(acc_like)),
         )
 
-    def body(self, reduce: Callable | None = None, record: bool = False):
+    def body(self, reduce: Callable | None = None, record: bool = False, final: bool = False):
         """The scan body over sample numbers k: one sample, the metrics' updates, the plant to t_{k+1}.
         ``reduce(acc, signals, in_window)`` folds each sample into the carry's accumulator; ``record``
-        outputs (t_k, φ, φ̇, Signals)."""
-        k_window, max_speed = self.grid.k_window, self.sim.max_speed
+        outputs (t_k, φ, φ̇, Signals). ``final``: the scan runs to k = K, the final sample t_K = duration,
+        whose signals count in the window's maxima and the reducer, but whose torque is never applied
+        (not in the effort and torque statistics) and whose plant step is not checked (the carry's
+        state after it is one period past the end)."""
+        k_window, max_speed, n = self.grid.k_window, self.sim.max_speed, self.grid.n
 
         def step(carry: SampledCarry, k):
             s = self.sample(k, carry.x, carry.queue)
             sig, tau = s.signals, s.tau
             inwin = k >= k_window
+            applied = k < n if final else True  # the final sample's torque is never applied
             me1 = jnp.where(inwin, jnp.maximum(carry.max_abs_e1, jnp.abs(sig.e1)), carry.max_abs_e1)
             mft = jnp.where(
                 inwin, jnp.maximum(carry.max_abs_ftilde, jnp.abs(sig.ftilde)), carry.max_abs_ftilde
             )
-            effort = jnp.where(inwin, carry.effort + tau * tau, carry.effort)
+            effort = jnp.where(inwin & applied, carry.effort + tau * tau, carry.effort)
             acc = carry.acc if reduce is None else reduce(carry.acc, sig, inwin)
             phi, dphi = self.hold(k, carry.x.phi, carry.x.dphi, tau)
             x_new = ClosedLoopState(phi, dphi, s.ctrl_next)
             out = (k.astype(self.dtype) * self.grid.ts, carry.x.phi, carry.x.dphi, sig) if record else None
+            keep = (lambda new, old: jnp.where(applied, new, old)) if final else (lambda new, old: new)
             return SampledCarry(
                 x_new,
                 s.queue,
-                carry.diverged | is_bad(x_new, max_speed),
+                carry.diverged | (is_bad(x_new, max_speed) & applied),
                 me1,
                 mft,
                 effort,
-                jnp.maximum(carry.tau_peak, jnp.abs(tau)),
-                carry.tau_sumsq + tau * tau,
-                carry.at_limit + s.at_limit,
+                keep(jnp.maximum(carry.tau_peak, jnp.abs(tau)), carry.tau_peak),
+                keep(carry.tau_sumsq + tau * tau, carry.tau_sumsq),
+                keep(carry.at_limit + s.at_limit, carry.at_limit),
                 acc,
             ), out
 
         return step
 
+    def metrics(self, carry: SampledCarry) -> Metrics:
+        """The fitness of a carry whose maxima hold every window sample, the final one included (the
+        effort term: the RMS of the applied torque over the window's samples)."""
+        g = self.grid
+        effort = rms(carry.effort, max(g.n - g.k_window, 1))
+        fit, bad = fitness(
+            carry.max_abs_e1, carry.max_abs_ftilde, carry.diverged, effort, self.task.effort_weight
+        )
+        return Metrics(carry.max_abs_e1, carry.max_abs_ftilde, fit, bad)
+
     def finish(self, carry: SampledCarry, reduce: Callable | None = None):
-        """The final sample t_K = duration (its maxima and reducer; its torque is never applied) and the
-        fitness. Returns (Metrics, the final record, the accumulator)."""
+        """The final sample t_K = duration after a scan that ended at sample K − 1 (trace mode): its
+        maxima and reducer (its torque is never applied), and :meth:`metrics`. Returns (Metrics, the
+        final record, the accumulator)."""
         g = self.grid
         k = jnp.asarray(g.n, jnp.int32)
         sig = self.sample(k, carry.x, carry.queue).signals
         me1 = jnp.maximum(carry.max_abs_e1, jnp.abs(sig.e1))
         mft = jnp.maximum(carry.max_abs_ftilde, jnp.abs(sig.ftilde))
         acc = carry.acc if reduce is None else reduce(carry.acc, sig, True)
-        effort = rms(carry.effort, max(g.n - g.k_window, 1))
-        fit, bad = fitness(me1, mft, carry.diverged, effort, self.task.effort_weight)
-        return Metrics(me1, mft, fit, bad), (k.astype(self.dtype) * g.ts, carry.x.phi, carry.x.dphi, sig), acc
+        metrics = self.metrics(carry._replace(max_abs_e1=me1, max_abs_ftilde=mft))
+        return metrics, (k.astype(self.dtype) * g.ts, carry.x.phi, carry.x.dphi, sig), acc
 
     def run(self, reduce: Callable | None = None, acc_like: int = 0, checkpoint: bool = False):
-        """The whole loop in one ``lax.scan`` (``checkpoint``: reverse mode stores only the carry per
-        sample). Returns (Metrics, the final carry, the accumulator)."""
-        body = self.body(reduce)
+        """The whole loop in one ``lax.scan`` over k = 0 … K, the final sample its last iteration
+        (``checkpoint``: reverse mode stores only the carry per sample). Returns (Metrics, the final
+        carry, the accumulator)."""
+        body = self.body(reduce, final=True)
         body = jax.checkpoint(body) if checkpoint else body
-        carry, _ = jax.lax.scan(body, self.initial_carry(acc_like), jnp.arange(self.grid.n, dtype=jnp.int32))
-        metrics, _, acc = self.finish(carry, reduce)
-        return metrics, carry, acc
+        ks = jnp.arange(self.grid.n + 1, dtype=jnp.int32)
+        carry, _ = jax.lax.scan(body, self.initial_carry(acc_like), ks)
+        return self.metrics(carry), carry, carry.acc
 
 
 def rollout_metrics(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings) -> Metrics:
