@@ -1,13 +1,15 @@
 """This checkout against another git revision: the time to trace, lower and compile a population's
-metrics program, which is most of a cold test suite's time and the cold part of a tune.
+metrics program and a single rollout's trace program, which is most of a cold test suite's time and
+the cold part of a tune or a simulation.
 
     python benchmarks/compile_time.py [--baseline REV] [--rounds 3] [--json FILE]
 
 ``--baseline`` (default ``HEAD``) is checked out into a temporary git worktree. Each round starts one
 fresh process per tree, alternating, so that the machine's drift hits both alike; each process gives
 itself the CLI's XLA options (two host devices) and, for each configuration below, traces and lowers
-``jit(vmap(rollout_metrics))`` of 4 gain sets, then compiles it (no compile cache), and runs it once to
-compare the fitness bits of the two trees:
+``jit(vmap(rollout_metrics))`` of 4 gain sets (and ``jit(rollout_trace)`` of one, as ``jaxuw simulate``
+runs it: the ``… trace`` rows), then compiles it (no compile cache), and runs it once to compare the
+fitness bits of the two trees:
 
 * ``canonical``: the test suite's small problem (a 1-s task on the uniform 0.5-ms RK4 grid);
 * ``multirate``: the default grid (SRK4 2.5 ms, then QSRK5 0.5 ms) on a 4-s task;
@@ -35,7 +37,7 @@ import numpy as np
 jax.config.update("jax_enable_x64", True)
 import jaxuw
 from jaxuw.config import from_dict
-from jaxuw.sim.rollout import rollout_metrics
+from jaxuw.sim.rollout import rollout_metrics, rollout_trace
 from jaxuw.sim.simulate import as_arrays
 
 root = sys.argv[1]
@@ -50,19 +52,24 @@ cases = {
 v = np.random.default_rng(0).integers(2, 512, size=(4, 7)).astype(float)
 gains = jaxuw.Gains(K1=v[:, 0], K2=v[:, 1], psi=v[:, 2], gamma=v[:, 3:5] / 512, mu=v[:, 5], B=v[:, 6])
 out = {"package": jaxuw.__file__}
+one = jax.tree_util.tree_map(lambda a: a[0], gains)
 for name, data in cases.items():
     cfg = from_dict(data)
     plant, task = as_arrays(cfg.plant, np.float64), as_arrays(cfg.task, np.float64)
     ctrl, sim = cfg.controller, cfg.sim
-    fn = jax.jit(jax.vmap(lambda g: rollout_metrics(g, plant, task, ctrl, sim)))
-    g = as_arrays(gains, np.float64)
-    t0 = time.perf_counter()
-    low = fn.trace(g).lower()
-    t1 = time.perf_counter()
-    program = low.compile()
-    t2 = time.perf_counter()
-    fit = np.asarray(program(g).fitness)
-    out[name] = {"trace_lower_s": t1 - t0, "compile_s": t2 - t1, "fitness": fit.tobytes().hex()}
+    metrics = jax.jit(jax.vmap(lambda g: rollout_metrics(g, plant, task, ctrl, sim)))
+    trace = jax.jit(lambda g: rollout_trace(g, plant, task, ctrl, sim.program_key(trace=True))[1])
+    for key, fn, g in ((name, metrics, gains), (name + " trace", trace, one)):
+        if key == "canonical trace":
+            continue
+        g = as_arrays(g, np.float64)
+        t0 = time.perf_counter()
+        low = fn.trace(g).lower()
+        t1 = time.perf_counter()
+        program = low.compile()
+        t2 = time.perf_counter()
+        fit = np.asarray(program(g).fitness)
+        out[key] = {"trace_lower_s": t1 - t0, "compile_s": t2 - t1, "fitness": fit.tobytes().hex()}
 print(json.dumps(out))
 """
 
@@ -109,7 +116,7 @@ def main():
             for name, tree in trees.items():
                 rows[name].append(run_tree(tree))
         result = {}
-        for case in ("canonical", "multirate", "digital"):
+        for case in ("canonical", "multirate", "digital", "multirate trace", "digital trace"):
             result[case] = {}
             for name in trees:
                 tl = [r[case]["trace_lower_s"] for r in rows[name]]
@@ -124,7 +131,7 @@ def main():
             result[case]["same_fitness_bits"] = same
             a, z = result[case]["this"], result[case][args.baseline]
             print(
-                f"{case:10s} this: trace+lower {a['trace_lower_s_min']:.2f} s, compile {a['compile_s_min']:.2f} s"
+                f"{case:15s} this: trace+lower {a['trace_lower_s_min']:.2f} s, compile {a['compile_s_min']:.2f} s"
                 f" | {args.baseline}: trace+lower {z['trace_lower_s_min']:.2f} s, compile "
                 f"{z['compile_s_min']:.2f} s (minimum of {args.rounds}) | same fitness bits: {same}",
                 flush=True,

@@ -17,7 +17,13 @@ from jaxuw.sim.evaluator import PopulationEvaluator
 from tests.conftest import ROOT, run_cli
 
 GENES = np.array([[1, 19, 470, 288, 29, 47, 27], [221, 230, 508, 197, 478, 378, 463], [511] * 7])
-SHORT = {"task": {"duration": 0.3, "eval_window": 0.1}, "evaluator": {"adaptive_batch": False}}
+#: a short task on the uniform 0.5-ms RK4 grid (the canonical problem's grid: the cheapest of the evaluator's
+#: programs to compile, as these tests compile afresh on purpose)
+SHORT = {
+    "task": {"duration": 0.3, "eval_window": 0.1},
+    "sim": {"dt": 5e-4, "policy": "uniform"},
+    "evaluator": {"adaptive_batch": False},
+}
 
 
 @pytest.fixture
@@ -130,6 +136,10 @@ def test_a_fresh_process_runs_the_waypoint_program_it_loads(tmp_path):
         "ga.tournament=2",
         "--set",
         "evaluator.adaptive_batch=false",
+        "--dt",
+        "5e-4",
+        "--set",
+        "sim.policy=uniform",
         "--no-progress",
     ]
     env = {"JAXUW_CACHE_DIR": str(tmp_path / "cache")}

@@ -3,6 +3,7 @@
 import functools
 
 import jax
+import jax.extend
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -145,6 +146,33 @@ def test_trace_metrics_equal_metrics_mode():
     # every recorded max is a lower bound of the full-resolution max
     win = np.asarray(tr.t) >= 0.5 - 1e-12
     assert np.all(np.abs(np.asarray(tr.signals.e1))[win].max(axis=0) <= np.asarray(m.max_abs_e1) + 1e-15)
+
+
+def _loops(jaxpr) -> int:
+    """The scan and while loops of a jaxpr, nested ones included."""
+    n = 0
+    for eqn in jaxpr.eqns:
+        n += eqn.primitive.name in ("scan", "while")
+        for sub in jax.extend.core.jaxprs_in_params(eqn.params):
+            n += _loops(sub)
+    return n
+
+
+def test_every_rollout_is_one_loop():
+    """Metrics and trace mode, on the multirate grid (two segments) and in the sampled loop, each trace
+    one loop, whose last iteration is the final sample: a program holds one copy of the step."""
+    from jaxuw.sim import sampled
+
+    g = as_arrays(PAPER_GA, F64)
+    task = as_arrays(Task(duration=4.0, eval_window=1.0), F64)
+    digital = Controller(rate_hz=1000.0, sensors=jaxuw.Sensors(encoder_counts=16384, velocity_noise=0.05))
+    for fn, ctrl in (
+        (rollout_metrics, CTRL),
+        (rollout_trace_jit.__wrapped__, CTRL),
+        (sampled.rollout_trace, digital),
+    ):
+        jaxpr = jax.make_jaxpr(lambda: fn(g, PLANT, task, ctrl, SimSettings()))()
+        assert _loops(jaxpr.jaxpr) == 1, fn
 
 
 def test_metrics_mode_stores_no_trajectory():

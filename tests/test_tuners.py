@@ -65,26 +65,23 @@ def test_a_seed_fixes_the_run(results, method):
 
 @pytest.mark.slow
 def test_surrogate_gradient_matches_finite_differences():
+    """∂ log F̃ / ∂K1 and ∂ log F̃ / ∂B of the gradient tuner's program (the evaluator's
+    ``program="surrogate"``: ``value_and_grad`` of :func:`rollout_surrogate` per gain set) at a
+    paper-like point match central differences of its log F̃, evaluated in the same call."""
+    from jaxuw.sim.evaluator import PopulationEvaluator
+
     cfg = small_config()
-    plant, task = as_arrays(cfg.plant, jnp.float64), as_arrays(cfg.task, jnp.float64)
-
-    def loss(k1, b):
-        g = jaxuw.Gains(
-            k1, jnp.asarray(19.0), jnp.asarray(470.0), jnp.asarray([0.5625, 0.0566]), jnp.asarray(47.0), b
-        )
-        return rollout_surrogate(g, plant, task, cfg.controller, cfg.sim)[0]
-
-    with jax.enable_x64(True):
-        x = (jnp.asarray(5.0), jnp.asarray(27.0))
-        grad = jax.jit(jax.grad(loss, argnums=(0, 1)))(*x)
-        loss = jax.jit(loss)
-        for i, h in ((0, 1e-4), (1, 1e-3)):
-            up = list(x)
-            dn = list(x)
-            up[i] = up[i] + h
-            dn[i] = dn[i] - h
-            fd = (loss(*up) - loss(*dn)) / (2 * h)
-            np.testing.assert_allclose(grad[i], fd, rtol=1e-4)
+    point = np.array([5.0, 19.0, 470.0, 0.5625, 0.0566, 47.0, 27.0])  # chromosome order: K1 … B
+    steps = ((0, 1e-4), (6, 1e-3))  # K1, B
+    rows = [point]
+    for i, h in steps:
+        rows += [point + h * np.eye(7)[i], point - h * np.eye(7)[i]]
+    v = np.array(rows)
+    gains = jaxuw.Gains(K1=v[:, 0], K2=v[:, 1], psi=v[:, 2], gamma=v[:, 3:5], mu=v[:, 5], B=v[:, 6])
+    out = PopulationEvaluator(cfg, cfg.ga.population, program="surrogate")(gains)
+    for j, (i, h) in enumerate(steps):
+        fd = (out["loss"][1 + 2 * j] - out["loss"][2 + 2 * j]) / (2 * h)
+        np.testing.assert_allclose(out["grad"][0, i], fd, rtol=1e-4)
 
 
 @pytest.mark.slow

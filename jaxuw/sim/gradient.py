@@ -57,7 +57,7 @@ def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: Si
         stepper, x0 = step_and_initial_state(gains, plant, task, ctrl, sim)
         n, k_start = uniform_grid(task, sim)
         seg = Segment(0, sim.dt, n, k_start, 1)
-        body = make_body(stepper, seg, sim, x0.phi.dtype, False, p_sums, final=True)
+        body = make_body(stepper, seg, sim, x0.phi.dtype, reduce=p_sums, final=True)
         carry0 = initial_carry(gains, x0, sim, 2, effort=task.effort_weight > 0)
         carry, _ = scan_segment(body, carry0, jnp.arange(n + 1, dtype=jnp.int32), checkpoint=True)
         weight = window_weight([seg])

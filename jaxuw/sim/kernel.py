@@ -370,6 +370,6 @@ class FusedStepper:
     __call__ = step
 
     def signals(self, t, x: ClosedLoopState) -> Signals:
-        """The Signals at (t, x) alone: the first stage only (a rollout's final sample, whose other
-        stages would only be traced and then dropped by XLA)."""
+        """The Signals at (t, x) alone: the first stage only, without the step (trace mode shapes its
+        record buffers with it)."""
         return self.step(t, x, 0.0, signals_only=True)[1]

@@ -4,8 +4,10 @@ recorded trace. Shared by the continuous loop (:mod:`jaxuw.sim.rollout`) and the
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 
 from jaxuw.sim.closed_loop import ClosedLoopState, Signals
@@ -30,6 +32,58 @@ class Trace(NamedTuple):
     tau_peak: jnp.ndarray  # (n,) max |τ_j| over every grid time (sample) of the run, N·m
     tau_rms: jnp.ndarray  # (n,) RMS of τ_j over the run, N·m
     tau_at_limit: jnp.ndarray | None = None  # (n,) samples whose command reached ±tau_max (sampled loop)
+
+
+class Recorder(NamedTuple):
+    """Trace mode's record slots (host-side, static): iteration k of a rollout's loop writes its sample
+    (t_k, φ, φ̇, Signals) to row :meth:`slot` ``(k)`` of a buffer the loop carries (:func:`empty_trace`,
+    one row per record, the sample's leaves side by side), so that one loop records each segment at
+    its own stride with memory O(records), not O(steps).
+
+    ``parts``: per segment, (its first recorded iteration, its stride, its records, its first slot);
+    ``k_final``: the final sample's iteration (slot ``size − 1``; ``None``: not in this loop);
+    ``size``: the recorded slots. An iteration that records nothing writes row ``size``, dropped by
+    :func:`records`."""
+
+    parts: tuple
+    k_final: int | None
+    size: int
+
+    def slot(self, k):
+        s = jnp.asarray(self.size, jnp.int32)
+        for start, every, count, first in self.parts:
+            r = k - start
+            hit = (r >= 0) & (r < count * every) & (r % every == 0)
+            s = jnp.where(hit, first + r // every, s)
+        if self.k_final is not None:
+            s = jnp.where(k == self.k_final, self.size - 1, s)
+        return s
+
+    def write(self, buffer, k, sample):
+        """``buffer`` with ``sample`` (a tree shaped like the one :func:`empty_trace` was given) in row
+        :meth:`slot` ``(k)``."""
+        row = jnp.concatenate([jnp.ravel(v) for v in jax.tree_util.tree_leaves(sample)])
+        return jax.lax.dynamic_update_index_in_dim(buffer, row, self.slot(k), 0)
+
+
+def empty_trace(sample_shapes, size: int):
+    """A zero buffer of ``size`` + 1 rows (the last the drop row) for samples shaped like
+    ``sample_shapes`` (a tree of ``jax.ShapeDtypeStruct`` of one dtype, :func:`jax.eval_shape` of one
+    sample)."""
+    leaves = jax.tree_util.tree_leaves(sample_shapes)
+    return jnp.zeros((size + 1, sum(math.prod(a.shape) for a in leaves)), leaves[0].dtype)
+
+
+def records(buffer, sample_shapes):
+    """The recorded samples of a :func:`empty_trace` buffer, as ``sample_shapes``'s tree with a
+    leading axis of records (the drop row removed)."""
+    leaves, tree = jax.tree_util.tree_flatten(sample_shapes)
+    rows, out, j = buffer[:-1], [], 0
+    for a in leaves:
+        w = math.prod(a.shape)
+        out.append(rows[:, j : j + w].reshape((rows.shape[0], *a.shape)))
+        j += w
+    return jax.tree_util.tree_unflatten(tree, out)
 
 
 def tracking_weights(e1):

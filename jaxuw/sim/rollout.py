@@ -8,8 +8,9 @@ Two single-instance modes, both pure and jit-able (``ctrl`` and ``sim`` static):
 
 Samples are taken at the grid times t_k of :func:`time_grid`'s segments (the final state included); a sample is in
 the evaluation window when t_k ≥ duration − eval_window. The signals at t_k come from the first
-integrator stage, so they cost nothing extra. In metrics mode the final sample (t = duration) is the
-loop's last iteration, whose step is not taken, so that the program holds one copy of the step.
+integrator stage, so they cost nothing extra. The final sample (t = duration) is the loop's last
+iteration, whose step is not taken, and trace mode writes its records into buffers the loop carries
+(:class:`~jaxuw.sim.metrics.Recorder`), so that a program holds one copy of the step.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from jaxuw.sim.closed_loop import (
     initial_state,
 )
 from jaxuw.sim.integrators import GenericStepper
-from jaxuw.sim.metrics import Metrics, Trace, fitness, is_bad, rms
+from jaxuw.sim.metrics import Metrics, Recorder, Trace, empty_trace, fitness, is_bad, records, rms
 from jaxuw.sim.tableau import TABLEAUX
 
 
@@ -96,7 +97,8 @@ def steps_per_rollout(task: Task, sim: SimSettings) -> int:
 class RolloutCarry(NamedTuple):
     """The scan's carry: the closed loop's state, the sticky divergence flag, the window maxima, a
     reducer's accumulator (``()`` without one), the next step's time table (``None`` for a
-    stepper without one) and the window's Σ h τ² of the fitness's effort term (``None`` without one)."""
+    stepper without one), the window's Σ h τ² of the fitness's effort term (``None`` without one)
+    and trace mode's record buffers (t, φ, φ̇, Signals) (``None`` in metrics mode)."""
 
     x: ClosedLoopState
     diverged: jnp.ndarray
@@ -105,6 +107,7 @@ class RolloutCarry(NamedTuple):
     acc: Any = ()
     table: Any = None
     effort: Any = None
+    trace: Any = None
 
 
 def fused_applies(plant: Plant, ctrl: Controller, sim: SimSettings, methods) -> bool:
@@ -189,8 +192,9 @@ class Body:
     and fold the step's signals into the carry's accumulator with ``reduce(acc, sig, in_window, h)``.
 
     The one scan body of every rollout: metrics (``reduce=None``), trace (:func:`torque_statistics`,
-    and the samples as the scan's output), the gradient surrogate's p-sums (:mod:`jaxuw.sim.gradient`)
-    and the multirate grid as one loop (a :func:`switched_clock`). ``clock(k) -> (t, h, method)``;
+    and the samples written to the carry's buffers by ``record``, a :class:`~jaxuw.sim.metrics.Recorder`),
+    the gradient surrogate's p-sums (:mod:`jaxuw.sim.gradient`) and the multirate grid as one loop (a
+    :func:`switched_clock`). ``clock(k) -> (t, h, method)``;
     samples of steps k ≥ ``k_window`` are in the evaluation window (``None``: none). Run it with
     :func:`scan_segment`.
 
@@ -203,8 +207,7 @@ class Body:
     ``k_final``: the number of the iteration at t = duration, the final sample (scan the step numbers
     up to and including it): its signals count like any window sample's, its step's state is not
     checked for divergence, and the carry's state after it is not used (it is one step past the end).
-    ``None``: the scan ends at the last step (trace mode adds the final sample with
-    :func:`finish_metrics`)."""
+    ``None``: the scan ends at the last step (a segment before the last)."""
 
     def __init__(
         self,
@@ -212,7 +215,7 @@ class Body:
         clock: Callable,
         k_window: int | None,
         sim: SimSettings,
-        record: bool = False,
+        record: Recorder | None = None,
         reduce: Callable | None = None,
         k_final: int | None = None,
     ):
@@ -233,12 +236,15 @@ class Body:
             if effort is not None:
                 effort = jnp.where(inwin, effort + h * sig.tau**2, effort)
         acc = carry.acc if self.reduce is None else self.reduce(carry.acc, sig, inwin, h)
-        out = (t, carry.x.phi, carry.x.dphi, sig) if self.record else None
+        trace = carry.trace
+        if self.record is not None:
+            trace = self.record.write(trace, k, (t, carry.x.phi, carry.x.dphi, sig))
         blown_up = is_bad(x_new, self.max_speed)
         if self.k_final is not None:  # the final sample's step goes past the end
             blown_up = blown_up & (k < self.k_final)
         bad = carry.diverged | blown_up
-        return RolloutCarry(x_new, bad, me1, mft, acc, self.initial_table(k + 1), effort), out
+        table = self.initial_table(k + 1)
+        return RolloutCarry(x_new, bad, me1, mft, acc, table, effort, trace), None
 
 
 def make_body(
@@ -246,7 +252,7 @@ def make_body(
     seg: Segment,
     sim: SimSettings,
     dtype,
-    record: bool = False,
+    record: Recorder | None = None,
     reduce: Callable | None = None,
     final: bool = False,
 ) -> Body:
@@ -280,16 +286,43 @@ def switched_stepper(gains, plant, task, ctrl, sim: SimSettings, segments):
     return make_stepper(gains, plant, task, ctrl, sim, names, centres)
 
 
-def make_switched_body(stepper, segments, sim: SimSettings, dtype):
-    """The :class:`Body` of the whole multirate grid as one loop (metrics mode, a switched ``stepper``):
-    the window maxima are those of the last segment's in-window steps and the final sample (the
-    others have none: checked). The values of one loop per segment within rounding (tested to 1e-9).
-    Returns (body, total steps n): scan the step numbers 0 … n, the last the final sample."""
+def make_switched_body(
+    stepper, segments, sim: SimSettings, dtype, record: bool = False, reduce: Callable | None = None
+):
+    """The :class:`Body` of the whole multirate grid as one loop (a switched ``stepper``): the window
+    maxima are those of the last segment's in-window steps and the final sample (the others have
+    none: checked); ``record``: trace mode's records (:func:`recorders`). The values of one loop per
+    segment within rounding (tested to 1e-9). Returns (body, total steps n): scan the step numbers
+    0 … n, the last the final sample."""
     if any(seg.k_window < seg.n for seg in segments[:-1]):
         raise ValueError("make_switched_body: only the last segment may hold window samples")
     clock, n, starts = switched_clock(segments, dtype)
     k_window = starts[-2] + min(segments[-1].k_window, segments[-1].n)
-    return Body(stepper, clock, k_window, sim, k_final=n), n
+    rec = recorders(segments, one_loop=True)[0] if record else None
+    return Body(stepper, clock, k_window, sim, rec, reduce, k_final=n), n
+
+
+def recorders(segments, one_loop: bool) -> list:
+    """Trace mode's :class:`~jaxuw.sim.metrics.Recorder` of the loop over ``segments`` (``one_loop``:
+    one, over the global step numbers 0 … n) or of each segment's loop (over its own steps; the last
+    holds the final sample). A segment records the steps whose index on its own grid (k0 + k) is a
+    multiple of its ``record_every``, so that the fine samples fall on the uniform grid's sample times
+    whatever the switch time, in whole strides (a last, shorter stride is not recorded); then the
+    final sample."""
+    parts, first, start = [], 0, 0
+    for seg in segments:
+        head = min((-seg.k0) % seg.record_every, seg.n)
+        count = (seg.n - head) // seg.record_every
+        parts.append(((start if one_loop else 0) + head, seg.record_every, count, first))
+        first += count
+        start += seg.n
+    size = first + 1  # and the final sample
+    if one_loop:
+        return [Recorder(tuple(parts), start, size)]
+    last = len(segments) - 1
+    return [
+        Recorder((p,), seg.n if i == last else None, size) for i, (p, seg) in enumerate(zip(parts, segments))
+    ]
 
 
 def scan_segment(body: Body, carry: RolloutCarry, ks, checkpoint: bool = False):
@@ -322,30 +355,6 @@ def window_metrics(carry: RolloutCarry, effort_weight: float = 0.0, weight: floa
     return Metrics(carry.max_abs_e1, carry.max_abs_ftilde, fit, bad)
 
 
-def finish_metrics(
-    stepper,
-    carry: RolloutCarry,
-    t_end,
-    h_last,
-    reduce: Callable | None = None,
-    effort_weight: float = 0.0,
-    weight: float = 1.0,
-):
-    """Add the final sample (t = duration, weight ``h_last``) to the maxima (and to ``reduce``'s
-    accumulator, if given) of a scan that ended at the last step (trace mode), and compute
-    :func:`window_metrics`. Returns (Metrics, the final sample, the accumulator)."""
-    x = carry.x
-    sig = stepper.signals(t_end, x)
-    me1 = jnp.maximum(carry.max_abs_e1, jnp.abs(sig.e1))
-    mft = jnp.maximum(carry.max_abs_ftilde, jnp.abs(sig.ftilde))
-    acc = carry.acc if reduce is None else reduce(carry.acc, sig, True, h_last)
-    effort = None if carry.effort is None else carry.effort + h_last * sig.tau**2
-    metrics = window_metrics(
-        carry._replace(max_abs_e1=me1, max_abs_ftilde=mft, effort=effort), effort_weight, weight
-    )
-    return metrics, (t_end, x.phi, x.dphi, sig), acc
-
-
 def initial_carry(
     gains, x0: ClosedLoopState, sim: SimSettings, acc_like: int = 0, effort: bool = False
 ) -> RolloutCarry:
@@ -376,12 +385,6 @@ def _start(gains, plant, task, ctrl, sim, record):
     return [(seg, steppers[seg.integrator]) for seg in segments], x0.phi.dtype, carry
 
 
-def _t_end(segments, dtype):
-    """t = duration, the end of the last segment (on its own grid), and that segment's step."""
-    last = segments[-1][0]
-    return jnp.asarray((last.k0 + last.n) * last.h, dtype), last.h
-
-
 def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings) -> Metrics:
     """Integrate 0 → duration on :func:`time_grid` and return the window maxima, fitness (eq. 40) and
     ``diverged``.
@@ -409,48 +412,37 @@ def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller,
 def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings):
     """Integrate and record (t, φ, φ̇, Signals) at the grid times whose index on their segment's grid is
     a multiple of its ``record_every`` (about every ``sim.record_every·dt`` seconds, on the uniform
-    run's sample times where the segment's step divides that interval), and at the end.
+    run's sample times where the segment's step divides that interval), and at the end
+    (:func:`recorders`).
 
     Returns ``(Trace, Metrics)``; the metrics are computed from every step, exactly as in
-    :func:`rollout_metrics`, not from the recorded samples. ``tau_rms`` is the time-weighted RMS over
-    every grid time. A sampled controller runs :func:`jaxuw.sim.sampled.rollout_trace`.
+    :func:`rollout_metrics` (the same loop, with records), not from the recorded samples. ``tau_rms``
+    is the time-weighted RMS over every grid time. A sampled controller runs
+    :func:`jaxuw.sim.sampled.rollout_trace`.
     """
     if ctrl.sampled:
         return sampled.rollout_trace(gains, plant, task, ctrl, sim)
     segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=True)
-    parts = []
-    for seg, stepper in segments:
-        body = make_body(stepper, seg, sim, dtype, record=True, reduce=torque_statistics)
-        every = seg.record_every
-
-        def chunk(carry, k0, body=body, every=every):
-            carry, rec = scan_segment(body, carry, k0 + jnp.arange(every, dtype=jnp.int32))
-            return carry, jax.tree_util.tree_map(lambda r: r[0], rec)
-
-        # record at the segment's own multiples of `every` (global grid indices), so that the fine
-        # samples fall on the uniform grid's sample times whatever the switch time
-        head = min((-seg.k0) % every, seg.n)
-        if head:
-            carry, _ = scan_segment(body, carry, jnp.arange(head, dtype=jnp.int32))
-        n_chunks, rem = divmod(seg.n - head, every)
-        carry = carry._replace(table=body.initial_table(jnp.asarray(head, jnp.int32)))  # this stepper's table
-        carry, recs = jax.lax.scan(chunk, carry, head + jnp.arange(n_chunks, dtype=jnp.int32) * every)
-        parts.append(recs)
-        if rem:
-            carry, _ = scan_segment(body, carry, head + n_chunks * every + jnp.arange(rem, dtype=jnp.int32))
-    t_end, h_last = _t_end(segments, dtype)
-    metrics, last, (peak, sumsq) = finish_metrics(
-        stepper,
-        carry,
-        t_end,
-        h_last,
-        torque_statistics,
-        task.effort_weight,
-        window_weight([seg for seg, _ in segments]),
-    )
-    t, phi, dphi, sigs = jax.tree_util.tree_map(lambda l, *r: jnp.concatenate([*r, l[None]]), last, *parts)
-    total = sum(seg.n * seg.h for seg, _ in segments) + h_last
-    return Trace(t, phi, dphi, sigs, peak, rms(sumsq, total)), metrics
+    segs = [seg for seg, _ in segments]
+    effort = (task.effort_weight, window_weight(segs))
+    one = switched_stepper(gains, plant, task, ctrl, sim, segs)
+    stepper = one or segments[0][1]
+    shapes = jax.eval_shape(lambda x: (x.phi[0], x.phi, x.dphi, stepper.signals(0.0, x)), carry.x)
+    size = recorders(segs, one_loop=True)[0].size
+    carry = carry._replace(trace=depend_on_gains(gains, empty_trace(shapes, size)))
+    if one is not None:  # one loop over every segment: XLA compiles the step once
+        body, n = make_switched_body(one, segs, sim, dtype, record=True, reduce=torque_statistics)
+        carry, _ = scan_segment(body, carry, jnp.arange(n + 1, dtype=jnp.int32))  # + the final sample
+    else:
+        recs = recorders(segs, one_loop=False)
+        for i, (seg, stepper) in enumerate(segments):
+            final = i == len(segments) - 1  # the last segment's scan ends with the final sample
+            body = make_body(stepper, seg, sim, dtype, recs[i], torque_statistics, final)
+            carry, _ = scan_segment(body, carry, jnp.arange(seg.n + final, dtype=jnp.int32))
+    t, phi, dphi, sigs = records(carry.trace, shapes)
+    peak, sumsq = carry.acc
+    total = sum(seg.n * seg.h for seg in segs) + segs[-1].h
+    return Trace(t, phi, dphi, sigs, peak, rms(sumsq, total)), window_metrics(carry, *effort)
 
 
 # ctrl and sim are pytrees: their numbers that fix no shape or code path (the nominal model's

@@ -49,7 +49,7 @@ from jaxuw.sim.closed_loop import (
     pd_signals,
 )
 from jaxuw.sim.integrators import INTEGRATORS
-from jaxuw.sim.metrics import Metrics, Trace, fitness, is_bad, rms
+from jaxuw.sim.metrics import Metrics, Recorder, Trace, empty_trace, fitness, is_bad, records, rms
 
 
 class SampleGrid(NamedTuple):
@@ -78,7 +78,7 @@ class SampledCarry(NamedTuple):
     """The scan's carry: the true plant state and the controller's state at t_k, the torques waiting
     in the delay line (``None`` without delay), the sticky divergence flag, the window maxima, the
     window's Σ τ² (the effort term), the run's torque peak and Σ τ², the count of samples at the limit,
-    and a reducer's accumulator."""
+    a reducer's accumulator and trace mode's record buffers (``None`` in metrics mode)."""
 
     x: ClosedLoopState
     queue: Any
@@ -90,6 +90,7 @@ class SampledCarry(NamedTuple):
     tau_sumsq: jnp.ndarray
     at_limit: jnp.ndarray
     acc: Any = ()
+    trace: Any = None
 
 
 class Sample(NamedTuple):
@@ -210,13 +211,14 @@ class SampledLoop:
             tuple(zeros for _ in range(acc_like)),
         )
 
-    def body(self, reduce: Callable | None = None, record: bool = False, final: bool = False):
+    def body(self, reduce: Callable | None = None, record: Recorder | None = None, final: bool = False):
         """The scan body over sample numbers k: one sample, the metrics' updates, the plant to t_{k+1}.
         ``reduce(acc, signals, in_window)`` folds each sample into the carry's accumulator; ``record``
-        outputs (t_k, φ, φ̇, Signals). ``final``: the scan runs to k = K, the final sample t_K = duration,
-        whose signals count in the window's maxima and the reducer, but whose torque is never applied
-        (not in the effort and torque statistics) and whose plant step is not checked (the carry's
-        state after it is one period past the end)."""
+        (a :class:`~jaxuw.sim.metrics.Recorder`) writes (t_k, φ, φ̇, Signals) to the carry's buffers.
+        ``final``: the scan runs to k = K, the final sample t_K = duration, whose signals count in the
+        window's maxima, the reducer and the records, but whose torque is never applied (not in the
+        effort and torque statistics) and whose plant step is not checked (the carry's state after
+        it is one period past the end)."""
         k_window, max_speed, n = self.grid.k_window, self.sim.max_speed, self.grid.n
 
         def step(carry: SampledCarry, k):
@@ -232,7 +234,10 @@ class SampledLoop:
             acc = carry.acc if reduce is None else reduce(carry.acc, sig, inwin)
             phi, dphi = self.hold(k, carry.x.phi, carry.x.dphi, tau)
             x_new = ClosedLoopState(phi, dphi, s.ctrl_next)
-            out = (k.astype(self.dtype) * self.grid.ts, carry.x.phi, carry.x.dphi, sig) if record else None
+            trace = carry.trace
+            if record is not None:
+                t = k.astype(self.dtype) * self.grid.ts
+                trace = record.write(trace, k, (t, carry.x.phi, carry.x.dphi, sig))
             keep = (lambda new, old: jnp.where(applied, new, old)) if final else (lambda new, old: new)
             return SampledCarry(
                 x_new,
@@ -245,7 +250,8 @@ class SampledLoop:
                 keep(carry.tau_sumsq + tau * tau, carry.tau_sumsq),
                 keep(carry.at_limit + s.at_limit, carry.at_limit),
                 acc,
-            ), out
+                trace,
+            ), None
 
         return step
 
@@ -258,19 +264,6 @@ class SampledLoop:
             carry.max_abs_e1, carry.max_abs_ftilde, carry.diverged, effort, self.task.effort_weight
         )
         return Metrics(carry.max_abs_e1, carry.max_abs_ftilde, fit, bad)
-
-    def finish(self, carry: SampledCarry, reduce: Callable | None = None):
-        """The final sample t_K = duration after a scan that ended at sample K − 1 (trace mode): its
-        maxima and reducer (its torque is never applied), and :meth:`metrics`. Returns (Metrics, the
-        final record, the accumulator)."""
-        g = self.grid
-        k = jnp.asarray(g.n, jnp.int32)
-        sig = self.sample(k, carry.x, carry.queue).signals
-        me1 = jnp.maximum(carry.max_abs_e1, jnp.abs(sig.e1))
-        mft = jnp.maximum(carry.max_abs_ftilde, jnp.abs(sig.ftilde))
-        acc = carry.acc if reduce is None else reduce(carry.acc, sig, True)
-        metrics = self.metrics(carry._replace(max_abs_e1=me1, max_abs_ftilde=mft))
-        return metrics, (k.astype(self.dtype) * g.ts, carry.x.phi, carry.x.dphi, sig), acc
 
     def run(self, reduce: Callable | None = None, acc_like: int = 0, checkpoint: bool = False):
         """The whole loop in one ``lax.scan`` over k = 0 … K, the final sample its last iteration
@@ -289,21 +282,22 @@ def rollout_metrics(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimS
 
 
 def rollout_trace(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings):
-    """The sampled loop, recorded at every ``grid.record_every``-th sample and at t = duration. Returns
-    ``(Trace, Metrics)``; ``tau_peak``, ``tau_rms`` and ``tau_at_limit`` are over every sample (the
-    held torque's peak and RMS over [0, duration], and the samples whose command reached the limit)."""
+    """The sampled loop, recorded at every ``grid.record_every``-th sample (in whole strides) and at
+    t = duration. Returns ``(Trace, Metrics)``; ``tau_peak``, ``tau_rms`` and ``tau_at_limit`` are over
+    every sample (the held torque's peak and RMS over [0, duration], and the samples whose command
+    reached the limit)."""
     loop = SampledLoop(gains, plant, task, ctrl, sim)
     g = loop.grid
-    body, every = loop.body(record=True), g.record_every
-
-    def chunk(carry, k0):
-        carry, rec = jax.lax.scan(body, carry, k0 + jnp.arange(every, dtype=jnp.int32))
-        return carry, jax.tree_util.tree_map(lambda r: r[0], rec)
-
-    n_chunks, rem = divmod(g.n, every)
-    carry, recs = jax.lax.scan(chunk, loop.initial_carry(), jnp.arange(n_chunks, dtype=jnp.int32) * every)
-    if rem:
-        carry, _ = jax.lax.scan(body, carry, n_chunks * every + jnp.arange(rem, dtype=jnp.int32))
-    metrics, last, _ = loop.finish(carry)
-    t, phi, dphi, sigs = jax.tree_util.tree_map(lambda r, l: jnp.concatenate([r, l[None]]), recs, last)
-    return Trace(t, phi, dphi, sigs, carry.tau_peak, rms(carry.tau_sumsq, g.n), carry.at_limit), metrics
+    count = g.n // g.record_every
+    record = Recorder(((0, g.record_every, count, 0),), g.n, count + 1)
+    carry = loop.initial_carry()
+    k0 = jnp.asarray(0, jnp.int32)
+    shapes = jax.eval_shape(
+        lambda c: (c.x.phi[0], c.x.phi, c.x.dphi, loop.sample(k0, c.x, c.queue).signals), carry
+    )
+    carry = carry._replace(trace=depend_on_gains(gains, empty_trace(shapes, record.size)))
+    body = loop.body(record=record, final=True)
+    carry, _ = jax.lax.scan(body, carry, jnp.arange(g.n + 1, dtype=jnp.int32))
+    t, phi, dphi, sigs = records(carry.trace, shapes)
+    trace = Trace(t, phi, dphi, sigs, carry.tau_peak, rms(carry.tau_sumsq, g.n), carry.at_limit)
+    return trace, loop.metrics(carry)
