@@ -202,6 +202,7 @@ def test_a_failed_command_keeps_the_program_it_stored_in_the_compile_cache(tmp_p
     assert "No space left on device" in _one_line(r) and not (tmp_path / "run").exists()
     assert len(list(programs.iterdir())) == 1
     monkeypatch.setattr(IO, "_write", real)
+    compile_cache.forget()  # as the next process: from the file
     again = tune(small_config())
     assert (again.n_traces, again.n_loaded) == (0, 1)
 

@@ -197,10 +197,9 @@ def test_switched_step_equals_the_fixed_step(rng, store):
 
 
 def test_signals_alone_are_the_full_steps_signals(rng):
-    """``step.signals(t, x)`` (the final sample of a rollout: the first stage alone, so that tracing
-    skips the other six) gives bit for bit the signals at (t, x) of a full step ``step(t, x, h)``
-    (h > 0, so that a later stage's signals, at another state, would differ), fixed and switched,
-    each compiled on its own."""
+    """``step.signals(t, x)`` (the first stage alone, which shapes trace mode's records) gives bit for
+    bit the signals at (t, x) of a full step ``step(t, x, h)`` (h > 0, so that a later stage's
+    signals, at another state, would differ), fixed and switched, each compiled on its own."""
     ctrl = Controller()
     centres = jnp.asarray(rbf_centres(ctrl, 2))
     methods = ("rk4", ("srk4", "qsrk5"))

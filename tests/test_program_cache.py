@@ -30,9 +30,13 @@ SHORT = {
 def programs(tmp_path, monkeypatch):
     """The program cache in a folder of its own, and a jaxuw "source" no run has seen before: the
     evaluator's programs get a name of their own per source digest, so JAX's persistent cache cannot
-    serve them and the first evaluator compiles afresh (only fresh programs are stored)."""
+    serve them and the first evaluator compiles afresh (only fresh programs are stored); and no
+    program in memory yet."""
+    from collections import OrderedDict
+
     digest = os.urandom(32).hex()
     monkeypatch.setattr(compile_cache, "_PROGRAMS", str(tmp_path / "programs"))
+    monkeypatch.setattr(compile_cache, "_MEMORY", OrderedDict())
     monkeypatch.setattr(compile_cache, "source_digest", lambda: digest)
     return tmp_path / "programs"
 
@@ -42,13 +46,18 @@ def test_second_evaluator_loads_the_program_with_the_same_bits(programs):
     cfg = from_dict(SHORT)
     first = PopulationEvaluator(cfg, 4)
     assert (first.n_traces, first.n_loaded) == (1, 0)
-    assert len(list(programs.iterdir())) == 1
+    (entry,) = list(programs.iterdir())
+    compile_cache.forget()  # as a new process: from the file
     second = PopulationEvaluator(cfg, 4)
     assert (second.n_traces, second.n_loaded) == (0, 1)
     gains = GA.genes_to_gains(GENES, cfg.ga)
     a, b = first(gains), second(gains)
     for k in a:
         assert np.array_equal(a[k], b[k]), k  # the same program: the same bits
+    # in the same process the program comes from memory: the file is not read again
+    entry.unlink()
+    third = PopulationEvaluator(cfg, 4)
+    assert (third.n_traces, third.n_loaded) == (0, 1) and third._compiled[4] is second._compiled[4]
     # anything the program is built from is in the key: another controller setting misses
     other = from_dict({**SHORT, "controller": {"mc_offset": 2.5}})
     third = PopulationEvaluator(other, 4)
@@ -61,6 +70,7 @@ def test_a_broken_entry_is_rebuilt_and_a_failed_write_is_not_an_error(programs, 
     PopulationEvaluator(cfg, 4)
     (entry,) = list(programs.iterdir())
     entry.write_bytes(b"not a program")
+    compile_cache.forget()  # as a new process: from the file
     again = PopulationEvaluator(cfg, 4)
     assert (again.n_traces, again.n_loaded) == (1, 0)  # dropped, built again
     assert not entry.exists()  # (JAX's cache served the rebuild, so it is not stored again)
@@ -164,6 +174,7 @@ def test_a_damaged_entry_fails_its_checksum_and_is_never_unpickled(programs, mon
     unpickled = []
     real = compile_cache.pickle.loads
     monkeypatch.setattr(compile_cache.pickle, "loads", lambda b: unpickled.append(1) or real(b))
+    compile_cache.forget()  # as a new process: from the file
     again = PopulationEvaluator(cfg, 4)
     assert (again.n_traces, again.n_loaded) == (1, 0) and not entry.exists() and not unpickled
     assert "failed its checksum" in capsys.readouterr().err

@@ -22,6 +22,9 @@ does not (it never changes a caller's global JAX settings), so in your own proce
   deleted and the program built again (it is stored again only when XLA compiled it afresh, see
   :func:`compile_fresh`); a failed write (a full disk) only costs the next run the compilation.
   Single-process runs only (a ``jax.distributed`` run traces every program, without the program cache).
+  The programs a process built or loaded stay in its memory too (the last :data:`IN_MEMORY`): a
+  second evaluator of the same problem in one process (a resumed run, a notebook's next call) takes
+  its program from there, without reading the file again.
 
 **Integrity and safety.** Each program file starts with the SHA-256 of its contents, checked before
 anything of it is unpickled or loaded: a damaged or truncated entry is deleted with a one-line note
@@ -52,6 +55,7 @@ import stat
 import sys
 import threading
 import zlib
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -64,6 +68,9 @@ DEFAULT_MAX_MB = 2048.0
 MAX_MB_ENV = "JAXUW_CACHE_MAX_MB"
 _LIMIT_MB: float | None = None  # [evaluator] cache_max_mb, set by set_limit
 _MAGIC = b"jaxuw-program-1\n"
+#: how many programs a process keeps in memory, most recently used first (:func:`load_program`)
+IN_MEMORY = 32
+_MEMORY: OrderedDict = OrderedDict()  # key -> the compiled program
 _NOTED: set = set()
 
 
@@ -273,14 +280,30 @@ def key_for(devices: Sequence[Any], *parts: Any) -> str | None:
 
 def build(key: str | None, devices: Sequence[Any], lower: Callable[[], Any]):
     """``(program, loaded)``: the program stored under ``key``, else ``lower().compile()``, stored
-    under ``key`` when XLA compiled it afresh (:func:`compile_fresh`)."""
+    under ``key`` when XLA compiled it afresh (:func:`compile_fresh`) and kept in memory."""
     program = load_program(key, devices)
     if program is not None:
         return program, True
     program, fresh = compile_fresh(lower())
     if fresh:
         store_program(key, program)
+    _remember(key, program)
     return program, False
+
+
+def _remember(key: str | None, program) -> None:
+    if key is None or _PROGRAMS is None:
+        return
+    _MEMORY[key] = program
+    _MEMORY.move_to_end(key)
+    while len(_MEMORY) > IN_MEMORY:
+        _MEMORY.popitem(last=False)
+
+
+def forget() -> None:
+    """Drop the programs this process keeps in memory (the files stay): the next lookup reads the
+    folder."""
+    _MEMORY.clear()
 
 
 def program_name(base: str) -> str:
@@ -295,6 +318,9 @@ def load_program(key: str | None, devices: Sequence[Any]):
     loadable: then the caller builds it)."""
     if _PROGRAMS is None or key is None:
         return None
+    if key in _MEMORY:  # built or loaded by this process (the key includes the devices)
+        _MEMORY.move_to_end(key)
+        return _MEMORY[key]
     path = os.path.join(_PROGRAMS, key + ".pkl")
     try:
         with open(path, "rb") as fh:
@@ -314,9 +340,11 @@ def load_program(key: str | None, devices: Sequence[Any]):
         payload, in_tree, out_tree = pickle.loads(zlib.decompress(data[head:]))
         from jax.experimental import serialize_executable
 
-        return serialize_executable.deserialize_and_load(
+        program = serialize_executable.deserialize_and_load(
             payload, in_tree, out_tree, execution_devices=list(devices)
         )
+        _remember(key, program)
+        return program
     except FileNotFoundError:
         return None
     except Exception:  # written by another jaxlib, truncated by hand, …: drop it, the caller rebuilds it
@@ -416,7 +444,9 @@ def info(root: str | None = None) -> dict[str, Any]:
 
 
 def clear(root: str | None = None) -> dict[str, int]:
-    """``jaxuw cache clear``: delete everything in the folder (the folder stays). Returns what went."""
+    """``jaxuw cache clear``: delete everything in the folder (the folder stays) and forget the
+    programs in memory. Returns what went."""
+    forget()
     root = root or cache_dir()
     entries = _entries(root) if os.path.isdir(root) else []
     for name in os.listdir(root) if os.path.isdir(root) else []:
