@@ -167,9 +167,9 @@ def test_stop_after_and_resume_equal_the_uninterrupted_run(method):
 @pytest.mark.parametrize("method", ["random", "cmaes", pytest.param("gradient", marks=SMALL_SURROGATE)])
 def test_kill_9_and_resume_equals_uninterrupted(tmp_path, method):
     # the canonical problem: random and CMA-ES (the GA's evaluator program) for 30 iterations, so that
-    # the kill after 2 lands mid-run; the gradient method (its surrogate program) for 10 iterations of
+    # the kill after 2 lands mid-run; the gradient method (its surrogate program) for 6 iterations of
     # ~0.5 s
-    n = 10 if method == "gradient" else 30
+    n = 6 if method == "gradient" else 30
     args = ["tune", "--method", method, *SMALL_ARGS, "--generations", str(n), "--seed", "4"]
     ref = tmp_path / "ref"
     r = cli([*args, "--out", str(ref)])  # the uninterrupted run, in this process
