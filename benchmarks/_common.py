@@ -1,9 +1,12 @@
 """Shared helpers of the benchmark scripts: machine description and JSON output."""
 
+import contextlib
 import json
 import os
 import platform
+import subprocess
 import sys
+import tempfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:  # so that `tests.numpy_twin` (the one NumPy twin) is importable
@@ -82,3 +85,25 @@ def alternate_workers(procs, batches, repeat):
         p.stdin.close()
         p.wait()
     return times
+
+
+@contextlib.contextmanager
+def baseline_tree(rev: str, prog: str):
+    """A detached git worktree of ``rev`` in a temporary folder, for the duration of the block (one
+    line and exit 1 when it cannot be checked out). Yields (the worktree, the temporary folder)."""
+    tmp = tempfile.mkdtemp(prefix=f"jaxuw-{prog}-")
+    base = os.path.join(tmp, "baseline")
+    try:
+        subprocess.run(
+            ["git", "worktree", "add", "--detach", base, rev],
+            cwd=ROOT,
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+    except (OSError, subprocess.CalledProcessError) as exc:
+        sys.exit(f"{prog}: error: cannot check out {rev!r} ({exc})")
+    try:
+        yield base, tmp
+    finally:
+        subprocess.run(["git", "worktree", "remove", "--force", base], cwd=ROOT, capture_output=True)

@@ -24,7 +24,6 @@ import json
 import os
 import subprocess
 import sys
-import tempfile
 
 import _common
 
@@ -97,20 +96,8 @@ def main():
     args = ap.parse_args()
     import numpy as np
 
-    tmp = tempfile.mkdtemp(prefix="jaxuw-compile-")
-    base = os.path.join(tmp, "baseline")
-    try:
-        subprocess.run(
-            ["git", "worktree", "add", "--detach", base, args.baseline],
-            cwd=_common.ROOT,
-            check=True,
-            capture_output=True,
-            text=True,
-        )
-    except (OSError, subprocess.CalledProcessError) as exc:
-        sys.exit(f"compile_time: error: cannot check out {args.baseline!r} ({exc})")
-    trees = {"this": _common.ROOT, args.baseline: base}
-    try:
+    with _common.baseline_tree(args.baseline, "compile_time") as (base, _):
+        trees = {"this": _common.ROOT, args.baseline: base}
         rows = {name: [] for name in trees}
         for _ in range(args.rounds):
             for name, tree in trees.items():
@@ -140,8 +127,6 @@ def main():
             args.json,
             {"cases": result, "baseline": args.baseline, "rounds": args.rounds},
         )
-    finally:
-        subprocess.run(["git", "worktree", "remove", "--force", base], cwd=_common.ROOT, capture_output=True)
 
 
 if __name__ == "__main__":

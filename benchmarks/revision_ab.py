@@ -112,20 +112,8 @@ def main():
         return worker(args)
     import numpy as np
 
-    tmp = tempfile.mkdtemp(prefix="jaxuw-ab-")
-    base = os.path.join(tmp, "baseline")
-    try:
-        subprocess.run(
-            ["git", "worktree", "add", "--detach", base, args.baseline],
-            cwd=_common.ROOT,
-            check=True,
-            capture_output=True,
-            text=True,
-        )
-    except (OSError, subprocess.CalledProcessError) as exc:
-        sys.exit(f"revision_ab: error: cannot check out {args.baseline!r} ({exc})")
-    trees = {"this": _common.ROOT, args.baseline: base}
-    try:
+    with _common.baseline_tree(args.baseline, "revision_ab") as (base, tmp):
+        trees = {"this": _common.ROOT, args.baseline: base}
         batches = [int(x) for x in args.batches.split(",")]
         cmd = [
             sys.executable,
@@ -200,8 +188,6 @@ def main():
                 "repeat": args.repeat,
             },
         )
-    finally:
-        subprocess.run(["git", "worktree", "remove", "--force", base], cwd=_common.ROOT, capture_output=True)
 
 
 if __name__ == "__main__":

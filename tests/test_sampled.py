@@ -95,9 +95,13 @@ def test_one_sample_updates_the_weights_and_the_observer_by_one_euler_step(tau_m
     np.testing.assert_array_equal(np.asarray(s.at_limit), np.zeros(2) if tau_max is None else np.ones(2))
 
 
+#: the sampled loop three tests below share (its programs compiled once): 1 kHz, torque limits, noise
+LIMITED = {"rate_hz": 1000.0, "actuators": Actuators((20.0, 8.0)), "sensors": NOISY}
+
+
 @pytest.mark.slow
 def test_the_torque_limit_holds_and_is_counted():
-    cfg = _cfg(rate_hz=1000.0, actuators=Actuators((20.0, 8.0)), sensors=NOISY)
+    cfg = _cfg(**LIMITED)
     res = _run(cfg, trace=True)
     assert np.all(np.abs(res.trace["tau"]) <= np.array([20.0, 8.0]))
     assert np.all(np.array(res.metrics["tau_peak"]) <= np.array([20.0, 8.0]))
@@ -150,7 +154,7 @@ def test_noise_seeds_fix_the_run_and_a_vmap_over_seeds_equals_single_runs():
 @pytest.mark.slow
 def test_vmap_over_gains_equals_single_rollouts(rng):
     gains = random_gains(rng, 3)
-    cfg = _cfg(rate_hz=2000.0, actuators=Actuators((60.0, 30.0)), sensors=NOISY)
+    cfg = _cfg(**LIMITED)
     batch = jaxuw.evaluate(gains, config=cfg)
     for i in range(3):
         gi = jaxuw.Gains(*(np.asarray(v)[i] for v in gains))
@@ -203,7 +207,7 @@ def test_the_effort_term_adds_the_window_rms_torque():
 
 @pytest.mark.slow
 def test_the_pd_baseline_runs_under_the_same_rate_limits_and_sensors():
-    cfg = _cfg(rate_hz=1000.0, actuators=Actuators((20.0, 8.0)), sensors=NOISY)
+    cfg = _cfg(**LIMITED)
     pd = _run(cfg, PDGains(), trace=True)
     assert pd.config.controller.rate_hz == 1000.0 and pd.config.controller.kind == "pd"
     assert (
