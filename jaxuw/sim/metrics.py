@@ -10,7 +10,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxuw.sim.closed_loop import ClosedLoopState, Signals
+from jaxuw.sim.closed_loop import ClosedLoopState, Signals, depend_on_gains
 
 
 class Metrics(NamedTuple):
@@ -66,12 +66,35 @@ class Recorder(NamedTuple):
         return jax.lax.dynamic_update_index_in_dim(buffer, row, self.slot(k), 0)
 
 
-def empty_trace(sample_shapes, size: int):
+def recorders(grids, one_loop: bool) -> list:
+    """The :class:`Recorder` of a loop over the grids ``grids`` = [(k0, steps, record_every), …]
+    (``one_loop``: one, over the global iteration numbers 0 … Σ steps) or of each grid's own loop
+    (over its own steps; the last holds the final sample). A grid records the steps whose index on
+    its own grid (k0 + k) is a multiple of its ``record_every`` (so that a fine segment's samples fall
+    on the uniform grid's sample times whatever the switch time), in whole strides (a last, shorter
+    stride is not recorded); then the final sample."""
+    parts, first, start = [], 0, 0
+    for k0, n, every in grids:
+        head = min((-k0) % every, n)
+        count = (n - head) // every
+        parts.append(((start if one_loop else 0) + head, every, count, first))
+        first += count
+        start += n
+    size = first + 1  # and the final sample
+    if one_loop:
+        return [Recorder(tuple(parts), start, size)]
+    last = len(grids) - 1
+    return [Recorder((p,), g[1] if i == last else None, size) for i, (p, g) in enumerate(zip(parts, grids))]
+
+
+def empty_trace(gains, sample_shapes, size: int):
     """A zero buffer of ``size`` + 1 rows (the last the drop row) for samples shaped like
     ``sample_shapes`` (a tree of ``jax.ShapeDtypeStruct`` of one dtype, :func:`jax.eval_shape` of one
-    sample)."""
+    sample), depending on the gains like every carried leaf
+    (:func:`~jaxuw.sim.closed_loop.depend_on_gains`)."""
     leaves = jax.tree_util.tree_leaves(sample_shapes)
-    return jnp.zeros((size + 1, sum(math.prod(a.shape) for a in leaves)), leaves[0].dtype)
+    zeros = jnp.zeros((size + 1, sum(math.prod(a.shape) for a in leaves)), leaves[0].dtype)
+    return depend_on_gains(gains, zeros)
 
 
 def records(buffer, sample_shapes):

@@ -35,7 +35,7 @@ from jaxuw.sim.closed_loop import (
     initial_state,
 )
 from jaxuw.sim.integrators import GenericStepper
-from jaxuw.sim.metrics import Metrics, Recorder, Trace, empty_trace, fitness, is_bad, records, rms
+from jaxuw.sim.metrics import Metrics, Recorder, Trace, empty_trace, fitness, is_bad, recorders, records, rms
 from jaxuw.sim.tableau import TABLEAUX
 
 
@@ -287,42 +287,24 @@ def switched_stepper(gains, plant, task, ctrl, sim: SimSettings, segments):
 
 
 def make_switched_body(
-    stepper, segments, sim: SimSettings, dtype, record: bool = False, reduce: Callable | None = None
+    stepper, segments, sim: SimSettings, dtype, record: Recorder | None = None, reduce: Callable | None = None
 ):
     """The :class:`Body` of the whole multirate grid as one loop (a switched ``stepper``): the window
     maxima are those of the last segment's in-window steps and the final sample (the others have
-    none: checked); ``record``: trace mode's records (:func:`recorders`). The values of one loop per
-    segment within rounding (tested to 1e-9). Returns (body, total steps n): scan the step numbers
-    0 … n, the last the final sample."""
+    none: checked); ``record``: trace mode's one-loop recorder (:func:`grid_recorders`). The values
+    of one loop per segment within rounding (tested to 1e-9). Returns (body, total steps n): scan the
+    step numbers 0 … n, the last the final sample."""
     if any(seg.k_window < seg.n for seg in segments[:-1]):
         raise ValueError("make_switched_body: only the last segment may hold window samples")
     clock, n, starts = switched_clock(segments, dtype)
     k_window = starts[-2] + min(segments[-1].k_window, segments[-1].n)
-    rec = recorders(segments, one_loop=True)[0] if record else None
-    return Body(stepper, clock, k_window, sim, rec, reduce, k_final=n), n
+    return Body(stepper, clock, k_window, sim, record, reduce, k_final=n), n
 
 
-def recorders(segments, one_loop: bool) -> list:
-    """Trace mode's :class:`~jaxuw.sim.metrics.Recorder` of the loop over ``segments`` (``one_loop``:
-    one, over the global step numbers 0 … n) or of each segment's loop (over its own steps; the last
-    holds the final sample). A segment records the steps whose index on its own grid (k0 + k) is a
-    multiple of its ``record_every``, so that the fine samples fall on the uniform grid's sample times
-    whatever the switch time, in whole strides (a last, shorter stride is not recorded); then the
-    final sample."""
-    parts, first, start = [], 0, 0
-    for seg in segments:
-        head = min((-seg.k0) % seg.record_every, seg.n)
-        count = (seg.n - head) // seg.record_every
-        parts.append(((start if one_loop else 0) + head, seg.record_every, count, first))
-        first += count
-        start += seg.n
-    size = first + 1  # and the final sample
-    if one_loop:
-        return [Recorder(tuple(parts), start, size)]
-    last = len(segments) - 1
-    return [
-        Recorder((p,), seg.n if i == last else None, size) for i, (p, seg) in enumerate(zip(parts, segments))
-    ]
+def grid_recorders(segments, one_loop: bool) -> list:
+    """Trace mode's recorders (:func:`~jaxuw.sim.metrics.recorders`) of ``segments``: one for the one
+    loop over all of them, or one per segment's loop."""
+    return recorders([(seg.k0, seg.n, seg.record_every) for seg in segments], one_loop)
 
 
 def scan_segment(body: Body, carry: RolloutCarry, ks, checkpoint: bool = False):
@@ -413,7 +395,7 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
     """Integrate and record (t, φ, φ̇, Signals) at the grid times whose index on their segment's grid is
     a multiple of its ``record_every`` (about every ``sim.record_every·dt`` seconds, on the uniform
     run's sample times where the segment's step divides that interval), and at the end
-    (:func:`recorders`).
+    (:func:`grid_recorders`).
 
     Returns ``(Trace, Metrics)``; the metrics are computed from every step, exactly as in
     :func:`rollout_metrics` (the same loop, with records), not from the recorded samples. ``tau_rms``
@@ -426,15 +408,14 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
     segs = [seg for seg, _ in segments]
     effort = (task.effort_weight, window_weight(segs))
     one = switched_stepper(gains, plant, task, ctrl, sim, segs)
-    stepper = one or segments[0][1]
-    shapes = jax.eval_shape(lambda x: (x.phi[0], x.phi, x.dphi, stepper.signals(0.0, x)), carry.x)
-    size = recorders(segs, one_loop=True)[0].size
-    carry = carry._replace(trace=depend_on_gains(gains, empty_trace(shapes, size)))
+    first = one or segments[0][1]
+    shapes = jax.eval_shape(lambda x: (x.phi[0], x.phi, x.dphi, first.signals(0.0, x)), carry.x)
+    recs = grid_recorders(segs, one_loop=one is not None)
+    carry = carry._replace(trace=empty_trace(gains, shapes, recs[0].size))
     if one is not None:  # one loop over every segment: XLA compiles the step once
-        body, n = make_switched_body(one, segs, sim, dtype, record=True, reduce=torque_statistics)
+        body, n = make_switched_body(one, segs, sim, dtype, recs[0], torque_statistics)
         carry, _ = scan_segment(body, carry, jnp.arange(n + 1, dtype=jnp.int32))  # + the final sample
     else:
-        recs = recorders(segs, one_loop=False)
         for i, (seg, stepper) in enumerate(segments):
             final = i == len(segments) - 1  # the last segment's scan ends with the final sample
             body = make_body(stepper, seg, sim, dtype, recs[i], torque_statistics, final)

@@ -49,7 +49,7 @@ from jaxuw.sim.closed_loop import (
     pd_signals,
 )
 from jaxuw.sim.integrators import INTEGRATORS
-from jaxuw.sim.metrics import Metrics, Recorder, Trace, empty_trace, fitness, is_bad, records, rms
+from jaxuw.sim.metrics import Metrics, Recorder, Trace, empty_trace, fitness, is_bad, recorders, records, rms
 
 
 class SampleGrid(NamedTuple):
@@ -288,14 +288,13 @@ def rollout_trace(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSet
     reached the limit)."""
     loop = SampledLoop(gains, plant, task, ctrl, sim)
     g = loop.grid
-    count = g.n // g.record_every
-    record = Recorder(((0, g.record_every, count, 0),), g.n, count + 1)
+    (record,) = recorders([(0, g.n, g.record_every)], one_loop=True)
     carry = loop.initial_carry()
     k0 = jnp.asarray(0, jnp.int32)
     shapes = jax.eval_shape(
         lambda c: (c.x.phi[0], c.x.phi, c.x.dphi, loop.sample(k0, c.x, c.queue).signals), carry
     )
-    carry = carry._replace(trace=depend_on_gains(gains, empty_trace(shapes, record.size)))
+    carry = carry._replace(trace=empty_trace(gains, shapes, record.size))
     body = loop.body(record=record, final=True)
     carry, _ = jax.lax.scan(body, carry, jnp.arange(g.n + 1, dtype=jnp.int32))
     t, phi, dphi, sigs = records(carry.trace, shapes)
