@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -170,6 +171,34 @@ def synthetic_trace(scale, n=500):
         "ftilde": np.full_like(tau, -1e-3) * np.sin(t)[:, None],
         "v_w": np.ones((n, 2)),
     }
+
+
+def test_one_layout_for_both_files_gives_matplotlibs_tight_png(tmp_path, monkeypatch):
+    """``_save`` lays a figure out once for its PNG and PDF: the PNG is, pixel for pixel, the one
+    ``savefig(bbox_inches="tight")`` gives (which lays the figure out and measures it again for each
+    file), and the PDF has that figure's page size, for a log-scale figure with a legend outside."""
+    import io
+
+    from PIL import Image
+
+    from jaxuw.report import plotting
+
+    figs = {}
+    monkeypatch.setattr(plotting, "_save", lambda fig, folder, stem: figs.setdefault(stem, fig) and [])
+    traces = {"tuned (this run)": synthetic_trace(1e-8), "paper-manual": synthetic_trace(1e-5)}
+    plotting.error_comparison(traces, str(tmp_path / "ref"), "errors", "GA vs manual")
+    ref = {}
+    for ext in ("png", "pdf"):
+        buf = io.BytesIO()
+        figs["errors"].savefig(buf, format=ext, dpi=plotting.DPI, bbox_inches="tight")
+        ref[ext] = buf.getvalue()
+    monkeypatch.undo()
+    png, pdf = plotting.error_comparison(traces, str(tmp_path / "one"), "errors", "GA vs manual")
+    ours, theirs = Image.open(png).convert("RGBA"), Image.open(io.BytesIO(ref["png"])).convert("RGBA")
+    assert ours.size == theirs.size and np.array_equal(np.asarray(ours), np.asarray(theirs))
+    media = lambda data: re.search(rb"MediaBox \[([^\]]*)\]", data).group(1)  # noqa: E731
+    with open(pdf, "rb") as fh:
+        assert media(fh.read()) == media(ref["pdf"])
 
 
 def test_figures_log_floor_legends_off_the_curves_and_plain_titles(tmp_path, monkeypatch):

@@ -2,7 +2,7 @@
 
 Two processes × 1 device run the same per-device program as one process × 2 devices, and their
 files are identical to it (bitwise); one process × 1 device agrees within 1e-6 relative (XLA compiles
-a per-device batch of 5 and of 3 differently; see test_sharding.py).
+a per-device batch of 8 and of 4 differently; see test_sharding.py).
 """
 
 import csv
@@ -30,6 +30,8 @@ GA_ARGS = [
     "5",
     "--generations",
     "4",
+    "--set",
+    "evaluator.adaptive_batch=false",  # one program per device count: these tests are not about sizes
     "--no-progress",
 ]
 
@@ -197,6 +199,8 @@ def test_a_signal_to_one_process_stops_every_process_at_one_generation(tmp_path)
         "30",
         "--seed",
         "3",
+        "--set",
+        "evaluator.adaptive_batch=false",
         "--no-progress",
     ]
     ref = tmp_path / "ref"

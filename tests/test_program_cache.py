@@ -14,7 +14,7 @@ from jaxuw.config import from_dict
 from jaxuw.opt import ga as GA
 from jaxuw.run import compile_cache
 from jaxuw.sim.evaluator import PopulationEvaluator
-from tests.conftest import ROOT, run_cli
+from tests.conftest import ROOT, cli, run_cli
 
 GENES = np.array([[1, 19, 470, 288, 29, 47, 27], [221, 230, 508, 197, 478, 378, 463], [511] * 7])
 #: a short task on the uniform 0.5-ms RK4 grid (the canonical problem's grid: the cheapest of the evaluator's
@@ -248,15 +248,18 @@ def test_writers_racing_on_one_entry_leave_a_sound_one(programs):
 
 
 @pytest.mark.slow
-def test_cli_cache_info_and_clear(tmp_path):
+def test_cli_cache_info_and_clear(tmp_path, monkeypatch):
+    """A CLI process fills its own cache folder; `jaxuw cache info` and `clear` (in this process, on
+    the same folder: their process test is test_faults.py's) count it and empty it."""
     env = {"JAXUW_CACHE_DIR": str(tmp_path / "cache")}
     assert (
         run_cli(["simulate", "--duration", "0.3", "--set", "task.eval_window=0.1"], env=env).returncode == 0
     )
-    r = run_cli(["cache", "info"], env=env)
+    monkeypatch.setenv("JAXUW_CACHE_DIR", env["JAXUW_CACHE_DIR"])
+    r = cli(["cache", "info"])
     assert r.returncode == 0 and str(tmp_path / "cache") in r.stdout and "jax entries" in r.stdout, r.stderr
     assert "jax entries  0 " not in r.stdout
-    r = run_cli(["cache", "clear"], env=env)
+    r = cli(["cache", "clear"])
     assert r.returncode == 0 and "cleared" in r.stdout
-    r = run_cli(["cache", "info"], env=env)
+    r = cli(["cache", "info"])
     assert "programs     0 " in r.stdout and "jax entries  0 " in r.stdout

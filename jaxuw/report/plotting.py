@@ -51,14 +51,30 @@ def _grid(ax):
     ax.grid(alpha=0.1, which="minor")
 
 
+#: the resolution of the PNG files (dots per inch) and the margin around a figure's artists (inches)
+DPI, PAD_INCHES = 130, 0.1
+
+
 def _save(fig, folder: str, stem: str) -> list[str]:
-    """``stem.png`` and ``stem.pdf`` in ``folder``, each written atomically."""
+    """``stem.png`` and ``stem.pdf`` in ``folder``, each written atomically, cropped to the figure's
+    artists plus :data:`PAD_INCHES` (``bbox_inches="tight"``).
+
+    The layout is made once, on the PNG's renderer, and both files are drawn from it: matplotlib
+    would otherwise run the constrained layout and the tight-box measurement again for each file,
+    two draws per file, which was most of a figure's time."""
     make_dirs(folder)
+    fig.dpi = DPI
+    renderer = fig.canvas.get_renderer()
+    with renderer._draw_disabled():
+        fig.draw(renderer)  # the constrained layout, once, without rasterising
+    with matplotlib.rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
+        fig.set_layout_engine(None)  # keep the positions it found (and no draw to redo it) for both files
+    bbox = fig.get_tightbbox(renderer).padded(PAD_INCHES)
     paths = []
     for ext in ("png", "pdf"):
         p = os.path.join(folder, f"{stem}.{ext}")
         buf = io.BytesIO()
-        fig.savefig(buf, format=ext, dpi=130, bbox_inches="tight")
+        fig.savefig(buf, format=ext, dpi=DPI, bbox_inches=bbox)
         atomic_write_bytes(p, buf.getvalue())
         paths.append(p)
     return paths
