@@ -1,4 +1,4 @@
-"""The benchmark scripts a user runs: each prints its help, and the rollout benchmark runs end to end.
+"""The benchmark scripts a user runs: each prints its help, and the rollout and start-up benchmarks run end to end.
 
 Each script runs in this process as ``python benchmarks/NAME.py ARGS`` would run it: its file executed
 as ``__main__`` with ``benchmarks/`` first on ``sys.path`` and ``ARGS`` in ``sys.argv``."""
@@ -37,7 +37,7 @@ def _run(script, *args):
 
 @pytest.mark.parametrize("script", SCRIPTS)
 def test_every_benchmark_has_help(script):
-    assert 1 <= len(SCRIPTS) <= 8
+    assert 1 <= len(SCRIPTS) <= 10
     code, out, err = _run(script, "--help")
     assert code == 0 and "usage:" in out, (script, err[-2000:])
 
@@ -48,3 +48,11 @@ def test_the_rollout_benchmark_runs(tmp_path):
     code, stdout, stderr = _run("rollout_walltime.py", "--duration", "12", "--devices", "1", "--json", out)
     assert code == 0, stderr[-2000:]
     assert "one 12-s rollout" in stdout and out.exists()
+
+
+@pytest.mark.slow  # three fresh processes
+def test_the_startup_benchmark_runs(tmp_path):
+    out = tmp_path / "startup.json"
+    code, stdout, stderr = _run("startup.py", "--rounds", "1", "--json", out)
+    assert code == 0, stderr[-2000:]
+    assert "jaxuw --version" in stdout and "ml_dtypes" in stdout and out.exists()
