@@ -64,12 +64,10 @@ def _save(fig, folder: str, stem: str) -> list[str]:
     two draws per file, which was most of a figure's time."""
     make_dirs(folder)
     fig.dpi = DPI
-    renderer = fig.canvas.get_renderer()
-    with renderer._draw_disabled():
-        fig.draw(renderer)  # the constrained layout, once, without rasterising
+    fig.draw_without_rendering()  # the constrained layout, once
     with matplotlib.rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
         fig.set_layout_engine(None)  # keep the positions it found (and no draw to redo it) for both files
-    bbox = fig.get_tightbbox(renderer).padded(PAD_INCHES)
+    bbox = fig.get_tightbbox().padded(PAD_INCHES)
     paths = []
     for ext in ("png", "pdf"):
         p = os.path.join(folder, f"{stem}.{ext}")
