@@ -122,27 +122,47 @@ def run_cli(args, cwd=None, timeout=600, env=None):
     )
 
 
-def kill_mid_run(args, out, generations=2):
-    """Start ``python -m jaxuw ARGS --out OUT`` and kill -9 it once its checkpoint holds ``generations``
-    generations (asserting that it was still running then)."""
+def signal_mid_run(args, out, sig, generations=2):
+    """Start ``python -m jaxuw ARGS --out OUT``, send it ``sig`` once its checkpoint holds
+    ``generations`` generations (asserting that it was still running then), at an arbitrary moment
+    within the next, and return ``(returncode, stdout, stderr)``. The process starts with SIGINT at
+    its default even where this one ignores it (a suite started in the background: a child inherits
+    an ignored SIGINT, and Python then leaves Ctrl-C ignored)."""
     import signal
     import subprocess
+    import time
+
+    import numpy as np
 
     from tests.test_tune import _wait_for_generations
 
     env = dict(os.environ)
     env.setdefault("JAXUW_CACHE_DIR", TEST_CACHE)
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "jaxuw", *args, "--out", str(out)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
-    )
-    assert _wait_for_generations(str(out), generations, proc), "run ended before it could be killed"
-    proc.send_signal(signal.SIGKILL)
-    proc.communicate(timeout=60)
-    assert proc.returncode == -9
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "jaxuw", *args, "--out", str(out)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert _wait_for_generations(str(out), generations, proc), "run ended before it could be signalled"
+    time.sleep(np.random.default_rng().uniform(0, 0.05))  # an arbitrary moment within a generation
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=60)
+    return proc.returncode, stdout, stderr
+
+
+def kill_mid_run(args, out, generations=2):
+    """Start ``python -m jaxuw ARGS --out OUT`` and kill -9 it once its checkpoint holds ``generations``
+    generations (:func:`signal_mid_run`)."""
+    import signal
+
+    code, _, stderr = signal_mid_run(args, out, signal.SIGKILL, generations)
+    assert code == -9, stderr
 
 
 # ---------------------------------------------------------------------------------------------------

@@ -5,8 +5,6 @@ import dataclasses
 import json
 import os
 import signal
-import subprocess
-import sys
 import time
 
 import jax
@@ -16,7 +14,7 @@ import pytest
 import jaxuw
 from jaxuw.config import from_dict
 from jaxuw.opt.tune import tune
-from tests.conftest import SMALL_ARGS, cli, copy_run, small_config
+from tests.conftest import SMALL_ARGS, cli, copy_run, signal_mid_run, small_config
 
 #: the canonical small problem (tests/conftest.py), under the names other test modules import
 small = small_config
@@ -205,17 +203,8 @@ def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, interrupt_refere
     uninterrupted run."""
     args, ref = interrupt_reference
     out = tmp_path / "cut"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "jaxuw", "tune", *args, "--out", str(out)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    assert _wait_for_generations(str(out), 2, proc), "run ended before it could be interrupted"
-    time.sleep(np.random.default_rng().uniform(0, 0.05))  # an arbitrary moment within a generation
-    proc.send_signal(sig)
-    stdout, err = proc.communicate(timeout=60)
-    assert proc.returncode == code and "best fitness" not in stdout, (proc.returncode, err)
+    returncode, stdout, err = signal_mid_run(["tune", *args], out, sig)
+    assert returncode == code and "best fitness" not in stdout, (returncode, err)
     if sig != signal.SIGKILL:
         assert "--resume" in err
     if sig == signal.SIGTERM:  # Slurm's stop: the running generation is finished and checkpointed first
