@@ -122,6 +122,29 @@ def run_cli(args, cwd=None, timeout=600, env=None):
     )
 
 
+def wait_for_generations(out, n, proc, timeout=120):
+    """Whether the run in ``out`` checkpointed ``n`` generations while ``proc`` was still running
+    (polled every 20 ms, for at most ``timeout`` seconds)."""
+    import time
+
+    import numpy as np
+
+    ck = os.path.join(out, "checkpoint.npz")
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if proc.poll() is not None:
+            return False
+        if os.path.exists(ck):
+            try:
+                with np.load(ck) as z:
+                    if len(z["populations"]) >= n:
+                        return True
+            except Exception:
+                pass
+        time.sleep(0.02)
+    return False
+
+
 def signal_mid_run(args, out, sig, generations=2):
     """Start ``python -m jaxuw ARGS --out OUT``, send it ``sig`` once its checkpoint holds
     ``generations`` generations (asserting that it was still running then), at an arbitrary moment
@@ -133,8 +156,6 @@ def signal_mid_run(args, out, sig, generations=2):
     import time
 
     import numpy as np
-
-    from tests.test_tune import _wait_for_generations
 
     env = dict(os.environ)
     env.setdefault("JAXUW_CACHE_DIR", TEST_CACHE)
@@ -149,7 +170,7 @@ def signal_mid_run(args, out, sig, generations=2):
         )
     finally:
         signal.signal(signal.SIGINT, previous)
-    assert _wait_for_generations(str(out), generations, proc), "run ended before it could be signalled"
+    assert wait_for_generations(str(out), generations, proc), "run ended before it could be signalled"
     time.sleep(np.random.default_rng().uniform(0, 0.05))  # an arbitrary moment within a generation
     proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=60)

@@ -15,7 +15,7 @@ import sys
 import numpy as np
 import pytest
 
-from tests.conftest import ROOT, cli
+from tests.conftest import ROOT, cli, wait_for_generations
 
 GA_ARGS = [
     "--duration",
@@ -182,8 +182,6 @@ def test_a_signal_to_one_process_stops_every_process_at_one_generation(tmp_path)
     import signal
     import time
 
-    from tests.test_tune import _wait_for_generations
-
     args = [
         "--duration",
         "2",
@@ -236,7 +234,7 @@ def test_a_signal_to_one_process_stops_every_process_at_one_generation(tmp_path)
         for i in range(2)
     ]
     try:
-        assert _wait_for_generations(str(cut), 2, procs[0], timeout=240), (
+        assert wait_for_generations(str(cut), 2, procs[0], timeout=240), (
             "run ended before it could be signalled"
         )
         time.sleep(0.05)

@@ -5,7 +5,6 @@ import dataclasses
 import json
 import os
 import signal
-import time
 
 import jax
 import numpy as np
@@ -163,23 +162,6 @@ def test_cli_run_directory(tmp_path, shared_runs):
     assert json.loads((again / "best.json").read_text()) == best
     assert read_history(os.path.join(out, "history.csv")) == read_history(again / "history.csv")
     assert not [p for p in names if p.endswith(".tmp")]
-
-
-def _wait_for_generations(out, n, proc, timeout=120):
-    ck = os.path.join(out, "checkpoint.npz")
-    t0 = time.time()
-    while time.time() - t0 < timeout:
-        if proc.poll() is not None:
-            return False
-        if os.path.exists(ck):
-            try:
-                with np.load(ck) as z:
-                    if len(z["populations"]) >= n:
-                        return True
-            except Exception:
-                pass
-        time.sleep(0.02)
-    return False
 
 
 # the canonical problem for 40 generations: the signal, sent after the first 2 checkpoints, lands mid-run
