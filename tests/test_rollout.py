@@ -11,9 +11,9 @@ import pytest
 import jaxuw
 from jaxuw.params import PAPER_GA, PAPER_MANUAL, Controller, Gains, Plant, SimSettings, Task
 from jaxuw.sim.kernel import FusedStepper
+from jaxuw.sim.loop import Body, initial_carry
 from jaxuw.sim.rollout import (
-    Body,
-    initial_carry,
+    Integrate,
     rollout_metrics,
     rollout_metrics_batch,
     rollout_metrics_jit,
@@ -36,7 +36,7 @@ FAST = SimSettings(
 @functools.cache
 def _final_state_program(integrator, duration=0.5):
     """x(duration) on the uniform grid of ``integrator`` as ONE compiled program for every step size: the
-    rollout's own step (:class:`~jaxuw.sim.rollout.Body` of the fused kernel, the time table carried
+    rollout's own step (:class:`~jaxuw.sim.loop.Body` of the fused kernel, the time table carried
     from step to step) in a loop of n = duration / h steps, h and n traced arguments."""
     task = as_arrays(Task(duration=duration, eval_window=duration), F64)
     sim = SimSettings(policy="uniform", integrator=integrator)
@@ -45,9 +45,9 @@ def _final_state_program(integrator, duration=0.5):
     def run(gains, h, n):
         stepper, x0 = step_and_initial_state(gains, PLANT, task, CTRL, sim, integrator)
         assert isinstance(stepper, FusedStepper)
-        body = Body(stepper, lambda k: (k.astype(h.dtype) * h, h, None), None, sim)
-        carry = initial_carry(gains, x0, sim)
-        carry = carry._replace(table=body.initial_table(jnp.int32(0)))
+        clock = lambda k: (k.astype(h.dtype) * h, h, None)  # noqa: E731
+        body = Body(Integrate(stepper, clock), clock, None, sim.max_speed)
+        carry = body.start(initial_carry(gains, x0, sim.max_speed), jnp.int32(0))
         carry = jax.lax.fori_loop(0, n, lambda k, c: body(c, k)[0], carry)
         return jnp.concatenate([carry.x.phi, carry.x.dphi])
 

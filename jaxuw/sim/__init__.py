@@ -1,4 +1,6 @@
-"""Simulation: the closed loop (:mod:`~jaxuw.sim.closed_loop`), Runge–Kutta rollouts (RK4, DP5, SRK4) on the step-size policy's
+"""Simulation: the closed loop (:mod:`~jaxuw.sim.closed_loop`), the one rollout loop of both clocks
+(:mod:`~jaxuw.sim.loop`, what it observes and reports: :mod:`~jaxuw.sim.metrics`), the sampled loop
+(:mod:`~jaxuw.sim.sampled`), Runge–Kutta rollouts (RK4, DP5, SRK4) on the step-size policy's
 grid with the fitness (:mod:`~jaxuw.sim.rollout`, the fused 2-link step :mod:`~jaxuw.sim.kernel`), the
 differentiable surrogate (:mod:`~jaxuw.sim.gradient`), ``simulate`` with validation and precision
 (:mod:`~jaxuw.sim.simulate`), the one batch evaluator and ``evaluate`` (:mod:`~jaxuw.sim.evaluator`),

@@ -18,17 +18,9 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from jaxuw.params import Controller, Plant, SimSettings, Task
-from jaxuw.sim.metrics import rms, tracking_weights
-from jaxuw.sim.rollout import (
-    Segment,
-    initial_carry,
-    make_body,
-    scan_segment,
-    step_and_initial_state,
-    uniform_grid,
-    window_metrics,
-    window_weight,
-)
+from jaxuw.sim.loop import effort_rms, initial_carry, scan, window_metrics
+from jaxuw.sim.metrics import tracking_weights
+from jaxuw.sim.rollout import Segment, make_body, step_and_initial_state, uniform_grid, window_weight
 from jaxuw.sim.sampled import SampledLoop
 
 
@@ -36,12 +28,12 @@ def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: Si
     """Returns ``(log F̃, Metrics)`` for one gain set; differentiable in ``gains`` (and the plant).
 
     Integrated on the uniform grid of ``sim.dt`` whatever ``sim.policy`` says (the surrogate sums
-    over every window step), with the rollouts' one scan body (:func:`~jaxuw.sim.rollout.make_body`)
+    over every window step), with the rollouts' one scan body (:class:`~jaxuw.sim.loop.Body`)
     and the p-sums as its reducer; a sampled controller on its sample grid
     (:class:`~jaxuw.sim.sampled.SampledLoop`: the quantisation passes no gradient, the torque limit
     none where it clips). With ``task.effort_weight > 0`` F̃ adds the effort term of the fitness."""
 
-    def p_sums(acc, sig, in_window, h=None):
+    def p_sums(acc, sig, in_window, h):
         se1, sft = acc
         return (
             se1 + jnp.where(in_window, (sig.e1 * sig.e1) ** (p / 2), 0.0),
@@ -50,25 +42,23 @@ def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: Si
 
     if ctrl.sampled:
         loop = SampledLoop(gains, plant, task, ctrl, sim)
-        metrics, carry, (se1, sft) = loop.run(p_sums, acc_like=2, checkpoint=True)
-        count = loop.grid.n - loop.grid.k_window + 1
-        effort = rms(carry.effort, max(loop.grid.n - loop.grid.k_window, 1))
+        metrics, carry, body = loop.run(p_sums, acc_like=2, checkpoint=True)
+        effort_weight = loop.effort_weight()
     else:
         stepper, x0 = step_and_initial_state(gains, plant, task, ctrl, sim)
         n, k_start = uniform_grid(task, sim)
         seg = Segment(0, sim.dt, n, k_start, 1)
         body = make_body(stepper, seg, sim, x0.phi.dtype, reduce=p_sums, final=True)
-        carry0 = initial_carry(gains, x0, sim, 2, effort=task.effort_weight > 0)
-        carry, _ = scan_segment(body, carry0, jnp.arange(n + 1, dtype=jnp.int32), checkpoint=True)
-        weight = window_weight([seg])
-        metrics, (se1, sft) = window_metrics(carry, task.effort_weight, weight), carry.acc
-        count = n - k_start + 1  # the window's steps and the final sample (as window_weight)
-        effort = None if carry.effort is None else rms(carry.effort, weight)
+        carry0 = initial_carry(gains, x0, sim.max_speed, 2, effort=task.effort_weight > 0)
+        carry, _ = scan(body, carry0, jnp.arange(n + 1, dtype=jnp.int32), checkpoint=True)
+        effort_weight = window_weight([seg])
+        metrics = window_metrics(carry, task.effort_weight, effort_weight)
+    (se1, sft), count = carry.acc, body.window_samples  # the window's samples, the final one included
     soft = jnp.sum(tracking_weights(metrics.max_abs_e1) * (se1 / count) ** (1 / p)) + jnp.sum(
         (sft / count) ** (1 / p)
     )
     if task.effort_weight > 0:
-        soft = soft + task.effort_weight * jnp.sum(effort)
+        soft = soft + task.effort_weight * jnp.sum(effort_rms(carry, effort_weight))
     return jnp.log(soft), metrics
 
 

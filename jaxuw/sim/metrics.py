@@ -109,6 +109,67 @@ def records(buffer, sample_shapes):
     return jax.tree_util.tree_unflatten(tree, out)
 
 
+class RunStats(NamedTuple):
+    """Trace mode's torque statistics over the whole run (every sample whose torque is applied)."""
+
+    tau_peak: jnp.ndarray  # (n,) max |τ_j|, N·m
+    tau_sumsq: jnp.ndarray  # (n,) Σ w τ_j² (w: the sample's step h, or 1 on the sample clock)
+    at_limit: jnp.ndarray | None  # (n,) samples whose command reached its limit (None: no limits)
+
+
+class Observed(NamedTuple):
+    """What a rollout has observed of its samples so far, carried by the loop (one type for both clocks,
+    :mod:`jaxuw.sim.loop`): the sticky divergence flag, the evaluation window's maxima and Σ w τ² (the
+    effort term of the fitness; ``None`` without one) and trace mode's :class:`RunStats` (``None`` in
+    metrics mode). A new objective term is a field here, its update in :func:`observe` and its
+    value in :class:`Metrics`."""
+
+    diverged: jnp.ndarray  # () bool
+    max_abs_e1: jnp.ndarray  # (n,) max |e1_j| over the window's samples so far, rad
+    max_abs_ftilde: jnp.ndarray  # (n,) max |f̃_T,j| over the window's samples so far, N·m
+    effort: jnp.ndarray | None = None  # (n,) Σ w τ_j² over the window's applied torques
+    run: RunStats | None = None
+
+
+def initial_observed(diverged, zeros, effort: bool = False, run: bool = False, at_limit: bool = False):
+    """Nothing observed yet: the flag ``diverged`` (x(0) itself may be bad), and every sum and maximum
+    ``zeros`` (shaped like φ); the effort sum if ``effort``, the run's statistics if ``run`` (with the
+    count at the limit if ``at_limit``)."""
+    stats = RunStats(zeros, zeros, zeros if at_limit else None) if run else None
+    return Observed(diverged, zeros, zeros, zeros if effort else None, stats)
+
+
+def observe(obs: Observed, sig, in_window, weight=None, applied=None, at_limit=None) -> Observed:
+    """Fold one sample's Signals ``sig`` into ``obs`` (the divergence flag apart: the loop's).
+
+    ``in_window``: whether the sample is in the evaluation window (``None``: no sample of this loop is);
+    ``weight``: the sample's weight w in the sums of squares (its step h; ``None``: 1); ``applied``:
+    whether its torque is applied (``None``: always; the sampled loop's final command is not), which
+    gates the effort and the run's statistics; ``at_limit``: the joints whose command reached the
+    limit (1.0 or 0.0), counted in the run's statistics."""
+    tau = sig.tau
+    sq = tau**2 if weight is None else weight * tau**2
+    me1, mft, effort = obs.max_abs_e1, obs.max_abs_ftilde, obs.effort
+    if in_window is not None:
+        me1 = jnp.where(in_window, jnp.maximum(me1, jnp.abs(sig.e1)), me1)
+        mft = jnp.where(in_window, jnp.maximum(mft, jnp.abs(sig.ftilde)), mft)
+        if effort is not None:
+            counts = in_window if applied is None else in_window & applied
+            effort = jnp.where(counts, effort + sq, effort)
+    run = obs.run
+    if run is not None:
+        keep = (lambda new, old: new) if applied is None else (lambda new, old: jnp.where(applied, new, old))
+        limit = run.at_limit
+        if limit is not None:
+            limit = keep(limit + at_limit, limit)
+        run = RunStats(
+            keep(jnp.maximum(run.tau_peak, jnp.abs(tau)), run.tau_peak),
+            keep(run.tau_sumsq + sq, run.tau_sumsq),
+            limit,
+        )
+    return Observed(obs.diverged, me1, mft, effort, run)
+
+
 def tracking_weights(e1):
     """w = (1, …, 1, 2), shaped like ``e1``: eq. 28's weights of the joints' tracking errors (the last
     joint's counts twice; eq. 40 for two links)."""

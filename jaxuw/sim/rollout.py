@@ -1,4 +1,5 @@
-"""Fixed-step integration of the closed loop with ``lax.scan`` (docs/MODEL.md §4), and the fitness (eq. 40).
+"""The continuous clock: fixed-step integration of the closed loop on the step-size policy's grid
+(docs/MODEL.md §4), rolled out by the one loop of :mod:`jaxuw.sim.loop`, and the fitness (eq. 40).
 
 Two single-instance modes, both pure and jit-able (``ctrl`` and ``sim`` static):
 
@@ -6,11 +7,13 @@ Two single-instance modes, both pure and jit-able (``ctrl`` and ``sim`` static):
   memory is O(1) in the duration. This is what the GA evaluates, ``vmap``-ed over a population.
 * :func:`rollout_trace` records a sample every ``sim.record_every·sim.dt`` seconds for plots.
 
-Samples are taken at the grid times t_k of :func:`time_grid`'s segments (the final state included); a sample is in
-the evaluation window when t_k ≥ duration − eval_window. The signals at t_k come from the first
-integrator stage, so they cost nothing extra. The final sample (t = duration) is the loop's last
-iteration, whose step is not taken, and trace mode writes its records into buffers the loop carries
-(:class:`~jaxuw.sim.metrics.Recorder`), so that a program holds one copy of the step.
+Samples are taken at the grid times t_k of :func:`time_grid`'s segments (the final state included); a
+sample is in the evaluation window when t_k ≥ duration − eval_window. The signals at t_k come from the
+first integrator stage, so they cost nothing extra. The loop's advance is :class:`Integrate`, one step
+of a fused (:mod:`jaxuw.sim.kernel`) or a generic Runge–Kutta stepper; the final sample (t = duration)
+is the loop's last iteration, whose step is not used, and trace mode writes its records into buffers
+the loop carries (:class:`~jaxuw.sim.metrics.Recorder`), so that a program holds one copy of the step.
+A sampled controller (``controller.rate_hz > 0``) runs the sample clock, :mod:`jaxuw.sim.sampled`.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -27,15 +30,10 @@ from jaxuw.control.controller import rbf_centres
 from jaxuw.model.task import prepare
 from jaxuw.params import Controller, Plant, SimSettings, Task
 from jaxuw.sim import kernel, sampled
-from jaxuw.sim.closed_loop import (
-    AnyGains,
-    ClosedLoopState,
-    closed_loop_derivative,
-    depend_on_gains,
-    initial_state,
-)
+from jaxuw.sim.closed_loop import AnyGains, closed_loop_derivative, initial_state
 from jaxuw.sim.integrators import GenericStepper
-from jaxuw.sim.metrics import Metrics, Recorder, Trace, empty_trace, fitness, is_bad, recorders, records, rms
+from jaxuw.sim.loop import Advance, Body, LoopCarry, initial_carry, scan, trace_of, window_metrics
+from jaxuw.sim.metrics import Metrics, Recorder, empty_trace, recorders
 from jaxuw.sim.tableau import TABLEAUX
 
 
@@ -92,22 +90,6 @@ def time_grid(task: Task, sim: SimSettings):
 def steps_per_rollout(task: Task, sim: SimSettings) -> int:
     """Total integrator steps of one rollout under ``sim.policy``."""
     return sum(seg.n for seg in time_grid(task, sim))
-
-
-class RolloutCarry(NamedTuple):
-    """The scan's carry: the closed loop's state, the sticky divergence flag, the window maxima, a
-    reducer's accumulator (``()`` without one), the next step's time table (``None`` for a
-    stepper without one), the window's Σ h τ² of the fitness's effort term (``None`` without one)
-    and trace mode's record buffers (t, φ, φ̇, Signals) (``None`` in metrics mode)."""
-
-    x: ClosedLoopState
-    diverged: jnp.ndarray
-    max_abs_e1: jnp.ndarray
-    max_abs_ftilde: jnp.ndarray
-    acc: Any = ()
-    table: Any = None
-    effort: Any = None
-    trace: Any = None
 
 
 def fused_applies(plant: Plant, ctrl: Controller, sim: SimSettings, methods) -> bool:
@@ -187,64 +169,26 @@ def switched_clock(segments, dtype):
     return clock, starts[-1], starts
 
 
-class Body:
-    """One scan step of a rollout: integrate, update the sticky divergence flag and the window maxima,
-    and fold the step's signals into the carry's accumulator with ``reduce(acc, sig, in_window, h)``.
+class Integrate:
+    """The continuous clock's advance (:class:`~jaxuw.sim.loop.Body`): one step of ``stepper`` from
+    (t_k, x) over h. A stepper with a time table gets its time functions from the carry, computed at
+    the end of the step before: a value that crosses the loop boundary is stored once, where one
+    computed inside the step would be recomputed by XLA in every fusion that reads it. The values are
+    the same."""
 
-    The one scan body of every rollout: metrics (``reduce=None``), trace (:func:`torque_statistics`,
-    and the samples written to the carry's buffers by ``record``, a :class:`~jaxuw.sim.metrics.Recorder`),
-    the gradient surrogate's p-sums (:mod:`jaxuw.sim.gradient`) and the multirate grid as one loop (a
-    :func:`switched_clock`). ``clock(k) -> (t, h, method)``;
-    samples of steps k ≥ ``k_window`` are in the evaluation window (``None``: none). Run it with
-    :func:`scan_segment`.
+    def __init__(self, stepper, clock: Callable):
+        self.stepper, self.clock = stepper, clock
 
-    A stepper with a time table gets its time functions from the carry, computed at the end of the
-    step before: a value that crosses the loop boundary is stored once, where one computed inside the
-    step would be recomputed by XLA in every fusion that reads it. The values are the same.
-
-    A carry with an ``effort`` sum (``task.effort_weight > 0``) adds h τ² of each window sample to it.
-
-    ``k_final``: the number of the iteration at t = duration, the final sample (scan the step numbers
-    up to and including it): its signals count like any window sample's, its step's state is not
-    checked for divergence, and the carry's state after it is not used (it is one step past the end).
-    ``None``: the scan ends at the last step (a segment before the last)."""
-
-    def __init__(
-        self,
-        stepper,
-        clock: Callable,
-        k_window: int | None,
-        sim: SimSettings,
-        record: Recorder | None = None,
-        reduce: Callable | None = None,
-        k_final: int | None = None,
-    ):
-        self.stepper, self.clock, self.k_window, self.max_speed = stepper, clock, k_window, sim.max_speed
-        self.record, self.reduce, self.k_final = record, reduce, k_final
-
-    def initial_table(self, k):
+    def table(self, k):
+        """The time table of step k (``None`` for a stepper without one)."""
         return self.stepper.time_table(*self.clock(k)) if self.stepper.has_time_table else None
 
-    def __call__(self, carry: RolloutCarry, k):
-        t, h, method = self.clock(k)
+    def start(self, carry: LoopCarry, k) -> LoopCarry:
+        return carry._replace(table=self.table(k))
+
+    def __call__(self, carry: LoopCarry, k, t, h, method) -> Advance:
         x_new, sig = self.stepper.step(t, carry.x, h, carry.table, method)
-        me1, mft, effort, inwin = carry.max_abs_e1, carry.max_abs_ftilde, carry.effort, False
-        if self.k_window is not None:
-            inwin = k >= self.k_window
-            me1 = jnp.where(inwin, jnp.maximum(me1, jnp.abs(sig.e1)), me1)
-            mft = jnp.where(inwin, jnp.maximum(mft, jnp.abs(sig.ftilde)), mft)
-            if effort is not None:
-                effort = jnp.where(inwin, effort + h * sig.tau**2, effort)
-        acc = carry.acc if self.reduce is None else self.reduce(carry.acc, sig, inwin, h)
-        trace = carry.trace
-        if self.record is not None:
-            trace = self.record.write(trace, k, (t, carry.x.phi, carry.x.dphi, sig))
-        blown_up = is_bad(x_new, self.max_speed)
-        if self.k_final is not None:  # the final sample's step goes past the end
-            blown_up = blown_up & (k < self.k_final)
-        bad = carry.diverged | blown_up
-        table = self.initial_table(k + 1)
-        return RolloutCarry(x_new, bad, me1, mft, acc, table, effort, trace), None
+        return Advance(x_new, sig, table=self.table(k + 1))
 
 
 def make_body(
@@ -256,14 +200,15 @@ def make_body(
     reduce: Callable | None = None,
     final: bool = False,
 ) -> Body:
-    """The :class:`Body` of one segment (its clock, its window); ``final``: the segment ends at
-    t = duration and its scan runs ``seg.n + 1`` iterations, the last the final sample."""
+    """The :class:`~jaxuw.sim.loop.Body` of one segment (its clock, its window); ``final``: the segment
+    ends at t = duration and its scan runs ``seg.n + 1`` iterations, the last the final sample."""
     last = seg.n if final else seg.n - 1  # the last iteration's step number
+    clock = segment_clock(seg, dtype)
     return Body(
-        stepper,
-        segment_clock(seg, dtype),
+        Integrate(stepper, clock),
+        clock,
         seg.k_window if seg.k_window <= last else None,
-        sim,
+        sim.max_speed,
         record,
         reduce,
         seg.n if final else None,
@@ -289,16 +234,16 @@ def switched_stepper(gains, plant, task, ctrl, sim: SimSettings, segments):
 def make_switched_body(
     stepper, segments, sim: SimSettings, dtype, record: Recorder | None = None, reduce: Callable | None = None
 ):
-    """The :class:`Body` of the whole multirate grid as one loop (a switched ``stepper``): the window
-    maxima are those of the last segment's in-window steps and the final sample (the others have
-    none: checked); ``record``: trace mode's one-loop recorder (:func:`grid_recorders`). The values
-    of one loop per segment within rounding (tested to 1e-9). Returns (body, total steps n): scan the
-    step numbers 0 … n, the last the final sample."""
+    """The :class:`~jaxuw.sim.loop.Body` of the whole multirate grid as one loop (a switched
+    ``stepper``): the window maxima are those of the last segment's in-window steps and the final
+    sample (the others have none: checked); ``record``: trace mode's one-loop recorder
+    (:func:`grid_recorders`). The values of one loop per segment within rounding (tested to 1e-9).
+    Returns (body, total steps n): scan the step numbers 0 … n, the last the final sample."""
     if any(seg.k_window < seg.n for seg in segments[:-1]):
         raise ValueError("make_switched_body: only the last segment may hold window samples")
     clock, n, starts = switched_clock(segments, dtype)
     k_window = starts[-2] + min(segments[-1].k_window, segments[-1].n)
-    return Body(stepper, clock, k_window, sim, record, reduce, k_final=n), n
+    return Body(Integrate(stepper, clock), clock, k_window, sim.max_speed, record, reduce, k_final=n), n
 
 
 def grid_recorders(segments, one_loop: bool) -> list:
@@ -307,51 +252,11 @@ def grid_recorders(segments, one_loop: bool) -> list:
     return recorders([(seg.k0, seg.n, seg.record_every) for seg in segments], one_loop)
 
 
-def scan_segment(body: Body, carry: RolloutCarry, ks, checkpoint: bool = False):
-    """``lax.scan(body, carry, ks)`` over the step numbers ``ks`` (a non-empty int32 range), with the
-    carry's time table set to that of the first step; ``checkpoint=True`` scans ``jax.checkpoint(body)``
-    (reverse mode stores only the carry per step)."""
-    fn = jax.checkpoint(body) if checkpoint else body
-    return jax.lax.scan(fn, carry._replace(table=body.initial_table(ks[0])), ks)
-
-
-def torque_statistics(acc, sig, in_window, h):
-    """Trace mode's reducer: the whole run's torque peak and time-weighted sum of squares (each sample
-    weighted by its step h: a time average, the plain mean on a uniform grid)."""
-    return jnp.maximum(acc[0], jnp.abs(sig.tau)), acc[1] + h * sig.tau**2
-
-
 def window_weight(segments) -> float:
     """Σ h over the evaluation window's samples (the last segment's window steps and the final sample):
     the denominator of the effort term's time-weighted RMS."""
     last = segments[-1]
     return (max(last.n - last.k_window, 0) + 1) * last.h
-
-
-def window_metrics(carry: RolloutCarry, effort_weight: float = 0.0, weight: float = 1.0) -> Metrics:
-    """The metrics of a carry whose maxima hold every window sample, the final one included: the
-    fitness, with ``effort_weight`` times the window's RMS torque (Σ h τ² / ``weight``)^½ where the
-    carry has an effort sum."""
-    effort = None if carry.effort is None else rms(carry.effort, weight)
-    fit, bad = fitness(carry.max_abs_e1, carry.max_abs_ftilde, carry.diverged, effort, effort_weight)
-    return Metrics(carry.max_abs_e1, carry.max_abs_ftilde, fit, bad)
-
-
-def initial_carry(
-    gains, x0: ClosedLoopState, sim: SimSettings, acc_like: int = 0, effort: bool = False
-) -> RolloutCarry:
-    """The carry at t = 0 with ``acc_like`` accumulators shaped like φ (zeros), and an effort sum (zeros)
-    if ``effort``; every carried leaf depends on the gains (:func:`~jaxuw.sim.closed_loop.depend_on_gains`)."""
-    x0, zeros = depend_on_gains(gains, (x0, jnp.zeros_like(x0.phi)))
-    return RolloutCarry(
-        x0,
-        is_bad(x0, sim.max_speed),
-        zeros,
-        zeros,
-        tuple(zeros for _ in range(acc_like)),
-        None,
-        zeros if effort else None,
-    )
 
 
 def _start(gains, plant, task, ctrl, sim, record):
@@ -363,8 +268,22 @@ def _start(gains, plant, task, ctrl, sim, record):
             steppers[seg.integrator], x0 = step_and_initial_state(
                 gains, plant, task, ctrl, sim, seg.integrator
             )
-    carry = initial_carry(gains, x0, sim, 2 if record else 0, effort=task.effort_weight > 0)
+    carry = initial_carry(gains, x0, sim.max_speed, effort=task.effort_weight > 0, run=record)
     return [(seg, steppers[seg.integrator]) for seg in segments], x0.phi.dtype, carry
+
+
+def _run(segments, carry, sim, dtype, one, recs=None):
+    """Scan ``carry`` over every segment: one loop with the switched stepper ``one`` (XLA compiles the
+    step once), else one loop per segment, the last ending with the final sample."""
+    segs = [seg for seg, _ in segments]
+    if one is not None:
+        body, n = make_switched_body(one, segs, sim, dtype, recs and recs[0])
+        return scan(body, carry, jnp.arange(n + 1, dtype=jnp.int32))[0]
+    for i, (seg, stepper) in enumerate(segments):
+        final = i == len(segments) - 1
+        body = make_body(stepper, seg, sim, dtype, recs and recs[i], final=final)
+        carry, _ = scan(body, carry, jnp.arange(seg.n + final, dtype=jnp.int32))
+    return carry
 
 
 def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings) -> Metrics:
@@ -378,17 +297,10 @@ def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller,
     if ctrl.sampled:
         return sampled.rollout_metrics(gains, plant, task, ctrl, sim)
     segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=False)
-    effort = (task.effort_weight, window_weight([seg for seg, _ in segments]))
-    one = switched_stepper(gains, plant, task, ctrl, sim, [seg for seg, _ in segments])
-    if one is not None:  # one loop over every segment: XLA compiles the step once
-        body, n = make_switched_body(one, [seg for seg, _ in segments], sim, dtype)
-        carry, _ = scan_segment(body, carry, jnp.arange(n + 1, dtype=jnp.int32))  # + the final sample
-        return window_metrics(carry, *effort)
-    for i, (seg, stepper) in enumerate(segments):
-        final = i == len(segments) - 1  # the last segment's scan ends with the final sample
-        body = make_body(stepper, seg, sim, dtype, final=final)
-        carry, _ = scan_segment(body, carry, jnp.arange(seg.n + final, dtype=jnp.int32))
-    return window_metrics(carry, *effort)
+    segs = [seg for seg, _ in segments]
+    one = switched_stepper(gains, plant, task, ctrl, sim, segs)
+    carry = _run(segments, carry, sim, dtype, one)
+    return window_metrics(carry, task.effort_weight, window_weight(segs))
 
 
 def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings):
@@ -406,24 +318,14 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
         return sampled.rollout_trace(gains, plant, task, ctrl, sim)
     segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=True)
     segs = [seg for seg, _ in segments]
-    effort = (task.effort_weight, window_weight(segs))
     one = switched_stepper(gains, plant, task, ctrl, sim, segs)
     first = one or segments[0][1]
     shapes = jax.eval_shape(lambda x: (x.phi[0], x.phi, x.dphi, first.signals(0.0, x)), carry.x)
     recs = grid_recorders(segs, one_loop=one is not None)
     carry = carry._replace(trace=empty_trace(gains, shapes, recs[0].size))
-    if one is not None:  # one loop over every segment: XLA compiles the step once
-        body, n = make_switched_body(one, segs, sim, dtype, recs[0], torque_statistics)
-        carry, _ = scan_segment(body, carry, jnp.arange(n + 1, dtype=jnp.int32))  # + the final sample
-    else:
-        for i, (seg, stepper) in enumerate(segments):
-            final = i == len(segments) - 1  # the last segment's scan ends with the final sample
-            body = make_body(stepper, seg, sim, dtype, recs[i], torque_statistics, final)
-            carry, _ = scan_segment(body, carry, jnp.arange(seg.n + final, dtype=jnp.int32))
-    t, phi, dphi, sigs = records(carry.trace, shapes)
-    peak, sumsq = carry.acc
+    carry = _run(segments, carry, sim, dtype, one, recs)
     total = sum(seg.n * seg.h for seg in segs) + segs[-1].h
-    return Trace(t, phi, dphi, sigs, peak, rms(sumsq, total)), window_metrics(carry, *effort)
+    return trace_of(carry, shapes, total), window_metrics(carry, task.effort_weight, window_weight(segs))
 
 
 # ctrl and sim are pytrees: their numbers that fix no shape or code path (the nominal model's

@@ -21,7 +21,9 @@ t_k = k T_s, k = 0, 1, …, K − 1 (K = duration/T_s):
 The metrics use the true state at the sample instants t_0 … t_K (the window's maxima over the t_k in
 the window; f̃_T with the plant's acceleration at t_k under the torque applied from t_k), and the
 torque statistics the applied, held torque over [0, duration]. One :class:`SampledLoop` serves the
-metrics, the trace and the gradient surrogate; ``vmap`` it at the edge like the continuous loop.
+metrics, the trace and the gradient surrogate; it is the sample clock of the one loop of
+:mod:`jaxuw.sim.loop` (:meth:`SampledLoop.advance`), which observes the samples as the continuous loop
+does. ``vmap`` it at the edge like the continuous loop.
 """
 
 from __future__ import annotations
@@ -42,14 +44,14 @@ from jaxuw.sim.closed_loop import (
     ClosedLoopState,
     Signals,
     controller_rates,
-    depend_on_gains,
     initial_state,
     nn_do_controller,
     pd_controller,
     pd_signals,
 )
 from jaxuw.sim.integrators import INTEGRATORS
-from jaxuw.sim.metrics import Metrics, Recorder, Trace, empty_trace, fitness, is_bad, recorders, records, rms
+from jaxuw.sim.loop import Advance, Body, LoopCarry, initial_carry, scan, trace_of, window_metrics
+from jaxuw.sim.metrics import Metrics, Recorder, empty_trace, recorders
 
 
 class SampleGrid(NamedTuple):
@@ -72,25 +74,6 @@ def sample_grid(task: Task, ctrl: Controller, sim: SimSettings) -> SampleGrid:
     k_window = max(int(math.ceil((task.duration - task.eval_window) * ctrl.rate_hz - 1e-9)), 0)
     substeps = max(1, int(math.ceil(ts / sim.plant_dt - 1e-9)))
     return SampleGrid(ts, n, k_window, substeps, max(1, int(round(sim.record_every * sim.dt / ts))))
-
-
-class SampledCarry(NamedTuple):
-    """The scan's carry: the true plant state and the controller's state at t_k, the torques waiting
-    in the delay line (``None`` without delay), the sticky divergence flag, the window maxima, the
-    window's Σ τ² (the effort term), the run's torque peak and Σ τ², the count of samples at the limit,
-    a reducer's accumulator and trace mode's record buffers (``None`` in metrics mode)."""
-
-    x: ClosedLoopState
-    queue: Any
-    diverged: jnp.ndarray
-    max_abs_e1: jnp.ndarray
-    max_abs_ftilde: jnp.ndarray
-    effort: jnp.ndarray
-    tau_peak: jnp.ndarray
-    tau_sumsq: jnp.ndarray
-    at_limit: jnp.ndarray
-    acc: Any = ()
-    trace: Any = None
 
 
 class Sample(NamedTuple):
@@ -137,11 +120,15 @@ class SampledLoop:
             phi, dphi = phi + s.position_noise * z[0], dphi + s.velocity_noise * z[1]
         return phi, dphi
 
+    def clock(self, k):
+        """k ↦ (t_k, T_s, method ``None``): t_k = k T_s."""
+        return k.astype(self.dtype) * self.grid.ts, self.grid.ts, None
+
     def sample(self, k, x: ClosedLoopState, queue) -> Sample:
         """Sample k: read, compute the command, limit and delay it, advance the controller's state one
         Euler step, and the Signals at t_k on the true state under the applied torque."""
         gains, ctrl, ts = self.gains, self.ctrl, self.grid.ts
-        t = k.astype(self.dtype) * ts
+        t = self.clock(k)[0]
         y_phi, y_dphi = self.measure(k, x.phi, x.dphi)
         if ctrl.kind == "pd":
             ref = desired_trajectory(self.task, t)
@@ -185,95 +172,65 @@ class SampledLoop:
         """The plant from t_k to t_{k+1} under τ: ``substeps`` steps of ``sim.integrator``."""
         f, g = self.plant_rate(tau), self.grid
         h = g.ts / g.substeps
-        t0 = k.astype(self.dtype) * g.ts
+        t0 = self.clock(k)[0]
         s = (phi, dphi)
         for i in range(g.substeps):
             s, _ = self.integrate(f, t0 + i * h, s, h)
         return s
 
     # ------------------------------------------------------------------ the loop
-    def initial_carry(self, acc_like: int = 0) -> SampledCarry:
-        x0 = self.x0
-        n = x0.phi.shape[0]
-        zeros = jnp.zeros_like(x0.phi)
-        queue = jnp.zeros((self.ctrl.delay_samples, n), self.dtype) if self.ctrl.delay_samples > 0 else None
-        x0, zeros, queue = depend_on_gains(self.gains, (x0, zeros, queue))
-        return SampledCarry(
-            x0,
-            queue,
-            is_bad(x0, self.sim.max_speed),
-            zeros,
-            zeros,
-            zeros,
-            zeros,
-            zeros,
-            zeros,
-            tuple(zeros for _ in range(acc_like)),
+    def advance(self, carry: LoopCarry, k, t, h, method) -> Advance:
+        """The sample clock's advance (:class:`~jaxuw.sim.loop.Body`): sample k, then the plant to
+        t_{k+1} under the applied torque."""
+        s = self.sample(k, carry.x, carry.queue)
+        phi, dphi = self.hold(k, carry.x.phi, carry.x.dphi, s.signals.tau)
+        return Advance(ClosedLoopState(phi, dphi, s.ctrl_next), s.signals, s.at_limit, queue=s.queue)
+
+    def initial_carry(self, acc_like: int = 0, run: bool = False) -> LoopCarry:
+        """The carry at t = 0 with an empty delay line (``delay_samples`` zero torques)."""
+        d, n = self.ctrl.delay_samples, self.x0.phi.shape[0]
+        queue = jnp.zeros((d, n), self.dtype) if d > 0 else None
+        return initial_carry(
+            self.gains, self.x0, self.sim.max_speed, acc_like, self.task.effort_weight > 0, run, run, queue
         )
 
-    def body(self, reduce: Callable | None = None, record: Recorder | None = None, final: bool = False):
-        """The scan body over sample numbers k: one sample, the metrics' updates, the plant to t_{k+1}.
-        ``reduce(acc, signals, in_window)`` folds each sample into the carry's accumulator; ``record``
-        (a :class:`~jaxuw.sim.metrics.Recorder`) writes (t_k, φ, φ̇, Signals) to the carry's buffers.
-        ``final``: the scan runs to k = K, the final sample t_K = duration, whose signals count in the
-        window's maxima, the reducer and the records, but whose torque is never applied (not in the
-        effort and torque statistics) and whose plant step is not checked (the carry's state after
-        it is one period past the end)."""
-        k_window, max_speed, n = self.grid.k_window, self.sim.max_speed, self.grid.n
-
-        def step(carry: SampledCarry, k):
-            s = self.sample(k, carry.x, carry.queue)
-            sig, tau = s.signals, s.tau
-            inwin = k >= k_window
-            applied = k < n if final else True  # the final sample's torque is never applied
-            me1 = jnp.where(inwin, jnp.maximum(carry.max_abs_e1, jnp.abs(sig.e1)), carry.max_abs_e1)
-            mft = jnp.where(
-                inwin, jnp.maximum(carry.max_abs_ftilde, jnp.abs(sig.ftilde)), carry.max_abs_ftilde
-            )
-            effort = jnp.where(inwin & applied, carry.effort + tau * tau, carry.effort)
-            acc = carry.acc if reduce is None else reduce(carry.acc, sig, inwin)
-            phi, dphi = self.hold(k, carry.x.phi, carry.x.dphi, tau)
-            x_new = ClosedLoopState(phi, dphi, s.ctrl_next)
-            trace = carry.trace
-            if record is not None:
-                t = k.astype(self.dtype) * self.grid.ts
-                trace = record.write(trace, k, (t, carry.x.phi, carry.x.dphi, sig))
-            keep = (lambda new, old: jnp.where(applied, new, old)) if final else (lambda new, old: new)
-            return SampledCarry(
-                x_new,
-                s.queue,
-                carry.diverged | (is_bad(x_new, max_speed) & applied),
-                me1,
-                mft,
-                effort,
-                keep(jnp.maximum(carry.tau_peak, jnp.abs(tau)), carry.tau_peak),
-                keep(carry.tau_sumsq + tau * tau, carry.tau_sumsq),
-                keep(carry.at_limit + s.at_limit, carry.at_limit),
-                acc,
-                trace,
-            ), None
-
-        return step
-
-    def metrics(self, carry: SampledCarry) -> Metrics:
-        """The fitness of a carry whose maxima hold every window sample, the final one included (the
-        effort term: the RMS of the applied torque over the window's samples)."""
+    def body(self, reduce: Callable | None = None, record: Recorder | None = None) -> Body:
+        """The scan body over sample numbers k = 0 … K: one sample, what it is observed for, the plant
+        to t_{k+1}. ``reduce(acc, signals, in_window, T_s)`` folds each sample into the carry's
+        accumulator; ``record`` (a :class:`~jaxuw.sim.metrics.Recorder`) writes (t_k, φ, φ̇, Signals)
+        to the carry's buffer. The final sample t_K = duration counts in the window's maxima, the
+        reducer and the records, but its torque is never applied (not in the effort and torque
+        statistics)."""
         g = self.grid
-        effort = rms(carry.effort, max(g.n - g.k_window, 1))
-        fit, bad = fitness(
-            carry.max_abs_e1, carry.max_abs_ftilde, carry.diverged, effort, self.task.effort_weight
+        return Body(
+            self.advance,
+            self.clock,
+            g.k_window,
+            self.sim.max_speed,
+            record,
+            reduce,
+            k_final=g.n,
+            final_applied=False,
+            weighted=False,
         )
-        return Metrics(carry.max_abs_e1, carry.max_abs_ftilde, fit, bad)
+
+    def effort_weight(self) -> int:
+        """The window's applied samples (the final one's torque is not): the effort RMS's count."""
+        return max(self.grid.n - self.grid.k_window, 1)
+
+    def metrics(self, carry: LoopCarry) -> Metrics:
+        """The fitness of a carry that has observed every window sample, the final one included (the
+        effort term: the RMS of the applied torque over the window's samples)."""
+        return window_metrics(carry, self.task.effort_weight, self.effort_weight())
 
     def run(self, reduce: Callable | None = None, acc_like: int = 0, checkpoint: bool = False):
         """The whole loop in one ``lax.scan`` over k = 0 … K, the final sample its last iteration
         (``checkpoint``: reverse mode stores only the carry per sample). Returns (Metrics, the final
-        carry, the accumulator)."""
-        body = self.body(reduce, final=True)
-        body = jax.checkpoint(body) if checkpoint else body
+        carry, the body)."""
+        body = self.body(reduce)
         ks = jnp.arange(self.grid.n + 1, dtype=jnp.int32)
-        carry, _ = jax.lax.scan(body, self.initial_carry(acc_like), ks)
-        return self.metrics(carry), carry, carry.acc
+        carry, _ = scan(body, self.initial_carry(acc_like), ks, checkpoint)
+        return self.metrics(carry), carry, body
 
 
 def rollout_metrics(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings) -> Metrics:
@@ -289,14 +246,11 @@ def rollout_trace(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSet
     loop = SampledLoop(gains, plant, task, ctrl, sim)
     g = loop.grid
     (record,) = recorders([(0, g.n, g.record_every)], one_loop=True)
-    carry = loop.initial_carry()
+    carry = loop.initial_carry(run=True)
     k0 = jnp.asarray(0, jnp.int32)
     shapes = jax.eval_shape(
         lambda c: (c.x.phi[0], c.x.phi, c.x.dphi, loop.sample(k0, c.x, c.queue).signals), carry
     )
     carry = carry._replace(trace=empty_trace(gains, shapes, record.size))
-    body = loop.body(record=record, final=True)
-    carry, _ = jax.lax.scan(body, carry, jnp.arange(g.n + 1, dtype=jnp.int32))
-    t, phi, dphi, sigs = records(carry.trace, shapes)
-    trace = Trace(t, phi, dphi, sigs, carry.tau_peak, rms(carry.tau_sumsq, g.n), carry.at_limit)
-    return trace, loop.metrics(carry)
+    carry, _ = scan(loop.body(record=record), carry, jnp.arange(g.n + 1, dtype=jnp.int32))
+    return trace_of(carry, shapes, g.n), loop.metrics(carry)
