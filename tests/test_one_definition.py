@@ -162,12 +162,34 @@ def test_the_network_input_is_built_by_rbf_input():
 def test_the_plant_derivative_and_the_pd_law_are_composed_once():
     """Every loop in jaxuw/sim/ takes the arm's φ̈, f_dis and v_w from
     :func:`jaxuw.model.plant.arm_in_water` (the fused step from the two-link entries it is tested
-    against) and the PD torque from :func:`jaxuw.sim.closed_loop.pd_controller`."""
+    against) and the PD torque from :func:`jaxuw.control.laws.pd_controller`."""
     composed = {"forward_dynamics", "hydrodynamic_disturbance", "water_current", "pd_control"}
     assert _uses("sim", composed) == [
-        ("sim/closed_loop.py", "pd_controller", "pd_control"),
         ("sim/kernel.py", "time_table_of", "water_current"),  # the fused step's table of time functions
     ]
+    assert ("control/laws.py", "pd_controller", "pd_control") in _uses("control", composed)
+
+
+def test_the_controllers_and_their_signals_are_composed_in_control():
+    """The loops of jaxuw/sim/ take the controllers' outputs, state rates and Signals from
+    :mod:`jaxuw.control.laws`: no Signals, observer error or control law of their own, and no
+    e1 = φ − φ_d written out, except the fused step's scalar form, which calls the same equations
+    per joint and stacks its Signals."""
+    composed = {"Signals", "observer_error", "control_law", "adaptive_law", "disturbance_observer_dynamics"}
+    uses = _uses("sim", composed)
+    assert ("sim/kernel.py", "stage", "Signals") in uses  # the rule sees the calls it forbids elsewhere
+    found = [u for u in uses if u[0] != "sim/kernel.py"]
+    for rel, path in _sources("sim"):
+        for node in ast.walk(ast.parse(open(path, encoding="utf-8").read())):
+            if (
+                isinstance(node, ast.BinOp)
+                and isinstance(node.op, ast.Sub)
+                and isinstance(node.right, ast.Attribute)
+                and node.right.attr == "phi"
+                and getattr(node.right.value, "id", None) == "ref"
+            ):
+                found.append((rel, node.lineno, "φ − φ_d"))
+    assert found == []
 
 
 def test_the_gain_order_is_written_once():

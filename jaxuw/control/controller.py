@@ -82,9 +82,14 @@ def nominal_model(ctrl: Controller, t):
     return ctrl.mc_offset + ctrl.mc_amplitude * s, ctrl.cc_offset + ctrl.cc_amplitude * c
 
 
+def position_error(ref: Reference, phi):
+    """e1 = φ − φ_d (eq. 7), the tracking error of every controller."""
+    return phi - ref.phi
+
+
 def tracking_errors(gains: Gains, ref: Reference, phi, dphi) -> TrackingErrors:
     """e1 = φ − φ_d (7), α = −K1 e1 + φ̇_d (8), e2 = φ̇ − α (9), α̇ = −K1(φ̇ − φ̇_d) + φ̈_d."""
-    e1 = phi - ref.phi
+    e1 = position_error(ref, phi)
     alpha = -gains.K1 * e1 + ref.dphi
     return TrackingErrors(e1, alpha, dphi - alpha, -gains.K1 * (dphi - ref.dphi) + ref.ddphi)
 

@@ -49,11 +49,12 @@ import jax
 import jax.numpy as jnp
 
 from jaxuw.control import controller as C
+from jaxuw.control.laws import Signals
 from jaxuw.model import plant as P
 from jaxuw.model import two_link
 from jaxuw.model.task import Reference, desired_trajectory
 from jaxuw.params import Controller, Plant, SimSettings
-from jaxuw.sim.closed_loop import ClosedLoopState, Signals
+from jaxuw.sim.closed_loop import ClosedLoopState
 from jaxuw.sim.tableau import TABLEAUX
 
 #: Every configuration field, as the fused step sees it: ``SUPPORTED`` (every value works and

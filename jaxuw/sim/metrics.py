@@ -10,7 +10,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxuw.sim.closed_loop import ClosedLoopState, Signals, depend_on_gains
+from jaxuw.control.laws import Signals
+from jaxuw.sim.closed_loop import ClosedLoopState, depend_on_gains
 
 
 class Metrics(NamedTuple):

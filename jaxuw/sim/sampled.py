@@ -6,7 +6,7 @@ t_k = k T_s, k = 0, 1, …, K − 1 (K = duration/T_s):
 1. the sensors read the true joint angles and velocities: the angles rounded to the encoder's step
    2π/encoder_counts (when > 0), then white Gaussian noise added to both (:meth:`SampledLoop.measure`);
 2. the controller evaluates eqs. 7–9, 13, 19 and 22 on that reading (the continuous loop's functions,
-   :func:`jaxuw.sim.closed_loop.nn_do_controller`; or the PD law);
+   :func:`jaxuw.control.laws.nn_do_controller`; or the PD law);
 3. the torque is clipped to ±tau_max, delayed by ``delay_samples`` samples and held constant until
    t_{k+1} (zero-order hold);
 4. the weights and the observer advance by one forward-Euler step of their laws (eqs. 14, 20) over T_s,
@@ -37,18 +37,18 @@ import jax.numpy as jnp
 
 from jaxuw.control import controller as C
 from jaxuw.control.controller import rbf_centres
-from jaxuw.model import plant as P
-from jaxuw.model.task import desired_trajectory, prepare
-from jaxuw.params import Controller, Plant, SimSettings, Task
-from jaxuw.sim.closed_loop import (
-    ClosedLoopState,
+from jaxuw.control.laws import (
     Signals,
     controller_rates,
-    initial_state,
     nn_do_controller,
+    nn_do_signals,
     pd_controller,
     pd_signals,
 )
+from jaxuw.model import plant as P
+from jaxuw.model.task import desired_trajectory, prepare
+from jaxuw.params import Controller, Plant, SimSettings, Task
+from jaxuw.sim.closed_loop import ClosedLoopState, initial_state
 from jaxuw.sim.integrators import INTEGRATORS
 from jaxuw.sim.loop import Advance, Body, LoopCarry, initial_carry, scan, trace_of, window_metrics
 from jaxuw.sim.metrics import Metrics, Recorder, empty_trace, recorders
@@ -151,11 +151,7 @@ class SampledLoop:
         rates = controller_rates(gains, c, x.ctrl, tau, y_dphi)
         ctrl_next = jax.tree_util.tree_map(lambda s, r: s + ts * r, x.ctrl, rates)
         err = C.tracking_errors(gains, ref, x.phi, x.dphi)  # of the true state
-        ftilde = C.observer_error(
-            ctrl.do_error, c.fhat, tau, c.cc, c.mc, x.dphi, arm.ddphi, err.dalpha, c.nn_out, arm.f_dis
-        )
-        sig = Signals(ref.phi, tau, arm.f_dis, c.fhat, ftilde, err.e1, arm.v_w)
-        return Sample(tau, at_limit, ctrl_next, queue, sig)
+        return Sample(tau, at_limit, ctrl_next, queue, nn_do_signals(ctrl, c, err, tau, x.dphi, arm))
 
     # ------------------------------------------------------------------ the plant between samples
     def plant_rate(self, tau):
