@@ -21,6 +21,7 @@ import scipy.integrate  # noqa: F401  (imported before timing)
 import jaxuw
 from jaxuw.config import from_dict
 from jaxuw.opt import ga as GA
+from jaxuw.sim.rollout import steps_per_rollout
 from tests import numpy_twin as twin
 
 
@@ -64,7 +65,7 @@ def main():
 
     # the uniform reference grid: RK4 at dt, the same steps as the NumPy RK4 twin (b)
     cfg = from_dict({"task": {"duration": H, "eval_window": H}, "sim": {"policy": "uniform"}})
-    steps = cfg.sim.n_steps(H)
+    steps = steps_per_rollout(cfg.task, cfg.sim)
     rng = np.random.default_rng(0)
     for P in (int(p) for p in args.populations.split(",")):
         genes = GA.decode(GA.random_valid(rng, P, 9), 9)

@@ -337,10 +337,6 @@ class SimSettings:
     record_every: int = 100
     plant_dt: float = 1e-3
 
-    def n_steps(self, duration: float) -> int:
-        """Steps of the uniform (reference) grid over ``duration``."""
-        return int(round(duration / self.dt))
-
     def describe(self) -> str:
         """One line naming the grid, e.g. ``multirate: srk4 at 0.0025 s, qsrk5 at 0.0005 s from 2 s
         before the window``."""

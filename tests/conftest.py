@@ -52,6 +52,18 @@ def rng():
     return np.random.default_rng(1234)
 
 
+def _batched(gains, plant, task, ctrl, sim):
+    from jaxuw.sim.rollout import rollout_metrics
+
+    return jax.vmap(lambda g: rollout_metrics(g, plant, task, ctrl, sim))(gains)
+
+
+#: ``jit(vmap(rollout_metrics))`` over a batch of gains (leading axis on every leaf), one compiled
+#: call per configuration for every test of a worker (the library's batch evaluator is
+#: :class:`jaxuw.sim.evaluator.PopulationEvaluator`)
+metrics_batch = jax.jit(_batched)
+
+
 def random_gains(rng, size):
     """Gains drawn from the GA's search box (integer genes 1..511, γ = v/512)."""
     import jaxuw

@@ -19,7 +19,6 @@ from jaxuw.sim.closed_loop import ClosedLoopState, closed_loop_derivative
 from jaxuw.sim.integrators import INTEGRATORS
 from jaxuw.sim.rollout import (
     rollout_metrics,
-    rollout_metrics_batch,
     rollout_metrics_jit,
     rollout_trace_jit,
     steps_per_rollout,
@@ -27,7 +26,7 @@ from jaxuw.sim.rollout import (
     time_grid,
 )
 from jaxuw.sim.simulate import as_arrays
-from tests.conftest import random_gains
+from tests.conftest import metrics_batch, random_gains
 
 F64 = jnp.float64
 PLANT = as_arrays(Plant(), F64)
@@ -232,7 +231,7 @@ def test_one_loop_equals_one_loop_per_segment(rng):
     for one in (True, False):
         sim = dataclasses.replace(MULTIRATE_SIM, one_loop=one)
         assert [seg.integrator for seg in time_grid(task, sim)] == ["srk4", "qsrk5"]
-        out[one] = rollout_metrics_batch(batch, PLANT, task, ctrl=Controller(), sim=sim)
+        out[one] = metrics_batch(batch, PLANT, task, ctrl=Controller(), sim=sim)
         took = switched_stepper(
             as_arrays(PAPER_GA, F64), PLANT, task, Controller(), sim, time_grid(task, sim)
         )
@@ -283,14 +282,15 @@ def test_library_process_without_loop_kernels_gives_the_same_fitness():
         "import jaxuw, numpy as np\n"
         "from jaxuw.run.xla_setup import loops_are_one_kernel\n"
         "from jaxuw.params import Controller, Plant, SimSettings, Task, PAPER_GA, PAPER_MANUAL\n"
-        "from jaxuw.sim.rollout import rollout_metrics_batch\n"
+        "from jaxuw.sim.rollout import rollout_metrics\n"
         "from jaxuw.sim.simulate import as_arrays\n"
         "assert not loops_are_one_kernel()\n"
         "F = jax.numpy.float64\n"
         "mild = jaxuw.Gains(K1=5.0, K2=30.0, psi=100.0, gamma=(0.3, 0.1), mu=20.0, B=50.0)\n"
         "g = as_arrays(jaxuw.stack_gains([PAPER_GA, PAPER_MANUAL, mild]), F)\n"
-        "m = rollout_metrics_batch(g, as_arrays(Plant(), F), as_arrays(Task(duration=4.0, eval_window=1.0), F),\n"
-        "    ctrl=Controller(), sim=SimSettings(switch_margin=0.5))\n"
+        "plant, task = as_arrays(Plant(), F), as_arrays(Task(duration=4.0, eval_window=1.0), F)\n"
+        "sim = SimSettings(switch_margin=0.5)\n"
+        "m = jax.jit(jax.vmap(lambda g: rollout_metrics(g, plant, task, Controller(), sim)))(g)\n"
         "print(json.dumps([np.asarray(a, float).tolist() for a in m]))\n"
     )
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXUW_LOOP_KERNEL")}
@@ -299,7 +299,7 @@ def test_library_process_without_loop_kernels_gives_the_same_fitness():
     if not loops_are_one_kernel():  # this process has the CLI's options (tests/conftest.py) …
         pytest.skip("JAXUW_LOOP_KERNEL=0 or an XLA_FLAGS of your own: this process has no one-kernel loops")
     theirs = json.loads(r.stdout.strip().splitlines()[-1])
-    ours = rollout_metrics_batch(MULTIRATE_BATCH, PLANT, MULTIRATE_TASK, ctrl=Controller(), sim=MULTIRATE_SIM)
+    ours = metrics_batch(MULTIRATE_BATCH, PLANT, MULTIRATE_TASK, ctrl=Controller(), sim=MULTIRATE_SIM)
     for a, b in zip(ours, theirs):
         np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9, atol=1e-10)
 
@@ -313,7 +313,7 @@ def test_rollout_equals_generic_kernel():
     out = {}
     for k in ("auto", "generic"):
         sim = SimSettings(policy="uniform", kernel=k)
-        out[k] = rollout_metrics_batch(as_arrays(batch, F64), PLANT, TASK, ctrl=Controller(), sim=sim)
+        out[k] = metrics_batch(as_arrays(batch, F64), PLANT, TASK, ctrl=Controller(), sim=sim)
     for a, b in zip(out["auto"], out["generic"]):
         np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-9, atol=1e-12)
 
@@ -324,7 +324,7 @@ def test_kernel_vmap_equals_single():
     sets that do not amplify last-bit differences (the batched and single programs round differently)."""
     task, sim, batch = MULTIRATE_TASK, MULTIRATE_SIM, MULTIRATE_BATCH
     assert len(time_grid(Task(duration=4.0, eval_window=1.0), sim)) == 2
-    out = rollout_metrics_batch(batch, PLANT, task, ctrl=Controller(), sim=sim)
+    out = metrics_batch(batch, PLANT, task, ctrl=Controller(), sim=sim)
     for i in range(3):
         gi = jax.tree_util.tree_map(lambda a: a[i], batch)
         single = rollout_metrics_jit(gi, PLANT, task, ctrl=Controller(), sim=sim)
@@ -385,7 +385,7 @@ def test_coarse_integrator_is_the_step_before_the_margin():
         "uniform": dataclasses.replace(mixed, policy="uniform", integrator="dp5", dt=2.5e-4),
     }
     fit = {
-        k: np.asarray(rollout_metrics_batch(g, PLANT, task, ctrl=Controller(), sim=s).fitness)
+        k: np.asarray(metrics_batch(g, PLANT, task, ctrl=Controller(), sim=s).fitness)
         for k, s in sims.items()
     }
     np.testing.assert_allclose(fit["mixed"], fit["uniform"], rtol=1e-3)

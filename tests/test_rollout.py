@@ -15,14 +15,13 @@ from jaxuw.sim.loop import Body, initial_carry
 from jaxuw.sim.rollout import (
     Integrate,
     rollout_metrics,
-    rollout_metrics_batch,
     rollout_metrics_jit,
     rollout_trace_jit,
     step_and_initial_state,
 )
 from jaxuw.sim.simulate import as_arrays, stack_gains
 from tests import numpy_twin as twin
-from tests.conftest import random_gains
+from tests.conftest import metrics_batch, random_gains
 
 F64 = jnp.float64
 PLANT = as_arrays(Plant(), F64)
@@ -99,7 +98,7 @@ def test_srk4_observed_order_is_four():
 def test_vmap_equals_single_and_jit_equals_eager(rng):
     sim = FAST
     batch = random_gains(rng, 4)
-    out = rollout_metrics_batch(batch, PLANT, SHORT, ctrl=CTRL, sim=sim)
+    out = metrics_batch(batch, PLANT, SHORT, ctrl=CTRL, sim=sim)
     for i in range(4):
         gi = jax.tree_util.tree_map(lambda a: jnp.asarray(a[i]), batch)
         single = rollout_metrics_jit(gi, PLANT, SHORT, ctrl=CTRL, sim=sim)
@@ -120,7 +119,7 @@ def test_vmap_equals_single_and_jit_equals_eager(rng):
 def test_diverging_member_is_flagged_and_isolated():
     blow = Gains(K1=511.0, K2=5e5, psi=511.0, gamma=(0.99, 0.99), mu=511.0, B=5e5)
     batch = stack_gains([PAPER_GA, blow, PAPER_MANUAL])
-    out = rollout_metrics_batch(as_arrays(batch, F64), PLANT, SHORT, ctrl=CTRL, sim=FAST)
+    out = metrics_batch(as_arrays(batch, F64), PLANT, SHORT, ctrl=CTRL, sim=FAST)
     assert [bool(d) for d in out.diverged] == [False, True, False]
     assert np.isinf(out.fitness[1]) and np.isfinite(np.asarray(out.fitness)[[0, 2]]).all()
     for i, g in ((0, PAPER_GA), (2, PAPER_MANUAL)):
@@ -197,7 +196,7 @@ def test_rollout_matches_numpy_twin(rng):
     batch = random_gains(rng, 3)
     task = Task(duration=0.4, eval_window=0.2)
     sim = SimSettings(policy="uniform", dt=1e-3)
-    out = rollout_metrics_batch(as_arrays(batch, F64), PLANT, as_arrays(task, F64), ctrl=CTRL, sim=sim)
+    out = metrics_batch(as_arrays(batch, F64), PLANT, as_arrays(task, F64), ctrl=CTRL, sim=sim)
     gd = {k: np.asarray(getattr(batch, k), float) for k in ("K1", "K2", "psi", "mu", "B", "gamma")}
     me1, mft, fit, bad = twin.rollout_rk4(gd, task.duration, sim.dt, task.eval_window)
     np.testing.assert_array_equal(np.asarray(out.diverged), bad)
@@ -239,7 +238,6 @@ def test_orchestration_settings_do_not_recompile_the_rollout():
     import dataclasses
 
     import jaxuw
-    from jaxuw.sim.rollout import rollout_metrics_batch
 
     cfg = jaxuw.from_dict(
         {"task": {"duration": 0.05, "eval_window": 0.02}, "sim": {"dt": 5e-4, "policy": "uniform"}}
@@ -248,22 +246,22 @@ def test_orchestration_settings_do_not_recompile_the_rollout():
     plant, task = as_arrays(cfg.plant, F64), as_arrays(cfg.task, F64)
 
     def fitness(c):
-        return rollout_metrics_batch(batch, plant, task, ctrl=c.controller, sim=c.sim.program_key()).fitness
+        return metrics_batch(batch, plant, task, ctrl=c.controller, sim=c.sim.program_key()).fitness
 
     first = fitness(cfg)
-    size = rollout_metrics_batch._cache_size()
+    size = metrics_batch._cache_size()
     other = cfg.replace(
         sim=dataclasses.replace(cfg.sim, record_every=7),
         evaluator=dataclasses.replace(cfg.evaluator, devices=1, adaptive_batch=False),
     )
     assert fitness(other) == first
-    assert rollout_metrics_batch._cache_size() == size
+    assert metrics_batch._cache_size() == size
     traced = cfg.replace(sim=dataclasses.replace(cfg.sim, max_speed=40.0))  # a leaf: no compile either
     assert fitness(traced) == first
-    assert rollout_metrics_batch._cache_size() == size
+    assert metrics_batch._cache_size() == size
     changed = cfg.replace(sim=dataclasses.replace(cfg.sim, dt=2.5e-4))  # fixes the step count: compiles
     fitness(changed)
-    assert rollout_metrics_batch._cache_size() == size + 1
+    assert metrics_batch._cache_size() == size + 1
     # jaxuw.evaluate (the tuners' evaluator) gives the same fitness, and keeps its compiled evaluator
     assert jaxuw.evaluate(jaxuw.stack_gains([jaxuw.PAPER_GA]), cfg)["fitness"] == first
 
@@ -278,7 +276,7 @@ def test_nominal_model_numbers_are_traced_leaves():
     import jax.numpy as jnp
 
     import jaxuw
-    from jaxuw.sim.rollout import rollout_metrics, rollout_metrics_batch
+    from jaxuw.sim.rollout import rollout_metrics
     from jaxuw.sim.simulate import as_arrays
 
     cfg = jaxuw.from_dict(
@@ -288,15 +286,15 @@ def test_nominal_model_numbers_are_traced_leaves():
     plant_a, task_a = as_arrays(cfg.plant, jnp.float64), as_arrays(cfg.task, jnp.float64)
 
     def fitness(c):
-        return rollout_metrics_batch(
+        return metrics_batch(
             as_arrays(batch, jnp.float64), plant_a, task_a, ctrl=c.controller, sim=c.sim.program_key()
         ).fitness[0]
 
     base = fitness(cfg)
-    size = rollout_metrics_batch._cache_size()
+    size = metrics_batch._cache_size()
     other = cfg.replace(controller=dataclasses.replace(cfg.controller, mc_offset=2.5, cc_amplitude=0.25))
     moved = fitness(other)
-    assert rollout_metrics_batch._cache_size() == size and moved != base
+    assert metrics_batch._cache_size() == size and moved != base
     leaves = jax.tree_util.tree_leaves(
         cfg.controller
     )  # mc_*, cc_* and the sensors' seed (tests/test_sampled.py)

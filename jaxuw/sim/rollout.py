@@ -332,11 +332,3 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
 # mc_*/cc_*, sim.max_speed) are traced leaves, every other field static metadata
 rollout_metrics_jit = jax.jit(rollout_metrics)
 rollout_trace_jit = jax.jit(rollout_trace)
-
-
-def _batched(gains, plant, task, ctrl, sim):
-    return jax.vmap(lambda g: rollout_metrics(g, plant, task, ctrl, sim))(gains)
-
-
-#: vmap over a batch of gains (leading axis on every leaf), one jit-compiled call.
-rollout_metrics_batch = jax.jit(_batched)
