@@ -334,8 +334,27 @@ def _check_dc(section, dc):
             _check("fitness" if section == "task" and f.name in FITNESS_FIELDS else section, f.name, v)
 
 
+_VALIDATED = "_jaxuw_validated"  # set on a Config that passed validate (frozen: it cannot change after)
+
+
+def is_validated(cfg: Config) -> bool:
+    """Whether ``cfg`` is a Config that has passed :func:`validate` (every :func:`from_dict` result)."""
+    return getattr(cfg, _VALIDATED, False)
+
+
 def validate(cfg: Config) -> None:
-    """Raise :class:`ConfigError` for the first invalid field of ``cfg`` (host side, before tracing)."""
+    """Raise :class:`ConfigError` for the first invalid field of ``cfg`` (host side, before tracing).
+
+    A Config is frozen, so one that passed is marked valid (:func:`is_validated`) and a library entry
+    point given it (``tune``, ``evaluate``, ``simulate``, the driver …) does not check it again; a
+    changed copy (``cfg.replace(...)``, ``dataclasses.replace``) is a new Config, checked afresh."""
+    if is_validated(cfg):
+        return
+    _check_all(cfg)
+    object.__setattr__(cfg, _VALIDATED, True)
+
+
+def _check_all(cfg: Config) -> None:
     for section in ("plant", "task", "controller", "sim", "ga", "evaluator"):
         _check_dc(section, getattr(cfg, section))
     for name, value in cfg.gains.as_dict().items():
@@ -428,6 +447,7 @@ __all__ = [
     "from_dict",
     "to_dict",
     "validate",
+    "is_validated",
     "parse_gains",
     "parse_pd_gains",
 ]

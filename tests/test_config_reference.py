@@ -86,3 +86,22 @@ def test_the_guide_shows_the_defaults():
     block = tomllib.loads(text[start : text.index("```", start)])
     assert from_dict(block) == Config()
     assert set(to_dict(Config())) - set(block) <= {"actuators"}  # tau_max has no default: commented out
+
+
+def test_a_config_is_validated_once_and_a_changed_copy_again():
+    """:func:`jaxuw.config.from_dict` returns a Config marked valid, which the library's entry points
+    (``validate``) take without checking it again; ``replace`` gives a new Config, checked afresh."""
+    from jaxuw.config import ConfigError, is_validated, validate
+
+    cfg = from_dict({"ga": {"population": 8}})
+    assert is_validated(cfg) and not is_validated(Config())
+    validate(cfg)
+    bad = cfg.replace(task=dataclasses.replace(cfg.task, eval_window=2 * cfg.task.duration))
+    assert not is_validated(bad)
+    with pytest.raises(ConfigError, match="task.duration: must be >= task.eval_window"):
+        validate(bad)
+    assert not is_validated(bad)
+    good = Config()
+    validate(good)
+    assert is_validated(good) and good == Config()  # the mark is no field: equality and to_dict ignore it
+    assert to_dict(good) == to_dict(Config())

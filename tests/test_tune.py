@@ -136,7 +136,7 @@ def read_history(path):
 
 
 @pytest.mark.slow  # a GA run
-def test_cli_run_directory(tmp_path, shared_runs):
+def test_cli_run_directory(tmp_path, shared_runs, monkeypatch):
     out = shared_runs.finished  # jaxuw tune SMALL_ARGS --out DIR
     names = set(os.listdir(out))
     assert {
@@ -155,13 +155,25 @@ def test_cli_run_directory(tmp_path, shared_runs):
     assert header == ["generation", "best", "mean", "worst", "n_diverged", "n_evaluated", "wall_s"]
     pop = np.load(os.path.join(out, "population.npz"))
     assert pop["chromosomes"].shape == (5, 6, 63) and pop["fitness"].shape == (5, 6)
-    # the written config.toml reproduces the run
+    # the written config.toml reproduces the run; the CLI builds and validates one Config for it (the
+    # driver, the tuner and the evaluator take it as validated)
+    checks = []
+    check_all = jaxuw.config._check_all
+    monkeypatch.setattr(jaxuw.config, "_check_all", lambda cfg: checks.append(cfg) or check_all(cfg))
     again = tmp_path / "again"
     r2 = cli(["tune", "--config", os.path.join(out, "config.toml"), "--no-progress", "--out", str(again)])
     assert r2.returncode == 0, r2.stderr
+    assert len(checks) == 1
     assert json.loads((again / "best.json").read_text()) == best
     assert read_history(os.path.join(out, "history.csv")) == read_history(again / "history.csv")
     assert not [p for p in names if p.endswith(".tmp")]
+    # a resume: the run's config.toml, the Config of the resumed run, and the checkpoint's record of
+    # its configuration, read by the CLI's check before anything is written and by the driver's under
+    # the run's lock
+    checks.clear()
+    r3 = cli(["tune", "--resume", str(again), "--no-progress"])
+    assert r3.returncode == 0 and "already complete" in r3.stdout, r3.stderr
+    assert len(checks) == 4
 
 
 # the canonical problem for 40 generations: the signal, sent after the first 2 checkpoints, lands mid-run

@@ -138,24 +138,25 @@ def _seed_count(args, resume: bool, out: str | None) -> int | None:
     return n_seeds
 
 
-def _prepare(args, data, resume: bool, out: str | None, n_seeds: int | None, given_method) -> dict:
-    """On process 0 only (the one that owns the files; its errors reach every process): the resumed
-    run's configuration, the run directory checked and created, the method (a resumed run's is its
-    checkpoint's) and the scenario file's text. Plain data, so that every process rebuilds the same
-    Config from it."""
+def _prepare(args, data, resume: bool, out: str | None, n_seeds: int | None, given_method, built) -> dict:
+    """On process 0 only (the one that owns the files; its errors reach every process): the one Config
+    of the run (the defaults, a resumed run's own configuration, the file and the flags; validated
+    once, and kept in ``built["config"]``), the run directory checked and created, the method (a
+    resumed run's is its checkpoint's) and the scenario file's text. Returns plain data, so that the
+    other processes of a multi-process run build the same Config from it."""
     from jaxuw.config import to_dict
     from jaxuw.opt import seeds as SEEDS
     from jaxuw.opt.tune import check_tunable
     from jaxuw.run.manifest import inspect
     from jaxuw.run.rundir import check_run_dir, default_run_dir, saved_method, saved_scenarios
 
-    base = {}
+    base = None
     if resume and n_seeds is None and os.path.isdir(out):
         inspect(out)  # a run directory that fails verification: one line, before any of it is read
     if resume and os.path.exists(os.path.join(out, "config.toml")):
         # resume on top of the run's own configuration: flags given now must agree with it
-        base = to_dict(from_dict(load_toml(os.path.join(out, "config.toml"), "--resume")))
-    cfg = from_dict(data, base=from_dict(base))
+        base = from_dict(load_toml(os.path.join(out, "config.toml"), "--resume"))
+    cfg = built["config"] = from_dict(data, base=base)
     check_tunable(cfg, None if resume else args.method)  # a resumed run's method: its checkpoint's
     run_dir = out or default_run_dir()
     if n_seeds is None:
@@ -190,7 +191,7 @@ def _prepare(args, data, resume: bool, out: str | None, n_seeds: int | None, giv
         raise ConfigError("--aggregate: needs --scenarios FILE.toml")
     prepare_out(run_dir)
     return {
-        "base": base,
+        "config": to_dict(cfg),
         "out": run_dir,
         "scenarios": sc_text,
         "aggregate": args.aggregate or saved_aggregate,
@@ -204,17 +205,16 @@ def _unit(method: str) -> str:
 
 def run_tune_cli(args, data: dict[str, Any]) -> int:
     """``jaxuw tune``: resolve the configuration and the run directory, run, report."""
-    from jaxuw.opt.tune import check_tunable
     from jaxuw.run.distributed import is_leader, on_leader
 
     resume, out = _run_directory(args)
     given_method = args.method
     args.method = args.method or "ga"  # until a resumed run's checkpoint says otherwise (_prepare)
     n_seeds = _seed_count(args, resume, out)
-    prepared = on_leader(lambda: _prepare(args, data, resume, out, n_seeds, given_method))
-    args.method = prepared["method"]
-    cfg, out = from_dict(data, base=from_dict(prepared["base"])), prepared["out"]
-    check_tunable(cfg, args.method)
+    built = {}  # process 0's Config; the others build theirs from its plain data
+    prepared = on_leader(lambda: _prepare(args, data, resume, out, n_seeds, given_method, built))
+    args.method, out = prepared["method"], prepared["out"]
+    cfg = built.get("config") or from_dict(prepared["config"])
     scenarios = None
     if prepared["scenarios"] is not None:
         scenarios = _scenario_set(prepared["scenarios"], cfg, prepared["aggregate"])
