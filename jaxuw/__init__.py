@@ -4,8 +4,7 @@ Public API (docs/reference/api.md)::
 
     jaxuw.simulate(gains, plant=..., task=..., controller=..., sim=..., trace=True) -> SimResult
     jaxuw.evaluate(gains_batch, config) -> metrics of a batch (the tuners' compiled, sharded evaluator)
-    jaxuw.tune(config, out=..., scenarios=...) -> TuneResult
-    jaxuw.opt.tuners.run(config, "ga" | "random" | "cmaes" | "gradient") -> TuneResult
+    jaxuw.tune(config, "ga" | "random" | "cmaes" | "gradient", out=..., scenarios=...) -> TuneResult
     jaxuw.sim.scenarios.load("set.toml", config) -> ScenarioSet     (robust tuning, compare_scenarios)
     jaxuw.run.distributed.initialize(...)                            (multi-process runs)
 

@@ -64,6 +64,24 @@ def test_a_seed_fixes_the_run(results, method):
 
 
 @pytest.mark.slow
+def test_one_entry_point_and_one_report_for_every_method(results):
+    """``jaxuw.tune(cfg, method)`` is the one tuning entry point (``tuners.run`` names the method second):
+    the same run, and every method's callback gets a GenerationReport per iteration; returning True
+    stops the run there, resumably."""
+    reports = []
+    res = jaxuw.tune(small_config(seed=2), "random", callback=reports.append)
+    assert res.best_fitness == results["random"].best_fitness
+    assert np.array_equal(res.populations, results["random"].populations)
+    assert all(isinstance(r, jaxuw.GenerationReport) for r in reports)
+    assert [r.generation for r in reports] == list(range(len(res.history)))
+    assert [r.best_fitness for r in reports] == [row["best"] for row in res.history]
+    assert [r.simulations for r in reports] == [row["simulations"] for row in res.history]
+    np.testing.assert_array_equal(reports[-1].fitness, res.fitnesses[-1])
+    stopped = tuners.run(small_config(seed=2), "random", callback=lambda r: r.generation == 1)
+    assert len(stopped.history) == 2 and not stopped.complete
+
+
+@pytest.mark.slow
 def test_surrogate_gradient_matches_finite_differences():
     """∂ log F̃ / ∂K1 and ∂ log F̃ / ∂B of the gradient tuner's program (the evaluator's
     ``program="surrogate"``: ``value_and_grad`` of :func:`rollout_surrogate` per gain set) at a

@@ -55,39 +55,6 @@ def cmd_tune(args) -> int:
     return run_tune_cli(args, data)
 
 
-def _run_other_method(args, cfg, out, scenarios, resume, stop):
-    """``jaxuw tune --method random|cmaes|gradient`` (see :mod:`jaxuw.opt.tuners`)."""
-    from jaxuw.opt import tuners
-    from jaxuw.run.distributed import is_leader
-
-    res = tuners.run(
-        cfg,
-        args.method,
-        out=out,
-        resume=resume,
-        progress=not args.no_progress and is_leader(),
-        scenarios=scenarios,
-        stop_after=args.stop_after,
-        callback=lambda row: stop(),
-    )
-    if stop() or not is_leader():
-        return res
-    it = next((r["iteration"] for r in res.history if r["best"] == res.best_fitness), len(res.history) - 1)
-    _report(
-        out,
-        cfg.ga.generations,
-        len(res.history),
-        "iterations",
-        res.n_evaluations,
-        res.best_fitness,
-        f"{args.method}, iteration {it}",
-        res.best_gains,
-        res.compile_s,
-        res.run_s,
-    )
-    return res
-
-
 def _scenario_set(text: str, cfg, how: str | None):
     """A scenario set from a file's text (every process parses the same text: no shared files)."""
     import tomllib
@@ -222,20 +189,21 @@ def run_tune_cli(args, data: dict[str, Any]) -> int:
     if isinstance(outcome, int):
         return outcome
     res, seeds_res = outcome
-    if not is_leader() or args.method != "ga":
+    if not is_leader():
         return 0
     if n_seeds is not None:
         _report_seeds(seeds_res, res, out, resume, n_seeds, cfg.ga.generations)
         return 0
     robust = f" ({scenarios.aggregate} over {scenarios.size} scenarios)" if scenarios else ""
+    ga = args.method == "ga"
     _report(
         out,
         cfg.ga.generations,
-        len(res.populations),
-        "generations",
+        len(res.history),
+        "generations" if ga else "iterations",
         res.n_evaluations,
         res.best_fitness,
-        f"generation {res.best_generation}",
+        f"generation {res.best_generation}" if ga else f"{args.method}, iteration {res.best_generation}",
         res.best_gains,
         res.compile_s,
         res.run_s,
@@ -274,9 +242,7 @@ def _run_until_done_or_signalled(args, cfg, out, scenarios, resume, n_seeds):
     previous_int = signal.signal(signal.SIGINT, on_sigterm) if several else None
     seeds_res = None
     try:
-        if args.method != "ga":
-            res = _run_other_method(args, cfg, out, scenarios, resume, lambda: bool(terminated))
-        elif n_seeds is not None:
+        if n_seeds is not None:
             seeds_res = SEEDS.tune_seeds(
                 cfg,
                 n_seeds,
@@ -293,6 +259,7 @@ def _run_until_done_or_signalled(args, cfg, out, scenarios, resume, n_seeds):
         else:
             res = tune(
                 cfg,
+                args.method,
                 out=out,
                 resume=resume,
                 progress=not args.no_progress and is_leader(),
@@ -319,7 +286,7 @@ def _run_until_done_or_signalled(args, cfg, out, scenarios, resume, n_seeds):
     if several and not terminated and not res.complete and args.stop_after is None:
         terminated.append("peer")  # another process of the run was signalled: all stopped at one boundary
     if terminated:
-        done = len(res.populations) if args.method == "ga" else len(res.history)
+        done = len(res.history)
         print(
             f"terminated after {done} of {cfg.ga.generations} {_unit(args.method)}; checkpoint in {out}; "
             f"continue with: jaxuw tune --resume {out}",

@@ -1,4 +1,5 @@
-"""``jaxuw tune``: the paper's GA through the tuning driver, with checkpoint and resume.
+"""``jaxuw tune``: the one tuning entry point (:func:`tune`, every method through the tuning driver, with
+checkpoint and resume), shown here for the paper's GA.
 
 Shape of a run (evosax-like: an explicit state, host-side operators, a compiled evaluator; the
 strategy is :class:`jaxuw.opt.GeneticAlgorithm`, the loop :func:`jaxuw.opt.drive`)::
@@ -30,17 +31,20 @@ from typing import Any
 import numpy as np
 
 from jaxuw.config import Config, ConfigError, validate
+from jaxuw.opt import strategy_for
 from jaxuw.opt.driver import drive
-from jaxuw.opt.genetic import GeneticAlgorithm
 from jaxuw.opt.record import Run
 from jaxuw.params import Gains
-from jaxuw.sim.evaluator import local_devices
+from jaxuw.sim.evaluator import check_program, local_devices
 from jaxuw.sim.scenarios import ScenarioSet
 
 
 @dataclasses.dataclass
 class GenerationReport:
-    """What the per-generation callback receives."""
+    """What the per-iteration callback of :func:`tune` receives (every method): the iteration's number,
+    the best fitness so far and its gains, the iteration's mean and worst finite fitness, its diverged
+    and newly simulated candidates, its wall time (s), its candidates and their fitness, and the
+    candidates simulated so far."""
 
     generation: int
     best_fitness: float
@@ -52,12 +56,13 @@ class GenerationReport:
     wall_s: float
     population: np.ndarray
     fitness: np.ndarray
+    simulations: int = 0
 
 
 @dataclasses.dataclass
 class TuneResult:
-    """Outcome of a tuning run, of any method: :func:`tune` (the GA), :func:`jaxuw.opt.tuners.run` and
-    each seed of :func:`jaxuw.opt.seeds.tune_seeds`.
+    """Outcome of a tuning run, of any method: :func:`tune` and each seed of
+    :func:`jaxuw.opt.seeds.tune_seeds`.
 
     ``best_genes`` are the best candidate's gene levels, ``best_chromosome`` its bit string (the GA;
     ``None`` for the other methods), ``best_generation`` the iteration it was found in. ``history``
@@ -107,8 +112,26 @@ def check_tunable(cfg: Config, method: str | None = "ga") -> None:
     local_devices(cfg.evaluator)
 
 
+def report_of(run: Run, row: dict[str, Any]) -> GenerationReport:
+    """The :class:`GenerationReport` of a run's last iteration, whose history row is ``row``."""
+    return GenerationReport(
+        row["generation"],
+        row["best"],
+        run.best_record()["gains"],
+        row["mean"],
+        row["worst"],
+        row["n_diverged"],
+        row["n_evaluated"],
+        row["wall_s"],
+        run.candidates[-1],
+        run.metrics[-1]["fitness"],
+        row["simulations"],
+    )
+
+
 def tune(
     config: Config | None = None,
+    method: str = "ga",
     *,
     out: str | None = None,
     resume: bool = False,
@@ -116,19 +139,24 @@ def tune(
     progress: bool = False,
     stop_after: int | None = None,
     scenarios: ScenarioSet | None = None,
+    max_simulations: int | None = None,
 ) -> TuneResult:
-    """Run the paper's GA on ``config`` (default: the paper's settings, docs/MODEL.md §5).
+    """Tune ``config``'s gains with ``method`` (default ``"ga"``: the paper's GA with the paper's
+    settings, docs/MODEL.md §5; ``"random"``, ``"cmaes"``, ``"gradient"``: :mod:`jaxuw.opt.tuners`) for
+    ``ga.generations`` iterations of ``ga.population`` candidates. The one tuning entry point:
+    ``jaxuw.tune``, :func:`jaxuw.opt.tuners.run` and ``jaxuw tune`` run it.
 
     ``out``: run directory (``config.toml``, ``best.json``, ``history.csv``, ``population.npz``,
-    ``checkpoint.npz``, ``timing.json``), written atomically after every generation; ``None`` keeps
+    ``checkpoint.npz``, ``timing.json``), written atomically after every iteration; ``None`` keeps
     everything in memory. ``resume=True`` continues the run in ``out`` (same configuration only).
-    ``callback(report)`` is called after every generation with a :class:`GenerationReport`; if it
+    ``callback(report)`` is called after every iteration with a :class:`GenerationReport`; if it
     returns ``True`` the run stops there (like ``stop_after``: resumable).
-    ``stop_after=k`` evaluates at most ``k`` generations in this call and returns
-    (``TuneResult.complete`` False if generations remain): a later ``resume=True`` call continues
-    exactly where it stopped (e.g. a chain of time-limited cluster jobs).
+    ``stop_after=k`` evaluates at most ``k`` iterations in this call and returns
+    (``TuneResult.complete`` False if iterations remain): a later ``resume=True`` call continues
+    exactly where it stopped (e.g. a chain of time-limited cluster jobs). ``max_simulations`` stops
+    once that many candidates have been simulated.
 
-    ``scenarios`` (a :class:`~jaxuw.sim.scenarios.ScenarioSet`): robust tuning — every chromosome is
+    ``scenarios`` (a :class:`~jaxuw.sim.scenarios.ScenarioSet`): robust tuning — every candidate is
     simulated on every scenario (population × scenarios in one compiled call) and its fitness is
     the set's aggregate (worst, mean or a quantile; ``+inf`` if it diverges in any scenario). The
     run directory then also holds ``scenarios.toml``, and a resume must use the same set.
@@ -138,28 +166,16 @@ def tune(
     """
     cfg = config or Config()
     validate(cfg)
-    check_tunable(cfg)  # reported before anything is written
+    strategy = strategy_for(method, cfg)
+    check_tunable(cfg, method)  # reported before anything is written
+    check_program("surrogate" if method == "gradient" else "metrics", scenarios)
 
     def on_iteration(run, row):
-        if callback is None:
-            return None
-        return callback(
-            GenerationReport(
-                row["generation"],
-                row["best"],
-                run.best_record()["gains"],
-                row["mean"],
-                row["worst"],
-                row["n_diverged"],
-                row["n_evaluated"],
-                row["wall_s"],
-                run.candidates[-1],
-                run.metrics[-1]["fitness"],
-            )
-        )
+        stop = callback is not None and callback(report_of(run, row)) is True
+        return stop or (max_simulations is not None and row["simulations"] >= max_simulations)
 
     d = drive(
-        GeneticAlgorithm(cfg),
+        strategy,
         cfg,
         out=out,
         resume=resume,

@@ -9,8 +9,7 @@ GA's elite and repeated children). The strategies are in :mod:`jaxuw.opt`; each 
 method the run directory, checkpoint, bit-exact resume, ``stop_after``, the callback and
 multi-process runs. Every method returns a :class:`jaxuw.opt.tune.TuneResult`.
 
-* ``ga``: the paper's GA (:class:`jaxuw.opt.GeneticAlgorithm`; :func:`jaxuw.opt.tune.tune` is this
-  method with a per-generation report for its callback).
+* ``ga``: the paper's GA (:class:`jaxuw.opt.GeneticAlgorithm`; the default of :func:`jaxuw.opt.tune.tune`).
 * ``random``: uniform integer genes in the box (the GA's initial distribution), P per iteration.
 * ``cmaes``: CMA-ES on genes scaled to [0, 1]^d (box by reflection), λ = P, σ0 = ``CMAES_SIGMA0`` = 0.3,
   log fitness (:mod:`jaxuw.opt.search`).
@@ -23,10 +22,8 @@ multi-process runs. Every method returns a :class:`jaxuw.opt.tune.TuneResult`.
 
 from __future__ import annotations
 
-from jaxuw.config import Config, validate
-from jaxuw.opt import drive, strategy_for
-from jaxuw.opt.tune import TuneResult, check_tunable, result_of
-from jaxuw.sim.evaluator import check_program
+from jaxuw.config import Config
+from jaxuw.opt.tune import TuneResult, tune
 
 
 def run(
@@ -41,32 +38,17 @@ def run(
     max_simulations: int | None = None,
     stop_after: int | None = None,
 ) -> TuneResult:
-    """Tune with ``method`` for ``ga.generations`` iterations of ``ga.population`` candidates.
-
-    ``out`` (a fresh or empty directory, or the run to continue with ``resume=True``) receives
-    ``config.toml``, ``checkpoint.npz``, ``best.json``, ``history.csv``, ``population.npz`` and
-    ``timing.json``, rewritten atomically after every iteration. ``callback(row)`` is called after
-    each iteration with its history row; ``max_simulations`` stops once that many candidates have
-    been simulated; ``stop_after=k`` runs at most ``k`` iterations in this call (resumable).
-    """
-    cfg = config or Config()
-    validate(cfg)
-    strategy = strategy_for(method, cfg)
-    check_tunable(cfg, method)
-    check_program("surrogate" if method == "gradient" else "metrics", scenarios)  # before anything is written
-
-    def on_iteration(r, row):
-        stop = callback(row) if callback is not None else None
-        return stop is True or (max_simulations is not None and row["simulations"] >= max_simulations)
-
-    d = drive(
-        strategy,
-        cfg,
+    """:func:`jaxuw.opt.tune.tune` with the method named second: the same entry point, the same
+    arguments (``callback(report)`` gets a :class:`~jaxuw.opt.tune.GenerationReport` after every
+    iteration)."""
+    return tune(
+        config,
+        method,
         out=out,
         resume=resume,
-        callback=on_iteration,
         progress=progress,
-        stop_after=stop_after,
         scenarios=scenarios,
+        callback=callback,
+        max_simulations=max_simulations,
+        stop_after=stop_after,
     )
-    return result_of(d.run, cfg, out, d.compile_s, d.run_s, d.n_evaluations, d.n_traces, d.n_loaded)
