@@ -334,12 +334,9 @@ def _check_dc(section, dc):
             _check("fitness" if section == "task" and f.name in FITNESS_FIELDS else section, f.name, v)
 
 
-_VALIDATED = "_jaxuw_validated"  # set on a Config that passed validate (frozen: it cannot change after)
-
-
 def is_validated(cfg: Config) -> bool:
     """Whether ``cfg`` is a Config that has passed :func:`validate` (every :func:`from_dict` result)."""
-    return getattr(cfg, _VALIDATED, False)
+    return getattr(cfg, "_jaxuw_validated", False)
 
 
 def validate(cfg: Config) -> None:
@@ -351,7 +348,7 @@ def validate(cfg: Config) -> None:
     if is_validated(cfg):
         return
     _check_all(cfg)
-    object.__setattr__(cfg, _VALIDATED, True)
+    object.__setattr__(cfg, "_jaxuw_validated", True)  # frozen: it cannot change after
 
 
 def _check_all(cfg: Config) -> None:

@@ -23,7 +23,6 @@ from jaxuw.config import Config
 from jaxuw.extras import require
 from jaxuw.opt import ga as GA
 from jaxuw.opt.search import GeneStrategy, RandomSearch
-from jaxuw.sim.evaluator import PopulationEvaluator
 
 GRADIENT_LR = 0.2
 
@@ -40,6 +39,7 @@ def _sigmoid(z):
 
 class GradientDescent(GeneStrategy):
     name = "gradient"
+    program = "surrogate"  # value_and_grad of the surrogate (jaxuw.sim.gradient), with the true metrics
 
     def __init__(self, cfg: Config, learning_rate: float = GRADIENT_LR):
         super().__init__(cfg)
@@ -84,9 +84,6 @@ class GradientDescent(GeneStrategy):
             np.where(ok[:, None], z_new, state.z),
             jax.tree_util.tree_map(keep, new, state.adam),
         )
-
-    def evaluator(self, scenarios=None):
-        return PopulationEvaluator(self.cfg, self.popsize, scenarios, program="surrogate")
 
     def gains_jacobian(self, genes) -> np.ndarray:
         """∂gains/∂genes (m, 5 + n, d) at continuous gene levels ``genes`` (m, d), gains in chromosome

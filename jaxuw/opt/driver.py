@@ -28,6 +28,16 @@ from jaxuw.opt.record import Run, load_checkpoint, save_iteration, write_outputs
 from jaxuw.run.distributed import any_process, broadcast_bytes, is_leader, on_leader, process_count
 from jaxuw.run.manifest import up_to_date, verify_for_resume, write_manifest
 from jaxuw.run.rundir import check_run_dir, check_scenarios, lock_run_dir, open_run_dir, write_timing
+from jaxuw.sim.evaluator import PopulationEvaluator
+
+
+def evaluator_of(strategy, cfg: Config, scenarios=None) -> PopulationEvaluator:
+    """The compiled evaluator a strategy's iterations need: its ``program`` for ``strategy.batch``
+    candidates, every adaptive batch size compiled at the start where it asks (``precompile``: a
+    GA's late generations are small, so every size gets used)."""
+    return PopulationEvaluator(
+        cfg, strategy.batch, scenarios, program=strategy.program, precompile=strategy.precompile
+    )
 
 
 @dataclasses.dataclass
@@ -186,7 +196,7 @@ def _loop(run: Run, strategy, cfg, out, writes, progress, callback, stop_after, 
         write_outputs(run, out)  # derived files of a run stopped between its checkpoint and them
         if len(run) >= total:  # a finished run: no later iteration rewrites the manifest
             write_manifest(out)
-    evaluator = strategy.evaluator(scenarios)
+    evaluator = evaluator_of(strategy, cfg, scenarios)
     desc = "jaxuw tune" + ("" if strategy.name == "ga" else f" --method {strategy.name}")
     bar = progress_bar(progress, total, len(run), "gen" if strategy.name == "ga" else "it", desc)
 

@@ -17,7 +17,6 @@ import numpy as np
 from jaxuw.config import Config
 from jaxuw.opt import ga as GA
 from jaxuw.opt.state import rng_array, rng_from, seeded
-from jaxuw.sim.evaluator import PopulationEvaluator
 
 
 class GAState(NamedTuple):
@@ -34,6 +33,7 @@ class GeneticAlgorithm:
 
     name = "ga"
     history_columns = ("generation", "best", "mean", "worst", "n_diverged", "n_evaluated", "wall_s")
+    program, precompile = "metrics", True
     iteration_column = "generation"
 
     def __init__(self, cfg: Config):
@@ -85,15 +85,11 @@ class GeneticAlgorithm:
     def best_fields(self, chrom) -> dict[str, Any]:
         return {"chromosome": GA.to_bitstring(chrom), "genes": [int(v) for v in self.genes(chrom)]}
 
-    def evaluator(self, scenarios=None):
+    @property
+    def batch(self) -> int:
+        """Candidates an iteration may need simulated: the population, less the elite."""
         ga = self.cfg.ga
-        # a GA's late generations are small: every adaptive size gets used, so compile them all at once
-        return PopulationEvaluator(
-            self.cfg,
-            batch=ga.population - 1 if ga.elitism else ga.population,
-            scenarios=scenarios,
-            precompile=True,
-        )
+        return ga.population - 1 if ga.elitism else ga.population
 
     def state_of_old_checkpoint(self, z, log) -> GAState:
         """The state of a GA checkpoint of jaxuw 0.1, which holds the generator as JSON (``rng_state``)

@@ -42,7 +42,6 @@ import numpy as np
 from jaxuw.config import Config, ConfigError
 from jaxuw.opt import ga as GA
 from jaxuw.opt.state import rng_array, rng_from, seeded
-from jaxuw.sim.evaluator import PopulationEvaluator
 
 CMAES_SIGMA0 = 0.3
 HISTORY_COLUMNS = ("iteration", "simulations", "best", "iteration_best", "n_diverged", "wall_s")
@@ -88,6 +87,7 @@ class GeneStrategy:
     """Base of the strategies whose candidates are float gene levels (m, n + 5)."""
 
     history_columns = HISTORY_COLUMNS
+    program, precompile = "metrics", False
     iteration_column = "iteration"
 
     def __init__(self, cfg: Config):
@@ -104,8 +104,10 @@ class GeneStrategy:
     def best_fields(self, candidate) -> dict[str, Any]:
         return {"genes": [float(v) for v in candidate]}
 
-    def evaluator(self, scenarios=None):
-        return PopulationEvaluator(self.cfg, self.popsize, scenarios=scenarios)
+    @property
+    def batch(self) -> int:
+        """Candidates an iteration may need simulated: its whole population."""
+        return self.popsize
 
 
 class RandomState(NamedTuple):

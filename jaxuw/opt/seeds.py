@@ -213,7 +213,7 @@ def tune_seeds(
 
 def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -> SeedsResult:
     ga = cfg.ga
-    per_run = ga.population - 1 if ga.elitism else ga.population
+    per_run = runs[0].strategy.batch  # the population, less the elite
     # one call for every seed where a row's bits do not depend on its batch (the fused kernel); else
     # one call per seed on the single-seed run's own program, so that seed-K/ still equals it
     lockstep = scenarios is None and kernel.applies(cfg.plant, cfg.controller, cfg.sim)

@@ -11,7 +11,11 @@ from a :class:`~jaxuw.config.Config`, with three methods around an explicit stat
 gradient method's evaluator adds ``grad``). Nothing is hidden in the object: the same state gives
 the same next ask, so a checkpoint of the state (:func:`state_arrays`) resumes a run bit for bit.
 Besides, a strategy says how to turn candidates into gains (:meth:`gains`) and into the genes
-(levels, (m, n + 5)) reported in ``best.json`` (:meth:`genes`), and builds its evaluator.
+(levels, (m, n + 5)) reported in ``best.json`` (:meth:`genes`), and what its evaluator is: ``program``
+(``"metrics"``, or the gradient method's ``"surrogate"``), ``batch`` (the most candidates an
+iteration asks to simulate) and ``precompile`` (every adaptive batch size compiled at the start).
+The driver builds the evaluator (:func:`jaxuw.opt.driver.evaluator_of`) and writes the reports: a
+strategy only asks and tells.
 
 The NumPy generator enters the state as six ``uint64`` words (:func:`rng_array`), so a state is
 arrays only and ``numpy.savez`` stores it as is.
@@ -78,6 +82,8 @@ class Strategy(Protocol):
 
     name: str  # "ga", "random", "cmaes", "gradient"
     history_columns: tuple[str, ...]
+    program: str  # the evaluator's program: "metrics" or "surrogate"
+    precompile: bool  # compile every adaptive batch size at the start
 
     def init(self, seed: int) -> Any: ...
 
@@ -93,4 +99,5 @@ class Strategy(Protocol):
 
     def best_fields(self, candidate: np.ndarray) -> dict[str, Any]: ...
 
-    def evaluator(self, scenarios=None): ...
+    @property
+    def batch(self) -> int: ...  # the most candidates an iteration asks to simulate
