@@ -2,7 +2,7 @@
 default ``jaxuw tune``'s wall time.
 
     python benchmarks/revision_ab.py [--baseline REV] [--batches 1,4,8] [--repeat 5] [--duration 60]
-                                     [--tunes 2] [--json FILE]
+                                     [--tunes 2] [--config FILE.toml] [--json FILE]
     python benchmarks/revision_ab.py --baseline REV --json benchmarks/revision_ab.json   # the committed results
 
 ``--baseline`` (default ``HEAD``) is checked out into a temporary git worktree. Per step: two worker
@@ -12,7 +12,9 @@ default multirate grid) for every batch size, called alternately ``--repeat`` ti
 random gains from the GA box, so that the machine's drift hits both alike; reported: µs per step of
 the batch (minimum and median), compile time apart, and the largest relative fitness difference
 between the two trees. Then ``--tunes`` rounds of ``jaxuw tune`` with the paper's defaults from
-each tree in turn, each with an empty program cache (cold: compile + run). Needs a git checkout.
+each tree in turn, each with an empty program cache (cold: compile + run). ``--config FILE.toml``
+(e.g. ``examples/digital.toml``, the sampled loop: a "step" is then one sample) replaces the paper's
+defaults in both, the duration and window set as above. Needs a git checkout.
 """
 
 import argparse
@@ -40,10 +42,19 @@ def worker(args):
     from jaxuw.sim.rollout import rollout_metrics, steps_per_rollout
     from jaxuw.sim.simulate import as_arrays
 
-    cfg = from_dict({"task": {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)}})
+    data = {}
+    if args.config:
+        from jaxuw.config_text import load_toml
+
+        data = load_toml(args.config, "--config")
+    window = {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)}
+    cfg = from_dict({**data, "task": {**data.get("task", {}), **window}})
     F = jax.numpy.float64
     plant, task = as_arrays(cfg.plant, F), as_arrays(cfg.task, F)
-    n = steps_per_rollout(cfg.task, cfg.sim)
+    if cfg.controller.sampled:
+        n = int(round(cfg.task.duration * cfg.controller.rate_hz))  # samples
+    else:
+        n = steps_per_rollout(cfg.task, cfg.sim)
     fn = jax.jit(jax.vmap(lambda g: rollout_metrics(g, plant, task, cfg.controller, cfg.sim)))
     progs, gains = {}, {}
     for b in (int(x) for x in args.batches.split(",")):
@@ -76,15 +87,25 @@ def worker(args):
         print(time.perf_counter() - t0, flush=True)
 
 
-def tune_once(tree, out_root):
-    """Wall time of ``jaxuw tune`` (paper defaults, empty cache) with ``tree``'s package; (s, best line)."""
+def tune_once(tree, out_root, config=None):
+    """Wall time of ``jaxuw tune`` (paper defaults, or ``--config``; empty cache) with ``tree``'s package;
+    (s, best line)."""
     out = tempfile.mkdtemp(dir=out_root)
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAXUW_LOOP_KERNEL")}
     env.update(PYTHONPATH=tree, JAXUW_CACHE_DIR=os.path.join(out, "cache"))
     code = "import sys; from jaxuw.cli import main; sys.exit(main())"
     t0 = time.perf_counter()
     r = subprocess.run(
-        [sys.executable, "-c", code, "tune", "--out", os.path.join(out, "run"), "--no-progress"],
+        [
+            sys.executable,
+            "-c",
+            code,
+            "tune",
+            *(["--config", os.path.abspath(config)] if config else []),
+            "--out",
+            os.path.join(out, "run"),
+            "--no-progress",
+        ],
         cwd=tree,
         env=env,
         capture_output=True,
@@ -105,6 +126,7 @@ def main():
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--tunes", type=int, default=2)
+    ap.add_argument("--config", help="a configuration file instead of the paper's defaults")
     ap.add_argument("--json")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -123,6 +145,7 @@ def main():
             str(args.duration),
             "--batches",
             args.batches,
+            *(["--config", os.path.abspath(args.config)] if args.config else []),
         ]
         procs, info = {}, {}
         for name, tree in trees.items():  # one after the other: compilation is timed alone
@@ -170,7 +193,7 @@ def main():
         tunes = {name: [] for name in trees}
         for _ in range(args.tunes):
             for name, tree in trees.items():
-                wall, best = tune_once(tree, tmp)
+                wall, best = tune_once(tree, tmp, args.config)
                 tunes[name].append(
                     {"wall_s": wall, "best_fitness": best.get("fitness"), "best_genes": best.get("genes")}
                 )
@@ -186,6 +209,7 @@ def main():
                 "baseline": args.baseline,
                 "duration": args.duration,
                 "repeat": args.repeat,
+                "config": args.config,
             },
         )
 
