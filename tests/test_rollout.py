@@ -303,3 +303,37 @@ def test_nominal_model_numbers_are_traced_leaves():
     ctrls = jax.tree_util.tree_map(lambda *v: jnp.asarray(v), cfg.controller, other.controller)
     fits = jax.jit(jax.vmap(lambda c: rollout_metrics(g, plant, task, c, cfg.sim).fitness))(ctrls)
     np.testing.assert_allclose(fits, [base, moved], rtol=1e-12)
+
+
+@pytest.mark.slow
+def test_a_metric_written_in_observe_reaches_both_clocks(monkeypatch):
+    """What a sample is observed for is written once (:func:`jaxuw.sim.metrics.observe`): redefine one
+    statistic there (max |e1| becomes Σ |e1| over the window) and the continuous and the sampled loop
+    both report it, equal to the sum over their recorded window samples (every sample recorded)."""
+    from jaxuw.sim import loop as L
+
+    task = Task(duration=0.2, eval_window=0.1)
+    cases = {
+        "continuous": (CTRL, SimSettings(policy="uniform", dt=5e-4, record_every=1)),
+        "sampled": (Controller(rate_hz=1000.0), SimSettings(record_every=10)),
+    }
+    g = as_arrays(PAPER_GA, F64)
+    args = (PLANT, as_arrays(task, F64))
+    expected = {}
+    for name, (ctrl, sim) in cases.items():
+        trace, _ = jax.jit(lambda g, ctrl=ctrl, sim=sim: jaxuw.rollout_trace(g, *args, ctrl, sim))(g)
+        t, e1 = np.asarray(trace.t), np.abs(np.asarray(trace.signals.e1))
+        assert len(t) == round(task.duration / (sim.dt if name == "continuous" else 1e-3)) + 1  # every sample
+        expected[name] = e1[t >= task.duration - task.eval_window - 1e-12].sum(axis=0)
+    original = L.observe
+
+    def summed(obs, sig, in_window, *rest):
+        new = original(obs, sig, in_window, *rest)
+        if in_window is None:
+            return new
+        return new._replace(max_abs_e1=jnp.where(in_window, obs.max_abs_e1 + jnp.abs(sig.e1), obs.max_abs_e1))
+
+    monkeypatch.setattr(L, "observe", summed)
+    for name, (ctrl, sim) in cases.items():
+        m = jax.jit(lambda g, ctrl=ctrl, sim=sim: rollout_metrics(g, *args, ctrl, sim))(g)
+        np.testing.assert_allclose(np.asarray(m.max_abs_e1), expected[name], rtol=1e-12, err_msg=name)
