@@ -8,6 +8,7 @@ import os
 import numpy as np
 import pytest
 
+import jaxuw
 from jaxuw.config import ConfigError, from_dict
 from jaxuw.opt import seeds as S
 from jaxuw.opt.tune import tune
@@ -79,8 +80,16 @@ def test_resume_continues_every_seed_and_equals_the_uninterrupted_run(lockstep, 
     out = str(tmp_path / "run")
     part = S.tune_seeds(tiny(), 2, out=out, stop_after=2)
     assert not part.complete and all(len(r.populations) == 2 for r in part.results)
-    rest = S.tune_seeds(tiny(), 2, out=out, resume=True)
+    calls = []
+    rest = S.tune_seeds(tiny(), 2, out=out, resume=True, callback=calls.append)
     assert rest.complete and rest.n_calls == G - 2
+    # the callback: each lock-step generation's GenerationReport per seed, as tune gives one
+    assert [[r.generation for r in reports] for reports in calls] == [[g, g] for g in range(2, G)]
+    for reports in calls:
+        for r, res in zip(reports, rest.results):
+            row = res.history[r.generation]
+            assert isinstance(r, jaxuw.GenerationReport) and r.best_fitness == row["best"]
+            np.testing.assert_array_equal(r.fitness, res.fitnesses[r.generation])
     for a, b in zip(rest.results, lockstep.results):
         assert np.array_equal(a.populations, b.populations) and np.array_equal(a.fitnesses, b.fitnesses)
     assert open(os.path.join(out, "seeds.csv")).read() == open(os.path.join(lockstep.out, "seeds.csv")).read()

@@ -251,7 +251,7 @@ def _run_until_done_or_signalled(args, cfg, out, scenarios, resume, n_seeds):
                 progress=not args.no_progress,
                 stop_after=args.stop_after,
                 scenarios=scenarios,
-                callback=lambda generation, rows: bool(terminated),
+                callback=lambda reports: bool(terminated),
             )
             res = seeds_res.results[0]
             if is_leader() and not terminated:

@@ -40,7 +40,7 @@ from jaxuw.config import Config, ConfigError, validate
 from jaxuw.opt.driver import iterate, progress_bar
 from jaxuw.opt.genetic import GeneticAlgorithm
 from jaxuw.opt.record import Run, history_csv, load_checkpoint, save_iteration
-from jaxuw.opt.tune import TuneResult, check_tunable, result_of
+from jaxuw.opt.tune import GenerationReport, TuneResult, check_tunable, report_of, result_of
 from jaxuw.params import gain_names
 from jaxuw.run.distributed import process_count
 from jaxuw.run.io import atomic_write_json, atomic_write_text
@@ -157,13 +157,15 @@ def tune_seeds(
     progress: bool = False,
     stop_after: int | None = None,
     scenarios: ScenarioSet | None = None,
-    callback: Callable[[int, list[dict[str, Any]]], Any] | None = None,
+    callback: Callable[[list[GenerationReport]], Any] | None = None,
 ) -> SeedsResult:
     """Run ``seeds`` GAs (seeds ``config.ga.seed`` … ``+ seeds − 1``) in lock-step (module docstring).
 
     ``out``: the multi-seed run directory (``None``: in memory). ``resume``: continue every seed in
-    ``out``. ``stop_after=k``: at most k generations (of every seed) now. ``callback(generation,
-    summary_rows)`` after every lock-step generation; returning ``True`` stops there, resumably.
+    ``out``. ``stop_after=k``: at most k generations (of every seed) now. ``callback(reports)`` after every
+    lock-step generation, with the :class:`~jaxuw.opt.tune.GenerationReport` of each seed that
+    advanced (seed order), as :func:`~jaxuw.opt.tune.tune` gives one; returning ``True`` stops
+    there, resumably.
     One process only (not with :mod:`jaxuw.run.distributed`).
     """
     cfg = config or Config()
@@ -239,7 +241,10 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
         if out is not None:
             _write_summary(out, rows, len(cfg.plant.m_dry))
         new = sum(runs[i].n_evaluated[-1] for i in advanced)
-        stop = callback is not None and callback(max(len(r) for r in runs) - 1, rows) is True
+        stop = callback is not None and callback(
+            [report_of(runs[i], runs[i].history()[-1]) for i in advanced]
+        )
+        stop = stop is True
         return stop, dict(best=f"{min(r['best_fitness'] for r in rows):.4g}", new=new)
 
     try:
