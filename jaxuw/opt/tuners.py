@@ -26,29 +26,9 @@ from jaxuw.config import Config
 from jaxuw.opt.tune import TuneResult, tune
 
 
-def run(
-    config: Config | None = None,
-    method: str = "ga",
-    *,
-    out: str | None = None,
-    resume: bool = False,
-    progress: bool = False,
-    scenarios=None,
-    callback=None,
-    max_simulations: int | None = None,
-    stop_after: int | None = None,
-) -> TuneResult:
-    """:func:`jaxuw.opt.tune.tune` with the method named second: the same entry point, the same
-    arguments (``callback(report)`` gets a :class:`~jaxuw.opt.tune.GenerationReport` after every
-    iteration)."""
-    return tune(
-        config,
-        method,
-        out=out,
-        resume=resume,
-        progress=progress,
-        scenarios=scenarios,
-        callback=callback,
-        max_simulations=max_simulations,
-        stop_after=stop_after,
-    )
+def run(config: Config | None = None, method: str = "ga", **options) -> TuneResult:
+    """``tune(config, method, **options)`` (:func:`jaxuw.opt.tune.tune`): the one tuning entry point,
+    with the method named second (``out``, ``resume``, ``progress``, ``scenarios``, ``callback``,
+    ``max_simulations``, ``stop_after`` as there; ``callback(report)`` gets a
+    :class:`~jaxuw.opt.tune.GenerationReport` after every iteration)."""
+    return tune(config, method, **options)
