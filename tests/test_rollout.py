@@ -160,15 +160,14 @@ def _loops(jaxpr) -> int:
 def test_every_rollout_is_one_loop():
     """Metrics and trace mode, on the multirate grid (two segments) and in the sampled loop, each trace
     one loop, whose last iteration is the final sample: a program holds one copy of the step."""
-    from jaxuw.sim import sampled
-
     g = as_arrays(PAPER_GA, F64)
     task = as_arrays(Task(duration=4.0, eval_window=1.0), F64)
     digital = Controller(rate_hz=1000.0, sensors=jaxuw.Sensors(encoder_counts=16384, velocity_noise=0.05))
     for fn, ctrl in (
         (rollout_metrics, CTRL),
         (rollout_trace_jit.__wrapped__, CTRL),
-        (sampled.rollout_trace, digital),
+        (rollout_metrics, digital),
+        (rollout_trace_jit.__wrapped__, digital),
     ):
         jaxpr = jax.make_jaxpr(lambda: fn(g, PLANT, task, ctrl, SimSettings()))()
         assert _loops(jaxpr.jaxpr) == 1, fn

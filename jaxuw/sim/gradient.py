@@ -18,10 +18,9 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from jaxuw.params import Controller, Plant, SimSettings, Task
-from jaxuw.sim.loop import effort_rms, initial_carry, scan, window_metrics
+from jaxuw.sim.loop import effort_rms, window_metrics
 from jaxuw.sim.metrics import tracking_weights
-from jaxuw.sim.rollout import Segment, make_body, step_and_initial_state, uniform_grid, window_weight
-from jaxuw.sim.sampled import SampledLoop
+from jaxuw.sim.rollout import clock
 
 
 def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings, p: float = 8.0):
@@ -40,25 +39,15 @@ def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: Si
             sft + jnp.where(in_window, (sig.ftilde * sig.ftilde) ** (p / 2), 0.0),
         )
 
-    if ctrl.sampled:
-        loop = SampledLoop(gains, plant, task, ctrl, sim)
-        metrics, carry, body = loop.run(p_sums, acc_like=2, checkpoint=True)
-        effort_weight = loop.effort_weight()
-    else:
-        stepper, x0 = step_and_initial_state(gains, plant, task, ctrl, sim)
-        n, k_start = uniform_grid(task, sim)
-        seg = Segment(0, sim.dt, n, k_start, 1)
-        body = make_body(stepper, seg, sim, x0.phi.dtype, reduce=p_sums, final=True)
-        carry0 = initial_carry(gains, x0, sim.max_speed, 2, effort=task.effort_weight > 0)
-        carry, _ = scan(body, carry0, jnp.arange(n + 1, dtype=jnp.int32), checkpoint=True)
-        effort_weight = window_weight([seg])
-        metrics = window_metrics(carry, task.effort_weight, effort_weight)
-    (se1, sft), count = carry.acc, body.window_samples  # the window's samples, the final one included
+    c = clock(gains, plant, task, ctrl, sim, uniform=True)
+    carry = c.scan(c.carry(acc_like=2), reduce=p_sums, checkpoint=True)
+    metrics = window_metrics(carry, task.effort_weight, c.effort_weight)
+    (se1, sft), count = carry.acc, c.window_samples  # the window's samples, the final one included
     soft = jnp.sum(tracking_weights(metrics.max_abs_e1) * (se1 / count) ** (1 / p)) + jnp.sum(
         (sft / count) ** (1 / p)
     )
     if task.effort_weight > 0:
-        soft = soft + task.effort_weight * jnp.sum(effort_rms(carry, effort_weight))
+        soft = soft + task.effort_weight * jnp.sum(effort_rms(carry, c.effort_weight))
     return jnp.log(soft), metrics
 
 

@@ -137,7 +137,7 @@ def _grid(task: Task, h: float):
 
 
 def uniform_grid(task: Task, sim: SimSettings):
-    """(steps, first in-window step) of the uniform grid of ``sim.dt`` (the gradient surrogate's)."""
+    """(steps, first in-window step) of the uniform grid of ``sim.dt``."""
     return _grid(task, sim.dt)
 
 
@@ -259,73 +259,100 @@ def window_weight(segments) -> float:
     return (max(last.n - last.k_window, 0) + 1) * last.h
 
 
-def _start(gains, plant, task, ctrl, sim, record):
-    """The segments, each with its stepper, the dtype and the initial carry."""
-    segments = time_grid(task, sim)
-    steppers = {}
-    for seg in segments:
-        if seg.integrator not in steppers:
-            steppers[seg.integrator], x0 = step_and_initial_state(
-                gains, plant, task, ctrl, sim, seg.integrator
+class Grid:
+    """The continuous clock of a rollout: the segments of :func:`time_grid` (``uniform``: the uniform grid
+    of ``sim.dt`` whatever ``sim.policy`` says, the gradient surrogate's), each with its stepper, x(0),
+    and the one loop over them (one scan with a switched stepper where :func:`switched_stepper`
+    applies, else one per segment). Its interface is the sample clock's
+    (:class:`~jaxuw.sim.sampled.SampledLoop`), so that a rollout is written once for both
+    (:func:`clock`): ``carry``, ``sample_shapes``, ``recorders``, ``scan`` and the weights of its
+    sums: ``effort_weight`` (Σ h over the window's samples), ``run_weight`` (over the run's) and
+    ``window_samples`` (the window's samples, the final one included)."""
+
+    def __init__(self, gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings, uniform=False):
+        if uniform:
+            sim = dataclasses.replace(sim, policy="uniform")
+        self.gains, self.task, self.sim = gains, task, sim
+        self.segments = time_grid(task, sim)
+        steppers = {}
+        for seg in self.segments:
+            if seg.integrator not in steppers:
+                steppers[seg.integrator], x0 = step_and_initial_state(
+                    gains, plant, task, ctrl, sim, seg.integrator
+                )
+        self.steppers = [steppers[seg.integrator] for seg in self.segments]
+        self.x0, self.dtype = x0, x0.phi.dtype
+        self.one = switched_stepper(gains, plant, task, ctrl, sim, self.segments)
+        self.recorders = grid_recorders(self.segments, one_loop=self.one is not None)
+        last = self.segments[-1]
+        self.effort_weight = window_weight(self.segments)
+        self.run_weight = sum(seg.n * seg.h for seg in self.segments) + last.h
+        self.window_samples = max(last.n - last.k_window, 0) + 1
+
+    def carry(self, acc_like: int = 0, run: bool = False) -> LoopCarry:
+        """The carry at t = 0 (:func:`~jaxuw.sim.loop.initial_carry`), with the run's torque statistics
+        if ``run`` (trace mode)."""
+        effort = self.task.effort_weight > 0
+        return initial_carry(self.gains, self.x0, self.sim.max_speed, acc_like, effort, run)
+
+    def sample_shapes(self, carry: LoopCarry):
+        """The shapes of one record (t, φ, φ̇, Signals)."""
+        first = self.one or self.steppers[0]
+        return jax.eval_shape(lambda x: (x.phi[0], x.phi, x.dphi, first.signals(0.0, x)), carry.x)
+
+    def scan(self, carry: LoopCarry, record: bool = False, reduce=None, checkpoint: bool = False):
+        """``carry`` after every step and the final sample (``record``: into its trace buffer;
+        ``reduce``: the accumulator's reducer; ``checkpoint``: reverse mode stores only the carry)."""
+        recs = self.recorders if record else None
+        if self.one is not None:  # one loop over every segment: XLA compiles the step once
+            body, n = make_switched_body(
+                self.one, self.segments, self.sim, self.dtype, recs and recs[0], reduce
             )
-    carry = initial_carry(gains, x0, sim.max_speed, effort=task.effort_weight > 0, run=record)
-    return [(seg, steppers[seg.integrator]) for seg in segments], x0.phi.dtype, carry
+            return scan(body, carry, jnp.arange(n + 1, dtype=jnp.int32), checkpoint)[0]
+        for i, (seg, stepper) in enumerate(zip(self.segments, self.steppers)):
+            final = i == len(self.segments) - 1  # the last segment's scan ends with the final sample
+            body = make_body(stepper, seg, self.sim, self.dtype, recs and recs[i], reduce, final)
+            carry, _ = scan(body, carry, jnp.arange(seg.n + final, dtype=jnp.int32), checkpoint)
+        return carry
 
 
-def _run(segments, carry, sim, dtype, one, recs=None):
-    """Scan ``carry`` over every segment: one loop with the switched stepper ``one`` (XLA compiles the
-    step once), else one loop per segment, the last ending with the final sample."""
-    segs = [seg for seg, _ in segments]
-    if one is not None:
-        body, n = make_switched_body(one, segs, sim, dtype, recs and recs[0])
-        return scan(body, carry, jnp.arange(n + 1, dtype=jnp.int32))[0]
-    for i, (seg, stepper) in enumerate(segments):
-        final = i == len(segments) - 1
-        body = make_body(stepper, seg, sim, dtype, recs and recs[i], final=final)
-        carry, _ = scan(body, carry, jnp.arange(seg.n + final, dtype=jnp.int32))
-    return carry
+def clock(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings, uniform: bool = False):
+    """The clock a rollout of ``ctrl`` runs on: the sample clock for a sampled controller
+    (``controller.rate_hz > 0``, :class:`~jaxuw.sim.sampled.SampledLoop`), else the continuous grid
+    (:class:`Grid`; ``uniform``: of ``sim.dt``)."""
+    if ctrl.sampled:
+        return sampled.SampledLoop(gains, plant, task, ctrl, sim)
+    return Grid(gains, plant, task, ctrl, sim, uniform)
 
 
 def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings) -> Metrics:
-    """Integrate 0 → duration on :func:`time_grid` and return the window maxima, fitness (eq. 40) and
+    """Integrate 0 → duration on the rollout's clock (:func:`time_grid`, or the sample clock of a
+    sampled controller: :mod:`jaxuw.sim.sampled`) and return the window maxima, fitness (eq. 40) and
     ``diverged``.
 
     ``diverged`` is set when any state is non-finite or |φ̇| exceeds ``sim.max_speed`` at any step
-    (it is sticky), or when a metric is non-finite. A sampled controller (``ctrl.rate_hz > 0``) runs
-    the sampled loop instead: :func:`jaxuw.sim.sampled.rollout_metrics`.
+    (it is sticky), or when a metric is non-finite.
     """
-    if ctrl.sampled:
-        return sampled.rollout_metrics(gains, plant, task, ctrl, sim)
-    segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=False)
-    segs = [seg for seg, _ in segments]
-    one = switched_stepper(gains, plant, task, ctrl, sim, segs)
-    carry = _run(segments, carry, sim, dtype, one)
-    return window_metrics(carry, task.effort_weight, window_weight(segs))
+    c = clock(gains, plant, task, ctrl, sim)
+    return window_metrics(c.scan(c.carry()), task.effort_weight, c.effort_weight)
 
 
 def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings):
     """Integrate and record (t, φ, φ̇, Signals) at the grid times whose index on their segment's grid is
     a multiple of its ``record_every`` (about every ``sim.record_every·dt`` seconds, on the uniform
     run's sample times where the segment's step divides that interval), and at the end
-    (:func:`grid_recorders`).
+    (:func:`grid_recorders`; a sampled controller: every ``record_every·dt / T_s``-th sample).
 
     Returns ``(Trace, Metrics)``; the metrics are computed from every step, exactly as in
     :func:`rollout_metrics` (the same loop, with records), not from the recorded samples. ``tau_rms``
-    is the time-weighted RMS over every grid time. A sampled controller runs
-    :func:`jaxuw.sim.sampled.rollout_trace`.
+    is the time-weighted RMS over every grid time (a sampled controller: over the applied, held
+    torque; ``tau_at_limit`` counts its samples whose command reached the limit).
     """
-    if ctrl.sampled:
-        return sampled.rollout_trace(gains, plant, task, ctrl, sim)
-    segments, dtype, carry = _start(gains, plant, task, ctrl, sim, record=True)
-    segs = [seg for seg, _ in segments]
-    one = switched_stepper(gains, plant, task, ctrl, sim, segs)
-    first = one or segments[0][1]
-    shapes = jax.eval_shape(lambda x: (x.phi[0], x.phi, x.dphi, first.signals(0.0, x)), carry.x)
-    recs = grid_recorders(segs, one_loop=one is not None)
-    carry = carry._replace(trace=empty_trace(gains, shapes, recs[0].size))
-    carry = _run(segments, carry, sim, dtype, one, recs)
-    total = sum(seg.n * seg.h for seg in segs) + segs[-1].h
-    return trace_of(carry, shapes, total), window_metrics(carry, task.effort_weight, window_weight(segs))
+    c = clock(gains, plant, task, ctrl, sim)
+    carry = c.carry(run=True)
+    shapes = c.sample_shapes(carry)
+    carry = c.scan(carry._replace(trace=empty_trace(gains, shapes, c.recorders[0].size)), record=True)
+    return trace_of(carry, shapes, c.run_weight), window_metrics(carry, task.effort_weight, c.effort_weight)
 
 
 # ctrl and sim are pytrees: their numbers that fix no shape or code path (the nominal model's

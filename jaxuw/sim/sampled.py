@@ -50,8 +50,8 @@ from jaxuw.model.task import desired_trajectory, prepare
 from jaxuw.params import Controller, Plant, SimSettings, Task
 from jaxuw.sim.closed_loop import ClosedLoopState, initial_state
 from jaxuw.sim.integrators import INTEGRATORS
-from jaxuw.sim.loop import Advance, Body, LoopCarry, initial_carry, scan, trace_of, window_metrics
-from jaxuw.sim.metrics import Metrics, Recorder, empty_trace, recorders
+from jaxuw.sim.loop import Advance, Body, LoopCarry, initial_carry, scan
+from jaxuw.sim.metrics import Recorder, recorders
 
 
 class SampleGrid(NamedTuple):
@@ -182,8 +182,9 @@ class SampledLoop:
         phi, dphi = self.hold(k, carry.x.phi, carry.x.dphi, s.signals.tau)
         return Advance(ClosedLoopState(phi, dphi, s.ctrl_next), s.signals, s.at_limit, queue=s.queue)
 
-    def initial_carry(self, acc_like: int = 0, run: bool = False) -> LoopCarry:
-        """The carry at t = 0 with an empty delay line (``delay_samples`` zero torques)."""
+    def carry(self, acc_like: int = 0, run: bool = False) -> LoopCarry:
+        """The carry at t = 0 with an empty delay line (``delay_samples`` zero torques), with the run's
+        torque statistics and the count at the limit if ``run`` (trace mode)."""
         d, n = self.ctrl.delay_samples, self.x0.phi.shape[0]
         queue = jnp.zeros((d, n), self.dtype) if d > 0 else None
         return initial_carry(
@@ -210,43 +211,36 @@ class SampledLoop:
             weighted=False,
         )
 
+    @property
     def effort_weight(self) -> int:
         """The window's applied samples (the final one's torque is not): the effort RMS's count."""
         return max(self.grid.n - self.grid.k_window, 1)
 
-    def metrics(self, carry: LoopCarry) -> Metrics:
-        """The fitness of a carry that has observed every window sample, the final one included (the
-        effort term: the RMS of the applied torque over the window's samples)."""
-        return window_metrics(carry, self.task.effort_weight, self.effort_weight())
+    @property
+    def run_weight(self) -> int:
+        """The run's applied samples: the torque statistics' count."""
+        return self.grid.n
 
-    def run(self, reduce: Callable | None = None, acc_like: int = 0, checkpoint: bool = False):
-        """The whole loop in one ``lax.scan`` over k = 0 … K, the final sample its last iteration
-        (``checkpoint``: reverse mode stores only the carry per sample). Returns (Metrics, the final
-        carry, the body)."""
-        body = self.body(reduce)
-        ks = jnp.arange(self.grid.n + 1, dtype=jnp.int32)
-        carry, _ = scan(body, self.initial_carry(acc_like), ks, checkpoint)
-        return self.metrics(carry), carry, body
+    @property
+    def window_samples(self) -> int:
+        """The window's samples, the final one included."""
+        return self.grid.n - self.grid.k_window + 1
 
+    @property
+    def recorders(self) -> list:
+        """Trace mode's recorder: every ``grid.record_every``-th sample (in whole strides) and t = duration."""
+        return recorders([(0, self.grid.n, self.grid.record_every)], one_loop=True)
 
-def rollout_metrics(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings) -> Metrics:
-    """The sampled loop's window maxima, fitness (eq. 40 and the effort term) and ``diverged``."""
-    return SampledLoop(gains, plant, task, ctrl, sim).run()[0]
+    def sample_shapes(self, carry: LoopCarry):
+        """The shapes of one record (t, φ, φ̇, Signals)."""
+        k0 = jnp.asarray(0, jnp.int32)
+        return jax.eval_shape(
+            lambda c: (c.x.phi[0], c.x.phi, c.x.dphi, self.sample(k0, c.x, c.queue).signals), carry
+        )
 
-
-def rollout_trace(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings):
-    """The sampled loop, recorded at every ``grid.record_every``-th sample (in whole strides) and at
-    t = duration. Returns ``(Trace, Metrics)``; ``tau_peak``, ``tau_rms`` and ``tau_at_limit`` are over
-    every sample (the held torque's peak and RMS over [0, duration], and the samples whose command
-    reached the limit)."""
-    loop = SampledLoop(gains, plant, task, ctrl, sim)
-    g = loop.grid
-    (record,) = recorders([(0, g.n, g.record_every)], one_loop=True)
-    carry = loop.initial_carry(run=True)
-    k0 = jnp.asarray(0, jnp.int32)
-    shapes = jax.eval_shape(
-        lambda c: (c.x.phi[0], c.x.phi, c.x.dphi, loop.sample(k0, c.x, c.queue).signals), carry
-    )
-    carry = carry._replace(trace=empty_trace(gains, shapes, record.size))
-    carry, _ = scan(loop.body(record=record), carry, jnp.arange(g.n + 1, dtype=jnp.int32))
-    return trace_of(carry, shapes, g.n), loop.metrics(carry)
+    def scan(self, carry: LoopCarry, record: bool = False, reduce=None, checkpoint: bool = False):
+        """``carry`` after the whole loop, k = 0 … K, in one ``lax.scan`` (``record``: into its trace
+        buffer; ``reduce``: the accumulator's reducer; ``checkpoint``: reverse mode stores only the
+        carry per sample)."""
+        body = self.body(reduce, self.recorders[0] if record else None)
+        return scan(body, carry, jnp.arange(self.grid.n + 1, dtype=jnp.int32), checkpoint)[0]
