@@ -335,20 +335,20 @@ def _check_dc(section, dc):
 
 
 def is_validated(cfg: Config) -> bool:
-    """Whether ``cfg`` is a Config that has passed :func:`validate` (every :func:`from_dict` result)."""
-    return getattr(cfg, "_jaxuw_validated", False)
+    """Whether ``cfg`` has passed :func:`validate` as it is now (every :func:`from_dict` result has)."""
+    return getattr(cfg, "_jaxuw_validated", None) == repr(cfg)
 
 
 def validate(cfg: Config) -> None:
     """Raise :class:`ConfigError` for the first invalid field of ``cfg`` (host side, before tracing).
 
-    A Config is frozen, so one that passed is marked valid (:func:`is_validated`) and a library entry
-    point given it (``tune``, ``evaluate``, ``simulate``, the driver …) does not check it again; a
-    changed copy (``cfg.replace(...)``, ``dataclasses.replace``) is a new Config, checked afresh."""
+    A Config that passed is marked valid with its contents (:func:`is_validated`): a library entry
+    point given it unchanged (``tune``, ``evaluate``, the driver …) does not check it again, a changed
+    copy (``cfg.replace``) or changed contents (``ga.genes`` is a dict) are checked afresh."""
     if is_validated(cfg):
         return
     _check_all(cfg)
-    object.__setattr__(cfg, "_jaxuw_validated", True)  # frozen: it cannot change after
+    object.__setattr__(cfg, "_jaxuw_validated", repr(cfg))  # the contents it passed with
 
 
 def _check_all(cfg: Config) -> None:

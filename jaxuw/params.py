@@ -295,8 +295,7 @@ class SimSettings:
                   compiles the 7-stage step once instead of once per segment [decision: on by default,
                   it takes a GA program's compilation from ≈ 9–12 s to ≈ 6 s at the same run time and
                   fitness within rounding, docs/performance.md]; ``false``: one
-                  loop per segment. Metrics mode only; trace mode always has one loop
-                  per segment.
+                  loop per segment. Metrics and trace mode alike.
     kernel        ``"auto"`` (default): the fused step of :mod:`jaxuw.sim.kernel` where it applies (two
                   links, closed-form model, lumped drag, diagonal centres, NN-DO, a method with a tableau), else the
                   generic step; ``"generic"``: always the integrator of :mod:`jaxuw.sim.rollout` on

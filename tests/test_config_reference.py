@@ -105,3 +105,30 @@ def test_a_config_is_validated_once_and_a_changed_copy_again():
     validate(good)
     assert is_validated(good) and good == Config()  # the mark is no field: equality and to_dict ignore it
     assert to_dict(good) == to_dict(Config())
+    ranged = from_dict({"ga": {"genes": {"K1": {"low": 1.0, "high": 10.0}}}})
+    ranged.ga.genes["K1"] = dataclasses.replace(ranged.ga.genes["K1"], low=20.0)  # a dict: mutable
+    assert not is_validated(ranged)
+    with pytest.raises(ConfigError, match="ga.genes.K1: must have low < high"):
+        validate(ranged)
+
+
+@pytest.mark.parametrize(
+    "path",
+    [
+        "examples/digital.toml",
+        "examples/my_arm.toml",
+        "examples/three_link.toml",
+        "examples/waypoints.toml",
+        None,
+    ],
+)
+def test_a_config_rebuilt_from_its_dict_is_the_same(path):
+    """The other processes of a multi-process ``jaxuw tune`` build their Config from process 0's
+    ``to_dict``: the round trip gives the same Config."""
+    from jaxuw.config_text import load_toml
+
+    root = pathlib.Path(__file__).resolve().parent.parent
+    data = {} if path is None else load_toml(str(root / path), "--config")
+    data.setdefault("ga", {})["genes"] = {"B": {"low": 2.0, "high": 300.0, "scale": "log", "bits": 8}}
+    cfg = from_dict(data)
+    assert from_dict(to_dict(cfg)) == cfg

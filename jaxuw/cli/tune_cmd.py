@@ -107,8 +107,8 @@ def _seed_count(args, resume: bool, out: str | None) -> int | None:
 
 def _prepare(args, data, resume: bool, out: str | None, n_seeds: int | None, given_method, built) -> dict:
     """On process 0 only (the one that owns the files; its errors reach every process): the one Config
-    of the run (the defaults, a resumed run's own configuration, the file and the flags; validated
-    once, and kept in ``built["config"]``), the run directory checked and created, the method (a
+    of the run (the defaults, a resumed run's own configuration, the file and the flags; built and
+    validated once, and kept in ``built["config"]``), the run directory checked and created, the method (a
     resumed run's is its checkpoint's) and the scenario file's text. Returns plain data, so that the
     other processes of a multi-process run build the same Config from it."""
     from jaxuw.config import to_dict

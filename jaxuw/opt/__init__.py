@@ -11,7 +11,7 @@
 
 Also here: the GA's coding and operators (:mod:`jaxuw.opt.ga`; the compiled evaluator they feed is
 :mod:`jaxuw.sim.evaluator`), a run's record and checkpoint (:mod:`jaxuw.opt.record`), and the entry
-points :func:`jaxuw.opt.tune.tune` (the GA), :func:`jaxuw.opt.tuners.run` (any method) and
+points :func:`jaxuw.opt.tune.tune` (every method; :func:`jaxuw.opt.tuners.run` forwards to it) and
 :func:`jaxuw.opt.seeds.tune_seeds` (many GA seeds in lock-step, on the same ask/tell).
 """
 

@@ -241,10 +241,8 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
         if out is not None:
             _write_summary(out, rows, len(cfg.plant.m_dry))
         new = sum(runs[i].n_evaluated[-1] for i in advanced)
-        stop = callback is not None and callback(
-            [report_of(runs[i], runs[i].history()[-1]) for i in advanced]
-        )
-        stop = stop is True
+        reports = [report_of(runs[i], runs[i].history()[-1]) for i in advanced] if callback else []
+        stop = callback is not None and callback(reports) is True
         return stop, dict(best=f"{min(r['best_fitness'] for r in rows):.4g}", new=new)
 
     try:

@@ -41,7 +41,8 @@ from jaxuw.sim.scenarios import ScenarioSet
 
 @dataclasses.dataclass
 class GenerationReport:
-    """What the per-iteration callback of :func:`tune` receives (every method): the iteration's number,
+    """What the per-iteration callback of :func:`tune` receives (every method; :func:`~jaxuw.opt.seeds.tune_seeds`'s
+    gets one per seed): the iteration's number,
     the best fitness so far and its gains, the iteration's mean and worst finite fitness, its diverged
     and newly simulated candidates, its wall time (s), its candidates and their fitness, and the
     candidates simulated so far."""

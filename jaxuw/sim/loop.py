@@ -103,11 +103,6 @@ class Body:
         start = getattr(self.advance, "start", None)
         return carry if start is None else start(carry, k)
 
-    @property
-    def window_samples(self) -> int:
-        """The samples in the window, the final one included (for a loop with both)."""
-        return self.k_final - self.k_window + 1
-
     def __call__(self, carry: LoopCarry, k):
         t, h, method = self.clock(k)
         a = self.advance(carry, k, t, h, method)

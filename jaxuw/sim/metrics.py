@@ -122,8 +122,8 @@ class Observed(NamedTuple):
     """What a rollout has observed of its samples so far, carried by the loop (one type for both clocks,
     :mod:`jaxuw.sim.loop`): the sticky divergence flag, the evaluation window's maxima and Σ w τ² (the
     effort term of the fitness; ``None`` without one) and trace mode's :class:`RunStats` (``None`` in
-    metrics mode). A new objective term is a field here, its update in :func:`observe` and its
-    value in :class:`Metrics`."""
+    metrics mode). A new objective term is a field here, its update in :func:`observe`, and its
+    value in :class:`Metrics` (built by :func:`jaxuw.sim.loop.window_metrics`)."""
 
     diverged: jnp.ndarray  # () bool
     max_abs_e1: jnp.ndarray  # (n,) max |e1_j| over the window's samples so far, rad
@@ -149,7 +149,9 @@ def observe(obs: Observed, sig, in_window, weight=None, applied=None, at_limit=N
     gates the effort and the run's statistics; ``at_limit``: the joints whose command reached the
     limit (1.0 or 0.0), counted in the run's statistics."""
     tau = sig.tau
-    sq = tau**2 if weight is None else weight * tau**2
+    sq = None
+    if obs.effort is not None or obs.run is not None:
+        sq = tau**2 if weight is None else weight * tau**2
     me1, mft, effort = obs.max_abs_e1, obs.max_abs_ftilde, obs.effort
     if in_window is not None:
         me1 = jnp.where(in_window, jnp.maximum(me1, jnp.abs(sig.e1)), me1)

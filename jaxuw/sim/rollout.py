@@ -266,8 +266,9 @@ class Grid:
     applies, else one per segment). Its interface is the sample clock's
     (:class:`~jaxuw.sim.sampled.SampledLoop`), so that a rollout is written once for both
     (:func:`clock`): ``carry``, ``sample_shapes``, ``recorders``, ``scan`` and the weights of its
-    sums: ``effort_weight`` (Σ h over the window's samples), ``run_weight`` (over the run's) and
-    ``window_samples`` (the window's samples, the final one included)."""
+    sums: ``window_weight`` (Σ h over the window's samples: the effort RMS's denominator),
+    ``run_weight`` (over the run's) and ``window_samples`` (the window's samples, the final one
+    included)."""
 
     def __init__(self, gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings, uniform=False):
         if uniform:
@@ -285,7 +286,7 @@ class Grid:
         self.one = switched_stepper(gains, plant, task, ctrl, sim, self.segments)
         self.recorders = grid_recorders(self.segments, one_loop=self.one is not None)
         last = self.segments[-1]
-        self.effort_weight = window_weight(self.segments)
+        self.window_weight = window_weight(self.segments)
         self.run_weight = sum(seg.n * seg.h for seg in self.segments) + last.h
         self.window_samples = max(last.n - last.k_window, 0) + 1
 
@@ -334,7 +335,7 @@ def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller,
     (it is sticky), or when a metric is non-finite.
     """
     c = clock(gains, plant, task, ctrl, sim)
-    return window_metrics(c.scan(c.carry()), task.effort_weight, c.effort_weight)
+    return window_metrics(c.scan(c.carry()), task.effort_weight, c.window_weight)
 
 
 def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings):
@@ -352,7 +353,7 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
     carry = c.carry(run=True)
     shapes = c.sample_shapes(carry)
     carry = c.scan(carry._replace(trace=empty_trace(gains, shapes, c.recorders[0].size)), record=True)
-    return trace_of(carry, shapes, c.run_weight), window_metrics(carry, task.effort_weight, c.effort_weight)
+    return trace_of(carry, shapes, c.run_weight), window_metrics(carry, task.effort_weight, c.window_weight)
 
 
 # ctrl and sim are pytrees: their numbers that fix no shape or code path (the nominal model's

@@ -212,7 +212,7 @@ class SampledLoop:
         )
 
     @property
-    def effort_weight(self) -> int:
+    def window_weight(self) -> int:
         """The window's applied samples (the final one's torque is not): the effort RMS's count."""
         return max(self.grid.n - self.grid.k_window, 1)
 
