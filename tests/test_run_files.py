@@ -48,6 +48,30 @@ def _same_result(d, whole):
     )
 
 
+def test_the_current_checkpoint_stays_until_the_next_replaces_it(tmp_path, monkeypatch):
+    """The previous checkpoint is a hard link to the current one, so a run stopped at any moment has a
+    checkpoint.npz; without hard links the current one is renamed (the previous one is then the newest)."""
+    import errno
+
+    from jaxuw.run.io import atomic_write_bytes
+    from jaxuw.run.manifest import rotate_checkpoint
+
+    ck, prev = tmp_path / "checkpoint.npz", tmp_path / "checkpoint.prev.npz"
+    ck.write_bytes(b"one")
+    rotate_checkpoint(str(tmp_path))
+    assert ck.read_bytes() == prev.read_bytes() == b"one" and os.path.samefile(ck, prev)
+    atomic_write_bytes(str(ck), b"two")
+    assert ck.read_bytes() == b"two" and prev.read_bytes() == b"one"
+
+    def no_links(src, dst):
+        raise OSError(errno.EPERM, "no hard links here")
+
+    monkeypatch.setattr(os, "link", no_links)
+    rotate_checkpoint(str(tmp_path))
+    assert not ck.exists() and prev.read_bytes() == b"two"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint.prev.npz"]
+
+
 def test_a_run_directory_has_a_manifest_and_keeps_the_previous_checkpoint(runs):
     whole, stopped, _ = runs
     files = json.loads((stopped / "manifest.json").read_text())["files"]

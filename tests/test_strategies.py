@@ -176,11 +176,8 @@ def test_kill_9_and_resume_equals_uninterrupted(tmp_path, method):
     assert r.returncode == 0, r.stderr
     out = tmp_path / "cut"
     kill_mid_run(args, out)
-    # killed mid-run; the kill may land while the checkpoint is being replaced (the newest then
-    # survives as checkpoint.prev.npz, which the resume takes)
-    names = [p for p in ("checkpoint.npz", "checkpoint.prev.npz") if (out / p).exists()]
-    with np.load(out / names[0]) as z:
-        assert len(z["populations"]) < n
+    with np.load(out / "checkpoint.npz") as z:  # there at every moment of a run
+        assert len(z["populations"]) < n  # killed mid-run
     r = cli(["tune", "--resume", str(out), "--no-progress"])  # the method comes from the checkpoint
     assert r.returncode == 0, r.stderr
     a, b = json.loads((out / "best.json").read_text()), json.loads((ref / "best.json").read_text())

@@ -213,7 +213,7 @@ def save_iteration(run: Run, out: str, iterations: int, resume_dir: str | None =
     then the manifest of their digests (:mod:`jaxuw.run.manifest`); an OSError becomes one RunWriteError line
     (naming ``jaxuw tune --resume resume_dir``, default ``out``)."""
     ck = os.path.join(out, CHECKPOINT)
-    rotate_checkpoint(out)  # the current one becomes checkpoint.prev.npz
+    rotate_checkpoint(out)  # the current one is kept as checkpoint.prev.npz too
     for path, write, kept in (
         (ck, lambda: run.save(ck), len(run) - 1),
         (out, lambda: write_outputs(run, out), len(run)),

@@ -59,10 +59,23 @@ def write_manifest(out: str) -> None:
 
 
 def rotate_checkpoint(out: str) -> None:
-    """Keep the current checkpoint as the previous one before a new one is written."""
+    """Keep the current checkpoint as the previous one before a new one is written: a hard link renamed
+    into place, so that the current one stays until the new one replaces it (a run stopped at any
+    moment has a ``checkpoint.npz``). Where the file system has no hard links the current one is
+    renamed, and until the new one is written the newest is the previous one (which a resume takes)."""
     ck = os.path.join(out, CHECKPOINT)
-    if os.path.exists(ck):
-        os.replace(ck, os.path.join(out, PREVIOUS))
+    if not os.path.exists(ck):
+        return
+    prev, link = os.path.join(out, PREVIOUS), os.path.join(out, f".{PREVIOUS}.link.tmp")
+    try:
+        if os.path.lexists(link):
+            os.unlink(link)
+        os.link(ck, link)
+        os.replace(link, prev)
+    except OSError:
+        if os.path.lexists(link):
+            os.unlink(link)
+        os.replace(ck, prev)
 
 
 def up_to_date(out: str) -> bool:
