@@ -80,7 +80,7 @@ def _tune(cfg):
 
 
 def versus(args):
-    from jaxuw.config_text import load_toml
+    from jaxuw.config.text import load_toml
 
     quick = {"task": {"duration": 10.0}, "ga": {"generations": 3}} if args.quick else {}
     other = load_toml(args.versus)

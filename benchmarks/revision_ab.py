@@ -44,7 +44,7 @@ def worker(args):
 
     data = {}
     if args.config:
-        from jaxuw.config_text import load_toml
+        from jaxuw.config.text import load_toml
 
         data = load_toml(args.config, "--config")
     window = {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)}

@@ -16,8 +16,8 @@ import numpy as np
 
 import jaxuw
 from jaxuw.config import from_dict
+from jaxuw.config.settings import GASettings
 from jaxuw.opt import ga as GA
-from jaxuw.settings import GASettings
 from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.sim.rollout import rollout_metrics_jit, steps_per_rollout
 from jaxuw.sim.simulate import as_arrays

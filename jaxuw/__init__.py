@@ -14,29 +14,27 @@ own calls (``jax.enable_x64`` as a context manager).
 
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, from_dict, to_dict, validate
-from jaxuw.config_text import load_toml
-from jaxuw.model import nlink
-from jaxuw.opt import seeds, tuners
-from jaxuw.opt.seeds import SeedsResult, tune_seeds
-from jaxuw.opt.tune import GenerationReport, TuneResult, tune
-from jaxuw.params import (
+from jaxuw.config.controller import Actuators, Controller, Sensors
+from jaxuw.config.params import (
     GAIN_NAMES,
     PAPER_GA,
     PAPER_MANUAL,
     PAPER_PD,
-    Actuators,
-    Controller,
     Current,
     Gains,
     PDGains,
     Plant,
-    Sensors,
-    SimSettings,
     Task,
 )
+from jaxuw.config.settings import GASettings
+from jaxuw.config.sim import SimSettings
+from jaxuw.config.text import load_toml
+from jaxuw.model import nlink
+from jaxuw.opt import seeds, tuners
+from jaxuw.opt.seeds import SeedsResult, tune_seeds
+from jaxuw.opt.tune import GenerationReport, TuneResult, tune
 from jaxuw.report.compare import compare, compare_scenarios, comparison_markdown, plot_run
 from jaxuw.run import compile_cache, distributed
-from jaxuw.settings import GASettings
 from jaxuw.sim import conditioning, scenarios
 from jaxuw.sim.evaluator import evaluate
 from jaxuw.sim.metrics import Metrics, Trace, fitness

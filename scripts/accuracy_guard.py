@@ -20,7 +20,7 @@ xla_setup.configure()  # the CLI's XLA options: one device per core, one kernel 
 
 import jaxuw  # noqa: E402
 from jaxuw.config import ConfigError, from_dict  # noqa: E402
-from jaxuw.config_text import apply_set  # noqa: E402
+from jaxuw.config.text import apply_set  # noqa: E402
 from jaxuw.opt import ga as GA  # noqa: E402
 from jaxuw.opt.guard import guard_sample  # noqa: E402
 from jaxuw.sim.conditioning import accuracy_guard  # noqa: E402

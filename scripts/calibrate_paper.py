@@ -50,9 +50,9 @@ import numpy as np
 
 import jaxuw
 from jaxuw.config import Config, from_dict, to_dict
-from jaxuw.config_text import dumps_toml
+from jaxuw.config.params import PAPER_GA, PAPER_MANUAL, PAPER_PD
+from jaxuw.config.text import dumps_toml
 from jaxuw.control.controller import rbf_centres
-from jaxuw.params import PAPER_GA, PAPER_MANUAL, PAPER_PD
 from jaxuw.run.io import atomic_write_text
 from jaxuw.sim.closed_loop import closed_loop_derivative, initial_state
 from jaxuw.sim.rollout import rollout_trace

@@ -29,8 +29,9 @@ import numpy as np
 
 import jaxuw
 from jaxuw.config import Config
+from jaxuw.config.controller import Actuators, Sensors
+from jaxuw.config.params import PAPER_GA, PAPER_MANUAL, PAPER_PD
 from jaxuw.opt import tuners
-from jaxuw.params import PAPER_GA, PAPER_MANUAL, PAPER_PD, Actuators, Sensors
 from jaxuw.run import xla_setup
 from jaxuw.run.io import atomic_write_text
 

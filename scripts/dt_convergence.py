@@ -15,8 +15,8 @@ import numpy as np
 
 import jaxuw
 from jaxuw.config import from_dict
+from jaxuw.config.params import Gains
 from jaxuw.opt import ga as GA
-from jaxuw.params import Gains
 
 CORNERS = {
     "all genes 511": [511, 511, 511, 511, 511, 511, 511],

@@ -22,7 +22,7 @@ import numpy as np
 
 import jaxuw
 from jaxuw.config import from_dict
-from jaxuw.params import PAPER_PD
+from jaxuw.config.params import PAPER_PD
 from jaxuw.report.compare import (
     TUNED_LABEL,
     compare,
@@ -165,7 +165,7 @@ def calibrated_preset_rows(cfg):
     """Rows for examples/paper_calibrated.toml (the calibration's best), when it exists."""
     if not os.path.exists(PRESET):
         return []
-    from jaxuw.config_text import load_toml
+    from jaxuw.config.text import load_toml
 
     pcfg = from_dict(load_toml(PRESET))
     pcfg = pcfg.replace(

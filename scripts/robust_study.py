@@ -36,7 +36,7 @@ def main():
 
     import jaxuw
     from jaxuw.config import ConfigError, from_dict
-    from jaxuw.config_text import load_toml
+    from jaxuw.config.text import load_toml
     from jaxuw.report.compare import compare_scenarios, scenarios_markdown
     from jaxuw.sim import scenarios as S
 

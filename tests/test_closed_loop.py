@@ -5,9 +5,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxuw.config.controller import Controller
+from jaxuw.config.params import PAPER_GA, Plant, Task
 from jaxuw.control import controller as C
 from jaxuw.model.task import desired_trajectory
-from jaxuw.params import PAPER_GA, Controller, Plant, Task
 from jaxuw.sim.closed_loop import ClosedLoopState, closed_loop_derivative, initial_state
 from jaxuw.sim.simulate import as_arrays
 from tests import numpy_twin as twin

@@ -3,36 +3,72 @@
 import dataclasses
 import pathlib
 
+import jax
 import pytest
 
 from jaxuw.config import Config, from_dict, to_dict
-from jaxuw.config_doc import DOCS, TABLES, reference_markdown, schema_keys
+from jaxuw.config.reference import DOCS, TABLES, reference_markdown, schema_keys
 
 PAGE = pathlib.Path(__file__).resolve().parents[1] / "docs" / "reference" / "configuration.md"
 
 
 def test_every_key_of_the_schema_is_documented():
     keys = schema_keys()
-    missing = sorted(keys - set(DOCS))
-    assert not missing, f"keys without an entry in jaxuw.config_doc.DOCS: {missing}"
-    stale = sorted(set(DOCS) - keys)
-    assert not stale, f"DOCS entries that are not keys of the schema: {stale}"
+    assert keys == set(DOCS)
     assert {t for t, _ in DOCS} == set(TABLES)
     for (table, key), (_unit, meaning) in DOCS.items():
         assert meaning.strip(), f"[{table}] {key}: no meaning"
 
 
-def test_a_new_field_fails_the_check(monkeypatch):
-    """A field added to a parameter type without documentation is caught."""
-    from jaxuw import config_doc
-    from jaxuw.params import Plant
+def test_a_field_added_in_one_place_reaches_everything_derived_from_the_schema():
+    """Adding a configuration field is one edit, its :func:`~jaxuw.config.schema.param` entry: from it
+    follow the pytree registration (static or traced), the static fields, the fused step's role, the
+    parsing and validation (choices and rule), the dict form and the reference page's row."""
+    from jaxuw.config import TYPES, ConfigError, reference, schema
+    from jaxuw.config.params import Plant
 
-    extended = dataclasses.make_dataclass(
-        "Plant", [("hull_colour", str, "yellow")], bases=(Plant,), frozen=True
+    @schema.register
+    @dataclasses.dataclass(frozen=True)
+    class HulledPlant(Plant):
+        hull_colour: str = schema.param(
+            "yellow",
+            doc="colour of the hull",
+            choices=("yellow", "red"),
+            static=True,
+            fused=schema.NOT_IN_THE_STEP,
+        )
+        hull_mass: float = schema.param(
+            0.0, unit="kg", doc="mass of the hull", check=lambda v: v >= 0, allowed=">= 0 kg"
+        )
+
+    assert "hull_colour" in schema.static_fields(HulledPlant) and "hull_mass" not in schema.static_fields(
+        HulledPlant
     )
-    types = config_doc._types()
-    monkeypatch.setattr(config_doc, "_types", lambda: {**types, "plant": extended})
-    assert ("plant", "hull_colour") in config_doc.schema_keys() - set(DOCS)
+    leaves, treedef = jax.tree_util.tree_flatten(HulledPlant(hull_mass=2.5))
+    assert 2.5 in leaves and "red" not in leaves and "yellow" in str(treedef)
+    assert schema.fused_roles(HulledPlant)["hull_colour"] == schema.NOT_IN_THE_STEP
+    assert schema.fused_roles(HulledPlant)["hull_mass"] == schema.SUPPORTED
+    base = Config(plant=HulledPlant())
+    cfg = from_dict({"plant": {"hull_colour": "red", "hull_mass": 2.0}}, base=base)
+    assert (cfg.plant.hull_colour, cfg.plant.hull_mass) == ("red", 2.0)
+    assert to_dict(cfg)["plant"]["hull_colour"] == "red" and from_dict(to_dict(cfg), base=base) == cfg
+    with pytest.raises(ConfigError, match=r"^plant.hull_colour: must be one of yellow, red \(got 'blue'\)$"):
+        from_dict({"plant": {"hull_colour": "blue"}}, base=base)
+    with pytest.raises(ConfigError, match=r"^plant.hull_mass: must be >= 0 kg \(got -1.0\)$"):
+        from_dict({"plant": {"hull_mass": -1}}, base=base)
+    page = reference.reference_markdown({**TYPES, "plant": HulledPlant})
+    assert '| `hull_colour` | string | `"yellow"` |  | `yellow`, `red` | colour of the hull |' in page
+    assert "| `hull_mass` | number | `0.0` | kg | >= 0 kg | mass of the hull |" in page
+    assert ("plant", "hull_mass") in reference.schema_keys({**TYPES, "plant": HulledPlant})
+
+
+def test_a_key_needs_its_meaning_and_a_rule_its_words():
+    from jaxuw.config import schema
+
+    with pytest.raises(ValueError, match="meaning"):
+        schema.Spec()
+    with pytest.raises(ValueError, match="allowed range in words"):
+        schema.Spec(doc="x", check=lambda v: v > 0)
 
 
 def test_every_written_key_is_in_the_schema():
@@ -71,7 +107,7 @@ def test_every_documented_key_is_accepted(table, key):
 def test_the_committed_page_is_current():
     text = reference_markdown()
     assert PAGE.read_text() == text, (
-        "docs/reference/configuration.md is stale: run `python -m jaxuw.config_doc docs/reference/configuration.md`"
+        "docs/reference/configuration.md is stale: run `python -m jaxuw.config.reference docs/reference/configuration.md`"
     )
     for table in TABLES:
         assert f"## `[{table}]`" in text
@@ -125,7 +161,7 @@ def test_a_config_is_validated_once_and_a_changed_copy_again():
 def test_a_config_rebuilt_from_its_dict_is_the_same(path):
     """The other processes of a multi-process ``jaxuw tune`` build their Config from process 0's
     ``to_dict``: the round trip gives the same Config."""
-    from jaxuw.config_text import load_toml
+    from jaxuw.config.text import load_toml
 
     root = pathlib.Path(__file__).resolve().parent.parent
     data = {} if path is None else load_toml(str(root / path), "--config")

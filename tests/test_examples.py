@@ -8,7 +8,7 @@ import os
 import pytest
 
 from jaxuw.config import from_dict, validate
-from jaxuw.config_text import load_toml
+from jaxuw.config.text import load_toml
 from jaxuw.sim import scenarios
 from tests.conftest import ROOT, cli
 

@@ -2,8 +2,8 @@
 
 import numpy as np
 
+from jaxuw.config.settings import GASettings
 from jaxuw.opt import ga as GA
-from jaxuw.settings import GASettings
 
 BITS = 9
 

@@ -10,9 +10,11 @@ import pytest
 
 import jaxuw
 from jaxuw.config import ConfigError, from_dict
+from jaxuw.config.controller import Controller
+from jaxuw.config.params import PAPER_GA, PAPER_MANUAL, Plant, Task
+from jaxuw.config.sim import SimSettings
 from jaxuw.control.controller import NNDOState, rbf_centres
 from jaxuw.model.numerics import sincos
-from jaxuw.params import PAPER_GA, PAPER_MANUAL, Controller, Plant, SimSettings, Task
 from jaxuw.run.xla_setup import loops_are_one_kernel
 from jaxuw.sim import kernel
 from jaxuw.sim.closed_loop import ClosedLoopState, closed_loop_derivative
@@ -281,7 +283,9 @@ def test_library_process_without_loop_kernels_gives_the_same_fitness():
         "import json, jax; jax.config.update('jax_enable_x64', True)\n"
         "import jaxuw, numpy as np\n"
         "from jaxuw.run.xla_setup import loops_are_one_kernel\n"
-        "from jaxuw.params import Controller, Plant, SimSettings, Task, PAPER_GA, PAPER_MANUAL\n"
+        "from jaxuw.config.params import Plant, Task, PAPER_GA, PAPER_MANUAL\n"
+        "from jaxuw.config.controller import Controller\n"
+        "from jaxuw.config.sim import SimSettings\n"
         "from jaxuw.sim.rollout import rollout_metrics\n"
         "from jaxuw.sim.simulate import as_arrays\n"
         "assert not loops_are_one_kernel()\n"

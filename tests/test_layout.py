@@ -135,13 +135,13 @@ def test_the_import_walk_sees_function_level_imports():
     """A cycle hidden in a function-level import is found: the walk reads imports inside functions
     and methods, and the cycle finder then reports it."""
     src = (
-        "from jaxuw.params import Plant\n"
+        "from jaxuw.config.params import Plant\n"
         "def f():\n    from jaxuw.model import nlink\n    return nlink\n"
         "class A:\n    def g(self):\n        import jaxuw.sim.rollout\n"
     )
     found = _imports(ast.parse(src))
     assert [(m, top) for _, m, _, top in found] == [
-        ("jaxuw.params", True),
+        ("jaxuw.config.params", True),
         ("jaxuw.model", False),
         ("jaxuw.sim.rollout", False),
     ]
@@ -179,17 +179,19 @@ def test_no_module_imports_another_modules_private_names():
 
 
 #: the layers, lowest first: a module may import (at module level) only from its own layer or below
-LAYERS = {"base": 0, "run": 1, "model": 1, "control": 2, "sim": 3, "opt": 4, "report": 5, "cli": 6, "top": 7}
-BASE = {
-    "jaxuw.params",
-    "jaxuw.settings",
-    "jaxuw.config",
-    "jaxuw.config_rules",
-    "jaxuw.config_text",
-    "jaxuw.config_doc",
-    "jaxuw.extras",
-    "jaxuw._version",
+LAYERS = {
+    "base": 0,
+    "config": 0,
+    "run": 1,
+    "model": 1,
+    "control": 2,
+    "sim": 3,
+    "opt": 4,
+    "report": 5,
+    "cli": 6,
+    "top": 7,
 }
+BASE = {"jaxuw.extras", "jaxuw._version"}
 
 
 def _layer(module: str) -> str:

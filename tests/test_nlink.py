@@ -10,10 +10,10 @@ import pytest
 
 import jaxuw
 from jaxuw.config import ConfigError, from_dict
-from jaxuw.config_text import load_toml
+from jaxuw.config.params import Plant
+from jaxuw.config.text import load_toml
 from jaxuw.model import nlink
 from jaxuw.model import plant as P
-from jaxuw.params import Plant
 from jaxuw.sim.simulate import as_arrays
 from tests.conftest import ROOT
 

@@ -6,7 +6,7 @@ import dataclasses
 import os
 
 import jaxuw
-from jaxuw import params
+from jaxuw.config import controller, params, schema, sim
 from jaxuw.sim import kernel
 
 ROOT = os.path.dirname(jaxuw.__file__)
@@ -106,11 +106,11 @@ def test_every_field_is_classified_for_the_fused_step():
     sections = {
         "plant": params.Plant,
         "current": params.Current,
-        "controller": params.Controller,
-        "actuators": params.Actuators,
-        "sensors": params.Sensors,
+        "controller": controller.Controller,
+        "actuators": controller.Actuators,
+        "sensors": controller.Sensors,
         "task": params.Task,
-        "sim": params.SimSettings,
+        "sim": sim.SimSettings,
     }
     assert set(kernel.FUSED_FIELDS) == set(sections)
     for name, cls in sections.items():
@@ -118,7 +118,7 @@ def test_every_field_is_classified_for_the_fused_step():
         assert set(kernel.FUSED_FIELDS[name]) == fields, name
     for name, table in kernel.FUSED_FIELDS.items():
         for field, rule in table.items():
-            assert rule in (kernel.SUPPORTED, kernel.NOT_IN_THE_STEP) or (isinstance(rule, tuple) and rule), (
+            assert rule in (schema.SUPPORTED, schema.NOT_IN_THE_STEP) or (isinstance(rule, tuple) and rule), (
                 name,
                 field,
             )
@@ -193,13 +193,13 @@ def test_the_controllers_and_their_signals_are_composed_in_control():
 
 
 def test_the_gain_order_is_written_once():
-    """K1, K2, ψ, γ_1 … γ_n, μ, B: :func:`jaxuw.params.gain_names` and :meth:`Gains.as_vector` /
+    """K1, K2, ψ, γ_1 … γ_n, μ, B: :func:`jaxuw.config.params.gain_names` and :meth:`Gains.as_vector` /
     :meth:`Gains.from_vector`; no other module of jaxuw spells the order out (a string "psi" next to
     "K2", or the six-field concatenation)."""
     import jax.numpy as jnp
     import numpy as np
 
-    from jaxuw.params import Gains, gain_names
+    from jaxuw.config.params import Gains, gain_names
 
     assert gain_names(3) == ("K1", "K2", "psi", "gamma1", "gamma2", "gamma3", "mu", "B")
     assert jaxuw.GAIN_NAMES == gain_names(2)
@@ -221,6 +221,7 @@ def test_the_gain_order_is_written_once():
     spelled = [
         rel
         for rel, path in _sources()
-        if rel != "params.py" and any(p in open(path, encoding="utf-8").read() for p in patterns)
+        if rel != os.path.join("config", "params.py")
+        and any(p in open(path, encoding="utf-8").read() for p in patterns)
     ]
     assert spelled == []

@@ -14,10 +14,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from jaxuw.config.params import Plant
 from jaxuw.model import nlink
 from jaxuw.model import plant as P
 from jaxuw.model.links import mass_properties
-from jaxuw.params import Plant
 from jaxuw.sim.simulate import as_arrays
 
 ARMS = {

@@ -7,8 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxuw.config.params import Current, Plant
 from jaxuw.model import plant as P
-from jaxuw.params import Current, Plant
 from jaxuw.sim.integrators import rk4_step
 from jaxuw.sim.simulate import as_arrays
 

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 import jaxuw
-from jaxuw.params import PAPER_GA, PAPER_MANUAL, Controller, Gains, Plant, SimSettings, Task
+from jaxuw.config.controller import Controller
+from jaxuw.config.params import PAPER_GA, PAPER_MANUAL, Gains, Plant, Task
+from jaxuw.config.sim import SimSettings
 from jaxuw.sim.kernel import FusedStepper
 from jaxuw.sim.loop import Body, initial_carry
 from jaxuw.sim.rollout import (

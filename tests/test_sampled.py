@@ -15,7 +15,9 @@ import pytest
 
 import jaxuw
 from jaxuw.config import Config, ConfigError, from_dict, to_dict
-from jaxuw.params import PAPER_GA, Actuators, Controller, PDGains, Plant, Sensors, SimSettings, Task
+from jaxuw.config.controller import Actuators, Controller, Sensors
+from jaxuw.config.params import PAPER_GA, PDGains, Plant, Task
+from jaxuw.config.sim import SimSettings
 from jaxuw.sim import scenarios
 from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.sim.rollout import rollout_metrics, rollout_trace

@@ -153,7 +153,7 @@ def test_cli_seeds_and_resume(tmp_path):
 
 def test_three_link_seeds_summary_has_every_gain(tmp_path):
     """seeds.csv and the terminal table carry one γ per link (columns follow the arm)."""
-    from jaxuw.config_text import load_toml
+    from jaxuw.config.text import load_toml
     from tests.conftest import ROOT
 
     base = from_dict(load_toml(os.path.join(ROOT, "examples", "three_link.toml")))

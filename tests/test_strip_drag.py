@@ -10,9 +10,9 @@ from scipy.integrate import quad
 
 import jaxuw
 from jaxuw.config import ConfigError, from_dict
+from jaxuw.config.params import Current, Plant
 from jaxuw.model import plant as P
 from jaxuw.model.links import mass_properties
-from jaxuw.params import Current, Plant
 from jaxuw.sim.simulate import as_arrays
 
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import jaxuw
+from jaxuw.config import checks as config_checks
 from jaxuw.config import from_dict
 from jaxuw.opt.tune import tune
 from tests.conftest import SMALL_ARGS, cli, copy_run, signal_mid_run, small_config
@@ -158,8 +159,8 @@ def test_cli_run_directory(tmp_path, shared_runs, monkeypatch):
     # the written config.toml reproduces the run; the CLI builds and validates one Config for it (the
     # driver, the tuner and the evaluator take it as validated)
     checks = []
-    check_all = jaxuw.config._check_all
-    monkeypatch.setattr(jaxuw.config, "_check_all", lambda cfg: checks.append(cfg) or check_all(cfg))
+    check_all = config_checks.check_all
+    monkeypatch.setattr(config_checks, "check_all", lambda cfg: checks.append(cfg) or check_all(cfg))
     again = tmp_path / "again"
     r2 = cli(["tune", "--config", os.path.join(out, "config.toml"), "--no-progress", "--out", str(again)])
     assert r2.returncode == 0, r2.stderr
@@ -311,7 +312,7 @@ def test_resume_of_a_run_written_before_the_step_size_policy(tmp_path):
     """A run directory from before sim.policy existed integrated on the uniform grid: resuming it under
     the new multirate default is refused (naming sim.policy); with sim.policy=uniform it is accepted."""
     from jaxuw.config import ConfigError, to_dict
-    from jaxuw.config_text import dumps_toml
+    from jaxuw.config.text import dumps_toml
     from jaxuw.run.rundir import check_run_dir
 
     cfg = small()

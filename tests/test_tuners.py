@@ -153,7 +153,7 @@ def test_surrogate_is_the_p_mean_over_the_window_samples_of_the_trace(loop):
     include it too), recomputed from a trace that records every sample: on the uniform grid and on the
     sampled loop's sample grid (whose effort term, like its fitness, sums the held torques of the
     window's samples before T)."""
-    from jaxuw.params import SimSettings
+    from jaxuw.config.sim import SimSettings
     from jaxuw.sim.metrics import tracking_weights
     from jaxuw.sim.rollout import rollout_trace_jit
 

@@ -13,9 +13,11 @@ from scipy.interpolate import CubicSpline
 
 import jaxuw
 from jaxuw.config import ConfigError, from_dict
-from jaxuw.config_text import load_toml, read_waypoints
+from jaxuw.config.controller import Controller
+from jaxuw.config.params import PAPER_GA, Plant, Task
+from jaxuw.config.sim import SimSettings
+from jaxuw.config.text import load_toml, read_waypoints
 from jaxuw.model.task import desired_trajectory, prepare
-from jaxuw.params import PAPER_GA, Controller, Plant, SimSettings, Task
 from jaxuw.sim.rollout import rollout_metrics
 from jaxuw.sim.simulate import as_arrays
 from tests.conftest import ROOT, SMALL_ARGS, cli
@@ -68,7 +70,7 @@ def test_waypoint_rollouts_kernel_generic_and_a_batch_of_waypoint_sets(rng):
 def test_toml_file_relative_path_duration_and_inline_round_trip(tmp_path):
     cfg = from_dict(load_toml(EXAMPLE))
     assert cfg.task.trajectory == "waypoints" and cfg.task.duration == 20.0 and len(cfg.task.waypoint_t) == 6
-    text = jaxuw.config_text.dumps_toml(jaxuw.to_dict(cfg))  # a run's config.toml needs no CSV file
+    text = jaxuw.config.text.dumps_toml(jaxuw.to_dict(cfg))  # a run's config.toml needs no CSV file
     assert "waypoint_phi" in text and "waypoints.csv" not in text
     (tmp_path / "copy.toml").write_text(text)
     assert from_dict(load_toml(str(tmp_path / "copy.toml"))) == cfg

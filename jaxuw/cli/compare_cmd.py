@@ -53,7 +53,7 @@ def cmd_compare(args) -> int:
 
 def _compare_scenarios(args, cfg) -> int:
     """``jaxuw compare --scenarios``: paper-GA, paper-manual and every --gains-file over a scenario set."""
-    from jaxuw.params import PAPER_GA, PAPER_MANUAL
+    from jaxuw.config.params import PAPER_GA, PAPER_MANUAL
     from jaxuw.report.compare import compare_scenarios, load_best_gains, scenarios_markdown
     from jaxuw.run.rundir import default_run_dir
     from jaxuw.sim import scenarios as S

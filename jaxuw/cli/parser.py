@@ -6,7 +6,7 @@ import argparse
 import os
 
 from jaxuw.config import ConfigError
-from jaxuw.config_text import apply_set, load_toml
+from jaxuw.config.text import apply_set, load_toml
 
 EXIT_USAGE = 2
 

@@ -9,13 +9,13 @@ import time
 
 from jaxuw.cli.parser import config_data, prepare_out
 from jaxuw.config import ConfigError, from_dict
-from jaxuw.config_rules import describe_loop
-from jaxuw.config_text import parse_assignments
+from jaxuw.config.rules import describe_loop
+from jaxuw.config.text import parse_assignments
 
 
 def cmd_simulate(args) -> int:
     from jaxuw.config import parse_gains, parse_pd_gains
-    from jaxuw.params import GAIN_PRESETS
+    from jaxuw.config.params import GAIN_PRESETS
 
     data = config_data(args)
     if args.controller:

@@ -9,7 +9,7 @@ from typing import Any
 
 from jaxuw.cli.parser import config_data, prepare_out
 from jaxuw.config import ConfigError, from_dict
-from jaxuw.config_text import load_toml
+from jaxuw.config.text import load_toml
 
 
 def _start_distributed(args) -> None:
@@ -312,7 +312,7 @@ def _report_seeds(seeds_res, res, out, resume, n_seeds, generations) -> None:
 
 def _report(out, total, done, unit, n_evaluations, best, where, gains, compile_s, run_s, robust="") -> None:
     """The closing lines of ``jaxuw tune`` (one run, any method)."""
-    from jaxuw.params import Gains
+    from jaxuw.config.params import Gains
 
     unchanged = done >= total and n_evaluations == 0
     if unchanged:

@@ -17,9 +17,10 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from jaxuw.config.controller import Controller
+from jaxuw.config.params import Gains, PDGains
 from jaxuw.model.numerics import sincos
 from jaxuw.model.task import Reference
-from jaxuw.params import Controller, Gains, PDGains
 
 
 class NNDOState(NamedTuple):

@@ -10,10 +10,11 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from jaxuw.config.controller import Controller
+from jaxuw.config.params import Gains, PDGains, Task
 from jaxuw.control import controller as C
 from jaxuw.model import plant as P
 from jaxuw.model.task import desired_trajectory
-from jaxuw.params import Controller, Gains, PDGains, Task
 
 
 class Signals(NamedTuple):

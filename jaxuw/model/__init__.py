@@ -4,7 +4,7 @@ chosen once by :func:`jaxuw.model.plant.arm`: the two-link closed form :mod:`jax
 properties and the Morison force :mod:`jaxuw.model.links` (eqs. 1, 3, 29); the task
 :mod:`jaxuw.model.task` (desired trajectory, initial condition); the elementary functions
 :mod:`jaxuw.model.numerics` (the one polynomial sin/cos). Pure single-instance JAX functions of the
-parameter pytrees of :mod:`jaxuw.params`.
+parameter pytrees of :mod:`jaxuw.config.params`.
 
-Layer: imports only :mod:`jaxuw.params` (and each other); nothing here knows of control, simulation,
+Layer: imports only :mod:`jaxuw.config.params` (and each other); nothing here knows of control, simulation,
 tuning or files (``tests/test_layout.py``)."""

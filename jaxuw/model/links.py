@@ -8,8 +8,8 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from jaxuw.config.params import Plant
 from jaxuw.model.numerics import norm2
-from jaxuw.params import Plant
 
 
 class MassProperties(NamedTuple):

@@ -23,8 +23,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from jaxuw.config.params import Plant
 from jaxuw.model.links import drag_forces, mass_properties
-from jaxuw.params import Plant
 
 
 def centre_positions(plant: Plant, phi):

@@ -17,10 +17,10 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from jaxuw.config.params import Current, Plant
 from jaxuw.model import links, nlink, two_link
 from jaxuw.model.links import mass_properties
 from jaxuw.model.numerics import sincos
-from jaxuw.params import Current, Plant
 
 
 def uses_generic_model(plant: Plant) -> bool:

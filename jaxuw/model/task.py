@@ -8,8 +8,8 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jax import lax
 
+from jaxuw.config.params import Task
 from jaxuw.model.numerics import sincos
-from jaxuw.params import Task
 
 
 class Reference(NamedTuple):

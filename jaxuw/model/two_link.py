@@ -17,9 +17,9 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from jaxuw.config.params import Plant
 from jaxuw.model.links import mass_properties, morison_force
 from jaxuw.model.numerics import sincos
-from jaxuw.params import Plant
 
 
 class Trig(NamedTuple):

@@ -25,8 +25,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxuw.params import Gains, gain_names
-from jaxuw.settings import GASettings, GeneRange
+from jaxuw.config.params import Gains, gain_names
+from jaxuw.config.settings import GASettings, GeneRange
 
 N_GENES = 7  # the paper's 2-link arm
 MAX_RETRIES = 10_000

@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 
 from jaxuw.config import Config, ConfigError, to_dict
-from jaxuw.config_rules import loop_settings
+from jaxuw.config.params import Gains
+from jaxuw.config.rules import loop_settings
 from jaxuw.opt.state import state_arrays, state_from_arrays
-from jaxuw.params import Gains
 from jaxuw.run.io import atomic_savez, atomic_write_json, atomic_write_text
 from jaxuw.run.manifest import MANIFEST, rotate_checkpoint, write_manifest
 from jaxuw.run.rundir import CHECKPOINT, RunWriteError

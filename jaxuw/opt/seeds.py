@@ -37,11 +37,11 @@ import numpy as np
 
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, validate
+from jaxuw.config.params import gain_names
 from jaxuw.opt.driver import iterate, progress_bar
 from jaxuw.opt.genetic import GeneticAlgorithm
 from jaxuw.opt.record import Run, history_csv, load_checkpoint, save_iteration
 from jaxuw.opt.tune import GenerationReport, TuneResult, check_tunable, report_of, result_of
-from jaxuw.params import gain_names
 from jaxuw.run.distributed import process_count
 from jaxuw.run.io import atomic_write_json, atomic_write_text
 from jaxuw.run.manifest import verify_for_resume

@@ -31,10 +31,10 @@ from typing import Any
 import numpy as np
 
 from jaxuw.config import Config, ConfigError, validate
+from jaxuw.config.params import Gains
 from jaxuw.opt import strategy_for
 from jaxuw.opt.driver import drive
 from jaxuw.opt.record import Run
-from jaxuw.params import Gains
 from jaxuw.sim.evaluator import check_program, local_devices
 from jaxuw.sim.scenarios import ScenarioSet
 

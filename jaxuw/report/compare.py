@@ -18,10 +18,10 @@ import numpy as np
 
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, from_dict, parse_gains, to_dict
-from jaxuw.config_rules import describe_loop
-from jaxuw.config_text import load_toml
+from jaxuw.config.params import PAPER_GA, PAPER_MANUAL, Gains, gain_names
+from jaxuw.config.rules import describe_loop
+from jaxuw.config.text import load_toml
 from jaxuw.extras import require
-from jaxuw.params import PAPER_GA, PAPER_MANUAL, Gains, gain_names
 from jaxuw.run.io import atomic_write_json, atomic_write_text, make_dirs
 from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.sim.simulate import simulate

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from jaxuw.config.params import gain_names
 from jaxuw.opt import ga as GA
-from jaxuw.params import gain_names
 
 
 def write_seeds_figure(res) -> list[str]:

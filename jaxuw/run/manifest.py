@@ -14,7 +14,7 @@ digest and size of every kept file. A resume verifies, before it reads anything 
 A newest checkpoint that fails while the previous one passes is set aside as
 ``checkpoint.npz.damaged`` and the previous one continues the run (one warning line; the GA is
 deterministic, so the finished run equals the uninterrupted one). Anything else that fails is one
-:class:`~jaxuw.config_text.ConfigError` line naming the file and what is wrong, with the directory
+:class:`~jaxuw.config.text.ConfigError` line naming the file and what is wrong, with the directory
 unchanged. A checkpoint newer than the manifest (a run stopped between the two writes) is accepted
 when it passes the full read and the manifest vouches for its predecessor.
 """
@@ -29,7 +29,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxuw.config_text import ConfigError
+from jaxuw.config.text import ConfigError
 from jaxuw.run.io import atomic_write_bytes, atomic_write_json
 
 MANIFEST = "manifest.json"

@@ -16,10 +16,10 @@ from typing import Any
 import numpy as np
 
 from jaxuw.config import Config, ConfigError, from_dict, to_dict
-from jaxuw.config_text import config_diff, dumps_toml, load_toml
+from jaxuw.config.settings import GASettings
+from jaxuw.config.text import config_diff, dumps_toml, load_toml
 from jaxuw.run.io import LockedError, RunLock, atomic_write_json, atomic_write_text, make_dirs
 from jaxuw.run.manifest import PREVIOUS, inspect, write_manifest
-from jaxuw.settings import GASettings
 
 CHECKPOINT = "checkpoint.npz"
 LOCK = ".jaxuw.lock"

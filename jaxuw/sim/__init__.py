@@ -6,5 +6,5 @@ differentiable surrogate (:mod:`~jaxuw.sim.gradient`), ``simulate`` with validat
 (:mod:`~jaxuw.sim.simulate`), the one batch evaluator and ``evaluate`` (:mod:`~jaxuw.sim.evaluator`),
 scenario sets (:mod:`~jaxuw.sim.scenarios`) and the conditioning measure (:mod:`~jaxuw.sim.conditioning`).
 
-Layer: imports :mod:`jaxuw.params`, :mod:`jaxuw.config`, :mod:`jaxuw.run` (the program cache),
+Layer: imports :mod:`jaxuw.config.params`, :mod:`jaxuw.config`, :mod:`jaxuw.run` (the program cache),
 :mod:`jaxuw.model` and :mod:`jaxuw.control`; never the tuners, the run directory, the CLI or plotting."""

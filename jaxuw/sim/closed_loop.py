@@ -13,6 +13,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxuw.config.controller import Controller
+from jaxuw.config.params import Gains, PDGains, Plant, Task
 from jaxuw.control import controller as C
 from jaxuw.control.laws import (
     Signals,
@@ -24,7 +26,6 @@ from jaxuw.control.laws import (
 )
 from jaxuw.model import plant as P
 from jaxuw.model.task import desired_trajectory, initial_condition
-from jaxuw.params import Controller, Gains, PDGains, Plant, Task
 
 __all__ = [
     "AnyGains",

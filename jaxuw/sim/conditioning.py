@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 
 from jaxuw.config import Config, validate
+from jaxuw.config.params import Gains
 from jaxuw.model.task import initial_condition
-from jaxuw.params import Gains
 from jaxuw.sim.evaluator import PopulationEvaluator, batch_size
 from jaxuw.sim.scenarios import ScenarioSet
 from jaxuw.sim.simulate import uniform_policy

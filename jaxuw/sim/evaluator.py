@@ -5,7 +5,7 @@ multi-process run); the programs are compiled ahead of time. With ``evaluator.ad
 generation's new chromosomes run on programs of a few sizes (``evaluator.call_sizes``): on a CPU 2, 3 and 4
 per device, a larger generation split into several calls; elsewhere the smallest devices·2^k that holds
 them. Members that diverge under the multirate policy are simulated again on the uniform grid (stability
-fallback). It takes gains (a :class:`~jaxuw.params.Gains` batch); a tuner decodes its candidates
+fallback). It takes gains (a :class:`~jaxuw.config.params.Gains` batch); a tuner decodes its candidates
 before. ``program="surrogate"`` evaluates the gradient tuner's smooth surrogate instead
 (:mod:`jaxuw.sim.gradient`): its value, the metrics and its gradient with respect to the gains.
 Used by every tuner, :func:`evaluate` (``jaxuw.evaluate``), the conditioning measure and the
@@ -26,9 +26,9 @@ from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from jaxuw.config import Config, ConfigError, to_dict, validate
-from jaxuw.params import Gains
+from jaxuw.config.params import Gains
+from jaxuw.config.settings import EvaluatorSettings
 from jaxuw.run import compile_cache, xla_setup
-from jaxuw.settings import EvaluatorSettings
 from jaxuw.sim.gradient import rollout_surrogate
 from jaxuw.sim.rollout import rollout_metrics
 from jaxuw.sim.scenarios import ScenarioSet, aggregate

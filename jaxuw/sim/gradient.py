@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxuw.params import Controller, Plant, SimSettings, Task
+from jaxuw.config.controller import Controller
+from jaxuw.config.params import Plant, Task
+from jaxuw.config.sim import SimSettings
 from jaxuw.sim.loop import effort_rms, window_metrics
 from jaxuw.sim.metrics import tracking_weights
 from jaxuw.sim.rollout import clock

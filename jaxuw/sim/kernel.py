@@ -48,102 +48,34 @@ from collections.abc import Sequence
 import jax
 import jax.numpy as jnp
 
+from jaxuw.config.controller import Actuators, Controller, Sensors
+from jaxuw.config.params import Current, Plant, Task
+from jaxuw.config.schema import fused_roles
+from jaxuw.config.sim import SimSettings
 from jaxuw.control import controller as C
 from jaxuw.control.laws import Signals
 from jaxuw.model import plant as P
 from jaxuw.model import two_link
 from jaxuw.model.task import Reference, desired_trajectory
-from jaxuw.params import Controller, Plant, SimSettings
 from jaxuw.sim.closed_loop import ClosedLoopState
 from jaxuw.sim.tableau import TABLEAUX
 
-#: Every configuration field, as the fused step sees it: ``SUPPORTED`` (every value works and
-#: ``tests/test_kernel.py`` compares the fused step with the generic one under a changed value),
-#: ``NOT_IN_THE_STEP`` (the field shapes the grid, the run or the machine, not a step), or the values the
-#: fused step needs (with another value the rollout takes the generic step: :func:`applies`).
-#: ``tests/test_kernel.py::test_every_field_is_classified_for_the_fused_step`` fails for a field left out.
-SUPPORTED, NOT_IN_THE_STEP = "supported", "not in the step"
+#: Every configuration field's role in the fused step, from its schema entry (``fused`` of
+#: :func:`jaxuw.config.schema.param`): ``SUPPORTED`` (every value works and ``tests/test_kernel.py``
+#: compares the fused step with the generic one under a changed value), ``NOT_IN_THE_STEP`` (the field
+#: shapes the grid, the run or the machine, not a step), or the values the fused step needs (with another
+#: value the rollout takes the generic step: :func:`applies`).
 FUSED_FIELDS = {
-    "plant": {
-        "m_dry": SUPPORTED,
-        "length": SUPPORTED,
-        "radius": SUPPORTED,
-        "rho": SUPPORTED,
-        "g": SUPPORTED,
-        "cd": SUPPORTED,
-        "current": SUPPORTED,
-        "ca": SUPPORTED,
-        "inertia_factor": SUPPORTED,
-        "net_weight": SUPPORTED,
-        "drag_area": SUPPORTED,
-        "drag_model": ("lumped",),
-        "strip_points": NOT_IN_THE_STEP,
-        "model": ("auto", "closed-form"),
-    },
-    "current": {
-        f: SUPPORTED
-        for f in (
-            "base",
-            "step",
-            "step_time",
-            "steepness",
-            "direction",
-            "oscillation_amplitude",
-            "oscillation_frequency",
-        )
-    },
-    "controller": {
-        "kind": ("nn-do",),
-        "n_nodes": SUPPORTED,
-        "centres": ("diagonal",),
-        "centre_low": SUPPORTED,
-        "centre_high": SUPPORTED,
-        "centre_seed": NOT_IN_THE_STEP,
-        "do_error": SUPPORTED,
-        "mc_offset": SUPPORTED,
-        "mc_amplitude": SUPPORTED,
-        "cc_offset": SUPPORTED,
-        "cc_amplitude": SUPPORTED,
-        # a sampled controller (rate_hz > 0) runs the sampled loop (jaxuw.sim.sampled), not a step
-        "rate_hz": NOT_IN_THE_STEP,
-        "delay_samples": NOT_IN_THE_STEP,
-        "actuators": NOT_IN_THE_STEP,
-        "sensors": NOT_IN_THE_STEP,
-    },
-    "actuators": {"tau_max": NOT_IN_THE_STEP},
-    "sensors": {f: NOT_IN_THE_STEP for f in ("position_noise", "velocity_noise", "encoder_counts", "seed")},
-    "task": {
-        "amplitude": SUPPORTED,
-        "frequency": SUPPORTED,
-        "phase": SUPPORTED,
-        "offset": SUPPORTED,
-        "phi0": SUPPORTED,
-        "dphi0": SUPPORTED,
-        "duration": NOT_IN_THE_STEP,
-        "eval_window": NOT_IN_THE_STEP,
-        "trajectory": SUPPORTED,
-        "waypoint_t": SUPPORTED,
-        "waypoint_phi": SUPPORTED,
-        "spline": SUPPORTED,
-        "effort_weight": NOT_IN_THE_STEP,
-    },
-    "sim": {
-        "dt": NOT_IN_THE_STEP,
-        "integrator": tuple(TABLEAUX),
-        "policy": NOT_IN_THE_STEP,
-        "window_dt": NOT_IN_THE_STEP,
-        "window_integrator": NOT_IN_THE_STEP,
-        "coarse_dt": NOT_IN_THE_STEP,
-        "coarse_integrator": NOT_IN_THE_STEP,
-        "switch_margin": NOT_IN_THE_STEP,
-        "one_loop": NOT_IN_THE_STEP,
-        "kernel": ("auto",),
-        "stage_values": SUPPORTED,
-        "precision": SUPPORTED,
-        "max_speed": NOT_IN_THE_STEP,
-        "record_every": NOT_IN_THE_STEP,
-        "plant_dt": NOT_IN_THE_STEP,
-    },
+    name: fused_roles(cls)
+    for name, cls in (
+        ("plant", Plant),
+        ("current", Current),
+        ("controller", Controller),
+        ("actuators", Actuators),
+        ("sensors", Sensors),
+        ("task", Task),
+        ("sim", SimSettings),
+    )
 }
 
 

@@ -26,9 +26,11 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxuw.config.controller import Controller
+from jaxuw.config.params import Plant, Task
+from jaxuw.config.sim import SimSettings
 from jaxuw.control.controller import rbf_centres
 from jaxuw.model.task import prepare
-from jaxuw.params import Controller, Plant, SimSettings, Task
 from jaxuw.sim import kernel, sampled
 from jaxuw.sim.closed_loop import AnyGains, closed_loop_derivative, initial_state
 from jaxuw.sim.integrators import GenericStepper

@@ -35,6 +35,9 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxuw.config.controller import Controller
+from jaxuw.config.params import Plant, Task
+from jaxuw.config.sim import SimSettings
 from jaxuw.control import controller as C
 from jaxuw.control.controller import rbf_centres
 from jaxuw.control.laws import (
@@ -47,7 +50,6 @@ from jaxuw.control.laws import (
 )
 from jaxuw.model import plant as P
 from jaxuw.model.task import desired_trajectory, prepare
-from jaxuw.params import Controller, Plant, SimSettings, Task
 from jaxuw.sim.closed_loop import ClosedLoopState, initial_state
 from jaxuw.sim.integrators import INTEGRATORS
 from jaxuw.sim.loop import Advance, Body, LoopCarry, initial_carry, scan

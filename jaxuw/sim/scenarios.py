@@ -1,6 +1,6 @@
 """Scenario ensembles for robust tuning: many perturbed plants and tasks evaluated at once.
 
-A scenario is a (:class:`~jaxuw.params.Plant`, :class:`~jaxuw.params.Task`) pair derived from the
+A scenario is a (:class:`~jaxuw.config.params.Plant`, :class:`~jaxuw.config.params.Task`) pair derived from the
 run's configuration. A scenario file (TOML) lists them explicitly, samples them with a seed, or both::
 
     aggregate = "worst"            # worst | mean | qNN (NN-th percentile, e.g. q90); --aggregate overrides
@@ -52,7 +52,7 @@ import jax
 import numpy as np
 
 from jaxuw.config import ConfigError, validate
-from jaxuw.config_text import dumps_toml, load_toml, toml_value
+from jaxuw.config.text import dumps_toml, load_toml, toml_value
 from jaxuw.sim.simulate import as_arrays
 
 CURRENT_KEYS = ("base", "step", "step_time", "direction", "oscillation_amplitude", "oscillation_frequency")

@@ -19,8 +19,11 @@ import numpy as np
 
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, to_dict, validate
-from jaxuw.config_rules import loop_settings
-from jaxuw.params import GAIN_PRESETS, Controller, Gains, PDGains, Plant, SimSettings, Task
+from jaxuw.config.controller import Controller
+from jaxuw.config.params import GAIN_PRESETS, Gains, PDGains, Plant, Task
+from jaxuw.config.rules import loop_settings
+from jaxuw.config.schema import static_fields
+from jaxuw.config.sim import SimSettings
 from jaxuw.sim.metrics import Metrics
 from jaxuw.sim.rollout import rollout_metrics_jit, rollout_trace_jit
 
@@ -59,29 +62,19 @@ def dtype_of(sim: SimSettings):
     return jnp.float64 if sim.precision == "float64" else jnp.float32
 
 
-STATIC_FIELDS = (
-    "duration",
-    "eval_window",
-    "trajectory",
-    "effort_weight",
-    "drag_area",
-    "drag_model",
-    "strip_points",
-    "model",
-)
-
-
 def as_arrays(tree, dtype):
-    """Convert every numeric field (tuples included) of a parameter dataclass/NamedTuple to arrays."""
+    """Convert every numeric field (tuples included) of a parameter dataclass/NamedTuple to arrays, the
+    static fields of its schema aside."""
     if tree is None:
         return None
     if dataclasses.is_dataclass(tree):
+        static = static_fields(type(tree))  # they stay as they are: jit's meta fields
         return dataclasses.replace(
             tree,
             **{
                 f.name: as_arrays(getattr(tree, f.name), dtype)
                 for f in dataclasses.fields(tree)
-                if f.name not in STATIC_FIELDS
+                if f.name not in static
             },
         )
     if isinstance(tree, tuple) and hasattr(tree, "_fields"):

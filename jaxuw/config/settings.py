@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from jaxuw.config.schema import param
+
 
 @dataclasses.dataclass(frozen=True)
 class GeneRange:
@@ -14,10 +16,25 @@ class GeneRange:
     ``bits = None`` takes ``ga.bits``. Level v ↦ low + v (high − low)/(2^bits − 1), or
     low (high/low)^{v/(2^bits − 1)}."""
 
-    low: float
-    high: float
-    scale: str = "linear"
-    bits: int | None = None
+    low: float = param(
+        unit="gain's unit",
+        allowed="finite, low < high",
+        doc="lowest value of the gain NAME's search range (inclusive)",
+    )
+    high: float = param(
+        unit="gain's unit", allowed="finite, low < high", doc="highest value of the range (inclusive)"
+    )
+    scale: str = param(
+        "linear",
+        choices=("linear", "log"),
+        doc="`linear` (evenly spaced levels) or `log` (geometric; needs low > 0)",
+    )
+    bits: int | None = param(
+        None,
+        doc="bits of this gene (2^bits levels); absent: `ga.bits`",
+        check=lambda v: 1 <= v <= 30,
+        allowed="an integer in [1, 30]",
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,10 +64,27 @@ class EvaluatorSettings:
                     first (:mod:`jaxuw.run.compile_cache`); 0 (default): ``$JAXUW_CACHE_MAX_MB``, else 2048.
     """
 
-    devices: int = 0
-    adaptive_batch: bool = True
-    call_sizes: str = "auto"
-    cache_max_mb: float = 0.0
+    devices: int = param(
+        0,
+        doc="local devices a population is sharded over; 0: all",
+        check=lambda v: v >= 0,
+        allowed="an integer >= 0 (0: all local devices)",
+    )
+    adaptive_batch: bool = param(
+        True, doc="evaluate a generation's few new chromosomes on a smaller compiled batch"
+    )
+    call_sizes: str = param(
+        "auto",
+        doc="compiled batch sizes: `split` (2, 3, 4 per device), `powers` (devices · 2^k) or `auto`",
+        choices=("auto", "split", "powers"),
+    )
+    cache_max_mb: float = param(
+        0.0,
+        unit="MB",
+        doc="size limit of the compile cache's folder (LRU); 0: `$JAXUW_CACHE_MAX_MB`, else 2048",
+        check=lambda v: v >= 0,
+        allowed=">= 0 MB (0: $JAXUW_CACHE_MAX_MB, else 2048)",
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,13 +105,50 @@ class GASettings:
                  paper's chromosome, bit for bit.
     """
 
-    population: int = 16
-    generations: int = 50
-    mutation: float = 0.25
-    crossover: float = 1.0
-    tournament: int = 3
-    bits: int = 9
-    gamma_scale: float = 1.0 / 512.0
-    elitism: bool = True
-    seed: int = 0
-    genes: dict[str, GeneRange] = dataclasses.field(default_factory=dict)
+    population: int = param(
+        16,
+        doc="chromosomes per generation",
+        check=lambda v: 2 <= v <= 1_000_000,
+        allowed="an integer in [2, 1000000]",
+    )
+    generations: int = param(
+        50,
+        doc="evaluated populations, the first being the random one",
+        check=lambda v: v >= 1,
+        allowed="an integer >= 1",
+    )
+    mutation: float = param(
+        0.25,
+        doc="per-chromosome probability of flipping one random bit",
+        check=lambda v: 0 <= v <= 1,
+        allowed="a probability in [0, 1]",
+    )
+    crossover: float = param(
+        1.0,
+        doc="probability that a selected pair is crossed (the paper always crosses)",
+        check=lambda v: 0 <= v <= 1,
+        allowed="a probability in [0, 1]",
+    )
+    tournament: int = param(
+        3,
+        doc="members drawn without replacement for each of the two tournaments",
+        check=lambda v: v >= 1,
+        allowed="an integer >= 1",
+    )
+    bits: int = param(
+        9,
+        doc="bits per gene: integer genes v ∈ [0, 2^bits − 1]",
+        check=lambda v: 2 <= v <= 30,
+        allowed="an integer in [2, 30]",
+    )
+    gamma_scale: float = param(
+        1.0 / 512.0, doc="γ_j = v · gamma_scale (1/512)", check=lambda v: v > 0, allowed="> 0"
+    )
+    elitism: bool = param(True, doc="carry the best chromosome so far unchanged into every new population")
+    seed: int = param(
+        0,
+        doc="seed of the GA's random generator: one seed fixes the whole run",
+        check=lambda v: v >= 0,
+        allowed="an integer >= 0",
+    )
+    genes: dict[str, GeneRange] = param(factory=dict, key=False)
