@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import io
-import os
 import sys
 import time
 from collections.abc import Callable
@@ -26,17 +25,22 @@ from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, validate
 from jaxuw.opt.record import Run, load_checkpoint, save_iteration, write_outputs
 from jaxuw.run.distributed import any_process, broadcast_bytes, is_leader, on_leader, process_count
-from jaxuw.run.manifest import up_to_date, verify_for_resume, write_manifest
-from jaxuw.run.rundir import check_run_dir, check_scenarios, lock_run_dir, open_run_dir, write_timing
+from jaxuw.run.manifest import up_to_date, write_manifest
+from jaxuw.run.rundir import claim_run_dir, open_run_dir, write_timing
 from jaxuw.sim.evaluator import PopulationEvaluator
 
 
-def evaluator_of(strategy, cfg: Config, scenarios=None) -> PopulationEvaluator:
+def evaluator_of(strategy, cfg: Config, scenarios=None, batch: int | None = None) -> PopulationEvaluator:
     """The compiled evaluator a strategy's iterations need: its ``program`` for ``strategy.batch``
-    candidates, every adaptive batch size compiled at the start where it asks (``precompile``: a
-    GA's late generations are small, so every size gets used)."""
+    candidates (``batch``: another count, as several runs' in one call), every adaptive batch size
+    compiled at the start where it asks (``precompile``: a GA's late generations are small, so every
+    size gets used)."""
     return PopulationEvaluator(
-        cfg, strategy.batch, scenarios, program=strategy.program, precompile=strategy.precompile
+        cfg,
+        strategy.batch if batch is None else batch,
+        scenarios,
+        program=strategy.program,
+        precompile=strategy.precompile,
     )
 
 
@@ -163,13 +167,9 @@ def drive(
     def prepare_run_dir():  # process 0 only; a ConfigError reaches every process
         if out is None:
             return None
-        if resume and os.path.isdir(
-            out
-        ):  # the lock first: nothing else may write while the files are verified
-            lock[0] = lock_run_dir(out)
-            verify_for_resume(out, log=lambda line: print(line, file=sys.stderr))
-        ck = check_run_dir(out, resume, cfg)
-        check_scenarios(ck, scenarios)
+        lock[0], ck = claim_run_dir(
+            out, resume, cfg, scenarios, log=lambda line: print(line, file=sys.stderr)
+        )
         if ck:
             loaded[0] = load_checkpoint(ck, strategy, cfg, scenarios)  # a damaged one is reported to all
         lock[0] = open_run_dir(out, cfg, scenarios, lock[0])  # held until this call returns

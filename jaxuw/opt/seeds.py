@@ -38,23 +38,20 @@ import numpy as np
 from jaxuw._version import __version__
 from jaxuw.config import Config, ConfigError, validate
 from jaxuw.config.params import gain_names
-from jaxuw.opt.driver import iterate, progress_bar
+from jaxuw.opt.driver import evaluator_of, iterate, progress_bar
 from jaxuw.opt.genetic import GeneticAlgorithm
 from jaxuw.opt.record import Run, history_csv, load_checkpoint, save_iteration
 from jaxuw.opt.tune import GenerationReport, TuneResult, check_tunable, report_of, result_of
 from jaxuw.run.distributed import process_count
 from jaxuw.run.io import atomic_write_json, atomic_write_text
-from jaxuw.run.manifest import verify_for_resume
 from jaxuw.run.rundir import (
-    CHECKPOINT,
     RunWriteError,
     check_run_dir,
-    check_scenarios,
+    claim_run_dir,
     open_run_dir,
     write_timing,
 )
 from jaxuw.sim import kernel
-from jaxuw.sim.evaluator import PopulationEvaluator
 from jaxuw.sim.scenarios import ScenarioSet
 
 SEEDS_FILE = "seeds.json"
@@ -125,12 +122,13 @@ def seed_configs(cfg: Config, n: int) -> list[Config]:
     return [cfg.replace(ga=dataclasses.replace(cfg.ga, seed=cfg.ga.seed + k)) for k in range(n)]
 
 
-def check_seeds_dir(out: str, resume: bool, cfgs: list[Config]) -> list[str | None]:
-    """Validate a multi-seed run directory; returns each seed's checkpoint path (or None: starts fresh)."""
-    seeds = [c.ga.seed for c in cfgs]
+def check_seeds_file(out: str, resume: bool, cfgs: list[Config]) -> None:
+    """The multi-seed directory itself: a fresh run's is new or empty, a resumed run's ``seeds.json``
+    names the same seeds."""
     if not resume:
         check_run_dir(out, False, cfgs[0])  # new or empty
-        return [None] * len(cfgs)
+        return
+    seeds = [c.ga.seed for c in cfgs]
     have = saved_seeds(out) if os.path.isdir(out) else None
     if have is None:
         raise ConfigError(
@@ -142,8 +140,15 @@ def check_seeds_dir(out: str, resume: bool, cfgs: list[Config]) -> list[str | No
             f"--seeds: the run in {out!r} has seeds {have[0]}…{have[-1]} ({len(have)}); "
             f"got {seeds[0]}…{seeds[-1]} ({len(seeds)})"
         )
+
+
+def check_seeds_dir(out: str, resume: bool, cfgs: list[Config]) -> list[str | None]:
+    """Validate a multi-seed run directory; returns each seed's checkpoint path (or None: starts fresh)."""
+    check_seeds_file(out, resume, cfgs)
     return [
-        check_run_dir(seed_dir(out, c.ga.seed), True, c) if os.path.isdir(seed_dir(out, c.ga.seed)) else None
+        check_run_dir(seed_dir(out, c.ga.seed), True, c)
+        if resume and os.path.isdir(seed_dir(out, c.ga.seed))
+        else None
         for c in cfgs
     ]
 
@@ -177,30 +182,31 @@ def tune_seeds(
     if process_count() > 1:
         raise ConfigError("--seeds: runs in one process (not with --coordinator/--num-processes)")
     cfgs = seed_configs(cfg, n)
-    locks = []
+    locks = []  # every lock taken (a release is idempotent)
     try:
         cks = [None] * n
         if out is not None:
-            cks = check_seeds_dir(out, resume, cfgs)
-            for ck in cks:
-                check_scenarios(ck, scenarios)
+            check_seeds_file(out, resume, cfgs)
+            claimed = []
+            for k, c in enumerate(cfgs):  # each seed's directory as a single run's, under its own lock
+                d = seed_dir(out, c.ga.seed)
+                lock, cks[k] = claim_run_dir(
+                    d,
+                    resume and os.path.isdir(d),
+                    c,
+                    scenarios,
+                    log=lambda line: print(line, file=sys.stderr),
+                )
+                claimed.append(lock)
+                locks += [lock] if lock is not None else []
             locks.append(open_run_dir(out, cfg, scenarios))
             if not os.path.exists(os.path.join(out, SEEDS_FILE)):
                 atomic_write_json(os.path.join(out, SEEDS_FILE), {"seeds": [c.ga.seed for c in cfgs]})
-            # each seed's own lock: a `jaxuw tune --resume DIR/seed-K` beside this run exits 2
-            locks += [open_run_dir(seed_dir(out, c.ga.seed), c, scenarios) for c in cfgs]
-            if (
-                resume
-            ):  # under the locks: a seed whose newest checkpoint fails continues from its previous one
-                cks = [
-                    os.path.join(seed_dir(out, c.ga.seed), CHECKPOINT)
-                    if ck
-                    and verify_for_resume(
-                        seed_dir(out, c.ga.seed), log=lambda line: print(line, file=sys.stderr)
-                    ).checkpoint
-                    else ck
-                    for ck, c in zip(cks, cfgs)
-                ]
+            # the seeds' locks are held until this call returns: a `jaxuw tune --resume DIR/seed-K`
+            # beside this run exits 2
+            for c, lock in zip(cfgs, claimed):
+                opened = open_run_dir(seed_dir(out, c.ga.seed), c, scenarios, lock)
+                locks += [opened] if lock is None else []
         runs = [
             load_checkpoint(ck, GeneticAlgorithm(c), c, scenarios)
             if ck
@@ -220,8 +226,8 @@ def _lockstep(cfg, cfgs, runs, out, progress, stop_after, scenarios, callback) -
     # one call per seed on the single-seed run's own program, so that seed-K/ still equals it
     lockstep = scenarios is None and kernel.applies(cfg.plant, cfg.controller, cfg.sim)
     # generation 0 evaluates whole populations: one call holds them all
-    evaluator = PopulationEvaluator(
-        cfg, batch=ga.population * len(runs) if lockstep else per_run, scenarios=scenarios
+    evaluator = evaluator_of(
+        runs[0].strategy, cfg, scenarios, batch=ga.population * len(runs) if lockstep else per_run
     )
     if out is not None:
         for r, c in zip(runs, cfgs):

@@ -19,7 +19,7 @@ from jaxuw.config import Config, ConfigError, from_dict, to_dict
 from jaxuw.config.settings import GASettings
 from jaxuw.config.text import config_diff, dumps_toml, load_toml
 from jaxuw.run.io import LockedError, RunLock, atomic_write_json, atomic_write_text, make_dirs
-from jaxuw.run.manifest import PREVIOUS, inspect, write_manifest
+from jaxuw.run.manifest import PREVIOUS, inspect, verify_for_resume, write_manifest
 
 CHECKPOINT = "checkpoint.npz"
 LOCK = ".jaxuw.lock"
@@ -88,6 +88,28 @@ def check_scenarios(ck: str | None, scenarios) -> None:
             "--scenarios: the scenario set (or --aggregate) differs from the run's "
             f"({'none' if not saved else json.loads(saved)['aggregate'] + ' over its set'})"
         )
+
+
+def claim_run_dir(
+    out: str, resume: bool, cfg: Config, scenarios=None, log=None
+) -> tuple[RunLock | None, str | None]:
+    """What one run does before it writes into ``out`` (a single run's directory, or one seed's of
+    ``--seeds``): on a resume, take the lock first (nothing else may write while the files are
+    verified) and verify the files (a newest checkpoint that fails gives way to the previous one, said
+    through ``log``); then check the directory against ``resume``, ``cfg`` and ``scenarios``. Returns
+    the lock (``None`` where none was taken; :func:`open_run_dir` takes it over) and the checkpoint to
+    load (``None``: the run starts fresh)."""
+    lock = lock_run_dir(out) if resume and os.path.isdir(out) else None
+    try:
+        if lock is not None:
+            verify_for_resume(out, log=log)
+        ck = check_run_dir(out, resume, cfg)
+        check_scenarios(ck, scenarios)
+    except BaseException:
+        if lock is not None:
+            lock.release()
+        raise
+    return lock, ck
 
 
 def open_run_dir(out: str, cfg: Config, scenarios=None, lock: RunLock | None = None) -> RunLock:
