@@ -212,19 +212,62 @@ def run_tune_cli(args, data: dict[str, Any]) -> int:
     return 0
 
 
+def _tune_or_seeds(args, cfg, out, scenarios, resume, n_seeds, stop):
+    """One tune, or ``--seeds``' lock-step tunes (and their figure); ``stop()`` true ends it at the next
+    iteration's checkpoint. Returns (the result, the seeds' result or ``None``)."""
+    from jaxuw.opt import seeds as SEEDS
+    from jaxuw.opt.tune import tune
+    from jaxuw.report.seeds_figure import write_seeds_figure
+    from jaxuw.run.distributed import is_leader
+
+    if n_seeds is None:
+        res = tune(
+            cfg,
+            args.method,
+            out=out,
+            resume=resume,
+            progress=not args.no_progress and is_leader(),
+            stop_after=args.stop_after,
+            scenarios=scenarios,
+            callback=lambda report: stop(),
+        )
+        return res, None
+    seeds_res = SEEDS.tune_seeds(
+        cfg,
+        n_seeds,
+        out=out,
+        resume=resume,
+        progress=not args.no_progress,
+        stop_after=args.stop_after,
+        scenarios=scenarios,
+        callback=lambda reports: stop(),
+    )
+    if is_leader() and not stop():
+        write_seeds_figure(seeds_res)
+    return seeds_res.results[0], seeds_res
+
+
+def _checkpointed(out: str, cfg, n_seeds) -> int:
+    """The iterations the run's checkpoint holds (the first seed's with ``--seeds``; 0 without one)."""
+    import numpy as np
+
+    from jaxuw.opt import seeds as SEEDS
+    from jaxuw.run.rundir import CHECKPOINT
+
+    ck = os.path.join(out if n_seeds is None else SEEDS.seed_dir(out, cfg.ga.seed), CHECKPOINT)
+    if not os.path.exists(ck):
+        return 0
+    with np.load(ck) as z:
+        return len(z["populations"])
+
+
 def _run_until_done_or_signalled(args, cfg, out, scenarios, resume, n_seeds):
     """Run the method (SIGTERM, and with several processes SIGINT, finish and checkpoint the running
     generation). Returns (result, the seeds' result or None), or the exit code 130 (Ctrl-C) or 143
     (terminated) after one line saying where the checkpoint is and how to continue."""
     import signal
 
-    import numpy as np
-
-    from jaxuw.opt import seeds as SEEDS
-    from jaxuw.opt.tune import tune
-    from jaxuw.report.seeds_figure import write_seeds_figure
-    from jaxuw.run.distributed import is_leader, process_count
-    from jaxuw.run.rundir import CHECKPOINT
+    from jaxuw.run.distributed import process_count
 
     terminated = []
 
@@ -240,42 +283,12 @@ def _run_until_done_or_signalled(args, cfg, out, scenarios, resume, n_seeds):
     # several processes stop together at a generation boundary (the loop agrees on it), so Ctrl-C to
     # any of them does what SIGTERM does instead of leaving the others waiting for it
     previous_int = signal.signal(signal.SIGINT, on_sigterm) if several else None
-    seeds_res = None
     try:
-        if n_seeds is not None:
-            seeds_res = SEEDS.tune_seeds(
-                cfg,
-                n_seeds,
-                out=out,
-                resume=resume,
-                progress=not args.no_progress,
-                stop_after=args.stop_after,
-                scenarios=scenarios,
-                callback=lambda reports: bool(terminated),
-            )
-            res = seeds_res.results[0]
-            if is_leader() and not terminated:
-                write_seeds_figure(seeds_res)
-        else:
-            res = tune(
-                cfg,
-                args.method,
-                out=out,
-                resume=resume,
-                progress=not args.no_progress and is_leader(),
-                stop_after=args.stop_after,
-                scenarios=scenarios,
-                callback=lambda report: bool(terminated),
-            )
+        res, seeds_res = _tune_or_seeds(args, cfg, out, scenarios, resume, n_seeds, lambda: bool(terminated))
     except KeyboardInterrupt:
-        done = 0
-        ck = os.path.join(out if n_seeds is None else SEEDS.seed_dir(out, cfg.ga.seed), CHECKPOINT)
-        if os.path.exists(ck):
-            with np.load(ck) as z:
-                done = len(z["populations"])
         print(
-            f"\ninterrupted after {done} {_unit(args.method)}; checkpoint in {out}; "
-            f"continue with: jaxuw tune --resume {out}",
+            f"\ninterrupted after {_checkpointed(out, cfg, n_seeds)} {_unit(args.method)}; checkpoint in "
+            f"{out}; continue with: jaxuw tune --resume {out}",
             file=sys.stderr,
         )
         return 130
@@ -286,10 +299,9 @@ def _run_until_done_or_signalled(args, cfg, out, scenarios, resume, n_seeds):
     if several and not terminated and not res.complete and args.stop_after is None:
         terminated.append("peer")  # another process of the run was signalled: all stopped at one boundary
     if terminated:
-        done = len(res.history)
         print(
-            f"terminated after {done} of {cfg.ga.generations} {_unit(args.method)}; checkpoint in {out}; "
-            f"continue with: jaxuw tune --resume {out}",
+            f"terminated after {len(res.history)} of {cfg.ga.generations} {_unit(args.method)}; checkpoint "
+            f"in {out}; continue with: jaxuw tune --resume {out}",
             file=sys.stderr,
         )
         return 143
