@@ -44,9 +44,7 @@ def worker(args):
 
     data = {}
     if args.config:
-        from jaxuw.config.text import load_toml
-
-        data = load_toml(args.config, "--config")
+        data = jaxuw.load_toml(args.config, "--config")  # the top-level name: every tree has it
     window = {"duration": args.duration, "eval_window": min(10.0, args.duration / 2)}
     cfg = from_dict({**data, "task": {**data.get("task", {}), **window}})
     F = jax.numpy.float64
