@@ -41,7 +41,9 @@ def test_compare_api_writes_everything(tmp_path):
     data = json.loads((tmp_path / "comparison.json").read_text())
     check_rows(data["rows"])
     md = (tmp_path / "comparison.md").read_text()
-    assert md.count("\n| ") == 4  # header + 3 controllers
+    assert (
+        md.count("\n| ") == 8
+    )  # two tables (the maxima and torques, the objective terms): header + 3 controllers
     # the PD baseline tracks far worse than the proposed controller
     assert res["rows"][2]["max_abs_e1_window"][0] > 10 * res["rows"][0]["max_abs_e1_window"][0]
 

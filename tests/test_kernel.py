@@ -332,7 +332,7 @@ def test_kernel_vmap_equals_single():
     for i in range(3):
         gi = jax.tree_util.tree_map(lambda a: a[i], batch)
         single = rollout_metrics_jit(gi, PLANT, task, ctrl=Controller(), sim=sim)
-        for a, b in zip(out, single):
+        for a, b in zip(jax.tree_util.tree_leaves(out), jax.tree_util.tree_leaves(single)):
             np.testing.assert_allclose(np.asarray(a)[i], np.asarray(b), rtol=1e-8)
 
 

@@ -113,7 +113,7 @@ def test_vmap_equals_single_and_jit_equals_eager(rng):
     with jax.disable_jit():
         eager = rollout_metrics(gi, PLANT, tiny, CTRL, sim)
     jitted = rollout_metrics_jit(gi, PLANT, tiny, ctrl=CTRL, sim=sim)
-    for a, b in zip(eager, jitted):
+    for a, b in zip(jax.tree_util.tree_leaves(eager), jax.tree_util.tree_leaves(jitted)):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12)
 
 
@@ -181,11 +181,14 @@ def test_metrics_mode_stores_no_trajectory():
     for dur in (1.0, 4.0):
         task = as_arrays(Task(duration=dur, eval_window=0.5), F64)
         shapes = jax.eval_shape(lambda: rollout_metrics(g, PLANT, task, CTRL, FAST))
-        assert [s.shape for s in shapes] == [(2,), (2,), (), ()]
-        jaxpr = jax.make_jaxpr(lambda: rollout_metrics(g, PLANT, task, CTRL, FAST))()
-        n = int(dur / 5e-4)
-        big = [v for eqn in jaxpr.jaxpr.eqns for v in eqn.outvars if any(d >= n for d in v.aval.shape)]
-        assert all(v.aval.dtype == jnp.int32 and v.aval.ndim == 1 for v in big)  # only the step index
+        assert [s.shape for s in shapes[:4]] == [(2,), (2,), (), ()] and shapes.objectives is None
+        with_terms = jax.eval_shape(lambda: rollout_metrics(g, PLANT, task, CTRL, FAST, objectives=True))
+        assert {a.shape for a in jax.tree_util.tree_leaves(with_terms.objectives)} == {(2,)}
+        for objectives in (False, True):  # the objective terms' sums are O(1) too
+            jaxpr = jax.make_jaxpr(lambda: rollout_metrics(g, PLANT, task, CTRL, FAST, objectives))()
+            n = int(dur / 5e-4)
+            big = [v for eqn in jaxpr.jaxpr.eqns for v in eqn.outvars if any(d >= n for d in v.aval.shape)]
+            assert all(v.aval.dtype == jnp.int32 and v.aval.ndim == 1 for v in big)  # only the step index
 
 
 def test_rollout_matches_numpy_twin(rng):

@@ -333,7 +333,10 @@ def test_the_toml_sections_round_trip():
     assert cfg.controller.actuators.tau_max == (20.0, 8.0) and cfg.controller.sensors.seed == 5
     assert cfg.task.effort_weight == 0.001
     d = to_dict(cfg)
-    assert d["actuators"] == {"tau_max": [20.0, 8.0]} and d["fitness"] == {"effort_weight": 0.001}
+    assert d["actuators"] == {"tau_max": [20.0, 8.0]} and d["fitness"] == {
+        "effort_weight": 0.001,
+        "terms": {},
+    }
     assert "actuators" not in d["controller"] and "effort_weight" not in d["task"]
     assert from_dict(d) == cfg
     assert "actuators" not in to_dict(Config()) or to_dict(Config())["actuators"] == {}

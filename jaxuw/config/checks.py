@@ -9,7 +9,7 @@ import dataclasses
 import math
 from typing import Any
 
-from jaxuw.config.params import GAIN_SPECS, gain_names
+from jaxuw.config.params import GAIN_SPECS, TERMS, gain_names
 from jaxuw.config.rules import validate_sampled
 from jaxuw.config.schema import Spec, specs
 from jaxuw.config.text import ConfigError
@@ -117,7 +117,8 @@ def check_all(cfg) -> None:
     for sec, dc in (("plant", cfg.plant), ("task", cfg.task)):
         for f in dataclasses.fields(dc):
             v = getattr(dc, f.name)
-            if isinstance(v, (tuple, list)) and len(v) != n and f.name not in ("waypoint_t", "waypoint_phi"):
+            per_link = f.name not in ("waypoint_t", "waypoint_phi") and specs(type(dc))[f.name].parse is None
+            if isinstance(v, (tuple, list)) and len(v) != n and per_link:
                 raise ConfigError(f"{sec}.{f.name}: must have {n} entries, one per link (got {len(v)})")
     if len(cfg.gains.gamma) != n:
         raise ConfigError(f"gains: need gamma1..gamma{n}, one per link (got {len(cfg.gains.gamma)})")
@@ -178,4 +179,28 @@ def check_all(cfg) -> None:
             raise ConfigError(
                 f"{where}.high: must be > {floor:g}, the design condition {name} > {floor:g} (got {r.high})"
             )
+    check_terms(task, n)
     validate_sampled(task, ctrl, n)
+
+
+def check_terms(task, n: int) -> None:
+    """``[fitness] terms``: known names, each with one weight or one per joint, every weight finite and
+    >= 0 (not all 0), and no eq.-40 effort term beside them (``tau_rms`` is the effort term there)."""
+    if not task.terms:
+        return
+    for name, ws in task.terms:
+        if name not in TERMS:
+            unknown_key("fitness.terms.", name, TERMS)
+        if len(ws) not in (1, n):
+            raise ConfigError(
+                f"fitness.terms.{name}: must be one weight or {n}, one per joint (got {len(ws)})"
+            )
+        if not all(math.isfinite(w) and w >= 0 for w in ws):
+            raise ConfigError(f"fitness.terms.{name}: every weight must be finite and >= 0 (got {list(ws)})")
+    if not any(w > 0 for _, ws in task.terms for w in ws):
+        raise ConfigError("fitness.terms: at least one weight must be > 0")
+    if task.effort_weight > 0:
+        raise ConfigError(
+            "fitness.effort_weight: adds to eq. 40 only; with fitness.terms, weight the effort as "
+            f"terms.tau_rms (got effort_weight = {task.effort_weight:g})"
+        )

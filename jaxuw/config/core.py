@@ -92,9 +92,9 @@ FITNESS_FIELDS = tuple(n for n, s in specs(Task).items() if s.table == "fitness"
 # ------------------------------------------------------------------------------------ to/from dicts
 def _dc_dict(dc) -> dict[str, Any]:
     out = {}
-    for f in dataclasses.fields(dc):
-        v = getattr(dc, f.name)
-        out[f.name] = _dc_dict(v) if dataclasses.is_dataclass(v) else plain(v)
+    for name, spec in specs(type(dc)).items():
+        v = getattr(dc, name)
+        out[name] = _dc_dict(v) if dataclasses.is_dataclass(v) else spec.dump(v) if spec.dump else plain(v)
     return out
 
 
@@ -156,6 +156,8 @@ def _coerce(section: str, name: str, value, default, spec: Spec):
     """Check the type of one value against its default's type (and its field's choices); returns the
     value in that type."""
     field = f"{section}.{name}"
+    if spec.parse is not None:
+        return spec.parse(field, value)
     if spec.choices is not None:
         allowed = spec.choices
         if value not in allowed:

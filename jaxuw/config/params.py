@@ -27,6 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxuw.config.schema import NOT_IN_THE_STEP, Spec, param, register
+from jaxuw.config.text import ConfigError
 
 Vec = tuple[float, ...]
 
@@ -182,6 +183,35 @@ class Plant:
         return len(self.m_dry) if isinstance(self.m_dry, (tuple, list)) else int(self.m_dry.shape[-1])
 
 
+#: The objective terms of the evaluation window (docs/MODEL.md §8), each per joint: the tracking error's
+#: maximum and integrals, the applied torque's RMS, variation and share of samples at the limit, and
+#: eq. 40's observer term ``do_error``, which needs the true disturbance (simulation only).
+TERMS = ("e1_max", "e1_iae", "e1_ise", "e1_itae", "tau_rms", "tau_variation", "saturation", "do_error")
+
+
+def parse_terms(field: str, value) -> tuple:
+    """``[fitness] terms``' table ``{TERM = weight or [one weight per joint]}`` as (name, weights) pairs
+    (hashable: the objective is static); the names, signs and lengths are checked by validation."""
+    if not isinstance(value, dict):
+        raise ConfigError(
+            f"{field}: must be a table of TERM = weight, e.g. {{e1_itae = 1.0}} (got {value!r})"
+        )
+    out = []
+    for name, w in value.items():
+        ws = w if isinstance(w, (list, tuple)) else [w]
+        if not ws or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in ws):
+            raise ConfigError(
+                f"{field}.{name}: must be a number or a list of numbers, one per joint (got {w!r})"
+            )
+        out.append((str(name), tuple(float(x) for x in ws)))
+    return tuple(out)
+
+
+def dump_terms(terms: tuple) -> dict:
+    """The file form of :func:`parse_terms`' pairs."""
+    return {name: list(ws) for name, ws in terms}
+
+
 @register
 @dataclasses.dataclass(frozen=True)
 class Task:
@@ -195,6 +225,8 @@ class Task:
     and the reported maxima are taken over t ∈ [duration − eval_window, duration]. ``effort_weight``
     (config section ``[fitness]``, N·m⁻¹, static, 0 by default) adds the control effort to eq. 40:
     F = eq. 40 + effort_weight · Σ_j RMS(τ_j over the window) (docs/MODEL.md §7).
+    ``terms`` (config section ``[fitness]``, static, empty by default) replaces eq. 40 by a weighted sum
+    of the window's objective terms (:data:`TERMS`, docs/MODEL.md §8).
 
     ``trajectory = "waypoints"``: φ_d is the C² cubic spline through (``waypoint_t``, ``waypoint_phi``),
     clamped (zero velocity at the first and last waypoint), with exact φ̇_d, φ̈_d from the spline; it
@@ -265,6 +297,17 @@ class Task:
         static=True,
         fused=NOT_IN_THE_STEP,
         table="fitness",
+    )
+    terms: tuple = param(
+        (),
+        doc="the objective instead of eq. 40: Σ weight · term over the joints, e.g. `{e1_itae = 1.0, "
+        "tau_variation = 1e-4}`; empty: eq. 40 (docs/MODEL.md §8)",
+        allowed="a table of TERM = weight ≥ 0 (or one weight per joint); TERM: " + ", ".join(TERMS),
+        static=True,
+        fused=NOT_IN_THE_STEP,
+        table="fitness",
+        parse=parse_terms,
+        dump=dump_terms,
     )
 
 

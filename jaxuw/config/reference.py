@@ -81,6 +81,8 @@ def _field_type(table: str, key: str, types) -> str:
 
 def _type_text(table: str, key: str, spec: Spec, types) -> str:
     t = _field_type(table, key, types)
+    if spec.parse is not None:
+        return "table"
     if spec.choices is not None:
         return "string"
     if key == "waypoint_phi":

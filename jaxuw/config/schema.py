@@ -56,6 +56,8 @@ class Spec:
     fused: str | tuple = SUPPORTED
     table: str | None = None
     key: bool = True
+    parse: Callable[[str, Any], Any] | None = None
+    dump: Callable[[Any], Any] | None = None
 
     def __post_init__(self):
         if self.check is not None and not self.allowed:

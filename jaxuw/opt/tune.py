@@ -110,6 +110,11 @@ def check_tunable(cfg: Config, method: str | None = "ga") -> None:
         raise ConfigError(
             f"ga.tournament: must be in [1, ga.population = {cfg.ga.population}] (got {cfg.ga.tournament})"
         )
+    if method == "gradient" and cfg.task.terms:
+        raise ConfigError(
+            "fitness.terms: the gradient method descends a smooth surrogate of eq. 40; tune a weighted "
+            "objective with --method ga, random or cmaes"
+        )
     local_devices(cfg.evaluator)
 
 

@@ -101,6 +101,7 @@ def _row(name: str, res) -> dict[str, Any]:
                 "diverged",
                 "tau_peak",
                 "tau_rms",
+                "objectives",
             )
         },
     }
@@ -129,6 +130,18 @@ def comparison_markdown(rows: list[dict[str, Any]], cfg: Config) -> str:
             + " | ".join(f"{v:.3g}" for v in (*r["tau_peak"], *r["tau_rms"]))
             + " |"
         )
+    terms = list(rows[0]["objectives"]) if rows else []
+    lines += [
+        "",
+        f"Objective terms over the last {w:g} s (docs/MODEL.md §8), joint 1 / joint 2 …; `do_error` needs "
+        "the true disturbance (simulation only):",
+        "",
+        "| controller | " + " | ".join(f"`{t}`" for t in terms) + " |",
+        "|" + "---|" * (len(terms) + 1),
+    ]
+    for r in rows:
+        cells = [" / ".join(f"{v:.3g}" for v in r["objectives"][t]) for t in terms]
+        lines.append(f"| {r['controller']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -145,7 +158,8 @@ def compare(
     labelled :data:`PAPER_GA_LABEL`.
 
     Returns ``{"rows": [...], "traces": {name: trace}, "files": [...]}``. Each row: controller, gains,
-    max_abs_e1_window, max_abs_do_error_window, fitness, diverged, tau_peak, tau_rms.
+    max_abs_e1_window, max_abs_do_error_window, fitness, diverged, tau_peak, tau_rms, and every
+    objective term by name (``objectives``, docs/MODEL.md §8).
     """
 
     cfg = config or Config()

@@ -195,12 +195,12 @@ class PopulationEvaluator:
                     return rollout_surrogate(g, plant, task, ctrl, sim, SURROGATE_P)
 
                 (loss, metrics), grad = jax.vmap(jax.value_and_grad(value, has_aux=True))(gains)
-                return {**metrics._asdict(), "loss": loss, "grad": grad}
+                return {**metrics.flat(), "loss": loss, "grad": grad}
             one = lambda g, p, t: rollout_metrics(g, p, t, ctrl, sim)  # noqa: E731
             if scenarios is not None:  # population × scenarios: (B, S) rollouts in one call
                 per_scenario = jax.vmap(one, in_axes=(None, 0, 0))
-                return jax.vmap(per_scenario, in_axes=(0, None, None))(gains, plant, task)._asdict()
-            return jax.vmap(one, in_axes=(0, None, None))(gains, plant, task)._asdict()
+                return jax.vmap(per_scenario, in_axes=(0, None, None))(gains, plant, task).flat()
+            return jax.vmap(one, in_axes=(0, None, None))(gains, plant, task).flat()
 
         name = "population_metrics" if program == "metrics" else "population_surrogate"
         population_metrics.__name__ = population_metrics.__qualname__ = compile_cache.program_name(name)

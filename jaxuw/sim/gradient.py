@@ -43,7 +43,7 @@ def rollout_surrogate(gains, plant: Plant, task: Task, ctrl: Controller, sim: Si
 
     c = clock(gains, plant, task, ctrl, sim, uniform=True)
     carry = c.scan(c.carry(acc_like=2), reduce=p_sums, checkpoint=True)
-    metrics = window_metrics(carry, task.effort_weight, c.window_weight)
+    metrics = window_metrics(carry, task, c.window_weight, c.sum_scale)
     (se1, sft), count = carry.acc, c.window_samples  # the window's samples, the final one included
     soft = jnp.sum(tracking_weights(metrics.max_abs_e1) * (se1 / count) ** (1 / p)) + jnp.sum(
         (sft / count) ** (1 / p)

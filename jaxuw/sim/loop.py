@@ -34,9 +34,11 @@ from jaxuw.sim.metrics import (
     fitness,
     initial_observed,
     is_bad,
+    objectives_of,
     observe,
     records,
     rms,
+    weighted_terms,
 )
 
 
@@ -110,7 +112,7 @@ class Body:
         applied = None if self.final_applied else before_end
         in_window = None if self.k_window is None else k >= self.k_window
         observed = observe(
-            carry.observed, a.signals, in_window, h if self.weighted else None, applied, a.at_limit
+            carry.observed, a.signals, in_window, h if self.weighted else None, applied, a.at_limit, t
         )
         acc = carry.acc
         if self.reduce is not None:
@@ -134,13 +136,15 @@ def initial_carry(
     run: bool = False,
     at_limit: bool = False,
     queue=None,
+    sums: bool = False,
 ) -> LoopCarry:
     """The carry at t = 0: x(0), nothing observed yet (:func:`~jaxuw.sim.metrics.initial_observed`:
     the window's effort sum if ``effort``, trace mode's torque statistics if ``run``, with the count
-    at the limit if ``at_limit``), ``acc_like`` accumulators shaped like φ (zeros) and the delay line
-    ``queue``; every carried leaf depends on the gains (:func:`~jaxuw.sim.closed_loop.depend_on_gains`)."""
+    at the limit if ``at_limit``, the objective terms' sums if ``sums``), ``acc_like`` accumulators
+    shaped like φ (zeros) and the delay line ``queue``; every carried leaf depends on the gains
+    (:func:`~jaxuw.sim.closed_loop.depend_on_gains`)."""
     x0, zeros, queue = depend_on_gains(gains, (x0, jnp.zeros_like(x0.phi), queue))
-    observed = initial_observed(is_bad(x0, max_speed), zeros, effort, run, at_limit)
+    observed = initial_observed(is_bad(x0, max_speed), zeros, effort, run, at_limit, sums)
     return LoopCarry(x0, observed, tuple(zeros for _ in range(acc_like)), queue=queue)
 
 
@@ -159,12 +163,21 @@ def effort_rms(carry: LoopCarry, weight: float):
     return None if effort is None else rms(effort, weight)
 
 
-def window_metrics(carry: LoopCarry, effort_weight: float = 0.0, weight: float = 1.0) -> Metrics:
+def window_metrics(carry: LoopCarry, task, weight: float = 1.0, sum_scale: float = 1.0) -> Metrics:
     """The metrics of a carry that has observed every window sample, the final one included: the
-    fitness, with ``effort_weight`` times the window's RMS torque (:func:`effort_rms`)."""
+    fitness (eq. 40 with ``task.effort_weight`` times the window's RMS torque, :func:`effort_rms`; or
+    ``task.terms``' weighted terms), and the objective terms where the carry has their sums
+    (:func:`~jaxuw.sim.metrics.objectives_of`, with ``sum_scale`` and the window's ``weight``)."""
     o = carry.observed
-    fit, bad = fitness(o.max_abs_e1, o.max_abs_ftilde, o.diverged, effort_rms(carry, weight), effort_weight)
-    return Metrics(o.max_abs_e1, o.max_abs_ftilde, fit, bad)
+    objectives = None
+    if o.sums is not None:
+        objectives = objectives_of(o, weight, sum_scale, task.duration, task.eval_window)
+    m = Metrics(o.max_abs_e1, o.max_abs_ftilde, None, None, objectives)
+    objective = weighted_terms(m.terms(), task.terms) if task.terms else None
+    fit, bad = fitness(
+        o.max_abs_e1, o.max_abs_ftilde, o.diverged, effort_rms(carry, weight), task.effort_weight, objective
+    )
+    return m._replace(fitness=fit, diverged=bad)
 
 
 def trace_of(carry: LoopCarry, sample_shapes, run_weight) -> Trace:

@@ -14,13 +14,39 @@ from jaxuw.control.laws import Signals
 from jaxuw.sim.closed_loop import ClosedLoopState, depend_on_gains
 
 
+class Objectives(NamedTuple):
+    """The window's objective terms beyond eq. 40's two maxima (docs/MODEL.md §8), each (n,) per joint;
+    t_w = duration − eval_window, the sums over the window's sample instants t_k with weights Δt_k (the
+    step h; T_s on the sample clock)."""
+
+    e1_iae: jnp.ndarray  # Σ |e1| Δt, rad·s
+    e1_ise: jnp.ndarray  # Σ e1² Δt, rad²·s
+    e1_itae: jnp.ndarray  # Σ (t_k − t_w) |e1| Δt, rad·s²
+    tau_rms: jnp.ndarray  # RMS of the applied torque, N·m
+    tau_variation: jnp.ndarray  # Σ |τ_k − τ_{k−1}| / eval_window over the applied torques, N·m/s
+    saturation: jnp.ndarray  # share of the applied samples whose command reached its limit
+
+
 class Metrics(NamedTuple):
     """Result of a metrics rollout (per instance; leading batch axis under ``vmap``)."""
 
     max_abs_e1: jnp.ndarray  # (n,) max |e1_j| over the window, rad
     max_abs_ftilde: jnp.ndarray  # (n,) max |f̃_T,j| over the window, N·m
-    fitness: jnp.ndarray  # () eq. 40 (+ the effort term); +inf when diverged
+    fitness: jnp.ndarray  # () eq. 40 (+ the effort term), or the weighted terms; +inf when diverged
     diverged: jnp.ndarray  # () bool
+    objectives: Objectives | None = None  # the other terms, where the rollout reports them
+
+    def flat(self) -> dict:
+        """The fields as one flat dict of arrays: the objective terms beside the maxima where there
+        are some (a batch evaluator's rows)."""
+        d = self._asdict()
+        objectives = d.pop("objectives")
+        return d if objectives is None else {**d, **objectives._asdict()}
+
+    def terms(self) -> dict:
+        """Every objective term by name (:data:`jaxuw.config.params.TERMS`), each (…, n); needs
+        :attr:`objectives`."""
+        return {"e1_max": self.max_abs_e1, **self.objectives._asdict(), "do_error": self.max_abs_ftilde}
 
 
 class Trace(NamedTuple):
@@ -118,6 +144,21 @@ class RunStats(NamedTuple):
     at_limit: jnp.ndarray | None  # (n,) samples whose command reached its limit (None: no limits)
 
 
+class WindowSums(NamedTuple):
+    """The window's running sums behind :class:`Objectives`, carried where a rollout reports them
+    (:func:`objectives_of`): Σ w|e1|, Σ w e1², Σ w t|e1| (w: the sample's weight), Σ |τ_k − τ_{k−1}|,
+    the samples at the limit and the samples counted (applied torques in the window), and the last
+    applied torque (zero before the first: the actuator at rest)."""
+
+    abs_e1: jnp.ndarray  # (n,)
+    sq_e1: jnp.ndarray  # (n,)
+    t_abs_e1: jnp.ndarray  # (n,)
+    variation: jnp.ndarray  # (n,)
+    at_limit: jnp.ndarray  # (n,)
+    samples: jnp.ndarray  # (n,), the same count on every joint
+    tau_prev: jnp.ndarray  # (n,)
+
+
 class Observed(NamedTuple):
     """What a rollout has observed of its samples so far, carried by the loop (one type for both clocks,
     :mod:`jaxuw.sim.loop`): the sticky divergence flag, the evaluation window's maxima and Σ w τ² (the
@@ -130,24 +171,44 @@ class Observed(NamedTuple):
     max_abs_ftilde: jnp.ndarray  # (n,) max |f̃_T,j| over the window's samples so far, N·m
     effort: jnp.ndarray | None = None  # (n,) Σ w τ_j² over the window's applied torques
     run: RunStats | None = None
+    sums: WindowSums | None = None  # the objective terms' sums (None: not reported)
 
 
-def initial_observed(diverged, zeros, effort: bool = False, run: bool = False, at_limit: bool = False):
+def initial_observed(
+    diverged, zeros, effort: bool = False, run: bool = False, at_limit: bool = False, sums: bool = False
+):
     """Nothing observed yet: the flag ``diverged`` (x(0) itself may be bad), and every sum and maximum
-    ``zeros`` (shaped like φ); the effort sum if ``effort``, the run's statistics if ``run`` (with the
-    count at the limit if ``at_limit``)."""
+    ``zeros`` (shaped like φ); the effort sum if ``effort`` (or ``sums``), the run's statistics if
+    ``run`` (with the count at the limit if ``at_limit``), the objective terms' sums if ``sums``."""
     stats = RunStats(zeros, zeros, zeros if at_limit else None) if run else None
-    return Observed(diverged, zeros, zeros, zeros if effort else None, stats)
+    window = WindowSums(*(zeros for _ in WindowSums._fields)) if sums else None
+    return Observed(diverged, zeros, zeros, zeros if effort or sums else None, stats, window)
 
 
-def observe(obs: Observed, sig, in_window, weight=None, applied=None, at_limit=None) -> Observed:
+def _observe_sums(s: WindowSums, sig, t, in_window, w, counts, applied, at_limit) -> WindowSums:
+    a, tau = jnp.abs(sig.e1), sig.tau
+    keep = lambda new, old, when=in_window: jnp.where(when, new, old)  # noqa: E731
+    limit = s.at_limit if at_limit is None else keep(s.at_limit + at_limit, s.at_limit, counts)
+    return WindowSums(
+        keep(s.abs_e1 + w * a, s.abs_e1),
+        keep(s.sq_e1 + w * sig.e1**2, s.sq_e1),
+        keep(s.t_abs_e1 + w * t * a, s.t_abs_e1),
+        keep(s.variation + jnp.abs(tau - s.tau_prev), s.variation, counts),
+        limit,
+        keep(s.samples + 1.0, s.samples, counts),
+        tau if applied is None else jnp.where(applied, tau, s.tau_prev),
+    )
+
+
+def observe(obs: Observed, sig, in_window, weight=None, applied=None, at_limit=None, t=None) -> Observed:
     """Fold one sample's Signals ``sig`` into ``obs`` (the divergence flag apart: the loop's).
 
     ``in_window``: whether the sample is in the evaluation window (``None``: no sample of this loop is);
     ``weight``: the sample's weight w in the sums of squares (its step h; ``None``: 1); ``applied``:
     whether its torque is applied (``None``: always; the sampled loop's final command is not), which
     gates the effort and the run's statistics; ``at_limit``: the joints whose command reached the
-    limit (1.0 or 0.0), counted in the run's statistics."""
+    limit (1.0 or 0.0), counted in the run's statistics; ``t``: the sample's time (for the objective
+    terms' sums, where ``obs`` carries them: :class:`WindowSums`)."""
     tau = sig.tau
     sq = None
     if obs.effort is not None or obs.run is not None:
@@ -170,7 +231,30 @@ def observe(obs: Observed, sig, in_window, weight=None, applied=None, at_limit=N
             keep(run.tau_sumsq + sq, run.tau_sumsq),
             limit,
         )
-    return Observed(obs.diverged, me1, mft, effort, run)
+    sums = obs.sums
+    if sums is not None:
+        window = False if in_window is None else in_window
+        counts = window if applied is None else window & applied
+        sums = _observe_sums(
+            sums, sig, t, window, 1.0 if weight is None else weight, counts, applied, at_limit
+        )
+    return Observed(obs.diverged, me1, mft, effort, run, sums)
+
+
+def objectives_of(obs: Observed, window_weight, sum_scale, duration: float, eval_window: float) -> Objectives:
+    """The window's :class:`Objectives` from the sums ``obs`` carries: the tracking integrals' sums
+    times ``sum_scale`` (T_s where each sample counted 1; else 1), (t_k − t_w) taken as t_k − t_w after
+    the sum (Σ w t|e1| − t_w Σ w|e1|), the RMS over ``window_weight`` (:func:`rms`)."""
+    s, t_w = obs.sums, duration - eval_window
+    iae = sum_scale * s.abs_e1
+    return Objectives(
+        iae,
+        sum_scale * s.sq_e1,
+        sum_scale * s.t_abs_e1 - t_w * iae,
+        rms(obs.effort, window_weight),
+        s.variation / eval_window,
+        s.at_limit / jnp.maximum(s.samples, 1.0),
+    )
 
 
 def tracking_weights(e1):
@@ -184,14 +268,25 @@ def rms(sum_of_squares, weight):
     return jnp.sqrt(sum_of_squares / weight)
 
 
-def fitness(max_abs_e1, max_abs_ftilde, diverged, effort_rms=None, effort_weight: float = 0.0):
+def weighted_terms(terms: dict, weights) -> jnp.ndarray:
+    """Σ_term Σ_j c_term,j · term_j: the ``[fitness] terms`` objective (``weights``: (name, per-joint
+    weights) pairs, :class:`~jaxuw.config.params.Task`'s ``terms``)."""
+    return sum(jnp.sum(jnp.asarray(c, terms[name].dtype) * terms[name]) for name, c in weights)
+
+
+def fitness(
+    max_abs_e1, max_abs_ftilde, diverged, effort_rms=None, effort_weight: float = 0.0, objective=None
+):
     """Eq. 40, minimised: Σ_j w_j max|e1_j| + Σ_j max|f̃_T,j| with w = (1, …, 1, 2) (eq. 28), plus
     ``effort_weight`` · Σ_j ``effort_rms``_j (the RMS torque over the window, docs/MODEL.md §7) when the
-    weight is > 0.
+    weight is > 0; or, where ``objective`` is given (the value of :func:`weighted_terms`), that.
 
     A diverged or non-finite result is +inf, so it can never be selected as the best.
     """
-    fit = jnp.sum(tracking_weights(max_abs_e1) * max_abs_e1) + jnp.sum(max_abs_ftilde)
+    if objective is not None:
+        fit = objective
+    else:
+        fit = jnp.sum(tracking_weights(max_abs_e1) * max_abs_e1) + jnp.sum(max_abs_ftilde)
     if effort_weight > 0:
         fit = fit + effort_weight * jnp.sum(effort_rms)
     bad = diverged | ~jnp.isfinite(fit)

@@ -292,11 +292,15 @@ class Grid:
         self.run_weight = sum(seg.n * seg.h for seg in self.segments) + last.h
         self.window_samples = max(last.n - last.k_window, 0) + 1
 
-    def carry(self, acc_like: int = 0, run: bool = False) -> LoopCarry:
+    #: the tracking integrals' sums are weighted by each step h: no scale after the sum
+    sum_scale = 1.0
+
+    def carry(self, acc_like: int = 0, run: bool = False, objectives: bool = False) -> LoopCarry:
         """The carry at t = 0 (:func:`~jaxuw.sim.loop.initial_carry`), with the run's torque statistics
-        if ``run`` (trace mode)."""
+        if ``run`` (trace mode) and the objective terms' sums if ``objectives`` or ``task.terms``."""
         effort = self.task.effort_weight > 0
-        return initial_carry(self.gains, self.x0, self.sim.max_speed, acc_like, effort, run)
+        sums = objectives or bool(self.task.terms)
+        return initial_carry(self.gains, self.x0, self.sim.max_speed, acc_like, effort, run, sums=sums)
 
     def sample_shapes(self, carry: LoopCarry):
         """The shapes of one record (t, φ, φ̇, Signals)."""
@@ -328,16 +332,19 @@ def clock(gains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings, u
     return Grid(gains, plant, task, ctrl, sim, uniform)
 
 
-def rollout_metrics(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings) -> Metrics:
+def rollout_metrics(
+    gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings, objectives: bool = False
+) -> Metrics:
     """Integrate 0 → duration on the rollout's clock (:func:`time_grid`, or the sample clock of a
-    sampled controller: :mod:`jaxuw.sim.sampled`) and return the window maxima, fitness (eq. 40) and
-    ``diverged``.
+    sampled controller: :mod:`jaxuw.sim.sampled`) and return the window maxima, fitness (eq. 40, or
+    ``[fitness] terms``) and ``diverged``; with ``objectives`` (or ``task.terms``) also every
+    objective term (:class:`~jaxuw.sim.metrics.Objectives`).
 
     ``diverged`` is set when any state is non-finite or |φ̇| exceeds ``sim.max_speed`` at any step
     (it is sticky), or when a metric is non-finite.
     """
     c = clock(gains, plant, task, ctrl, sim)
-    return window_metrics(c.scan(c.carry()), task.effort_weight, c.window_weight)
+    return window_metrics(c.scan(c.carry(objectives=objectives)), task, c.window_weight, c.sum_scale)
 
 
 def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, sim: SimSettings):
@@ -346,19 +353,21 @@ def rollout_trace(gains: AnyGains, plant: Plant, task: Task, ctrl: Controller, s
     run's sample times where the segment's step divides that interval), and at the end
     (:func:`grid_recorders`; a sampled controller: every ``record_every·dt / T_s``-th sample).
 
-    Returns ``(Trace, Metrics)``; the metrics are computed from every step, exactly as in
-    :func:`rollout_metrics` (the same loop, with records), not from the recorded samples. ``tau_rms``
+    Returns ``(Trace, Metrics)``; the metrics, every objective term with them, are computed from every
+    step, exactly as in :func:`rollout_metrics` (the same loop, with records), not from the recorded
+    samples. ``tau_rms``
     is the time-weighted RMS over every grid time (a sampled controller: over the applied, held
     torque; ``tau_at_limit`` counts its samples whose command reached the limit).
     """
     c = clock(gains, plant, task, ctrl, sim)
-    carry = c.carry(run=True)
+    carry = c.carry(run=True, objectives=True)
     shapes = c.sample_shapes(carry)
     carry = c.scan(carry._replace(trace=empty_trace(gains, shapes, c.recorders[0].size)), record=True)
-    return trace_of(carry, shapes, c.run_weight), window_metrics(carry, task.effort_weight, c.window_weight)
+    metrics = window_metrics(carry, task, c.window_weight, c.sum_scale)
+    return trace_of(carry, shapes, c.run_weight), metrics
 
 
 # ctrl and sim are pytrees: their numbers that fix no shape or code path (the nominal model's
 # mc_*/cc_*, sim.max_speed) are traced leaves, every other field static metadata
-rollout_metrics_jit = jax.jit(rollout_metrics)
+rollout_metrics_jit = jax.jit(rollout_metrics, static_argnames="objectives")
 rollout_trace_jit = jax.jit(rollout_trace)

@@ -184,14 +184,19 @@ class SampledLoop:
         phi, dphi = self.hold(k, carry.x.phi, carry.x.dphi, s.signals.tau)
         return Advance(ClosedLoopState(phi, dphi, s.ctrl_next), s.signals, s.at_limit, queue=s.queue)
 
-    def carry(self, acc_like: int = 0, run: bool = False) -> LoopCarry:
+    def carry(self, acc_like: int = 0, run: bool = False, objectives: bool = False) -> LoopCarry:
         """The carry at t = 0 with an empty delay line (``delay_samples`` zero torques), with the run's
-        torque statistics and the count at the limit if ``run`` (trace mode)."""
+        torque statistics and the count at the limit if ``run`` (trace mode), and the objective terms'
+        sums if ``objectives`` or ``task.terms``."""
         d, n = self.ctrl.delay_samples, self.x0.phi.shape[0]
         queue = jnp.zeros((d, n), self.dtype) if d > 0 else None
-        return initial_carry(
-            self.gains, self.x0, self.sim.max_speed, acc_like, self.task.effort_weight > 0, run, run, queue
-        )
+        effort, sums = self.task.effort_weight > 0, objectives or bool(self.task.terms)
+        return initial_carry(self.gains, self.x0, self.sim.max_speed, acc_like, effort, run, run, queue, sums)
+
+    @property
+    def sum_scale(self) -> float:
+        """Each sample counts 1 in the tracking integrals' sums: Δt = T_s after the sum."""
+        return self.grid.ts
 
     def body(self, reduce: Callable | None = None, record: Recorder | None = None) -> Body:
         """The scan body over sample numbers k = 0 … K: one sample, what it is observed for, the plant

@@ -24,7 +24,7 @@ from jaxuw.config.params import GAIN_PRESETS, Gains, PDGains, Plant, Task
 from jaxuw.config.rules import loop_settings
 from jaxuw.config.schema import static_fields
 from jaxuw.config.sim import SimSettings
-from jaxuw.sim.metrics import Metrics
+from jaxuw.sim.metrics import Metrics, Objectives
 from jaxuw.sim.rollout import rollout_metrics_jit, rollout_trace_jit
 
 
@@ -129,13 +129,17 @@ class SimResult:
 def metrics_dict(m) -> dict[str, Any]:
     """The JSON form of one rollout's metrics (a :class:`Metrics`, or a mapping with its field names)."""
     if isinstance(m, dict):
-        m = Metrics(**{k: m[k] for k in Metrics._fields})
-    return {
+        objectives = Objectives(**{k: m[k] for k in Objectives._fields}) if "e1_iae" in m else None
+        m = Metrics(**{k: m[k] for k in Metrics._fields if k != "objectives"}, objectives=objectives)
+    out = {
         "max_abs_e1_window": [float(v) for v in np.asarray(m.max_abs_e1)],
         "max_abs_do_error_window": [float(v) for v in np.asarray(m.max_abs_ftilde)],
         "fitness": float(m.fitness),
         "diverged": bool(m.diverged),
     }
+    if m.objectives is not None:  # every term of docs/MODEL.md §8, per joint
+        out["objectives"] = {k: [float(v) for v in np.asarray(a)] for k, a in m.terms().items()}
+    return out
 
 
 def resolve_gains(gains) -> Gains | PDGains:
@@ -234,7 +238,8 @@ def _simulate(cfg: Config, trace: bool) -> SimResult:
             if not trace:
                 return SimResult({**metrics_dict(m), **_torque_dict(tr)}, cfg)
             return SimResult({**metrics_dict(m), **_torque_dict(tr)}, cfg, _trace_dict(tr))
-        return SimResult(metrics_dict(rollout_metrics_jit(*args, ctrl=ctrl, sim=s.program_key())), cfg)
+        m = rollout_metrics_jit(*args, ctrl=ctrl, sim=s.program_key(), objectives=True)
+        return SimResult(metrics_dict(m), cfg)
 
 
 def stack_gains(gains_list) -> Gains:
