@@ -157,3 +157,20 @@ def test_the_gradient_method_refuses_a_weighted_objective(tmp_path):
     )
     assert r.returncode == 2 and "fitness.terms: the gradient method descends a smooth surrogate" in r.stderr
     assert not (tmp_path / "g").exists()
+
+
+def test_simulate_prints_every_term_and_names_the_objective():
+    from tests.conftest import SIM_ARGS
+
+    r = cli(["simulate", *SIM_ARGS])
+    assert r.returncode == 0, r.stderr
+    for line in (
+        "e1_iae (rad s)",
+        "e1_itae (rad s^2)",
+        "tau_variation (N m/s)",
+        "at the limit (% of samples)",
+    ):
+        assert line in r.stdout, r.stdout
+    assert "fitness (eq. 40)" in r.stdout
+    r = cli(["simulate", *SIM_ARGS, "--set", "fitness.terms={e1_iae = 1.0, tau_rms = [0.0, 1e-3]}"])
+    assert r.returncode == 0 and "fitness (terms: e1_iae, tau_rms)" in r.stdout, r.stdout + r.stderr

@@ -134,8 +134,26 @@ def format_summary(res, wall: float | None = None) -> str:
         + "".join(f"{v:12.4e}" for v in m["max_abs_e1_window"]),
         f"{f'max|f~_T|, last {cfg.task.eval_window:g} s (N m)':28s}"
         + "".join(f"{v:12.4e}" for v in m["max_abs_do_error_window"]),
-        f"{'fitness (eq. 40)':28s}{m['fitness']:12.6g}" + ("   DIVERGED" if m["diverged"] else ""),
     ]
+    units = {
+        "e1_iae": "rad s",
+        "e1_ise": "rad^2 s",
+        "e1_itae": "rad s^2",
+        "tau_rms": "N m",
+        "tau_variation": "N m/s",
+    }
+    terms = m.get("objectives", {})
+    for name, unit in units.items():
+        if name in terms:
+            lines.append(f"{f'{name} ({unit})':28s}" + "".join(f"{v:12.4e}" for v in terms[name]))
+    if "saturation" in terms:
+        lines.append(
+            f"{'at the limit (% of samples)':28s}" + "".join(f"{100 * v:12.1f}" for v in terms["saturation"])
+        )
+    objective = "terms: " + ", ".join(name for name, _ in cfg.task.terms) if cfg.task.terms else "eq. 40"
+    lines.append(
+        f"{f'fitness ({objective})':28s}{m['fitness']:12.6g}" + ("   DIVERGED" if m["diverged"] else "")
+    )
     if "conditioning" in m:
         c = m["conditioning"]
         if not math.isfinite(c["spread"]):
