@@ -85,7 +85,7 @@ def test_every_written_key_is_in_the_schema():
 
 
 #: Keys without a default value (optional): the waypoint and sampled-loop tests load them.
-OPTIONAL = ("waypoints", "waypoint_t", "waypoint_phi", "phi0", "tau_max")
+OPTIONAL = ("waypoints", "waypoint_t", "waypoint_phi", "phi0", "tau_max", "weight_bound")
 
 
 @pytest.mark.parametrize(

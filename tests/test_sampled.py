@@ -423,3 +423,51 @@ def test_the_digital_study_writes_its_report(tmp_path):
     ):
         assert needle in text
     assert (tmp_path / "digital.png").stat().st_size > 10_000
+
+
+def test_a_weight_bound_keeps_every_row_of_the_weights_inside_its_ball():
+    """``controller.weight_bound``: after every sample's update each joint's ‖Ŵ_j‖₂ <= the bound (the
+    paper's gains' rows grow past 0.2 on this task); a bound no row reaches gives the unbounded law's
+    bits; a row outside the ball is scaled onto it."""
+    from jaxuw.control.controller import project_weights
+
+    W = jnp.array([[3.0, 4.0], [0.3, 0.4]])
+    P = project_weights(W, 1.0)
+    np.testing.assert_allclose(P[0], [0.6, 0.8], rtol=1e-15)  # scaled onto the ball
+    np.testing.assert_array_equal(P[1], W[1])  # inside it: the same bits
+    F = jnp.float64
+    task = as_arrays(Task(duration=1.0, eval_window=0.5), F)
+    g = as_arrays(PAPER_GA, F)
+
+    def row_norms(ctrl):
+        loop = SampledLoop(g, as_arrays(Plant(), F), task, ctrl, SimSettings())
+        body = loop.body()
+
+        def step(carry, k):
+            carry, _ = body(carry, k)
+            return carry, jnp.sqrt(jnp.sum(carry.x.ctrl.W**2, axis=-1))
+
+        return jax.jit(
+            lambda: jax.lax.scan(step, loop.carry(), jnp.arange(loop.grid.n + 1, dtype=jnp.int32))[1]
+        )()
+
+    free = row_norms(Controller(rate_hz=1000.0))
+    assert float(free.max()) > 0.2
+    bounded = row_norms(Controller(rate_hz=1000.0, weight_bound=0.1))
+    assert float(bounded.max()) <= 0.1 * (1 + 1e-12)
+    cfg = from_dict({"task": {"duration": 1.0, "eval_window": 0.5}, "controller": {"rate_hz": 1000.0}})
+    wide = cfg.replace(controller=dataclasses.replace(cfg.controller, weight_bound=1e300))
+    a, b = jaxuw.simulate(PAPER_GA, config=cfg).metrics, jaxuw.simulate(PAPER_GA, config=wide).metrics
+    assert a["fitness"] == b["fitness"] and a["objectives"] == b["objectives"]
+
+
+@pytest.mark.parametrize(
+    "data,message",
+    [
+        ({"controller": {"weight_bound": 1.0}}, "controller.weight_bound: needs the sampled controller"),
+        ({"controller": {"rate_hz": 1000.0, "weight_bound": 0.0}}, "controller.weight_bound: must be > 0"),
+    ],
+)
+def test_a_bad_weight_bound_is_one_line(data, message):
+    with pytest.raises(ConfigError, match="^" + message):
+        from_dict(data)

@@ -110,6 +110,9 @@ class Controller:
                 paper's continuous-time controller.
     delay_samples  the torque computed at sample k is applied from sample k + delay_samples (0 by
                 default; zero torque before the first one arrives). Sampled loop only.
+    weight_bound  an optional bound on each joint's row of Ŵ: after each Euler step of eq. 14 the row is
+                projected onto the ball ‖Ŵ_j‖₂ ≤ weight_bound (bounded adaptation; not in the paper).
+                Sampled loop only; ``None`` (default): the paper's law.
     actuators   :class:`Actuators` (config section ``[actuators]``): the torque limits.
     sensors     :class:`Sensors` (config section ``[sensors]``): quantisation and noise of the samples.
     """
@@ -175,6 +178,14 @@ class Controller:
         check=lambda v: v >= 0,
         allowed="an integer >= 0",
         static=True,
+        fused=NOT_IN_THE_STEP,
+    )
+    weight_bound: float | None = param(
+        None,
+        doc="after each update, each joint's weight row Ŵ_j ← Ŵ_j · min(1, bound/‖Ŵ_j‖₂) (digital loop only); "
+        "absent: the paper's unbounded law",
+        check=lambda v: v > 0,
+        allowed="> 0 (absent: the paper's law)",
         fused=NOT_IN_THE_STEP,
     )
     actuators: Actuators = param(factory=Actuators, fused=NOT_IN_THE_STEP, key=False, table="actuators")

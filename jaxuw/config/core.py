@@ -91,25 +91,25 @@ FITNESS_FIELDS = tuple(n for n, s in specs(Task).items() if s.table == "fitness"
 
 # ------------------------------------------------------------------------------------ to/from dicts
 def _dc_dict(dc) -> dict[str, Any]:
+    """A parameter object's fields as plain values; a field that is ``None`` (absent: ``phi0``,
+    ``tau_max``, ``weight_bound`` …) is left out, as a file leaves it out."""
     out = {}
     for name, spec in specs(type(dc)).items():
         v = getattr(dc, name)
+        if v is None:
+            continue
         out[name] = _dc_dict(v) if dataclasses.is_dataclass(v) else spec.dump(v) if spec.dump else plain(v)
     return out
 
 
 def to_dict(cfg: Config) -> dict[str, Any]:
-    """The full resolved configuration as nested plain Python values (``phi0 = None`` omitted)."""
+    """The full resolved configuration as nested plain Python values (the fields that are ``None``, as
+    ``phi0``, omitted; waypoints written inline: a run directory needs no CSV file)."""
     d = {name: _dc_dict(getattr(cfg, name)) for name in ("plant", "task", "controller", "sim")}
-    d["actuators"] = {k: v for k, v in d["controller"].pop("actuators").items() if v is not None}
+    d["actuators"] = d["controller"].pop("actuators")
     d["sensors"] = d["controller"].pop("sensors")
     d["fitness"] = {k: d["task"].pop(k) for k in FITNESS_FIELDS}
-    if d["task"]["phi0"] is None:
-        del d["task"]["phi0"]
-    del d["task"]["spline"]  # derived from the waypoints
-    for k in ("waypoint_t", "waypoint_phi"):  # written inline: a run directory needs no CSV file
-        if d["task"][k] is None:
-            del d["task"][k]
+    d["task"].pop("spline", None)  # derived from the waypoints
     d["gains"] = cfg.gains.as_dict()
     d["pd_gains"] = {k: float(v) for k, v in cfg.pd_gains._asdict().items()}
     d["ga"] = _dc_dict(cfg.ga)

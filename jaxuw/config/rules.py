@@ -22,6 +22,7 @@ def validate_sampled(task: Task, ctrl: Controller, n: int) -> None:
         for field, on in (
             ("actuators.tau_max", tau_max is not None),
             ("controller.delay_samples", ctrl.delay_samples > 0),
+            ("controller.weight_bound", ctrl.weight_bound is not None),
             ("sensors.position_noise", ctrl.sensors.position_noise > 0),
             ("sensors.velocity_noise", ctrl.sensors.velocity_noise > 0),
             ("sensors.encoder_counts", ctrl.sensors.encoder_counts > 0),

@@ -145,6 +145,15 @@ def adaptive_law(gains: Gains, theta, e2, W):
     return a[:, None] * theta[None, :] + b[:, None] * W
 
 
+def project_weights(W, bound):
+    """Ŵ_j ← Ŵ_j · min(1, bound / ‖Ŵ_j‖₂) for each joint's row of W = Ŵᵀ (n, N): the projection of bounded
+    adaptation onto the ball ‖Ŵ_j‖₂ ≤ bound (not in the paper: the sampled loop applies it after each
+    Euler step of eq. 14 where ``controller.weight_bound`` is set). A row inside the ball is kept bit for
+    bit (its factor is 1)."""
+    norm = jnp.sqrt(jnp.sum(W * W, axis=-1, keepdims=True))
+    return W * jnp.minimum(1.0, bound / jnp.maximum(norm, jnp.finfo(W.dtype).tiny))
+
+
 def disturbance_observer(gains: Gains, e3hat, e2):
     """Estimate f̂_T = ê3 − Φ(e2), Φ(e2) = B e2 (eqs. 17, 19; :func:`observer_gain_function`)."""
     return e3hat - observer_gain_function(gains, e2)

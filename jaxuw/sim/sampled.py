@@ -152,6 +152,8 @@ class SampledLoop:
             return Sample(tau, at_limit, None, queue, pd_signals(ref, x.phi, tau, arm))
         rates = controller_rates(gains, c, x.ctrl, tau, y_dphi)
         ctrl_next = jax.tree_util.tree_map(lambda s, r: s + ts * r, x.ctrl, rates)
+        if ctrl.weight_bound is not None:  # bounded adaptation: each row back onto its ball
+            ctrl_next = ctrl_next._replace(W=C.project_weights(ctrl_next.W, ctrl.weight_bound))
         err = C.tracking_errors(gains, ref, x.phi, x.dphi)  # of the true state
         return Sample(tau, at_limit, ctrl_next, queue, nn_do_signals(ctrl, c, err, tau, x.dphi, arm))
 
