@@ -174,3 +174,24 @@ def test_simulate_prints_every_term_and_names_the_objective():
     assert "fitness (eq. 40)" in r.stdout
     r = cli(["simulate", *SIM_ARGS, "--set", "fitness.terms={e1_iae = 1.0, tau_rms = [0.0, 1e-3]}"])
     assert r.returncode == 0 and "fitness (terms: e1_iae, tau_rms)" in r.stdout, r.stdout + r.stderr
+
+
+def test_a_robust_evaluation_reports_each_terms_worst_over_the_scenarios():
+    """With a scenario set, each objective term of a candidate is its worst over the scenarios, as the
+    two maxima are (so a robust tune's best.json holds them too)."""
+    from jaxuw.sim import scenarios as S
+    from jaxuw.sim.evaluator import PopulationEvaluator
+
+    cfg = from_dict({**SMALL_CONFIG, "fitness": {"terms": {"e1_iae": 1.0}}})
+    sc = S.from_spec({"include_nominal": True, "scenario": [{"name": "fast", "current": {"base": 1.2}}]}, cfg)
+    gains = jaxuw.stack_gains([jaxuw.PAPER_GA, jaxuw.PAPER_MANUAL])
+    out = PopulationEvaluator(cfg, 2, scenarios=sc)(gains)
+    each = [
+        jaxuw.simulate(g, config=cfg.replace(plant=p, task=t)).metrics["objectives"]
+        for g in (jaxuw.PAPER_GA, jaxuw.PAPER_MANUAL)
+        for p, t in zip(sc.plants, sc.tasks)
+    ]
+    for i in range(2):
+        for term in ("e1_iae", "e1_itae", "tau_variation"):
+            worst = np.max([each[2 * i + s][term] for s in range(2)], axis=0)
+            np.testing.assert_allclose(out[term][i], worst, rtol=1e-9, err_msg=term)

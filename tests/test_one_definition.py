@@ -8,6 +8,7 @@ import os
 import jaxuw
 from jaxuw.config import controller, params, schema, sim
 from jaxuw.sim import kernel
+from jaxuw.sim.tableau import TABLEAUX
 
 ROOT = os.path.dirname(jaxuw.__file__)
 
@@ -113,6 +114,7 @@ def test_every_field_is_classified_for_the_fused_step():
         "sim": sim.SimSettings,
     }
     assert set(kernel.FUSED_FIELDS) == set(sections)
+    assert sim.TABLEAU_METHODS == tuple(TABLEAUX)  # the methods the fused step runs: those with a tableau
     for name, cls in sections.items():
         fields = {f.name for f in dataclasses.fields(cls)}
         assert set(kernel.FUSED_FIELDS[name]) == fields, name

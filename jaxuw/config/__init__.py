@@ -19,7 +19,7 @@ A :class:`Config` gathers every parameter object. It maps one-to-one onto a TOML
                        rate_hz, delay_samples
     [actuators]        tau_max                                  (controller.actuators)
     [sensors]          position_noise, velocity_noise, encoder_counts, seed   (controller.sensors)
-    [fitness]          effort_weight                            (task.effort_weight)
+    [fitness]          effort_weight, terms                     (task.effort_weight, task.terms)
     [sim]              dt, integrator, policy, window_dt, window_integrator, coarse_dt, coarse_integrator, …
     [gains]            K1, K2, psi, gamma1, gamma2, mu, B      (what ``simulate`` runs)
     [pd_gains]         Kp, Kv

@@ -188,6 +188,14 @@ def check_terms(task, n: int) -> None:
     >= 0 (not all 0), and no eq.-40 effort term beside them (``tau_rms`` is the effort term there)."""
     if not task.terms:
         return
+    pairs = isinstance(task.terms, tuple) and all(
+        isinstance(p, tuple) and len(p) == 2 and isinstance(p[1], tuple) for p in task.terms
+    )
+    if not pairs:
+        raise ConfigError(
+            "fitness.terms: must be (name, weights) pairs of tuples, as jaxuw.config.params.parse_terms "
+            f"gives for a table (got {task.terms!r})"
+        )
     for name, ws in task.terms:
         if name not in TERMS:
             unknown_key("fitness.terms.", name, TERMS)

@@ -27,7 +27,7 @@ TABLES = {
     "controller": "The controller (docs/MODEL.md §3) and its sample rate (§7).",
     "actuators": "The joints' torque limits (digital loop, docs/MODEL.md §7).",
     "sensors": "Quantisation and noise of the sampled angles and velocities (digital loop).",
-    "fitness": "Terms added to the paper's eq.-40 fitness.",
+    "fitness": "The fitness: a term added to the paper's eq. 40, or a weighted objective in its place (docs/MODEL.md §8).",
     "sim": "The numerical integration (step sizes, methods, precision).",
     "gains": "The NN-DO gains that `jaxuw simulate` runs (default: the paper's GA gains).",
     "pd_gains": "The PD baseline's gains.",

@@ -39,12 +39,15 @@ class Spec:
     doc      its meaning, one line (the configuration reference's "meaning" column)
     unit     its unit ("" for none)
     choices  the allowed strings of a choice field
-    check    ``check(value) -> bool`` for each number (each entry of a list); ``None``: any finite number
+    check    ``check(value) -> bool`` for each number (each entry of a list); ``None``: no rule of its own (a
+             file's numbers must be finite: :func:`jaxuw.config.core.from_dict`)
     allowed  the allowed range in words, as errors and the reference print it (needed with ``check``)
     static   whether the value fixes code paths or shapes (``jit``'s meta field) rather than being traced
     fused    its role in the fused step: :data:`SUPPORTED`, :data:`NOT_IN_THE_STEP` or the values it needs
     table    the TOML table that holds the key when it is not the type's own (``"fitness"``)
     key      ``False`` for a field that is no key of its table (a nested table, or derived)
+    parse    ``parse(field, value) -> value`` for a field whose file form is no number, string or list (a
+             table: ``fitness.terms``), raising a one-line error; ``dump`` gives its file form back
     """
 
     doc: str = ""

@@ -30,6 +30,7 @@ from jaxuw.config.params import Gains
 from jaxuw.config.settings import EvaluatorSettings
 from jaxuw.run import compile_cache, xla_setup
 from jaxuw.sim.gradient import rollout_surrogate
+from jaxuw.sim.metrics import Objectives
 from jaxuw.sim.rollout import rollout_metrics
 from jaxuw.sim.scenarios import ScenarioSet, aggregate
 from jaxuw.sim.simulate import as_arrays, dtype_of, precision_context, uniform_fallback
@@ -301,11 +302,12 @@ class PopulationEvaluator:
 
     def __call__(self, gains: Gains) -> dict[str, np.ndarray]:
         """Metrics of a batch of gain sets (host arrays with a leading axis m, any values): fitness (m,),
-        diverged (m,), max_abs_e1/ftilde (m, n).
+        diverged (m,), max_abs_e1/ftilde (m, n), and with ``fitness.terms`` set every objective term
+        (``e1_iae`` … ``saturation``, (m, n): :class:`~jaxuw.sim.metrics.Objectives`).
 
         ``program="surrogate"``: also ``loss`` (m,), log F̃, and ``grad`` (m, 5 + n), ∂ log F̃ / ∂gains in
         chromosome order (:func:`gains_vector`); no stability fallback. With a scenario set: ``fitness`` is the set's aggregate (``+inf`` if any scenario
-        diverged), ``diverged`` any, ``max_abs_e1``/``max_abs_ftilde`` the worst over scenarios,
+        diverged), ``diverged`` any, ``max_abs_e1``/``max_abs_ftilde`` (and the terms) the worst over scenarios,
         and ``scenario_fitness``/``scenario_diverged`` (m, S) the per-scenario values.
         """
         gains = jax.tree_util.tree_map(np.asarray, gains)
@@ -316,11 +318,13 @@ class PopulationEvaluator:
         res = uniform_fallback(self.cfg, gains, res, bad, self._uniform_raw)
         if self.scenarios is None:
             return res
+        terms = {k: res[k].max(axis=1) for k in Objectives._fields if k in res}  # each term's worst
         return {
             "fitness": aggregate(res["fitness"], res["diverged"], self.scenarios.aggregate),
             "diverged": res["diverged"].any(axis=1),
             "max_abs_e1": res["max_abs_e1"].max(axis=1),
             "max_abs_ftilde": res["max_abs_ftilde"].max(axis=1),
+            **terms,
             "scenario_fitness": res["fitness"],
             "scenario_diverged": res["diverged"],
         }
@@ -400,7 +404,7 @@ def evaluate(gains_batch: Gains, config: Config | None = None) -> dict[str, np.n
     """Metrics of a batch of NN-DO gain sets (leading axis on every leaf): ``jaxuw.evaluate``.
 
     Returns NumPy arrays: ``max_abs_e1`` (B, n), ``max_abs_ftilde`` (B, n), ``fitness`` (B,),
-    ``diverged`` (B,). Diverged members get ``inf`` and never disturb the others. Under the multirate
+    ``diverged`` (B,), and with ``fitness.terms`` set every objective term (B, n). Diverged members get ``inf`` and never disturb the others. Under the multirate
     policy a diverged member is simulated again on the uniform grid, and that result counts. It is
     the tuners' evaluator (:class:`PopulationEvaluator`), so a gain set gets the fitness bits a GA
     gives it; the last ``EVALUATE_KEEPS`` evaluators (per configuration and batch size) are kept, so
