@@ -206,3 +206,22 @@ def test_a_ga_checkpoint_with_the_generator_as_json_loads_to_the_state_it_held(s
     assert int(then.state.generation) == 2 == len(then.candidates)
     for a, b in zip(then.state, now.state):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+@pytest.mark.slow
+def test_a_run_stopped_before_its_first_checkpoint_resumes_from_the_start(tmp_path):
+    """A run stopped while its first generation compiles leaves config.toml and the manifest that
+    vouches for it: ``--resume`` (and ``check``) take it as a run to restart, not as results to keep,
+    and the run equals an uninterrupted one."""
+    from jaxuw.run.rundir import open_run_dir
+
+    out = tmp_path / "cut"
+    open_run_dir(str(out), small_config()).release()
+    assert sorted(os.listdir(out)) == ["config.toml", "manifest.json"]
+    assert cli(["check", str(out)]).returncode == 0
+    r = cli(["tune", "--resume", str(out), "--no-progress"])
+    assert r.returncode == 0, r.stderr
+    ref = tmp_path / "ref"
+    assert cli(["tune", *SMALL_ARGS, "--out", str(ref)]).returncode == 0
+    assert json.loads((out / "best.json").read_text()) == json.loads((ref / "best.json").read_text())
+    assert read_history(out / "history.csv") == read_history(ref / "history.csv")

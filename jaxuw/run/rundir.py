@@ -19,12 +19,13 @@ from jaxuw.config import Config, ConfigError, from_dict, to_dict
 from jaxuw.config.settings import GASettings
 from jaxuw.config.text import config_diff, dumps_toml, load_toml
 from jaxuw.run.io import LockedError, RunLock, atomic_write_json, atomic_write_text, make_dirs
-from jaxuw.run.manifest import PREVIOUS, inspect, verify_for_resume, write_manifest
+from jaxuw.run.manifest import MANIFEST, PREVIOUS, inspect, verify_for_resume, write_manifest
 
 CHECKPOINT = "checkpoint.npz"
 LOCK = ".jaxuw.lock"
-#: what a run directory may hold when ``--resume`` restarts it from generation 0 (no checkpoint yet)
-RESTARTABLE = {"config.toml", "scenarios.toml", LOCK}
+#: what a run directory may hold when ``--resume`` restarts it from generation 0 (no checkpoint yet):
+#: what :func:`open_run_dir` writes before the first iteration, as a run stopped while compiling leaves it
+RESTARTABLE = {"config.toml", "scenarios.toml", MANIFEST, LOCK}
 
 
 class RunWriteError(ConfigError):
