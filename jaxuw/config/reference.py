@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 
-from jaxuw.config.core import TYPES, Config, to_dict
+from jaxuw.config.core import HOMES, TYPES, Config, to_dict
 from jaxuw.config.params import GAIN_SPECS, PD_GAIN_SPECS
 from jaxuw.config.schema import Spec, specs
 
@@ -70,7 +70,7 @@ def schema_keys(types: dict[str, type] | None = None) -> set[tuple[str, str]]:
 
 
 def _field_type(table: str, key: str, types) -> str:
-    cls = types.get(table) or types.get({"fitness": "task"}.get(table, ""))
+    cls = types.get(table) or types.get(HOMES.get(table, ("",))[0])  # [fitness]: the task's fields
     if cls is not None and dataclasses.is_dataclass(cls):
         return {
             f.name: f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))

@@ -168,15 +168,13 @@ def window_metrics(carry: LoopCarry, task, weight: float = 1.0, sum_scale: float
     fitness (eq. 40 with ``task.effort_weight`` times the window's RMS torque, :func:`effort_rms`; or
     ``task.terms``' weighted terms), and the objective terms where the carry has their sums
     (:func:`~jaxuw.sim.metrics.objectives_of`, with ``sum_scale`` and the window's ``weight``)."""
-    o = carry.observed
+    o, tau_rms = carry.observed, effort_rms(carry, weight)
     objectives = None
     if o.sums is not None:
-        objectives = objectives_of(o, weight, sum_scale, task.duration, task.eval_window)
+        objectives = objectives_of(o, tau_rms, sum_scale, task.duration, task.eval_window)
     m = Metrics(o.max_abs_e1, o.max_abs_ftilde, None, None, objectives)
     objective = weighted_terms(m.terms(), task.terms) if task.terms else None
-    fit, bad = fitness(
-        o.max_abs_e1, o.max_abs_ftilde, o.diverged, effort_rms(carry, weight), task.effort_weight, objective
-    )
+    fit, bad = fitness(o.max_abs_e1, o.max_abs_ftilde, o.diverged, tau_rms, task.effort_weight, objective)
     return m._replace(fitness=fit, diverged=bad)
 
 

@@ -241,17 +241,18 @@ def observe(obs: Observed, sig, in_window, weight=None, applied=None, at_limit=N
     return Observed(obs.diverged, me1, mft, effort, run, sums)
 
 
-def objectives_of(obs: Observed, window_weight, sum_scale, duration: float, eval_window: float) -> Objectives:
-    """The window's :class:`Objectives` from the sums ``obs`` carries: the tracking integrals' sums
+def objectives_of(obs: Observed, tau_rms, sum_scale, duration: float, eval_window: float) -> Objectives:
+    """The window's :class:`Objectives` from the sums ``obs`` carries and the window's RMS torque
+    ``tau_rms`` (the effort term's, :func:`jaxuw.sim.loop.effort_rms`): the tracking integrals' sums
     times ``sum_scale`` (T_s where each sample counted 1; else 1), (t_k − t_w) taken as t_k − t_w after
-    the sum (Σ w t|e1| − t_w Σ w|e1|), the RMS over ``window_weight`` (:func:`rms`)."""
+    the sum (Σ w t|e1| − t_w Σ w|e1|)."""
     s, t_w = obs.sums, duration - eval_window
     iae = sum_scale * s.abs_e1
     return Objectives(
         iae,
         sum_scale * s.sq_e1,
         sum_scale * s.t_abs_e1 - t_w * iae,
-        rms(obs.effort, window_weight),
+        tau_rms,
         s.variation / eval_window,
         s.at_limit / jnp.maximum(s.samples, 1.0),
     )
